@@ -1,0 +1,214 @@
+"""Every topic's message type.
+
+Messages are immutable NamedTuples: the loop builds several per tick, and a NamedTuple costs about half
+a frozen dataclass (DESIGN.md, "Measured costs"). Each starts with ``timestamp_s``, the time of the
+injected clock in seconds.
+
+Frames: world NED (x north, y east, z down, metres from the local origin), body FRD (x forward,
+y right, z down). Quaternions are Hamilton (w, x, y, z) and rotate body vectors into NED.
+SI units throughout; a name carries the unit where it is not obvious.
+A NaN in a setpoint field means "do not control this axis" (PX4's TrajectorySetpoint convention).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+NAN = float("nan")
+
+
+# --- sensors -------------------------------------------------------------------------------------
+
+
+class ImuSample(NamedTuple):
+    """Gyro (rad/s) and accelerometer specific force (m/s^2) in body FRD.
+
+    At rest and level the accelerometer reads (0, 0, -9.81): it measures the reaction to gravity.
+    """
+
+    timestamp_s: float
+    gyro_x: float
+    gyro_y: float
+    gyro_z: float
+    accel_x: float
+    accel_y: float
+    accel_z: float
+    temperature_c: float = NAN
+
+
+class MagSample(NamedTuple):
+    """Magnetic field in body FRD, gauss."""
+
+    timestamp_s: float
+    x_ga: float
+    y_ga: float
+    z_ga: float
+
+
+class BaroSample(NamedTuple):
+    """Static pressure and the altitude it implies (ISA, above mean sea level)."""
+
+    timestamp_s: float
+    pressure_pa: float
+    alt_m: float
+    temperature_c: float = NAN
+
+
+class PositionFix(NamedTuple):
+    """A position (and maybe velocity) measurement in local NED, from motion capture or GPS.
+
+    ``timestamp_s`` is when the measurement was valid, which for a delayed sensor is earlier than
+    when it arrives. Velocity fields are NaN when the sensor gives none.
+    """
+
+    timestamp_s: float
+    x_m: float
+    y_m: float
+    z_m: float
+    vx_m_s: float = NAN
+    vy_m_s: float = NAN
+    vz_m_s: float = NAN
+    h_acc_m: float = 0.02  # one-sigma horizontal accuracy
+    v_acc_m: float = 0.02  # one-sigma vertical accuracy
+    num_sats: int = 0  # 0 for motion capture
+
+
+# --- simulator ground truth ------------------------------------------------------------------------
+
+
+class VehicleTruth(NamedTuple):
+    """What the simulator knows exactly: the reference the experiments measure against."""
+
+    timestamp_s: float
+    x_m: float
+    y_m: float
+    z_m: float
+    vx_m_s: float
+    vy_m_s: float
+    vz_m_s: float
+    qw: float
+    qx: float
+    qy: float
+    qz: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    p_rad_s: float  # body rates, FRD
+    q_rad_s: float
+    r_rad_s: float
+    ax_m_s2: float  # specific force, body FRD (what an ideal accelerometer reads)
+    ay_m_s2: float
+    az_m_s2: float
+    on_ground: bool
+
+
+# --- estimates ---------------------------------------------------------------------------------
+
+
+class AttitudeEstimate(NamedTuple):
+    """Orientation body->NED and bias-corrected body rates."""
+
+    timestamp_s: float
+    qw: float
+    qx: float
+    qy: float
+    qz: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    rollspeed_rad_s: float
+    pitchspeed_rad_s: float
+    yawspeed_rad_s: float
+
+
+class LocalPosition(NamedTuple):
+    """Position, velocity and acceleration estimate in local NED."""
+
+    timestamp_s: float
+    x_m: float
+    y_m: float
+    z_m: float
+    vx_m_s: float
+    vy_m_s: float
+    vz_m_s: float
+    ax_m_s2: float = 0.0
+    ay_m_s2: float = 0.0
+    az_m_s2: float = 0.0
+    xy_valid: bool = False
+    z_valid: bool = False
+
+
+# --- setpoints, from the outermost loop inwards ----------------------------------------------------
+
+
+class TrajectorySetpoint(NamedTuple):
+    """Position (NED, m), velocity (m/s) and heading (rad) for the position controller; NaN = free."""
+
+    timestamp_s: float
+    x_m: float = NAN
+    y_m: float = NAN
+    z_m: float = NAN
+    vx_m_s: float = NAN
+    vy_m_s: float = NAN
+    vz_m_s: float = NAN
+    yaw_rad: float = NAN
+    yawspeed_rad_s: float = NAN
+
+
+class AttitudeSetpoint(NamedTuple):
+    """Roll and pitch (rad), heading (rad, NaN = follow yaw rate) and collective thrust.
+
+    ``thrust`` is the fraction of the four rotors' combined maximum thrust, 0..1.
+    """
+
+    timestamp_s: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    yaw_rate_rad_s: float
+    thrust: float
+
+
+class RateSetpoint(NamedTuple):
+    """Body rates (rad/s, FRD) and collective thrust (0..1)."""
+
+    timestamp_s: float
+    roll_rad_s: float
+    pitch_rad_s: float
+    yaw_rad_s: float
+    thrust: float
+
+
+class TorqueSetpoint(NamedTuple):
+    """Normalised body torques (-1..1, FRD) and collective thrust (0..1): the mixer's input.
+
+    One unit of roll or pitch torque moves each motor's thrust fraction by one unit (the paper's
+    "motor = thrust +- pid_roll +- pid_pitch +- pid_yaw").
+    """
+
+    timestamp_s: float
+    roll: float
+    pitch: float
+    yaw: float
+    thrust: float
+
+
+class MotorOutputs(NamedTuple):
+    """Motor commands 0..1 (fraction of maximum rotor speed), the paper's order:
+    front-left, front-right, rear-right, rear-left (clockwise from front-left, X frame)."""
+
+    timestamp_s: float
+    m_fl: float
+    m_fr: float
+    m_rr: float
+    m_rl: float
+
+
+class ManualControl(NamedTuple):
+    """Sticks: roll, pitch, yaw -1..1 (right, nose up, nose right positive); throttle 0..1."""
+
+    timestamp_s: float
+    roll: float
+    pitch: float
+    yaw: float
+    throttle: float

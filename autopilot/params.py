@@ -1,0 +1,255 @@
+"""The parameter table, and the store that validates, persists and announces changes.
+
+One table, as PX4's module.yaml and ArduPilot's @Param docs: name (at most 16 characters, the MAVLink
+limit), type, default, range, unit, one-line doc. Names are PX4's where the meaning *and the unit* are
+PX4's, so QGroundControl's tuning pages show them correctly; that is why rate limits and tilt limits
+are in degrees here. ``vehicle.py`` converts to SI in one place when it hands gains to controllers.
+
+The store persists in QGroundControl's ``.params`` text format (one file format for state and for
+import/export), written atomically: a temp file, fsync, rename.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import NamedTuple
+
+INT32 = "INT32"
+REAL32 = "REAL32"
+# MAV_PARAM_TYPE values, used by the .params format and the MAVLink edge.
+MAV_PARAM_TYPE = {INT32: 6, REAL32: 9}
+
+
+class Param(NamedTuple):
+    name: str
+    type: str  # INT32 or REAL32
+    default: float
+    min: float
+    max: float
+    unit: str
+    doc: str
+
+
+def _p(name, typ, default, lo, hi, unit, doc) -> Param:
+    return Param(name, typ, default, lo, hi, unit, doc)
+
+
+R, I = REAL32, INT32
+
+TABLE: tuple[Param, ...] = (
+    # --- loop -------------------------------------------------------------------------------------
+    _p("LOOP_HZ", I, 250, 50, 1000, "Hz", "Main loop rate: sensors, estimator, attitude and rate control, mixer"),
+    _p("POS_LOOP_HZ", I, 50, 10, 250, "Hz", "Position controller rate; must divide LOOP_HZ"),
+    # --- estimation -------------------------------------------------------------------------------
+    _p("ATT_BETA", R, 0.03, 0.0, 1.0, "rad/s", "Madgwick filter gain: weight of accel/mag correction against gyro"),
+    _p("ATT_BETA_INIT", R, 2.0, 0.0, 10.0, "rad/s", "Madgwick gain for the first ATT_INIT_TIME seconds"),
+    _p("ATT_INIT_TIME", R, 0.5, 0.0, 10.0, "s", "Time the initial attitude is formed from the accelerometer"),
+    _p("ATT_USE_MAG", I, 1, 0, 1, "", "1: MARG Madgwick (magnetometer for heading); 0: IMU-only variant"),
+    _p("CAL_GYRO_TIME", R, 1.0, 0.0, 10.0, "s", "Gyro-bias calibration at start-up (vehicle must be still)"),
+    _p("CAL_GYRO_MAXDEV", R, 0.05, 0.001, 1.0, "rad/s", "Gyro spread above which start-up calibration refuses"),
+    _p("EST_ACC_NOISE", R, 0.35, 0.01, 10.0, "m/s^2", "Accelerometer noise fed to the position filter"),
+    _p("EST_ACC_BIAS_NS", R, 0.01, 0.0, 1.0, "m/s^3", "Accelerometer bias random walk in the position filter"),
+    _p("EST_POS_NOISE", R, 0.0, 0.0, 100.0, "m", "Position-fix noise; 0: use the fix's own accuracy"),
+    _p("EST_BARO_NOISE", R, 0.5, 0.01, 100.0, "m", "Barometric altitude noise"),
+    _p("EST_POS_DELAY", R, 0.0, 0.0, 1.0, "s", "Extra delay of position fixes beyond their timestamps"),
+    _p("EST_USE_BARO", I, 1, 0, 1, "", "Fuse the barometer into the altitude estimate"),
+    # --- rate control (PX4 names and units) ---------------------------------------------------------
+    _p("MC_ROLLRATE_P", R, 0.15, 0.0, 2.0, "", "Roll rate P: torque per rad/s of error"),
+    _p("MC_ROLLRATE_I", R, 0.2, 0.0, 5.0, "", "Roll rate I"),
+    _p("MC_ROLLRATE_D", R, 0.003, 0.0, 0.2, "", "Roll rate D (on measurement)"),
+    _p("MC_RR_INT_LIM", R, 0.3, 0.0, 1.0, "", "Roll rate integrator limit (torque)"),
+    _p("MC_PITCHRATE_P", R, 0.15, 0.0, 2.0, "", "Pitch rate P: torque per rad/s of error"),
+    _p("MC_PITCHRATE_I", R, 0.2, 0.0, 5.0, "", "Pitch rate I"),
+    _p("MC_PITCHRATE_D", R, 0.003, 0.0, 0.2, "", "Pitch rate D (on measurement)"),
+    _p("MC_PR_INT_LIM", R, 0.3, 0.0, 1.0, "", "Pitch rate integrator limit (torque)"),
+    _p("MC_YAWRATE_P", R, 0.6, 0.0, 5.0, "", "Yaw rate P: torque per rad/s of error"),
+    _p("MC_YAWRATE_I", R, 0.3, 0.0, 5.0, "", "Yaw rate I"),
+    _p("MC_YAWRATE_D", R, 0.0, 0.0, 0.5, "", "Yaw rate D (on measurement)"),
+    _p("MC_YR_INT_LIM", R, 0.3, 0.0, 1.0, "", "Yaw rate integrator limit (torque)"),
+    _p("IMU_DGYRO_CUTOFF", R, 30.0, 1.0, 200.0, "Hz", "Low-pass cutoff of the rate controllers' D term"),
+    _p("MC_ROLLRATE_MAX", R, 220.0, 0.0, 1800.0, "deg/s", "Largest roll rate the angle loop may ask"),
+    _p("MC_PITCHRATE_MAX", R, 220.0, 0.0, 1800.0, "deg/s", "Largest pitch rate the angle loop may ask"),
+    _p("MC_YAWRATE_MAX", R, 200.0, 0.0, 1800.0, "deg/s", "Largest yaw rate the heading loop may ask"),
+    _p("MC_ACRO_R_MAX", R, 360.0, 0.0, 1800.0, "deg/s", "Acro: roll rate at full stick"),
+    _p("MC_ACRO_P_MAX", R, 360.0, 0.0, 1800.0, "deg/s", "Acro: pitch rate at full stick"),
+    _p("MC_ACRO_Y_MAX", R, 180.0, 0.0, 1800.0, "deg/s", "Acro: yaw rate at full stick"),
+    # --- attitude control -----------------------------------------------------------------------------
+    _p("MC_ROLL_P", R, 6.5, 0.0, 20.0, "1/s", "Roll angle P: rate setpoint per rad of error"),
+    _p("MC_PITCH_P", R, 6.5, 0.0, 20.0, "1/s", "Pitch angle P: rate setpoint per rad of error"),
+    _p("MC_YAW_P", R, 2.8, 0.0, 10.0, "1/s", "Heading P: yaw rate setpoint per rad of error"),
+    _p("MPC_MAN_TILT_MAX", R, 35.0, 0.0, 90.0, "deg", "Stabilized/altitude modes: tilt at full stick"),
+    _p("MPC_MAN_Y_MAX", R, 150.0, 0.0, 400.0, "deg/s", "Manual modes: yaw rate at full stick"),
+    # --- position control: the paper's PIDs on position -------------------------------------------
+    _p("POS_XY_P", R, 0.25, 0.0, 5.0, "rad/m", "Horizontal position P: tilt per metre of error"),
+    _p("POS_XY_I", R, 0.01, 0.0, 5.0, "rad/(m s)", "Horizontal position I"),
+    _p("POS_XY_D", R, 0.35, 0.0, 5.0, "rad/(m/s)", "Horizontal position D (on velocity)"),
+    _p("POS_XY_I_LIM", R, 0.1, 0.0, 1.0, "rad", "Horizontal position integrator limit (tilt)"),
+    _p("POS_Z_P", R, 0.25, 0.0, 5.0, "1/m", "Altitude P: thrust fraction per metre of error"),
+    _p("POS_Z_I", R, 0.08, 0.0, 5.0, "1/(m s)", "Altitude I"),
+    _p("POS_Z_D", R, 0.25, 0.0, 5.0, "1/(m/s)", "Altitude D (on vertical velocity)"),
+    _p("POS_Z_I_LIM", R, 0.2, 0.0, 1.0, "", "Altitude integrator limit (thrust fraction)"),
+    _p("MPC_THR_HOVER", R, 0.6, 0.1, 0.8, "", "Hover thrust fraction: feed-forward of the altitude PID"),
+    _p("MPC_THR_MIN", R, 0.08, 0.0, 0.5, "", "Lowest collective thrust in controlled flight"),
+    _p("MPC_THR_MAX", R, 0.95, 0.5, 1.0, "", "Highest collective thrust"),
+    _p("MPC_TILTMAX_AIR", R, 30.0, 1.0, 80.0, "deg", "Largest tilt the position controller commands"),
+    _p("MPC_XY_CRUISE", R, 2.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
+    _p("MPC_Z_VEL_MAX_UP", R, 3.0, 0.1, 8.0, "m/s", "Climb rate at full stick, and the climb limit"),
+    _p("MPC_Z_VEL_MAX_DN", R, 1.5, 0.1, 4.0, "m/s", "Descent rate at zero stick, and the descent limit"),
+    _p("MPC_HOLD_DZ", R, 0.1, 0.0, 1.0, "", "Stick deadzone around centre for altitude/position hold"),
+    _p("MPC_VEL_MANUAL", R, 5.0, 0.5, 20.0, "m/s", "Position mode: horizontal speed at full stick"),
+    _p("MPC_TKO_SPEED", R, 1.5, 0.1, 5.0, "m/s", "Take-off climb speed"),
+    _p("MPC_LAND_SPEED", R, 0.7, 0.1, 3.0, "m/s", "Landing descent speed"),
+    # --- mixer ------------------------------------------------------------------------------------
+    _p("THR_MDL_FAC", R, 1.0, 0.0, 1.0, "", "Thrust model: 0 thrust linear in command, 1 quadratic (rotor speed)"),
+    # --- navigation: the paper's trajectory algorithm -------------------------------------------
+    _p("NAV_ACC_RAD", R, 0.3, 0.05, 10.0, "m", "Acceptance radius: a trajectory point is passed inside it"),
+    _p("TRJ_STEP_M", R, 0.5, 0.05, 10.0, "m", "Interval the segment to the next waypoint is split at"),
+    _p("MIS_TAKEOFF_ALT", R, 2.5, 0.5, 100.0, "m", "Take-off altitude above home"),
+    _p("RTL_RETURN_ALT", R, 5.0, 0.0, 100.0, "m", "Return-to-launch altitude above home"),
+    _p("RTL_LAND_DELAY", R, 0.0, 0.0, 300.0, "s", "Hover time over home before landing"),
+    # --- commander ------------------------------------------------------------------------------------
+    _p("LNDMC_Z_VEL_MAX", R, 0.25, 0.05, 2.0, "m/s", "Landed: vertical speed below this..."),
+    _p("LNDMC_TRIG_TIME", R, 1.0, 0.1, 10.0, "s", "...with low thrust, for this long"),
+    _p("COM_DISARM_LAND", R, 2.0, 0.0, 20.0, "s", "Disarm this long after landing; 0 never"),
+    _p("COM_DISARM_PRFLT", R, 10.0, 0.0, 60.0, "s", "Disarm if armed on the ground without taking off this long"),
+)
+
+BY_NAME: dict[str, Param] = {p.name: p for p in TABLE}
+assert len(BY_NAME) == len(TABLE), "duplicate parameter name"
+assert all(len(p.name) <= 16 for p in TABLE), "MAVLink parameter names are at most 16 characters"
+
+
+class ParamError(ValueError):
+    """A refused parameter change or a bad parameter file; nothing was changed."""
+
+
+Listener = Callable[[str, float], None]
+
+
+class Params:
+    """The live parameter values. ``set`` validates; listeners hear every change; ``path`` persists."""
+
+    def __init__(self, path: str | os.PathLike | None = None, table: Iterable[Param] = TABLE) -> None:
+        self.table: tuple[Param, ...] = tuple(table)
+        self._spec = {p.name: p for p in self.table}
+        self._values: dict[str, float] = {p.name: p.default for p in self.table}
+        self._listeners: list[Listener] = []
+        self.path = Path(path) if path is not None else None
+        if self.path is not None and self.path.exists():
+            self._values.update(self._parse_file(self.path))
+
+    # --- reading ---
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def get(self, name: str) -> float:
+        return self._values[name]
+
+    def spec(self, name: str) -> Param:
+        try:
+            return self._spec[name]
+        except KeyError:
+            raise ParamError(f"unknown parameter {name!r}") from None
+
+    def names(self) -> list[str]:
+        return [p.name for p in self.table]
+
+    def index(self, name: str) -> int:
+        return self.names().index(name)
+
+    def items(self) -> list[tuple[str, float]]:
+        return [(p.name, self._values[p.name]) for p in self.table]
+
+    # --- changing ---
+    def validate(self, name: str, value: float) -> float:
+        """The value as it would be stored, or ParamError saying why not."""
+        p = self.spec(name)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ParamError(f"{name}: {value!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ParamError(f"{name}: {value} is not finite")
+        if p.type == INT32:
+            if value != int(value):
+                raise ParamError(f"{name}: {value} is not a whole number")
+            value = int(value)
+        if not p.min <= value <= p.max:
+            raise ParamError(f"{name}: {value:g} is outside {p.min:g}..{p.max:g} {p.unit}".rstrip())
+        return value
+
+    def set(self, name: str, value: float) -> float:
+        value = self.validate(name, value)
+        self.set_many({name: value})
+        return value
+
+    def set_many(self, values: dict[str, float]) -> None:
+        """All or nothing: every value is validated before any is applied or saved."""
+        checked = {name: self.validate(name, v) for name, v in values.items()}
+        changed = {n: v for n, v in checked.items() if self._values[n] != v}
+        if not changed:
+            return
+        self._values.update(changed)
+        if self.path is not None:
+            self.save(self.path)
+        for name, value in changed.items():
+            for listener in list(self._listeners):
+                listener(name, value)
+
+    def subscribe(self, listener: Listener) -> None:
+        self._listeners.append(listener)
+
+    # --- files ---
+    def save(self, path: str | os.PathLike, sysid: int = 1, compid: int = 1) -> None:
+        lines = ["# Onboard parameters", "#", "# Vehicle-Id Component-Id Name Value Type"]
+        for p in self.table:
+            value = self._values[p.name]
+            text = str(int(value)) if p.type == INT32 else repr(float(value))
+            lines.append(f"{sysid}\t{compid}\t{p.name}\t{text}\t{MAV_PARAM_TYPE[p.type]}")
+        atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
+    def load(self, path: str | os.PathLike) -> None:
+        """Import a QGroundControl .params file: every line checked first, then all applied at once."""
+        self.set_many(self._parse_file(Path(path)))
+
+    def _parse_file(self, path: Path) -> dict[str, float]:
+        values: dict[str, float] = {}
+        for lineno, raw in enumerate(path.read_text().splitlines(), start=1):
+            line = raw.strip()
+            if not line or line.startswith("#"):
+                continue
+            fields = line.split("\t") if "\t" in line else line.split()
+            if len(fields) != 5:
+                raise ParamError(f"{path}:{lineno}: expected 5 fields (sysid compid name value type)")
+            name, value = fields[2], fields[3]
+            if name not in self._spec:
+                continue  # a parameter of another firmware: not ours to set
+            try:
+                values[name] = self.validate(name, value)
+            except ParamError as e:
+                raise ParamError(f"{path}:{lineno}: {e}") from None
+        return values
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write so that a reader sees the old file or the new one, never half of either."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)

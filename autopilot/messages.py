@@ -205,10 +205,26 @@ class MotorOutputs(NamedTuple):
 
 
 class ManualControl(NamedTuple):
-    """Sticks: roll, pitch, yaw -1..1 (right, nose up, nose right positive); throttle 0..1."""
+    """Sticks, as MANUAL_CONTROL and a transmitter give them: roll -1..1 (right positive), pitch -1..1
+    (forward, i.e. nose down, positive), yaw -1..1 (nose right positive), throttle 0..1 (0.5 centre)."""
 
     timestamp_s: float
     roll: float
     pitch: float
     yaw: float
     throttle: float
+
+
+# --- commander ---------------------------------------------------------------------------------------
+
+
+class VehicleStatus(NamedTuple):
+    """What the commander decided: the mode actually flown, arming, landing."""
+
+    timestamp_s: float
+    mode: str  # a FlightMode name, e.g. "POSITION"
+    armed: bool
+    landed: bool
+    altitude_hold: bool  # the paper's altitude hold switched on in acro/stabilized
+    prearm_ok: bool
+    prearm_reason: str  # why arming would be refused now, "" when it would not

@@ -1,0 +1,111 @@
+"""``autopilot``: run the flight stack.
+
+    autopilot sil [--speed 1|N|max] [--scenario FILE] [--seed N] [--profile mocap|gps] [--wind N,E,D]
+    autopilot params [--state-dir DIR]      print the parameter table
+
+Errors end the program with one readable line and a non-zero exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from autopilot.params import ParamError, Params
+
+DEFAULT_STATE_DIR = Path("state")
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def _speed(text: str) -> float:
+    if text == "max":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"speed must be a number or 'max', got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"speed must be positive, got {text!r}")
+    return value
+
+
+def _vector3(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected three numbers N,E,D in m/s, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="autopilot", description="A quadcopter autopilot in Python.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sil = sub.add_parser("sil", help="fly the simulated quadrotor (JSBSim, lockstep)")
+    sil.add_argument("--speed", type=_speed, default=1.0, help="times real time, or 'max' (default 1)")
+    sil.add_argument("--scenario", type=Path, help="fly this scenario file headless, then exit")
+    sil.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    sil.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    sil.add_argument("--profile", choices=("mocap", "gps"), default="mocap", help="position sensor")
+    sil.add_argument("--wind", type=_vector3, default=(0.0, 0.0, 0.0), help="steady wind N,E,D m/s")
+    sil.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR,
+                     help="where parameters persist (default ./state)")
+    sil.add_argument("--quiet", action="store_true", help="print only errors")
+    params = sub.add_parser("params", help="print the parameter table")
+    params.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR)
+    return parser
+
+
+def _params(state_dir: Path) -> Params:
+    return Params(state_dir / "params.params")
+
+
+def cmd_params(args) -> int:
+    p = _params(args.state_dir)
+    for spec in p.table:
+        print(f"{spec.name:16} {p[spec.name]!s:>10} {spec.unit:10} [{spec.min:g}..{spec.max:g}]  {spec.doc}")
+    return EXIT_OK
+
+
+def cmd_sil(args) -> int:
+    from autopilot.sim import scenario
+    from autopilot.sim.sil import Sil
+
+    steps = scenario.load(args.scenario) if args.scenario else None
+    sil = Sil(_params(args.state_dir), seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind)
+    say = (lambda s: None) if args.quiet else print
+    for text in sil.vehicle.commander.messages:
+        say(text)
+    if steps is not None:
+        scenario.run(sil, steps, str(args.scenario), log=say)
+        t = sil.truth
+        say(f"scenario done at {sil.now_s:.2f} s: position N {t.x_m:.2f} E {t.y_m:.2f} D {t.z_m:.2f} m, "
+            f"mode {sil.vehicle.commander.mode.name.value}")
+        return EXIT_OK
+    say(f"simulated quadrotor running at {'max' if math.isinf(args.speed) else args.speed} x real time; Ctrl-C stops")
+    try:
+        if math.isinf(args.speed):
+            sil.run_for(args.duration if args.duration is not None else math.inf)
+        else:
+            sil.run_paced(args.duration, args.speed)
+    except KeyboardInterrupt:
+        pass
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from autopilot.sim.scenario import ScenarioError
+
+    try:
+        return {"sil": cmd_sil, "params": cmd_params}[args.command](args)
+    except (ScenarioError, ParamError, ValueError, OSError) as e:
+        print(f"autopilot: {e}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

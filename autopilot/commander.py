@@ -1,0 +1,265 @@
+"""The commander: the one owner of "which mode drives the vehicle now", of arming and of failsafes.
+
+Requests (arm, set_mode, takeoff, ...) come from Python, scenario files and, later, MAVLink; each
+answers a ``Result`` saying yes, or no and why, so every edge can refuse with its own protocol's words.
+The mode actually flown can differ from the one last requested: failsafes and finished automatic
+modes move it, and ``status()`` always tells the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+from autopilot.land_detector import LandDetector
+from autopilot.messages import NAN, VehicleStatus
+from autopilot.modes import (
+    Acro,
+    AltitudeHold,
+    FlightMode,
+    Hold,
+    Land,
+    Mission,
+    Mode,
+    ModeInputs,
+    ModeOutput,
+    Offboard,
+    PositionControl,
+    ReturnToLaunch,
+    Stabilized,
+    Takeoff,
+)
+
+
+class Result(NamedTuple):
+    ok: bool
+    reason: str = ""  # why not, in words a pilot reads (STATUSTEXT)
+    temporary: bool = False  # the refusal may pass by itself (e.g. the estimator is still converging)
+
+
+OK = Result(True)
+
+MANUAL_TIMEOUT_S = 1.0  # stick input older than this is lost (PX4 COM_RC_LOSS_T's default)
+IMU_TIMEOUT_S = 0.1
+
+
+class Health(NamedTuple):
+    """What the estimators and sensors say of themselves, for pre-arm checks."""
+
+    attitude_ok: bool = False  # filter initialised and gyro calibrated
+    imu_ok: bool = False  # fresh IMU samples
+    reason: str = ""  # why not, when one of the above is False
+
+
+# Entry rules: (mode attribute or check, refusal) evaluated in order; the first failing one refuses.
+def _needs(check: Callable[[Commander, Mode, ModeInputs], bool], reason: str, temporary: bool = True):
+    return check, reason, temporary
+
+
+ENTRY_RULES = (
+    _needs(lambda c, m, i: not m.requires_position or i.position.xy_valid, "no valid position estimate"),
+    _needs(lambda c, m, i: not m.requires_altitude or i.position.z_valid, "no valid altitude estimate"),
+    _needs(lambda c, m, i: not m.requires_manual or c.manual_fresh(i), "no stick input (MANUAL_CONTROL)"),
+    _needs(lambda c, m, i: m.name is not FlightMode.TAKEOFF or (c.armed and c.landed),
+           "takeoff needs the vehicle armed and on the ground", temporary=False),
+    _needs(lambda c, m, i: m.name is not FlightMode.MISSION or c.modes[FlightMode.MISSION].has_mission(),
+           "no mission uploaded", temporary=False),
+)
+
+
+class Commander:
+    def __init__(self, params) -> None:
+        self.p = params
+        self.modes: dict[FlightMode, Mode] = {
+            m.name: m
+            for m in (
+                Acro(params), Stabilized(params), AltitudeHold(params), PositionControl(params), Hold(params),
+                Offboard(params), Takeoff(params), Land(params), ReturnToLaunch(params), Mission(params),
+            )
+        }
+        self.mode: Mode = self.modes[FlightMode.HOLD]
+        self.armed = False
+        self.landed = True
+        self.home: tuple[float, float, float] | None = None
+        self.health = Health()
+        self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"])
+        self.messages: list[str] = []  # announcements for the operator (STATUSTEXT), drained by the caller
+        self._inputs: ModeInputs | None = None
+        self._entered = False
+        self._landed_since_s = NAN
+        self._armed_since_s = NAN
+        self._took_off = False
+
+    # --- state the edges read ---
+    def manual_fresh(self, inputs: ModeInputs) -> bool:
+        m = inputs.manual
+        return m is not None and inputs.now_s - m.timestamp_s <= MANUAL_TIMEOUT_S
+
+    def status(self, now_s: float) -> VehicleStatus:
+        check = self.prearm_check() if not self.armed else OK
+        alt_hold = bool(getattr(self.mode, "altitude_hold", False))
+        return VehicleStatus(now_s, self.mode.name.value, self.armed, self.landed, alt_hold, check.ok, check.reason)
+
+    def say(self, text: str) -> None:
+        self.messages.append(text)
+
+    # --- requests ---
+    def set_mode(self, name: FlightMode) -> Result:
+        if self._inputs is None:
+            return Result(False, "not ready: no estimate yet", temporary=True)
+        mode = self.modes[name]
+        if mode is self.mode:
+            return OK
+        check = self._can_enter(mode, self._inputs)
+        if not check.ok:
+            return check
+        self._switch(mode)
+        return OK
+
+    def arm(self, force: bool = False) -> Result:
+        if self.armed:
+            return OK
+        if not force:
+            check = self.prearm_check()
+            if not check.ok:
+                return check
+        self.armed = True
+        self._took_off = False
+        self._armed_since_s = self._inputs.now_s if self._inputs else 0.0
+        if self._inputs is not None:
+            pos = self._inputs.position
+            self.home = (pos.x_m, pos.y_m, pos.z_m)
+            self.mode.enter(self._inputs_with_home())
+        self.say("Armed")
+        return OK
+
+    def disarm(self, force: bool = False) -> Result:
+        if not self.armed:
+            return OK
+        if not self.landed and not force:
+            return Result(False, "refusing to disarm in flight (use force)")
+        self._disarm("Disarmed")
+        return OK
+
+    def takeoff(self, altitude_m: float = NAN) -> Result:
+        """Arm first; climb to altitude_m above home (NaN: MIS_TAKEOFF_ALT), then hold."""
+        if math.isfinite(altitude_m) and altitude_m <= 0:
+            return Result(False, f"takeoff altitude must be positive, got {altitude_m:g} m")
+        takeoff: Takeoff = self.modes[FlightMode.TAKEOFF]  # type: ignore[assignment]
+        previous = takeoff.altitude_m
+        takeoff.altitude_m = altitude_m
+        result = self.set_mode(FlightMode.TAKEOFF)
+        if not result.ok:
+            takeoff.altitude_m = previous
+        return result
+
+    def goto(self, x_m: float, y_m: float, z_m: float, yaw_rad: float = NAN) -> Result:
+        """Fly to and hold a point (the paper's position hold): switches to HOLD with that target."""
+        if not all(math.isfinite(v) or math.isnan(v) for v in (x_m, y_m, z_m, yaw_rad)):
+            return Result(False, "goto target must be finite (NaN keeps the current value)")
+        if not self.armed or self.landed:
+            return Result(False, "goto needs the vehicle in the air")
+        result = self.set_mode(FlightMode.HOLD)
+        if result.ok:
+            self.modes[FlightMode.HOLD].set_target(x_m, y_m, z_m, yaw_rad)  # type: ignore[attr-defined]
+        return result
+
+    def set_altitude_hold(self, on: bool) -> Result:
+        """The paper: altitude hold can be switched on in the rate and angle modes."""
+        if self.mode.name not in (FlightMode.ACRO, FlightMode.STABILIZED, FlightMode.ALTITUDE):
+            return Result(False, f"altitude hold is a switch of ACRO and STABILIZED, not {self.mode.name.value}")
+        if on and self._inputs is not None and not self._inputs.position.z_valid:
+            return Result(False, "no valid altitude estimate", temporary=True)
+        self.mode.set_altitude_hold(on, self._inputs)  # type: ignore[attr-defined]
+        return OK
+
+    def prearm_check(self) -> Result:
+        i = self._inputs
+        if i is None:
+            return Result(False, "Preflight Fail: no sensor data yet", temporary=True)
+        if not self.health.imu_ok:
+            return Result(False, f"Preflight Fail: IMU {self.health.reason or 'not healthy'}", temporary=True)
+        if not self.health.attitude_ok:
+            return Result(False, f"Preflight Fail: attitude {self.health.reason or 'not ready'}", temporary=True)
+        if not self.mode.allows_arming:
+            return Result(False, f"Preflight Fail: arming not allowed in {self.mode.name.value}")
+        check = self._can_enter(self.mode, i)
+        if not check.ok:
+            return Result(False, f"Preflight Fail: {check.reason}", temporary=check.temporary)
+        if self.mode.manual_throttle and i.manual is not None and i.manual.throttle > 0.1:
+            return Result(False, "Preflight Fail: throttle not low")
+        return OK
+
+    # --- the tick ---
+    def update(self, inputs: ModeInputs, thrust: float, dt_s: float) -> ModeOutput | None:
+        """Run the failsafes, the land detector and the current mode. None while disarmed."""
+        speed = math.hypot(inputs.position.vx_m_s, inputs.position.vy_m_s)
+        self.landed = self.land_detector.update(
+            inputs.now_s, self.armed, thrust, self.p["MPC_THR_HOVER"], inputs.position.vz_m_s, speed
+        )
+        self._inputs = inputs = inputs._replace(landed=self.landed)
+        inputs = self._inputs_with_home()
+        if not self._entered:
+            self.mode.enter(inputs)
+            self._entered = True
+        if not self.armed:
+            return None
+        self._auto_disarm(inputs.now_s)
+        if not self.armed:
+            return None
+        self._failsafes(inputs)
+        if self.mode.done and self.mode.next_mode is not None:
+            self._switch(self.modes[self.mode.next_mode])
+        return self.mode.run(self._inputs_with_home(), dt_s)
+
+    # --- internals ---
+    def _inputs_with_home(self) -> ModeInputs:
+        i = self._inputs
+        if self.home is None:
+            return i._replace(home=(i.position.x_m, i.position.y_m, i.position.z_m))
+        return i._replace(home=self.home)
+
+    def _can_enter(self, mode: Mode, inputs: ModeInputs) -> Result:
+        for check, reason, temporary in ENTRY_RULES:
+            if not check(self, mode, inputs):
+                return Result(False, f"{mode.name.value}: {reason}", temporary)
+        return OK
+
+    def _switch(self, mode: Mode) -> None:
+        self.mode.exit()
+        self.mode = mode
+        mode.enter(self._inputs_with_home())
+        self.say(f"Mode {mode.name.value}")
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self._landed_since_s = NAN
+        self.say(why)
+
+    def _auto_disarm(self, now_s: float) -> None:
+        if not self.landed:
+            self._took_off = True
+            self._landed_since_s = NAN
+            return
+        if math.isnan(self._landed_since_s):
+            self._landed_since_s = now_s
+        if self._took_off:
+            delay = self.p["COM_DISARM_LAND"]
+            if delay > 0 and now_s - self._landed_since_s >= delay:
+                self._disarm("Disarmed: landed")
+                self._took_off = False
+        else:
+            delay = self.p["COM_DISARM_PRFLT"]
+            if delay > 0 and now_s - self._armed_since_s >= delay and self.mode.name is not FlightMode.TAKEOFF:
+                self._disarm("Disarmed: no takeoff")
+
+    def _failsafes(self, inputs: ModeInputs) -> None:
+        m = self.mode
+        if m.requires_position and not inputs.position.xy_valid:
+            self.say("Failsafe: position lost, landing")
+            self._switch(self.modes[FlightMode.LAND])
+        elif m.requires_manual and not self.manual_fresh(inputs) and not self.landed:
+            fallback = FlightMode.HOLD if inputs.position.xy_valid else FlightMode.LAND
+            self.say(f"Failsafe: stick input lost, {fallback.value}")
+            self._switch(self.modes[fallback])

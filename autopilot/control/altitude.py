@@ -1,0 +1,98 @@
+"""Altitude loop: the paper's z PID, giving collective thrust 0..1.
+
+NED z points down, so the PID works on height (-z): a vehicle below its setpoint (z > z_sp) gets more
+thrust. The D term is on vertical velocity, ``kd * (vz - vz_sp)`` in NED terms (sinking faster than
+asked -> more thrust). The hover thrust is the feed-forward, so the integral only trims the error in
+MPC_THR_HOVER. The PID produces the *vertical* part of thrust; dividing by cos(roll)*cos(pitch) keeps
+that part when tilted, bounded at ``max_tilt_comp_rad`` so a vehicle on its side does not go to full
+power. The thrust limits are applied to the PID in vertical terms, so its integral stops at them.
+
+Climb-rate control: with z_sp NaN and vz_sp finite, the position error is dropped; the integral holds
+the trim it had and kd acts on the climb-rate error. Both NaN is treated as a climb rate of zero.
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.control.pid import PID, clamp
+
+NAN = math.nan
+
+
+class AltitudeController:
+    def __init__(
+        self,
+        kp: float,
+        ki: float,
+        kd: float,
+        i_limit: float,
+        hover_thrust: float,
+        thrust_min: float,
+        thrust_max: float,
+        max_tilt_comp_rad: float = math.radians(60.0),
+    ) -> None:
+        """Gains in thrust fraction per m, per (m s), per m/s; thrusts as fractions 0..1."""
+        self.rejected = 0
+        self.pid = PID(kp, ki, kd, i_limit)
+        self.set_gains(kp, ki, kd, i_limit, hover_thrust, thrust_min, thrust_max, max_tilt_comp_rad)
+        self.reset()
+
+    def set_gains(
+        self,
+        kp: float,
+        ki: float,
+        kd: float,
+        i_limit: float,
+        hover_thrust: float,
+        thrust_min: float,
+        thrust_max: float,
+        max_tilt_comp_rad: float = math.radians(60.0),
+    ) -> None:
+        if not 0.0 <= thrust_min <= hover_thrust <= thrust_max <= 1.0:
+            limits = (thrust_min, hover_thrust, thrust_max)
+            raise ValueError(f"need 0 <= thrust_min <= hover_thrust <= thrust_max <= 1, got {limits!r}")
+        if not 0.0 <= max_tilt_comp_rad < 0.5 * math.pi:
+            raise ValueError(f"max_tilt_comp_rad must be in [0, pi/2), got {max_tilt_comp_rad!r}")
+        self.pid.set_gains(kp, ki, kd, i_limit)
+        self.hover_thrust, self.thrust_min, self.thrust_max = float(hover_thrust), float(thrust_min), float(thrust_max)
+        self._min_tilt_gain = math.cos(max_tilt_comp_rad)
+
+    def reset(self) -> None:
+        self.pid.reset()
+        self.thrust = self.hover_thrust  # what a refused first update returns
+
+    def set_saturation(self, up: bool, down: bool) -> None:
+        """The mixer's collective flags: it had to cut thrust (``up``) or add thrust (``down``)."""
+        self.pid.set_saturation(up, down)
+
+    def update(
+        self,
+        z_sp: float,
+        z: float,
+        vz: float,
+        dt: float,
+        vz_sp: float = NAN,
+        roll: float = 0.0,
+        pitch: float = 0.0,
+    ) -> float:
+        """Collective thrust 0..1 from NED altitude (m), vertical velocity (m/s, down positive), attitude (rad)."""
+        tilt_gain = math.cos(roll) * math.cos(pitch)
+        if not math.isfinite(tilt_gain):
+            self.rejected += 1
+            return self.thrust
+        if tilt_gain < self._min_tilt_gain:
+            tilt_gain = self._min_tilt_gain
+        self.pid.set_output_limits(self.thrust_min * tilt_gain, self.thrust_max * tilt_gain)
+
+        climb_ff = -vz_sp if math.isfinite(vz_sp) else 0.0
+        refused_before = self.pid.rejected
+        if math.isfinite(z_sp):
+            vertical = self.pid.update(-z_sp, -z, dt, -vz, climb_ff, self.hover_thrust)
+        else:
+            vertical = self.pid.update(0.0, 0.0, dt, -vz, climb_ff, self.hover_thrust)
+        if self.pid.rejected != refused_before:
+            self.rejected += 1  # the PID's last output predates the hover feed-forward on a first step
+            return self.thrust
+        self.thrust = clamp(vertical / tilt_gain, self.thrust_min, self.thrust_max)
+        return self.thrust

@@ -1,0 +1,143 @@
+"""Quad-X mixer: normalised torques and collective thrust -> four motor commands, with saturation flags.
+
+Motors in the paper's order, clockwise from front-left. Each motor's thrust fraction is
+``thrust + s_roll*roll + s_pitch*pitch + s_yaw*yaw`` with
+
+    motor  position     spin  s_roll s_pitch s_yaw
+    FL     front-left   CW      +1     +1     -1
+    FR     front-right  CCW     -1     +1     +1
+    RR     rear-right   CW      -1     -1     -1
+    RL     rear-left    CCW     +1     -1     +1
+
+FRD signs: positive roll (right side down) needs more thrust on the left, positive pitch (nose up) more
+at the front, and positive yaw (nose right, clockwise from above) is the reaction to the CCW rotors
+speeding up.
+
+When the demand does not fit in [0, 1] per motor, attitude wins over thrust and yaw comes last:
+roll and pitch are scaled down only if their spread alone exceeds the motors' range, then collective
+thrust shifts to make them fit (this lifts thrust off zero for a large correction near idle, as PX4's
+air mode does), then yaw gets what headroom is left. The flags say which axes could not be delivered
+in which direction, for the rate PIDs' anti-windup.
+
+Finally the command is the thrust model inverted (PX4's THR_MDL_FAC):
+``thrust = fac*u**2 + (1 - fac)*u``, with u the fraction of maximum rotor speed; fac=1 is a rotor
+whose thrust is quadratic in speed, fac=0 a motor whose thrust is linear in command.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from autopilot.control.pid import clamp
+from autopilot.messages import MotorOutputs, TorqueSetpoint
+
+
+class MixerSaturation(NamedTuple):
+    """Which demands the mixer had to cut, by axis and sign of the demand.
+
+    ``roll_pos``: a larger roll torque cannot be delivered (the positive demand was cut); and so on.
+    ``thrust_pos``: collective thrust was lowered below the demand, ``thrust_neg``: raised above it.
+    """
+
+    roll_pos: bool = False
+    roll_neg: bool = False
+    pitch_pos: bool = False
+    pitch_neg: bool = False
+    yaw_pos: bool = False
+    yaw_neg: bool = False
+    thrust_pos: bool = False
+    thrust_neg: bool = False
+
+
+NO_SATURATION = MixerSaturation()
+
+
+def thrust_from_command(u: float, thr_mdl_fac: float) -> float:
+    """Relative thrust 0..1 of a motor commanded to u (fraction of maximum rotor speed)."""
+    return thr_mdl_fac * u * u + (1.0 - thr_mdl_fac) * u
+
+
+def command_from_thrust(thrust: float, thr_mdl_fac: float) -> float:
+    """The command u in [0, 1] that gives relative thrust ``thrust``: the positive root of the model.
+
+    Written as 2t / (b + sqrt(b^2 + 4 f t)) rather than the schoolbook (-b + sqrt(...)) / 2f, which
+    divides by zero at f = 0 and loses digits to cancellation for small f.
+    """
+    if thrust <= 0.0:
+        return 0.0
+    if thrust >= 1.0:
+        return 1.0
+    b = 1.0 - thr_mdl_fac
+    return 2.0 * thrust / (b + math.sqrt(b * b + 4.0 * thr_mdl_fac * thrust))
+
+
+class Mixer:
+    def __init__(self, thr_mdl_fac: float = 1.0) -> None:
+        self.rejected = 0
+        self.configure(thr_mdl_fac)
+        self.reset()
+
+    def configure(self, thr_mdl_fac: float) -> None:
+        if not 0.0 <= thr_mdl_fac <= 1.0:
+            raise ValueError(f"thr_mdl_fac must be in [0, 1], got {thr_mdl_fac!r}")
+        self.thr_mdl_fac = float(thr_mdl_fac)
+
+    def reset(self) -> None:
+        self._last = (MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0), NO_SATURATION)
+
+    def mix(self, t: TorqueSetpoint) -> tuple[MotorOutputs, MixerSaturation]:
+        roll, pitch, yaw, thrust = t.roll, t.pitch, t.yaw, t.thrust
+        if not math.isfinite(roll + pitch + yaw + thrust):
+            self.rejected += 1
+            return self._last
+
+        # Roll and pitch: every sign combination occurs on some motor, so the widest offset is |r|+|p|.
+        rp = abs(roll) + abs(pitch)
+        rp_cut = rp > 0.5
+        if rp_cut:
+            k = 0.5 / rp
+            roll_out, pitch_out, rp = roll * k, pitch * k, 0.5
+        else:
+            roll_out, pitch_out = roll, pitch
+
+        # Collective: the demand clamped to [0, 1], then shifted so that roll and pitch fit.
+        thr = clamp(clamp(thrust, 0.0, 1.0), rp, 1.0 - rp)
+
+        fl = thr + roll_out + pitch_out
+        fr = thr - roll_out + pitch_out
+        rr = thr - roll_out - pitch_out
+        rl = thr + roll_out - pitch_out
+
+        # Yaw: raises FR and RL, lowers FL and RR, by no more than the room those motors have left.
+        if yaw >= 0.0:
+            yaw_out = min(yaw, 1.0 - fr, 1.0 - rl, fl, rr)
+        else:
+            yaw_out = max(yaw, -fr, -rl, fl - 1.0, rr - 1.0)
+        yaw_out = yaw_out if yaw_out * yaw > 0.0 else 0.0  # float dust at a limit must not flip its sign
+
+        fac = self.thr_mdl_fac
+        motors = MotorOutputs(
+            t.timestamp_s,
+            command_from_thrust(fl - yaw_out, fac),
+            command_from_thrust(fr + yaw_out, fac),
+            command_from_thrust(rr - yaw_out, fac),
+            command_from_thrust(rl + yaw_out, fac),
+        )
+
+        yaw_cut = yaw_out != yaw
+        if rp_cut or yaw_cut or thr != thrust:
+            sat = MixerSaturation(
+                roll_pos=rp_cut and roll > 0.0,
+                roll_neg=rp_cut and roll < 0.0,
+                pitch_pos=rp_cut and pitch > 0.0,
+                pitch_neg=rp_cut and pitch < 0.0,
+                yaw_pos=yaw_cut and yaw > 0.0,
+                yaw_neg=yaw_cut and yaw < 0.0,
+                thrust_pos=thr < thrust,
+                thrust_neg=thr > thrust,
+            )
+        else:
+            sat = NO_SATURATION
+        self._last = (motors, sat)
+        return self._last

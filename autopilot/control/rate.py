@@ -1,0 +1,71 @@
+"""Body-rate loop: one PID per axis from rate error to normalised torque (the paper's rate mode).
+
+Torques are in the mixer's units (TorqueSetpoint: one unit moves each motor's thrust fraction by one),
+so a gain reads "torque units per rad/s of rate error", as PX4's MC_ROLLRATE_P. The D term
+differentiates the gyro (no kick on setpoint steps) through the IMU_DGYRO_CUTOFF low-pass.
+"""
+
+from __future__ import annotations
+
+from autopilot.control.mixer import NO_SATURATION, MixerSaturation
+from autopilot.control.pid import PID, PidGains
+from autopilot.messages import RateSetpoint, TorqueSetpoint
+
+
+class RateController:
+    def __init__(
+        self,
+        roll: PidGains,
+        pitch: PidGains,
+        yaw: PidGains,
+        d_cutoff_hz: float | None = None,
+        torque_limit: float = 1.0,
+    ) -> None:
+        lim = torque_limit
+        self.roll = PID(*roll, -lim, lim, d_cutoff_hz)
+        self.pitch = PID(*pitch, -lim, lim, d_cutoff_hz)
+        self.yaw = PID(*yaw, -lim, lim, d_cutoff_hz)
+
+    def set_gains(
+        self,
+        roll: PidGains,
+        pitch: PidGains,
+        yaw: PidGains,
+        d_cutoff_hz: float | None = None,
+        torque_limit: float = 1.0,
+    ) -> None:
+        lim = torque_limit
+        self.roll.set_gains(*roll, -lim, lim, d_cutoff_hz)
+        self.pitch.set_gains(*pitch, -lim, lim, d_cutoff_hz)
+        self.yaw.set_gains(*yaw, -lim, lim, d_cutoff_hz)
+
+    def reset(self) -> None:
+        """On disarm, mode change and while landed: integrals built on the ground are not flight trim."""
+        self.roll.reset()
+        self.pitch.reset()
+        self.yaw.reset()
+
+    def update(
+        self,
+        sp: RateSetpoint,
+        p: float,
+        q: float,
+        r: float,
+        dt: float,
+        saturation: MixerSaturation | None = None,
+    ) -> TorqueSetpoint:
+        """Rates p, q, r in rad/s (body FRD); ``saturation`` is the mixer's report from the last step.
+
+        The output carries the setpoint's timestamp and thrust unchanged.
+        """
+        s = NO_SATURATION if saturation is None else saturation
+        self.roll.set_saturation(s.roll_pos, s.roll_neg)
+        self.pitch.set_saturation(s.pitch_pos, s.pitch_neg)
+        self.yaw.set_saturation(s.yaw_pos, s.yaw_neg)
+        return TorqueSetpoint(
+            sp.timestamp_s,
+            self.roll.update(sp.roll_rad_s, p, dt),
+            self.pitch.update(sp.pitch_rad_s, q, dt),
+            self.yaw.update(sp.yaw_rad_s, r, dt),
+            sp.thrust,
+        )

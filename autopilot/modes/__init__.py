@@ -1,0 +1,23 @@
+"""Flight modes: each a class that turns inputs (sticks, a target, a mission) into a demand on the cascade."""
+
+from autopilot.modes.auto import Land, Mission, ReturnToLaunch, Takeoff
+from autopilot.modes.base import FlightMode, Mode, ModeInputs, ModeOutput
+from autopilot.modes.manual import Acro, AltitudeHold, Stabilized
+from autopilot.modes.position import Hold, Offboard, PositionControl
+
+__all__ = [
+    "Acro",
+    "AltitudeHold",
+    "FlightMode",
+    "Hold",
+    "Land",
+    "Mission",
+    "Mode",
+    "ModeInputs",
+    "ModeOutput",
+    "Offboard",
+    "PositionControl",
+    "ReturnToLaunch",
+    "Stabilized",
+    "Takeoff",
+]

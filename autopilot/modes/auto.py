@@ -1,0 +1,204 @@
+"""Automatic modes: take-off, land, return to launch, and the mission (the paper's trajectory mode)."""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.messages import NAN, TrajectorySetpoint
+from autopilot.modes.base import FlightMode, Mode, ModeInputs, ModeOutput, hold_point
+from autopilot.navigation.mission import Action, MissionRunner
+from autopilot.navigation.mission import Mission as MissionModel
+from autopilot.navigation.trajectory import Trajectory
+
+
+def trajectory_from_params(p) -> Trajectory:
+    return Trajectory(p["TRJ_STEP_M"], p["NAV_ACC_RAD"], p["MPC_XY_CRUISE"])
+
+
+class VerticalRamp:
+    """A z setpoint that moves toward a target at a set speed: smooth climbs and descents."""
+
+    def __init__(self) -> None:
+        self.z_m = NAN
+
+    def reset(self, z_m: float) -> None:
+        self.z_m = z_m
+
+    def update(self, target_z_m: float, speed_m_s: float, dt_s: float) -> tuple[float, float]:
+        """The next (z, vz) toward target_z_m."""
+        step = speed_m_s * dt_s
+        dz = target_z_m - self.z_m
+        if abs(dz) <= step:
+            self.z_m = target_z_m
+            return self.z_m, 0.0
+        vz = math.copysign(speed_m_s, dz)
+        self.z_m += vz * dt_s
+        return self.z_m, vz
+
+
+class Takeoff(Mode):
+    """Climb straight up to MIS_TAKEOFF_ALT above home (or a commanded altitude), then hold."""
+
+    name = FlightMode.TAKEOFF
+    requires_position = True
+    requires_altitude = True
+
+    REACHED_M = 0.15
+
+    def __init__(self, params) -> None:
+        super().__init__(params)
+        self.next_mode = FlightMode.HOLD
+        self.ramp = VerticalRamp()
+        self.target = (NAN, NAN, NAN, NAN)
+        self.altitude_m = NAN  # above home; NaN: MIS_TAKEOFF_ALT
+
+    def enter(self, inputs: ModeInputs) -> None:
+        super().enter(inputs)
+        x, y, z, yaw = hold_point(inputs)
+        alt = self.altitude_m if math.isfinite(self.altitude_m) else self.p["MIS_TAKEOFF_ALT"]
+        self.target = (x, y, min(z, inputs.home[2] - alt), yaw)
+        self.ramp.reset(z)
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        x, y, z_target, yaw = self.target
+        z, vz = self.ramp.update(z_target, self.p["MPC_TKO_SPEED"], dt_s)
+        if vz == 0.0 and abs(inputs.position.z_m - z_target) < self.REACHED_M:
+            self.done = True
+        return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, z, 0.0, 0.0, vz, yaw))
+
+
+class Land(Mode):
+    """Descend at MPC_LAND_SPEED where the vehicle is; the commander disarms once landed.
+
+    It flies without a horizontal position if it must (the position-loss failsafe lands this way),
+    keeping the vehicle level instead.
+    """
+
+    name = FlightMode.LAND
+    requires_altitude = True
+    allows_arming = False
+
+    def __init__(self, params) -> None:
+        super().__init__(params)
+        self.target = (NAN, NAN, NAN)
+
+    def enter(self, inputs: ModeInputs) -> None:
+        super().enter(inputs)
+        x, y, _, yaw = hold_point(inputs)
+        if not inputs.position.xy_valid:
+            x = y = NAN
+        self.target = (x, y, yaw)
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        x, y, yaw = self.target
+        v = self.p["MPC_LAND_SPEED"]
+        if math.isnan(x):
+            sp = TrajectorySetpoint(inputs.now_s, NAN, NAN, NAN, 0.0, 0.0, v, yaw)
+        else:
+            sp = TrajectorySetpoint(inputs.now_s, x, y, NAN, 0.0, 0.0, v, yaw)
+        return ModeOutput(trajectory=sp)
+
+
+class ReturnToLaunch(Mode):
+    """Climb to RTL_RETURN_ALT, fly home along the paper's trajectory, wait RTL_LAND_DELAY, land."""
+
+    name = FlightMode.RTL
+    requires_position = True
+    requires_altitude = True
+    allows_arming = False
+
+    def __init__(self, params) -> None:
+        super().__init__(params)
+        self.next_mode = FlightMode.LAND
+        self.trajectory = trajectory_from_params(params)
+        self.ramp = VerticalRamp()
+        self.phase = "climb"
+        self.xy = (NAN, NAN)
+        self.return_z_m = NAN
+        self.yaw_rad = NAN
+        self.arrived_s = NAN
+
+    def enter(self, inputs: ModeInputs) -> None:
+        super().enter(inputs)
+        x, y, z, self.yaw_rad = hold_point(inputs)
+        self.xy = (x, y)
+        self.return_z_m = min(z, inputs.home[2] - self.p["RTL_RETURN_ALT"])
+        self.ramp.reset(z)
+        self.phase = "climb"
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        pos = inputs.position
+        if self.phase == "climb":
+            z, vz = self.ramp.update(self.return_z_m, self.p["MPC_Z_VEL_MAX_UP"], dt_s)
+            if vz == 0.0 and abs(pos.z_m - self.return_z_m) < 0.3:
+                self.phase = "return"
+                self.trajectory = trajectory_from_params(self.p)
+                hx, hy, _ = inputs.home
+                self.trajectory.start([(hx, hy, self.return_z_m)], (pos.x_m, pos.y_m, pos.z_m))
+            return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, *self.xy, z, 0.0, 0.0, vz, self.yaw_rad))
+        sp = self.trajectory.update((pos.x_m, pos.y_m, pos.z_m), inputs.now_s)
+        if self.trajectory.finished:
+            if math.isnan(self.arrived_s) or self.phase != "delay":
+                self.phase, self.arrived_s = "delay", inputs.now_s
+            if inputs.now_s - self.arrived_s >= self.p["RTL_LAND_DELAY"]:
+                self.done = True
+        return ModeOutput(trajectory=sp._replace(yaw_rad=self.yaw_rad))
+
+
+class Mission(Mode):
+    """Fly the uploaded mission through the paper's trajectory algorithm (``navigation.mission``).
+
+    Entering resumes the current item from where the vehicle is (from the start once finished).
+    A LAND item lands in this mode; a RETURN_TO_LAUNCH item hands over to the RTL mode. After the last
+    item it holds the last point.
+    """
+
+    name = FlightMode.MISSION
+    requires_position = True
+    requires_altitude = True
+
+    def __init__(self, params) -> None:
+        super().__init__(params)
+        self.runner = MissionRunner(trajectory_from_params(params), params["MPC_TKO_SPEED"])
+        self.reached: list[int] = []  # item seqs reached, drained by whoever reports them
+        self._yaw_rad = NAN
+
+    def set_mission(self, mission: MissionModel) -> None:
+        self.runner.load(mission)
+
+    def has_mission(self) -> bool:
+        return len(self.runner.mission) > 0
+
+    @property
+    def current_seq(self) -> int:
+        return self.runner.current_seq
+
+    def set_current(self, seq: int) -> None:
+        self.runner.set_current(seq)
+
+    def enter(self, inputs: ModeInputs) -> None:
+        super().enter(inputs)
+        self.next_mode = None
+        p = self.p
+        self.runner.trajectory.set_config(p["TRJ_STEP_M"], p["NAV_ACC_RAD"], p["MPC_XY_CRUISE"])
+        self.runner.configure(p["MPC_TKO_SPEED"])
+        if self.runner.finished:
+            self.runner.reset()
+        elif self.has_mission():
+            self.runner.set_current(max(self.runner.current_seq, 0))
+        self._yaw_rad = inputs.attitude.yaw_rad
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        pos = inputs.position
+        status = self.runner.update(inputs.now_s, (pos.x_m, pos.y_m, pos.z_m), inputs.landed)
+        self.reached.extend(status.reached)
+        sp = status.setpoint
+        if math.isfinite(sp.yaw_rad):
+            self._yaw_rad = sp.yaw_rad
+        if status.action is Action.RTL:
+            self.next_mode, self.done = FlightMode.RTL, True
+            return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, pos.x_m, pos.y_m, pos.z_m,
+                                                            yaw_rad=self._yaw_rad))
+        if status.action is Action.LAND:
+            sp = TrajectorySetpoint(inputs.now_s, sp.x_m, sp.y_m, NAN, 0.0, 0.0, self.p["MPC_LAND_SPEED"])
+        return ModeOutput(trajectory=sp._replace(yaw_rad=self._yaw_rad))

@@ -1,0 +1,89 @@
+"""What every flight mode is: its declared needs, its inputs and its demand on the control cascade."""
+
+from __future__ import annotations
+
+import enum
+import math
+from typing import NamedTuple
+
+from autopilot.messages import (
+    AttitudeEstimate,
+    AttitudeSetpoint,
+    LocalPosition,
+    ManualControl,
+    RateSetpoint,
+    TrajectorySetpoint,
+)
+
+
+class FlightMode(enum.Enum):
+    ACRO = "ACRO"  # the paper's rate stabilisation
+    STABILIZED = "STABILIZED"  # the paper's angle stabilisation
+    ALTITUDE = "ALTITUDE"  # angle stabilisation + altitude hold
+    POSITION = "POSITION"  # sticks move a held position (PX4 POSCTL)
+    HOLD = "HOLD"  # the paper's position hold: hold a point (PX4 AUTO.LOITER)
+    OFFBOARD = "OFFBOARD"  # external setpoints (guided)
+    TAKEOFF = "TAKEOFF"
+    LAND = "LAND"
+    RTL = "RTL"
+    MISSION = "MISSION"  # the paper's trajectory mode
+
+
+class ModeInputs(NamedTuple):
+    now_s: float
+    attitude: AttitudeEstimate
+    position: LocalPosition
+    manual: ManualControl | None  # None when no stick input has arrived
+    home: tuple[float, float, float]  # NED, metres
+    landed: bool
+
+
+class ModeOutput(NamedTuple):
+    """A demand on the cascade, entered at one level.
+
+    ``trajectory`` alone: position/velocity control, the position controller chooses the attitude.
+    ``attitude`` or ``rate``: the mode chooses the attitude (or body rates) itself; if its thrust is
+    NaN the altitude controller supplies thrust from ``trajectory``'s z / vz (altitude hold).
+    """
+
+    trajectory: TrajectorySetpoint | None = None
+    attitude: AttitudeSetpoint | None = None
+    rate: RateSetpoint | None = None
+
+
+class Mode:
+    """A flight mode. Subclasses set the class attributes and implement ``run``."""
+
+    name: FlightMode
+    requires_position = False  # needs a valid horizontal position estimate
+    requires_altitude = False  # needs a valid vertical estimate
+    manual_throttle = False  # thrust comes straight from the throttle stick
+    allows_arming = True  # arming is allowed while this mode is selected
+    requires_manual = False  # needs stick input
+
+    def __init__(self, params) -> None:
+        self.p = params
+        self.done = False  # set when an automatic mode has finished its job
+        self.next_mode: FlightMode | None = None  # where the commander goes when done
+
+    def enter(self, inputs: ModeInputs) -> None:
+        self.done = False
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        raise NotImplementedError
+
+    def exit(self) -> None:
+        pass
+
+
+def hold_point(inputs: ModeInputs) -> tuple[float, float, float, float]:
+    """Where the vehicle is now, and its heading: the natural point to hold."""
+    pos, att = inputs.position, inputs.attitude
+    return pos.x_m, pos.y_m, pos.z_m, att.yaw_rad
+
+
+def deadzone(value: float, width: float) -> float:
+    """Zero inside +-width, then rescaled so full stick is still 1."""
+    if abs(value) <= width:
+        return 0.0
+    return math.copysign((abs(value) - width) / (1.0 - width), value) if width < 1.0 else 0.0

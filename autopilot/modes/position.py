@@ -1,0 +1,122 @@
+"""Modes that fly to or hold a point: position (sticks), hold (the paper's position hold), offboard."""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.messages import NAN, AttitudeSetpoint, RateSetpoint, TrajectorySetpoint
+from autopilot.modes.base import FlightMode, Mode, ModeInputs, ModeOutput, deadzone, hold_point
+from autopilot.modes.manual import ClimbStick
+
+DEG = math.pi / 180.0
+
+
+class Hold(Mode):
+    """Hold a point (x, y, z, yaw): where the vehicle was when the mode began, or a commanded target."""
+
+    name = FlightMode.HOLD
+    requires_position = True
+    requires_altitude = True
+
+    def __init__(self, params) -> None:
+        super().__init__(params)
+        self.target = (NAN, NAN, NAN, NAN)
+
+    def enter(self, inputs: ModeInputs) -> None:
+        super().enter(inputs)
+        self.target = hold_point(inputs)
+
+    def set_target(self, x_m: float, y_m: float, z_m: float, yaw_rad: float = NAN) -> None:
+        """Fly to and hold this point; NaN keeps the present value of that coordinate."""
+        old = self.target
+        self.target = tuple(n if math.isfinite(n) else o for n, o in zip((x_m, y_m, z_m, yaw_rad), old, strict=True))
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        x, y, z, yaw = self.target
+        return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, z, yaw_rad=yaw))
+
+
+class PositionControl(Mode):
+    """Sticks command horizontal velocity in the heading frame and climb rate; centred sticks hold."""
+
+    name = FlightMode.POSITION
+    requires_position = True
+    requires_altitude = True
+
+    # Below this speed a released stick locks the position; above, the vehicle first brakes.
+    LOCK_SPEED_M_S = 0.5
+
+    def __init__(self, params) -> None:
+        super().__init__(params)
+        self.climb = ClimbStick(params)
+        self.lock: tuple[float, float] | None = None
+        self.yaw_rad = NAN
+
+    def enter(self, inputs: ModeInputs) -> None:
+        super().enter(inputs)
+        x, y, z, self.yaw_rad = hold_point(inputs)
+        self.lock = (x, y)
+        self.climb.reset(z)
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        m = inputs.manual
+        dz = self.p["MPC_HOLD_DZ"]
+        fwd = deadzone(m.pitch, dz) if m else 0.0
+        right = deadzone(m.roll, dz) if m else 0.0
+        yaw_stick = deadzone(m.yaw, dz) if m else 0.0
+        vert = self.climb.update(inputs, dt_s)
+        if yaw_stick:
+            self.yaw_rad = inputs.attitude.yaw_rad
+        yaw_rate = yaw_stick * self.p["MPC_MAN_Y_MAX"] * DEG
+        pos = inputs.position
+        if fwd or right:
+            self.lock = None
+            vmax = self.p["MPC_VEL_MANUAL"]
+            c, s = math.cos(inputs.attitude.yaw_rad), math.sin(inputs.attitude.yaw_rad)
+            vn, ve = vmax * (c * fwd - s * right), vmax * (s * fwd + c * right)
+            sp = TrajectorySetpoint(inputs.now_s, NAN, NAN, vert.z_m, vn, ve, vert.vz_m_s, NAN, yaw_rate)
+            return ModeOutput(trajectory=sp)
+        if self.lock is None:
+            if math.hypot(pos.vx_m_s, pos.vy_m_s) > self.LOCK_SPEED_M_S:
+                sp = TrajectorySetpoint(inputs.now_s, NAN, NAN, vert.z_m, 0.0, 0.0, vert.vz_m_s, NAN, yaw_rate)
+                return ModeOutput(trajectory=sp)
+            self.lock = (pos.x_m, pos.y_m)
+        yaw = NAN if yaw_stick else self.yaw_rad
+        sp = TrajectorySetpoint(inputs.now_s, *self.lock, vert.z_m, vz_m_s=vert.vz_m_s, yaw_rad=yaw,
+                                yawspeed_rad_s=yaw_rate if yaw_stick else NAN)
+        return ModeOutput(trajectory=sp)
+
+
+class Offboard(Mode):
+    """External setpoints (PX4 offboard, ArduPilot guided): the latest trajectory, attitude or rate setpoint.
+
+    Until the first setpoint arrives it holds where it entered.
+    """
+
+    name = FlightMode.OFFBOARD
+    requires_altitude = True
+
+    def __init__(self, params) -> None:
+        super().__init__(params)
+        self.setpoint: TrajectorySetpoint | AttitudeSetpoint | RateSetpoint | None = None
+        self.setpoint_time_s = NAN
+        self._hold: TrajectorySetpoint | None = None
+
+    def enter(self, inputs: ModeInputs) -> None:
+        super().enter(inputs)
+        x, y, z, yaw = hold_point(inputs)
+        self._hold = TrajectorySetpoint(inputs.now_s, x, y, z, yaw_rad=yaw)
+
+    def set_setpoint(self, setpoint, now_s: float) -> None:
+        self.setpoint = setpoint
+        self.setpoint_time_s = now_s
+
+    def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        sp = self.setpoint
+        if isinstance(sp, TrajectorySetpoint):
+            return ModeOutput(trajectory=sp)
+        if isinstance(sp, AttitudeSetpoint):
+            return ModeOutput(attitude=sp)
+        if isinstance(sp, RateSetpoint):
+            return ModeOutput(rate=sp)
+        return ModeOutput(trajectory=self._hold)

@@ -1,0 +1,257 @@
+"""The simulated vehicle: JSBSim flying jsbsim_models' quadrotor, stepped in lockstep by the SIL runner.
+
+The physics lives in the XML (jsbsim_models/aircraft/quadrotor/quadrotor.xml): rotor lag, thrust, reaction
+torque, drag, wind and ground contact. This class only sets the four motor commands, runs JSBSim a whole
+number of physics steps and converts its state to our frames and SI units (VehicleTruth).
+
+Local frame: NED metres from ``origin``, flat earth (equirectangular from latitude and longitude with
+the WGS-84 radii at the origin; z from the geodetic altitude, so the ground is flat). ``origin``'s altitude
+is that of the CG resting on the ground: parked, the vehicle reads z = 0, and the ground itself is at
+z = +REST_HEIGHT_M.
+
+Speed: step() is the SIL's inner loop. Property nodes are looked up once; step() and truth() use plain
+floats and math, no numpy and no string property lookups.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jsbsim
+
+from autopilot.messages import MotorOutputs, VehicleTruth
+from jsbsim_models import MODEL_DIR
+
+FT = 0.3048  # metres per foot
+LBF = 4.4482216152605  # newtons per pound-force
+SLUG = 14.593902937  # kilograms per slug
+_WGS84_A = 6378137.0
+_WGS84_E2 = 6.69437999014e-3
+
+PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m: PX4 SITL's default home
+
+_ROTORS = ("fl", "fr", "rr", "rl")  # the paper's order, as MotorOutputs
+
+
+class JSBSimQuad:
+    """The paper's 1.5 kg quadrotor in JSBSim.
+
+    Motor commands are MotorOutputs (front-left, front-right, rear-right, rear-left), each 0..1 as a
+    fraction of the maximum rotor speed: w_ref = u * MAX_ROTOR_SPEED, the rotor follows with a
+    first-order lag, thrust = MOTOR_CONSTANT * w^2. Spin seen from above: FL and RR clockwise, FR and RL
+    counter-clockwise, so speeding FR and RL yaws nose-right (+r).
+
+    The class constants repeat the XML's figures for the integrator (mixer scaling, hover feed-forward);
+    tests check that they agree with the loaded model.
+    """
+
+    MASS_KG = 1.5
+    IXX_KG_M2 = 0.0458929
+    IYY_KG_M2 = 0.0458929
+    IZZ_KG_M2 = 0.0977
+    ARM_XY_M = 0.127279  # each rotor's |x| and |y| from the CG: sqrt(2) * 0.09 m arm (ardrone.xacro)
+    MAX_ROTOR_SPEED = 838.0  # rad/s
+    MOTOR_CONSTANT = 8.54858e-06  # N per (rad/s)^2
+    MOMENT_CONSTANT = 0.016  # m: reaction torque per newton of thrust
+    TIME_CONSTANT_UP_S = 0.0125
+    TIME_CONSTANT_DOWN_S = 0.025
+    ROTOR_DRAG_COEFFICIENT = 8.06428e-05  # N per (m/s) of in-plane airspeed per (rad/s) of rotor speed
+    GRAVITY = 9.80665  # m/s^2; JSBSim's WGS-84 gravity at the PX4 origin is within 0.01 % of it
+    MAX_ROTOR_THRUST_N = MOTOR_CONSTANT * MAX_ROTOR_SPEED**2  # 6.00 N
+    MAX_THRUST_N = 4.0 * MAX_ROTOR_THRUST_N  # 24.0 N, all four rotors
+    HOVER_THRUST_FRACTION = MASS_KG * GRAVITY / MAX_THRUST_N  # 0.613 of MAX_THRUST_N
+    HOVER_COMMAND = math.sqrt(HOVER_THRUST_FRACTION)  # 0.783: the motor command (speed fraction) that hovers
+    LEG_DEPTH_M = 0.08  # legs' feet below the CG (half the 0.16 m body box)
+    LEG_SPRING_N_M = 3700.0  # per leg, as in the XML
+    REST_HEIGHT_M = LEG_DEPTH_M - MASS_KG * GRAVITY / (4.0 * LEG_SPRING_N_M)  # CG above the ground at rest
+    # Per rotor, the paper's order (FL, FR, RR, RL): hub position (x forward, y right) from the CG, and the
+    # sign of its reaction torque about body z (FRD) per newton of thrust: CW rotors -, CCW rotors +.
+    ROTOR_XY_M = ((ARM_XY_M, -ARM_XY_M), (ARM_XY_M, ARM_XY_M), (-ARM_XY_M, ARM_XY_M), (-ARM_XY_M, -ARM_XY_M))
+    ROTOR_YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)
+
+    def __init__(
+        self,
+        physics_hz: int = 1000,
+        origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
+        wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        start_xy_m: tuple[float, float] = (0.0, 0.0),
+        start_yaw_rad: float = 0.0,
+        start_height_m: float = 0.0,
+        start_motor_command: float = 0.0,
+    ) -> None:
+        """``origin`` is (lat deg, lon deg, alt m) of the local frame. The vehicle starts at rest, level,
+        at ``start_xy_m`` (north, east), heading ``start_yaw_rad``, ``start_height_m`` above its resting
+        height (0: on the ground), its rotors already at ``start_motor_command`` (HOVER_COMMAND with a
+        height starts it hovering)."""
+        if physics_hz <= 0 or physics_hz != int(physics_hz):
+            raise ValueError(f"physics_hz must be a positive integer, got {physics_hz!r}")
+        if not start_height_m >= 0.0:
+            raise ValueError(f"start_height_m must be >= 0 (0: on the ground), got {start_height_m!r}")
+        self.physics_hz = int(physics_hz)
+        lat0_deg, lon0_deg, alt0_m = origin
+        self._lat0 = math.radians(lat0_deg)
+        self._lon0 = math.radians(lon0_deg)
+        self._alt0 = float(alt0_m)
+        k = math.sqrt(1.0 - _WGS84_E2 * math.sin(self._lat0) ** 2)
+        self._m_per_rad_lat = _WGS84_A * (1.0 - _WGS84_E2) / k**3 + self._alt0  # meridian radius
+        self._m_per_rad_lon = (_WGS84_A / k + self._alt0) * math.cos(self._lat0)  # prime vertical radius
+        self._steps = 0
+
+        # debug_lvl (process-wide in JSBSim) 0 before the executive exists silences its banner;
+        # set_debug_level the rest.
+        jsbsim.FGJSBBase().debug_lvl = 0
+        fdm = jsbsim.FGFDMExec(str(MODEL_DIR))
+        fdm.set_debug_level(0)
+        # root_dir puts JSBSim's engine and systems paths in our folder too: nothing outside it is read.
+        fdm.set_aircraft_path(str(MODEL_DIR / "aircraft"))
+        if not fdm.load_model("quadrotor"):
+            raise RuntimeError(f"JSBSim could not load the quadrotor model from {MODEL_DIR}")
+        fdm.set_dt(1.0 / self.physics_hz)
+
+        x0, y0 = start_xy_m
+        fdm["ic/lat-geod-rad"] = self._lat0 + x0 / self._m_per_rad_lat
+        fdm["ic/long-gc-rad"] = self._lon0 + y0 / self._m_per_rad_lon
+        fdm["ic/terrain-elevation-ft"] = (self._alt0 - self.REST_HEIGHT_M) / FT
+        fdm["ic/h-agl-ft"] = (self.REST_HEIGHT_M + start_height_m) / FT
+        fdm["ic/psi-true-rad"] = start_yaw_rad % (2.0 * math.pi)
+        self._fdm = fdm
+        pm = fdm.get_property_manager()
+
+        def node(name: str):
+            n = pm.get_node(name)
+            if n is None:
+                raise RuntimeError(f"JSBSim model has no property {name}")
+            return n
+
+        self._cmd = tuple(node(f"rotors/{r}/cmd-norm") for r in _ROTORS)
+        self._speed = tuple(node(f"rotors/{r}/speed-rad_sec") for r in _ROTORS)
+        self._thrust_total = node("rotors/thrust-total-N")
+        self._wind = (
+            node("atmosphere/wind-north-fps"),
+            node("atmosphere/wind-east-fps"),
+            node("atmosphere/wind-down-fps"),
+        )
+        # The order truth() reads them in.
+        self._state = tuple(
+            node(n).get_double_value
+            for n in (
+                "position/lat-geod-rad",
+                "position/long-gc-rad",
+                "position/geod-alt-ft",
+                "velocities/v-north-fps",
+                "velocities/v-east-fps",
+                "velocities/v-down-fps",
+                "attitude/phi-rad",
+                "attitude/theta-rad",
+                "attitude/psi-rad",
+                "velocities/p-rad_sec",
+                "velocities/q-rad_sec",
+                "velocities/r-rad_sec",
+                # Specific force from this frame's forces: accelerations/a-pilot-* are one frame stale
+                # (JSBSim's Auxiliary model runs before the force models).
+                "forces/fbx-total-lbs",
+                "forces/fby-total-lbs",
+                "forces/fbz-total-lbs",
+                "forces/fbz-gear-lbs",
+            )
+        )
+        self._n_per_lbf_kg = LBF / (node("inertia/mass-slugs").get_double_value() * SLUG)
+        self._set_cmd = tuple(n.set_double_value for n in self._cmd)
+        self._run = fdm.run
+
+        # Before run_ic, so that the first derivatives JSBSim integrates already hold the rotors' thrust
+        # (run_ic runs the model with dt = 0, which leaves the lag states where they are).
+        u0 = min(max(float(start_motor_command), 0.0), 1.0)
+        for cmd, speed in zip(self._cmd, self._speed, strict=True):
+            cmd.set_double_value(u0)
+            speed.set_double_value(u0 * self.MAX_ROTOR_SPEED)
+        if not fdm.run_ic():
+            raise RuntimeError("JSBSim refused the initial conditions")
+        # run_ic resets the wind to the initial condition's, whose down component cannot be set; so the
+        # wind goes in afterwards, and one run with dt = 0 brings the forces (drag) up to date with it.
+        self.set_wind(*wind_ned_m_s)
+        fdm.suspend_integration()
+        fdm.run()
+        fdm.resume_integration()
+
+    # --- lockstep -------------------------------------------------------------------------------
+
+    def step(self, motors: MotorOutputs, dt_s: float) -> VehicleTruth:
+        """Hold ``motors`` for ``dt_s`` seconds (a whole number of physics steps) and return the truth."""
+        steps_f = dt_s * self.physics_hz
+        n = round(steps_f)
+        if n < 1 or abs(steps_f - n) > 1e-6 * n:
+            raise ValueError(f"dt_s={dt_s!r} is not a whole number of {self.physics_hz} Hz physics steps")
+        fl, fr, rr, rl = motors.m_fl, motors.m_fr, motors.m_rr, motors.m_rl
+        # NaN would poison the lag states for good; the XML clips anything else to 0..1.
+        if fl != fl or fr != fr or rr != rr or rl != rl:
+            raise ValueError(f"motor command is NaN: {motors!r}")
+        s_fl, s_fr, s_rr, s_rl = self._set_cmd
+        s_fl(fl)
+        s_fr(fr)
+        s_rr(rr)
+        s_rl(rl)
+        run = self._run
+        for _ in range(n):
+            run()
+        self._steps += n
+        return self.truth()
+
+    def truth(self) -> VehicleTruth:
+        """The current state in local NED / body FRD, SI units."""
+        (lat, lon, alt_ft, vn, ve, vd, phi, theta, psi, p, q, r, fx, fy, fz, fz_gear) = [g() for g in self._state]
+        f = self._n_per_lbf_kg
+        if psi > math.pi:
+            psi -= 2.0 * math.pi
+        cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+        cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+        cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+        return VehicleTruth(
+            self._steps / self.physics_hz,
+            (lat - self._lat0) * self._m_per_rad_lat,
+            (lon - self._lon0) * self._m_per_rad_lon,
+            self._alt0 - alt_ft * FT,
+            vn * FT,
+            ve * FT,
+            vd * FT,
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            phi,
+            theta,
+            psi,
+            p,
+            q,
+            r,
+            fx * f,
+            fy * f,
+            fz * f,
+            fz_gear != 0.0,
+        )
+
+    # --- environment and readouts ------------------------------------------------------------------
+
+    def set_wind(self, north_m_s: float, east_m_s: float, down_m_s: float) -> None:
+        """Steady wind in NED, m/s (the direction the air moves *to*); it acts through the drag."""
+        for n, v in zip(self._wind, (north_m_s, east_m_s, down_m_s), strict=True):
+            n.set_double_value(v / FT)
+
+    @property
+    def time_s(self) -> float:
+        return self._steps / self.physics_hz
+
+    @property
+    def rotor_speeds_rad_s(self) -> tuple[float, float, float, float]:
+        """Rotor speeds after the motor lag, the paper's order (FL, FR, RR, RL)."""
+        fl, fr, rr, rl = (n.get_double_value() for n in self._speed)
+        return fl, fr, rr, rl
+
+    @property
+    def thrust_n(self) -> float:
+        """Total thrust of the four rotors, newtons."""
+        return self._thrust_total.get_double_value()
+
+    def get_property(self, name: str) -> float:
+        """Any JSBSim property by name (slow: for tests and diagnostics, not the loop)."""
+        return self._fdm[name]

@@ -1,0 +1,139 @@
+import math
+
+import pytest
+
+from autopilot.control.mixer import (
+    NO_SATURATION,
+    Mixer,
+    MixerSaturation,
+    command_from_thrust,
+    thrust_from_command,
+)
+from autopilot.messages import TorqueSetpoint
+
+
+def thrusts(mixer, roll=0.0, pitch=0.0, yaw=0.0, thrust=0.0):
+    """Each motor's thrust fraction (FL, FR, RR, RL) and the saturation report."""
+    motors, sat = mixer.mix(TorqueSetpoint(1.5, roll, pitch, yaw, thrust))
+    fac = mixer.thr_mdl_fac
+    return [thrust_from_command(u, fac) for u in motors[1:]], sat
+
+
+def delivered(t):
+    """Torques and thrust the four thrust fractions amount to, by the mixer's own sign table."""
+    fl, fr, rr, rl = t
+    return (
+        (fl - fr - rr + rl) / 4.0,
+        (fl + fr - rr - rl) / 4.0,
+        (-fl + fr - rr + rl) / 4.0,
+        (fl + fr + rr + rl) / 4.0,
+    )
+
+
+def test_all_zero_gives_all_motors_zero():
+    motors, sat = Mixer().mix(TorqueSetpoint(2.0, 0.0, 0.0, 0.0, 0.0))
+    assert tuple(motors) == (2.0, 0.0, 0.0, 0.0, 0.0)
+    assert sat is NO_SATURATION
+
+
+def test_collective_thrust_through_the_thrust_model():
+    motors, _ = Mixer(thr_mdl_fac=0.0).mix(TorqueSetpoint(0.0, 0.0, 0.0, 0.0, 0.5))
+    assert tuple(motors[1:]) == pytest.approx((0.5,) * 4)
+    motors, _ = Mixer(thr_mdl_fac=1.0).mix(TorqueSetpoint(0.0, 0.0, 0.0, 0.0, 0.5))
+    assert tuple(motors[1:]) == pytest.approx((math.sqrt(0.5),) * 4)
+
+
+@pytest.mark.parametrize(
+    "axis, expected",
+    [
+        ("roll", (0.6, 0.4, 0.4, 0.6)),  # right side down: left motors (FL, RL) push harder
+        ("pitch", (0.6, 0.6, 0.4, 0.4)),  # nose up: front motors
+        ("yaw", (0.4, 0.6, 0.4, 0.6)),  # nose right: the CCW rotors FR and RL speed up
+    ],
+)
+def test_sign_of_each_axis(axis, expected):
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), thrust=0.5, **{axis: 0.1})
+    assert t == pytest.approx(expected)
+    assert sat is NO_SATURATION
+
+
+def test_unsaturated_demand_is_delivered_exactly_with_any_thrust_model():
+    for fac in (0.0, 0.4, 1.0):
+        t, sat = thrusts(Mixer(thr_mdl_fac=fac), roll=0.05, pitch=-0.08, yaw=0.03, thrust=0.45)
+        assert delivered(t) == pytest.approx((0.05, -0.08, 0.03, 0.45))
+        assert sat is NO_SATURATION
+
+
+def test_big_roll_at_high_thrust_keeps_the_differential_and_drops_thrust():
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), roll=0.3, thrust=0.9)
+    assert t == pytest.approx((1.0, 0.4, 0.4, 1.0))
+    assert delivered(t) == pytest.approx((0.3, 0.0, 0.0, 0.7))
+    assert sat == MixerSaturation(thrust_pos=True)
+
+
+def test_roll_near_idle_lifts_thrust():
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), roll=-0.2, thrust=0.05)
+    assert t == pytest.approx((0.0, 0.4, 0.4, 0.0))
+    assert sat == MixerSaturation(thrust_neg=True)
+
+
+def test_roll_and_pitch_too_large_for_the_motors_are_scaled_keeping_their_ratio():
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), roll=0.6, pitch=-0.2, thrust=0.5)
+    roll, pitch, yaw, thrust = delivered(t)
+    assert (roll, pitch) == pytest.approx((0.375, -0.125))  # scaled by 0.5 / 0.8
+    assert thrust == pytest.approx(0.5)
+    assert max(t) == pytest.approx(1.0) and min(t) == pytest.approx(0.0)
+    assert sat == MixerSaturation(roll_pos=True, pitch_neg=True)
+
+
+def test_yaw_gets_only_the_headroom_left_after_roll():
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), roll=0.3, yaw=0.5, thrust=0.5)
+    # Roll puts FL, RL at 0.8 and FR, RR at 0.2: yaw may raise RL and lower RR by 0.2 only.
+    assert delivered(t) == pytest.approx((0.3, 0.0, 0.2, 0.5))
+    assert sat == MixerSaturation(yaw_pos=True)
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), roll=0.3, yaw=-0.5, thrust=0.5)
+    assert delivered(t) == pytest.approx((0.3, 0.0, -0.2, 0.5))
+    assert sat == MixerSaturation(yaw_neg=True)
+
+
+def test_yaw_at_zero_thrust_is_cut_to_nothing():
+    t, sat = thrusts(Mixer(), yaw=0.2, thrust=0.0)
+    assert t == [0.0, 0.0, 0.0, 0.0]
+    assert sat == MixerSaturation(yaw_pos=True)
+
+
+def test_thrust_demand_outside_0_1_is_clamped_and_reported():
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), thrust=1.3)
+    assert t == pytest.approx((1.0,) * 4)
+    assert sat == MixerSaturation(thrust_pos=True)
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), thrust=-0.2)
+    assert t == [0.0] * 4
+    assert sat == MixerSaturation(thrust_neg=True)
+
+
+@pytest.mark.parametrize("fac", [0.0, 1e-9, 0.3, 0.7, 1.0])
+def test_thrust_model_inversion_round_trip(fac):
+    for k in range(101):
+        thrust = k / 100.0
+        u = command_from_thrust(thrust, fac)
+        assert 0.0 <= u <= 1.0
+        assert thrust_from_command(u, fac) == pytest.approx(thrust, abs=1e-12)
+    assert command_from_thrust(0.25, 1.0) == pytest.approx(0.5)  # quadratic: half speed, quarter thrust
+    assert command_from_thrust(-0.1, fac) == 0.0 and command_from_thrust(1.1, fac) == 1.0
+
+
+def test_non_finite_input_refused_with_last_output():
+    mixer = Mixer()
+    good = mixer.mix(TorqueSetpoint(0.0, 0.1, 0.0, 0.0, 0.5))
+    assert mixer.mix(TorqueSetpoint(0.1, math.nan, 0.0, 0.0, 0.5)) is good
+    assert mixer.mix(TorqueSetpoint(0.1, 0.0, 0.0, 0.0, math.inf)) is good
+    assert mixer.rejected == 2
+
+
+def test_bad_thrust_model_factor_refused():
+    with pytest.raises(ValueError):
+        Mixer(thr_mdl_fac=1.5)
+    mixer = Mixer(0.5)
+    with pytest.raises(ValueError):
+        mixer.configure(-0.1)
+    assert mixer.thr_mdl_fac == 0.5

@@ -20,6 +20,7 @@ from autopilot.control.pid import PidGains
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
 from autopilot.estimation.gyro_cal import GyroCalibration
+from autopilot.estimation.linear_accel import KinematicAcceleration, remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.position import PositionEstimator
 from autopilot.messages import (
@@ -89,7 +90,9 @@ class Vehicle:
         self.loop_hz = int(params["LOOP_HZ"])
         self.gyro_cal = GyroCalibration(params["CAL_GYRO_TIME"], params["CAL_GYRO_MAXDEV"])
         self.attitude_filter = Madgwick(params["ATT_BETA"], bool(params["ATT_USE_MAG"]),
-                                        params["ATT_BETA_INIT"], params["ATT_INIT_TIME"])
+                                        params["ATT_BETA_INIT"], params["ATT_INIT_TIME"],
+                                        params["ATT_MAG_DECL"] * DEG)
+        self.kinematic_accel = KinematicAcceleration()
         self.position_estimator = PositionEstimator(**self._position_estimator_config())
         self.rate_control = RateController(*self._rate_gains())
         self.attitude_control = AttitudeController(*self._attitude_gains())
@@ -158,6 +161,7 @@ class Vehicle:
         self.mixer.configure(self.p["THR_MDL_FAC"])
         self.attitude_filter.set_beta(self.p["ATT_BETA"], self.p["ATT_BETA_INIT"], self.p["ATT_INIT_TIME"])
         self.attitude_filter.use_mag = bool(self.p["ATT_USE_MAG"])
+        self.attitude_filter.set_declination(self.p["ATT_MAG_DECL"] * DEG)
         self.position_estimator.configure(**self._position_estimator_config())
         self.commander.land_detector.set_config(self.p["LNDMC_Z_VEL_MAX"], self.p["LNDMC_TRIG_TIME"])
 
@@ -203,10 +207,17 @@ class Vehicle:
             gx, gy, gz = imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz
             mag = r.mag
             f = self.attitude_filter
-            if mag is not None and f.use_mag:
-                f.update_marg(gx, gy, gz, imu.accel_x, imu.accel_y, imu.accel_z, mag.x_ga, mag.y_ga, mag.z_ga, dt)
+            ax, ay, az = imu.accel_x, imu.accel_y, imu.accel_z
+            lp = self.local_position
+            if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
+                a_lin = self.kinematic_accel.update(lp.vx_m_s, lp.vy_m_s, lp.vz_m_s, dt)
+                ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, a_lin)
             else:
-                f.update_imu(gx, gy, gz, imu.accel_x, imu.accel_y, imu.accel_z, dt)
+                self.kinematic_accel.reset()
+            if mag is not None and f.use_mag:
+                f.update_marg(gx, gy, gz, ax, ay, az, mag.x_ga, mag.y_ga, mag.z_ga, dt)
+            else:
+                f.update_imu(gx, gy, gz, ax, ay, az, dt)
             if f.initialised:
                 self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
                 self.bus.publish(T_ATTITUDE, att)

@@ -21,7 +21,7 @@ _INF = float("inf")
 MIN_SAMPLES = 10
 
 
-class GyroCalibrator:
+class GyroCalibration:
     def __init__(self, duration_s: float = 1.0, max_dev: float = 0.05) -> None:
         self.configure(duration_s, max_dev)
         self.restarts = 0
@@ -34,8 +34,12 @@ class GyroCalibrator:
 
     def reset(self) -> None:
         """Forget any result and start a new window with the next sample."""
-        self.bias: tuple[float, float, float] | None = None
+        # Zero until known, so that a caller can subtract it from the first sample on.
+        self.bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.std: tuple[float, float, float] | None = None
+        self.done = False
+        # Why the last window was refused ("" if none was): for the pre-arm report.
+        self.refusal = ""
         self._restart()
 
     def _restart(self) -> None:
@@ -45,13 +49,9 @@ class GyroCalibrator:
         self._mean = [0.0, 0.0, 0.0]
         self._m2 = [0.0, 0.0, 0.0]
 
-    @property
-    def done(self) -> bool:
-        return self.bias is not None
-
     def update(self, t: float, gx: float, gy: float, gz: float) -> bool:
         """Add one sample (rad/s, at time ``t`` seconds); True once the bias is known."""
-        if self.bias is not None:
+        if self.done:
             return True
         s = gx + gy + gz
         if not -_INF < s < _INF:
@@ -68,7 +68,7 @@ class GyroCalibrator:
         for i, g in enumerate((gx, gy, gz)):
             d = g - mean[i]
             if n > MIN_SAMPLES and abs(d) > jump:
-                self._fail()
+                self._fail(f"vehicle moved: gyro {abs(d):.3f} rad/s off its mean (limit {jump:.3f})")
                 return False
             mean[i] += d / n
             m2[i] += d * (g - mean[i])
@@ -76,12 +76,15 @@ class GyroCalibrator:
             return False
         std = tuple(sqrt(v / (n - 1)) for v in m2)
         if max(std) > self.max_dev:
-            self._fail()
+            self._fail(f"vehicle moving: gyro std {max(std):.3f} rad/s (limit {self.max_dev:.3f})")
             return False
         self.std = std
         self.bias = (mean[0], mean[1], mean[2])
+        self.done = True
+        self.refusal = ""
         return True
 
-    def _fail(self) -> None:
+    def _fail(self, why: str) -> None:
         self.restarts += 1
+        self.refusal = why
         self._restart()

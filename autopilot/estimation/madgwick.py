@@ -14,10 +14,16 @@ north axis, ``b = (|h_xy|, 0, h_z)``, which holds in NED as written for any z-ve
 Start-up. A filter started at identity spends seconds (at the usual gain) swinging to the true tilt,
 so the first ``init_time`` seconds of samples are averaged instead (the vehicle is still then -- the
 gyro calibration needs that too) and the attitude is set from the mean: roll and pitch from the
-accelerometer, yaw from the tilt-compensated magnetometer when ``use_mag``. With ``init_time == 0`` the
-first sample sets it. ``reset(q)`` instead starts from a given attitude (an in-flight restart, where
-averaging would be wrong) and, when ``beta_init`` is given, runs the higher gain for ``init_time``
-seconds so that a poor guess is pulled in quickly.
+accelerometer, yaw from the tilt-compensated magnetometer if ``update_marg`` brought samples. With
+``init_time == 0`` the first sample sets it. ``reset(q)`` instead starts from a given attitude (an
+in-flight restart, where averaging would be wrong) and, when ``beta_init`` is given, runs the higher
+gain for ``init_time`` seconds so that a poor guess is pulled in quickly.
+
+North. The magnetometer finds magnetic north; ``declination`` (rad, east positive) turns every output
+(and the attitude given to ``reset`` or ``set_yaw``) to true north, so that yaw agrees with a GPS or
+simulator frame. Inside, the filter keeps the magnetic frame: gravity is the same in both, so only the
+outputs pay for the rotation. Without a magnetometer (or with a motion-capture frame, whose "north" is
+its own x axis) heading is whatever ``set_yaw`` or ``reset`` last said, 0 at start-up.
 
 Refusals. A sample with a NaN or inf, a zero accelerometer (what a dead I2C read returns; it cannot be
 normalised), a zero magnetometer in MARG, or a non-positive dt leaves the state unchanged, is counted
@@ -63,6 +69,22 @@ def euler_from_quaternion(q: tuple[float, float, float, float]) -> tuple[float, 
     )
 
 
+def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, ...]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _about_down(angle: float) -> tuple[float, float, float, float]:
+    """Rotation by ``angle`` about the world's down axis (a heading change, clockwise from above)."""
+    return (cos(0.5 * angle), 0.0, 0.0, sin(0.5 * angle))
+
+
 def attitude_from_vectors(
     ax: float, ay: float, az: float, mag: tuple[float, float, float] | None = None
 ) -> tuple[float, float, float, float]:
@@ -87,14 +109,15 @@ def attitude_from_vectors(
 
 
 class Madgwick:
-    """Madgwick filter. ``beta`` (rad/s) is the slew rate of the correction: at most 2*beta rad/s of
-    attitude change per second is spent pulling toward the accelerometer (and magnetometer)."""
+    """Madgwick filter. ``beta`` (rad/s) is the slew rate of the correction: it turns the attitude toward
+    what the accelerometer (and magnetometer) say at 2*beta rad/s, whatever the size of the error."""
 
     def __init__(self, beta: float = 0.03, use_mag: bool = False, beta_init: float | None = None,
-                 init_time: float = 0.0) -> None:
+                 init_time: float = 0.0, declination: float = 0.0) -> None:
         self.use_mag = bool(use_mag)
         self._boost_left = 0.0
         self.set_beta(beta, beta_init, init_time)
+        self.set_declination(declination)
         self.refused = 0
         self.reset()
 
@@ -106,6 +129,11 @@ class Madgwick:
             self.init_time = max(0.0, float(init_time))
         boosting = self._boost_left > 0.0 and self.beta_init is not None
         self._gain = self.beta_init if boosting else self.beta
+
+    def set_declination(self, declination: float) -> None:
+        """Magnetic declination, rad, east positive: true yaw = magnetic yaw + declination."""
+        self.declination = float(declination)
+        self._decl = None if self.declination == 0.0 else _about_down(self.declination)
 
     def reset(self, q: tuple[float, float, float, float] | None = None) -> None:
         """Forget the attitude. With ``q`` None, the next ``init_time`` seconds of samples set it (the
@@ -120,6 +148,8 @@ class Madgwick:
             self._aligned = False
             self._boost_left = 0.0
         else:
+            if self._decl is not None:
+                q = _qmul(_about_down(-self.declination), q)
             w, x, y, z = q
             r = 1.0 / sqrt(w * w + x * x + y * y + z * z)
             self._q = (w * r, x * r, y * r, z * r)
@@ -262,10 +292,15 @@ class Madgwick:
 
     # --- outputs ---------------------------------------------------------------------------------
 
+    def set_yaw(self, yaw: float) -> None:
+        """Turn the estimate to this heading (rad, true), keeping roll and pitch: an external heading
+        (motion capture) or an operator's alignment. The magnetometer, if used, then pulls it back."""
+        self._q = _qmul(_about_down(yaw - self.euler()[2]), self._q)
+
     @property
     def quaternion(self) -> tuple[float, float, float, float]:
         """Body->NED, (w, x, y, z)."""
-        return self._q
+        return self._q if self._decl is None else _qmul(self._decl, self._q)
 
     @property
     def initialised(self) -> bool:
@@ -274,7 +309,7 @@ class Madgwick:
 
     def euler(self) -> tuple[float, float, float]:
         """(roll, pitch, yaw) in radians."""
-        return euler_from_quaternion(self._q)
+        return euler_from_quaternion(self.quaternion)
 
     @property
     def roll(self) -> float:
@@ -290,6 +325,7 @@ class Madgwick:
 
     def estimate(self, timestamp_s: float, p: float, q: float, r: float) -> AttitudeEstimate:
         """The topic message; ``p, q, r`` are the bias-corrected body rates the caller fed in."""
-        w, x, y, z = self._q
-        roll, pitch, yaw = euler_from_quaternion(self._q)
+        att = self.quaternion
+        roll, pitch, yaw = euler_from_quaternion(att)
+        w, x, y, z = att
         return AttitudeEstimate(timestamp_s, w, x, y, z, roll, pitch, yaw, p, q, r)

@@ -146,6 +146,10 @@ class ImuConfig(NamedTuple):
 
 
 MPU6050 = ImuConfig()
+# What is left after the usual ground calibration (PX4/QGC six-side accelerometer calibration): a few mg
+# of bias and a few tenths of a percent of scale. The gyro bias stays: the autopilot measures it at
+# every start-up (estimation/gyro_cal.py), as the MPU-6050's turn-on bias demands.
+MPU6050_CALIBRATED = MPU6050._replace(accel_bias_mg=3.0, accel_scale_error=0.003)
 
 
 def noise_bandwidth_hz(config: ImuConfig) -> float:
@@ -319,6 +323,9 @@ class MagConfig(NamedTuple):
 
 
 MAG_ZURICH = MagConfig()
+# The SIL world: magnetic north is grid north (no declination to configure), hard iron calibrated out
+# down to a residual.
+MAG_SIL = MAG_ZURICH._replace(field_e_ga=0.0, hard_iron_ga=0.002)
 
 
 class MagModel:

@@ -15,7 +15,7 @@ from autopilot.clock import SimClock
 from autopilot.messages import MotorOutputs, VehicleTruth
 from autopilot.params import Params
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
-from autopilot.sim.sensors import SensorSuite
+from autopilot.sim.sensors import MAG_SIL, MPU6050_CALIBRATED, SensorSuite
 from autopilot.vehicle import Readings, Vehicle
 
 T_TRUTH = "sim_truth"
@@ -63,7 +63,7 @@ class Sil:
         self.clock = SimClock()
         self.sim = JSBSimQuad(physics_hz=physics_hz, origin=origin, wind_ned_m_s=wind_ned_m_s)
         self.suite = SensorSuite(seed, imu_hz=self.loop_hz, position_profile=position_profile,
-                                 origin_alt_m=origin[2], ideal=ideal_sensors)
+                                 origin_alt_m=origin[2], imu=MPU6050_CALIBRATED, mag=MAG_SIL, ideal=ideal_sensors)
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
         self.vehicle = Vehicle(self.params, self.sensors, self.motors)

@@ -348,3 +348,41 @@ def test_estimate_message_carries_attitude_and_rates():
     assert m.timestamp_s == 12.5 and (m.qw, m.qx, m.qy, m.qz) == f.quaternion
     assert (m.roll_rad, m.pitch_rad) == pytest.approx((0.2, 0.1), abs=1e-9)
     assert (m.rollspeed_rad_s, m.pitchspeed_rad_s, m.yawspeed_rad_s) == (0.1, 0.2, 0.3)
+
+
+def test_declination_turns_magnetic_heading_to_true():
+    # The field points 10 deg east of true north; the vehicle faces true north.
+    decl = 10 * DEG
+    field = (0.2 * math.cos(decl), 0.2 * math.sin(decl), 0.45)
+    truth = quaternion_from_euler(0.1, -0.05, 0.0)
+    acc, mag = to_body(truth, (0.0, 0.0, -G)), to_body(truth, field)
+    plain = Madgwick(beta=0.1, use_mag=True)
+    plain.update(0.0, 0.0, 0.0, *acc, 0.004, mag=mag)
+    assert plain.yaw == pytest.approx(-decl, abs=1e-9)  # magnetic heading
+    f = Madgwick(beta=0.1, use_mag=True, declination=decl)
+    f.update(0.0, 0.0, 0.0, *acc, 0.004, mag=mag)
+    assert angle_between(f.quaternion, truth) < 1e-9
+    # Filtering on stays in the true frame, and reset takes a true attitude.
+    for _ in range(500):
+        f.update(0.001, 0.0, 0.0, *acc, 0.004, mag=mag)
+    assert f.yaw == pytest.approx(0.0, abs=0.2 * DEG)
+    f.reset(truth)
+    assert angle_between(f.quaternion, truth) < 1e-9
+
+
+def test_set_yaw_turns_heading_and_keeps_tilt():
+    f = Madgwick(beta=0.1, declination=0.05)
+    f.reset(quaternion_from_euler(0.2, -0.1, 1.0))
+    f.set_yaw(-2.0)
+    assert f.euler() == pytest.approx((0.2, -0.1, -2.0), abs=1e-9)
+
+
+def test_benchmark_runs_and_lists_every_filter():
+    from tools.bench.bench_madgwick import run
+
+    rows = run(repeats=1, n_samples=200)
+    names = [r[0] for r in rows]
+    for name in ("ours IMU (update_imu)", "ours MARG (update_marg)", "imufusion Ahrs.update",
+                 "ahrs Madgwick.updateMARG"):
+        assert name in names
+    assert all(r[1] > 0.0 for r in rows)

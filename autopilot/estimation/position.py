@@ -1,0 +1,381 @@
+"""Position and velocity in local NED from the accelerometer, position fixes (mocap or GPS) and the baro.
+
+Why a Kalman filter, one per axis. A complementary filter needs its crossover tuned per sensor and cannot
+learn the accelerometer bias, which a position hold feels as a steady lean; a full EKF couples attitude
+in, which the Madgwick filter already owns. Per axis, the model is linear -- position, velocity and an
+accelerometer bias (north, east, down), driven by the measured acceleration -- so a small Kalman filter
+is exact, weighs each fix by its own accuracy (2 cm mocap or metre-level GPS with the same code), and
+learns the bias. The down axis has a fourth state, the barometer's offset (baro altitude = offset - z),
+whose slow random walk stands for the baro's drift: fixes pin it, and when they stop the baro carries
+the altitude on.
+
+Model (continuous time, per axis): p' = v, v' = a_meas - b + noise, b' = noise, offset' = noise, with the
+noise densities ``acc_noise`` (m/s^2/sqrt(Hz)), ``acc_bias_noise`` (m/s^3/sqrt(Hz)) and ``baro_drift``
+(m/sqrt(s)). The acceleration is the specific force rotated into NED plus gravity, a_ned = R f + (0, 0, g).
+
+Cost. ``predict`` runs every IMU tick, so it only integrates the state and records it (~1 us). The
+covariance is moved forward only when a measurement arrives, in one step over the whole elapsed time:
+for this time-invariant model that is exact (the transition matrix and the integrated process noise
+have closed forms for any interval), not an approximation. A fix costs ~25 us (mocap) to ~65 us (GPS
+with velocity, 0.2 s late), a baro sample ~13 us.
+
+Delay. A fix is valid at its ``timestamp_s`` (minus ``pos_delay_s``), earlier than it arrives. The filter
+keeps a short history of its predicted states, compares the fix with the state at that time, and updates
+as a Kalman filter at that time. Because the model is linear, the correction found for that past state
+moves the present state by exactly the transition over the delay (no re-run of the IMU samples), and it
+moves the recorded history the same way, so that the next fix, valid before this one arrived, sees a
+consistent past. Measurements are assumed to arrive in the order of their validity times, per source.
+The down axis hears two sources: when the (current) baro has moved its covariance past an older fix's
+time, that fix is weighed with the later covariance, a small approximation.
+
+Validity. ``xy_valid`` and ``z_valid`` say a fix (or, for z, the baro) was accepted within ``timeout_s``.
+The first fix after a lapse is taken whole (its position uncertainty is blown up first), so that a moved
+mocap origin or a GPS that wandered while lost is not gated out forever.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from collections import deque
+from math import sqrt
+
+from autopilot.messages import BaroSample, LocalPosition, PositionFix
+
+G = 9.81
+_INF = float("inf")
+# Initial variances: position unknown, vehicle about still, bias up to an uncalibrated MPU-6050's.
+_P0 = (1e4, 1.0, 0.3**2)
+# Floor for a fix's own accuracy: a sensor claiming zero error would make the filter singular.
+_MIN_SIGMA = 1e-3
+# Measurement rows, as (state index, coefficient): position, velocity, baro altitude = offset - z.
+_H_POS = ((0, 1.0),)
+_H_VEL = ((1, 1.0),)
+_H_BARO = ((0, -1.0), (3, 1.0))
+
+
+class _Axis:
+    """State and covariance of one axis: position, velocity, accel bias (and on z the baro offset).
+
+    The state moves with every ``predict``; ``P`` is valid at time ``t_cov`` and moves only when needed.
+    """
+
+    __slots__ = ("p", "v", "b", "o", "P", "t_cov")
+
+    def __init__(self, n: int) -> None:
+        self.p = self.v = self.b = self.o = 0.0
+        self.P = [[0.0] * n for _ in range(n)]
+        for i in range(3):
+            self.P[i][i] = _P0[i]
+        if n == 4:
+            self.P[3][3] = _P0[0]
+        self.t_cov: float | None = None
+
+    def propagate(self, t: float, qa: float, qb: float, qo: float) -> None:
+        """Move P to time t: P = F P F^T + Q over the elapsed time (never backwards)."""
+        if self.t_cov is None:
+            self.t_cov = t
+            return
+        T = t - self.t_cov
+        if T <= 0.0:
+            return
+        self.t_cov = t
+        P = self.P
+        c = -0.5 * T * T
+        # F acts on p and v only: p += T v - T^2/2 b, v -= T b. Rows first, then columns.
+        r0, r1, r2 = P[0], P[1], P[2]
+        P[0] = [a + T * b_ + c * d for a, b_, d in zip(r0, r1, r2, strict=True)]
+        P[1] = [b_ - T * d for b_, d in zip(r1, r2, strict=True)]
+        for row in P:
+            row[0], row[1] = row[0] + T * row[1] + c * row[2], row[1] - T * row[2]
+        T2 = T * T
+        T3 = T2 * T
+        P[0][0] += qa * T3 / 3.0 + qb * T3 * T2 / 20.0
+        pv = qa * T2 / 2.0 + qb * T2 * T2 / 8.0
+        P[0][1] += pv
+        P[1][0] += pv
+        P[0][2] -= qb * T3 / 6.0
+        P[2][0] -= qb * T3 / 6.0
+        P[1][1] += qa * T + qb * T3 / 3.0
+        P[1][2] -= qb * T2 / 2.0
+        P[2][1] -= qb * T2 / 2.0
+        P[2][2] += qb * T
+        if len(P) == 4:
+            P[3][3] += qo * T
+
+    def update(self, h: tuple[tuple[int, float], ...], y: float, r: float, gate: float) -> list[float] | None:
+        """Scalar Kalman update: measurement row h as (index, coefficient) pairs, innovation y, noise
+        variance r. Returns the state correction, or None (and no change) when y is beyond ``gate`` sigmas.
+        """
+        P = self.P
+        ph = [sum([row[j] * c for j, c in h]) for row in P]
+        s = sum([ph[j] * c for j, c in h]) + r
+        if y * y > gate * gate * s:
+            return None
+        k = [v / s for v in ph]
+        self.P = [[a - ki * b_ for a, b_ in zip(row, ph, strict=True)] for row, ki in zip(P, k, strict=True)]
+        return [ki * y for ki in k]
+
+    def inflate_position(self, var: float, with_offset: bool) -> None:
+        """Forget where the axis is (and, with_offset, move the baro offset along with it)."""
+        P = self.P
+        P[0][0] += var
+        if with_offset:
+            # Common-mode: z and the offset are unknown together, their difference (the baro) is not.
+            P[0][3] += var
+            P[3][0] += var
+            P[3][3] += var
+
+
+class PositionEstimator:
+    """Per-axis Kalman filter on position, velocity and accelerometer bias, with delayed fixes."""
+
+    def __init__(self, acc_noise: float = 0.35, acc_bias_noise: float = 0.01, pos_noise: float = 0.0,
+                 baro_noise: float = 0.5, pos_delay_s: float = 0.0, use_baro: bool = True, vel_noise: float = 0.3,
+                 baro_drift: float = 0.02, timeout_s: float = 0.5, history_s: float = 0.5, gate: float = 5.0) -> None:
+        """Noises are one-sigma: ``acc_noise`` EST_ACC_NOISE, ``acc_bias_noise`` EST_ACC_BIAS_NS,
+        ``pos_noise`` EST_POS_NOISE (m; 0: trust each fix's own h_acc/v_acc), ``baro_noise`` EST_BARO_NOISE
+        (m), ``pos_delay_s`` EST_POS_DELAY (s, added to what the fix's timestamp says), ``use_baro``
+        EST_USE_BARO; ``vel_noise`` (m/s) for fixes that carry velocity; ``timeout_s`` for the validity
+        flags; ``history_s`` bounds the delay that can be compensated (at least
+        ``pos_delay_s`` + 0.25 s is kept); ``gate`` is the innovation gate in
+        sigmas."""
+        self.configure(acc_noise, acc_bias_noise, pos_noise, baro_noise, pos_delay_s, use_baro, vel_noise,
+                       baro_drift, timeout_s, history_s, gate)
+        self.reset()
+
+    def configure(self, acc_noise: float, acc_bias_noise: float, pos_noise: float, baro_noise: float,
+                  pos_delay_s: float, use_baro: bool, vel_noise: float | None = None, baro_drift: float | None = None,
+                  timeout_s: float | None = None, history_s: float | None = None, gate: float | None = None) -> None:
+        """Change the tuning, keeping the state. The arguments without a parameter in the table keep
+        their current values when left out."""
+        self._qa = acc_noise * acc_noise
+        self._qb = acc_bias_noise * acc_bias_noise
+        self.pos_noise = float(pos_noise)
+        self._r_baro = max(baro_noise, _MIN_SIGMA) ** 2
+        self.pos_delay_s = float(pos_delay_s)
+        self.use_baro = bool(use_baro)
+        if vel_noise is not None:
+            self._r_vel = max(vel_noise, _MIN_SIGMA) ** 2
+        if baro_drift is not None:
+            self._qo = baro_drift * baro_drift
+        if timeout_s is not None:
+            self.timeout_s = float(timeout_s)
+        if history_s is not None:
+            self.history_s = float(history_s)
+        if gate is not None:
+            self.gate = float(gate)
+        # The history must reach back past the configured delay, whatever history_s says.
+        self._keep_s = max(self.history_s, self.pos_delay_s + 0.25)
+
+    def reset(self) -> None:
+        """Back to knowing nothing: no position, no fixes, no history."""
+        self._x, self._y, self._z = _Axis(3), _Axis(3), _Axis(4)
+        self._acc = (0.0, 0.0, 0.0)
+        self._t = None
+        # (t, px, py, pz, vx, vy, vz) after each predict, oldest first.
+        self._hist: deque[tuple[float, ...]] = deque()
+        self._t_xy = self._t_zfix = self._t_baro = -_INF
+        self._baro_ready = False
+        self.refused = 0  # bad samples
+        self.rejected = 0  # fix or baro components outside the innovation gate
+        self.late = 0  # measurements older than the history
+
+    # --- prediction ------------------------------------------------------------------------------
+
+    def predict(self, t: float, fx: float, fy: float, fz: float, q: tuple[float, float, float, float],
+                dt: float) -> bool:
+        """Integrate one IMU step ending at time ``t``: specific force (m/s^2, FRD; level at rest it reads
+        (0, 0, -9.81)) and the attitude body->NED (w, x, y, z). False, and no change, for a bad sample."""
+        w, x, y, z = q
+        # R f via the quaternion: f + 2w (u x f) + 2 u x (u x f), with u the vector part.
+        tx = 2.0 * (y * fz - z * fy)
+        ty = 2.0 * (z * fx - x * fz)
+        tz = 2.0 * (x * fy - y * fx)
+        an = fx + w * tx + y * tz - z * ty
+        ae = fy + w * ty + z * tx - x * tz
+        ad = fz + w * tz + x * ty - y * tx + G
+        if not (-_INF < an + ae + ad + t < _INF and 0.0 < dt < _INF) or (self._t is not None and t < self._t):
+            self.refused += 1
+            return False
+        X, Y, Z = self._x, self._y, self._z
+        an -= X.b
+        ae -= Y.b
+        ad -= Z.b
+        X.p += (X.v + 0.5 * an * dt) * dt
+        X.v += an * dt
+        Y.p += (Y.v + 0.5 * ae * dt) * dt
+        Y.v += ae * dt
+        Z.p += (Z.v + 0.5 * ad * dt) * dt
+        Z.v += ad * dt
+        self._acc = (an, ae, ad)
+        self._t = t
+        h = self._hist
+        h.append((t, X.p, Y.p, Z.p, X.v, Y.v, Z.v))
+        while h[0][0] < t - self._keep_s:
+            h.popleft()
+        return True
+
+    # --- measurements ----------------------------------------------------------------------------
+
+    def fuse_position(self, fix: PositionFix, now: float) -> bool:
+        """Fuse a position fix (and its velocity, where not NaN). True if any of it was used."""
+        if self.pos_noise > 0.0:
+            sh = sv = self.pos_noise
+        else:
+            sh, sv = fix.h_acc_m, fix.v_acc_m
+        if not -_INF < fix.x_m + fix.y_m + fix.z_m + fix.timestamp_s + sh + sv < _INF:
+            self.refused += 1
+            return False
+        past = self._at(fix.timestamp_s - self.pos_delay_s)
+        if past is None:
+            return False
+        tm, px, py, pz, vx, vy, vz = past
+        rh = max(sh, _MIN_SIGMA) ** 2
+        rv = max(sv, _MIN_SIGMA) ** 2
+        vel = (fix.vx_m_s, fix.vy_m_s, fix.vz_m_s)
+        has_vel = -_INF < vel[0] + vel[1] + vel[2] < _INF
+        fresh_xy = now - self._t_xy <= self.timeout_s
+        fresh_z = now - self._t_zfix <= self.timeout_s
+        dx = self._correct(self._x, tm, _H_POS, fix.x_m - px, rh, fresh_xy, False)
+        dy = self._correct(self._y, tm, _H_POS, fix.y_m - py, rh, fresh_xy, False)
+        dz = self._correct(self._z, tm, _H_POS, fix.z_m - pz, rv, fresh_z, True)
+        # Validity follows the position alone: accepted velocity must not keep a gated-out position "valid".
+        if dx is not None and dy is not None:
+            self._t_xy = now
+        if dz is not None:
+            self._t_zfix = now
+        if has_vel:
+            # Sequential updates at one time: the second sees the state after the first.
+            dx = self._add(dx, self._correct(self._x, tm, _H_VEL, vel[0] - vx - _v(dx), self._r_vel))
+            dy = self._add(dy, self._correct(self._y, tm, _H_VEL, vel[1] - vy - _v(dy), self._r_vel))
+            dz = self._add(dz, self._correct(self._z, tm, _H_VEL, vel[2] - vz - _v(dz), self._r_vel))
+        self._apply(tm, dx, dy, dz)
+        return dx is not None or dy is not None or dz is not None
+
+    def fuse_baro(self, sample: BaroSample, now: float) -> bool:
+        """Fuse a barometric altitude (m above sea level; the offset to local z is learned)."""
+        if not self.use_baro:
+            return False
+        if not -_INF < sample.alt_m + sample.timestamp_s < _INF:
+            self.refused += 1
+            return False
+        past = self._at(sample.timestamp_s)
+        if past is None:
+            return False
+        tm, pz = past[0], past[3]
+        Z = self._z
+        if not self._baro_ready:
+            Z.propagate(tm, self._qa, self._qb, self._qo)
+            # The offset is whatever makes this sample agree with the current z, and as uncertain as z.
+            Z.o = sample.alt_m + pz
+            P = Z.P
+            for j in range(3):
+                P[3][j] = P[j][3] = P[0][j]
+            P[3][3] = P[0][0] + self._r_baro
+            self._baro_ready = True
+            self._t_baro = now
+            return True
+        d = self._correct(Z, tm, _H_BARO, sample.alt_m - (Z.o - pz), self._r_baro)
+        self._apply(tm, None, None, d)
+        if d is None:
+            return False
+        self._t_baro = now
+        return True
+
+    def _at(self, tm: float) -> tuple[float, ...] | None:
+        """The recorded state at time tm, interpolated; the latest if tm is newer; None if too old."""
+        h = self._hist
+        if not h:
+            return None  # nothing predicted yet: the attitude is not known, so neither is the motion
+        last = h[-1]
+        if tm >= last[0]:
+            return last
+        i = bisect_right(h, tm, key=_time)
+        if i == 0:
+            self.late += 1
+            return None
+        a, b = h[i - 1], h[i]
+        f = (tm - a[0]) / (b[0] - a[0])
+        return (tm, *(u + f * (w - u) for u, w in zip(a[1:], b[1:], strict=True)))
+
+    def _correct(self, ax: _Axis, tm: float, hrow: tuple[tuple[int, float], ...], y: float, r: float,
+                 fresh: bool = True, with_offset: bool = False) -> list[float] | None:
+        """Kalman update of one axis at time tm; a stale axis first forgets its position, ungated."""
+        ax.propagate(tm, self._qa, self._qb, self._qo)
+        if fresh:
+            d = ax.update(hrow, y, r, self.gate)
+            if d is None:
+                self.rejected += 1
+            return d
+        ax.inflate_position(max(1e4, 100.0 * y * y), with_offset and self._baro_ready)
+        return ax.update(hrow, y, r, _INF)
+
+    @staticmethod
+    def _add(a: list[float] | None, b: list[float] | None) -> list[float] | None:
+        if a is None:
+            return b
+        if b is None:
+            return a
+        return [u + w for u, w in zip(a, b, strict=True)]
+
+    def _apply(self, tm: float, dx: list[float] | None, dy: list[float] | None, dz: list[float] | None) -> None:
+        """Carry corrections found at time tm to the present state and to the history after tm."""
+        t_now = self._t
+        for ax, d in ((self._x, dx), (self._y, dy), (self._z, dz)):
+            if d is not None:
+                tau = t_now - tm
+                ax.p += d[0] + tau * d[1] - 0.5 * tau * tau * d[2]
+                ax.v += d[1] - tau * d[2]
+                ax.b += d[2]
+                if len(d) == 4:
+                    ax.o += d[3]
+        h = self._hist
+        zero = (0.0, 0.0, 0.0)
+        ex, ey, ez = dx or zero, dy or zero, dz or zero
+        # From the entry before tm (the interpolation used it) to the newest.
+        for i in range(max(0, bisect_right(h, tm, key=_time) - 1), len(h)):
+            e = h[i]
+            tau = e[0] - tm
+            c = 0.5 * tau * tau
+            h[i] = (e[0],
+                    e[1] + ex[0] + tau * ex[1] - c * ex[2], e[2] + ey[0] + tau * ey[1] - c * ey[2],
+                    e[3] + ez[0] + tau * ez[1] - c * ez[2],
+                    e[4] + ex[1] - tau * ex[2], e[5] + ey[1] - tau * ey[2], e[6] + ez[1] - tau * ez[2])
+
+    # --- output ----------------------------------------------------------------------------------
+
+    def output(self, now: float) -> LocalPosition:
+        """The estimate at ``now``: the last predicted state, carried forward by its velocity."""
+        X, Y, Z = self._x, self._y, self._z
+        tau = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.1)
+        baro_fresh = self.use_baro and now - self._t_baro <= self.timeout_s
+        return LocalPosition(
+            now,
+            X.p + X.v * tau, Y.p + Y.v * tau, Z.p + Z.v * tau,
+            X.v, Y.v, Z.v,
+            *self._acc,
+            now - self._t_xy <= self.timeout_s,
+            now - self._t_zfix <= self.timeout_s or baro_fresh,
+        )
+
+    @property
+    def accel_bias(self) -> tuple[float, float, float]:
+        """Estimated accelerometer bias in NED, m/s^2 (what the accelerometer reads too much)."""
+        return (self._x.b, self._y.b, self._z.b)
+
+    @property
+    def baro_offset(self) -> float:
+        """Baro altitude (m) at local z = 0."""
+        return self._z.o
+
+    def sigmas(self) -> tuple[float, float, float]:
+        """One-sigma position uncertainty (north, east, down) as of the last measurement."""
+        return (sqrt(self._x.P[0][0]), sqrt(self._y.P[0][0]), sqrt(self._z.P[0][0]))
+
+
+def _time(entry: tuple[float, ...]) -> float:
+    return entry[0]
+
+
+def _v(d: list[float] | None) -> float:
+    return 0.0 if d is None else d[1]

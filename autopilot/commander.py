@@ -101,6 +101,11 @@ class Commander:
         alt_hold = bool(getattr(self.mode, "altitude_hold", False))
         return VehicleStatus(now_s, self.mode.name.value, self.armed, self.landed, alt_hold, check.ok, check.reason)
 
+    def set_manual(self, manual) -> None:
+        """New stick input: counts at once for requests made before the next tick."""
+        if self._inputs is not None:
+            self._inputs = self._inputs._replace(manual=manual)
+
     def say(self, text: str) -> None:
         self.messages.append(text)
 

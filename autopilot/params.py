@@ -45,7 +45,7 @@ TABLE: tuple[Param, ...] = (
     _p("LOOP_HZ", I, 250, 50, 1000, "Hz", "Main loop rate: sensors, estimator, attitude and rate control, mixer"),
     _p("POS_LOOP_HZ", I, 50, 10, 250, "Hz", "Position controller rate; must divide LOOP_HZ"),
     # --- estimation -------------------------------------------------------------------------------
-    _p("ATT_BETA", R, 0.03, 0.0, 1.0, "rad/s", "Madgwick filter gain: weight of accel/mag correction against gyro"),
+    _p("ATT_BETA", R, 0.015, 0.0, 1.0, "rad/s", "Madgwick filter gain: weight of accel/mag correction against gyro"),
     _p("ATT_BETA_INIT", R, 2.0, 0.0, 10.0, "rad/s", "Madgwick gain for the first ATT_INIT_TIME seconds"),
     _p("ATT_INIT_TIME", R, 0.5, 0.0, 10.0, "s", "Time the initial attitude is formed from the accelerometer"),
     _p("ATT_USE_MAG", I, 1, 0, 1, "", "1: MARG Madgwick (magnetometer for heading); 0: IMU-only variant"),
@@ -87,8 +87,8 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_MAN_Y_MAX", R, 150.0, 0.0, 400.0, "deg/s", "Manual modes: yaw rate at full stick"),
     # --- position control: the paper's PIDs on position -------------------------------------------
     _p("POS_XY_P", R, 0.25, 0.0, 5.0, "rad/m", "Horizontal position P: tilt per metre of error"),
-    _p("POS_XY_I", R, 0.01, 0.0, 5.0, "rad/(m s)", "Horizontal position I"),
-    _p("POS_XY_D", R, 0.35, 0.0, 5.0, "rad/(m/s)", "Horizontal position D (on velocity)"),
+    _p("POS_XY_I", R, 0.05, 0.0, 5.0, "rad/(m s)", "Horizontal position I"),
+    _p("POS_XY_D", R, 0.45, 0.0, 5.0, "rad/(m/s)", "Horizontal position D (on velocity)"),
     _p("POS_XY_I_LIM", R, 0.1, 0.0, 1.0, "rad", "Horizontal position integrator limit (tilt)"),
     _p("POS_Z_P", R, 0.25, 0.0, 5.0, "1/m", "Altitude P: thrust fraction per metre of error"),
     _p("POS_Z_I", R, 0.08, 0.0, 5.0, "1/(m s)", "Altitude I"),

@@ -20,7 +20,7 @@ from autopilot.control.pid import PidGains
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
 from autopilot.estimation.gyro_cal import GyroCalibration
-from autopilot.estimation.linear_accel import KinematicAcceleration, remove_acceleration
+from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.position import PositionEstimator
 from autopilot.messages import (
@@ -92,7 +92,6 @@ class Vehicle:
         self.attitude_filter = Madgwick(params["ATT_BETA"], bool(params["ATT_USE_MAG"]),
                                         params["ATT_BETA_INIT"], params["ATT_INIT_TIME"],
                                         params["ATT_MAG_DECL"] * DEG)
-        self.kinematic_accel = KinematicAcceleration()
         self.position_estimator = PositionEstimator(**self._position_estimator_config())
         self.rate_control = RateController(*self._rate_gains())
         self.attitude_control = AttitudeController(*self._attitude_gains())
@@ -122,6 +121,7 @@ class Vehicle:
     # --- inputs from the edges ---
     def set_manual(self, manual: ManualControl) -> None:
         self.manual = manual
+        self.commander.set_manual(manual)
         self.bus.publish(T_MANUAL, manual)
 
     # --- parameters -> controllers: the one place units are converted ---
@@ -210,10 +210,7 @@ class Vehicle:
             ax, ay, az = imu.accel_x, imu.accel_y, imu.accel_z
             lp = self.local_position
             if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
-                a_lin = self.kinematic_accel.update(lp.vx_m_s, lp.vy_m_s, lp.vz_m_s, dt)
-                ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, a_lin)
-            else:
-                self.kinematic_accel.reset()
+                ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
             if mag is not None and f.use_mag:
                 f.update_marg(gx, gy, gz, ax, ay, az, mag.x_ga, mag.y_ga, mag.z_ga, dt)
             else:

@@ -70,33 +70,37 @@ class Takeoff(Mode):
 class Land(Mode):
     """Descend at MPC_LAND_SPEED where the vehicle is; the commander disarms once landed.
 
-    It flies without a horizontal position if it must (the position-loss failsafe lands this way),
-    keeping the vehicle level instead.
+    The altitude setpoint moves down at the landing speed but never more than ``LEAD_M`` below the
+    vehicle: on the ground that lead, and the integrator behind it, bring the thrust down, which is
+    what the land detector waits for. It flies without a horizontal position if it must (the
+    position-loss failsafe lands this way), keeping the vehicle level instead.
     """
 
     name = FlightMode.LAND
     requires_altitude = True
     allows_arming = False
 
+    LEAD_M = 1.0
+
     def __init__(self, params) -> None:
         super().__init__(params)
         self.target = (NAN, NAN, NAN)
+        self.z_m = NAN
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
-        x, y, _, yaw = hold_point(inputs)
+        x, y, z, yaw = hold_point(inputs)
         if not inputs.position.xy_valid:
             x = y = NAN
         self.target = (x, y, yaw)
+        self.z_m = z
 
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
         x, y, yaw = self.target
         v = self.p["MPC_LAND_SPEED"]
-        if math.isnan(x):
-            sp = TrajectorySetpoint(inputs.now_s, NAN, NAN, NAN, 0.0, 0.0, v, yaw)
-        else:
-            sp = TrajectorySetpoint(inputs.now_s, x, y, NAN, 0.0, 0.0, v, yaw)
-        return ModeOutput(trajectory=sp)
+        self.z_m = min(self.z_m + v * dt_s, inputs.position.z_m + self.LEAD_M)
+        # Without a position, x and y stay NaN and the zero velocity keeps the vehicle from drifting off.
+        return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, self.z_m, 0.0, 0.0, v, yaw))
 
 
 class ReturnToLaunch(Mode):
@@ -162,6 +166,7 @@ class Mission(Mode):
         self.runner = MissionRunner(trajectory_from_params(params), params["MPC_TKO_SPEED"])
         self.reached: list[int] = []  # item seqs reached, drained by whoever reports them
         self._yaw_rad = NAN
+        self._landing: Land | None = None  # a LAND item in progress
 
     def set_mission(self, mission: MissionModel) -> None:
         self.runner.load(mission)
@@ -200,5 +205,10 @@ class Mission(Mode):
             return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, pos.x_m, pos.y_m, pos.z_m,
                                                             yaw_rad=self._yaw_rad))
         if status.action is Action.LAND:
-            sp = TrajectorySetpoint(inputs.now_s, sp.x_m, sp.y_m, NAN, 0.0, 0.0, self.p["MPC_LAND_SPEED"])
+            if self._landing is None:
+                self._landing = Land(self.p)
+                self._landing.enter(inputs)
+                self._landing.target = (sp.x_m, sp.y_m, self._yaw_rad)
+            return self._landing.run(inputs, dt_s)
+        self._landing = None
         return ModeOutput(trajectory=sp._replace(yaw_rad=self._yaw_rad))

@@ -146,10 +146,10 @@ class ImuConfig(NamedTuple):
 
 
 MPU6050 = ImuConfig()
-# What is left after the usual ground calibration (PX4/QGC six-side accelerometer calibration): a few mg
-# of bias and a few tenths of a percent of scale. The gyro bias stays: the autopilot measures it at
+# What is left after a good ground calibration (PX4/QGC six-side accelerometer calibration): 1.5 mg
+# (one sigma) of bias and a few tenths of a percent of scale. The gyro bias stays: the autopilot measures it at
 # every start-up (estimation/gyro_cal.py), as the MPU-6050's turn-on bias demands.
-MPU6050_CALIBRATED = MPU6050._replace(accel_bias_mg=3.0, accel_scale_error=0.003)
+MPU6050_CALIBRATED = MPU6050._replace(accel_bias_mg=1.5, accel_scale_error=0.003)
 
 
 def noise_bandwidth_hz(config: ImuConfig) -> float:

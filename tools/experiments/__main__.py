@@ -1,0 +1,110 @@
+"""Reproduce the paper's figures 6-10: ``python -m tools.experiments --out DIR``.
+
+Writes one PNG per experiment and ``results.json`` / ``results.md``: the default table (Madgwick in the
+loop, mocap position, no wind) against the paper's figures and our thresholds, then the same
+experiments with the GPS profile and with a 3 m/s steady wind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tools.experiments import paper
+from tools.experiments.report import ResultRow, TimePanel, TrackPanel, plot_experiment, write_results
+
+WIND_NED = (0.0, 3.0, 0.0)  # 3 m/s blowing toward the east
+
+
+def _plot(flight: paper.Flight, path: Path, label: str) -> None:
+    t, s = flight.t, flight.series
+    name = flight.name
+    if name in ("position_hold", "square_trajectory"):
+        # Seed orientation: x east to the right, y north up.
+        track = TrackPanel("track (seed frame)", s["y_truth"], s["x_truth"],
+                           path_xy=None if "path" not in s else np.asarray(s["path"])[:, ::-1],
+                           estimate_x=s["y_estimate"], estimate_y=s["x_estimate"], xlabel="x (east), m",
+                           ylabel="y (north), m")
+        panels = [track,
+                  TimePanel("north", t, s["x_truth"], s["x_setpoint"], s["x_estimate"], "m"),
+                  TimePanel("east", t, s["y_truth"], s["y_setpoint"], s["y_estimate"], "m"),
+                  TimePanel("altitude", t, s["alt_truth"], None, None, "m")]
+    else:
+        unit = {"roll_rate_step": "deg/s", "roll_angle_step": "deg", "altitude_hold": "m"}[name]
+        panels = [TimePanel(name.replace("_", " "), t, s["truth"], s["setpoint"], s["estimate"], unit)]
+    plot_experiment(path, f"{name} ({label})", *panels)
+
+
+def _row(flight: paper.Flight, with_targets: bool) -> ResultRow:
+    unit, ref, must, goal = paper.TARGETS[flight.name]
+    f = flight.figures
+    row = ResultRow(
+        flight.name, f["steady_state_error"], unit, paper=ref,
+        must=must if with_targets else math.nan, goal=goal if with_targets else math.nan,
+        overshoot_pct=f.get("overshoot_pct", math.nan), rise_time_s=f.get("rise_time_s", math.nan),
+        settling_time_s=f.get("settling_time_s", math.nan), max_cross_track_m=f.get("max_cross_track_m", math.nan),
+    )
+    if flight.name == "square_trajectory":
+        row.passed = bool(row.passed and f["all_points_passed"])
+    if not with_targets:
+        row.passed = None if False else row.passed
+    return row
+
+
+def run(out: Path, seed: int = 0, quiet: bool = False) -> list[ResultRow]:
+    out.mkdir(parents=True, exist_ok=True)
+    say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
+    rows: list[ResultRow] = []
+    extra: dict[str, list[dict]] = {}
+    variants = [("mocap, no wind", "mocap", (0.0, 0.0, 0.0), ""),
+                ("gps, no wind", "gps", (0.0, 0.0, 0.0), "_gps"),
+                ("mocap, 3 m/s wind", "mocap", WIND_NED, "_wind")]
+    for label, profile, wind, suffix in variants:
+        table = []
+        for name, fly in paper.EXPERIMENTS.items():
+            start = time.perf_counter()
+            flight = fly(seed=seed, profile=profile, wind=wind)
+            _plot(flight, out / f"{name}{suffix}.png", label)
+            row = _row(flight, with_targets=not suffix)
+            say(f"{label:18} {name:18} error {row.steady_state_error:.3f} {row.unit}"
+                f"  ({time.perf_counter() - start:.1f} s)")
+            if suffix:
+                d = row.as_dict()
+                for k in ("must", "goal", "pass"):
+                    d.pop(k)
+                if name == "square_trajectory":
+                    d["all_points_passed"] = bool(flight.figures["all_points_passed"])
+                table.append(d)
+            else:
+                rows.append(row)
+                if name == "square_trajectory":
+                    extra.setdefault("square trajectory details (mocap, no wind)", []).append(
+                        {k: flight.figures[k] for k in ("max_cross_track_m", "rms_cross_track_m", "final_hold_error_m",
+                                                        "mission_time_s", "all_points_passed")})
+        if suffix:
+            extra[f"{label} (no thresholds yet)"] = table
+    md = write_results(out, rows, extra)
+    say(f"wrote {md}")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tools.experiments", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True, help="directory for the plots and results")
+    parser.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    args = parser.parse_args(argv)
+    rows = run(args.out, args.seed)
+    failed = [r.experiment for r in rows if not r.passed]
+    if failed:
+        print(f"experiments: above the 'must' threshold: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

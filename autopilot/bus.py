@@ -25,10 +25,20 @@ class Bus:
         return self._latest.get(topic, default)
 
     def subscribe(self, topic: str, callback: Callback) -> Callable[[], None]:
-        """Call ``callback(message)`` on every publish; returns a function that unsubscribes."""
-        callbacks = self._subscribers.setdefault(topic, [])
-        callbacks.append(callback)
-        return lambda: callbacks.remove(callback)
+        """Call ``callback(message)`` on every publish; returns a function that unsubscribes.
+
+        The subscriber lists are replaced, never changed in place, so a callback may subscribe or
+        unsubscribe during a publish without making the others miss that message.
+        """
+        self._subscribers[topic] = [*self._subscribers.get(topic, ()), callback]
+
+        def unsubscribe() -> None:
+            callbacks = list(self._subscribers.get(topic, ()))
+            if callback in callbacks:
+                callbacks.remove(callback)
+                self._subscribers[topic] = callbacks
+
+        return unsubscribe
 
     def topics(self) -> list[str]:
         return sorted(self._latest)

@@ -86,14 +86,40 @@ def cmd_sil(args) -> int:
             f"mode {sil.vehicle.commander.mode.name.value}")
         return EXIT_OK
     say(f"simulated quadrotor running at {'max' if math.isinf(args.speed) else args.speed} x real time; Ctrl-C stops")
+    if not args.quiet:
+        sil.services.append(_StatusPrinter(sil, every_s=5.0))
     try:
-        if math.isinf(args.speed):
-            sil.run_for(args.duration if args.duration is not None else math.inf)
+        if math.isinf(args.speed) and args.duration is not None:
+            sil.run_for(args.duration)
+        elif math.isinf(args.speed):
+            while True:
+                sil.step()
         else:
             sil.run_paced(args.duration, args.speed)
     except KeyboardInterrupt:
         pass
     return EXIT_OK
+
+
+class _StatusPrinter:
+    """One line every ``every_s`` simulated seconds: what the vehicle is doing."""
+
+    def __init__(self, sil, every_s: float) -> None:
+        self.sil, self.every_s, self.next_s = sil, every_s, 0.0
+
+    def __call__(self, now_s: float) -> None:
+        if now_s < self.next_s:
+            return
+        self.next_s = now_s + self.every_s
+        c, t = self.sil.vehicle.commander, self.sil.truth
+        status = c.status(now_s)
+        ready = "ready to arm" if status.prearm_ok else status.prearm_reason
+        print(f"[{now_s:7.1f}s] {status.mode:10} {'ARMED' if status.armed else 'disarmed'} "
+              f"{'landed' if status.landed else 'flying'}  N {t.x_m:6.2f} E {t.y_m:6.2f} alt {-t.z_m:5.2f} m  {ready}",
+              flush=True)
+        for text in c.messages:
+            print(f"[{now_s:7.1f}s] {text}", flush=True)
+        c.messages.clear()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ modes move it, and ``status()`` always tells the truth.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -84,7 +85,8 @@ class Commander:
         self.home: tuple[float, float, float] | None = None
         self.health = Health()
         self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"])
-        self.messages: list[str] = []  # announcements for the operator (STATUSTEXT), drained by the caller
+        # Announcements for the operator (STATUSTEXT), drained by the caller; bounded if nobody does.
+        self.messages: deque[str] = deque(maxlen=100)
         self._inputs: ModeInputs | None = None
         self._entered = False
         self._landed_since_s = NAN
@@ -135,7 +137,8 @@ class Commander:
         if self._inputs is not None:
             pos = self._inputs.position
             self.home = (pos.x_m, pos.y_m, pos.z_m)
-            self.mode.enter(self._inputs_with_home())
+            self._inputs = self._inputs._replace(home=self.home)
+            self.mode.enter(self._inputs)
         self.say("Armed")
         return OK
 
@@ -197,34 +200,36 @@ class Commander:
         return OK
 
     # --- the tick ---
-    def update(self, inputs: ModeInputs, thrust: float, dt_s: float) -> ModeOutput | None:
-        """Run the failsafes, the land detector and the current mode. None while disarmed."""
-        speed = math.hypot(inputs.position.vx_m_s, inputs.position.vy_m_s)
-        self.landed = self.land_detector.update(
-            inputs.now_s, self.armed, thrust, self.p["MPC_THR_HOVER"], inputs.position.vz_m_s, speed
+    def update(self, now_s: float, attitude, position, manual, thrust: float, dt_s: float) -> ModeOutput | None:
+        """Run the land detector, the failsafes and the current mode. None while disarmed.
+
+        ``thrust`` is the collective thrust the cascade commanded last tick (the land detector's clue).
+        """
+        speed = math.hypot(position.vx_m_s, position.vy_m_s)
+        self.landed = landed = self.land_detector.update(
+            now_s, self.armed, thrust, self.p["MPC_THR_HOVER"], position.vz_m_s, speed
         )
-        self._inputs = inputs = inputs._replace(landed=self.landed)
-        inputs = self._inputs_with_home()
+        home = self.home if self.home is not None else (position.x_m, position.y_m, position.z_m)
+        self._inputs = inputs = ModeInputs(now_s, attitude, position, manual, home, landed)
         if not self._entered:
             self.mode.enter(inputs)
             self._entered = True
         if not self.armed:
             return None
-        self._auto_disarm(inputs.now_s)
+        self._auto_disarm(now_s)
         if not self.armed:
             return None
         self._failsafes(inputs)
         if self.mode.done and self.mode.next_mode is not None:
-            self._switch(self.modes[self.mode.next_mode])
-        return self.mode.run(self._inputs_with_home(), dt_s)
+            finished = self.mode
+            self._switch(self.modes[finished.next_mode])
+            if finished.handover is not None:
+                # The next mode carries on from the point the finished one aimed at, not from where the
+                # vehicle was when it was declared done (take-off: REACHED_M short; RTL: still moving).
+                self.mode.set_target(*finished.handover)  # type: ignore[attr-defined]
+        return self.mode.run(inputs, dt_s)
 
     # --- internals ---
-    def _inputs_with_home(self) -> ModeInputs:
-        i = self._inputs
-        if self.home is None:
-            return i._replace(home=(i.position.x_m, i.position.y_m, i.position.z_m))
-        return i._replace(home=self.home)
-
     def _can_enter(self, mode: Mode, inputs: ModeInputs) -> Result:
         for check, reason, temporary in ENTRY_RULES:
             if not check(self, mode, inputs):
@@ -234,7 +239,7 @@ class Commander:
     def _switch(self, mode: Mode) -> None:
         self.mode.exit()
         self.mode = mode
-        mode.enter(self._inputs_with_home())
+        mode.enter(self._inputs)
         self.say(f"Mode {mode.name.value}")
 
     def _disarm(self, why: str) -> None:
@@ -256,7 +261,7 @@ class Commander:
                 self._took_off = False
         else:
             delay = self.p["COM_DISARM_PRFLT"]
-            if delay > 0 and now_s - self._armed_since_s >= delay and self.mode.name is not FlightMode.TAKEOFF:
+            if delay > 0 and now_s - self._armed_since_s >= delay:
                 self._disarm("Disarmed: no takeoff")
 
     def _failsafes(self, inputs: ModeInputs) -> None:

@@ -195,9 +195,10 @@ class Params:
         changed = {n: v for n, v in checked.items() if self._values[n] != v}
         if not changed:
             return
-        self._values.update(changed)
         if self.path is not None:
-            self.save(self.path)
+            # Persist first: if the disk refuses, memory (and so the controllers) keep the old values.
+            self._write(self.path, {**self._values, **changed})
+        self._values.update(changed)
         for name, value in changed.items():
             for listener in list(self._listeners):
                 listener(name, value)
@@ -207,9 +208,12 @@ class Params:
 
     # --- files ---
     def save(self, path: str | os.PathLike, sysid: int = 1, compid: int = 1) -> None:
+        self._write(Path(path), self._values, sysid, compid)
+
+    def _write(self, path: Path, values: dict[str, float], sysid: int = 1, compid: int = 1) -> None:
         lines = ["# Onboard parameters", "#", "# Vehicle-Id Component-Id Name Value Type"]
         for p in self.table:
-            value = self._values[p.name]
+            value = values[p.name]
             text = str(int(value)) if p.type == INT32 else repr(float(value))
             lines.append(f"{sysid}\t{compid}\t{p.name}\t{text}\t{MAV_PARAM_TYPE[p.type]}")
         atomic_write_text(Path(path), "\n".join(lines) + "\n")

@@ -38,7 +38,6 @@ from autopilot.messages import (
     TorqueSetpoint,
     TrajectorySetpoint,
 )
-from autopilot.modes import ModeInputs
 
 DEG = math.pi / 180.0
 
@@ -171,8 +170,7 @@ class Vehicle:
         dt = self._estimate(now_s, readings)
         att, pos = self.attitude, self.local_position
         if att is not None:
-            inputs = ModeInputs(now_s, att, pos, self.manual, (0.0, 0.0, 0.0), self.commander.landed)
-            demand = self.commander.update(inputs, self._thrust, dt)
+            demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, dt)
         else:
             demand = None
         self._on_mode_or_arming_change()
@@ -237,10 +235,16 @@ class Vehicle:
         return dt
 
     def _on_mode_or_arming_change(self) -> None:
+        """Reset the controllers on arming, disarming and while on the ground; on a mode change in the
+        air only the horizontal position controller: the altitude and rate integrators hold the trim
+        (hover thrust, a CG offset) that the next mode needs as much (resetting them sagged 0.1 m)."""
         c = self.commander
-        if c.mode is not self._mode or c.armed != self._armed:
-            self._mode, self._armed = c.mode, c.armed
+        if c.armed != self._armed or (c.landed and c.mode is not self._mode):
             self.reset_controllers()
+        elif c.mode is not self._mode:
+            self.position_control.reset()
+            self._tilt_sp = (0.0, 0.0)
+        self._mode, self._armed = c.mode, c.armed
 
     def reset_controllers(self) -> None:
         self.rate_control.reset()

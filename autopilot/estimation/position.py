@@ -81,38 +81,55 @@ class _Axis:
         self.t_cov = t
         P = self.P
         c = -0.5 * T * T
-        # F acts on p and v only: p += T v - T^2/2 b, v -= T b. Rows first, then columns.
+        # F acts on p and v only: p += T v - T^2/2 b, v -= T b; F P F^T written out on the symmetric
+        # entries (this runs three times per fix, so the loops are unrolled).
         r0, r1, r2 = P[0], P[1], P[2]
-        P[0] = [a + T * b_ + c * d for a, b_, d in zip(r0, r1, r2, strict=True)]
-        P[1] = [b_ - T * d for b_, d in zip(r1, r2, strict=True)]
-        for row in P:
-            row[0], row[1] = row[0] + T * row[1] + c * row[2], row[1] - T * row[2]
+        p00, p01, p02, p11, p12, p22 = r0[0], r0[1], r0[2], r1[1], r1[2], r2[2]
+        a00 = p00 + T * p01 + c * p02
+        a01 = p01 + T * p11 + c * p12
+        a02 = p02 + T * p12 + c * p22
+        a11 = p11 - T * p12
+        a12 = p12 - T * p22
         T2 = T * T
         T3 = T2 * T
-        P[0][0] += qa * T3 / 3.0 + qb * T3 * T2 / 20.0
-        pv = qa * T2 / 2.0 + qb * T2 * T2 / 8.0
-        P[0][1] += pv
-        P[1][0] += pv
-        P[0][2] -= qb * T3 / 6.0
-        P[2][0] -= qb * T3 / 6.0
-        P[1][1] += qa * T + qb * T3 / 3.0
-        P[1][2] -= qb * T2 / 2.0
-        P[2][1] -= qb * T2 / 2.0
-        P[2][2] += qb * T
+        n00 = a00 + T * a01 + c * a02 + qa * T3 / 3.0 + qb * T3 * T2 / 20.0
+        n01 = a01 - T * a02 + qa * T2 / 2.0 + qb * T2 * T2 / 8.0
+        n02 = a02 - qb * T3 / 6.0
+        n11 = a11 - T * a12 + qa * T + qb * T3 / 3.0
+        n12 = a12 - qb * T2 / 2.0
+        n22 = p22 + qb * T
+        r0[0], r0[1], r0[2] = n00, n01, n02
+        r1[0], r1[1], r1[2] = n01, n11, n12
+        r2[0], r2[1], r2[2] = n02, n12, n22
         if len(P) == 4:
-            P[3][3] += qo * T
+            r3 = P[3]
+            p03, p13, p23 = r3[0], r3[1], r3[2]
+            a13 = p13 - T * p23
+            n03 = p03 + T * p13 + c * p23
+            r3[0] = r0[3] = n03
+            r3[1] = r1[3] = a13
+            r3[3] += qo * T
 
     def update(self, h: tuple[tuple[int, float], ...], y: float, r: float, gate: float) -> list[float] | None:
         """Scalar Kalman update: measurement row h as (index, coefficient) pairs, innovation y, noise
         variance r. Returns the state correction, or None (and no change) when y is beyond ``gate`` sigmas.
         """
         P = self.P
-        ph = [sum([row[j] * c for j, c in h]) for row in P]
-        s = sum([ph[j] * c for j, c in h]) + r
+        if len(h) == 1 and h[0][1] == 1.0:
+            # One state measured directly (position or velocity): P h is a column, h P h^T one entry.
+            j = h[0][0]
+            ph = [row[j] for row in P]
+            s = ph[j] + r
+        else:
+            ph = [sum([row[j] * c for j, c in h]) for row in P]
+            s = sum([ph[j] * c for j, c in h]) + r
         if y * y > gate * gate * s:
             return None
-        k = [v / s for v in ph]
-        self.P = [[a - ki * b_ for a, b_ in zip(row, ph, strict=True)] for row, ki in zip(P, k, strict=True)]
+        inv = 1.0 / s
+        k = [v * inv for v in ph]
+        for row, ki in zip(P, k, strict=True):
+            for j, b_ in enumerate(ph):
+                row[j] -= ki * b_
         return [ki * y for ki in k]
 
     def inflate_position(self, var: float, with_offset: bool) -> None:

@@ -26,8 +26,8 @@ class VerticalRamp:
 
     def update(self, target_z_m: float, speed_m_s: float, dt_s: float) -> tuple[float, float]:
         """The next (z, vz) toward target_z_m."""
-        step = speed_m_s * dt_s
         dz = target_z_m - self.z_m
+        step = speed_m_s * dt_s
         if abs(dz) <= step:
             self.z_m = target_z_m
             return self.z_m, 0.0
@@ -64,6 +64,7 @@ class Takeoff(Mode):
         z, vz = self.ramp.update(z_target, self.p["MPC_TKO_SPEED"], dt_s)
         if vz == 0.0 and abs(inputs.position.z_m - z_target) < self.REACHED_M:
             self.done = True
+            self.handover = self.target
         return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, z, 0.0, 0.0, vz, yaw))
 
 
@@ -94,6 +95,11 @@ class Land(Mode):
             x = y = NAN
         self.target = (x, y, yaw)
         self.z_m = z
+
+    def set_target(self, x_m: float, y_m: float, z_m: float = NAN, yaw_rad: float = NAN) -> None:
+        """Land at (x, y) instead of where the mode began; z is the landing's own business."""
+        _, _, yaw = self.target
+        self.target = (x_m, y_m, yaw_rad if math.isfinite(yaw_rad) else yaw)
 
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
         x, y, yaw = self.target
@@ -146,6 +152,7 @@ class ReturnToLaunch(Mode):
                 self.phase, self.arrived_s = "delay", inputs.now_s
             if inputs.now_s - self.arrived_s >= self.p["RTL_LAND_DELAY"]:
                 self.done = True
+                self.handover = (inputs.home[0], inputs.home[1], NAN, self.yaw_rad)
         return ModeOutput(trajectory=sp._replace(yaw_rad=self.yaw_rad))
 
 

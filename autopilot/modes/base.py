@@ -65,9 +65,11 @@ class Mode:
         self.p = params
         self.done = False  # set when an automatic mode has finished its job
         self.next_mode: FlightMode | None = None  # where the commander goes when done
+        self.handover: tuple[float, float, float, float] | None = None  # (x, y, z, yaw) for next_mode
 
     def enter(self, inputs: ModeInputs) -> None:
         self.done = False
+        self.handover = None
 
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
         raise NotImplementedError

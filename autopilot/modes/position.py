@@ -101,22 +101,35 @@ class Offboard(Mode):
         self.setpoint: TrajectorySetpoint | AttitudeSetpoint | RateSetpoint | None = None
         self.setpoint_time_s = NAN
         self._hold: TrajectorySetpoint | None = None
+        self._z_now_m = NAN
+        self._hold_z_m = NAN
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
         x, y, z, yaw = hold_point(inputs)
         self._hold = TrajectorySetpoint(inputs.now_s, x, y, z, yaw_rad=yaw)
+        self._z_now_m = self._hold_z_m = z
 
     def set_setpoint(self, setpoint, now_s: float) -> None:
+        """The latest external setpoint. An attitude or rate setpoint with NaN thrust asks for altitude
+        hold: the altitude held is the one the vehicle had when such setpoints began."""
+        if not isinstance(setpoint, TrajectorySetpoint) and math.isnan(setpoint.thrust):
+            previous = self.setpoint
+            if previous is None or isinstance(previous, TrajectorySetpoint) or not math.isnan(previous.thrust):
+                self._hold_z_m = self._z_now_m
         self.setpoint = setpoint
         self.setpoint_time_s = now_s
 
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
+        self._z_now_m = inputs.position.z_m
         sp = self.setpoint
         if isinstance(sp, TrajectorySetpoint):
             return ModeOutput(trajectory=sp)
+        altitude = None
+        if sp is not None and math.isnan(sp.thrust):
+            altitude = TrajectorySetpoint(inputs.now_s, z_m=self._hold_z_m, vz_m_s=0.0)
         if isinstance(sp, AttitudeSetpoint):
-            return ModeOutput(attitude=sp)
+            return ModeOutput(trajectory=altitude, attitude=sp)
         if isinstance(sp, RateSetpoint):
-            return ModeOutput(rate=sp)
+            return ModeOutput(trajectory=altitude, rate=sp)
         return ModeOutput(trajectory=self._hold)

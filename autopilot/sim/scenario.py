@@ -95,7 +95,7 @@ def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], N
     c = v.commander
 
     def fail(step: Step, why: str):
-        raise ScenarioError(f"{name}:{step.line}: {step.verb} {' '.join(step.args)}: {why}".replace("  ", " "))
+        raise ScenarioError(f"{name}:{step.line}: {' '.join((step.verb, *step.args))}: {why}")
 
     def check(step: Step, result) -> None:
         if not result.ok:

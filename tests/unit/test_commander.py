@@ -1,0 +1,371 @@
+"""The commander driven with synthetic inputs: pre-arm checks, mode entry rules, take-off, landing,
+auto-disarm and failsafes. A kinematic 'vehicle' follows the z setpoint where a flight is needed."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.commander import Commander, Health
+from autopilot.messages import AttitudeEstimate, LocalPosition, ManualControl
+from autopilot.modes import FlightMode
+from autopilot.navigation.mission import Command, Mission, MissionItem
+from autopilot.params import Params
+
+DT = 1.0 / 64  # exact in binary, so elapsed times compare exactly
+HOVER = Params()["MPC_THR_HOVER"]
+M = FlightMode
+
+
+class Rig:
+    """A Commander with healthy sensors, and a vehicle state the test moves by hand or by setpoint."""
+
+    def __init__(self, **param_values) -> None:
+        self.params = Params()
+        self.params.set_many(param_values)
+        self.c = Commander(self.params)
+        self.c.health = Health(attitude_ok=True, imu_ok=True)
+        self.t = 0.0
+        self.x = self.y = self.z = self.vz = 0.0
+        self.xy_valid = self.z_valid = True
+        self.manual: ManualControl | None = None
+        self.stick_time_fresh = True  # re-stamp the sticks every tick, as a transmitter does
+        self.thrust = 0.0
+        self.out = None
+
+    def tick_inputs(self) -> tuple[AttitudeEstimate, LocalPosition, ManualControl | None]:
+        att = AttitudeEstimate(self.t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        pos = LocalPosition(self.t, self.x, self.y, self.z, 0.0, 0.0, self.vz, xy_valid=self.xy_valid,
+                            z_valid=self.z_valid)
+        if self.manual is not None and self.stick_time_fresh:
+            self.manual = self.manual._replace(timestamp_s=self.t)
+        return att, pos, self.manual
+
+    def tick(self, follow: bool = False):
+        """One update; with ``follow`` the vehicle flies the z setpoint it is given (on the ground at z = 0)."""
+        self.out = out = self.c.update(self.t, *self.tick_inputs(), self.thrust, DT)
+        if follow:
+            traj = out.trajectory if out is not None else None
+            if traj is not None and math.isfinite(traj.z_m):
+                self.vz = (min(traj.z_m, 0.0) - self.z) / DT
+                self.z = min(traj.z_m, 0.0)
+            else:
+                self.vz = 0.0
+            on_ground = self.z >= 0.0
+            # On the ground the controller winds thrust down; in the air it hovers.
+            self.thrust = 0.1 if on_ground else HOVER
+            if on_ground:
+                self.vz = 0.0
+        self.t += DT
+        return out
+
+    def run(self, seconds: float, follow: bool = False, until=None) -> bool:
+        for _ in range(round(seconds / DT)):
+            if until is not None and until():
+                return True
+            self.tick(follow)
+        return until() if until is not None else True
+
+    def fly_to_hold(self, altitude_m: float = 1.5) -> None:
+        """Arm, take off and wait until the finished take-off hands over to HOLD."""
+        self.tick()
+        assert self.c.arm().ok
+        assert self.c.takeoff(altitude_m).ok
+        assert self.run(10.0, follow=True, until=lambda: self.c.mode.name is M.HOLD)
+        assert not self.c.landed
+
+
+# --- pre-arm checks -----------------------------------------------------------------------------------
+
+
+def test_nothing_is_possible_before_the_first_estimate():
+    c = Commander(Params())
+    r = c.arm()
+    assert (r.ok, r.temporary) == (False, True)
+    assert "no sensor data" in r.reason
+    r = c.set_mode(M.STABILIZED)
+    assert not r.ok and "not ready" in r.reason
+    assert not c.armed
+
+
+@pytest.mark.parametrize(
+    ("health", "words"),
+    [
+        (Health(attitude_ok=True, imu_ok=False, reason="no samples"), "Preflight Fail: IMU no samples"),
+        (Health(attitude_ok=False, imu_ok=True, reason="gyro calibrating"),
+         "Preflight Fail: attitude gyro calibrating"),
+        (Health(), "Preflight Fail: IMU not healthy"),
+    ],
+)
+def test_unhealthy_sensors_refuse_arming_with_the_reason(health, words):
+    rig = Rig()
+    rig.c.health = health
+    rig.tick()
+    r = rig.c.arm()
+    assert not r.ok and r.reason == words and r.temporary
+    assert not rig.c.armed
+    status = rig.c.status(rig.t)
+    assert (status.prearm_ok, status.prearm_reason) == (False, words)
+
+
+def test_hold_needs_a_position_to_arm():
+    rig = Rig()
+    rig.xy_valid = False
+    rig.tick()
+    r = rig.c.arm()
+    assert not r.ok and r.reason == "Preflight Fail: HOLD: no valid position estimate"
+    rig.xy_valid = True
+    rig.tick()
+    assert rig.c.arm().ok
+
+
+def test_arming_is_not_allowed_in_land():
+    rig = Rig()
+    rig.tick()
+    assert rig.c.set_mode(M.LAND).ok
+    r = rig.c.arm()
+    assert not r.ok and "arming not allowed in LAND" in r.reason and not r.temporary
+
+
+def test_manual_throttle_modes_need_the_throttle_low_to_arm():
+    rig = Rig()
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
+    rig.tick()
+    assert rig.c.set_mode(M.STABILIZED).ok
+    r = rig.c.arm()
+    assert not r.ok and r.reason == "Preflight Fail: throttle not low"
+    rig.manual = rig.manual._replace(throttle=0.0)
+    rig.tick()
+    assert rig.c.arm().ok
+
+
+def test_force_arm_skips_the_checks():
+    rig = Rig()
+    rig.c.health = Health()
+    rig.tick()
+    assert not rig.c.arm().ok
+    assert rig.c.arm(force=True).ok and rig.c.armed
+
+
+def test_arming_sets_home_and_announces():
+    rig = Rig()
+    rig.x, rig.y, rig.z = 3.0, -1.0, -0.2
+    rig.tick()
+    assert rig.c.arm().ok
+    assert rig.c.home == (3.0, -1.0, -0.2)
+    assert "Armed" in rig.c.messages
+    status = rig.c.status(rig.t)
+    assert status.armed and status.landed and status.mode == "HOLD" and status.prearm_ok
+    assert rig.c.arm().ok  # arming again is not an error
+
+
+def test_disarm_on_the_ground_but_not_in_flight_unless_forced():
+    rig = Rig()
+    rig.fly_to_hold()
+    r = rig.c.disarm()
+    assert not r.ok and "in flight" in r.reason and rig.c.armed
+    assert rig.c.disarm(force=True).ok and not rig.c.armed
+    assert rig.tick() is None  # disarmed: no demand on the cascade
+
+
+# --- mode entry rules ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("mode", "setup", "reason", "temporary"),
+    [
+        (M.POSITION, {"xy_valid": False}, "POSITION: no valid position estimate", True),
+        (M.HOLD, {"xy_valid": False}, "HOLD: no valid position estimate", True),
+        (M.ALTITUDE, {"z_valid": False}, "ALTITUDE: no valid altitude estimate", True),
+        (M.OFFBOARD, {"z_valid": False}, "OFFBOARD: no valid altitude estimate", True),
+        (M.STABILIZED, {}, "STABILIZED: no stick input (MANUAL_CONTROL)", True),
+        (M.ACRO, {}, "ACRO: no stick input (MANUAL_CONTROL)", True),
+        (M.MISSION, {}, "MISSION: no mission uploaded", False),
+        (M.TAKEOFF, {}, "TAKEOFF: takeoff needs the vehicle armed and on the ground", False),
+    ],
+)
+def test_entry_rules_refuse_with_reason(mode, setup, reason, temporary):
+    rig = Rig()
+    rig.tick()
+    start = M.ALTITUDE if mode is M.HOLD else M.HOLD  # asking for the present mode is always fine
+    assert rig.c.set_mode(start).ok
+    for k, v in setup.items():
+        setattr(rig, k, v)
+    rig.tick()
+    r = rig.c.set_mode(mode)
+    assert (r.ok, r.reason, r.temporary) == (False, reason, temporary)
+    assert rig.c.mode.name is start
+
+
+def test_stale_sticks_do_not_count():
+    rig = Rig()
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.0)
+    rig.stick_time_fresh = False
+    rig.run(1.5)
+    assert not rig.c.set_mode(M.STABILIZED).ok
+
+
+def test_sticks_count_at_once_for_the_next_request():
+    rig = Rig()
+    rig.tick()
+    assert not rig.c.set_mode(M.ACRO).ok
+    rig.c.set_manual(ManualControl(rig.t, 0.0, 0.0, 0.0, 0.0))
+    assert rig.c.set_mode(M.ACRO).ok
+    assert rig.c.status(rig.t).mode == "ACRO"
+    assert "Mode ACRO" in rig.c.messages
+
+
+def test_mission_mode_needs_an_uploaded_mission():
+    rig = Rig()
+    rig.tick()
+    rig.c.modes[M.MISSION].set_mission(Mission([MissionItem(0, Command.WAYPOINT, 1.0, 0.0, -2.0)]))
+    assert rig.c.set_mode(M.MISSION).ok
+
+
+def test_altitude_hold_switch_only_in_stick_modes():
+    rig = Rig()
+    rig.tick()
+    r = rig.c.set_altitude_hold(True)
+    assert not r.ok and "not HOLD" in r.reason
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.0)
+    rig.tick()
+    assert rig.c.set_mode(M.STABILIZED).ok
+    rig.z_valid = False
+    rig.tick()
+    assert not rig.c.set_altitude_hold(True).ok
+    rig.z_valid = True
+    rig.tick()
+    assert rig.c.set_altitude_hold(True).ok
+    assert rig.c.status(rig.t).altitude_hold
+    assert not rig.c.mode.manual_throttle
+
+
+# --- take-off, goto, landing ------------------------------------------------------------------------------
+
+
+def test_takeoff_needs_armed_and_landed():
+    rig = Rig()
+    rig.tick()
+    r = rig.c.takeoff(1.5)
+    assert not r.ok and "armed and on the ground" in r.reason and not r.temporary
+    assert rig.c.mode.name is M.HOLD
+    rig.fly_to_hold()
+    r = rig.c.takeoff(3.0)
+    assert not r.ok and "on the ground" in r.reason
+    assert rig.c.mode.name is M.HOLD
+
+
+def test_takeoff_refuses_a_non_positive_altitude():
+    rig = Rig()
+    rig.tick()
+    rig.c.arm()
+    for alt in (0.0, -2.0):
+        r = rig.c.takeoff(alt)
+        assert not r.ok and "positive" in r.reason
+    assert rig.c.mode.name is M.HOLD
+
+
+@pytest.mark.parametrize(("altitude", "expected_z"), [(1.5, -1.5), (math.nan, -2.5)])
+def test_takeoff_climbs_to_the_altitude_above_home_then_holds(altitude, expected_z):
+    rig = Rig()
+    rig.fly_to_hold(altitude)
+    assert rig.z == pytest.approx(expected_z, abs=0.15)
+    assert list(rig.c.messages)[-2:] == ["Mode TAKEOFF", "Mode HOLD"]
+    out = rig.tick(follow=True)
+    assert out.trajectory.z_m == pytest.approx(rig.z, abs=0.01)
+
+
+def test_goto_needs_flight_and_finite_targets():
+    rig = Rig()
+    rig.tick()
+    rig.c.arm()
+    assert not rig.c.goto(1.0, 2.0, -2.0).ok  # armed but on the ground
+    rig.fly_to_hold()
+    assert not rig.c.goto(math.inf, 0.0, -2.0).ok
+    assert rig.c.goto(1.0, 2.0, math.nan).ok
+    out = rig.tick()
+    sp = out.trajectory
+    assert (sp.x_m, sp.y_m) == (1.0, 2.0)
+    assert sp.z_m == pytest.approx(-1.5, abs=0.15)  # NaN keeps the held altitude
+
+
+def test_landing_then_auto_disarm_after_com_disarm_land():
+    rig = Rig(COM_DISARM_LAND=2.0, LNDMC_TRIG_TIME=1.0)
+    rig.fly_to_hold()
+    assert rig.c.set_mode(M.LAND).ok
+    assert rig.run(10.0, follow=True, until=lambda: rig.c.landed)
+    t_landed = rig.t
+    assert rig.c.armed
+    assert rig.run(3.0, follow=True, until=lambda: not rig.c.armed)
+    assert rig.t - t_landed == pytest.approx(2.0, abs=2 * DT)
+    assert rig.c.messages[-1] == "Disarmed: landed"
+    assert rig.tick() is None
+
+
+def test_auto_disarm_when_armed_on_the_ground_without_taking_off():
+    rig = Rig(COM_DISARM_PRFLT=5.0)
+    rig.tick()
+    rig.c.arm()
+    t_armed = rig.t
+    assert rig.run(6.0, until=lambda: not rig.c.armed)
+    assert rig.t - t_armed == pytest.approx(5.0, abs=2 * DT)
+    assert rig.c.messages[-1] == "Disarmed: no takeoff"
+
+
+def test_preflight_disarm_zero_means_never():
+    rig = Rig(COM_DISARM_PRFLT=0.0)
+    rig.tick()
+    rig.c.arm()
+    rig.run(15.0)
+    assert rig.c.armed
+
+
+# --- failsafes --------------------------------------------------------------------------------------------
+
+
+def test_position_loss_in_flight_lands_blind():
+    rig = Rig()
+    rig.fly_to_hold()
+    rig.xy_valid = False
+    out = rig.tick(follow=True)
+    assert rig.c.mode.name is M.LAND
+    assert "Failsafe: position lost, landing" in rig.c.messages
+    assert math.isnan(out.trajectory.x_m) and math.isnan(out.trajectory.y_m)
+    assert out.trajectory.vz_m_s > 0  # descending (NED)
+
+
+def test_stick_loss_in_flight_falls_back_to_hold():
+    rig = Rig()
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
+    rig.fly_to_hold()
+    assert rig.c.set_mode(M.STABILIZED).ok
+    rig.run(2.0)
+    assert rig.c.mode.name is M.STABILIZED  # fresh sticks: nothing happens
+    rig.stick_time_fresh = False
+    assert rig.run(2.0, until=lambda: rig.c.mode.name is not M.STABILIZED)
+    assert rig.c.mode.name is M.HOLD
+    assert "Failsafe: stick input lost, HOLD" in rig.c.messages
+
+
+def test_stick_loss_without_position_lands():
+    rig = Rig()
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
+    rig.fly_to_hold()
+    assert rig.c.set_mode(M.STABILIZED).ok
+    rig.xy_valid = False
+    rig.stick_time_fresh = False
+    assert rig.run(2.0, until=lambda: rig.c.mode.name is not M.STABILIZED)
+    assert rig.c.mode.name is M.LAND
+    assert "Failsafe: stick input lost, LAND" in rig.c.messages
+
+
+def test_stick_loss_on_the_ground_is_no_failsafe():
+    rig = Rig()
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.0)
+    rig.tick()
+    assert rig.c.set_mode(M.STABILIZED).ok
+    assert rig.c.arm().ok
+    rig.stick_time_fresh = False
+    rig.run(2.0)
+    assert rig.c.mode.name is M.STABILIZED

@@ -1,0 +1,166 @@
+"""The benchmark table: ``python -m tools.bench [--quick] [--repeats N]``.
+
+Four measurements, each repeated; the table gives the median over the repeats and the best repeat:
+
+1. one control step of the flight stack (``Vehicle.step`` without the simulator's sensor models) while
+   hovering in SIL, all ticks and those where the position controller is due (target median <= 20 us);
+2. the Madgwick filter against imufusion and ahrs (``tools.bench.bench_madgwick``);
+3. SIL speed: the shipped square scenario flown lockstep as ``--speed max`` does, next to JSBSim alone;
+4. the split of a SIL tick: JSBSim, sensor models, ``Vehicle.step``, the rest.
+
+The table is Markdown, on stdout; progress goes to stderr. Nothing here asserts a speed: the figures
+are for reading (tests never time anything).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import platform
+import statistics
+import sys
+import time
+
+from tools.bench import bench_madgwick, bench_sil
+
+US = 1e-3  # microseconds per nanosecond
+
+
+class Row:
+    def __init__(self, section: str, name: str, median: float, best: float, unit: str, note: str = "",
+                 digits: int = 2) -> None:
+        self.section, self.name, self.median, self.best, self.unit, self.note = section, name, median, best, unit, note
+        self.digits = digits
+
+    def cells(self) -> list[str]:
+        f = f"{{:.{self.digits}f}}"
+        return [self.section, self.name, f.format(self.median), f.format(self.best), self.unit, self.note]
+
+
+def _percentile(values, q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, round(q * (len(s) - 1)))]
+
+
+def _over_runs(per_run: list[float], higher_is_better: bool = False) -> tuple[float, float]:
+    return statistics.median(per_run), (max if higher_is_better else min)(per_run)
+
+
+def control_step_rows(runs: list[bench_sil.HoverRun], timer_ns: float) -> list[Row]:
+    def stat(select, reduce=statistics.median):
+        per_run = []
+        for r in runs:
+            values = [v for v, due, fused in zip(r.vehicle_ns, r.position_due, r.fused, strict=True)
+                      if select(due, fused)]
+            per_run.append(reduce(values) * US)
+        return _over_runs(per_run)
+
+    r0 = runs[0]
+    due_ticks = [fused for due, fused in zip(r0.position_due, r0.fused, strict=True) if due]
+    divider = round(len(r0.position_due) / max(1, len(due_ticks)))
+    fused_share = 100.0 * sum(due_ticks) / max(1, len(due_ticks))
+    return [
+        Row("1", "Vehicle.step, every tick (hover, HOLD)", *stat(lambda due, fused: True), "us/call",
+            "target <= 20 us"),
+        Row("1", f"Vehicle.step, position controller due (1 tick in {divider})", *stat(lambda due, fused: due),
+            "us/call", f"{fused_share:.0f} % of these ticks also fuse a position fix / baro sample"),
+        Row("1", "Vehicle.step, IMU (+mag) only, no position controller",
+            *stat(lambda due, fused: not due and not fused), "us/call",
+            "estimator + commander + attitude/rate cascade + mixer"),
+        Row("1", "Vehicle.step, 99th percentile, every tick",
+            *stat(lambda due, fused: True, lambda v: _percentile(v, 0.99)), "us/call", "GC and cache misses live here"),
+        Row("1", "perf_counter_ns pair (inside every figure, not subtracted)", timer_ns * US, timer_ns * US, "us"),
+    ]
+
+
+def madgwick_rows(rows) -> list[Row]:
+    out = [Row("2", f"{name} ({n} calls/pass)", med, best, "us/call", digits=3) for name, med, best, n in rows]
+    by = {name: (med, best) for name, med, best, _n in rows}
+    ours = {"IMU": by.get("ours IMU (update_imu)"), "MARG": by.get("ours MARG (update_marg)")}
+    for what, ref in (("IMU", "imufusion Ahrs.update_no_magnetometer"), ("MARG", "imufusion Ahrs.update")):
+        if ref in by and ours[what]:
+            out.append(Row("2", f"ours / imufusion, {what}", ours[what][0] / by[ref][0], ours[what][1] / by[ref][1],
+                           "x", "target <= 3x (C reference)"))
+    for what, ref in (("IMU", "ahrs Madgwick.updateIMU"), ("MARG", "ahrs Madgwick.updateMARG")):
+        if ref in by and ours[what]:
+            out.append(Row("2", f"ahrs / ours, {what}", by[ref][0] / ours[what][0], by[ref][1] / ours[what][1], "x",
+                           "how many times faster than ahrs; target >= 20x", digits=1))
+    return out
+
+
+def speed_rows(runs: list[bench_sil.SpeedRun], laps: int) -> list[Row]:
+    r0 = runs[0]
+    sil = _over_runs([r.sil_rtf for r in runs], higher_is_better=True)
+    jsb = _over_runs([r.jsbsim_rtf for r in runs], higher_is_better=True)
+    ratio = _over_runs([r.sil_rtf / r.jsbsim_rtf for r in runs], higher_is_better=True)
+    what = f"square.txt, square flown {laps}x at the default cruise, {r0.sim_s:.1f} s simulated, {r0.ticks} ticks"
+    return [
+        Row("3", f"SIL lockstep (--speed max): {what}", *sil, "x real time", "scenario.run, Sil built beforehand", 1),
+        Row("3", "JSBSimQuad.step alone, hover commands held, same ticks", *jsb, "x real time",
+            "4 physics steps (1 kHz) per 4 ms tick", 1),
+        Row("3", "SIL speed / JSBSim-alone speed", *ratio, "", "share of the SIL's time that is physics", 3),
+    ]
+
+
+def split_rows(runs: list[bench_sil.HoverRun]) -> list[Row]:
+    def mean_us(values) -> float:
+        return statistics.fmean(values) * US
+
+    parts = {
+        "JSBSim step (JSBSimQuad.step)": [mean_us(r.jsbsim_ns) for r in runs],
+        "sensor models (SensorSuite.sample)": [mean_us(r.sensors_ns) for r in runs],
+        "Vehicle.step (flight stack)": [mean_us(r.vehicle_ns) for r in runs],
+    }
+    whole = [mean_us(r.tick_ns) for r in runs]
+    rest = [w - sum(p[i] for p in parts.values()) for i, w in enumerate(whole)]
+    rows = [Row("4", name, *_over_runs(v), "us/tick", "mean per tick") for name, v in parts.items()]
+    rows.append(Row("4", "rest (services, truth publish, clock, wrapper overhead)", *_over_runs(rest), "us/tick",
+                    "mean per tick"))
+    rows.append(Row("4", "whole Sil.step", *_over_runs(whole), "us/tick", "mean per tick, hover"))
+    return rows
+
+
+def markdown(rows: list[Row]) -> str:
+    header = ["#", "measurement", "median", "best run", "unit", "note"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---", "---", "--:", "--:", "---", "---"]) + "|"]
+    lines += ["| " + " | ".join(r.cells()) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer and shorter repeats (~15 s)")
+    parser.add_argument("--repeats", type=int, help="repeats of every measurement (default 7, quick 3)")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    repeats = args.repeats or (3 if quick else 7)
+    if repeats < 1:
+        parser.error("--repeats must be at least 1")
+    hover_ticks = 500 if quick else 2500
+    laps = 1 if quick else 5  # ~60 s simulated: take-off, 5 laps of the 4 m square at 2 m/s, landing
+    flight_repeats = min(repeats, 2 if quick else 5)
+
+    def progress(text: str) -> None:
+        print(text, file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    progress(f"1, 4: hover in SIL, {repeats} x {hover_ticks} ticks ...")
+    hover = bench_sil.hover_costs(repeats, hover_ticks)
+    timer = bench_sil.timer_pair_ns()
+    progress(f"2: Madgwick, {repeats} passes ...")
+    madgwick = bench_madgwick.run(repeats=repeats, n_samples=1000 if quick else bench_madgwick.N_SAMPLES)
+    progress(f"3: square flight x{laps} and JSBSim alone, {flight_repeats} repeats ...")
+    speed = bench_sil.square_flight(flight_repeats, laps)
+
+    rows = control_step_rows(hover, timer) + madgwick_rows(madgwick) + speed_rows(speed, laps) + split_rows(hover)
+    today = datetime.date.today().isoformat()
+    cpu = platform.processor() or platform.machine()
+    print(f"Benchmarks {today}, Python {platform.python_version()}, {cpu}, {platform.system()}; "
+          f"median of {repeats} repeats ({flight_repeats} for the flights){', --quick' if quick else ''}; "
+          f"the whole run took {time.perf_counter() - t0:.0f} s.\n")
+    print(markdown(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

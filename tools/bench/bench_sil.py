@@ -1,0 +1,188 @@
+"""What a SIL tick costs, part by part, and how fast the lockstep SIL flies compared with JSBSim alone.
+
+Two measurements, both on the real ``Sil`` (seed 0, mocap profile, default parameters):
+
+``hover_costs``: the vehicle hovers at 1.5 m in HOLD; the parts of ``Sil.step`` are wrapped on the
+instance with ``perf_counter_ns`` pairs: JSBSim's step, the sensor models (``SimSensors.read``, i.e.
+``SensorSuite.sample``) and ``Vehicle.step``. The sensors are sampled just *before* the vehicle's timer
+starts and handed to it, so the ``Vehicle.step`` figure is the flight stack alone (estimators,
+commander, cascade, mixer, bus) and not the simulator's sensor models. A timer pair costs something;
+its own figure is reported, nothing is subtracted.
+
+``square_flight``: the shipped ``tools/scenarios/square.txt`` with its square repeated ``laps`` times
+(at the default cruise speed), run through ``scenario.run`` exactly as ``autopilot sil --speed max
+--scenario`` does, uninstrumented; then ``JSBSimQuad.step`` alone, hover commands held, for the same
+number of ticks. Both as real-time factors (simulated s / wall s).
+
+    python -m tools.bench          (the table; this module only measures)
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+from autopilot.messages import MotorOutputs
+from autopilot.sim import scenario
+from autopilot.sim.jsbsim_vehicle import JSBSimQuad
+from autopilot.sim.sil import Sil
+
+SQUARE = Path(__file__).resolve().parents[1] / "scenarios" / "square.txt"
+
+_ns = time.perf_counter_ns
+
+
+class HoverRun(NamedTuple):
+    """One instrumented stretch of hover; every list is per tick, nanoseconds."""
+
+    tick_ns: list[int]  # the whole Sil.step, wrappers included
+    jsbsim_ns: list[int]
+    sensors_ns: list[int]
+    vehicle_ns: list[int]
+    position_due: list[bool]  # the position controller ran in this tick's Vehicle.step
+    fused: list[bool]  # a position fix or a baro sample arrived this tick (the estimator fuses it)
+
+
+class _Probe:
+    """Wraps the parts of one Sil's step on the instance (the class is untouched) and records them."""
+
+    def __init__(self, sil: Sil) -> None:
+        self.run: HoverRun | None = None
+        vehicle, sim = sil.vehicle, sil.sim
+        read, vehicle_step, sim_step = vehicle.source.read, vehicle.step, sim.step
+        pending = [None]
+
+        class _Handed:
+            """The vehicle's sensor source: gives the readings sampled just before its timer started."""
+
+            def read(self, now_s: float):
+                return pending[0]
+
+        vehicle.source = _Handed()
+
+        def timed_vehicle_step(now_s: float):
+            r = self.run
+            t0 = _ns()
+            pending[0] = readings = read(now_s)
+            t1 = _ns()
+            due = vehicle.tick % vehicle.pos_divider == 0
+            motors = vehicle_step(now_s)
+            t2 = _ns()
+            if r is not None:
+                r.sensors_ns.append(t1 - t0)
+                r.vehicle_ns.append(t2 - t1)
+                r.position_due.append(due)
+                r.fused.append(readings.position is not None or readings.baro is not None)
+            return motors
+
+        def timed_sim_step(motors, dt_s):
+            t0 = _ns()
+            truth = sim_step(motors, dt_s)
+            t1 = _ns()
+            if self.run is not None:
+                self.run.jsbsim_ns.append(t1 - t0)
+            return truth
+
+        vehicle.step = timed_vehicle_step
+        sim.step = timed_sim_step
+
+
+def _hovering_sil(altitude_m: float = 1.5, settle_s: float = 2.0) -> Sil:
+    sil = Sil()
+    c = sil.vehicle.commander
+    if not sil.run_until(lambda: c.prearm_check().ok, 10.0):
+        raise RuntimeError(f"benchmark vehicle never passed its pre-arm checks: {c.prearm_check().reason}")
+    for request in (c.arm, lambda: c.takeoff(altitude_m)):
+        result = request()
+        if not result.ok:
+            raise RuntimeError(f"benchmark take-off refused: {result.reason}")
+    if not sil.run_until(lambda: c.mode.name.value == "HOLD", 20.0):
+        raise RuntimeError("benchmark take-off did not finish")
+    sil.run_for(settle_s)
+    return sil
+
+
+def hover_costs(repeats: int = 7, ticks: int = 2500) -> list[HoverRun]:
+    """``repeats`` consecutive stretches of ``ticks`` hover ticks each, from one hovering Sil."""
+    sil = _hovering_sil()
+    probe = _Probe(sil)
+    step = sil.step
+    runs = []
+    for _ in range(repeats):
+        probe.run = run = HoverRun([], [], [], [], [], [])
+        for _ in range(ticks):
+            t0 = _ns()
+            step()
+            run.tick_ns.append(_ns() - t0)
+        probe.run = None
+        runs.append(run)
+    if sil.vehicle.commander.mode.name.value != "HOLD" or sil.truth.z_m > -1.0:
+        raise RuntimeError("the benchmark vehicle stopped hovering; its figures would not be a hover's")
+    return runs
+
+
+def timer_pair_ns(n: int = 20000) -> float:
+    """Median cost of one ``perf_counter_ns`` pair, as the wrappers use it."""
+    samples = []
+    for _ in range(n):
+        t0 = _ns()
+        samples.append(_ns() - t0)
+    return statistics.median(samples)
+
+
+def square_steps(laps: int) -> list[scenario.Step]:
+    """square.txt with its mission's square flown ``laps`` times (and its wait scaled to match)."""
+    steps = scenario.load(SQUARE)
+    out = []
+    for s in steps:
+        if s.verb == "mission":
+            points = list(s.args)
+            closed = points[0] == points[-1]
+            lap = points[1:] if closed else points
+            s = s._replace(args=tuple(points + lap * (laps - 1)))
+        elif s.verb == "wait" and s.args[:1] == ("mission_done",):
+            s = s._replace(args=("mission_done", f"{60 * laps:g}"))
+        out.append(s)
+    return out
+
+
+class SpeedRun(NamedTuple):
+    sim_s: float
+    sil_wall_s: float
+    jsbsim_wall_s: float
+    ticks: int
+
+    @property
+    def sil_rtf(self) -> float:
+        return self.sim_s / self.sil_wall_s
+
+    @property
+    def jsbsim_rtf(self) -> float:
+        return self.sim_s / self.jsbsim_wall_s
+
+
+def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
+    """Fly the square ``repeats`` times, each followed by JSBSim alone for the same ticks (interleaved,
+    so a slow spell of the machine hits both)."""
+    steps = square_steps(laps)
+    runs = []
+    for _ in range(repeats):
+        sil = Sil()
+        t_sim0, tick0 = sil.now_s, sil.ticks
+        t0 = time.perf_counter()
+        scenario.run(sil, steps, str(SQUARE))
+        sil_wall = time.perf_counter() - t0
+        ticks, sim_s = sil.ticks - tick0, sil.now_s - t_sim0
+        if sil.vehicle.commander.armed:
+            raise RuntimeError("the square flight did not end disarmed")
+
+        h = JSBSimQuad.HOVER_COMMAND
+        quad = JSBSimQuad(physics_hz=sil.sim.physics_hz, start_height_m=2.5, start_motor_command=h)
+        motors, dt, quad_step = MotorOutputs(0.0, h, h, h, h), sil.dt_s, quad.step
+        t0 = time.perf_counter()
+        for _ in range(ticks):
+            quad_step(motors, dt)
+        runs.append(SpeedRun(sim_s, sil_wall, time.perf_counter() - t0, ticks))
+    return runs

@@ -83,7 +83,7 @@ class Commander:
         self.armed = False
         self.landed = True
         self.home: tuple[float, float, float] | None = None
-        self.health = Health()
+        self.health_source: Callable[[], Health] = Health  # the vehicle's estimators report here
         self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"])
         # Announcements for the operator (STATUSTEXT), drained by the caller; bounded if nobody does.
         self.messages: deque[str] = deque(maxlen=100)
@@ -186,10 +186,11 @@ class Commander:
         i = self._inputs
         if i is None:
             return Result(False, "Preflight Fail: no sensor data yet", temporary=True)
-        if not self.health.imu_ok:
-            return Result(False, f"Preflight Fail: IMU {self.health.reason or 'not healthy'}", temporary=True)
-        if not self.health.attitude_ok:
-            return Result(False, f"Preflight Fail: attitude {self.health.reason or 'not ready'}", temporary=True)
+        health = self.health_source()
+        if not health.imu_ok:
+            return Result(False, f"Preflight Fail: IMU {health.reason or 'not healthy'}", temporary=True)
+        if not health.attitude_ok:
+            return Result(False, f"Preflight Fail: attitude {health.reason or 'not ready'}", temporary=True)
         if not self.mode.allows_arming:
             return Result(False, f"Preflight Fail: arming not allowed in {self.mode.name.value}")
         check = self._can_enter(self.mode, i)

@@ -114,6 +114,8 @@ class Vehicle:
         self._thrust = 0.0
         self._last_imu_s = NAN
         self._last_imu_arrival_s = NAN
+        self._last_tick_s = NAN
+        self.commander.health_source = self.health
         self._mode = self.commander.mode
         self._armed = False
 
@@ -166,6 +168,7 @@ class Vehicle:
 
     # --- the tick ---
     def step(self, now_s: float) -> MotorOutputs:
+        self._last_tick_s = now_s
         readings = self.source.read(now_s)
         dt = self._estimate(now_s, readings)
         att, pos = self.attitude, self.local_position
@@ -226,13 +229,18 @@ class Vehicle:
             est.fuse_baro(r.baro, now_s)
         self.local_position = lp = est.output(now_s)
         self.bus.publish(T_LOCAL_POSITION, lp)
-        imu_ok = math.isfinite(self._last_imu_arrival_s) and now_s - self._last_imu_arrival_s < 0.1
-        attitude_ok = self.gyro_cal.done and self.attitude_filter.initialised
-        reason = "" if attitude_ok else ("gyro calibrating" if not self.gyro_cal.done else "filter initialising")
-        if not self.gyro_cal.done and self.gyro_cal.refusal:
-            reason = self.gyro_cal.refusal
-        self.commander.health = Health(attitude_ok, imu_ok, "no samples" if not imu_ok else reason)
         return dt
+
+    def health(self) -> Health:
+        """What the estimators say of themselves; the commander asks when it checks before arming."""
+        now_s = self._last_tick_s
+        imu_ok = math.isfinite(self._last_imu_arrival_s) and now_s - self._last_imu_arrival_s < 0.1
+        cal = self.gyro_cal
+        attitude_ok = cal.done and self.attitude_filter.initialised
+        reason = "" if attitude_ok else ("gyro calibrating" if not cal.done else "filter initialising")
+        if not cal.done and cal.refusal:
+            reason = cal.refusal
+        return Health(attitude_ok, imu_ok, "no samples" if not imu_ok else reason)
 
     def _on_mode_or_arming_change(self) -> None:
         """Reset the controllers on arming, disarming and while on the ground; on a mode change in the

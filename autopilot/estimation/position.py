@@ -253,8 +253,7 @@ class PositionEstimator:
         has_vel = -_INF < vel[0] + vel[1] + vel[2] < _INF
         fresh_xy = now - self._t_xy <= self.timeout_s
         fresh_z = now - self._t_zfix <= self.timeout_s
-        dx = self._correct(self._x, tm, _H_POS, fix.x_m - px, rh, fresh_xy, False)
-        dy = self._correct(self._y, tm, _H_POS, fix.y_m - py, rh, fresh_xy, False)
+        dx, dy = self._correct_xy(tm, fix.x_m - px, fix.y_m - py, rh, fresh_xy)
         dz = self._correct(self._z, tm, _H_POS, fix.z_m - pz, rv, fresh_z, True)
         # Validity follows the position alone: accepted velocity must not keep a gated-out position "valid".
         if dx is not None and dy is not None:
@@ -326,6 +325,31 @@ class PositionEstimator:
             return d
         ax.inflate_position(max(1e4, 100.0 * y * y), with_offset and self._baro_ready)
         return ax.update(hrow, y, r, _INF)
+
+    def _correct_xy(self, tm: float, yx: float, yy: float, r: float, fresh: bool):
+        """Both horizontal axes. North and east share their model, noises and fix times, so their
+        covariances are equal unless a gate once refused one of them: then one gain serves both (this
+        runs at the fix rate, and halving it is a third of the estimator's cost)."""
+        X, Y = self._x, self._y
+        if not (fresh and X.t_cov == Y.t_cov and X.P == Y.P):
+            return (self._correct(X, tm, _H_POS, yx, r, fresh, False),
+                    self._correct(Y, tm, _H_POS, yy, r, fresh, False))
+        X.propagate(tm, self._qa, self._qb, self._qo)
+        P = X.P
+        ph = [row[0] for row in P]
+        s = ph[0] + r
+        limit = self.gate * self.gate * s
+        if yx * yx > limit or yy * yy > limit:
+            Y.propagate(tm, self._qa, self._qb, self._qo)
+            return (self._correct(X, tm, _H_POS, yx, r, fresh, False),
+                    self._correct(Y, tm, _H_POS, yy, r, fresh, False))
+        k = [v / s for v in ph]
+        for row, ki in zip(P, k, strict=True):
+            for j, b_ in enumerate(ph):
+                row[j] -= ki * b_
+        Y.P = [list(row) for row in P]
+        Y.t_cov = X.t_cov
+        return [ki * yx for ki in k], [ki * yy for ki in k]
 
     @staticmethod
     def _add(a: list[float] | None, b: list[float] | None) -> list[float] | None:

@@ -25,7 +25,7 @@ class Rig:
         self.params = Params()
         self.params.set_many(param_values)
         self.c = Commander(self.params)
-        self.c.health = Health(attitude_ok=True, imu_ok=True)
+        self.c.health_source = lambda: Health(attitude_ok=True, imu_ok=True)
         self.t = 0.0
         self.x = self.y = self.z = self.vz = 0.0
         self.xy_valid = self.z_valid = True
@@ -100,7 +100,7 @@ def test_nothing_is_possible_before_the_first_estimate():
 )
 def test_unhealthy_sensors_refuse_arming_with_the_reason(health, words):
     rig = Rig()
-    rig.c.health = health
+    rig.c.health_source = lambda: health
     rig.tick()
     r = rig.c.arm()
     assert not r.ok and r.reason == words and r.temporary
@@ -142,7 +142,7 @@ def test_manual_throttle_modes_need_the_throttle_low_to_arm():
 
 def test_force_arm_skips_the_checks():
     rig = Rig()
-    rig.c.health = Health()
+    rig.c.health_source = Health
     rig.tick()
     assert not rig.c.arm().ok
     assert rig.c.arm(force=True).ok and rig.c.armed

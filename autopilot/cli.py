@@ -1,6 +1,7 @@
 """``autopilot``: run the flight stack.
 
     autopilot sil [--speed 1|N|max] [--scenario FILE] [--seed N] [--profile mocap|gps] [--wind N,E,D]
+                  [--mavlink URL ... | --no-mavlink]
     autopilot params [--state-dir DIR]      print the parameter table
 
 Errors end the program with one readable line and a non-zero exit code.
@@ -41,6 +42,15 @@ def _vector3(text: str) -> tuple[float, float, float]:
     return values  # type: ignore[return-value]
 
 
+def _mavlink_url(text: str) -> str:
+    from autopilot.mavlink.transport import check_url
+
+    try:
+        return check_url(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="autopilot", description="A quadcopter autopilot in Python.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -54,6 +64,12 @@ def build_parser() -> argparse.ArgumentParser:
     sil.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR,
                      help="where parameters persist (default ./state)")
     sil.add_argument("--quiet", action="store_true", help="print only errors")
+    links = sil.add_mutually_exclusive_group()
+    links.add_argument("--mavlink", action="append", type=_mavlink_url, metavar="URL",
+                       help="a MAVLink link (pymavlink URL: udpout:HOST:PORT, udpin:, tcpin:, a serial device); "
+                            "repeatable; default udpout:127.0.0.1:14550 and :14540 as PX4 SITL "
+                            "(a --scenario run opens none unless given)")
+    links.add_argument("--no-mavlink", action="store_true", help="open no MAVLink links")
     params = sub.add_parser("params", help="print the parameter table")
     params.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR)
     return parser
@@ -79,6 +95,34 @@ def cmd_sil(args) -> int:
     say = (lambda s: None) if args.quiet else print
     for text in sil.vehicle.commander.messages:
         say(text)
+    server = _mavlink_server(sil, args, steps is not None, say)
+    try:
+        return _fly(sil, args, steps, say)
+    finally:
+        if server is not None:
+            server.close()
+
+
+def _mavlink_server(sil, args, headless: bool, say):
+    """The vehicle's MAVLink links: the ones asked for, else PX4 SITL's two unless flying a scenario."""
+    from autopilot.mavlink.transport import DEFAULT_URLS
+
+    urls = () if args.no_mavlink else (args.mavlink or (() if headless else DEFAULT_URLS))
+    if not urls:
+        return None
+    from autopilot.mavlink.server import MavlinkServer
+
+    # The server drains the commander's announcements to send them as STATUSTEXT; it prints them too.
+    echo = None if args.quiet else (lambda now_s, text: print(f"[{now_s:7.1f}s] {text}", flush=True))
+    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, urls, echo=echo)
+    sil.services.append(server.poll)
+    say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")
+    return server
+
+
+def _fly(sil, args, steps, say) -> int:
+    from autopilot.sim import scenario
+
     if steps is not None:
         scenario.run(sil, steps, str(args.scenario), log=say)
         t = sil.truth

@@ -62,8 +62,9 @@ ENTRY_RULES = (
     _needs(lambda c, m, i: not m.requires_position or i.position.xy_valid, "no valid position estimate"),
     _needs(lambda c, m, i: not m.requires_altitude or i.position.z_valid, "no valid altitude estimate"),
     _needs(lambda c, m, i: not m.requires_manual or c.manual_fresh(i), "no stick input (MANUAL_CONTROL)"),
-    _needs(lambda c, m, i: m.name is not FlightMode.TAKEOFF or (c.armed and c.landed),
-           "takeoff needs the vehicle armed and on the ground", temporary=False),
+    # As PX4: take-off may be selected before arming (QGroundControl does); arming then starts the climb.
+    _needs(lambda c, m, i: m.name is not FlightMode.TAKEOFF or c.landed, "takeoff needs the vehicle on the ground",
+           temporary=False),
     _needs(lambda c, m, i: m.name is not FlightMode.MISSION or c.modes[FlightMode.MISSION].has_mission(),
            "no mission uploaded", temporary=False),
 )
@@ -151,7 +152,8 @@ class Commander:
         return OK
 
     def takeoff(self, altitude_m: float = NAN) -> Result:
-        """Arm first; climb to altitude_m above home (NaN: MIS_TAKEOFF_ALT), then hold."""
+        """Climb to altitude_m above home (NaN: MIS_TAKEOFF_ALT), then hold; before arming, the climb
+        starts when the vehicle is armed."""
         if math.isfinite(altitude_m) and altitude_m <= 0:
             return Result(False, f"takeoff altitude must be positive, got {altitude_m:g} m")
         takeoff: Takeoff = self.modes[FlightMode.TAKEOFF]  # type: ignore[assignment]

@@ -476,9 +476,10 @@ def test_refusals_on_the_ground():
     c = sil.vehicle.commander
     r = c.set_mode(M.ACRO)
     assert not r.ok and r.reason == "ACRO: no stick input (MANUAL_CONTROL)"
-    r = c.takeoff(ALT_M)
-    assert not r.ok and "armed" in r.reason
-    assert c.mode.name is M.HOLD
+    # Take-off may be selected before arming (as PX4); the vehicle stays on the ground until armed.
+    assert c.takeoff(ALT_M).ok and c.mode.name is M.TAKEOFF
+    sil.run_for(1.0)
+    assert sil.truth.on_ground and not c.armed and sil.vehicle.motors[1:] == (0.0, 0.0, 0.0, 0.0)
 
     assert c.set_mode(M.LAND).ok
     r = c.arm()

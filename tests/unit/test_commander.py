@@ -182,7 +182,6 @@ def test_disarm_on_the_ground_but_not_in_flight_unless_forced():
         (M.STABILIZED, {}, "STABILIZED: no stick input (MANUAL_CONTROL)", True),
         (M.ACRO, {}, "ACRO: no stick input (MANUAL_CONTROL)", True),
         (M.MISSION, {}, "MISSION: no mission uploaded", False),
-        (M.TAKEOFF, {}, "TAKEOFF: takeoff needs the vehicle armed and on the ground", False),
     ],
 )
 def test_entry_rules_refuse_with_reason(mode, setup, reason, temporary):
@@ -244,12 +243,13 @@ def test_altitude_hold_switch_only_in_stick_modes():
 # --- take-off, goto, landing ------------------------------------------------------------------------------
 
 
-def test_takeoff_needs_armed_and_landed():
+def test_takeoff_selected_before_arming_waits_for_arming_and_is_refused_in_the_air():
     rig = Rig()
     rig.tick()
     r = rig.c.takeoff(1.5)
-    assert not r.ok and "armed and on the ground" in r.reason and not r.temporary
-    assert rig.c.mode.name is M.HOLD
+    assert r.ok and rig.c.mode.name is M.TAKEOFF and not rig.c.armed  # as PX4: arming starts the climb
+    assert rig.c.prearm_check().ok  # arming is allowed in TAKEOFF
+    assert rig.c.set_mode(M.HOLD).ok
     rig.fly_to_hold()
     r = rig.c.takeoff(3.0)
     assert not r.ok and "on the ground" in r.reason

@@ -1,0 +1,132 @@
+"""The MAVLink core: bytes in, messages to services, messages out as bytes. No sockets, no clock.
+
+pymavlink is only the codec (the MAVLink 2 ``development`` dialect: ``common`` plus the standard-mode
+messages). The endpoint keeps one parser per link, because a stream link (TCP, serial) may split a
+packet across reads and two links' bytes must never mix in one parser. Each decoded message goes to
+the services registered for its type, unless it is addressed to another system or component
+(target 0 is broadcast). Whatever services send is encoded with our system and component id and the
+running sequence number, and waits in an outbox until ``drain()``.
+
+A service is any object with ``handles`` (message type names, e.g. ``("PARAM_SET",)``),
+``handle(msg, now_s)`` and ``tick(now_s)``; it gets a send function at construction and so never sees
+the endpoint. Services are ticked in the order they were added.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from collections.abc import Hashable
+from typing import Protocol
+
+from pymavlink.dialects.v20 import development as mavlink
+
+SYSTEM_ID = 1
+COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
+OUTBOX_LIMIT = 10_000  # packets; a caller that never drains loses the oldest, not the process's memory
+
+
+class Service(Protocol):
+    handles: tuple[str, ...]
+
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None: ...
+
+    def tick(self, now_s: float) -> None: ...
+
+
+class _Outbox:
+    """The file pymavlink's encoder writes to: one bytes object per packet."""
+
+    def __init__(self) -> None:
+        self.packets: deque[bytes] = deque(maxlen=OUTBOX_LIMIT)
+
+    def write(self, data) -> None:
+        self.packets.append(bytes(data))
+
+
+class Endpoint:
+    def __init__(self, system_id: int = SYSTEM_ID, component_id: int = COMPONENT_ID,
+                 raise_errors: bool = False) -> None:
+        """``raise_errors``: let a service's exception propagate (tests); otherwise it is counted and
+        kept in ``errors`` and the loop flies on: one bad message must not stop the vehicle."""
+        self.system_id = system_id
+        self.component_id = component_id
+        self.raise_errors = raise_errors
+        self._outbox = _Outbox()
+        self._encoder = mavlink.MAVLink(self._outbox, srcSystem=system_id, srcComponent=component_id)
+        self._parsers: dict[Hashable, mavlink.MAVLink] = {}
+        self._services: list[Service] = []
+        self._routes: dict[str, list[Service]] = {}
+        self.received: Counter[str] = Counter()  # by message type, including ignored ones
+        self.ignored = 0  # addressed to another system or component
+        self.bad = 0  # failed CRC, unknown message id, garbage
+        self.errors: deque[str] = deque(maxlen=20)
+
+    def add(self, service):
+        """Register a service for the message types it handles; returns it."""
+        self._services.append(service)
+        for name in service.handles:
+            self._routes.setdefault(name, []).append(service)
+        return service
+
+    # --- in ---
+    def receive(self, data: bytes, now_s: float, link: Hashable = 0) -> list[mavlink.MAVLink_message]:
+        """Decode ``data`` from ``link`` and dispatch every complete message; returns the messages
+        that were for us."""
+        parser = self._parsers.get(link)
+        if parser is None:
+            parser = self._parsers[link] = mavlink.MAVLink(None, srcSystem=self.system_id,
+                                                           srcComponent=self.component_id)
+            parser.robust_parsing = True
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # robust parsing reports bad data as messages; anything else is garbage too
+            self.bad += 1
+            return []
+        accepted = []
+        for msg in msgs:
+            name = msg.get_type()
+            if name == "BAD_DATA":
+                self.bad += 1
+                continue
+            self.received[name] += 1
+            if not self._for_us(msg):
+                self.ignored += 1
+                continue
+            accepted.append(msg)
+            for service in self._routes.get(name, ()):
+                self._call(service.handle, msg, now_s)
+        return accepted
+
+    def _for_us(self, msg) -> bool:
+        fields = msg.fieldnames
+        if "target_system" in fields:
+            system = msg.target_system
+            component = msg.target_component if "target_component" in fields else 0
+        elif "target" in fields:  # MANUAL_CONTROL names its target system so
+            system, component = msg.target, 0
+        else:
+            return True
+        return system in (0, self.system_id) and component in (0, self.component_id)
+
+    # --- out ---
+    def send(self, msg: mavlink.MAVLink_message) -> None:
+        """Encode a message built from the dialect's classes (``mavlink.MAVLink_heartbeat_message(...)``)."""
+        self._encoder.send(msg)
+
+    def tick(self, now_s: float) -> None:
+        for service in self._services:
+            self._call(service.tick, now_s)
+
+    def drain(self) -> list[bytes]:
+        """Every packet sent since the last drain, oldest first, one bytes object each."""
+        packets = list(self._outbox.packets)
+        self._outbox.packets.clear()
+        return packets
+
+    def _call(self, fn, *args) -> None:
+        try:
+            fn(*args)
+        except Exception as e:
+            if self.raise_errors:
+                raise
+            self.errors.append(f"{type(e).__name__}: {e}")

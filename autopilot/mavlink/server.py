@@ -1,0 +1,61 @@
+"""The vehicle's MAVLink server: the endpoint with its services for one Vehicle, and the links.
+
+``poll(now_s)`` is one round, called every tick of the loop (in SIL: appended to ``Sil.services``):
+read every link without blocking, dispatch, tick the services, send what they produced. Services are
+added one per protocol; a new one (commands, missions, setpoints) is one more ``endpoint.add``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+
+from autopilot.mavlink.endpoint import Endpoint
+from autopilot.mavlink.frames import GeoOrigin
+from autopilot.mavlink.health import SensorWatch
+from autopilot.mavlink.services.commands import CommandService
+from autopilot.mavlink.services.heartbeat import Heartbeat
+from autopilot.mavlink.services.params import ParamService
+from autopilot.mavlink.services.statustext import StatusText
+from autopilot.mavlink.services.telemetry import Telemetry
+from autopilot.mavlink.transport import DEFAULT_URLS, Transport
+
+
+class MavlinkServer:
+    def __init__(
+        self,
+        vehicle,
+        params,
+        origin: tuple[float, float, float],
+        urls: Iterable[str] = DEFAULT_URLS,
+        transport=None,
+        echo: Callable[[float, str], None] | None = None,
+        unix_time_s: Callable[[], float] | None = time.time,
+        raise_errors: bool = False,
+    ) -> None:
+        """``origin`` (lat deg, lon deg, alt m) is where local NED (0, 0, 0) is on the globe. ``transport``
+        (anything with ``receive()``, ``send(packets)``, ``close()``) replaces the links opened from
+        ``urls``. ``echo(now_s, text)`` hears every commander announcement sent as STATUSTEXT."""
+        self.vehicle = vehicle
+        self.origin = GeoOrigin(*origin)
+        self.endpoint = ep = Endpoint(raise_errors=raise_errors)
+        # The vehicle reports no per-sensor health of its own: watch its sensor source (see health.py).
+        self.sensors = SensorWatch.install(vehicle)
+        self.statustext = ep.add(StatusText(vehicle.commander, ep.send, echo))
+        self.heartbeat = ep.add(Heartbeat(vehicle, ep.send))
+        self.params = ep.add(ParamService(params, ep.send, self.statustext.say))
+        self.telemetry = ep.add(Telemetry(vehicle, self.origin, ep.send, self.sensors, unix_time_s))
+        self.commands = ep.add(CommandService(vehicle, self.origin, ep.send, self.statustext.say))
+        self.transport = transport if transport is not None else Transport(urls)
+
+    def poll(self, now_s: float) -> None:
+        ep = self.endpoint
+        for link, data in self.transport.receive():
+            ep.receive(data, now_s, link)
+        ep.tick(now_s)
+        packets = ep.drain()
+        if packets:
+            self.transport.send(packets)
+
+    def close(self) -> None:
+        self.transport.close()

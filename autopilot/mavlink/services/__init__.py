@@ -1,0 +1,1 @@
+"""MAVLink microservices: each handles the messages of its protocol and ticks; none does I/O."""

@@ -1,0 +1,226 @@
+"""Telemetry streams: messages sent unprompted, each at its own rate on the tick clock.
+
+Default rates are PX4's for a ground-station link ("Normal" mode, ``configure_streams_to_default``),
+plus ATTITUDE_QUATERNION and SYSTEM_TIME (PX4 streams those on its onboard link, and MAVSDK reads the
+quaternion). ``set_interval_us`` and ``send_now`` are what MAV_CMD_SET_MESSAGE_INTERVAL and
+MAV_CMD_REQUEST_MESSAGE need; every link gets the same streams.
+
+What goes out is the vehicle's own estimate (attitude filter, position estimator), never the
+simulator's truth. A stream whose data does not exist yet (no attitude before the filter is up, no
+global position without a valid estimate) skips its turn. Units and frames convert in ``frames``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import development as mavlink
+
+from autopilot.mavlink import frames
+from autopilot.mavlink.frames import GeoOrigin
+from autopilot.mavlink.health import SensorWatch, sensor_bits
+from autopilot.mavlink.services.periodic import Periodic
+from autopilot.modes import FlightMode
+
+M = mavlink
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_ATTITUDE: 15.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 15.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+}
+
+PWM_MIN, PWM_MAX, PWM_DISARMED = 1000, 2000, 900  # PX4's PWM_MAIN_MIN / MAX / DISARM defaults, us
+UINT16_MAX = 65535
+
+
+def _ms(t_s: float) -> int:
+    return int(t_s * 1000.0) & 0xFFFFFFFF
+
+
+def _us(t_s: float) -> int:
+    return int(t_s * 1e6)
+
+
+class Telemetry:
+    handles: tuple[str, ...] = ()
+
+    def __init__(self, vehicle, origin: GeoOrigin, send: Callable, watch: SensorWatch,
+                 unix_time_s: Callable[[], float] | None = None, rates_hz: dict[int, float] | None = None) -> None:
+        """``unix_time_s`` gives SYSTEM_TIME's wall-clock time (the server passes ``time.time``); None
+        reports it unknown (0). ``rates_hz`` overrides defaults per message id (0 disables)."""
+        self.vehicle = vehicle
+        self.origin = origin
+        self._send = send
+        self.watch = watch
+        self.unix_time_s = unix_time_s
+        self._build: dict[int, Callable[[float], mavlink.MAVLink_message | None]] = {
+            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+        }
+        rates = {**DEFAULT_RATES_HZ, **(rates_hz or {})}
+        self.default_period_s = {i: (1.0 / rates[i] if rates[i] > 0 else 0.0) for i in self._build}
+        self.streams = {i: Periodic(self.default_period_s[i]) for i in self._build}
+        self._home_sent: tuple[float, float, float] | None = None
+        self._now_s = 0.0
+
+    # --- rates (for MAV_CMD_SET_MESSAGE_INTERVAL / REQUEST_MESSAGE) ---
+    def set_interval_us(self, msg_id: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL's semantics: -1 stops the stream, 0 restores its default, > 0 is the
+        interval. False for a message we do not stream (the command's UNSUPPORTED)."""
+        stream = self.streams.get(msg_id)
+        if stream is None or not math.isfinite(interval_us):
+            return False
+        if interval_us < 0:
+            stream.set_period(0.0)
+        elif interval_us == 0:
+            stream.set_period(self.default_period_s[msg_id])
+        else:
+            stream.set_period(interval_us * 1e-6)
+        return True
+
+    def interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL's answer: the interval in us, -1 if stopped, 0 if we do not stream it."""
+        stream = self.streams.get(msg_id)
+        if stream is None:
+            return 0
+        return round(stream.period_s * 1e6) if stream.period_s > 0 else -1
+
+    def send_now(self, msg_id: int) -> bool:
+        """One message now, outside its schedule; False if we cannot build it (not ours, no data)."""
+        build = self._build.get(msg_id)
+        msg = build(self._now_s) if build is not None else None
+        if msg is None:
+            return False
+        self._send(msg)
+        return True
+
+    # --- the tick ---
+    def handle(self, msg, now_s: float) -> None:
+        pass
+
+    def tick(self, now_s: float) -> None:
+        self._now_s = now_s
+        for msg_id, stream in self.streams.items():
+            if stream.due(now_s):
+                msg = self._build[msg_id](now_s)
+                if msg is not None:
+                    self._send(msg)
+        home = self.vehicle.commander.home
+        if home is not None and home != self._home_sent:  # a new home is news: tell at once
+            self.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)
+
+    # --- the messages ---
+    def _position(self):
+        lp = self.vehicle.local_position
+        return lp if lp is not None and lp.xy_valid and lp.z_valid else None
+
+    def _home(self) -> tuple[float, float, float] | None:
+        """The commander's home once armed; before that, where it would be set if armed now."""
+        c = self.vehicle.commander
+        if c.home is not None:
+            return c.home
+        lp = self._position()
+        return (lp.x_m, lp.y_m, lp.z_m) if lp is not None and not c.armed else None
+
+    def attitude(self, now_s: float):
+        a = self.vehicle.attitude
+        if a is None:
+            return None
+        return M.MAVLink_attitude_message(_ms(a.timestamp_s), a.roll_rad, a.pitch_rad, a.yaw_rad,
+                                          a.rollspeed_rad_s, a.pitchspeed_rad_s, a.yawspeed_rad_s)
+
+    def attitude_quaternion(self, now_s: float):
+        a = self.vehicle.attitude
+        if a is None:
+            return None
+        return M.MAVLink_attitude_quaternion_message(_ms(a.timestamp_s), a.qw, a.qx, a.qy, a.qz, a.rollspeed_rad_s,
+                                                     a.pitchspeed_rad_s, a.yawspeed_rad_s, [0.0, 0.0, 0.0, 0.0])
+
+    def local_position_ned(self, now_s: float):
+        lp = self.vehicle.local_position
+        if lp is None or not (lp.xy_valid or lp.z_valid):
+            return None
+        return M.MAVLink_local_position_ned_message(_ms(lp.timestamp_s), lp.x_m, lp.y_m, lp.z_m,
+                                                    lp.vx_m_s, lp.vy_m_s, lp.vz_m_s)
+
+    def global_position_int(self, now_s: float):
+        lp = self._position()
+        if lp is None:
+            return None
+        lat, lon, alt = self.origin.to_global_int(lp.x_m, lp.y_m, lp.z_m)
+        home = self._home()
+        home_z = home[2] if home is not None else 0.0
+        a = self.vehicle.attitude
+        hdg = frames.heading_cdeg(a.yaw_rad) if a is not None else frames.UINT16_MAX
+        return M.MAVLink_global_position_int_message(
+            _ms(lp.timestamp_s), lat, lon, alt, frames.mm(home_z - lp.z_m),
+            frames.cm_s(lp.vx_m_s), frames.cm_s(lp.vy_m_s), frames.cm_s(lp.vz_m_s), hdg)
+
+    def sys_status(self, now_s: float):
+        bits = sensor_bits(self.vehicle, self.watch, now_s)
+        # No battery model yet: voltage, current and remaining are "unknown" by the spec's markers.
+        return M.MAVLink_sys_status_message(bits.present, bits.enabled, bits.health, 0, UINT16_MAX, -1, -1,
+                                            0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    def extended_sys_state(self, now_s: float):
+        c = self.vehicle.commander
+        if c.landed:
+            landed = M.MAV_LANDED_STATE_ON_GROUND
+        elif c.mode.name is FlightMode.TAKEOFF:
+            landed = M.MAV_LANDED_STATE_TAKEOFF
+        elif c.mode.name is FlightMode.LAND:
+            landed = M.MAV_LANDED_STATE_LANDING
+        else:
+            landed = M.MAV_LANDED_STATE_IN_AIR
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
+
+    def home_position(self, now_s: float):
+        home = self._home()
+        if home is None:
+            return None
+        self._home_sent = self.vehicle.commander.home
+        x, y, z = home
+        lat, lon, alt = self.origin.to_global_int(x, y, z)
+        return M.MAVLink_home_position_message(lat, lon, alt, x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                                               _us(now_s))
+
+    def vfr_hud(self, now_s: float):
+        v = self.vehicle
+        lp, a = v.local_position, v.attitude
+        if lp is None or a is None:
+            return None
+        ground_speed = math.hypot(lp.vx_m_s, lp.vy_m_s)
+        thrust = v.torque_sp.thrust if v.commander.armed and v.torque_sp is not None else 0.0
+        # No air data: airspeed is reported as ground speed, as for a multicopter without a sensor.
+        return M.MAVLink_vfr_hud_message(ground_speed, ground_speed, round(frames.heading_deg(a.yaw_rad)) % 360,
+                                         round(100.0 * min(max(thrust, 0.0), 1.0)),
+                                         self.origin.alt_m - lp.z_m, -lp.vz_m_s)
+
+    def servo_output_raw(self, now_s: float):
+        v = self.vehicle
+        if v.commander.armed:
+            pwm = [round(PWM_MIN + (PWM_MAX - PWM_MIN) * min(max(u, 0.0), 1.0))
+                   for u in frames.px4_motor_order(v.motors)]
+        else:
+            pwm = [PWM_DISARMED] * 4
+        return M.MAVLink_servo_output_raw_message(_us(now_s) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    def system_time(self, now_s: float):
+        unix_us = _us(self.unix_time_s()) if self.unix_time_s is not None else 0
+        return M.MAVLink_system_time_message(unix_us, _ms(now_s))

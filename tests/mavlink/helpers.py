@@ -1,0 +1,100 @@
+"""Shared pieces of the MAVLink tests: a ground station that speaks bytes, and the server on lockstep SIL
+with an in-memory transport (no sockets), so every test drives the real core with real packets."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+from pymavlink.dialects.v20 import development as mavlink
+
+from autopilot.mavlink.server import MavlinkServer
+from autopilot.sim.sil import Sil
+
+GCS_SYSTEM, GCS_COMPONENT = 255, 190
+UNIX_TIME_S = 1_700_000_000.25
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.data: list[bytes] = []
+
+    def write(self, data) -> None:
+        self.data.append(bytes(data))
+
+
+class BytesGcs:
+    """Encodes what a ground station would send and decodes what the vehicle sent, with pymavlink."""
+
+    def __init__(self, system: int = GCS_SYSTEM, component: int = GCS_COMPONENT) -> None:
+        self._sink = _Sink()
+        self.mav = mavlink.MAVLink(self._sink, srcSystem=system, srcComponent=component)
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+
+    def encode(self, msg) -> bytes:
+        self.mav.send(msg)
+        return self._sink.data.pop()
+
+    def decode(self, packets) -> list:
+        out = []
+        for p in packets:
+            out.extend(m for m in self._parser.parse_buffer(p) or [] if m.get_type() != "BAD_DATA")
+        return out
+
+
+class MemoryTransport:
+    def __init__(self) -> None:
+        self.inbox: list[tuple[int, bytes]] = []
+        self.sent: list[bytes] = []
+
+    def receive(self) -> list[tuple[int, bytes]]:
+        chunks, self.inbox = self.inbox, []
+        return chunks
+
+    def send(self, packets) -> None:
+        self.sent.extend(packets)
+
+    def close(self) -> None:
+        pass
+
+
+class Rig(SimpleNamespace):
+    """Sil + server + a bytes GCS. ``run(s)`` steps and returns the messages the vehicle sent meanwhile."""
+
+    def run(self, seconds: float) -> list:
+        self.sil.run_for(seconds)
+        return self.take()
+
+    def step(self, n: int = 1) -> list:
+        for _ in range(n):
+            self.sil.step()
+        return self.take()
+
+    def take(self) -> list:
+        packets, self.transport.sent = self.transport.sent, []
+        return self.gcs.decode(packets)
+
+    def send(self, msg, link: int = 0) -> list:
+        """Deliver one GCS message, step one tick (the server reads it in that tick), return the answer."""
+        self.transport.inbox.append((link, self.gcs.encode(msg)))
+        return self.step()
+
+    def ready(self) -> None:
+        c = self.sil.vehicle.commander
+        assert self.sil.run_until(lambda: c.prearm_check().ok, timeout_s=10)
+        self.take()
+
+
+def make_rig(**sil_kwargs) -> Rig:
+    sil = Sil(seed=0, **sil_kwargs)
+    transport = MemoryTransport()
+    echoed: list[tuple[float, str]] = []
+    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, transport=transport,
+                           echo=lambda t, s: echoed.append((t, s)), unix_time_s=lambda: UNIX_TIME_S,
+                           raise_errors=True)
+    sil.services.append(server.poll)
+    return Rig(sil=sil, server=server, transport=transport, gcs=BytesGcs(), echoed=echoed)
+
+
+def of_type(msgs, name: str) -> list:
+    return [m for m in msgs if m.get_type() == name]

@@ -157,7 +157,7 @@ class _StatusPrinter:
         self.next_s = now_s + self.every_s
         c, t = self.sil.vehicle.commander, self.sil.truth
         status = c.status(now_s)
-        ready = "ready to arm" if status.prearm_ok else status.prearm_reason
+        ready = "" if status.armed else ("ready to arm" if status.prearm_ok else status.prearm_reason)
         print(f"[{now_s:7.1f}s] {status.mode:10} {'ARMED' if status.armed else 'disarmed'} "
               f"{'landed' if status.landed else 'flying'}  N {t.x_m:6.2f} E {t.y_m:6.2f} alt {-t.z_m:5.2f} m  {ready}",
               flush=True)

@@ -31,6 +31,7 @@ _WGS84_E2 = 6.69437999014e-3
 PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m: PX4 SITL's default home
 
 _ROTORS = ("fl", "fr", "rr", "rl")  # the paper's order, as MotorOutputs
+_tuple_new = tuple.__new__
 
 
 class JSBSimQuad:
@@ -106,7 +107,12 @@ class JSBSimQuad:
         fdm.set_aircraft_path(str(MODEL_DIR / "aircraft"))
         if not fdm.load_model("quadrotor"):
             raise RuntimeError(f"JSBSim could not load the quadrotor model from {MODEL_DIR}")
-        fdm.set_dt(1.0 / self.physics_hz)
+        dt = 1.0 / self.physics_hz
+        fdm.set_dt(dt)
+        # The motor lag's step factor 1 - exp(-dt/tau) is constant for a run: computed once here, from the
+        # XML's time constants, rather than by JSBSim at every physics step.
+        for edge in ("up", "down"):
+            fdm[f"rotors/lag-factor-{edge}"] = 1.0 - math.exp(-dt / fdm[f"rotors/time-constant-{edge}-sec"])
 
         x0, y0 = start_xy_m
         fdm["ic/lat-geod-rad"] = self._lat0 + x0 / self._m_per_rad_lat
@@ -125,14 +131,14 @@ class JSBSimQuad:
 
         self._cmd = tuple(node(f"rotors/{r}/cmd-norm") for r in _ROTORS)
         self._speed = tuple(node(f"rotors/{r}/speed-rad_sec") for r in _ROTORS)
-        self._thrust_total = node("rotors/thrust-total-N")
+        self._external_fz = node("forces/fbz-external-lbs")  # minus the rotors' thrust: nothing else is external
         self._wind = (
             node("atmosphere/wind-north-fps"),
             node("atmosphere/wind-east-fps"),
             node("atmosphere/wind-down-fps"),
         )
         # The order truth() reads them in.
-        self._state = tuple(
+        self._getters = tuple(
             node(n).get_double_value
             for n in (
                 "position/lat-geod-rad",
@@ -199,35 +205,46 @@ class JSBSimQuad:
 
     def truth(self) -> VehicleTruth:
         """The current state in local NED / body FRD, SI units."""
-        (lat, lon, alt_ft, vn, ve, vd, phi, theta, psi, p, q, r, fx, fy, fz, fz_gear) = [g() for g in self._state]
-        f = self._n_per_lbf_kg
+        # Unrolled and built with tuple.__new__ (what VehicleTruth(...) does, less its Python-level call):
+        # this runs once per control tick, and those two save a third of its time.
+        g_lat, g_lon, g_alt, g_vn, g_ve, g_vd, g_phi, g_theta, g_psi, g_p, g_q, g_r, g_fx, g_fy, g_fz, g_gear = (
+            self._getters
+        )
+        phi = g_phi()
+        theta = g_theta()
+        psi = g_psi()
         if psi > math.pi:
             psi -= 2.0 * math.pi
         cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
         cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
         cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
-        return VehicleTruth(
-            self._steps / self.physics_hz,
-            (lat - self._lat0) * self._m_per_rad_lat,
-            (lon - self._lon0) * self._m_per_rad_lon,
-            self._alt0 - alt_ft * FT,
-            vn * FT,
-            ve * FT,
-            vd * FT,
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            phi,
-            theta,
-            psi,
-            p,
-            q,
-            r,
-            fx * f,
-            fy * f,
-            fz * f,
-            fz_gear != 0.0,
+        crcp, srsp, crsp, srcp = cr * cp, sr * sp, cr * sp, sr * cp
+        f = self._n_per_lbf_kg
+        return _tuple_new(
+            VehicleTruth,
+            (
+                self._steps / self.physics_hz,
+                (g_lat() - self._lat0) * self._m_per_rad_lat,
+                (g_lon() - self._lon0) * self._m_per_rad_lon,
+                self._alt0 - g_alt() * FT,
+                g_vn() * FT,
+                g_ve() * FT,
+                g_vd() * FT,
+                crcp * cy + srsp * sy,
+                srcp * cy - crsp * sy,
+                crsp * cy + srcp * sy,
+                crcp * sy - srsp * cy,
+                phi,
+                theta,
+                psi,
+                g_p(),
+                g_q(),
+                g_r(),
+                g_fx() * f,
+                g_fy() * f,
+                g_fz() * f,
+                g_gear() != 0.0,
+            ),
         )
 
     # --- environment and readouts ------------------------------------------------------------------
@@ -249,8 +266,8 @@ class JSBSimQuad:
 
     @property
     def thrust_n(self) -> float:
-        """Total thrust of the four rotors, newtons."""
-        return self._thrust_total.get_double_value()
+        """Total thrust of the four rotors, newtons: the force JSBSim applies."""
+        return -self._external_fz.get_double_value() * LBF
 
     def get_property(self, name: str) -> float:
         """Any JSBSim property by name (slow: for tests and diagnostics, not the loop)."""

@@ -229,6 +229,51 @@ def test_motor_lag_time_constants_and_speed_limit():
     assert sim.rotor_speeds_rad_s[0] < 1.0 and sim.thrust_n >= 0.0
 
 
+@pytest.mark.parametrize("physics_hz", [500, 250])
+def test_motor_lag_is_the_exact_discrete_step_at_any_physics_rate(physics_hz):
+    # The lag factor 1 - exp(-dt/tau) is a constant the wrapper sets for its dt; the XML's own value is
+    # for 1 kHz, so a wrapper that forgot it would double or quadruple the time constants here.
+    sim = Q(physics_hz=physics_hz, start_height_m=50.0)
+    dt = 1.0 / physics_hz
+    target = 0.5 * Q.MAX_ROTOR_SPEED
+    w = [0.0]
+    for _ in range(30):
+        sim.step(cmd(0.5), dt)
+        w.append(sim.rotor_speeds_rad_s[0])
+    up = 1.0 - math.exp(-dt / Q.TIME_CONSTANT_UP_S)
+    assert w[1] == pytest.approx(target * up, rel=1e-12)
+    assert w[2] == pytest.approx(w[1] + (target - w[1]) * up, rel=1e-12)
+    t63 = crossing_time([(i * dt, v) for i, v in enumerate(w)], (1 - math.exp(-1)) * target)
+    assert t63 == pytest.approx(Q.TIME_CONSTANT_UP_S, rel=0.03)  # the samples are 2-4 ms apart
+    w0 = w[-1]
+    sim.step(cmd(0.0), dt)
+    assert sim.rotor_speeds_rad_s[0] == pytest.approx(w0 * math.exp(-dt / Q.TIME_CONSTANT_DOWN_S), rel=1e-12)
+
+
+def test_xml_lag_factors_are_those_of_its_time_constants_at_1_khz():
+    # The XML alone (without the wrapper's recomputation) must still model the lag its time constants say.
+    import jsbsim
+
+    from jsbsim_models import MODEL_DIR
+
+    jsbsim.FGJSBBase().debug_lvl = 0
+    fdm = jsbsim.FGFDMExec(str(MODEL_DIR))
+    fdm.set_debug_level(0)
+    fdm.set_aircraft_path(str(MODEL_DIR / "aircraft"))
+    assert fdm.load_model("quadrotor")
+    for edge in ("up", "down"):
+        tau = fdm[f"rotors/time-constant-{edge}-sec"]
+        assert fdm[f"rotors/lag-factor-{edge}"] == pytest.approx(1.0 - math.exp(-0.001 / tau), rel=1e-12)
+
+
+def test_thrust_readout_is_k_w_squared_of_the_four_rotors():
+    sim = Q(start_height_m=20.0, start_motor_command=HOVER)
+    run(sim, cmd(0.9, 0.3, 0.7, 0.5), 0.02)
+    speeds = sim.rotor_speeds_rad_s
+    assert len(set(speeds)) == 4
+    assert sim.thrust_n == pytest.approx(Q.MOTOR_CONSTANT * sum(w * w for w in speeds), rel=1e-6)
+
+
 def test_wind_pushes_a_hovering_vehicle_downwind_through_the_drag():
     wind = (4.0, -3.0, 0.0)
     sim = Q(start_height_m=20.0, start_motor_command=HOVER, wind_ned_m_s=wind)

@@ -26,11 +26,28 @@
   torque yaws the body CCW, i.e. negative N in FRD.
 
   Inputs:  rotors/{fl,fr,rr,rl}/cmd-norm        0..1, fraction of the maximum rotor speed
+           rotors/lag-factor-{up,down}          1 - exp(-dt/tau) of the motor lag; the values here are for
+                                                dt = 1 ms, and the wrapper recomputes them for its dt
   Outputs: rotors/{fl,fr,rr,rl}/speed-rad_sec   rotor speed after the motor lag
-           rotors/{fl,fr,rr,rl}/thrust-N        k w^2
+           forces/fbz-external-lbs              minus the four rotors' thrust, k w^2 each (JSBSim's sum of
+                                                the external forces, all along body -Z)
   Wind comes from JSBSim's atmosphere (atmosphere/wind-north-fps, -east-fps, -down-fps) and acts
   through the drag terms, which use the air-relative body velocity (velocities/u-aero-fps etc.).
 -->
+
+<!-- Cost. JSBSim evaluates everything below at every physics step (1 kHz), and what that costs is the
+     number of system components, function nodes and property reads. So the figures are XML entities,
+     named once here and used as literal values (a literal costs JSBSim nothing, a property read does);
+     the lag factor is a constant rather than an exp() per step; and each rotor's thrust is computed where
+     it is used, in the external reactions, rather than by one more system component. -->
+<!DOCTYPE fdm_config [
+  <!ENTITY MAX_SPEED "838">              <!-- rad/s -->
+  <!ENTITY MOTOR_CONSTANT "8.54858e-06"> <!-- N per (rad/s)^2 -->
+  <!ENTITY MOMENT_CONSTANT "0.016">      <!-- N m of reaction torque per N of thrust -->
+  <!ENTITY ROTOR_DRAG "8.06428e-05">     <!-- N per (m/s) per (rad/s) -->
+  <!ENTITY CDA_SIDE "0.05">              <!-- m^2 -->
+  <!ENTITY CDA_TOP "0.095">              <!-- m^2 -->
+]>
 <fdm_config name="quadrotor" version="2.0" release="BETA">
 
   <fileheader>
@@ -137,18 +154,25 @@
   </ground_reactions>
 
   <system name="rotors">
-    <!-- rotors_simulator ardrone figures (see the header). -->
-    <property value="838">rotors/max-speed-rad_sec</property>
-    <property value="8.54858e-06">rotors/motor-constant</property> <!-- N per (rad/s)^2 -->
-    <property value="0.016">rotors/moment-constant-m</property> <!-- N m of reaction torque per N -->
+    <!-- rotors_simulator ardrone figures (see the header), as read-only readouts: the functions below use
+         the entities. -->
+    <property value="&MAX_SPEED;">rotors/max-speed-rad_sec</property>
+    <property value="&MOTOR_CONSTANT;">rotors/motor-constant</property> <!-- N per (rad/s)^2 -->
+    <property value="&MOMENT_CONSTANT;">rotors/moment-constant-m</property> <!-- N m of reaction torque per N -->
     <property value="0.0125">rotors/time-constant-up-sec</property>
     <property value="0.025">rotors/time-constant-down-sec</property>
-    <property value="8.06428e-05">rotors/drag-coefficient</property> <!-- N per (m/s) per (rad/s) -->
+    <property value="&ROTOR_DRAG;">rotors/drag-coefficient</property> <!-- N per (m/s) per (rad/s) -->
     <!-- Body drag, quadratic: in the rotor plane 0.5 rho |v_xy| v_xy CdA_side, whatever the heading (the
          box's 0.3 x 0.16 m side), and along body z 0.5 rho |w| w CdA_top (its 0.3 x 0.3 m top); Cd 1.05,
          a bluff box's. -->
-    <property value="0.05">aero/cda-side-m2</property>
-    <property value="0.095">aero/cda-top-m2</property>
+    <property value="&CDA_SIDE;">aero/cda-side-m2</property>
+    <property value="&CDA_TOP;">aero/cda-top-m2</property>
+    <!-- Motor lag: the exact discrete first-order step w += (w_ref - w)(1 - exp(-dt/tau)), with
+         rotors_simulator's faster time constant when speeding up and the slower one when slowing down
+         (its FirstOrderFilter). dt is fixed for a run, so 1 - exp(-dt/tau) is a constant: these are its
+         values for dt = 1 ms; JSBSimQuad sets them from the time constants above for its own dt. -->
+    <property value="0.07688365361336424">rotors/lag-factor-up</property>
+    <property value="0.03921056084767682">rotors/lag-factor-down</property>
 
     <property value="0">rotors/fl/cmd-norm</property>
     <property value="0">rotors/fr/cmd-norm</property>
@@ -159,23 +183,17 @@
     <property value="0">rotors/rr/speed-rad_sec</property>
     <property value="0">rotors/rl/speed-rad_sec</property>
 
-    <!-- Motor lag: the exact discrete first-order step w += (w_ref - w)(1 - exp(-dt/tau)), with
-         rotors_simulator's faster time constant when speeding up and the slower one when slowing down
-         (its FirstOrderFilter). Each speed reads its own value from the previous frame. -->
-
+    <!-- Per rotor: the clipped reference speed, then one lag step. Each speed reads its own value from the
+         previous frame. -->
     <channel name="rotor fl: front-left, spins CW seen from above">
-      <fcs_function name="rotors/fl/ref-rad_sec">
-        <function>
-          <product>
-            <property>rotors/fl/cmd-norm</property>
-            <property>rotors/max-speed-rad_sec</property>
-          </product>
-        </function>
+      <pure_gain name="rotors/fl/ref-rad_sec">
+        <input>rotors/fl/cmd-norm</input>
+        <gain>&MAX_SPEED;</gain>
         <clipto>
           <min>0</min>
-          <max>rotors/max-speed-rad_sec</max>
+          <max>&MAX_SPEED;</max>
         </clipto>
-      </fcs_function>
+      </pure_gain>
       <fcs_function name="rotors/fl/speed-rad_sec">
         <function>
           <sum>
@@ -185,49 +203,28 @@
                 <property>rotors/fl/ref-rad_sec</property>
                 <property>rotors/fl/speed-rad_sec</property>
               </difference>
-              <difference>
-                <value>1</value>
-                <exp>
-                  <quotient>
-                    <product><value>-1</value><property>simulation/dt</property></product>
-                    <ifthen>
-                      <gt>
-                        <property>rotors/fl/ref-rad_sec</property>
-                        <property>rotors/fl/speed-rad_sec</property>
-                      </gt>
-                      <property>rotors/time-constant-up-sec</property>
-                      <property>rotors/time-constant-down-sec</property>
-                    </ifthen>
-                  </quotient>
-                </exp>
-              </difference>
+              <ifthen>
+                <gt>
+                  <property>rotors/fl/ref-rad_sec</property>
+                  <property>rotors/fl/speed-rad_sec</property>
+                </gt>
+                <property>rotors/lag-factor-up</property>
+                <property>rotors/lag-factor-down</property>
+              </ifthen>
             </product>
           </sum>
         </function>
       </fcs_function>
-      <fcs_function name="rotors/fl/thrust-N">
-        <function>
-          <product>
-            <property>rotors/motor-constant</property>
-            <property>rotors/fl/speed-rad_sec</property>
-            <property>rotors/fl/speed-rad_sec</property>
-          </product>
-        </function>
-      </fcs_function>
     </channel>
     <channel name="rotor fr: front-right, spins CCW seen from above">
-      <fcs_function name="rotors/fr/ref-rad_sec">
-        <function>
-          <product>
-            <property>rotors/fr/cmd-norm</property>
-            <property>rotors/max-speed-rad_sec</property>
-          </product>
-        </function>
+      <pure_gain name="rotors/fr/ref-rad_sec">
+        <input>rotors/fr/cmd-norm</input>
+        <gain>&MAX_SPEED;</gain>
         <clipto>
           <min>0</min>
-          <max>rotors/max-speed-rad_sec</max>
+          <max>&MAX_SPEED;</max>
         </clipto>
-      </fcs_function>
+      </pure_gain>
       <fcs_function name="rotors/fr/speed-rad_sec">
         <function>
           <sum>
@@ -237,49 +234,28 @@
                 <property>rotors/fr/ref-rad_sec</property>
                 <property>rotors/fr/speed-rad_sec</property>
               </difference>
-              <difference>
-                <value>1</value>
-                <exp>
-                  <quotient>
-                    <product><value>-1</value><property>simulation/dt</property></product>
-                    <ifthen>
-                      <gt>
-                        <property>rotors/fr/ref-rad_sec</property>
-                        <property>rotors/fr/speed-rad_sec</property>
-                      </gt>
-                      <property>rotors/time-constant-up-sec</property>
-                      <property>rotors/time-constant-down-sec</property>
-                    </ifthen>
-                  </quotient>
-                </exp>
-              </difference>
+              <ifthen>
+                <gt>
+                  <property>rotors/fr/ref-rad_sec</property>
+                  <property>rotors/fr/speed-rad_sec</property>
+                </gt>
+                <property>rotors/lag-factor-up</property>
+                <property>rotors/lag-factor-down</property>
+              </ifthen>
             </product>
           </sum>
         </function>
       </fcs_function>
-      <fcs_function name="rotors/fr/thrust-N">
-        <function>
-          <product>
-            <property>rotors/motor-constant</property>
-            <property>rotors/fr/speed-rad_sec</property>
-            <property>rotors/fr/speed-rad_sec</property>
-          </product>
-        </function>
-      </fcs_function>
     </channel>
     <channel name="rotor rr: rear-right, spins CW seen from above">
-      <fcs_function name="rotors/rr/ref-rad_sec">
-        <function>
-          <product>
-            <property>rotors/rr/cmd-norm</property>
-            <property>rotors/max-speed-rad_sec</property>
-          </product>
-        </function>
+      <pure_gain name="rotors/rr/ref-rad_sec">
+        <input>rotors/rr/cmd-norm</input>
+        <gain>&MAX_SPEED;</gain>
         <clipto>
           <min>0</min>
-          <max>rotors/max-speed-rad_sec</max>
+          <max>&MAX_SPEED;</max>
         </clipto>
-      </fcs_function>
+      </pure_gain>
       <fcs_function name="rotors/rr/speed-rad_sec">
         <function>
           <sum>
@@ -289,49 +265,28 @@
                 <property>rotors/rr/ref-rad_sec</property>
                 <property>rotors/rr/speed-rad_sec</property>
               </difference>
-              <difference>
-                <value>1</value>
-                <exp>
-                  <quotient>
-                    <product><value>-1</value><property>simulation/dt</property></product>
-                    <ifthen>
-                      <gt>
-                        <property>rotors/rr/ref-rad_sec</property>
-                        <property>rotors/rr/speed-rad_sec</property>
-                      </gt>
-                      <property>rotors/time-constant-up-sec</property>
-                      <property>rotors/time-constant-down-sec</property>
-                    </ifthen>
-                  </quotient>
-                </exp>
-              </difference>
+              <ifthen>
+                <gt>
+                  <property>rotors/rr/ref-rad_sec</property>
+                  <property>rotors/rr/speed-rad_sec</property>
+                </gt>
+                <property>rotors/lag-factor-up</property>
+                <property>rotors/lag-factor-down</property>
+              </ifthen>
             </product>
           </sum>
         </function>
       </fcs_function>
-      <fcs_function name="rotors/rr/thrust-N">
-        <function>
-          <product>
-            <property>rotors/motor-constant</property>
-            <property>rotors/rr/speed-rad_sec</property>
-            <property>rotors/rr/speed-rad_sec</property>
-          </product>
-        </function>
-      </fcs_function>
     </channel>
     <channel name="rotor rl: rear-left, spins CCW seen from above">
-      <fcs_function name="rotors/rl/ref-rad_sec">
-        <function>
-          <product>
-            <property>rotors/rl/cmd-norm</property>
-            <property>rotors/max-speed-rad_sec</property>
-          </product>
-        </function>
+      <pure_gain name="rotors/rl/ref-rad_sec">
+        <input>rotors/rl/cmd-norm</input>
+        <gain>&MAX_SPEED;</gain>
         <clipto>
           <min>0</min>
-          <max>rotors/max-speed-rad_sec</max>
+          <max>&MAX_SPEED;</max>
         </clipto>
-      </fcs_function>
+      </pure_gain>
       <fcs_function name="rotors/rl/speed-rad_sec">
         <function>
           <sum>
@@ -341,54 +296,15 @@
                 <property>rotors/rl/ref-rad_sec</property>
                 <property>rotors/rl/speed-rad_sec</property>
               </difference>
-              <difference>
-                <value>1</value>
-                <exp>
-                  <quotient>
-                    <product><value>-1</value><property>simulation/dt</property></product>
-                    <ifthen>
-                      <gt>
-                        <property>rotors/rl/ref-rad_sec</property>
-                        <property>rotors/rl/speed-rad_sec</property>
-                      </gt>
-                      <property>rotors/time-constant-up-sec</property>
-                      <property>rotors/time-constant-down-sec</property>
-                    </ifthen>
-                  </quotient>
-                </exp>
-              </difference>
+              <ifthen>
+                <gt>
+                  <property>rotors/rl/ref-rad_sec</property>
+                  <property>rotors/rl/speed-rad_sec</property>
+                </gt>
+                <property>rotors/lag-factor-up</property>
+                <property>rotors/lag-factor-down</property>
+              </ifthen>
             </product>
-          </sum>
-        </function>
-      </fcs_function>
-      <fcs_function name="rotors/rl/thrust-N">
-        <function>
-          <product>
-            <property>rotors/motor-constant</property>
-            <property>rotors/rl/speed-rad_sec</property>
-            <property>rotors/rl/speed-rad_sec</property>
-          </product>
-        </function>
-      </fcs_function>
-    </channel>
-    <channel name="totals">
-      <fcs_function name="rotors/speed-sum-rad_sec">
-        <function>
-          <sum>
-            <property>rotors/fl/speed-rad_sec</property>
-            <property>rotors/fr/speed-rad_sec</property>
-            <property>rotors/rr/speed-rad_sec</property>
-            <property>rotors/rl/speed-rad_sec</property>
-          </sum>
-        </function>
-      </fcs_function>
-      <fcs_function name="rotors/thrust-total-N">
-        <function>
-          <sum>
-            <property>rotors/fl/thrust-N</property>
-            <property>rotors/fr/thrust-N</property>
-            <property>rotors/rr/thrust-N</property>
-            <property>rotors/rl/thrust-N</property>
           </sum>
         </function>
       </fcs_function>
@@ -396,14 +312,19 @@
   </system>
 
   <external_reactions>
-    <!-- Each rotor's thrust along body -Z at its hub, so JSBSim makes the roll and pitch moments from
-         the lever arms: more thrust on the left pair rolls right (+p), on the front pair pitches up. -->
+    <!-- Each rotor's thrust k w^2 along body -Z at its hub, so JSBSim makes the roll and pitch moments from
+         the lever arms: more thrust on the left pair rolls right (+p), on the front pair pitches up. The
+         thrust is computed where it is used, not in a system: one function fewer per rotor per frame. -->
 
     <force name="rotor-fl" frame="BODY">
       <function>
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
-          <property>rotors/fl/thrust-N</property>
+          <product>
+            <value>&MOTOR_CONSTANT;</value>
+            <property>rotors/fl/speed-rad_sec</property>
+            <property>rotors/fl/speed-rad_sec</property>
+          </product>
         </product>
       </function>
       <location unit="M">
@@ -421,7 +342,11 @@
       <function>
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
-          <property>rotors/fr/thrust-N</property>
+          <product>
+            <value>&MOTOR_CONSTANT;</value>
+            <property>rotors/fr/speed-rad_sec</property>
+            <property>rotors/fr/speed-rad_sec</property>
+          </product>
         </product>
       </function>
       <location unit="M">
@@ -439,7 +364,11 @@
       <function>
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
-          <property>rotors/rr/thrust-N</property>
+          <product>
+            <value>&MOTOR_CONSTANT;</value>
+            <property>rotors/rr/speed-rad_sec</property>
+            <property>rotors/rr/speed-rad_sec</property>
+          </product>
         </product>
       </function>
       <location unit="M">
@@ -457,7 +386,11 @@
       <function>
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
-          <property>rotors/rl/thrust-N</property>
+          <product>
+            <value>&MOTOR_CONSTANT;</value>
+            <property>rotors/rl/speed-rad_sec</property>
+            <property>rotors/rl/speed-rad_sec</property>
+          </product>
         </product>
       </function>
       <location unit="M">
@@ -471,23 +404,34 @@
         <z>-1</z>
       </direction>
     </force>
-    <!-- Reaction torques about body z: +c T for the CCW rotors (FR, RL), -c T for the CW ones. -->
+    <!-- Reaction torques about body z: +c T for the CCW rotors (FR, RL), -c T for the CW ones (a property
+         read with a leading minus is negated). -->
     <moment name="rotor-reaction" frame="BODY">
       <function>
         <product>
           <value>0.7375621</value> <!-- N m to lbf ft -->
-          <property>rotors/moment-constant-m</property>
+          <value>&MOMENT_CONSTANT;</value>
           <sum>
             <product>
-              <value>-1</value>
-              <property>rotors/fl/thrust-N</property>
+              <value>&MOTOR_CONSTANT;</value>
+              <property>-rotors/fl/speed-rad_sec</property>
+              <property>rotors/fl/speed-rad_sec</property>
             </product>
-            <property>rotors/fr/thrust-N</property>
             <product>
-              <value>-1</value>
-              <property>rotors/rr/thrust-N</property>
+              <value>&MOTOR_CONSTANT;</value>
+              <property>rotors/fr/speed-rad_sec</property>
+              <property>rotors/fr/speed-rad_sec</property>
             </product>
-            <property>rotors/rl/thrust-N</property>
+            <product>
+              <value>&MOTOR_CONSTANT;</value>
+              <property>-rotors/rr/speed-rad_sec</property>
+              <property>rotors/rr/speed-rad_sec</property>
+            </product>
+            <product>
+              <value>&MOTOR_CONSTANT;</value>
+              <property>rotors/rl/speed-rad_sec</property>
+              <property>rotors/rl/speed-rad_sec</property>
+            </product>
           </sum>
         </product>
       </function>
@@ -504,6 +448,15 @@
          through them): the rotors' induced drag, linear in the in-plane airspeed and in the summed
          rotor speed (rotors_simulator's rotor_drag_coefficient; at hover about 0.21 N per m/s), and
          the body's quadratic drag. -->
+    <!-- The rotor drag's summed rotor speed, once for both axes (a system component would cost more). -->
+    <function name="rotors/speed-sum-rad_sec">
+      <sum>
+        <property>rotors/fl/speed-rad_sec</property>
+        <property>rotors/fr/speed-rad_sec</property>
+        <property>rotors/rr/speed-rad_sec</property>
+        <property>rotors/rl/speed-rad_sec</property>
+      </sum>
+    </function>
     <!-- The airspeed in the rotor plane, evaluated here (after JSBSim's Auxiliary model has this frame's
          air-relative velocity) rather than in a system, which would see the previous frame's. -->
     <function name="aero/inplane-airspeed-fps">
@@ -526,7 +479,7 @@
       <function name="aero/force/x-rotor-drag-lbs">
         <product>
           <value>-0.06852175</value> <!-- m/s per ft/s times lbf per N -->
-          <property>rotors/drag-coefficient</property>
+          <value>&ROTOR_DRAG;</value>
           <property>rotors/speed-sum-rad_sec</property>
           <property>velocities/u-aero-fps</property>
         </product>
@@ -535,7 +488,7 @@
         <product>
           <value>-5.3819552</value> <!-- 0.5, and m^2 to ft^2 -->
           <property>atmosphere/rho-slugs_ft3</property>
-          <property>aero/cda-side-m2</property>
+          <value>&CDA_SIDE;</value>
           <property>aero/inplane-airspeed-fps</property>
           <property>velocities/u-aero-fps</property>
         </product>
@@ -545,7 +498,7 @@
       <function name="aero/force/y-rotor-drag-lbs">
         <product>
           <value>-0.06852175</value>
-          <property>rotors/drag-coefficient</property>
+          <value>&ROTOR_DRAG;</value>
           <property>rotors/speed-sum-rad_sec</property>
           <property>velocities/v-aero-fps</property>
         </product>
@@ -554,7 +507,7 @@
         <product>
           <value>-5.3819552</value>
           <property>atmosphere/rho-slugs_ft3</property>
-          <property>aero/cda-side-m2</property>
+          <value>&CDA_SIDE;</value>
           <property>aero/inplane-airspeed-fps</property>
           <property>velocities/v-aero-fps</property>
         </product>
@@ -565,7 +518,7 @@
         <product>
           <value>-5.3819552</value>
           <property>atmosphere/rho-slugs_ft3</property>
-          <property>aero/cda-top-m2</property>
+          <value>&CDA_TOP;</value>
           <property>velocities/w-aero-fps</property>
           <abs><property>velocities/w-aero-fps</property></abs>
         </product>

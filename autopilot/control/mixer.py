@@ -117,13 +117,25 @@ class Mixer:
         yaw_out = yaw_out if yaw_out * yaw > 0.0 else 0.0  # float dust at a limit must not flip its sign
 
         fac = self.thr_mdl_fac
-        motors = MotorOutputs(
-            t.timestamp_s,
-            command_from_thrust(fl - yaw_out, fac),
-            command_from_thrust(fr + yaw_out, fac),
-            command_from_thrust(rr - yaw_out, fac),
-            command_from_thrust(rl + yaw_out, fac),
-        )
+        if fac == 1.0:
+            # The default, rotor speed as command: u = sqrt(thrust), inlined (this runs every tick).
+            sqrt = math.sqrt
+            a, b, c, d = fl - yaw_out, fr + yaw_out, rr - yaw_out, rl + yaw_out
+            motors = MotorOutputs(
+                t.timestamp_s,
+                0.0 if a <= 0.0 else 1.0 if a >= 1.0 else sqrt(a),
+                0.0 if b <= 0.0 else 1.0 if b >= 1.0 else sqrt(b),
+                0.0 if c <= 0.0 else 1.0 if c >= 1.0 else sqrt(c),
+                0.0 if d <= 0.0 else 1.0 if d >= 1.0 else sqrt(d),
+            )
+        else:
+            motors = MotorOutputs(
+                t.timestamp_s,
+                command_from_thrust(fl - yaw_out, fac),
+                command_from_thrust(fr + yaw_out, fac),
+                command_from_thrust(rr - yaw_out, fac),
+                command_from_thrust(rl + yaw_out, fac),
+            )
 
         yaw_cut = yaw_out != yaw
         if rp_cut or yaw_cut or thr != thrust:

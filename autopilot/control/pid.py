@@ -147,11 +147,20 @@ class PID:
             room = self.out_min - rest
             if i > room:
                 i = max(i + di, room)
-        i = clamp(i, -self.i_limit, self.i_limit)
+        lim = self.i_limit
+        if i > lim:
+            i = lim
+        elif i < -lim:
+            i = -lim
 
         self.p_term, self.i_term, self.d_term, self.ff_term = p, i, d, feedforward
-        self.output = clamp(rest + i, self.out_min, self.out_max)
-        return self.output
+        out = rest + i
+        if out > self.out_max:
+            out = self.out_max
+        elif out < self.out_min:
+            out = self.out_min
+        self.output = out
+        return out
 
     def _set_alpha(self, dt: float) -> None:
         """Weight of the new sample in the D low-pass: exact for a first-order lag held over dt."""

@@ -25,6 +25,7 @@ class RateController:
         self.roll = PID(*roll, -lim, lim, d_cutoff_hz)
         self.pitch = PID(*pitch, -lim, lim, d_cutoff_hz)
         self.yaw = PID(*yaw, -lim, lim, d_cutoff_hz)
+        self._saturation = NO_SATURATION
 
     def set_gains(
         self,
@@ -44,6 +45,7 @@ class RateController:
         self.roll.reset()
         self.pitch.reset()
         self.yaw.reset()
+        self._saturation = NO_SATURATION
 
     def update(
         self,
@@ -59,9 +61,11 @@ class RateController:
         The output carries the setpoint's timestamp and thrust unchanged.
         """
         s = NO_SATURATION if saturation is None else saturation
-        self.roll.set_saturation(s.roll_pos, s.roll_neg)
-        self.pitch.set_saturation(s.pitch_pos, s.pitch_neg)
-        self.yaw.set_saturation(s.yaw_pos, s.yaw_neg)
+        if s is not self._saturation:  # the mixer hands back the same object while nothing saturates
+            self._saturation = s
+            self.roll.set_saturation(s.roll_pos, s.roll_neg)
+            self.pitch.set_saturation(s.pitch_pos, s.pitch_neg)
+            self.yaw.set_saturation(s.yaw_pos, s.yaw_neg)
         return TorqueSetpoint(
             sp.timestamp_s,
             self.roll.update(sp.roll_rad_s, p, dt),

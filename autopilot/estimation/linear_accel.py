@@ -14,14 +14,11 @@ with a low-passed derivative of the velocity estimate 0.36 deg, with this 0.24 d
 
 from __future__ import annotations
 
+from autopilot.estimation.rotation import ned_to_body
+
 
 def remove_acceleration(fx: float, fy: float, fz: float, q: tuple[float, float, float, float],
                         a: tuple[float, float, float]) -> tuple[float, float, float]:
     """Specific force f (body) minus the NED acceleration ``a`` rotated into the body by q (body->NED)."""
-    w, x, y, z = q
-    an, ae, ad = a
-    # R^T a, with R the body->NED rotation of q.
-    bx = (1 - 2 * (y * y + z * z)) * an + 2 * (x * y + w * z) * ae + 2 * (x * z - w * y) * ad
-    by = 2 * (x * y - w * z) * an + (1 - 2 * (x * x + z * z)) * ae + 2 * (y * z + w * x) * ad
-    bz = 2 * (x * z + w * y) * an + 2 * (y * z - w * x) * ae + (1 - 2 * (x * x + y * y)) * ad
+    bx, by, bz = ned_to_body(q, a[0], a[1], a[2])
     return fx - bx, fy - by, fz - bz

@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from autopilot.estimation.rotation import ned_to_body
 from autopilot.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth
 
 GRAVITY_M_S2 = 9.80665  # standard gravity: the MPU-6050's "g"
@@ -163,7 +164,22 @@ def noise_bandwidth_hz(config: ImuConfig) -> float:
     return 0.5 * config.rate_hz
 
 
-class ImuModel:
+class _Periodic:
+    """A sensor's schedule: due once per period, keeping phase so the mean rate is exact; a slot missed
+    by a slow caller is dropped and the schedule restarts from then."""
+
+    _next_s = -math.inf
+    _period_s = 1.0
+
+    def _due(self, t: float) -> bool:
+        return t >= self._next_s - _TIME_TOL_S
+
+    def _advance(self, t: float) -> None:
+        nxt = self._next_s + self._period_s
+        self._next_s = nxt if nxt > t else t + self._period_s
+
+
+class ImuModel(_Periodic):
     """MPU-6050 gyro and accelerometer, body FRD, rad/s and m/s^2.
 
     Per axis, in output counts: u = (truth * (1 + scale error) + bias + white noise), clipped to the
@@ -245,10 +261,9 @@ class ImuModel:
 
     def sample(self, truth: VehicleTruth) -> ImuSample | None:
         t = truth.timestamp_s
-        if t < self._next_s - _TIME_TOL_S:
+        if not self._due(t):
             return None
-        nxt = self._next_s + self._period_s
-        self._next_s = nxt if nxt > t else t + self._period_s
+        self._advance(t)
         n = self._normals.row()
         gw = self._gyro_white
         aw = self._accel_white
@@ -328,7 +343,7 @@ MAG_ZURICH = MagConfig()
 MAG_SIL = MAG_ZURICH._replace(field_e_ga=0.0, hard_iron_ga=0.002)
 
 
-class MagModel:
+class MagModel(_Periodic):
     """Magnetometer, body FRD, gauss: R(q)^T * field_ned + hard iron + white noise. No soft iron."""
 
     def __init__(self, config: MagConfig = MAG_ZURICH, seed: int = 0) -> None:
@@ -348,17 +363,12 @@ class MagModel:
 
     def sample(self, truth: VehicleTruth) -> MagSample | None:
         t = truth.timestamp_s
-        if t < self._next_s - _TIME_TOL_S:
+        if not self._due(t):
             return None
-        nxt = self._next_s + self._period_s
-        self._next_s = nxt if nxt > t else t + self._period_s
+        self._advance(t)
         c = self.config
         fn, fe, fd = c.field_n_ga, c.field_e_ga, c.field_d_ga
-        w, x, y, z = truth.qw, truth.qx, truth.qy, truth.qz
-        # NED -> body is the transpose of the quaternion's rotation matrix.
-        bx = (1.0 - 2.0 * (y * y + z * z)) * fn + 2.0 * (x * y + w * z) * fe + 2.0 * (x * z - w * y) * fd
-        by = 2.0 * (x * y - w * z) * fn + (1.0 - 2.0 * (x * x + z * z)) * fe + 2.0 * (y * z + w * x) * fd
-        bz = 2.0 * (x * z + w * y) * fn + 2.0 * (y * z - w * x) * fe + (1.0 - 2.0 * (x * x + y * y)) * fd
+        bx, by, bz = ned_to_body((truth.qw, truth.qx, truth.qy, truth.qz), fn, fe, fd)
         n = self._normals.row()
         s = c.noise_ga
         hx, hy, hz = self.hard_iron_ga
@@ -380,7 +390,7 @@ class BaroConfig(NamedTuple):
 BARO = BaroConfig()
 
 
-class BaroModel:
+class BaroModel(_Periodic):
     """Barometer: ISA pressure at (origin altitude - z) + drift + noise, and the altitude it implies.
 
     The temperature is the ISA temperature at the true altitude.
@@ -404,10 +414,9 @@ class BaroModel:
 
     def sample(self, truth: VehicleTruth) -> BaroSample | None:
         t = truth.timestamp_s
-        if t < self._next_s - _TIME_TOL_S:
+        if not self._due(t):
             return None
-        nxt = self._next_s + self._period_s
-        self._next_s = nxt if nxt > t else t + self._period_s
+        self._advance(t)
         n = self._normals.row()
         alt = self.origin_alt_m - truth.z_m
         p = isa_pressure_pa(alt + self.drift_m + self.config.noise_m * n[0])
@@ -470,7 +479,7 @@ _MIN_ACC_M = 0.001  # reported accuracy floor: a zero sigma would make an estima
 _MIN_SATS = 4  # fewer and a receiver has no 3D fix
 
 
-class PositionModel:
+class PositionModel(_Periodic):
     """Motion capture or GPS fixes (``PositionFix``) from the truth, possibly delayed.
 
     The delay is served from a buffer of the truths this model was called with: a fix describes the
@@ -518,7 +527,7 @@ class PositionModel:
         if delay > 0.0:
             buf = self._buffer
             buf.append(truth)
-        if t < self._next_s - _TIME_TOL_S:
+        if not self._due(t):
             return None
         if delay > 0.0:
             target = t - delay + _TIME_TOL_S
@@ -527,8 +536,7 @@ class PositionModel:
             while len(buf) > 1 and buf[1].timestamp_s <= target:
                 buf.popleft()
             truth = buf[0]
-        nxt = self._next_s + self._period_s
-        self._next_s = nxt if nxt > t else t + self._period_s
+        self._advance(t)
 
         c = self.config
         n = self._normals.row()

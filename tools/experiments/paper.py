@@ -106,69 +106,62 @@ def _step_figures(t, value, setpoint, hold, band_abs) -> dict[str, float]:
     }
 
 
+def _roll_stick_step(name: str, sil: Sil, mode: FlightMode, stick: float, hold_s: float, probes, band_abs: float,
+                     altitude_hold: bool = False) -> Flight:
+    """Hover, switch to a stick mode, hold the roll stick at ``stick`` for ``hold_s``, centre it again."""
+    c = sil.vehicle.commander
+    _hover(sil)
+    sticks = _StickHold(sil)
+    sticks(sil.now_s)
+    results = [c.set_mode(mode)] + ([c.set_altitude_hold(True)] if altitude_hold else [])
+    for result in results:
+        if not result.ok:
+            raise RuntimeError(result.reason)
+    rec = Recorder(sil, probes)
+    rec.on = True
+    sil.run_for(2.0)
+    t0 = sil.now_s
+    sticks.roll = stick
+    sil.run_for(hold_s)
+    t1 = sil.now_s
+    sticks.roll = 0.0
+    sil.run_for(1.5)
+    rec.on = False
+    c.set_mode(FlightMode.HOLD)  # level out again
+    t, s = rec.arrays()
+    flight = Flight(name, t, s, hold=(t0, t1))
+    flight.figures["steady_state_error"] = metrics.steady_state_error(t, s["truth"], s["setpoint"], (t0, t1))
+    flight.figures.update(_step_figures(t, s["truth"], s["setpoint"], (t0, t1), band_abs=band_abs))
+    return flight
+
+
 def run_roll_rate_step(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), rate_dps=5.0, hold_s=7.0) -> Flight:
     """Figure 6: rate stabilisation (acro, altitude hold on), a roll-rate step held ``hold_s``.
 
     The rate is small because a held roll rate keeps rolling: 5 deg/s for 7 s ends at 35 deg of bank.
     """
     sil = _new_sil(seed, profile, wind)
-    v, c = sil.vehicle, sil.vehicle.commander
-    _hover(sil)
-    sticks = _StickHold(sil)
-    sticks(sil.now_s)
-    for result in (c.set_mode(FlightMode.ACRO), c.set_altitude_hold(True)):
-        if not result.ok:
-            raise RuntimeError(result.reason)
-    rec = Recorder(sil, {
+    v = sil.vehicle
+    probes = {
         "setpoint": lambda: v.rate_sp.roll_rad_s * DEG,
         "truth": lambda: sil.truth.p_rad_s * DEG,
         "estimate": lambda: v.attitude.rollspeed_rad_s * DEG,
-    })
-    rec.on = True
-    sil.run_for(2.0)
-    t0 = sil.now_s
-    sticks.roll = rate_dps / sil.params["MC_ACRO_R_MAX"]
-    sil.run_for(hold_s)
-    t1 = sil.now_s
-    sticks.roll = 0.0
-    sil.run_for(1.0)
-    rec.on = False
-    c.set_mode(FlightMode.HOLD)  # level out again
-    t, s = rec.arrays()
-    flight = Flight("roll_rate_step", t, s, hold=(t0, t1))
-    flight.figures["steady_state_error"] = metrics.steady_state_error(t, s["truth"], s["setpoint"], (t0, t1))
-    flight.figures.update(_step_figures(t, s["truth"], s["setpoint"], (t0, t1), band_abs=0.2))
-    return flight
+    }
+    stick = rate_dps / sil.params["MC_ACRO_R_MAX"]
+    return _roll_stick_step("roll_rate_step", sil, FlightMode.ACRO, stick, hold_s, probes, 0.2, altitude_hold=True)
 
 
 def run_roll_angle_step(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), angle_deg=10.0, hold_s=10.0) -> Flight:
     """Figure 7: angle stabilisation (altitude mode), a roll-angle step held ``hold_s``."""
     sil = _new_sil(seed, profile, wind)
-    v, c = sil.vehicle, sil.vehicle.commander
-    _hover(sil)
-    sticks = _StickHold(sil)
-    sticks(sil.now_s)
-    if not (r := c.set_mode(FlightMode.ALTITUDE)).ok:
-        raise RuntimeError(r.reason)
-    rec = Recorder(sil, {
+    v = sil.vehicle
+    probes = {
         "setpoint": lambda: v.attitude_sp.roll_rad * DEG,
         "truth": lambda: sil.truth.roll_rad * DEG,
         "estimate": lambda: v.attitude.roll_rad * DEG,
-    })
-    rec.on = True
-    sil.run_for(2.0)
-    t0 = sil.now_s
-    sticks.roll = angle_deg / sil.params["MPC_MAN_TILT_MAX"]
-    sil.run_for(hold_s)
-    t1 = sil.now_s
-    sticks.roll = 0.0
-    sil.run_for(2.0)
-    rec.on = False
-    t, s = rec.arrays()
-    flight = Flight("roll_angle_step", t, s, hold=(t0, t1))
-    flight.figures["steady_state_error"] = metrics.steady_state_error(t, s["truth"], s["setpoint"], (t0, t1))
-    flight.figures.update(_step_figures(t, s["truth"], s["setpoint"], (t0, t1), band_abs=0.35))
-    return flight
+    }
+    stick = angle_deg / sil.params["MPC_MAN_TILT_MAX"]
+    return _roll_stick_step("roll_angle_step", sil, FlightMode.ALTITUDE, stick, hold_s, probes, 0.35)
 
 
 def _position_probes(sil: Sil, target) -> dict:

@@ -98,6 +98,7 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_THR_MIN", R, 0.08, 0.0, 0.5, "", "Lowest collective thrust in controlled flight"),
     _p("MPC_THR_MAX", R, 0.95, 0.5, 1.0, "", "Highest collective thrust"),
     _p("MPC_TILTMAX_AIR", R, 30.0, 1.0, 80.0, "deg", "Largest tilt the position controller commands"),
+    _p("MPC_ACC_HOR", R, 1.0, 0.2, 15.0, "m/s^2", "Deceleration the trajectory plans for before a stop or a turn"),
     _p("MPC_XY_CRUISE", R, 2.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
     _p("MPC_Z_VEL_MAX_UP", R, 3.0, 0.1, 8.0, "m/s", "Climb rate at full stick, and the climb limit"),
     _p("MPC_Z_VEL_MAX_DN", R, 1.5, 0.1, 4.0, "m/s", "Descent rate at zero stick, and the descent limit"),

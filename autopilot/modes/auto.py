@@ -12,7 +12,7 @@ from autopilot.navigation.trajectory import Trajectory
 
 
 def trajectory_from_params(p) -> Trajectory:
-    return Trajectory(p["TRJ_STEP_M"], p["NAV_ACC_RAD"], p["MPC_XY_CRUISE"])
+    return Trajectory(p["TRJ_STEP_M"], p["NAV_ACC_RAD"], p["MPC_XY_CRUISE"], p["MPC_ACC_HOR"])
 
 
 class VerticalRamp:
@@ -192,7 +192,7 @@ class Mission(Mode):
         super().enter(inputs)
         self.next_mode = None
         p = self.p
-        self.runner.trajectory.set_config(p["TRJ_STEP_M"], p["NAV_ACC_RAD"], p["MPC_XY_CRUISE"])
+        self.runner.trajectory.set_config(p["TRJ_STEP_M"], p["NAV_ACC_RAD"], p["MPC_XY_CRUISE"], p["MPC_ACC_HOR"])
         self.runner.configure(p["MPC_TKO_SPEED"])
         if self.runner.finished:
             self.runner.reset()

@@ -67,7 +67,15 @@ ENTRY_RULES = (
            temporary=False),
     _needs(lambda c, m, i: m.name is not FlightMode.MISSION or c.modes[FlightMode.MISSION].has_mission(),
            "no mission uploaded", temporary=False),
+    # As PX4: setpoints must already be streaming (COM_OF_LOSS_T), so the mode never starts on nothing.
+    _needs(lambda c, m, i: m.name is not FlightMode.OFFBOARD or c.offboard_fresh(i.now_s),
+           "no offboard setpoints (stream them first)"),
 )
+
+# COM_OBL_RC_ACT, PX4's numbering: where an offboard loss goes. The first three fly on the sticks.
+OFFBOARD_LOSS_ACTIONS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED, FlightMode.RTL,
+                         FlightMode.LAND, FlightMode.HOLD)
+_STICK_FALLBACKS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED)
 
 
 class Commander:
@@ -81,6 +89,9 @@ class Commander:
             )
         }
         self.mode: Mode = self.modes[FlightMode.HOLD]
+        # The mode last chosen by a request or an automatic hand-over; a failsafe leaves it behind, so it
+        # differs from ``mode`` while one is in force (MAVLink CURRENT_MODE.intended_custom_mode).
+        self.intended: FlightMode = FlightMode.HOLD
         self.armed = False
         self.landed = True
         self.home: tuple[float, float, float] | None = None
@@ -98,6 +109,11 @@ class Commander:
     def manual_fresh(self, inputs: ModeInputs) -> bool:
         m = inputs.manual
         return m is not None and inputs.now_s - m.timestamp_s <= MANUAL_TIMEOUT_S
+
+    def offboard_fresh(self, now_s: float) -> bool:
+        """An offboard setpoint arrived within COM_OF_LOSS_T (False if none ever did)."""
+        offboard: Offboard = self.modes[FlightMode.OFFBOARD]  # type: ignore[assignment]
+        return now_s - offboard.setpoint_time_s <= self.p["COM_OF_LOSS_T"]
 
     def status(self, now_s: float) -> VehicleStatus:
         check = self.prearm_check() if not self.armed else OK
@@ -239,9 +255,11 @@ class Commander:
                 return Result(False, f"{mode.name.value}: {reason}", temporary)
         return OK
 
-    def _switch(self, mode: Mode) -> None:
+    def _switch(self, mode: Mode, intended: bool = True) -> None:
         self.mode.exit()
         self.mode = mode
+        if intended:
+            self.intended = mode.name
         mode.enter(self._inputs)
         self.say(f"Mode {mode.name.value}")
 
@@ -271,8 +289,24 @@ class Commander:
         m = self.mode
         if m.requires_position and not inputs.position.xy_valid:
             self.say("Failsafe: position lost, landing")
-            self._switch(self.modes[FlightMode.LAND])
+            self._switch(self.modes[FlightMode.LAND], intended=False)
         elif m.requires_manual and not self.manual_fresh(inputs) and not self.landed:
             fallback = FlightMode.HOLD if inputs.position.xy_valid else FlightMode.LAND
             self.say(f"Failsafe: stick input lost, {fallback.value}")
-            self._switch(self.modes[fallback])
+            self._switch(self.modes[fallback], intended=False)
+        elif m.name is FlightMode.OFFBOARD and not self.offboard_fresh(inputs.now_s):
+            fallback = self._offboard_fallback(inputs)
+            self.say(f"Failsafe: offboard setpoints lost, {fallback.value}")
+            self._switch(self.modes[fallback], intended=False)
+
+    def _offboard_fallback(self, inputs: ModeInputs) -> FlightMode:
+        """COM_OBL_RC_ACT if it can fly now (the stick modes only with live sticks, as PX4's "when RC is
+        available"); otherwise hold with a position, land without. On the ground: land, which disarms."""
+        wanted = OFFBOARD_LOSS_ACTIONS[int(self.p["COM_OBL_RC_ACT"])]
+        if self.landed:
+            return FlightMode.LAND
+        if wanted in _STICK_FALLBACKS and not self.manual_fresh(inputs):
+            wanted = FlightMode.HOLD
+        if self._can_enter(self.modes[wanted], inputs).ok:
+            return wanted
+        return FlightMode.HOLD if inputs.position.xy_valid else FlightMode.LAND

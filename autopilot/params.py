@@ -119,6 +119,10 @@ TABLE: tuple[Param, ...] = (
     _p("LNDMC_TRIG_TIME", R, 1.0, 0.1, 10.0, "s", "...with low thrust, for this long"),
     _p("COM_DISARM_LAND", R, 2.0, 0.0, 20.0, "s", "Disarm this long after landing; 0 never"),
     _p("COM_DISARM_PRFLT", R, 10.0, 0.0, 60.0, "s", "Disarm if armed on the ground without taking off this long"),
+    _p("COM_OF_LOSS_T", R, 1.0, 0.0, 60.0, "s",
+       "Offboard setpoints older than this are lost: OFFBOARD is refused, or left by the failsafe"),
+    _p("COM_OBL_RC_ACT", I, 0, 0, 5, "",
+       "Offboard loss: 0 Position, 1 Altitude, 2 Stabilized (these need sticks), 3 Return, 4 Land, 5 Hold"),
 )
 
 BY_NAME: dict[str, Param] = {p.name: p for p in TABLE}

@@ -68,6 +68,10 @@ class Endpoint:
             self._routes.setdefault(name, []).append(service)
         return service
 
+    def handled(self) -> frozenset[str]:
+        """The message types some service handles (what AUTOPILOT_VERSION may claim)."""
+        return frozenset(self._routes)
+
     # --- in ---
     def receive(self, data: bytes, now_s: float, link: Hashable = 0) -> list[mavlink.MAVLink_message]:
         """Decode ``data`` from ``link`` and dispatch every complete message; returns the messages
@@ -106,7 +110,11 @@ class Endpoint:
             system, component = msg.target, 0
         else:
             return True
-        return system in (0, self.system_id) and component in (0, self.component_id)
+        if system not in (0, self.system_id):
+            return False
+        # Older QGroundControl addresses mission traffic to MAV_COMP_ID_MISSIONPLANNER; PX4 answers it.
+        return component in (0, self.component_id) or (
+            component == mavlink.MAV_COMP_ID_MISSIONPLANNER and msg.get_type().startswith("MISSION_"))
 
     # --- out ---
     def send(self, msg: mavlink.MAVLink_message) -> None:

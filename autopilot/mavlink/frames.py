@@ -54,6 +54,36 @@ class GeoOrigin:
     def to_local_int(self, lat_e7: int, lon_e7: int, alt_mm: int) -> tuple[float, float, float]:
         return self.to_local(lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3)
 
+    def down_m(self, alt_m: float) -> float:
+        """An altitude AMSL (m) -> local NED z (m, down)."""
+        return self.alt_m - alt_m
+
+
+def down_from_height(height_m: float, ref_down_m: float) -> float:
+    """A height above a reference at local z ``ref_down_m`` -> local NED z: GLOBAL_RELATIVE_ALT frames,
+    whose reference is home."""
+    return ref_down_m - height_m
+
+
+# --- mission items (MISSION_ITEM_INT, MISSION_ITEM) ---
+E7 = 1e7  # latitude and longitude in an int32 field: degrees x 1e7
+LOCAL_E4 = 1e4  # local-frame x, y in an int32 field: metres x 1e4 (the mission protocol's rule)
+
+
+def valid_lat_lon(lat_deg: float, lon_deg: float) -> bool:
+    return -90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0  # False for NaN too
+
+
+def int_field(value: float, scale: float) -> int:
+    """A value for an int32 wire field (degrees x 1e7, metres x 1e4, or 1 for a raw parameter); NaN,
+    which an integer cannot carry, goes out as 0 (the field's "not given")."""
+    return 0 if math.isnan(value) else _clamp_int(value * scale, INT32_MAX)
+
+
+def yaw_from_deg(degrees: float) -> float:
+    """A mission yaw in degrees (any range; NaN: heading free) -> radians in [-pi, pi]."""
+    return math.remainder(math.radians(degrees), 2.0 * math.pi) if math.isfinite(degrees) else degrees
+
 
 def _clamp_int(value: float, limit: int) -> int:
     return max(-limit, min(limit, round(value)))

@@ -9,15 +9,22 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.mavlink.endpoint import Endpoint
 from autopilot.mavlink.frames import GeoOrigin
 from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.services.commands import CommandService
 from autopilot.mavlink.services.heartbeat import Heartbeat
+from autopilot.mavlink.services.mission import MissionService
 from autopilot.mavlink.services.params import ParamService
+from autopilot.mavlink.services.setpoints import SetpointService
+from autopilot.mavlink.services.standard_modes import CURRENT_MODE_HZ, StandardModes
 from autopilot.mavlink.services.statustext import StatusText
 from autopilot.mavlink.services.telemetry import Telemetry
+from autopilot.mavlink.services.version import AutopilotVersion
 from autopilot.mavlink.transport import DEFAULT_URLS, Transport
 
 
@@ -32,10 +39,12 @@ class MavlinkServer:
         echo: Callable[[float, str], None] | None = None,
         unix_time_s: Callable[[], float] | None = time.time,
         raise_errors: bool = False,
+        state_dir: str | Path | None = None,
     ) -> None:
         """``origin`` (lat deg, lon deg, alt m) is where local NED (0, 0, 0) is on the globe. ``transport``
         (anything with ``receive()``, ``send(packets)``, ``close()``) replaces the links opened from
-        ``urls``. ``echo(now_s, text)`` hears every commander announcement sent as STATUSTEXT."""
+        ``urls``. ``echo(now_s, text)`` hears every commander announcement sent as STATUSTEXT. ``state_dir``
+        keeps the accepted mission across restarts (None: in memory only)."""
         self.vehicle = vehicle
         self.origin = GeoOrigin(*origin)
         self.endpoint = ep = Endpoint(raise_errors=raise_errors)
@@ -45,7 +54,17 @@ class MavlinkServer:
         self.heartbeat = ep.add(Heartbeat(vehicle, ep.send))
         self.params = ep.add(ParamService(params, ep.send, self.statustext.say))
         self.telemetry = ep.add(Telemetry(vehicle, self.origin, ep.send, self.sensors, unix_time_s))
-        self.commands = ep.add(CommandService(vehicle, self.origin, ep.send, self.statustext.say))
+        self.commands = ep.add(CommandService(vehicle, self.origin, ep.send, self.statustext.say, self.telemetry))
+        self.mission = ep.add(MissionService(vehicle, self.origin, ep.send, self.statustext.say, state_dir))
+        self.commands.handlers.update(self.mission.command_handlers())
+        self.setpoints = ep.add(SetpointService(vehicle, self.origin, self.statustext.say))
+        self.modes = ep.add(StandardModes(vehicle.commander, ep.send))
+        self.version = AutopilotVersion(ep.handled, ep.system_id)
+        # Other services' messages, streamed and requested (REQUEST_MESSAGE) like the telemetry's own.
+        self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, self.version.message)
+        self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_CURRENT_MODE, self.modes.current_mode, CURRENT_MODE_HZ)
+        self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR, self.modes.monitor)
+        self.commands.requests[mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES] = self.modes.request
         self.transport = transport if transport is not None else Transport(urls)
 
     def poll(self, now_s: float) -> None:

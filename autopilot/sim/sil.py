@@ -44,6 +44,7 @@ class SimMotors:
 
 
 class Sil:
+    IDLE_POLL_S = 0.0005
     def __init__(
         self,
         params: Params | None = None,
@@ -68,6 +69,7 @@ class Sil:
         self.motors = SimMotors()
         self.vehicle = Vehicle(self.params, self.sensors, self.motors)
         self.services: list[Callable[[float], None]] = []  # polled every tick (MAVLink, loggers)
+        self.idle: list[Callable[[float], None]] = []  # polled while a paced run waits (MAVLink links)
         self.ticks = 0
 
     @property
@@ -109,10 +111,15 @@ class Sil:
         wall_clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
-        """Step in time with the wall clock at ``speed`` times real time (for a ground station watching)."""
+        """Step in time with the wall clock at ``speed`` times real time (for a ground station watching).
+
+        While it waits for the next tick it keeps calling the ``idle`` callbacks (the MAVLink links), so a
+        ground station's request is answered within about a millisecond, not at the next tick.
+        """
         start_wall, start_sim = wall_clock(), self.now_s
         while not stop() and (seconds is None or self.now_s - start_sim < seconds):
             self.step()
-            ahead = (self.now_s - start_sim) / speed - (wall_clock() - start_wall)
-            if ahead > 0:
-                sleep(ahead)
+            while (ahead := (self.now_s - start_sim) / speed - (wall_clock() - start_wall)) > 0:
+                for poll in self.idle:
+                    poll(self.now_s)
+                sleep(min(ahead, self.IDLE_POLL_S) if self.idle else ahead)

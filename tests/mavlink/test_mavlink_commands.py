@@ -9,7 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.mavlink import identity
-from autopilot.messages import ManualControl
+from autopilot.messages import ManualControl, TrajectorySetpoint
 from autopilot.modes import FlightMode
 from tests.mavlink.helpers import of_type
 
@@ -92,6 +92,8 @@ def test_disarming_in_flight_is_denied_unless_forced(rig):
 def test_set_mode_with_pxs_custom_mode(rig, mode):
     rig.ready()
     rig.sil.vehicle.set_manual(ManualControl(rig.sil.now_s, 0.0, 0.0, 0.0, 0.0))  # sticks for STABILIZED
+    offboard = rig.sil.vehicle.commander.modes[FlightMode.OFFBOARD]
+    offboard.set_setpoint(TrajectorySetpoint(rig.sil.now_s, vz_m_s=0.0), rig.sil.now_s)  # a setpoint for OFFBOARD
     answer = rig.send(set_mode(mode))
     assert ack_of(answer, M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_ACCEPTED
     assert rig.sil.vehicle.commander.mode.name is mode

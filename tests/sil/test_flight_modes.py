@@ -47,6 +47,25 @@ class Sticks:
             self.sil.vehicle.set_manual(ManualControl(now_s, self.roll, self.pitch, self.yaw, self.throttle))
 
 
+class Stream:
+    """A companion computer: sends the current offboard setpoint again every tick. The first goes out at
+    once, so OFFBOARD (which needs setpoints fresher than COM_OF_LOSS_T) can be entered right away."""
+
+    def __init__(self, sil: Sil, setpoint) -> None:
+        self.offboard = sil.vehicle.commander.modes[M.OFFBOARD]
+        self.setpoint = setpoint
+        sil.services.append(self)
+        self(sil.now_s)
+
+    def __call__(self, now_s: float) -> None:
+        self.offboard.set_setpoint(self.setpoint, now_s)
+
+
+def hold_here(sil: Sil) -> TrajectorySetpoint:
+    t = sil.vehicle.local_position
+    return TrajectorySetpoint(sil.now_s, t.x_m, t.y_m, t.z_m, yaw_rad=sil.vehicle.attitude.yaw_rad)
+
+
 class Log:
     """Truth and the position estimate, one row per tick from the moment it is made."""
 
@@ -327,10 +346,9 @@ def test_position_mode_forward_stick_flies_north_and_released_sticks_hold():
 def test_offboard_velocity_setpoint_moves_at_that_velocity():
     sil = hovering(settle_s=3.0)
     c = sil.vehicle.commander
-    offboard = c.modes[M.OFFBOARD]
+    Stream(sil, TrajectorySetpoint(sil.now_s, vx_m_s=1.0, vy_m_s=0.5, vz_m_s=0.0))
     assert c.set_mode(M.OFFBOARD).ok
     log = Log(sil)
-    offboard.set_setpoint(TrajectorySetpoint(sil.now_s, vx_m_s=1.0, vy_m_s=0.5, vz_m_s=0.0), sil.now_s)
     t0 = sil.now_s
     sil.run_for(5.0)
     a = log.between(t0 + 2.0)
@@ -348,12 +366,12 @@ def test_offboard_attitude_setpoint_with_nan_thrust_holds_altitude():
     """NaN thrust asks for altitude hold: the altitude the vehicle had when such setpoints began."""
     sil = hovering(settle_s=2.0)
     c = sil.vehicle.commander
-    offboard = c.modes[M.OFFBOARD]
+    stream = Stream(sil, hold_here(sil))
     assert c.set_mode(M.OFFBOARD).ok
     sil.run_for(1.0)
     z0 = sil.truth.z_m
     log = Log(sil)
-    offboard.set_setpoint(AttitudeSetpoint(sil.now_s, 5.0 * DEG, 0.0, sil.truth.yaw_rad, 0.0, math.nan), sil.now_s)
+    stream.setpoint = AttitudeSetpoint(sil.now_s, 5.0 * DEG, 0.0, sil.truth.yaw_rad, 0.0, math.nan)
     t0 = sil.now_s
     sil.run_for(6.0)
     a = log.between(t0 + 3.0)
@@ -368,7 +386,7 @@ def test_offboard_attitude_setpoint_with_nan_thrust_holds_altitude():
 def test_offboard_attitude_and_rate_setpoints_with_explicit_thrust():
     sil = hovering(settle_s=3.0)
     v, c = sil.vehicle, sil.vehicle.commander
-    offboard = c.modes[M.OFFBOARD]
+    stream = Stream(sil, hold_here(sil))
     assert c.set_mode(M.OFFBOARD).ok
     thrusts = []
     sil.services.append(lambda now_s: thrusts.append(v.torque_sp.thrust))
@@ -377,13 +395,13 @@ def test_offboard_attitude_and_rate_setpoints_with_explicit_thrust():
     thrust = float(np.mean(thrusts[-sil.loop_hz:])) / math.cos(5.0 * DEG)
     yaw = sil.truth.yaw_rad
     log = Log(sil)
-    offboard.set_setpoint(AttitudeSetpoint(sil.now_s, 5.0 * DEG, 0.0, yaw, 0.0, thrust), sil.now_s)
+    stream.setpoint = AttitudeSetpoint(sil.now_s, 5.0 * DEG, 0.0, yaw, 0.0, thrust)
     t0 = sil.now_s
     sil.run_for(1.5)
     att = log.between(t0 + 1.0)
     roll_err = float(np.max(np.abs(att["roll"] - 5.0 * DEG)) / DEG)
     pitch_err = float(np.max(np.abs(att["pitch"])) / DEG)
-    offboard.set_setpoint(RateSetpoint(sil.now_s, 0.0, 0.0, 20.0 * DEG, thrust), sil.now_s)
+    stream.setpoint = RateSetpoint(sil.now_s, 0.0, 0.0, 20.0 * DEG, thrust)
     t1 = sil.now_s
     sil.run_for(4.0)  # the yaw-rate loop overshoots to 23 deg/s and takes seconds to come back
     rate = log.between(t1 + 3.5)

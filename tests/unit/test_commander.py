@@ -8,7 +8,7 @@ import math
 import pytest
 
 from autopilot.commander import Commander, Health
-from autopilot.messages import AttitudeEstimate, LocalPosition, ManualControl
+from autopilot.messages import AttitudeEstimate, LocalPosition, ManualControl, TrajectorySetpoint
 from autopilot.modes import FlightMode
 from autopilot.navigation.mission import Command, Mission, MissionItem
 from autopilot.params import Params
@@ -369,3 +369,77 @@ def test_stick_loss_on_the_ground_is_no_failsafe():
     rig.stick_time_fresh = False
     rig.run(2.0)
     assert rig.c.mode.name is M.STABILIZED
+
+
+# --- offboard: setpoints first, and the loss failsafe --------------------------------------------------
+
+
+def _stream(rig: Rig, seconds: float) -> None:
+    """Fly ``seconds`` with an offboard setpoint (hold here) sent every tick, as a companion computer does."""
+    offboard = rig.c.modes[M.OFFBOARD]
+    for _ in range(round(seconds / DT)):
+        offboard.set_setpoint(TrajectorySetpoint(rig.t, rig.x, rig.y, rig.z), rig.t)
+        rig.tick(follow=True)
+
+
+def test_offboard_can_be_entered_only_while_setpoints_stream():
+    rig = Rig()
+    rig.tick()
+    r = rig.c.set_mode(M.OFFBOARD)
+    assert (r.ok, r.reason, r.temporary) == (False, "OFFBOARD: no offboard setpoints (stream them first)", True)
+    rig.c.modes[M.OFFBOARD].set_setpoint(TrajectorySetpoint(rig.t, 0.0, 0.0, 0.0), rig.t)
+    rig.run(1.5)  # the one setpoint is now older than COM_OF_LOSS_T (1 s)
+    assert not rig.c.set_mode(M.OFFBOARD).ok
+    _stream(rig, 0.5)
+    assert rig.c.set_mode(M.OFFBOARD).ok and rig.c.intended is M.OFFBOARD
+
+
+def test_offboard_loss_falls_back_to_hold_after_com_of_loss_t():
+    rig = Rig()
+    rig.fly_to_hold()
+    _stream(rig, 0.5)
+    assert rig.c.set_mode(M.OFFBOARD).ok
+    _stream(rig, 3.0)
+    assert rig.c.mode.name is M.OFFBOARD  # streaming: nothing happens
+    last_setpoint_s = rig.t - DT
+    assert rig.run(3.0, follow=True, until=lambda: rig.c.mode.name is not M.OFFBOARD)
+    lost_after_s = rig.t - DT - last_setpoint_s
+    assert 1.0 < lost_after_s <= 1.0 + DT  # the first tick past COM_OF_LOSS_T
+    assert rig.c.mode.name is M.HOLD and "Failsafe: offboard setpoints lost, HOLD" in rig.c.messages
+    assert rig.c.intended is M.OFFBOARD  # what was asked for, which the failsafe overrode
+
+
+@pytest.mark.parametrize(
+    ("action", "sticks", "xy_valid", "expected"),
+    [
+        (0, False, True, M.HOLD),  # Position needs sticks ("when RC is available"): none, so hold
+        (0, True, True, M.POSITION),
+        (1, True, True, M.ALTITUDE),
+        (2, True, True, M.STABILIZED),
+        (3, False, True, M.RTL),
+        (4, False, True, M.LAND),
+        (5, False, True, M.HOLD),
+        (5, False, False, M.LAND),  # no position to hold
+        (3, False, False, M.LAND),
+    ],
+)
+def test_offboard_loss_goes_where_com_obl_rc_act_says(action, sticks, xy_valid, expected):
+    rig = Rig(COM_OBL_RC_ACT=action, COM_OF_LOSS_T=0.5)
+    if sticks:
+        rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
+    rig.fly_to_hold()
+    _stream(rig, 0.5)
+    assert rig.c.set_mode(M.OFFBOARD).ok
+    rig.xy_valid = xy_valid
+    assert rig.run(2.0, follow=True, until=lambda: rig.c.mode.name is not M.OFFBOARD)
+    assert rig.c.mode.name is expected
+    assert f"Failsafe: offboard setpoints lost, {expected.value}" in rig.c.messages
+
+
+def test_offboard_loss_on_the_ground_lands_which_disarms():
+    rig = Rig(COM_OBL_RC_ACT=3)  # even a Return would only climb away
+    rig.tick()
+    _stream(rig, 0.2)
+    assert rig.c.set_mode(M.OFFBOARD).ok and rig.c.arm().ok
+    assert rig.run(2.0, until=lambda: rig.c.mode.name is not M.OFFBOARD)
+    assert rig.c.mode.name is M.LAND

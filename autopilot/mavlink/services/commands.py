@@ -7,8 +7,29 @@ as a STATUSTEXT. Handlers are a table keyed by MAV_CMD: a new command is one ent
 
 As PX4 reads them: ARM_DISARM param1 1 arms, 0 disarms, param2 21196 forces; DO_SET_MODE param1 is
 base_mode, param2/3 PX4's main and sub mode (without the custom-mode flag, base_mode's flags pick the
-mode); NAV_TAKEOFF's param7 is the altitude AMSL (COMMAND_INT: z in its frame; NaN: MIS_TAKEOFF_ALT);
-NAV_LAND lands where the vehicle is.
+mode), and the SET_MODE message is the same request, answered with DO_SET_MODE's COMMAND_ACK as PX4
+does; NAV_TAKEOFF's param7 is the altitude AMSL (COMMAND_INT: z in its frame; NaN: MIS_TAKEOFF_ALT);
+NAV_LAND lands where the vehicle is; NAV_RETURN_TO_LAUNCH returns (refused on the ground, where PX4's
+return does nothing).
+
+DO_REPOSITION flies to param5/6/7 (lat, lon, alt; NaN keeps that coordinate; COMMAND_LONG altitudes are
+AMSL, COMMAND_INT's follow its frame) and holds there, heading param4 (radians, as the spec and PX4;
+NaN keeps it); param1's speed is not used, the hold point being flown to directly. As PX4 it acts in
+HOLD, or from any mode with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (QGroundControl's and MAVSDK's way);
+without the flag elsewhere PX4 accepts and does nothing, we deny and say why. DO_CHANGE_SPEED's ground
+speed (or airspeed: we have no air data) becomes MPC_XY_CRUISE, the speed missions and returns fly, at
+once for one under way; it is a parameter write, so it persists (PX4 keeps it only for the flight).
+DO_SET_STANDARD_MODE takes a MAV_STANDARD_MODE (``standard_modes``); one we do not fly is FAILED, as the
+spec says.
+
+SET_MESSAGE_INTERVAL and REQUEST_MESSAGE work on the telemetry streams (and what other services added
+to them): an interval for a message we do not stream (HEARTBEAT included) FAILS, a request for one we do
+not know is DENIED, both as PX4; a known message with nothing to say yet (no position, no home) is
+TEMPORARILY_REJECTED; these answers come without a STATUSTEXT. Messages that need the request's
+parameters (AVAILABLE_MODES by index) are in ``requests``. MESSAGE_INTERVAL answers GET_MESSAGE_INTERVAL
+and REQUEST_MESSAGE(244, param2 id); the old REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION are
+requests for AUTOPILOT_VERSION and HOME_POSITION. Messages go out on every link (param7, the response
+target, is not needed: every link gets everything).
 """
 
 from __future__ import annotations
@@ -21,22 +42,30 @@ from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.commander import Result
 from autopilot.mavlink import identity
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.mavlink.frames import INT32_MAX, GeoOrigin
+from autopilot.mavlink.services import standard_modes
 from autopilot.mavlink.services.statustext import CRITICAL, WARNING
 from autopilot.modes import FlightMode
+from autopilot.params import ParamError
 
 M = mavlink
 FORCE_MAGIC = 21196  # PX4's param2 for "arm/disarm regardless of checks"
+REPOSITION_MAX_M = 10_000.0  # farther is a mistake, e.g. lat/lon 0 meant as "unset" (NaN is the spec's)
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
 DENIED = M.MAV_RESULT_DENIED
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+FAILED = M.MAV_RESULT_FAILED
+
+_GLOBAL_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+_GLOBAL_RELATIVE = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 
 class Command(NamedTuple):
     """COMMAND_LONG and COMMAND_INT read alike. ``frame`` is None for COMMAND_LONG (PX4: global, AMSL);
-    for COMMAND_INT, param5/param6 are its x/y converted from 1e7 degrees."""
+    for COMMAND_INT, param5/param6 are its x/y converted from 1e7 degrees (INT32_MAX, the spec's "not
+    given", becomes NaN as COMMAND_LONG says it)."""
 
     command: int
     params: tuple[float, float, float, float, float, float, float]
@@ -47,8 +76,14 @@ class Command(NamedTuple):
     def from_message(cls, msg) -> Command:
         source = (msg.get_srcSystem(), msg.get_srcComponent())
         if msg.get_type() == "COMMAND_INT":
-            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z)
+            x = math.nan if msg.x == INT32_MAX else msg.x * 1e-7
+            y = math.nan if msg.y == INT32_MAX else msg.y * 1e-7
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z)
             return cls(msg.command, params, msg.frame, source)
+        if msg.get_type() == "SET_MODE":
+            px4 = identity.custom_mode_parts(msg.custom_mode)
+            params = (float(msg.base_mode), float(px4.main), float(px4.sub), 0.0, 0.0, 0.0, 0.0)
+            return cls(M.MAV_CMD_DO_SET_MODE, params, None, source)
         params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
         return cls(msg.command, params, None, source)
 
@@ -64,20 +99,43 @@ def _answer(result: Result) -> Answer:
     return Answer(TEMPORARILY_REJECTED if result.temporary else DENIED, result.reason)
 
 
-class CommandService:
-    handles = ("COMMAND_LONG", "COMMAND_INT")
+def _int(value: float) -> int | None:
+    return round(value) if math.isfinite(value) else None
 
-    def __init__(self, vehicle, origin: GeoOrigin, send: Callable, say: Callable[[str, int], None]) -> None:
+
+class CommandService:
+    handles = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")
+
+    def __init__(self, vehicle, origin: GeoOrigin, send: Callable, say: Callable[[str, int], None],
+                 telemetry=None) -> None:
+        """``telemetry`` (the streams) is what SET_MESSAGE_INTERVAL and REQUEST_MESSAGE act on; without
+        it those commands are UNSUPPORTED."""
         self.vehicle = vehicle
         self.origin = origin
         self._send = send
         self._say = say
+        self.telemetry = telemetry
+        # REQUEST_MESSAGE for messages that need its parameters: msg id -> send(params 1..7) -> sent?
+        self.requests: dict[int, Callable[[tuple[float, ...]], bool]] = {}
         self.handlers: dict[int, Callable[[Command], Answer]] = {
             M.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
             M.MAV_CMD_DO_SET_MODE: self.set_mode,
+            M.MAV_CMD_DO_SET_STANDARD_MODE: self.set_standard_mode,
             M.MAV_CMD_NAV_TAKEOFF: self.takeoff,
             M.MAV_CMD_NAV_LAND: self.land,
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self.return_to_launch,
+            M.MAV_CMD_DO_REPOSITION: self.reposition,
+            M.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,
         }
+        if telemetry is not None:
+            self.handlers.update({
+                M.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
+                M.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
+                M.MAV_CMD_REQUEST_MESSAGE: self.request_message,
+                M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+                    lambda cmd: self.send_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, cmd),
+                M.MAV_CMD_GET_HOME_POSITION: lambda cmd: self.send_message(M.MAVLINK_MSG_ID_HOME_POSITION, cmd),
+            })
 
     def handle(self, msg, now_s: float) -> None:
         cmd = Command.from_message(msg)
@@ -98,7 +156,7 @@ class CommandService:
     def tick(self, now_s: float) -> None:
         pass
 
-    # --- the commands ---
+    # --- arming and modes ---
     def arm_disarm(self, cmd: Command) -> Answer:
         action = cmd.params[0]
         force = math.isfinite(cmd.params[1]) and round(cmd.params[1]) == FORCE_MAGIC
@@ -121,7 +179,22 @@ class CommandService:
             mode = _mode_from_base_flags(base)
         if mode is None:
             return Answer(UNSUPPORTED, f"DO_SET_MODE: PX4 mode {int(main)}.{int(sub)} is not one we fly")
-        return _answer(self.vehicle.commander.set_mode(mode))
+        return self._enter(mode)
+
+    def set_standard_mode(self, cmd: Command) -> Answer:
+        standard = _int(cmd.params[0])
+        mode = standard_modes.from_standard(standard) if standard is not None else None
+        if mode is None:
+            return Answer(FAILED, f"DO_SET_STANDARD_MODE: standard mode {cmd.params[0]:g} is not one we fly")
+        if mode is FlightMode.TAKEOFF:
+            return _answer(self.vehicle.commander.takeoff())  # to MIS_TAKEOFF_ALT, whatever was asked before
+        return self._enter(mode)
+
+    def _enter(self, mode: FlightMode) -> Answer:
+        c = self.vehicle.commander
+        if mode is FlightMode.RTL and c.landed:
+            return Answer(DENIED, "RTL: the vehicle is on the ground")
+        return _answer(c.set_mode(mode))
 
     def takeoff(self, cmd: Command) -> Answer:
         altitude = cmd.params[6]
@@ -129,7 +202,7 @@ class CommandService:
             home_z = self._home_z()
             if home_z is None:
                 return Answer(TEMPORARILY_REJECTED, "Takeoff: no position estimate to climb from")
-            if cmd.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            if cmd.frame in _GLOBAL_RELATIVE:
                 above_home = altitude
             else:  # AMSL, as PX4 reads COMMAND_LONG
                 above_home = altitude - (self.origin.alt_m - home_z)
@@ -139,6 +212,88 @@ class CommandService:
 
     def land(self, cmd: Command) -> Answer:
         return _answer(self.vehicle.commander.set_mode(FlightMode.LAND))
+
+    def return_to_launch(self, cmd: Command) -> Answer:
+        return self._enter(FlightMode.RTL)
+
+    # --- guided flight ---
+    def reposition(self, cmd: Command) -> Answer:
+        _, flags, _, yaw, lat, lon, alt = cmd.params
+        c = self.vehicle.commander
+        change_mode = (_int(flags) or 0) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        if not change_mode and c.mode.name is not FlightMode.HOLD:
+            return Answer(DENIED, "Reposition: only in HOLD, or with the change-mode flag (param2 = 1)")
+        if cmd.frame is not None and cmd.frame not in _GLOBAL_AMSL + _GLOBAL_RELATIVE:
+            return Answer(DENIED, f"Reposition: frame {cmd.frame} not supported (GLOBAL, GLOBAL_RELATIVE_ALT)")
+        x = y = z = math.nan
+        if math.isfinite(lat) and math.isfinite(lon):
+            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                return Answer(DENIED, f"Reposition: ({lat:g}, {lon:g}) is not a latitude and longitude")
+            x, y, _ = self.origin.to_local(lat, lon, self.origin.alt_m)
+            home = c.home or (0.0, 0.0, 0.0)
+            if math.hypot(x - home[0], y - home[1]) > REPOSITION_MAX_M:
+                return Answer(DENIED, f"Reposition: more than {REPOSITION_MAX_M / 1000:g} km from home")
+        if math.isfinite(alt):
+            if cmd.frame in _GLOBAL_RELATIVE:
+                if c.home is None:
+                    return Answer(TEMPORARILY_REJECTED, "Reposition: no home yet for a relative altitude")
+                z = c.home[2] - alt
+            else:
+                z = self.origin.alt_m - alt
+        return _answer(c.goto(x, y, z, yaw if math.isfinite(yaw) else math.nan))
+
+    def change_speed(self, cmd: Command) -> Answer:
+        kind, speed = _int(cmd.params[0]), cmd.params[1]
+        if kind in (M.SPEED_TYPE_CLIMB_SPEED, M.SPEED_TYPE_DESCENT_SPEED):
+            return Answer(DENIED, "DO_CHANGE_SPEED: climb and descent speeds are MPC_Z_VEL_MAX_UP and _DN")
+        if kind not in (M.SPEED_TYPE_AIRSPEED, M.SPEED_TYPE_GROUNDSPEED):
+            return Answer(DENIED, f"DO_CHANGE_SPEED: unknown speed type {cmd.params[0]:g}")
+        if speed == -1.0:
+            return Answer(ACCEPTED)  # "no change"
+        params = self.vehicle.p
+        if speed == -2.0:
+            speed = params.spec("MPC_XY_CRUISE").default
+        try:
+            speed = params.set("MPC_XY_CRUISE", speed)
+        except ParamError as e:
+            return Answer(DENIED, f"DO_CHANGE_SPEED: {e}")
+        # A mission or return under way flies its trajectory at the new speed from now on.
+        modes = self.vehicle.commander.modes
+        modes[FlightMode.MISSION].runner.trajectory.set_cruise_speed(speed)
+        modes[FlightMode.RTL].trajectory.set_cruise_speed(speed)
+        return Answer(ACCEPTED)
+
+    # --- messages on request ---
+    def set_message_interval(self, cmd: Command) -> Answer:
+        msg_id, interval_us = _int(cmd.params[0]), cmd.params[1]
+        if msg_id is None or not math.isfinite(interval_us):
+            return Answer(DENIED, "SET_MESSAGE_INTERVAL: message id and interval must be finite")
+        return Answer(ACCEPTED if self.telemetry.set_interval_us(msg_id, interval_us) else FAILED)
+
+    def get_message_interval(self, cmd: Command) -> Answer:
+        msg_id = _int(cmd.params[0])
+        if msg_id is None or not 0 <= msg_id <= 0xFFFF:
+            return Answer(DENIED, "GET_MESSAGE_INTERVAL: param1 must be a message id")
+        self._send(M.MAVLink_message_interval_message(msg_id, self.telemetry.interval_us(msg_id)))
+        return Answer(ACCEPTED)
+
+    def request_message(self, cmd: Command) -> Answer:
+        msg_id = _int(cmd.params[0])
+        if msg_id is None:
+            return Answer(DENIED, "REQUEST_MESSAGE: param1 must be a message id")
+        if msg_id == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
+            return self.get_message_interval(cmd._replace(params=cmd.params[1:] + (0.0,)))
+        return self.send_message(msg_id, cmd)
+
+    def send_message(self, msg_id: int, cmd: Command) -> Answer:
+        """The result code alone, no STATUSTEXT: clients ask at connect for whatever they know of, and
+        each refusal said aloud would fill the operator's message list."""
+        request = self.requests.get(msg_id)
+        if request is not None:
+            return Answer(ACCEPTED if request(cmd.params) else DENIED)  # e.g. no mode of that index
+        if msg_id not in self.telemetry.streams:
+            return Answer(DENIED)  # not a message of ours
+        return Answer(ACCEPTED if self.telemetry.send_now(msg_id) else TEMPORARILY_REJECTED)
 
     def _home_z(self) -> float | None:
         c = self.vehicle.commander

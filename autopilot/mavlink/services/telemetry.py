@@ -3,7 +3,8 @@
 Default rates are PX4's for a ground-station link ("Normal" mode, ``configure_streams_to_default``),
 plus ATTITUDE_QUATERNION and SYSTEM_TIME (PX4 streams those on its onboard link, and MAVSDK reads the
 quaternion). ``set_interval_us`` and ``send_now`` are what MAV_CMD_SET_MESSAGE_INTERVAL and
-MAV_CMD_REQUEST_MESSAGE need; every link gets the same streams.
+MAV_CMD_REQUEST_MESSAGE need; ``add_stream`` lets another service's message (AUTOPILOT_VERSION,
+CURRENT_MODE) be streamed and requested the same way. Every link gets the same streams.
 
 What goes out is the vehicle's own estimate (attitude filter, position estimator), never the
 simulator's truth. A stream whose data does not exist yet (no attitude before the filter is up, no
@@ -78,6 +79,14 @@ class Telemetry:
         self.streams = {i: Periodic(self.default_period_s[i]) for i in self._build}
         self._home_sent: tuple[float, float, float] | None = None
         self._now_s = 0.0
+
+    def add_stream(self, msg_id: int, build: Callable[[float], mavlink.MAVLink_message | None],
+                   rate_hz: float = 0.0) -> None:
+        """Another service's message, streamed and requested like ours: ``build(now_s)`` makes it (None:
+        nothing to say yet); ``rate_hz`` 0 sends it only on request until SET_MESSAGE_INTERVAL asks."""
+        self._build[msg_id] = build
+        self.default_period_s[msg_id] = 1.0 / rate_hz if rate_hz > 0 else 0.0
+        self.streams[msg_id] = Periodic(self.default_period_s[msg_id])
 
     # --- rates (for MAV_CMD_SET_MESSAGE_INTERVAL / REQUEST_MESSAGE) ---
     def set_interval_us(self, msg_id: int, interval_us: float) -> bool:

@@ -1,0 +1,678 @@
+"""The mission protocol: upload, download, clear, set current, progress; the accepted mission persisted.
+
+As the MAVLink mission protocol (mavlink.io/en/services/mission.html) and PX4's ``mavlink_mission.cpp``:
+
+- **Upload** (GCS -> vehicle): MISSION_COUNT, then the vehicle requests each item in turn with
+  MISSION_REQUEST_INT (MISSION_REQUEST once the partner has answered with the legacy MISSION_ITEM, as PX4
+  switches) and ends with MISSION_ACK. A request unanswered for ``retry_s`` (PX4: 0.25 s) is sent again;
+  after ``timeout_s`` (PX4: 5 s) without a word from the partner the upload is dropped with a STATUSTEXT.
+  An item past the expected one is answered by re-requesting the expected one; a late duplicate of one
+  already stored is dropped (its answer is on its way, and re-requesting each would echo forever). A new
+  MISSION_COUNT from the same partner restarts the upload; count 0 clears the mission.
+- **Every item is checked on arrival**, the first bad one ends the upload with the MISSION_ACK code that
+  names the fault (frame, command, which parameter, sequence); the mission flown until then stays, since only
+  a complete upload whose converted Mission validates replaces it (and is on disk first).
+- **Download** (vehicle -> GCS): MISSION_REQUEST_LIST -> MISSION_COUNT, the GCS pulls items with
+  MISSION_REQUEST_INT (answered MISSION_ITEM_INT) or legacy MISSION_REQUEST (answered MISSION_ITEM, as PX4)
+  and ends with its MISSION_ACK. Items go back exactly as they came: the wire form is kept beside the
+  converted mission. Fence and rally downloads get MISSION_COUNT 0 (PX4 answers every type with its count);
+  fence and rally uploads and clears are refused MAV_MISSION_UNSUPPORTED.
+- **Progress**: MISSION_CURRENT at 1 Hz and at once on a change (seq, total, mission_state, mission_mode),
+  MISSION_ITEM_REACHED for each item the runner reports. MISSION_SET_CURRENT and
+  MAV_CMD_DO_SET_MISSION_CURRENT move the current item; MAV_CMD_MISSION_START switches to the mission and
+  arms, as PX4's commander does. MISSION_CLEAR_ALL empties it; if the mission was being flown the vehicle
+  holds where it is (PX4 loiters).
+
+Items are converted to local NED (``frames``) with the server's origin: GLOBAL altitudes are AMSL,
+GLOBAL_RELATIVE_ALT ones are above home. Home is set when arming, so before that the current altitude
+estimate stands in, and the mission is converted again when the commander's home changes. Latitude and
+longitude 0 (or NaN in MISSION_ITEM) mean "here" for take-off, land and loiter items, as QGroundControl and
+MAVSDK send them (a PX4 multicopter takes off where it stands); a waypoint has no "here". In
+MISSION_ITEM_INT global x, y are degrees x 1e7 whatever the frame's name (as PX4 reads them), local ones
+metres x 1e4 (the protocol's rule); in MISSION_ITEM both are plain.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import development as mavlink
+
+from autopilot.mavlink import frames
+from autopilot.mavlink.frames import GeoOrigin
+from autopilot.mavlink.services.commands import Answer
+from autopilot.mavlink.services.commands import Command as CommandMessage
+from autopilot.mavlink.services.periodic import Periodic
+from autopilot.mavlink.services.statustext import CRITICAL, INFO, WARNING
+from autopilot.modes import FlightMode
+from autopilot.navigation.mission import Command, Mission, MissionError, MissionItem
+from autopilot.params import atomic_write_text
+
+M = mavlink
+NAN = math.nan
+
+RETRY_S = 0.25  # PX4 MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, and the protocol's item timeout
+TIMEOUT_S = 5.0  # PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT: the partner is gone
+MAX_ITEMS = 2000  # PX4's dataman capacity for a mission
+MAX_DISTANCE_M = 10_000.0  # from the origin, north or east: the flat-earth frames are good to about there
+CURRENT_PERIOD_S = 1.0
+FILE_NAME = "mission.json"
+FILE_FORMAT = "pyquad-mission"
+FILE_VERSION = 1
+UINT16_MAX = 65535
+
+MISSION = M.MAV_MISSION_TYPE_MISSION
+_OTHER_TYPES = (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)
+
+ACCEPTED = M.MAV_MISSION_ACCEPTED
+ERROR = M.MAV_MISSION_ERROR
+UNSUPPORTED_FRAME = M.MAV_MISSION_UNSUPPORTED_FRAME
+UNSUPPORTED = M.MAV_MISSION_UNSUPPORTED
+NO_SPACE = M.MAV_MISSION_NO_SPACE
+INVALID = M.MAV_MISSION_INVALID
+INVALID_PARAM = {1: M.MAV_MISSION_INVALID_PARAM1, 2: M.MAV_MISSION_INVALID_PARAM2, 3: M.MAV_MISSION_INVALID_PARAM3,
+                 4: M.MAV_MISSION_INVALID_PARAM4, 5: M.MAV_MISSION_INVALID_PARAM5_X,
+                 6: M.MAV_MISSION_INVALID_PARAM6_Y, 7: M.MAV_MISSION_INVALID_PARAM7}
+INVALID_SEQUENCE = M.MAV_MISSION_INVALID_SEQUENCE
+CANCELLED = M.MAV_MISSION_OPERATION_CANCELLED
+
+_AMSL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+_RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_GLOBAL_FRAMES = _AMSL_FRAMES + _RELATIVE_FRAMES
+_LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED,)
+_FRAMES = _GLOBAL_FRAMES + _LOCAL_FRAMES + (M.MAV_FRAME_MISSION,)
+
+_COMMANDS = {
+    M.MAV_CMD_NAV_WAYPOINT: Command.WAYPOINT,
+    M.MAV_CMD_NAV_TAKEOFF: Command.TAKEOFF,
+    M.MAV_CMD_NAV_LAND: Command.LAND,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Command.RETURN_TO_LAUNCH,
+    M.MAV_CMD_NAV_LOITER_TIME: Command.LOITER_TIME,
+    M.MAV_CMD_NAV_LOITER_UNLIM: Command.LOITER_UNLIM,
+    M.MAV_CMD_DO_CHANGE_SPEED: Command.CHANGE_SPEED,
+}
+# Items that take no position may come in any supported frame (MAV_FRAME_MISSION is theirs).
+_UNPLACED = (Command.RETURN_TO_LAUNCH, Command.CHANGE_SPEED)
+
+
+def _name(enum: str, value: int) -> str:
+    entry = M.enums[enum].get(value)
+    return entry.name if entry is not None else str(value)
+
+
+# --- the wire form, kept for download and the state file ---------------------------------------------
+
+
+def _int_scale(frame: int) -> float:
+    if frame in _GLOBAL_FRAMES:
+        return frames.E7
+    return frames.LOCAL_E4 if frame in _LOCAL_FRAMES else 1.0
+
+
+class WireItem(NamedTuple):
+    """One mission item as it came over the wire, x and y in plain units: degrees (global frames), metres
+    (local frames) or the raw parameter (MAV_FRAME_MISSION). Encoded back, it is the item received."""
+
+    frame: int
+    command: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: float
+    y: float
+    z: float
+    autocontinue: int = 1
+
+    @classmethod
+    def from_message(cls, msg) -> WireItem:
+        x, y = float(msg.x), float(msg.y)
+        if msg.get_type() == "MISSION_ITEM_INT":
+            scale = _int_scale(msg.frame)
+            x, y = x / scale, y / scale
+        return cls(msg.frame, msg.command, msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z,
+                   msg.autocontinue)
+
+    def message(self, seq: int, target: tuple[int, int], as_int: bool, current: bool):
+        head = (*target, seq, self.frame, self.command, int(current), self.autocontinue,
+                self.param1, self.param2, self.param3, self.param4)
+        if as_int:
+            scale = _int_scale(self.frame)
+            return M.MAVLink_mission_item_int_message(*head, frames.int_field(self.x, scale),
+                                                      frames.int_field(self.y, scale), self.z, MISSION)
+        return M.MAVLink_mission_item_message(*head, self.x, self.y, self.z, MISSION)
+
+
+# --- wire item -> mission item ---------------------------------------------------------------------------
+
+
+class Refused(Exception):
+    """An item we will not fly: ``code`` is the MISSION_ACK type, the text says why."""
+
+    def __init__(self, code: int, reason: str) -> None:
+        super().__init__(reason)
+        self.code = code
+
+
+class Converter:
+    """Wire items -> MissionItems in local NED for one origin, one home altitude and a distance limit."""
+
+    def __init__(self, origin: GeoOrigin, home_z_m: float, max_distance_m: float = MAX_DISTANCE_M) -> None:
+        self.origin = origin
+        self.home_z_m = home_z_m
+        self.max_distance_m = max_distance_m
+
+    def item(self, seq: int, w: WireItem) -> MissionItem:
+        where = f"item {seq}"
+        if w.frame not in _FRAMES:
+            raise Refused(UNSUPPORTED_FRAME, f"{where}: frame {_name('MAV_FRAME', w.frame)} not supported "
+                                             "(GLOBAL, GLOBAL_RELATIVE_ALT, LOCAL_NED, MISSION)")
+        command = _COMMANDS.get(w.command)
+        if command is None:
+            raise Refused(UNSUPPORTED, f"{where}: command {_name('MAV_CMD', w.command)} not supported")
+        where = f"{where} ({command.name})"
+        if w.frame == M.MAV_FRAME_MISSION and command not in _UNPLACED:
+            raise Refused(UNSUPPORTED_FRAME, f"{where}: needs a position frame, not MAV_FRAME_MISSION")
+        build = getattr(self, f"_{command.value}")
+        return build(seq, w, where)
+
+    # One method per command, named by Command.value.
+    def _waypoint(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        x, y = self._horizontal(w, where, optional=False)
+        return MissionItem(seq, Command.WAYPOINT, x, y, self._down(w, where),
+                           hold_time_s=_non_negative(w.param1, 1, where, "hold time", default=0.0),
+                           acceptance_radius_m=_radius(w.param2, 2, where),
+                           yaw_rad=_yaw(w.param4, where))
+
+    def _takeoff(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        x, y = self._horizontal(w, where, optional=True)
+        z = self._down(w, where)
+        if not z < self.home_z_m:
+            raise Refused(INVALID_PARAM[7], f"{where}: altitude {w.z:g} m is not above home")
+        return MissionItem(seq, Command.TAKEOFF, x, y, z, yaw_rad=_yaw(w.param4, where))
+
+    def _land(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        x, y = self._horizontal(w, where, optional=True)
+        return MissionItem(seq, Command.LAND, x, y)
+
+    def _return_to_launch(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        return MissionItem(seq, Command.RETURN_TO_LAUNCH)
+
+    def _loiter_time(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        # param4 is the fixed-wing exit track (xtrack), not a heading: a multicopter keeps its own.
+        hold = _non_negative(w.param1, 1, where, "loiter time")
+        x, y, z = self._place(w, where)
+        return MissionItem(seq, Command.LOITER_TIME, x, y, z, hold_time_s=hold)
+
+    def _loiter_unlim(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        x, y, z = self._place(w, where)
+        return MissionItem(seq, Command.LOITER_UNLIM, x, y, z, yaw_rad=_yaw(w.param4, where))
+
+    def _change_speed(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        if w.param1 not in (0.0, 1.0):  # airspeed or ground speed: one horizontal speed for a multicopter
+            raise Refused(INVALID_PARAM[1], f"{where}: speed type {w.param1:g} not supported "
+                                            "(0 airspeed, 1 ground speed)")
+        if not (math.isfinite(w.param2) and w.param2 > 0.0):
+            raise Refused(INVALID_PARAM[2], f"{where}: speed must be positive m/s, got {w.param2:g} "
+                                            "(-1 'no change' and -2 'default' are not supported)")
+        return MissionItem(seq, Command.CHANGE_SPEED, speed_m_s=w.param2)
+
+    # --- positions ---
+    def _place(self, w: WireItem, where: str) -> tuple[float, float, float]:
+        """All of x, y, z, or none (NaN: where the vehicle is when the item begins)."""
+        x, y = self._horizontal(w, where, optional=True)
+        return (x, y, self._down(w, where)) if math.isfinite(x) else (NAN, NAN, NAN)
+
+    def _horizontal(self, w: WireItem, where: str, optional: bool) -> tuple[float, float]:
+        """North, east (m) of the item; NaN, NaN for "here" when ``optional``."""
+        if w.frame in _GLOBAL_FRAMES:
+            lat, lon = w.x, w.y
+            if optional and ((lat == 0.0 and lon == 0.0) or (math.isnan(lat) and math.isnan(lon))):
+                return NAN, NAN
+            if not -90.0 <= lat <= 90.0:
+                raise Refused(INVALID_PARAM[5], f"{where}: latitude {lat:g} is not -90..90 deg")
+            if not frames.valid_lat_lon(lat, lon):
+                raise Refused(INVALID_PARAM[6], f"{where}: longitude {lon:g} is not -180..180 deg")
+            north, east, _ = self.origin.to_local(lat, lon, self.origin.alt_m)
+        else:
+            north, east = w.x, w.y
+            if optional and math.isnan(north) and math.isnan(east):
+                return NAN, NAN
+            if not math.isfinite(north):
+                raise Refused(INVALID_PARAM[5], f"{where}: x {north:g} m is not a number")
+            if not math.isfinite(east):
+                raise Refused(INVALID_PARAM[6], f"{where}: y {east:g} m is not a number")
+        limit = self.max_distance_m
+        if abs(north) > limit:
+            raise Refused(INVALID_PARAM[5], f"{where}: {north:.0f} m north of the origin, more than {limit:.0f} m")
+        if abs(east) > limit:
+            raise Refused(INVALID_PARAM[6], f"{where}: {east:.0f} m east of the origin, more than {limit:.0f} m")
+        return north, east
+
+    def _down(self, w: WireItem, where: str) -> float:
+        if not math.isfinite(w.z):
+            raise Refused(INVALID_PARAM[7], f"{where}: altitude {w.z:g} is not a number")
+        if w.frame in _AMSL_FRAMES:
+            return self.origin.down_m(w.z)
+        if w.frame in _RELATIVE_FRAMES:
+            return frames.down_from_height(w.z, self.home_z_m)
+        return w.z  # local NED already
+
+
+def _non_negative(value: float, param: int, where: str, what: str, default: float | None = None) -> float:
+    if math.isnan(value) and default is not None:
+        return default
+    if not (math.isfinite(value) and value >= 0.0):
+        raise Refused(INVALID_PARAM[param], f"{where}: {what} must be >= 0 s, got {value:g}")
+    return value
+
+
+def _radius(value: float, param: int, where: str) -> float:
+    """An acceptance radius; 0 and NaN mean the default (NAV_ACC_RAD), as MAVLink's "0 = default"."""
+    if math.isnan(value) or value == 0.0:
+        return NAN
+    if not (math.isfinite(value) and value > 0.0):
+        raise Refused(INVALID_PARAM[param], f"{where}: acceptance radius must be > 0 m, got {value:g}")
+    return value
+
+
+def _yaw(value: float, where: str) -> float:
+    if math.isinf(value):
+        raise Refused(INVALID_PARAM[4], f"{where}: yaw must be finite degrees (or NaN), got {value:g}")
+    return frames.yaw_from_deg(value)
+
+
+# --- the service -----------------------------------------------------------------------------------------
+
+
+class _Transfer:
+    """One upload or download in progress with one partner."""
+
+    def __init__(self, upload: bool, partner: tuple[int, int], count: int, now_s: float,
+                 converter: Converter | None = None) -> None:
+        self.upload = upload
+        self.converter = converter  # upload: one home altitude for every item
+        self.partner = partner
+        self.count = count
+        self.seq = 0  # upload: the item expected next; download: one past the highest item sent
+        self.items: list[WireItem] = []
+        self.converted: list[MissionItem] = []
+        self.as_int = True  # upload: request with MISSION_REQUEST_INT until the partner answers MISSION_ITEM
+        self.last_sent_s = now_s
+        self.last_heard_s = now_s
+
+
+class MissionService:
+    handles = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST", "MISSION_REQUEST",
+               "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT")
+
+    def __init__(self, vehicle, origin: GeoOrigin, send: Callable, say: Callable[[str, int], None],
+                 state_dir: str | Path | None = None, retry_s: float = RETRY_S, timeout_s: float = TIMEOUT_S,
+                 max_items: int = MAX_ITEMS, max_distance_m: float = MAX_DISTANCE_M) -> None:
+        """``state_dir``: where the accepted mission is kept (``mission.json``) and loaded from at start;
+        None keeps it in memory only. ``say(text, severity)`` reaches the operator (STATUSTEXT)."""
+        self.vehicle = vehicle
+        self.origin = origin
+        self._send = send
+        self._say = say
+        self.path = Path(state_dir) / FILE_NAME if state_dir is not None else None
+        self.retry_s = retry_s
+        self.timeout_s = timeout_s
+        self.max_items = max_items
+        self.max_distance_m = max_distance_m
+        self.mode = vehicle.commander.modes[FlightMode.MISSION]
+        self.schedule = Periodic(CURRENT_PERIOD_S)
+        self.wire: tuple[WireItem, ...] = ()  # the accepted mission as uploaded
+        self._transfer: _Transfer | None = None
+        self._last_upload: tuple[tuple[int, int], int] | None = None  # (partner, count) of the last accepted
+        self._home_seen = vehicle.commander.home
+        self._built_home_z = 0.0
+        self._started = False
+        self._current_sent: tuple[int, int, int, int] | None = None
+        if self.path is not None and self.path.exists():
+            self._load_file()
+
+    # --- the accepted mission ---
+    @property
+    def mission(self) -> Mission:
+        return self.mode.runner.mission
+
+    def _home_z(self) -> float:
+        """Home's local z; before arming sets it, where the vehicle is now (0 before any estimate)."""
+        home = self.vehicle.commander.home
+        if home is not None:
+            return home[2]
+        lp = self.vehicle.local_position
+        return lp.z_m if lp is not None and lp.z_valid else 0.0
+
+    def converter(self) -> Converter:
+        return Converter(self.origin, self._home_z(), self.max_distance_m)
+
+    def _convert_all(self, wire) -> Mission:
+        conv = self.converter()
+        mission = Mission(conv.item(seq, w) for seq, w in enumerate(wire))
+        self._built_home_z = conv.home_z_m
+        return mission
+
+    def _fly(self, wire: tuple[WireItem, ...], mission: Mission, keep_current: bool = False) -> None:
+        current = self.mode.current_seq
+        self.wire = wire
+        self.mode.set_mission(mission)
+        self.mode.reached.clear()  # the old mission's progress is not this one's
+        if keep_current and 0 <= current < len(mission):
+            self.mode.set_current(current)
+        else:
+            self._started = False
+
+    def _accept(self, wire: tuple[WireItem, ...], mission: Mission) -> None:
+        """Make a validated mission the one flown: on disk first, so a failed write changes nothing."""
+        self._save(wire)
+        if not wire and self.vehicle.commander.mode is self.mode:
+            # As PX4, which loiters when the mission it flies is cleared.
+            result = self.vehicle.commander.set_mode(FlightMode.HOLD)
+            if not result.ok:
+                self._say(f"Mission cleared; cannot hold: {result.reason}", WARNING)
+        self._fly(wire, mission)
+
+    def _save(self, wire: tuple[WireItem, ...]) -> None:
+        if self.path is None:
+            return
+        doc = {"format": FILE_FORMAT, "version": FILE_VERSION, "items": [w._asdict() for w in wire]}
+        atomic_write_text(self.path, json.dumps(doc, indent=1) + "\n")
+
+    def _load_file(self) -> None:
+        try:
+            doc = json.loads(self.path.read_text())
+            if doc.get("format") != FILE_FORMAT or doc.get("version") != FILE_VERSION:
+                raise ValueError(f"not a version {FILE_VERSION} {FILE_FORMAT} file")
+            wire = tuple(WireItem(**item) for item in doc["items"])
+            mission = self._convert_all(wire)
+        except (OSError, ValueError, TypeError, KeyError, Refused, MissionError) as e:
+            self._say(f"Mission in {self.path} not loaded: {e}", WARNING)
+            return
+        self._fly(wire, mission)
+
+    def _follow_home(self) -> None:
+        """Relative altitudes are above home: convert again when arming sets (or moves) it."""
+        home = self.vehicle.commander.home
+        if home is None or home == self._home_seen:
+            return
+        self._home_seen = home
+        relative = any(w.frame in _RELATIVE_FRAMES for w in self.wire)
+        if not relative or abs(home[2] - self._built_home_z) < 1e-6:
+            return
+        try:
+            mission = self._convert_all(self.wire)
+        except (Refused, MissionError) as e:
+            self._say(f"Mission kept relative to the old home: {e}", WARNING)
+            return
+        self._fly(self.wire, mission, keep_current=True)
+
+    # --- messages in ---
+    def handle(self, msg, now_s: float) -> None:
+        kind = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        t = self._transfer
+        if t is not None and t.partner == src:
+            t.last_heard_s = now_s
+        if kind == "MISSION_COUNT":
+            self._count(msg, src, now_s)
+        elif kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
+            self._item(msg, src, now_s)
+        elif kind == "MISSION_REQUEST_LIST":
+            self._request_list(msg, src, now_s)
+        elif kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+            self._request(msg, src)
+        elif kind == "MISSION_ACK":
+            self._ack_in(msg, src, now_s)
+        elif kind == "MISSION_CLEAR_ALL":
+            self._clear(msg, src)
+        else:
+            self._set_current_msg(msg)
+
+    def _busy_for(self, src: tuple[int, int]) -> bool:
+        """Another partner's transfer is under way (a download whose items were all sent is over)."""
+        t = self._transfer
+        return t is not None and t.partner != src and (t.upload or t.seq < t.count)
+
+    def _refuse_busy(self, src: tuple[int, int], mission_type: int, what: str) -> None:
+        self._say(f"Mission {what} refused: busy with another transfer", WARNING)
+        self._ack(src, ERROR, mission_type)
+
+    def _count(self, msg, src, now_s: float) -> None:
+        if msg.mission_type != MISSION:
+            self._ack(src, UNSUPPORTED, msg.mission_type)
+            return
+        if self._busy_for(src):
+            self._refuse_busy(src, MISSION, "upload")
+            return
+        self._transfer = None  # the same partner starting again abandons what it was doing
+        if msg.count > self.max_items:
+            self._say(f"Mission upload refused: {msg.count} items, at most {self.max_items}", WARNING)
+            self._ack(src, NO_SPACE)
+            return
+        if msg.count == 0:
+            self._last_upload = None
+            self._clear_mission(src)
+            return
+        self._transfer = _Transfer(True, src, msg.count, now_s, self.converter())
+        self._request_item(self._transfer, now_s)
+
+    def _item(self, msg, src, now_s: float) -> None:
+        t = self._transfer
+        if t is None or not t.upload or t.partner != src:
+            if t is None and self._last_upload == (src, msg.seq + 1):
+                self._ack(src, ACCEPTED)  # the last item again: our final ACK was lost
+            elif self._busy_for(src):
+                self._refuse_busy(src, msg.mission_type, "item")
+            else:
+                self._say("Mission item ignored: no upload in progress", WARNING)
+                self._ack(src, ERROR, msg.mission_type)
+            return
+        if msg.mission_type != MISSION:
+            self._abort(f"item {msg.seq} is of mission type {msg.mission_type}, not a mission item", ERROR)
+            return
+        t.as_int = msg.get_type() == "MISSION_ITEM_INT"
+        if msg.seq >= t.count:
+            self._abort(f"item {msg.seq} of a {t.count}-item mission", INVALID_SEQUENCE)
+            return
+        if msg.seq != t.seq:
+            if msg.seq > t.seq:  # one went missing: ask for it again now
+                self._request_item(t, now_s)
+            return
+        wire = WireItem.from_message(msg)
+        try:
+            item = t.converter.item(msg.seq, wire)
+        except Refused as e:
+            self._abort(str(e), e.code)
+            return
+        t.items.append(wire)
+        t.converted.append(item)
+        t.seq += 1
+        if t.seq < t.count:
+            self._request_item(t, now_s)
+            return
+        self._finish_upload(t)
+
+    def _finish_upload(self, t: _Transfer) -> None:
+        self._transfer = None
+        try:
+            mission = Mission(t.converted)
+        except MissionError as e:
+            self._say(f"Mission upload refused: {e}", WARNING)
+            self._ack(t.partner, INVALID)
+            return
+        wire = tuple(t.items)
+        try:
+            self._accept(wire, mission)
+        except OSError as e:
+            self._say(f"Mission upload failed: cannot store it: {e}", CRITICAL)
+            self._ack(t.partner, ERROR)
+            return
+        self._built_home_z = t.converter.home_z_m
+        self._last_upload = (t.partner, t.count)
+        self._ack(t.partner, ACCEPTED)
+        self._say(f"Mission accepted: {len(mission)} items", INFO)
+
+    def _abort(self, reason: str, code: int) -> None:
+        t = self._transfer
+        self._transfer = None
+        self._say(f"Mission upload refused: {reason}", WARNING)
+        self._ack(t.partner, code)
+
+    def _request_list(self, msg, src, now_s: float) -> None:
+        if msg.mission_type in _OTHER_TYPES:
+            self._send(M.MAVLink_mission_count_message(*src, 0, msg.mission_type))  # none stored, as PX4 counts
+            return
+        if msg.mission_type != MISSION:
+            self._ack(src, UNSUPPORTED, msg.mission_type)
+            return
+        if self._busy_for(src):
+            self._refuse_busy(src, MISSION, "download")
+            return
+        count = len(self.wire)
+        self._transfer = _Transfer(False, src, count, now_s) if count else None
+        self._send(M.MAVLink_mission_count_message(*src, count, MISSION))
+
+    def _request(self, msg, src) -> None:
+        t = self._transfer
+        if t is None or t.upload or t.partner != src or msg.mission_type != MISSION:
+            return  # no download of ours: ignored, as PX4 does (some OSDs send these unasked)
+        if msg.seq >= t.count:
+            self._transfer = None
+            self._say(f"Mission download: item {msg.seq} requested of {t.count}", WARNING)
+            self._ack(src, ERROR)
+            return
+        t.seq = max(t.seq, msg.seq + 1)
+        current = msg.seq == self.mode.current_seq
+        self._send(self.wire[msg.seq].message(msg.seq, src, msg.get_type() == "MISSION_REQUEST_INT", current))
+
+    def _ack_in(self, msg, src, now_s: float) -> None:
+        t = self._transfer
+        if t is None or t.partner != src or msg.mission_type != MISSION:
+            return
+        if not t.upload:
+            self._transfer = None  # the download is over, whatever the GCS thought of it
+        elif msg.type == CANCELLED:
+            self._transfer = None
+            self._say("Mission upload cancelled", INFO)
+        elif msg.type == UNSUPPORTED:
+            t.as_int = not t.as_int  # as PX4: the partner does not speak this request; try the other one
+            self._request_item(t, now_s)
+
+    def _clear(self, msg, src) -> None:
+        if msg.mission_type not in (MISSION, M.MAV_MISSION_TYPE_ALL):
+            self._ack(src, UNSUPPORTED, msg.mission_type)
+            return
+        if self._busy_for(src):
+            self._refuse_busy(src, msg.mission_type, "clear")
+            return
+        self._transfer = None
+        self._last_upload = None
+        self._clear_mission(src, msg.mission_type)
+
+    def _clear_mission(self, src, mission_type: int = MISSION) -> None:
+        try:
+            self._accept((), Mission(()))
+        except OSError as e:
+            self._say(f"Mission clear failed: cannot store it: {e}", CRITICAL)
+            self._ack(src, ERROR, mission_type)
+            return
+        self._ack(src, ACCEPTED, mission_type)
+
+    def _set_current_msg(self, msg) -> None:
+        if not self._set_current(msg.seq):
+            self._say(f"WP CURR CMD: item {msg.seq} not in the mission ({len(self.wire)} items)", WARNING)
+
+    def _set_current(self, seq: int) -> bool:
+        if not 0 <= seq < len(self.wire):
+            return False
+        self.mode.set_current(seq)
+        self._send_current()  # the spec's answer, even when it did not change
+        return True
+
+    # --- messages out ---
+    def _ack(self, target: tuple[int, int], result: int, mission_type: int = MISSION) -> None:
+        self._send(M.MAVLink_mission_ack_message(*target, result, mission_type))
+
+    def _request_item(self, t: _Transfer, now_s: float) -> None:
+        build = M.MAVLink_mission_request_int_message if t.as_int else M.MAVLink_mission_request_message
+        self._send(build(*t.partner, t.seq, MISSION))
+        t.last_sent_s = now_s
+
+    def _current_fields(self) -> tuple[int, int, int, int]:
+        n = len(self.wire)
+        in_mission = self.vehicle.commander.mode is self.mode
+        if n == 0:
+            return 0, UINT16_MAX, M.MISSION_STATE_NO_MISSION, 1 if in_mission else 2
+        if in_mission and self.vehicle.commander.armed:
+            self._started = True
+        if self.mode.runner.finished and self._started:
+            state = M.MISSION_STATE_COMPLETE
+        elif not self._started:
+            state = M.MISSION_STATE_NOT_STARTED
+        else:
+            state = M.MISSION_STATE_ACTIVE if in_mission else M.MISSION_STATE_PAUSED
+        return max(self.mode.current_seq, 0), n, state, 1 if in_mission else 2
+
+    def current_message(self, now_s: float = 0.0):
+        """MISSION_CURRENT as of now: what the 1 Hz stream sends, and what REQUEST_MESSAGE should."""
+        self._current_sent = fields = self._current_fields()
+        return M.MAVLink_mission_current_message(*fields)
+
+    def _send_current(self) -> None:
+        self._send(self.current_message())
+
+    # --- the tick ---
+    def tick(self, now_s: float) -> None:
+        self._follow_home()
+        reached = self.mode.reached
+        while reached:
+            self._send(M.MAVLink_mission_item_reached_message(reached.pop(0)))
+        if self.schedule.due(now_s) or self._current_fields() != self._current_sent:
+            self._send_current()
+        t = self._transfer
+        if t is None:
+            return
+        if now_s - t.last_heard_s > self.timeout_s:
+            self._transfer = None
+            if t.upload:  # a download left unacknowledged lost nothing
+                self._say("Mission upload: operation timeout", CRITICAL)
+        elif t.upload and now_s - t.last_sent_s >= self.retry_s:
+            self._request_item(t, now_s)
+
+    # --- commands (added to the command service's table by the server) ---
+    def command_handlers(self) -> dict[int, Callable[[CommandMessage], Answer]]:
+        return {M.MAV_CMD_MISSION_START: self.start_command,
+                M.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_current_command}
+
+    def start_command(self, cmd: CommandMessage) -> Answer:
+        """MISSION_START as PX4's commander: the mission mode, armed; param1 the first item (-1: current)."""
+        n = len(self.wire)
+        if n == 0:
+            return Answer(M.MAV_RESULT_DENIED, "Mission start denied: no mission")
+        first = cmd.params[0]
+        if not (math.isfinite(first) and -1 <= first < n):
+            return Answer(M.MAV_RESULT_DENIED, f"Mission start denied: no item {first:g} in {n}")
+        if first >= 0:
+            self.mode.set_current(int(first))
+        c = self.vehicle.commander
+        for step in (lambda: c.set_mode(FlightMode.MISSION), c.arm):
+            result = step()
+            if not result.ok:
+                code = M.MAV_RESULT_TEMPORARILY_REJECTED if result.temporary else M.MAV_RESULT_DENIED
+                return Answer(code, f"Mission start denied: {result.reason}")
+        return Answer(M.MAV_RESULT_ACCEPTED)
+
+    def set_current_command(self, cmd: CommandMessage) -> Answer:
+        """DO_SET_MISSION_CURRENT: param1 the item (-1: keep), FAILED when it is not in the mission."""
+        seq = cmd.params[0]
+        if seq == -1:
+            seq = max(self.mode.current_seq, 0)
+        if not (math.isfinite(seq) and seq == int(seq) and self._set_current(int(seq))):
+            return Answer(M.MAV_RESULT_FAILED, f"Set mission current: no item {seq:g} in {len(self.wire)}")
+        return Answer(M.MAV_RESULT_ACCEPTED)

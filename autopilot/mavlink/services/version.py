@@ -1,0 +1,91 @@
+"""AUTOPILOT_VERSION: our software version, a stable id, and the protocol capabilities we really have.
+
+A capability bit is claimed only while some service handles the messages it promises (the server's
+routes are asked at each request), so a bit cannot outlive the code behind it: MISSION_INT comes with
+the mission service, SET_ATTITUDE_TARGET with the setpoint service. MAVLINK2 is always set (we speak
+nothing else). PARAM_ENCODE_BYTEWISE comes with the parameter service, which puts an INT32's bytes into
+the float field as PX4 does (QGroundControl and MAVSDK read PX4's values that way); PARAM_FLOAT stays
+clear although PX4 still sets it: deprecated, it now means C-cast encoding, which is not ours, and a
+client trusting it would misread every INT32. Not claimed because not done:
+FTP, MISSION_FENCE and MISSION_RALLY (QGroundControl then plans no fence or rally points), TERRAIN,
+FLIGHT_TERMINATION, COMPASS_CALIBRATION.
+
+``flight_sw_version`` is ``autopilot.__version__`` packed as PX4 packs its own
+(major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE), so ground stations print it as a version.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from collections.abc import Callable, Iterable
+
+from pymavlink.dialects.v20 import development as mavlink
+
+import autopilot
+
+M = mavlink
+
+# (message types that must all be handled, the bit they earn)
+_EARNED_BY: tuple[tuple[tuple[str, ...], int], ...] = (
+    (("COMMAND_INT",), M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT),
+    (("MISSION_ITEM_INT", "MISSION_REQUEST_INT"), M.MAV_PROTOCOL_CAPABILITY_MISSION_INT),
+    (("MISSION_ITEM", "MISSION_REQUEST"), M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT),
+    (("PARAM_SET",), M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE),
+    (("SET_POSITION_TARGET_LOCAL_NED",), M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED),
+    (("SET_POSITION_TARGET_GLOBAL_INT",), M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT),
+    (("SET_ATTITUDE_TARGET",), M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET),
+)
+
+_RELEASE_TYPES = (("dev", M.FIRMWARE_VERSION_TYPE_DEV), ("rc", M.FIRMWARE_VERSION_TYPE_RC),
+                  ("b", M.FIRMWARE_VERSION_TYPE_BETA), ("a", M.FIRMWARE_VERSION_TYPE_ALPHA))
+
+
+def capabilities(handled: Iterable[str]) -> int:
+    names = set(handled)
+    bits = M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    for needed, bit in _EARNED_BY:
+        if names.issuperset(needed):
+            bits |= bit
+    return bits
+
+
+def pack_version(version: str) -> int:
+    """"1.2.3" -> PX4's 32-bit version word; a pre-release suffix ("rc1", "b2", "a1", ".dev0") sets the
+    type byte, none means an official release."""
+    match = re.match(r"(\d+)\.(\d+)(?:\.(\d+))?(.*)", version)
+    if match is None:
+        raise ValueError(f"not a version number: {version!r}")
+    major, minor, patch = (int(g or 0) for g in match.groups()[:3])
+    suffix = match.group(4).lower().lstrip(".-")
+    kind = M.FIRMWARE_VERSION_TYPE_OFFICIAL
+    for prefix, release_type in _RELEASE_TYPES:
+        if suffix.startswith(prefix):
+            kind = release_type
+            break
+    return (min(major, 255) << 24) | (min(minor, 255) << 16) | (min(patch, 255) << 8) | kind
+
+
+def stable_uid(system_id: int) -> int:
+    """The same non-zero 64-bit id at every start for a given system id (there is no hardware serial)."""
+    digest = hashlib.blake2b(f"pyquad-autopilot/{system_id}".encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "little") or 1
+
+
+class AutopilotVersion:
+    """Builds AUTOPILOT_VERSION. ``handled()`` lists the message types the server handles now."""
+
+    def __init__(self, handled: Callable[[], Iterable[str]], system_id: int = 1,
+                 version: str = autopilot.__version__) -> None:
+        self.handled = handled
+        self.sw_version = pack_version(version)
+        self.uid = stable_uid(system_id)
+
+    def capabilities(self) -> int:
+        return capabilities(self.handled())
+
+    def message(self, now_s: float = 0.0) -> mavlink.MAVLink_autopilot_version_message:
+        no_hash = [0] * 8
+        return M.MAVLink_autopilot_version_message(
+            self.capabilities(), self.sw_version, self.sw_version, 0, 0, no_hash, no_hash, no_hash, 0, 0,
+            self.uid, [0] * 18)

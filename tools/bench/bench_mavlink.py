@@ -1,0 +1,93 @@
+"""MAVLink over UDP loopback at real-time pacing, as a ground station sees it:
+``python -m tools.bench.bench_mavlink``. Full parameter download, a 500-item mission upload and
+COMMAND_ACK latency, with the SIL paced by ``Sil.run_paced`` (links polled while it waits) and pymavlink
+as the ground station in a thread. Medians of repeated runs; nothing here asserts a speed."""
+
+from __future__ import annotations
+
+import statistics
+import threading
+import time
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import development as M
+
+from autopilot.mavlink.server import MavlinkServer
+from autopilot.sim.sil import Sil
+
+
+def _rig():
+    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
+    port = gcs.port.getsockname()[1]
+    sil = Sil(seed=0)
+    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"])
+    sil.services.append(server.poll)
+    sil.idle.append(server.poll)
+    return gcs, sil, server
+
+
+def _waypoints(origin, n):
+    items = []
+    for i in range(n):
+        lat, lon, _ = origin.to_global(float(i % 20), float(i // 20), 0.0)
+        items.append(M.MAVLink_mission_item_int_message(1, 1, i, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                         M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.5, 0.0, float("nan"),
+                                                         round(lat * 1e7), round(lon * 1e7), 2.5, 0))
+    return items
+
+
+def measure() -> dict[str, float]:
+    gcs, sil, server = _rig()
+    out: dict[str, float] = {}
+
+    def station():
+        if not gcs.wait_heartbeat(timeout=10):
+            return
+        t0 = time.perf_counter()
+        gcs.mav.param_request_list_send(1, 1)
+        seen, count = set(), None
+        while time.perf_counter() - t0 < 10 and (count is None or len(seen) < count):
+            m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if m is not None:
+                seen.add(m.param_index)
+                count = m.param_count
+        out["params_s"] = time.perf_counter() - t0
+        items = _waypoints(server.origin, 500)
+        t0 = time.perf_counter()
+        gcs.mav.send(M.MAVLink_mission_count_message(1, 1, len(items), 0))
+        while time.perf_counter() - t0 < 20:
+            m = gcs.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=1.0)
+            if m is None:
+                continue
+            if m.get_type() == "MISSION_ACK":
+                out["mission500_s"] = time.perf_counter() - t0
+                break
+            gcs.mav.send(items[m.seq])
+        lat = []
+        for i in range(20):
+            time.sleep(0.0013 * (i % 4))  # land at different phases of the 4 ms tick
+            t0 = time.perf_counter()
+            gcs.mav.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))
+            while time.perf_counter() - t0 < 2:
+                m = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+                if m is not None and m.command == M.MAV_CMD_DO_SET_MODE:
+                    lat.append(time.perf_counter() - t0)
+                    break
+        out["ack_median_ms"] = statistics.median(lat) * 1e3 if lat else float("nan")
+
+    th = threading.Thread(target=station, daemon=True)
+    th.start()
+    sil.run_paced(seconds=60.0, stop=lambda: not th.is_alive())
+    th.join(timeout=5)
+    server.close()
+    gcs.close()
+    return out
+
+
+if __name__ == "__main__":
+    runs = [measure() for _ in range(3)]
+    print("| measurement (real-time pacing, UDP loopback) | median of 3 | runs |\n|---|--:|---|")
+    for key, label in (("params_s", "full parameter download, s"), ("mission500_s", "500-item mission upload, s"),
+                       ("ack_median_ms", "DO_SET_MODE -> COMMAND_ACK, median of 20, ms")):
+        values = [r.get(key, float("nan")) for r in runs]
+        print(f"| {label} | {statistics.median(values):.3f} | {', '.join(f'{v:.3f}' for v in values)} |")

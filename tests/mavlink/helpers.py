@@ -3,8 +3,10 @@ with an in-memory transport (no sockets), so every test drives the real core wit
 
 from __future__ import annotations
 
+import time
 from types import SimpleNamespace
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.mavlink.server import MavlinkServer
@@ -98,3 +100,45 @@ def make_rig(**sil_kwargs) -> Rig:
 
 def of_type(msgs, name: str) -> list:
     return [m for m in msgs if m.get_type() == name]
+
+
+WALL_TIMEOUT_S = 10.0
+
+
+class UdpStation:
+    """A pymavlink ground station on an ephemeral UDP port, and the SIL it watches."""
+
+    def __init__(self) -> None:
+        self.gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
+        port = self.gcs.port.getsockname()[1]
+        self.sil = Sil(seed=0)
+        self.server = MavlinkServer(self.sil.vehicle, self.sil.params, self.sil.origin,
+                                    urls=[f"udpout:127.0.0.1:{port}"], raise_errors=True)
+        self.sil.services.append(self.server.poll)
+        self.seen: list = []
+
+    def close(self) -> None:
+        self.server.close()
+        self.gcs.close()
+
+    def drain(self) -> list:
+        got = []
+        for _ in range(10_000):
+            m = self.gcs.recv_match(blocking=False)
+            if m is None:
+                break
+            if m.get_type() != "BAD_DATA":
+                got.append(m)
+        self.seen.extend(got)
+        return got
+
+    def pump(self, until, sim_s: float = 10.0):
+        """Step the vehicle and read the ground station until ``until(new_messages)`` is truthy."""
+        deadline = time.monotonic() + WALL_TIMEOUT_S
+        for _ in range(round(sim_s * self.sil.loop_hz)):
+            self.sil.step()
+            result = until(self.drain())
+            if result:
+                return result
+            assert time.monotonic() < deadline, "wall-clock timeout"
+        raise AssertionError(f"condition not met within {sim_s} s simulated")

@@ -11,7 +11,7 @@ import time
 from collections import Counter
 
 import pytest
-from pymavlink import mavutil, mavwp
+from pymavlink import mavwp
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.mavlink.frames import GeoOrigin
@@ -20,7 +20,7 @@ from autopilot.mavlink.services import mission as ms
 from autopilot.modes import FlightMode
 from autopilot.navigation.mission import Command
 from autopilot.sim.sil import Sil
-from tests.mavlink.helpers import UNIX_TIME_S, BytesGcs, MemoryTransport, Rig, of_type
+from tests.mavlink.helpers import UNIX_TIME_S, BytesGcs, MemoryTransport, Rig, UdpStation, of_type
 
 M = mavlink
 NAN = math.nan
@@ -551,40 +551,8 @@ def test_a_damaged_mission_file_is_reported_and_not_flown(tmp_path):
 # --- end to end over UDP loopback with pymavlink ---------------------------------------------------------------
 
 
-class Station:
+class Station(UdpStation):
     """pymavlink's mavutil as the ground station on an ephemeral UDP port; lockstep SIL stepped here."""
-
-    def __init__(self) -> None:
-        self.gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
-        port = self.gcs.port.getsockname()[1]
-        self.sil = Sil(seed=0)
-        self.server = MavlinkServer(self.sil.vehicle, self.sil.params, self.sil.origin,
-                                    urls=[f"udpout:127.0.0.1:{port}"], raise_errors=True)
-        self.sil.services.append(self.server.poll)
-
-    def close(self) -> None:
-        self.server.close()
-        self.gcs.close()
-
-    def drain(self) -> list:
-        got = []
-        for _ in range(10_000):
-            m = self.gcs.recv_match(blocking=False)
-            if m is None:
-                break
-            if m.get_type() != "BAD_DATA":
-                got.append(m)
-        return got
-
-    def pump(self, until, sim_s: float):
-        deadline = time.monotonic() + WALL_TIMEOUT_S
-        for _ in range(round(sim_s * self.sil.loop_hz)):
-            self.sil.step()
-            result = until(self.drain())
-            if result:
-                return result
-            assert time.monotonic() < deadline, "wall-clock timeout"
-        raise AssertionError(f"condition not met within {sim_s} s simulated")
 
     def upload(self, items: list):
         mav = self.gcs.mav

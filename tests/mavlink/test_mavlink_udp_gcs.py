@@ -12,58 +12,20 @@ import struct
 import time
 
 import pytest
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.mavlink import identity
-from autopilot.mavlink.server import MavlinkServer
 from autopilot.mavlink.transport import Transport
 from autopilot.modes import FlightMode
 from autopilot.params import TABLE
-from autopilot.sim.sil import Sil
-from tests.mavlink.helpers import BytesGcs
+from tests.mavlink.helpers import BytesGcs, UdpStation
 
 M = mavlink
 WALL_TIMEOUT_S = 10.0
 
 
-class Station:
+class Station(UdpStation):
     """A pymavlink ground station on an ephemeral UDP port, and the SIL it watches."""
-
-    def __init__(self) -> None:
-        self.gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
-        port = self.gcs.port.getsockname()[1]
-        self.sil = Sil(seed=0)
-        self.server = MavlinkServer(self.sil.vehicle, self.sil.params, self.sil.origin,
-                                    urls=[f"udpout:127.0.0.1:{port}"], raise_errors=True)
-        self.sil.services.append(self.server.poll)
-        self.seen: list = []
-
-    def close(self) -> None:
-        self.server.close()
-        self.gcs.close()
-
-    def drain(self) -> list:
-        got = []
-        for _ in range(10_000):
-            m = self.gcs.recv_match(blocking=False)
-            if m is None:
-                break
-            if m.get_type() != "BAD_DATA":
-                got.append(m)
-        self.seen.extend(got)
-        return got
-
-    def pump(self, until, sim_s: float = 10.0):
-        """Step the vehicle and read the ground station until ``until(new_messages)`` is truthy."""
-        deadline = time.monotonic() + WALL_TIMEOUT_S
-        for _ in range(round(sim_s * self.sil.loop_hz)):
-            self.sil.step()
-            result = until(self.drain())
-            if result:
-                return result
-            assert time.monotonic() < deadline, "wall-clock timeout"
-        raise AssertionError(f"condition not met within {sim_s} s simulated")
 
     def collect(self, name: str, n: int, sim_s: float = 5.0) -> list:
         found: list = []

@@ -114,7 +114,8 @@ def _mavlink_server(sil, args, headless: bool, say):
 
     # The server drains the commander's announcements to send them as STATUSTEXT; it prints them too.
     echo = None if args.quiet else (lambda now_s, text: print(f"[{now_s:7.1f}s] {text}", flush=True))
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, urls, echo=echo, state_dir=args.state_dir)
+    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, urls, echo=echo, state_dir=args.state_dir,
+                           battery=sil.battery)
     sil.services.append(server.poll)
     sil.idle.append(server.poll)
     say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")

@@ -76,6 +76,8 @@ ENTRY_RULES = (
 OFFBOARD_LOSS_ACTIONS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED, FlightMode.RTL,
                          FlightMode.LAND, FlightMode.HOLD)
 _STICK_FALLBACKS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED)
+# NAV_DLL_ACT, PX4's numbering (PX4's 5 Terminate and 6 Lockdown are not offered): what a GCS link loss does.
+DATA_LINK_LOSS_ACTIONS = (None, FlightMode.HOLD, FlightMode.RTL, FlightMode.LAND)
 
 
 class Commander:
@@ -104,6 +106,8 @@ class Commander:
         self._landed_since_s = NAN
         self._armed_since_s = NAN
         self._took_off = False
+        self._gcs_lost = False  # the link is lost now (announced)
+        self._gcs_loss_acted = False  # this loss already moved the mode once; a pilot may switch back
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -217,6 +221,35 @@ class Commander:
         if self.mode.manual_throttle and i.manual is not None and i.manual.throttle > 0.1:
             return Result(False, "Preflight Fail: throttle not low")
         return OK
+
+    def gcs_link(self, now_s: float, last_seen_s: float) -> None:
+        """The ground-station link failsafe, fed by the MAVLink side every tick with when a GCS was last
+        heard (NaN: never; a vehicle flown without a GCS has no link to lose). A loss longer than
+        COM_DL_LOSS_T is announced; while armed it switches once per loss as NAV_DLL_ACT says (as PX4,
+        the mode stays when the link comes back, and a pilot may choose another meanwhile)."""
+        lost = now_s - last_seen_s > self.p["COM_DL_LOSS_T"]  # False for NaN
+        if not lost:
+            if self._gcs_lost:
+                self.say("Data link regained")
+            self._gcs_lost = self._gcs_loss_acted = False
+            return
+        if not self._gcs_lost:
+            self._gcs_lost = True
+            if not self.armed or DATA_LINK_LOSS_ACTIONS[int(self.p["NAV_DLL_ACT"])] is None:
+                self.say("Data link lost")
+        if not self.armed or self._gcs_loss_acted or self._inputs is None:
+            return
+        wanted = DATA_LINK_LOSS_ACTIONS[int(self.p["NAV_DLL_ACT"])]
+        if wanted is None:
+            return
+        self._gcs_loss_acted = True
+        if self.landed:
+            wanted = FlightMode.LAND  # nothing to return from; landing disarms
+        elif not self._can_enter(self.modes[wanted], self._inputs).ok:
+            wanted = FlightMode.LAND
+        self.say(f"Failsafe: data link lost, {wanted.value}")
+        if self.mode.name is not wanted:
+            self._switch(self.modes[wanted], intended=False)
 
     # --- the tick ---
     def update(self, now_s: float, attitude, position, manual, thrust: float, dt_s: float) -> ModeOutput | None:

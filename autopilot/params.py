@@ -123,6 +123,8 @@ TABLE: tuple[Param, ...] = (
        "Offboard setpoints older than this are lost: OFFBOARD is refused, or left by the failsafe"),
     _p("COM_OBL_RC_ACT", I, 0, 0, 5, "",
        "Offboard loss: 0 Position, 1 Altitude, 2 Stabilized (these need sticks), 3 Return, 4 Land, 5 Hold"),
+    _p("COM_DL_LOSS_T", R, 10.0, 5.0, 300.0, "s", "Ground station silent this long (no HEARTBEAT): data link lost"),
+    _p("NAV_DLL_ACT", I, 0, 0, 3, "", "Data link loss while armed: 0 Disabled, 1 Hold, 2 Return, 3 Land"),
 )
 
 BY_NAME: dict[str, Param] = {p.name: p for p in TABLE}

@@ -20,10 +20,12 @@ from autopilot.mavlink.services.commands import CommandService
 from autopilot.mavlink.services.heartbeat import Heartbeat
 from autopilot.mavlink.services.mission import MissionService
 from autopilot.mavlink.services.params import ParamService
+from autopilot.mavlink.services.sensor_telemetry import SampleTap, SensorTelemetry
 from autopilot.mavlink.services.setpoints import SetpointService
 from autopilot.mavlink.services.standard_modes import CURRENT_MODE_HZ, StandardModes
 from autopilot.mavlink.services.statustext import StatusText
 from autopilot.mavlink.services.telemetry import Telemetry
+from autopilot.mavlink.services.timesync import Timesync
 from autopilot.mavlink.services.version import AutopilotVersion
 from autopilot.mavlink.transport import DEFAULT_URLS, Transport
 
@@ -40,11 +42,13 @@ class MavlinkServer:
         unix_time_s: Callable[[], float] | None = time.time,
         raise_errors: bool = False,
         state_dir: str | Path | None = None,
+        battery=None,
     ) -> None:
         """``origin`` (lat deg, lon deg, alt m) is where local NED (0, 0, 0) is on the globe. ``transport``
         (anything with ``receive()``, ``send(packets)``, ``close()``) replaces the links opened from
         ``urls``. ``echo(now_s, text)`` hears every commander announcement sent as STATUSTEXT. ``state_dir``
-        keeps the accepted mission across restarts (None: in memory only)."""
+        keeps the accepted mission across restarts (None: in memory only). ``battery`` (anything with
+        ``state()``, e.g. ``Sil.battery``) feeds BATTERY_STATUS and SYS_STATUS; None reports no battery."""
         self.vehicle = vehicle
         self.origin = GeoOrigin(*origin)
         self.endpoint = ep = Endpoint(raise_errors=raise_errors)
@@ -65,6 +69,11 @@ class MavlinkServer:
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_CURRENT_MODE, self.modes.current_mode, CURRENT_MODE_HZ)
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR, self.modes.monitor)
         self.commands.requests[mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES] = self.modes.request
+        self.sensor_telemetry = SensorTelemetry(vehicle, self.origin, SampleTap.install(self.sensors), battery)
+        for msg_id, build, rate_hz in self.sensor_telemetry.streams():
+            self.telemetry.add_stream(msg_id, build, rate_hz)
+        self.telemetry.battery_fields = self.sensor_telemetry.sys_status_battery
+        self.timesync = ep.add(Timesync(ep.send))
         self.transport = transport if transport is not None else Transport(urls)
 
     def poll(self, now_s: float) -> None:

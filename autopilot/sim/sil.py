@@ -14,6 +14,7 @@ from collections.abc import Callable
 from autopilot.clock import SimClock
 from autopilot.messages import MotorOutputs, VehicleTruth
 from autopilot.params import Params
+from autopilot.sim.battery import LipoBattery
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
 from autopilot.sim.sensors import MAG_SIL, MPU6050_CALIBRATED, SensorSuite
 from autopilot.vehicle import Readings, Vehicle
@@ -68,6 +69,7 @@ class Sil:
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
         self.vehicle = Vehicle(self.params, self.sensors, self.motors)
+        self.battery = LipoBattery()  # drained by the motor commands; the MAVLink server reports it
         self.services: list[Callable[[float], None]] = []  # polled every tick (MAVLink, loggers)
         self.idle: list[Callable[[float], None]] = []  # polled while a paced run waits (MAVLink links)
         self.ticks = 0
@@ -85,6 +87,7 @@ class Sil:
         for service in self.services:
             service(now)
         motors = self.vehicle.step(now)
+        self.battery.update(now, motors, self.dt_s)
         self.sensors.truth = truth = self.sim.step(motors, self.dt_s)
         self.vehicle.bus.publish(T_TRUTH, truth)
         self.clock.advance(self.dt_s)

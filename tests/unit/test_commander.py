@@ -443,3 +443,82 @@ def test_offboard_loss_on_the_ground_lands_which_disarms():
     assert rig.c.set_mode(M.OFFBOARD).ok and rig.c.arm().ok
     assert rig.run(2.0, until=lambda: rig.c.mode.name is not M.OFFBOARD)
     assert rig.c.mode.name is M.LAND
+
+
+# --- ground-station link loss (COM_DL_LOSS_T, NAV_DLL_ACT) ----------------------------------------------
+
+
+def _fly_with_gcs(rig: Rig, seconds: float, gcs_until: float) -> None:
+    """Fly ``seconds`` while the MAVLink side feeds the link check; the GCS was last heard at ``gcs_until``
+    (heartbeats at every tick up to then)."""
+    for _ in range(round(seconds / DT)):
+        rig.c.gcs_link(rig.t, min(rig.t, gcs_until))
+        rig.tick(follow=True)
+
+
+@pytest.mark.parametrize("action, expected", [(1, M.HOLD), (2, M.RTL), (3, M.LAND)])
+def test_gcs_link_loss_switches_as_nav_dll_act_says_after_com_dl_loss_t(action, expected):
+    rig = Rig(NAV_DLL_ACT=action, COM_DL_LOSS_T=5.0)
+    rig.fly_to_hold()
+    rig.manual = ManualControl(rig.t, 0.0, 0.0, 0.0, 0.5)
+    assert rig.c.set_mode(M.POSITION).ok  # a mode the failsafe must leave, whichever the action
+    heard = rig.t
+    _fly_with_gcs(rig, 4.9, gcs_until=heard)
+    assert rig.c.mode.name is M.POSITION  # silent for less than COM_DL_LOSS_T: nothing yet
+    _fly_with_gcs(rig, 0.2, gcs_until=heard)
+    assert rig.c.mode.name is expected
+    assert f"Failsafe: data link lost, {expected.value}" in rig.c.messages
+    assert rig.c.intended is M.POSITION  # a failsafe, not the pilot's choice
+
+
+def test_gcs_link_loss_disabled_by_default_only_announces():
+    rig = Rig()
+    assert rig.params["NAV_DLL_ACT"] == 0 and rig.params["COM_DL_LOSS_T"] == 10.0  # PX4's defaults
+    rig.fly_to_hold()
+    _fly_with_gcs(rig, 11.0, gcs_until=rig.t)
+    assert rig.c.mode.name is M.HOLD
+    assert "Data link lost" in rig.c.messages
+    assert not any(m.startswith("Failsafe") for m in rig.c.messages)
+
+
+def test_no_gcs_ever_heard_means_no_link_to_lose():
+    rig = Rig(NAV_DLL_ACT=2)
+    rig.fly_to_hold()
+    _fly_with_gcs(rig, 20.0, gcs_until=math.nan)
+    assert rig.c.mode.name is M.HOLD and "Data link lost" not in rig.c.messages
+
+
+def test_gcs_link_loss_acts_once_and_the_pilot_may_switch_back():
+    rig = Rig(NAV_DLL_ACT=2, COM_DL_LOSS_T=5.0)
+    rig.fly_to_hold()
+    heard = rig.t
+    _fly_with_gcs(rig, 5.5, gcs_until=heard)
+    assert rig.c.mode.name is M.RTL
+    assert rig.c.set_mode(M.HOLD).ok  # e.g. from a script on another link
+    _fly_with_gcs(rig, 2.0, gcs_until=heard)
+    assert rig.c.mode.name is M.HOLD  # the same loss does not fire again
+    _fly_with_gcs(rig, 1.0, gcs_until=math.inf)  # heard again: regained, the mode stays
+    assert rig.c.mode.name is M.HOLD and "Data link regained" in rig.c.messages
+    heard = rig.t
+    _fly_with_gcs(rig, 5.5, gcs_until=heard)  # a new loss acts again
+    assert rig.c.mode.name is M.RTL
+
+
+def test_gcs_link_loss_while_disarmed_changes_nothing():
+    rig = Rig(NAV_DLL_ACT=2, COM_DL_LOSS_T=5.0)
+    rig.tick()
+    _fly_with_gcs(rig, 6.0, gcs_until=0.0)
+    assert not rig.c.armed and rig.c.mode.name is M.HOLD
+    assert "Data link lost" in rig.c.messages
+
+
+def test_gcs_link_loss_without_a_position_lands():
+    rig = Rig(NAV_DLL_ACT=1, COM_DL_LOSS_T=5.0)
+    rig.fly_to_hold()
+    rig.manual = ManualControl(rig.t, 0.0, 0.0, 0.0, 0.5)
+    rig.xy_valid = False
+    rig.tick(follow=True)  # the position-loss failsafe lands first; make it a stick mode instead
+    assert rig.c.set_mode(M.ALTITUDE).ok
+    heard = rig.t
+    _fly_with_gcs(rig, 5.5, gcs_until=heard)
+    assert rig.c.mode.name is M.LAND and "Failsafe: data link lost, LAND" in rig.c.messages

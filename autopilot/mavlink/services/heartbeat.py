@@ -1,5 +1,5 @@
 """HEARTBEAT out at 1 Hz with PX4's identity and the mode actually flown; ground-station heartbeats
-noted, for the link-loss failsafe to come."""
+noted and fed to the commander's link-loss failsafe every tick."""
 
 from __future__ import annotations
 
@@ -35,6 +35,7 @@ class Heartbeat:
             self.gcs_last_seen_s = now_s
 
     def tick(self, now_s: float) -> None:
+        self.vehicle.commander.gcs_link(now_s, self.gcs_last_seen_s)
         if self.schedule.due(now_s):
             self._send(self.message())
 

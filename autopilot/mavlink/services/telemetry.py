@@ -77,6 +77,8 @@ class Telemetry:
         rates = {**DEFAULT_RATES_HZ, **(rates_hz or {})}
         self.default_period_s = {i: (1.0 / rates[i] if rates[i] > 0 else 0.0) for i in self._build}
         self.streams = {i: Periodic(self.default_period_s[i]) for i in self._build}
+        # SYS_STATUS's (voltage mV, current cA, remaining %); the server points it at a battery if there is one.
+        self.battery_fields: Callable[[], tuple[int, int, int]] = lambda: (UINT16_MAX, -1, -1)
         self._home_sent: tuple[float, float, float] | None = None
         self._now_s = 0.0
 
@@ -183,9 +185,9 @@ class Telemetry:
 
     def sys_status(self, now_s: float):
         bits = sensor_bits(self.vehicle, self.watch, now_s)
-        # No battery model yet: voltage, current and remaining are "unknown" by the spec's markers.
-        return M.MAVLink_sys_status_message(bits.present, bits.enabled, bits.health, 0, UINT16_MAX, -1, -1,
-                                            0, 0, 0, 0, 0, 0, 0, 0, 0)
+        voltage_mv, current_ca, remaining_pct = self.battery_fields()  # without a battery: "unknown" markers
+        return M.MAVLink_sys_status_message(bits.present, bits.enabled, bits.health, 0, voltage_mv, current_ca,
+                                            remaining_pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def extended_sys_state(self, now_s: float):
         c = self.vehicle.commander

@@ -1,0 +1,170 @@
+"""The raw-sensor and battery streams: GPS_RAW_INT, HIGHRES_IMU, BATTERY_STATUS (and SYS_STATUS's
+battery fields), built from the latest samples and registered on ``Telemetry`` with ``add_stream``.
+
+``SampleTap`` sits in the vehicle's sensor chain (inside the ``SensorWatch``) and keeps the latest
+sample of each kind, untouched. As PX4:
+
+- GPS_RAW_INT describes a GNSS receiver. PX4 sends it only when its GPS driver publishes, so a PX4 SITL
+  flying on vision (motion capture) sends none; with the mocap profile we send none either, rather than a
+  NO_GPS message that would make a ground station warn about a receiver the vehicle does not have.
+  eph/epv are PX4's older convention, the accuracy in cm (we have no DOP); h_acc/v_acc carry it in mm.
+- HIGHRES_IMU is PX4's bias-corrected IMU (sensor_combined minus the estimator's biases): the gyro less the
+  start-up calibration's bias; the accelerometer as measured (our accel bias lives in the position filter,
+  in NED). ``fields_updated`` flags what arrived since the last HIGHRES_IMU. Not streamed on a GCS link by
+  default (PX4's "Normal" mode does not), only on request or SET_MESSAGE_INTERVAL.
+- BATTERY_STATUS at 0.5 Hz; no per-cell measurement, so the pack voltage is in cell 0 (the spec's rule).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import development as mavlink
+
+from autopilot.mavlink import frames
+from autopilot.mavlink.frames import GeoOrigin
+
+M = mavlink
+GPS_RAW_INT_HZ = 1.0
+BATTERY_STATUS_HZ = 0.5
+HIGHRES_IMU_HZ = 0.0  # PX4 onboard/config links: 50 Hz; GCS link: on request
+
+GPS_TIMEOUT_S = 1.0  # a receiver silent this long has no fix
+MIN_3D_SATS = 4
+UINT16_MAX = 65535
+INT16_MAX = 32767
+# PX4's BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR defaults: remaining fractions for the charge state.
+LOW, CRITICAL, EMERGENCY = 0.15, 0.07, 0.05
+
+# HIGHRES_IMU.fields_updated bits (HIGHRES_IMU_UPDATED_FLAGS)
+ACCEL_BITS = 0b111
+GYRO_BITS = 0b111 << 3
+MAG_BITS = 0b111 << 6
+ABS_PRESSURE_BIT = 1 << 9
+PRESSURE_ALT_BIT = 1 << 11
+TEMPERATURE_BIT = 1 << 12
+
+
+class SampleTap:
+    """A sensor source that is another sensor source, remembering the latest sample of each kind."""
+
+    def __init__(self, source) -> None:
+        self.source = source
+        self.imu = self.mag = self.baro = self.position = None
+        self.gnss = None  # the latest fix that came with satellites
+        self.gnss_arrival_s = -math.inf
+        self.updated = 0  # HIGHRES_IMU bits of what arrived since ``take_updated``
+
+    @classmethod
+    def install(cls, watch) -> SampleTap:
+        """Tap the source inside a SensorWatch (so ``vehicle.source`` stays the watch)."""
+        if not isinstance(watch.source, cls):
+            watch.source = cls(watch.source)
+        return watch.source
+
+    def read(self, now_s: float):
+        r = self.source.read(now_s)
+        if r.imu is not None:
+            self.imu = r.imu
+            self.updated |= ACCEL_BITS | GYRO_BITS | (0 if math.isnan(r.imu.temperature_c) else TEMPERATURE_BIT)
+        if r.mag is not None:
+            self.mag = r.mag
+            self.updated |= MAG_BITS
+        if r.baro is not None:
+            self.baro = r.baro
+            self.updated |= ABS_PRESSURE_BIT | PRESSURE_ALT_BIT
+        if r.position is not None:
+            self.position = r.position
+            if r.position.num_sats > 0:
+                self.gnss, self.gnss_arrival_s = r.position, now_s
+        return r
+
+    def take_updated(self) -> int:
+        bits, self.updated = self.updated, 0
+        return bits
+
+
+def _clamp_u16(value: float) -> int:
+    return min(max(round(value), 0), UINT16_MAX - 1)
+
+
+class SensorTelemetry:
+    def __init__(self, vehicle, origin: GeoOrigin, tap: SampleTap, battery=None) -> None:
+        """``battery``: anything with ``state()`` -> BatteryState (autopilot.sim.battery); None: no battery."""
+        self.vehicle = vehicle
+        self.origin = origin
+        self.tap = tap
+        self.battery = battery
+
+    def streams(self) -> list[tuple[int, Callable, float]]:
+        """(message id, builder, default rate Hz) for ``Telemetry.add_stream``."""
+        s = [(M.MAVLINK_MSG_ID_GPS_RAW_INT, self.gps_raw_int, GPS_RAW_INT_HZ),
+             (M.MAVLINK_MSG_ID_HIGHRES_IMU, self.highres_imu, HIGHRES_IMU_HZ)]
+        if self.battery is not None:
+            s.append((M.MAVLINK_MSG_ID_BATTERY_STATUS, self.battery_status, BATTERY_STATUS_HZ))
+        return s
+
+    def gps_raw_int(self, now_s: float):
+        fix = self.tap.gnss
+        if fix is None:
+            return None  # no GNSS receiver (motion capture): as PX4, no GPS_RAW_INT at all
+        fresh = now_s - self.tap.gnss_arrival_s <= GPS_TIMEOUT_S
+        sats = fix.num_sats if fresh else 0
+        fix_type = M.GPS_FIX_TYPE_3D_FIX if sats >= MIN_3D_SATS else M.GPS_FIX_TYPE_NO_FIX
+        lat, lon, alt = self.origin.to_global_int(fix.x_m, fix.y_m, fix.z_m)
+        if math.isfinite(fix.vx_m_s) and math.isfinite(fix.vy_m_s):
+            vel = _clamp_u16(100.0 * math.hypot(fix.vx_m_s, fix.vy_m_s))
+            cog = frames.heading_cdeg(math.atan2(fix.vy_m_s, fix.vx_m_s))
+        else:
+            vel = cog = UINT16_MAX
+        h_acc_mm, v_acc_mm = round(fix.h_acc_m * 1000.0), round(fix.v_acc_m * 1000.0)
+        return M.MAVLink_gps_raw_int_message(
+            round(fix.timestamp_s * 1e6), fix_type, lat, lon, alt,
+            _clamp_u16(fix.h_acc_m * 100.0), _clamp_u16(fix.v_acc_m * 100.0), vel, cog, sats,
+            alt,  # ellipsoid altitude: no geoid model, the same as the one reported as MSL (frames.py)
+            h_acc_mm, v_acc_mm, 0, 0, 0)
+
+    def highres_imu(self, now_s: float):
+        tap = self.tap
+        imu = tap.imu
+        if imu is None:
+            return None
+        bx, by, bz = self.vehicle.gyro_cal.bias
+        mag, baro = tap.mag, tap.baro
+        mx, my, mz = (mag.x_ga, mag.y_ga, mag.z_ga) if mag is not None else (math.nan,) * 3
+        pressure_hpa, pressure_alt = (baro.pressure_pa / 100.0, baro.alt_m) if baro is not None else (math.nan,) * 2
+        return M.MAVLink_highres_imu_message(
+            round(imu.timestamp_s * 1e6), imu.accel_x, imu.accel_y, imu.accel_z,
+            imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz, mx, my, mz,
+            pressure_hpa, math.nan, pressure_alt, imu.temperature_c, tap.take_updated(), 0)
+
+    def battery_status(self, now_s: float):
+        b = self.battery.state()
+        mv = min(round(b.voltage_v * 1000.0), UINT16_MAX - 1)
+        voltages = [mv] + [UINT16_MAX] * 9
+        if b.remaining <= EMERGENCY:
+            charge = M.MAV_BATTERY_CHARGE_STATE_EMERGENCY
+        elif b.remaining <= CRITICAL:
+            charge = M.MAV_BATTERY_CHARGE_STATE_CRITICAL
+        elif b.remaining <= LOW:
+            charge = M.MAV_BATTERY_CHARGE_STATE_LOW
+        else:
+            charge = M.MAV_BATTERY_CHARGE_STATE_OK
+        left_mah = b.remaining * b.capacity_mah
+        time_left_s = round(left_mah * 3.6 / b.current_a) if b.current_a > 0 else 0
+        return M.MAVLink_battery_status_message(
+            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, INT16_MAX, voltages,
+            round(b.current_a * 100.0), round(b.consumed_mah), -1, self.remaining_pct(b), time_left_s, charge,
+            [0, 0, 0, 0], M.MAV_BATTERY_MODE_UNKNOWN, 0)
+
+    @staticmethod
+    def remaining_pct(b) -> int:
+        return round(100.0 * b.remaining)
+
+    def sys_status_battery(self) -> tuple[int, int, int]:
+        """SYS_STATUS's (voltage mV, current cA, remaining %); the spec's "unknown" without a battery."""
+        if self.battery is None:
+            return UINT16_MAX, -1, -1
+        b = self.battery.state()
+        return min(round(b.voltage_v * 1000.0), UINT16_MAX - 1), round(b.current_a * 100.0), self.remaining_pct(b)

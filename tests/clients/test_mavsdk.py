@@ -1,0 +1,243 @@
+"""MAVSDK (the `mavsdk` package, v4: the native C++ library through ctypes) flies the vehicle over UDP loopback.
+
+``autopilot sil`` runs in a subprocess, paced (MAVSDK's timeouts and retries are wall-clock), sending to a
+free port MAVSDK listens on. One flight, in order: connect, health, arm, take-off, goto, land; take-off
+again, mission upload / download / start / progress; offboard; RTL. Every await has a wall-clock timeout.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
+from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
+
+from autopilot.mavlink.frames import GeoOrigin
+from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
+
+# Times real time: MAVSDK's command timeouts are wall-clock, so faster pacing trades margin for speed.
+SPEED = 2.0
+ORIGIN = GeoOrigin(*PX4_SITL_ORIGIN)
+TAKEOFF_ALT_M = 2.5  # MIS_TAKEOFF_ALT's default
+
+
+def _free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+class Flight:
+    """The SIL subprocess, one event loop for the module, and MAVSDK's plugins on the one system."""
+
+    def __init__(self, tmp) -> None:
+        port = _free_udp_port()
+        self.log_path = tmp / "sil.log"
+        self.log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
+        # --profile gps: MAVSDK's global-position health reads SYS_STATUS's GPS bit, which mocap honestly lacks.
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", "import sys; from autopilot.cli import main; sys.exit(main())", "sil",
+             "--speed", str(SPEED), "--profile", "gps", "--state-dir", str(tmp), "--duration", "600",
+             "--mavlink", f"udpout:127.0.0.1:{port}"],
+            stdout=self.log, stderr=subprocess.STDOUT,
+        )
+        self.loop = asyncio.new_event_loop()
+        self.sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            self.run(self.sdk.add_any_connection(f"udpin://127.0.0.1:{port}"), 5.0)
+            system = self.run(self.sdk.first_autopilot(timeout_s=10.0), 15.0)
+            assert system is not None, f"no autopilot heard; SIL log:\n{self.sil_log()}"
+        except BaseException:
+            self.close()
+            raise
+        self.system = system
+        self.action = ActionAsync(system)
+        self.telemetry = TelemetryAsync(system)
+        self.mission = MissionAsync(system)
+        self.offboard = OffboardAsync(system)
+
+    def run(self, coro, timeout_s: float):
+        return self.loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
+
+    def until(self, subscription, condition, timeout_s: float):
+        """The first value of ``subscription`` (an async generator) for which ``condition`` holds."""
+
+        async def first():
+            async for value in subscription:
+                if condition(value):
+                    return value
+            return None
+
+        try:
+            return self.run(first(), timeout_s)
+        finally:
+            self.loop.run_until_complete(asyncio.wait_for(subscription.aclose(), 5.0))
+
+    def sil_log(self) -> str:
+        self.log.flush()
+        return self.log_path.read_text()[-3000:]
+
+    def local(self):
+        return self.run(self.telemetry.position_velocity_ned(), 5.0).position
+
+    def close(self) -> None:
+        self.sdk.destroy()
+        self.loop.close()
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+        self.log.close()
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    f = Flight(tmp_path_factory.mktemp("mavsdk"))
+    yield f
+    f.close()
+
+
+def _all_ok(h) -> bool:
+    return all((h.is_gyrometer_calibration_ok, h.is_accelerometer_calibration_ok, h.is_magnetometer_calibration_ok,
+                h.is_local_position_ok, h.is_global_position_ok, h.is_home_position_ok, h.is_armable))
+
+
+def test_mavsdk_sees_a_px4_quadrotor_whose_health_becomes_all_ok(flight, capsys):
+    from mavsdk.asyncio import Autopilot, Vehicle
+
+    assert flight.run(flight.system.autopilot_type(), 2.0) == Autopilot.PX4
+    assert flight.run(flight.system.vehicle_type(), 2.0) == Vehicle.MULTICOPTER
+    start = time.monotonic()
+    health = flight.until(flight.telemetry.subscribe_health(), _all_ok, 20.0)
+    assert health is not None and _all_ok(health)
+    assert flight.run(flight.telemetry.health_all_ok(), 2.0) is True
+    assert flight.run(flight.telemetry.flight_mode(), 2.0) == FlightMode.HOLD
+    assert flight.run(flight.telemetry.landed_state(), 2.0) == LandedState.ON_GROUND
+    home = flight.run(flight.telemetry.home(), 2.0)
+    assert (home.latitude_deg, home.longitude_deg) == pytest.approx(PX4_SITL_ORIGIN[:2], abs=1e-5)
+    with capsys.disabled():
+        print(f"\n  MAVSDK health all ok {time.monotonic() - start:.1f} s after connecting")
+
+
+def test_arm_and_take_off_to_the_takeoff_altitude(flight):
+    assert flight.run(flight.action.get_takeoff_altitude(), 5.0) == pytest.approx(TAKEOFF_ALT_M)
+    flight.run(flight.action.arm(), 10.0)
+    assert flight.until(flight.telemetry.subscribe_armed(), bool, 5.0)
+    flight.run(flight.action.takeoff(), 10.0)
+    assert flight.until(flight.telemetry.subscribe_in_air(), bool, 10.0)
+    pos = flight.until(flight.telemetry.subscribe_position(),
+                       lambda p: abs(p.relative_altitude_m - TAKEOFF_ALT_M) < 0.2, 20.0)
+    assert pos is not None
+    assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 20.0)
+
+
+def test_goto_a_global_location(flight):
+    home = flight.run(flight.telemetry.home(), 2.0)
+    lat, lon, _ = ORIGIN.to_global(3.0, -2.0, 0.0)
+    flight.run(flight.action.goto_location(lat, lon, home.absolute_altitude_m + 3.0, 90.0), 10.0)
+
+    def arrived(p) -> bool:
+        north, east, _ = ORIGIN.to_local(p.latitude_deg, p.longitude_deg, p.absolute_altitude_m)
+        return math.hypot(north - 3.0, east + 2.0) < 0.3 and abs(p.relative_altitude_m - 3.0) < 0.3
+
+    assert flight.until(flight.telemetry.subscribe_position(), arrived, 30.0) is not None
+    settled = flight.until(flight.telemetry.subscribe_velocity_ned(),
+                           lambda v: math.hypot(v.north_m_s, v.east_m_s, v.down_m_s) < 0.15, 15.0)
+    assert settled is not None
+    heading = flight.run(flight.telemetry.heading(), 2.0)
+    assert math.remainder(heading.heading_deg - 90.0, 360.0) == pytest.approx(0.0, abs=5.0)
+
+
+def test_land_and_disarm(flight):
+    flight.run(flight.action.land(), 10.0)
+    assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.LAND, 5.0)
+    assert flight.until(flight.telemetry.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 30.0)
+    assert flight.until(flight.telemetry.subscribe_armed(), lambda armed: not armed, 20.0) is not None
+    p = flight.local()
+    assert math.hypot(p.north_m - 3.0, p.east_m + 2.0) < 1.0  # where it was, give or take the GPS drift
+
+
+def _waypoint(north: float, east: float, height: float) -> MissionItem:
+    lat, lon, _ = ORIGIN.to_global(north, east, 0.0)
+    return MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=height, speed_m_s=2.0,
+                       is_fly_through=True, acceptance_radius_m=0.5)
+
+
+MISSION = [(0.0, 0.0, 3.0), (4.0, 0.0, 3.0), (4.0, 4.0, 3.0), (0.0, 4.0, 3.0)]
+
+
+def test_mission_upload_and_download_agree(flight):
+    flight.run(flight.mission.upload_mission(MissionPlan([_waypoint(*w) for w in MISSION])), 15.0)
+    got = flight.run(flight.mission.download_mission(), 15.0)
+    assert len(got.mission_items) == len(MISSION)
+    for item, (north, east, height) in zip(got.mission_items, MISSION, strict=True):
+        n, e, _ = ORIGIN.to_local(item.latitude_deg, item.longitude_deg, ORIGIN.alt_m)
+        assert (n, e) == pytest.approx((north, east), abs=0.05)
+        assert item.relative_altitude_m == pytest.approx(height, abs=0.01)
+
+
+def test_mission_flies_with_progress_from_the_ground(flight):
+    # Landed in LAND, where arming is refused as PX4 refuses it (mode_req_prevent_arming): back to HOLD first.
+    flight.run(flight.action.hold(), 10.0)
+    flight.run(flight.action.arm(), 10.0)
+    flight.run(flight.mission.start_mission(), 10.0)
+    assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.MISSION, 5.0)
+    seen: list[int] = []
+
+    def finished(progress) -> bool:
+        seen.append(progress.current)
+        return progress.current == progress.total == len(MISSION)
+
+    assert flight.until(flight.mission.subscribe_mission_progress(), finished, 60.0) is not None
+    assert flight.run(flight.mission.is_mission_finished(), 5.0) is True
+    assert seen == sorted(seen) and len(set(seen)) >= 2  # it moved through the items
+    # Heights are above home, and home moved to where it armed (as PX4's does), so compare in global terms.
+    p = flight.run(flight.telemetry.position(), 5.0)
+    north, east, _ = ORIGIN.to_local(p.latitude_deg, p.longitude_deg, p.absolute_altitude_m)
+    assert math.hypot(north - 0.0, east - 4.0) < 0.7 and p.relative_altitude_m == pytest.approx(3.0, abs=0.5)
+
+
+def test_offboard_position_setpoints(flight):
+    here = flight.local()
+    # PX4 refuses offboard until setpoints stream; MAVSDK's start() checks one was set. Start where it is.
+    flight.run(flight.offboard.set_position_ned(PositionNedYaw(here.north_m, here.east_m, here.down_m, 0.0)), 5.0)
+    flight.run(flight.offboard.start(), 10.0)
+    assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.OFFBOARD, 5.0)
+    target = (2.0, 1.0, here.down_m - 1.0)
+    flight.run(flight.offboard.set_position_ned(PositionNedYaw(*target, 0.0)), 5.0)
+
+    def there(pv) -> bool:
+        p = pv.position
+        return math.dist((p.north_m, p.east_m, p.down_m), target) < 0.3
+
+    # MAVSDK resends the last setpoint itself (20 Hz), so offboard does not time out while we wait.
+    assert flight.until(flight.telemetry.subscribe_position_velocity_ned(), there, 30.0) is not None
+    assert flight.run(flight.offboard.is_active(), 2.0) is True
+    flight.run(flight.offboard.stop(), 10.0)
+    assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 5.0)
+
+
+def test_return_to_launch_lands_at_home(flight):
+    flight.run(flight.action.return_to_launch(), 10.0)
+    assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.RETURN_TO_LAUNCH, 5.0)
+    assert flight.until(flight.telemetry.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 60.0)
+    assert flight.until(flight.telemetry.subscribe_armed(), lambda armed: not armed, 20.0) is not None
+    home = flight.run(flight.telemetry.home(), 2.0)
+    p = flight.run(flight.telemetry.position(), 5.0)
+    north, east, _ = ORIGIN.to_local(p.latitude_deg, p.longitude_deg, p.absolute_altitude_m)
+    home_north, home_east, _ = ORIGIN.to_local(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+    assert math.hypot(home_north - 3.0, home_east + 2.0) < 1.0  # set where it armed last, after the first landing
+    assert math.hypot(north - home_north, east - home_east) < 0.7

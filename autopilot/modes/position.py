@@ -31,8 +31,16 @@ class Hold(Mode):
         old = self.target
         self.target = tuple(n if math.isfinite(n) else o for n, o in zip((x_m, y_m, z_m, yaw_rad), old, strict=True))
 
+    # On the ground it asks for this much below the vehicle: thrust stays low and it stays put (as PX4's
+    # Hold does before a take-off), however the altitude estimate wanders.
+    GROUND_PUSH_M = 1.0
+
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
         x, y, z, yaw = self.target
+        if inputs.landed:
+            pos = inputs.position
+            return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, pos.x_m, pos.y_m,
+                                                            pos.z_m + self.GROUND_PUSH_M, 0.0, 0.0, 0.0, yaw))
         return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, z, yaw_rad=yaw))
 
 

@@ -579,3 +579,17 @@ def test_rate_gain_change_acts_at_once_and_a_refused_one_changes_nothing():
     assert sil.vehicle.commander.mode.name is M.HOLD  # and it flies on, as well as before
     assert max_roll < 5.0  # 1.5 deg (2.6 worst)
     assert dist < 0.1  # 0.029 m (0.052 worst)
+
+
+def test_armed_in_hold_on_the_ground_stays_there_even_as_the_gps_height_wanders():
+    """PX4's Hold waits for a take-off; holding the estimate's altitude at arming would lift off on GPS drift."""
+    sil = Sil(seed=0, position_profile="gps")
+    c = sil.vehicle.commander
+    assert sil.run_until(lambda: c.prearm_check().ok, 10.0), c.prearm_check().reason
+    assert c.mode.name is M.HOLD and c.arm().ok
+    highest = 0.0
+    for _ in range(round(6.0 * sil.loop_hz)):
+        sil.step()
+        highest = max(highest, -sil.truth.z_m)
+    report("armed in HOLD on the ground, gps", highest_m=highest)
+    assert highest < 0.02 and sil.truth.on_ground and c.landed and c.armed

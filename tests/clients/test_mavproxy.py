@@ -21,6 +21,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
@@ -102,8 +103,11 @@ class MavProxy:
     """MAVProxy as a subprocess: commands written to stdin, every output line queued by a reader thread."""
 
     def __init__(self, port: int, tmp) -> None:
-        exe = shutil.which("mavproxy.py")
-        assert exe is not None, "mavproxy.py not on PATH (pip install MAVProxy)"
+        # The script pip installed beside this interpreter (the venv's), not whatever PATH finds first: on a
+        # machine with pyenv that is a bash shim, which python cannot run.
+        beside = Path(sys.executable).parent / "mavproxy.py"
+        exe = str(beside) if beside.exists() else shutil.which("mavproxy.py")
+        assert exe is not None, "mavproxy.py not installed (pip install MAVProxy)"
         env = dict(os.environ, PYTHONUNBUFFERED="1", TERM="dumb")
         env.pop("DISPLAY", None)  # headless: no wx console or map
         self.proc = subprocess.Popen(

@@ -84,6 +84,51 @@ def measure() -> dict[str, float]:
     return out
 
 
+def attitude_at_loop_rate(seconds: float = 10.0) -> dict[str, float]:
+    """ATTITUDE asked at 250 Hz (SET_MESSAGE_INTERVAL 4000 us), paced at real time: how many arrive, and how
+    many ticks took longer than the 4 ms period (an overrun: the loop fell behind the wall clock)."""
+    gcs, sil, server = _rig()
+    got = {"attitude": 0}
+    stop = threading.Event()
+
+    def station():
+        if not gcs.wait_heartbeat(timeout=10):
+            return
+        gcs.mav.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                    M.MAVLINK_MSG_ID_ATTITUDE, 4000, 0, 0, 0, 0, 0))
+        time.sleep(1.0)
+        while gcs.recv_match(blocking=False) is not None:  # what queued before the window does not count
+            pass
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            m = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+            if m is not None:
+                got["attitude"] += 1
+        got["window_s"] = time.perf_counter() - t0
+        stop.set()
+
+    durations = []
+    step = sil.step
+
+    def timed_step():
+        t = time.perf_counter()
+        result = step()
+        durations.append(time.perf_counter() - t)
+        return result
+
+    sil.step = timed_step
+    th = threading.Thread(target=station, daemon=True)
+    th.start()
+    sil.run_paced(seconds=seconds + 15.0, stop=stop.is_set)
+    th.join(timeout=5)
+    server.close()
+    gcs.close()
+    period = 1.0 / sil.loop_hz
+    return {"attitude_hz": got["attitude"] / got.get("window_s", float("nan")),
+            "overruns": float(sum(d > period for d in durations)), "ticks": float(len(durations)),
+            "tick_p99_ms": sorted(durations)[int(0.99 * len(durations))] * 1e3}
+
+
 if __name__ == "__main__":
     runs = [measure() for _ in range(3)]
     print("| measurement (real-time pacing, UDP loopback) | median of 3 | runs |\n|---|--:|---|")
@@ -91,3 +136,7 @@ if __name__ == "__main__":
                        ("ack_median_ms", "DO_SET_MODE -> COMMAND_ACK, median of 20, ms")):
         values = [r.get(key, float("nan")) for r in runs]
         print(f"| {label} | {statistics.median(values):.3f} | {', '.join(f'{v:.3f}' for v in values)} |")
+    a = attitude_at_loop_rate()
+    print(f"| ATTITUDE at 250 Hz requested: received | {a['attitude_hz']:.1f} Hz | |")
+    print(f"| ... loop overruns (tick > 4 ms) / ticks | {a['overruns']:.0f} / {a['ticks']:.0f} | p99 tick "
+          f"{a['tick_p99_ms']:.2f} ms |")

@@ -120,10 +120,7 @@ def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], N
             x, y, z, *yaw = _floats(step, name, a)
             check(step, c.goto(x, y, z, math.radians(yaw[0]) if yaw else NAN))
         elif step.verb == "mission":
-            try:
-                points = [tuple(_floats(step, name, w.split(","), 3)) for w in a]
-            except ScenarioError:
-                raise
+            points = [tuple(_floats(step, name, w.split(","), 3)) for w in a]
             if not points:
                 fail(step, "give at least one x,y,z waypoint")
             c.modes[FlightMode.MISSION].set_mission(waypoints_mission(points))

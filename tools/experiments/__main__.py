@@ -51,8 +51,6 @@ def _row(flight: paper.Flight, with_targets: bool) -> ResultRow:
     )
     if flight.name == "square_trajectory":
         row.passed = bool(row.passed and f["all_points_passed"])
-    if not with_targets:
-        row.passed = None if False else row.passed
     return row
 
 

@@ -8,17 +8,17 @@ modes move it, and ``status()`` always tells the truth.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from collections.abc import Callable
 from typing import NamedTuple
 
-from autopilot.land_detector import LandDetector
-from autopilot.messages import NAN, VehicleStatus
+from autopilot.core.commands import OK, Result
+from autopilot.core.messages import NAN, FlightMode, RateSetpoint, VehicleStatus
 from autopilot.modes import (
     Acro,
     AltitudeHold,
-    FlightMode,
     Hold,
     Land,
     Mission,
@@ -31,15 +31,7 @@ from autopilot.modes import (
     Stabilized,
     Takeoff,
 )
-
-
-class Result(NamedTuple):
-    ok: bool
-    reason: str = ""  # why not, in words a pilot reads (STATUSTEXT)
-    temporary: bool = False  # the refusal may pass by itself (e.g. the estimator is still converging)
-
-
-OK = Result(True)
+from autopilot.modes.land_detector import LandDetector
 
 MANUAL_TIMEOUT_S = 1.0  # stick input older than this is lost (PX4 COM_RC_LOSS_T's default)
 IMU_TIMEOUT_S = 0.1
@@ -78,6 +70,24 @@ OFFBOARD_LOSS_ACTIONS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.ST
 _STICK_FALLBACKS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED)
 # NAV_DLL_ACT, PX4's numbering (PX4's 5 Terminate and 6 Lockdown are not offered): what a GCS link loss does.
 DATA_LINK_LOSS_ACTIONS = (None, FlightMode.HOLD, FlightMode.RTL, FlightMode.LAND)
+_NO_HOME = (NAN, NAN, NAN)
+
+
+def _request(method):
+    """A request from outside: once it (and any request it makes itself) is done, ``on_change`` is called, so
+    the vehicle publishes what changed before the caller reads the bus."""
+
+    @functools.wraps(method)
+    def request(self, *args, **kwargs):
+        self._requests += 1
+        try:
+            return method(self, *args, **kwargs)
+        finally:
+            self._requests -= 1
+            if not self._requests and self.on_change is not None:
+                self.on_change()
+
+    return request
 
 
 class Commander:
@@ -100,8 +110,12 @@ class Commander:
         self._home_is_set = False  # by set_home: arming then keeps it, as PX4 keeps a manual home
         self.health_source: Callable[[], Health] = Health  # the vehicle's estimators report here
         self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"])
-        # Announcements for the operator (STATUSTEXT), drained by the caller; bounded if nobody does.
+        # Announcements for the operator: to ``announce(text)`` when set (the vehicle publishes them on the bus
+        # at once), else kept here for whoever reads them; bounded if nobody does.
         self.messages: deque[str] = deque(maxlen=100)
+        self.announce: Callable[[str], None] | None = None
+        self.on_change: Callable[[], None] | None = None  # after every request (see ``_request``)
+        self._requests = 0
         self._inputs: ModeInputs | None = None
         self._entered = False
         self._landed_since_s = NAN
@@ -122,8 +136,13 @@ class Commander:
 
     def status(self, now_s: float) -> VehicleStatus:
         check = self.prearm_check() if not self.armed else OK
-        alt_hold = bool(getattr(self.mode, "altitude_hold", False))
-        return VehicleStatus(now_s, self.mode.name.value, self.armed, self.landed, alt_hold, check.ok, check.reason)
+        mode = self.mode
+        alt_hold = bool(getattr(mode, "altitude_hold", False))
+        home_x, home_y, home_z = self.home if self.home is not None else _NO_HOME
+        rates_only = mode.name is FlightMode.OFFBOARD and isinstance(getattr(mode, "setpoint", None), RateSetpoint)
+        return VehicleStatus(now_s, mode.name.value, self.armed, self.landed, alt_hold, check.ok, check.reason,
+                             self.intended.value, home_x, home_y, home_z, bool(mode.requires_position),
+                             bool(mode.requires_altitude), rates_only)
 
     def set_manual(self, manual) -> None:
         """New stick input: counts at once for requests made before the next tick."""
@@ -131,9 +150,13 @@ class Commander:
             self._inputs = self._inputs._replace(manual=manual)
 
     def say(self, text: str) -> None:
-        self.messages.append(text)
+        if self.announce is not None:
+            self.announce(text)
+        else:
+            self.messages.append(text)
 
     # --- requests ---
+    @_request
     def set_mode(self, name: FlightMode) -> Result:
         if self._inputs is None:
             return Result(False, "not ready: no estimate yet", temporary=True)
@@ -146,6 +169,7 @@ class Commander:
         self._switch(mode)
         return OK
 
+    @_request
     def arm(self, force: bool = False) -> Result:
         if self.armed:
             return OK
@@ -165,6 +189,7 @@ class Commander:
         self.say("Armed")
         return OK
 
+    @_request
     def disarm(self, force: bool = False) -> Result:
         if not self.armed:
             return OK
@@ -173,6 +198,7 @@ class Commander:
         self._disarm("Disarmed")
         return OK
 
+    @_request
     def takeoff(self, altitude_m: float = NAN) -> Result:
         """Climb to altitude_m above home (NaN: MIS_TAKEOFF_ALT), then hold; before arming, the climb
         starts when the vehicle is armed."""
@@ -186,6 +212,7 @@ class Commander:
             takeoff.altitude_m = previous
         return result
 
+    @_request
     def goto(self, x_m: float, y_m: float, z_m: float, yaw_rad: float = NAN) -> Result:
         """Fly to and hold a point (the paper's position hold): switches to HOLD with that target."""
         if not all(math.isfinite(v) or math.isnan(v) for v in (x_m, y_m, z_m, yaw_rad)):
@@ -197,6 +224,7 @@ class Commander:
             self.modes[FlightMode.HOLD].set_target(x_m, y_m, z_m, yaw_rad)  # type: ignore[attr-defined]
         return result
 
+    @_request
     def set_home(self, x_m: float, y_m: float, z_m: float) -> Result:
         """Home (local NED) where the operator puts it: RTL returns there, arming no longer moves it."""
         if not all(math.isfinite(v) for v in (x_m, y_m, z_m)):
@@ -208,6 +236,7 @@ class Commander:
         self.say(f"Home set to N {x_m:.1f} E {y_m:.1f} D {z_m:.1f} m")
         return OK
 
+    @_request
     def set_altitude_hold(self, on: bool) -> Result:
         """The paper: altitude hold can be switched on in the rate and angle modes."""
         if self.mode.name not in (FlightMode.ACRO, FlightMode.STABILIZED, FlightMode.ALTITUDE):
@@ -215,6 +244,17 @@ class Commander:
         if on and self._inputs is not None and not self._inputs.position.z_valid:
             return Result(False, "no valid altitude estimate", temporary=True)
         self.mode.set_altitude_hold(on, self._inputs)  # type: ignore[attr-defined]
+        return OK
+
+    @_request
+    def set_cruise_speed(self, speed_m_s: float) -> Result:
+        """The horizontal speed a mission or a return under way flies from now on, at most MPC_XY_VEL_MAX
+        (MAVLink DO_CHANGE_SPEED; the next mission or return starts from MPC_XY_CRUISE again)."""
+        if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
+            return Result(False, f"cruise speed must be a positive number of m/s, got {speed_m_s:g}")
+        speed = min(speed_m_s, self.p["MPC_XY_VEL_MAX"])
+        self.modes[FlightMode.MISSION].runner.trajectory.set_cruise_speed(speed)  # type: ignore[attr-defined]
+        self.modes[FlightMode.RTL].trajectory.set_cruise_speed(speed)  # type: ignore[attr-defined]
         return OK
 
     def prearm_check(self) -> Result:
@@ -235,6 +275,7 @@ class Commander:
             return Result(False, "Preflight Fail: throttle not low")
         return OK
 
+    @_request
     def gcs_link(self, now_s: float, last_seen_s: float) -> None:
         """The ground-station link failsafe, fed by the MAVLink side every tick with when a GCS was last
         heard (NaN: never; a vehicle flown without a GCS has no link to lose). A loss longer than

@@ -4,14 +4,18 @@ knows every part; everything it calls is a pure class that gets numbers and retu
 ``Vehicle`` is handed a sensor source and a motor sink, so it never knows whether it flies JSBSim
 (SIL), a simulator over MAVLink (HIL) or the Pi's drivers. Its ``step(now_s)`` is one tick of the
 fixed-rate loop; whoever owns the loop (the SIL runner, the hardware scheduler) calls it.
+
+What surrounds the vehicle (the MAVLink server, scenarios, the flight log) sees it through two seams only:
+everything it knows is published on ``bus`` (topics in ``autopilot.core.topics``), and everything it may be
+asked goes through ``commands`` (``autopilot.core.commands.VehicleCommands``). A request's effect is on the
+bus before the request returns: the commander calls back after each one, and the vehicle publishes what
+changed (status, estimator status, mission progress, announcements).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
 
-from autopilot.bus import Bus
 from autopilot.commander import Commander, Health
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.attitude import AttitudeController
@@ -19,62 +23,56 @@ from autopilot.control.mixer import NO_SATURATION, Mixer
 from autopilot.control.pid import PidGains
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
+from autopilot.core.bus import Bus
+from autopilot.core.commands import OK, Result
+from autopilot.core.messages import (
+    NAN,
+    Announcement,
+    AttitudeEstimate,
+    AttitudeSetpoint,
+    EstimatorStatus,
+    FlightMode,
+    LocalPosition,
+    ManualControl,
+    MissionItemReached,
+    MissionProgress,
+    MotorOutputs,
+    RateSetpoint,
+    TorqueSetpoint,
+    TrajectorySetpoint,
+    VehicleStatus,
+    severity_of,
+)
+from autopilot.core.topics import (
+    T_ANNOUNCEMENT,
+    T_ATTITUDE,
+    T_ATTITUDE_SP,
+    T_BARO,
+    T_ESTIMATOR_STATUS,
+    T_IMU,
+    T_LOCAL_POSITION,
+    T_MAG,
+    T_MANUAL,
+    T_MISSION_ITEM_REACHED,
+    T_MISSION_PLAN,
+    T_MISSION_PROGRESS,
+    T_MOTORS,
+    T_POSITION_FIX,
+    T_RATE_SP,
+    T_STATUS,
+    T_TORQUE_SP,
+    T_TRAJECTORY_SP,
+    MotorSink,
+    Readings,
+    SensorSource,
+)
 from autopilot.estimation.gyro_cal import GyroCalibration
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.position import PositionEstimator
-from autopilot.messages import (
-    NAN,
-    AttitudeEstimate,
-    AttitudeSetpoint,
-    BaroSample,
-    ImuSample,
-    LocalPosition,
-    MagSample,
-    ManualControl,
-    MotorOutputs,
-    PositionFix,
-    RateSetpoint,
-    TorqueSetpoint,
-    TrajectorySetpoint,
-)
+from autopilot.navigation.mission import Mission
 
 DEG = math.pi / 180.0
-
-# Topic names: the bus's whole vocabulary.
-T_IMU = "sensor_imu"
-T_MAG = "sensor_mag"
-T_BARO = "sensor_baro"
-T_POSITION_FIX = "sensor_position"  # a mocap or GPS fix, as it arrived (delayed)
-T_ATTITUDE = "vehicle_attitude"
-T_LOCAL_POSITION = "vehicle_local_position"
-T_STATUS = "vehicle_status"
-T_TRAJECTORY_SP = "trajectory_setpoint"
-T_ATTITUDE_SP = "vehicle_attitude_setpoint"
-T_RATE_SP = "vehicle_rates_setpoint"
-T_TORQUE_SP = "vehicle_torque_setpoint"
-T_MOTORS = "actuator_motors"
-T_MANUAL = "manual_control_setpoint"
-T_LOOP_TIMING = "loop_timing"  # LoopTiming, published by whoever owns the loop (Sil, HIL, hardware)
-T_TRUTH = "sim_truth"  # VehicleTruth: the simulator's ground truth (SIL, HIL), for logs and plots
-
-
-class Readings(NamedTuple):
-    """One tick's new samples from the sensor source; None where nothing new arrived."""
-
-    imu: ImuSample | None
-    mag: MagSample | None
-    baro: BaroSample | None
-    position: PositionFix | None
-
-
-class SensorSource(Protocol):
-    def read(self, now_s: float) -> Readings: ...
-
-
-class MotorSink(Protocol):
-    def write(self, motors: MotorOutputs) -> None: ...
-
 
 ZERO_MOTORS = MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -123,6 +121,18 @@ class Vehicle:
         self.commander.health_source = self.health
         self._mode = self.commander.mode
         self._armed = False
+        # The seams: the commander's announcements and the effects of requests go onto the bus at once.
+        self.commander.announce = self._announce
+        self.commander.on_change = self._publish_state
+        self.commands = Commands(self)
+        self._status: VehicleStatus | None = None
+        self._estimator: EstimatorStatus | None = None
+        self._progress: MissionProgress | None = None
+        self._status_key = self._estimator_key = self._progress_key = None  # what each was last built from
+        self._reached: tuple[list[int] | None, int] = (None, 0)  # the mission mode's list, and how many published
+        # So the bus has the start state before the first tick: status, estimators, the (empty) mission.
+        self.bus.publish(T_MISSION_PLAN, self.commander.modes[FlightMode.MISSION].runner.mission)  # type: ignore[attr-defined]
+        self._publish_state(0.0, periodic=True)
 
     # --- inputs from the edges ---
     def set_manual(self, manual: ManualControl) -> None:
@@ -189,11 +199,61 @@ class Vehicle:
             self.motors = self._control(now_s, demand, att, pos, dt)
         self.sink.write(self.motors)
         self.tick += 1
-        bus = self.bus
-        bus.publish(T_MOTORS, self.motors)
-        if self.tick % self.pos_divider == 0:
-            bus.publish(T_STATUS, self.commander.status(now_s))
+        self.bus.publish(T_MOTORS, self.motors)
+        self._publish_state(now_s, periodic=self.tick % self.pos_divider == 0)
         return self.motors
+
+    # --- what the vehicle tells the bus besides the cascade's messages ---
+    def _announce(self, text: str) -> None:
+        """A commander announcement, on the bus as it is said (timestamped with the latest tick)."""
+        self.bus.publish(T_ANNOUNCEMENT, Announcement(self._time_s(), text, severity_of(text)))
+
+    def _time_s(self) -> float:
+        t = self._last_tick_s
+        return t if math.isfinite(t) else 0.0
+
+    def _publish_state(self, now_s: float | None = None, periodic: bool = False) -> None:
+        """Status, estimator status and mission progress where they changed (``periodic``: the status
+        anyway, at the position-loop rate as before), and each mission item reached since the last call.
+        Run at every tick's end and after every request, so the bus always tells the present state."""
+        t = self._time_s() if now_s is None else now_s
+        bus = self.bus
+        c = self.commander
+        # Cheap keys first: building the messages every tick cost a sixth of the flight stack's tick. Armed, the
+        # status changes only with these (the pre-arm answer is moot); disarmed, the pre-arm answer may change
+        # by itself (the estimator converging), so it is built every tick.
+        mode = c.mode
+        key = (mode, c.intended, c.armed, c.landed, c.home, getattr(mode, "altitude_hold", False),
+               type(getattr(mode, "setpoint", None)))
+        if periodic or not c.armed or key != self._status_key:
+            self._status_key = key
+            status = c.status(t)
+            last = self._status
+            if periodic or last is None or status[1:] != last[1:]:
+                self._status = status
+                bus.publish(T_STATUS, status)
+        cal, f = self.gyro_cal, self.attitude_filter
+        key = (cal.done, cal.restarts, cal.bias, cal.refusal, f.initialised)
+        if key != self._estimator_key:
+            self._estimator_key = key
+            bx, by, bz = cal.bias
+            self._estimator = estimator = EstimatorStatus(t, cal.done, cal.restarts, bx, by, bz, f.initialised,
+                                                          self._attitude_reason())
+            bus.publish(T_ESTIMATOR_STATUS, estimator)
+        mission = c.modes[FlightMode.MISSION]
+        runner = mission.runner  # type: ignore[attr-defined]
+        key = (runner.current_seq, len(runner.mission), runner.finished)
+        if key != self._progress_key:
+            self._progress_key = key
+            self._progress = progress = MissionProgress(t, *key)
+            bus.publish(T_MISSION_PROGRESS, progress)
+        reached = mission.reached  # type: ignore[attr-defined]
+        seen_list, published = self._reached
+        if reached is not seen_list:  # a new mission: a new list
+            published = 0
+        for seq in reached[published:]:
+            bus.publish(T_MISSION_ITEM_REACHED, MissionItemReached(t, seq))
+        self._reached = (reached, len(reached))
 
     def _estimate(self, now_s: float, r: Readings) -> float:
         """Run the estimators on what arrived; return the control dt (s) from IMU sample times."""
@@ -229,6 +289,8 @@ class Vehicle:
                 self.position_estimator.predict(
                     imu.timestamp_s, imu.accel_x, imu.accel_y, imu.accel_z, (att.qw, att.qx, att.qy, att.qz), dt
                 )
+        elif r.mag is not None:
+            self.bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
         est = self.position_estimator
         if r.position is not None:
             self.bus.publish(T_POSITION_FIX, r.position)
@@ -244,12 +306,17 @@ class Vehicle:
         """What the estimators say of themselves; the commander asks when it checks before arming."""
         now_s = self._last_tick_s
         imu_ok = math.isfinite(self._last_imu_arrival_s) and now_s - self._last_imu_arrival_s < 0.1
+        attitude_ok = self.gyro_cal.done and self.attitude_filter.initialised
+        return Health(attitude_ok, imu_ok, "no samples" if not imu_ok else self._attitude_reason())
+
+    def _attitude_reason(self) -> str:
+        """Why the attitude is not usable yet, "" when it is."""
         cal = self.gyro_cal
-        attitude_ok = cal.done and self.attitude_filter.initialised
-        reason = "" if attitude_ok else ("gyro calibrating" if not cal.done else "filter initialising")
+        if cal.done and self.attitude_filter.initialised:
+            return ""
         if not cal.done and cal.refusal:
-            reason = cal.refusal
-        return Health(attitude_ok, imu_ok, "no samples" if not imu_ok else reason)
+            return cal.refusal
+        return "gyro calibrating" if not cal.done else "filter initialising"
 
     def _on_mode_or_arming_change(self) -> None:
         """Reset the controllers on arming, disarming and while on the ground; on a mode change in the
@@ -312,3 +379,94 @@ class Vehicle:
         return self.altitude_control.update(
             traj.z_m, pos.z_m, pos.vz_m_s, dt, traj.vz_m_s, att.roll_rad, att.pitch_rad, traj.az_m_s2
         )
+
+
+class Commands:
+    """The vehicle's side of ``VehicleCommands``: each request goes to its owner (the commander, a mode, the
+    gyro calibration), and what it changed is on the bus when it returns (the commander's requests call
+    back through ``Commander.on_change``; the others publish here)."""
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        self._vehicle = vehicle
+        self._commander = vehicle.commander
+        self._previous_gyro_cal = None  # the result a requested gyro calibration replaces, for a cancel
+
+    # --- the commander's ---
+    def arm(self, force: bool = False) -> Result:
+        return self._commander.arm(force=force)
+
+    def disarm(self, force: bool = False) -> Result:
+        return self._commander.disarm(force=force)
+
+    def set_mode(self, mode: FlightMode) -> Result:
+        return self._commander.set_mode(mode)
+
+    def takeoff(self, altitude_m: float = NAN) -> Result:
+        return self._commander.takeoff(altitude_m)
+
+    def land(self) -> Result:
+        return self._commander.set_mode(FlightMode.LAND)
+
+    def goto(self, x_m: float, y_m: float, z_m: float, yaw_rad: float = NAN) -> Result:
+        return self._commander.goto(x_m, y_m, z_m, yaw_rad)
+
+    def set_home(self, x_m: float, y_m: float, z_m: float) -> Result:
+        return self._commander.set_home(x_m, y_m, z_m)
+
+    def set_altitude_hold(self, on: bool) -> Result:
+        return self._commander.set_altitude_hold(on)
+
+    def set_cruise_speed(self, speed_m_s: float) -> Result:
+        return self._commander.set_cruise_speed(speed_m_s)
+
+    def gcs_link(self, now_s: float, last_seen_s: float) -> None:
+        self._commander.gcs_link(now_s, last_seen_s)
+
+    # --- the modes' ---
+    def set_mission(self, mission: Mission) -> Result:
+        if not isinstance(mission, Mission):
+            return Result(False, f"not a mission: {type(mission).__name__}")
+        mode = self._commander.modes[FlightMode.MISSION]
+        mode.set_mission(mission)  # type: ignore[attr-defined]
+        self._vehicle.bus.publish(T_MISSION_PLAN, mission)
+        self._vehicle._publish_state()
+        return OK
+
+    def set_mission_current(self, seq: int) -> Result:
+        mode = self._commander.modes[FlightMode.MISSION]
+        count = len(mode.runner.mission)  # type: ignore[attr-defined]
+        if not 0 <= seq < count:
+            return Result(False, f"no mission item {seq}: the mission has {count} items")
+        mode.set_current(seq)  # type: ignore[attr-defined]
+        self._vehicle._publish_state()
+        return OK
+
+    def set_offboard_setpoint(self, setpoint, now_s: float) -> Result:
+        if not isinstance(setpoint, (TrajectorySetpoint, AttitudeSetpoint, RateSetpoint)):
+            return Result(False, f"not a setpoint: {type(setpoint).__name__}")
+        self._commander.modes[FlightMode.OFFBOARD].set_setpoint(setpoint, now_s)  # type: ignore[attr-defined]
+        self._vehicle._publish_state()  # pre-arm and the rates-only flag may follow the setpoint
+        return OK
+
+    def set_manual(self, manual: ManualControl) -> Result:
+        self._vehicle.set_manual(manual)
+        self._vehicle._publish_state()  # pre-arm follows the sticks (throttle low, sticks present)
+        return OK
+
+    # --- the gyro calibration's ---
+    def start_gyro_calibration(self, duration_s: float, max_dev_rad_s: float) -> Result:
+        if not (math.isfinite(duration_s) and duration_s >= 0.0 and math.isfinite(max_dev_rad_s)
+                and max_dev_rad_s > 0.0):
+            return Result(False, f"gyro calibration: {duration_s:g} s, {max_dev_rad_s:g} rad/s is no still window")
+        cal = self._vehicle.gyro_cal
+        cal.configure(duration_s, max_dev_rad_s)
+        self._previous_gyro_cal = cal.recalibrate()
+        self._vehicle._publish_state()
+        return OK
+
+    def cancel_gyro_calibration(self) -> Result:
+        previous, self._previous_gyro_cal = self._previous_gyro_cal, None
+        if previous is not None:
+            self._vehicle.gyro_cal.restore(previous)  # as PX4 keeps its old offsets
+        self._vehicle._publish_state()
+        return OK

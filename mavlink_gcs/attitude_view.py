@@ -40,6 +40,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as mavlink
 
 from mavlink_gcs import horizon, modes
+from mavlink_gcs.cli_options import add_global_options, positive_number
 from mavlink_gcs.horizon import STALE_S, ViewState
 
 M = mavlink
@@ -313,8 +314,6 @@ def _hz(text: str) -> float:
 
 
 def register(subparsers) -> None:
-    from mavlink_gcs.cli import add_global_options, positive_number  # here: cli imports this module
-
     p = subparsers.add_parser("watch", help="live attitude view: artificial horizon, heading, altitude, mode",
                               description="Live attitude view: an artificial horizon with heading, altitude, "
                                           "climb rate, flight mode and arming state. q or Ctrl-C quits.")

@@ -27,16 +27,17 @@ import sys
 import time
 
 from mavlink_gcs import attitude_view, log_commands, mission_files, modes, params_file
+from mavlink_gcs.cli_options import add_global_options, number, positive_number
 from mavlink_gcs.errors import FileFormatError, GcsError, MissionRefused, UsageError
 from mavlink_gcs.progress import Progress
 from mavlink_gcs.telemetry import as_dict
-from mavlink_gcs.vehicle import DEFAULT_TIMEOUT_S, DEFAULT_URL, connect
+from mavlink_gcs.vehicle import connect
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 NAN = math.nan
 
 
-# --- helpers for every handler (log_commands and attitude_view may use them too) ------------------------
+# --- helpers for every handler (cli_options has what log_commands and attitude_view share) ---------------
 
 def open_vehicle(args):
     """The vehicle at ``args.url``, waited for ``args.timeout`` seconds."""
@@ -72,25 +73,8 @@ def progress(args, label: str) -> Progress:
     return Progress(label, enabled=False if args.json else None)
 
 
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return value
-
-
-def positive_number(text: str) -> float:
-    value = _number(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
-    return value
-
-
 def _non_negative(text: str) -> float:
-    value = _number(text)
+    value = number(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
     return value
@@ -99,7 +83,7 @@ def _non_negative(text: str) -> float:
 def _thrust(text: str) -> float | None:
     if text.lower() in ("hold", "alt", "nan"):
         return None  # altitude hold
-    value = _number(text)
+    value = number(text)
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"thrust is 0..1 (or 'hold' for altitude hold), got {text!r}")
     return value
@@ -472,19 +456,6 @@ def cmd_trajectory(args) -> int:
 
 # --- the parser -------------------------------------------------------------------------------------------
 
-def add_global_options(parser: argparse.ArgumentParser, suppress: bool) -> None:
-    """The global options, on the main parser (with defaults) and on each command (without, so that a
-    value given before the command is not overwritten)."""
-    default = (lambda value: argparse.SUPPRESS) if suppress else (lambda value: value)
-    parser.add_argument("--url", default=default(DEFAULT_URL),
-                        help=f"MAVLink link, pymavlink syntax (default {DEFAULT_URL}, where PX4 SITL and "
-                             "`autopilot sil` send)")
-    parser.add_argument("--timeout", type=positive_number, default=default(DEFAULT_TIMEOUT_S), metavar="S",
-                        help=f"seconds to wait for the vehicle and for each answer (default {DEFAULT_TIMEOUT_S:g})")
-    parser.add_argument("--json", action="store_true", default=default(False),
-                        help="print results as JSON on stdout (one object per result)")
-
-
 class _Parser(argparse.ArgumentParser):
     """argparse with its usage errors on one line (and --help for the rest), exit code 2."""
 
@@ -524,7 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name")
     p = add("set", cmd_params_set, "set a parameter (confirmed by the vehicle)", psub)
     p.add_argument("name")
-    p.add_argument("value", type=_number)
+    p.add_argument("value", type=number)
     p = add("save", cmd_params_save, "save every parameter to a QGroundControl .params file", psub)
     p.add_argument("file")
     p = add("load", cmd_params_load, "set the parameters of a .params file (only those that differ)", psub)
@@ -549,12 +520,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("goto", cmd_goto, "fly to a point and hold: N E D local metres (z down: 2.5 m up is -2.5), "
                               "or --lat --lon with --alt/--height")
     for name in ("north", "east", "down"):
-        p.add_argument(name, nargs="?", type=_number)
-    p.add_argument("--lat", type=_number)
-    p.add_argument("--lon", type=_number)
-    p.add_argument("--alt", type=_number, help="altitude AMSL, m")
-    p.add_argument("--height", type=_number, help="height above home, m")
-    p.add_argument("--yaw", type=_number, metavar="DEG", help="heading, degrees from north (default: keep)")
+        p.add_argument(name, nargs="?", type=number)
+    p.add_argument("--lat", type=number)
+    p.add_argument("--lon", type=number)
+    p.add_argument("--alt", type=number, help="altitude AMSL, m")
+    p.add_argument("--height", type=number, help="height above home, m")
+    p.add_argument("--yaw", type=number, metavar="DEG", help="heading, degrees from north (default: keep)")
     p.add_argument("--tolerance", type=positive_number, default=0.3, metavar="M", help="arrived within (default 0.3 m)")
     wait_options(p, 60.0, "for arrival")
 
@@ -563,7 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
         p = add(name, handler, f"the paper's {'rate' if name == 'rates' else 'angle'} mode: {what} "
                                f"({unit}) and thrust via SET_ATTITUDE_TARGET in offboard")
         for axis in ("roll", "pitch", "yaw"):
-            p.add_argument(axis, type=_number, metavar=axis.upper())
+            p.add_argument(axis, type=number, metavar=axis.upper())
         p.add_argument("thrust", type=_thrust, metavar="THRUST",
                        help="collective thrust 0..1, or 'hold' for the vehicle's altitude hold")
         p.add_argument("--for", dest="duration", type=_non_negative, required=True, metavar="S",
@@ -571,8 +542,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--then", default="Hold", metavar="MODE", help="mode afterwards (default Hold)")
     p = add("hold", cmd_hold, "the paper's position hold: stream a local NED point in offboard until there")
     for name in ("north", "east", "down"):
-        p.add_argument(name, type=_number)
-    p.add_argument("--yaw", type=_number, metavar="DEG", help="heading, degrees from north (default: keep)")
+        p.add_argument(name, type=number)
+    p.add_argument("--yaw", type=number, metavar="DEG", help="heading, degrees from north (default: keep)")
     p.add_argument("--for", dest="duration", type=_non_negative, default=0.0, metavar="S",
                    help="seconds to stay once there (vehicle time; default 0)")
     p.add_argument("--tolerance", type=positive_number, default=0.3, metavar="M", help="there within (default 0.3 m)")

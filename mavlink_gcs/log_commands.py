@@ -14,14 +14,13 @@ import sys
 import time
 from pathlib import Path
 
+from mavlink_gcs.cli_options import add_global_options
 from mavlink_gcs.errors import GcsError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
 
 def register(subparsers) -> None:
-    from mavlink_gcs.cli import add_global_options  # here: cli imports this module
-
     logs = subparsers.add_parser("logs", help="flight logs on the vehicle: list, download",
                                  description="Flight logs on the vehicle, over MAVLink's log protocol.")
     logs_sub = logs.add_subparsers(dest="logs_command", required=True, metavar="ACTION")

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 from autopilot.control.pid import clamp
-from autopilot.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint
+from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint
 
 TWO_PI = 2.0 * math.pi
 

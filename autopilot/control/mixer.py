@@ -30,7 +30,7 @@ import math
 from typing import NamedTuple
 
 from autopilot.control.pid import clamp
-from autopilot.messages import MotorOutputs, TorqueSetpoint
+from autopilot.core.messages import MotorOutputs, TorqueSetpoint
 
 
 class MixerSaturation(NamedTuple):

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 from autopilot.control.pid import PID
-from autopilot.messages import LocalPosition, TrajectorySetpoint
+from autopilot.core.messages import LocalPosition, TrajectorySetpoint
 
 
 class PositionController:

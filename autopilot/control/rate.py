@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from autopilot.control.mixer import NO_SATURATION, MixerSaturation
 from autopilot.control.pid import PID, PidGains
-from autopilot.messages import RateSetpoint, TorqueSetpoint
+from autopilot.core.messages import RateSetpoint, TorqueSetpoint
 
 
 class RateController:

@@ -10,7 +10,7 @@ instead of arming on it; in flight every good sample is used, because an attitud
 good data is worse than one fed by a bus that glitched.
 
 ``PcaMotors.write`` turns the paper-ordered ``MotorOutputs`` into PX4 quad-X outputs
-(``autopilot.motor_order``, the one place that knows both orders), each on its PCA9685 channel
+(``autopilot.core.motor_order``, the one place that knows both orders), each on its PCA9685 channel
 (PCA_CH_MOT1..4), as pulses PWM_MAIN_MIN..PWM_MAIN_MAX, linear in the 0..1 command (clamped; NaN is 0).
 While disarmed, on ``stop()``, on leaving a ``with`` block, at interpreter exit and when built, every
 motor gets PWM_MAIN_DISARM. The arming state comes from ``armed()``, wired to the commander; the motor
@@ -22,9 +22,9 @@ from __future__ import annotations
 import atexit
 from collections.abc import Callable
 
-from autopilot.clock import RateGroup
-from autopilot.motor_order import to_px4_quad_x
-from autopilot.vehicle import Readings
+from autopilot.core.clock import RateGroup
+from autopilot.core.motor_order import to_px4_quad_x
+from autopilot.core.topics import Readings
 
 NOTHING = Readings(None, None, None, None)
 

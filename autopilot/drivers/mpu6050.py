@@ -31,8 +31,8 @@ import struct
 import time
 from collections.abc import Callable
 
+from autopilot.core.messages import ImuSample
 from autopilot.drivers.i2c import I2cDevice
-from autopilot.messages import ImuSample
 
 GRAVITY_M_S2 = 9.80665  # the chip's "g"
 

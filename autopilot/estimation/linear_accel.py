@@ -14,7 +14,7 @@ with a low-passed derivative of the velocity estimate 0.36 deg, with this 0.24 d
 
 from __future__ import annotations
 
-from autopilot.estimation.rotation import ned_to_body
+from autopilot.core.frames import ned_to_body
 
 
 def remove_acceleration(fx: float, fy: float, fz: float, q: tuple[float, float, float, float],

@@ -36,48 +36,12 @@ tools/bench/bench_madgwick.py.
 
 from __future__ import annotations
 
-from math import asin, atan2, cos, sin, sqrt
+from math import atan2, cos, sin, sqrt
 
-from autopilot.messages import AttitudeEstimate
+from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
+from autopilot.core.messages import AttitudeEstimate
 
 _INF = float("inf")
-
-
-def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """Body->NED quaternion of the aerospace (yaw, then pitch, then roll) angles, radians."""
-    cr, sr = cos(0.5 * roll), sin(0.5 * roll)
-    cp, sp = cos(0.5 * pitch), sin(0.5 * pitch)
-    cy, sy = cos(0.5 * yaw), sin(0.5 * yaw)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )
-
-
-def euler_from_quaternion(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) in radians of a body->NED quaternion; yaw in (-pi, pi], clockwise from north."""
-    w, x, y, z = q
-    s = 2.0 * (w * y - x * z)
-    # Rounding can push |s| a hair past 1 at +-90 deg pitch, where asin would raise.
-    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    return (
-        atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-        asin(s),
-        atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-    )
-
-
-def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, ...]:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
 
 
 def _about_down(angle: float) -> tuple[float, float, float, float]:
@@ -149,7 +113,7 @@ class Madgwick:
             self._boost_left = 0.0
         else:
             if self._decl is not None:
-                q = _qmul(_about_down(-self.declination), q)
+                q = qmul(_about_down(-self.declination), q)
             w, x, y, z = q
             r = 1.0 / sqrt(w * w + x * x + y * y + z * z)
             self._q = (w * r, x * r, y * r, z * r)
@@ -295,12 +259,12 @@ class Madgwick:
     def set_yaw(self, yaw: float) -> None:
         """Turn the estimate to this heading (rad, true), keeping roll and pitch: an external heading
         (motion capture) or an operator's alignment. The magnetometer, if used, then pulls it back."""
-        self._q = _qmul(_about_down(yaw - self.euler()[2]), self._q)
+        self._q = qmul(_about_down(yaw - self.euler()[2]), self._q)
 
     @property
     def quaternion(self) -> tuple[float, float, float, float]:
         """Body->NED, (w, x, y, z)."""
-        return self._q if self._decl is None else _qmul(self._decl, self._q)
+        return self._q if self._decl is None else qmul(self._decl, self._q)
 
     @property
     def initialised(self) -> bool:

@@ -39,7 +39,7 @@ from bisect import bisect_right
 from collections import deque
 from math import sqrt
 
-from autopilot.messages import BaroSample, LocalPosition, PositionFix
+from autopilot.core.messages import BaroSample, LocalPosition, PositionFix
 
 G = 9.81
 _INF = float("inf")

@@ -36,10 +36,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 import autopilot
-from autopilot.flightlog import ulog_writer as ulog
-from autopilot.flightlog.store import TLOG_SUFFIX, LogStore
-from autopilot.flightlog.tlog import TlogEncoder
-from autopilot.messages import (
+from autopilot.core.messages import (
+    Announcement,
     AttitudeEstimate,
     AttitudeSetpoint,
     BaroSample,
@@ -56,7 +54,8 @@ from autopilot.messages import (
     VehicleStatus,
     VehicleTruth,
 )
-from autopilot.vehicle import (
+from autopilot.core.topics import (
+    T_ANNOUNCEMENT,
     T_ATTITUDE,
     T_ATTITUDE_SP,
     T_BARO,
@@ -65,6 +64,7 @@ from autopilot.vehicle import (
     T_LOOP_TIMING,
     T_MAG,
     T_MANUAL,
+    T_MISSION_PLAN,
     T_MOTORS,
     T_POSITION_FIX,
     T_RATE_SP,
@@ -73,6 +73,9 @@ from autopilot.vehicle import (
     T_TRAJECTORY_SP,
     T_TRUTH,
 )
+from autopilot.flightlog import ulog_writer as ulog
+from autopilot.flightlog.store import TLOG_SUFFIX, LogStore
+from autopilot.flightlog.tlog import TlogEncoder
 
 T_MISSION = "mission_item"
 
@@ -191,7 +194,6 @@ class FlightLogger:
         params,
         root: str | Path,
         unix_time_s: Callable[[], float] | None = None,
-        mission: Callable[[], Iterable] | None = None,
         info: dict | None = None,
         say: Callable[[str, int], None] | None = None,
         topics: dict[str, type] | None = None,
@@ -199,14 +201,13 @@ class FlightLogger:
         flush_s: float = FLUSH_S,
     ) -> None:
         """``root`` is the log directory (``<state_dir>/log``). ``unix_time_s`` gives UTC (None: unknown,
-        logs are named by session). ``mission()`` returns the mission's items (``MissionItem``: seq, command,
-        x_m, y_m, z_m). ``info`` adds or overrides ULog INFO keys: ``{key: value}`` or ``{key: (value,
+        logs are named by session). The mission's items (``MissionItem``: seq, command, x_m, y_m, z_m) come from
+        ``mission_plan`` on the bus. ``info`` adds or overrides ULog INFO keys: ``{key: value}`` or ``{key: (value,
         ulog_type)}``. ``say(text, severity)`` tells the operator when a log fails."""
         self.bus = bus
         self.params = params
         self.store = LogStore(root)
         self.unix_time_s = unix_time_s
-        self.mission = mission
         self.say = say
         self.topics = dict(TOPICS if topics is None else topics)
         self.chunk_bytes = chunk_bytes
@@ -232,31 +233,8 @@ class FlightLogger:
         self._armed = False
         self._tlog = TlogEncoder()
         self._unsubscribe_status = bus.subscribe(T_STATUS, self._on_status)
+        bus.subscribe(T_ANNOUNCEMENT, self._on_announcement)
         params.subscribe(self._on_param)
-
-    @classmethod
-    def for_vehicle(cls, vehicle, params, root: str | Path, unix_time_s: Callable[[], float] | None = None,
-                    say: Callable[[str, int], None] | None = None, **kwargs) -> FlightLogger:
-        """The logger of a ``Vehicle``: its bus, its mission, and what it runs on (``ver_hw``: the sensor
-        source's class, e.g. SimSensors in SIL) in the log's INFO."""
-        from autopilot.mavlink.services.version import pack_version
-        from autopilot.modes import FlightMode
-
-        mission_mode = vehicle.commander.modes[FlightMode.MISSION]
-        info = {"ver_hw": type(vehicle.source).__name__,
-                "ver_sw_release": (pack_version(autopilot.__version__), "uint32_t"), **kwargs.pop("info", {})}
-        return cls(vehicle.bus, params, root, unix_time_s, mission=lambda: mission_mode.runner.mission, info=info,
-                   say=say, **kwargs)
-
-    def tee(self, echo: Callable[[float, str], None] | None) -> Callable[[float, str], None]:
-        """An ``echo(now_s, text)`` that logs the text as well as passing it on to ``echo``."""
-
-        def both(now_s: float, text: str) -> None:
-            self.log_text(now_s, text)
-            if echo is not None:
-                echo(now_s, text)
-
-        return both
 
     # --- state ---
     @property
@@ -423,9 +401,11 @@ class FlightLogger:
             self.say(f"Logging failed: {why}"[:200], 3)  # MAV_SEVERITY_ERROR
 
     def _check_mission(self, log: _OpenLog, now_s: float) -> None:
-        if self.mission is None or T_MISSION not in self.formats:
+        if T_MISSION not in self.formats:
             return
-        items = self.mission()
+        items = self.bus.latest(T_MISSION_PLAN)
+        if items is None:
+            return
         if items is log.mission_ref:
             return
         log.mission_ref = items
@@ -438,6 +418,10 @@ class FlightLogger:
         log = self._open
         if log is not None:
             self._append(log, ulog.parameter(name, value, self.params.spec(name).type == "INT32"))
+
+    def _on_announcement(self, a: Announcement) -> None:
+        # ULog's levels are syslog's, as MAVLink's severities are: '0' emergency .. '7' debug.
+        self.log_text(a.timestamp_s, a.text, ulog.EMERGENCY + min(max(a.severity, 0), 7))
 
     # --- what the MAVLink server adds ---
     def log_text(self, now_s: float, text: str, level: int = ulog.INFO_LEVEL) -> None:

@@ -2,5 +2,6 @@
 
 ``endpoint`` (the core: bytes in, services, bytes out; no I/O), ``identity`` (PX4's encodings),
 ``frames`` (units and frames at the edge), ``health`` (SYS_STATUS bits), ``services/`` (one per
-protocol), ``transport`` (sockets and serial), ``server`` (all of it wired for one Vehicle).
+protocol), ``transport`` (sockets and serial), ``state`` (the vehicle as the bus tells it),
+``server`` (all of it wired to one vehicle's bus and command interface).
 """

@@ -1,10 +1,10 @@
 """What SYS_STATUS says of the sensors and loops: present, enabled, healthy, bit by bit.
 
-The vehicle reports only its IMU and attitude health, so ``SensorWatch`` sits between the vehicle and
-its sensor source, passes every reading through untouched and remembers when each kind of sample last
-arrived: that is what "healthy" means for a sensor here (fresh), and for the gyro also calibrated.
-Position comes from GPS (fixes with satellites) or motion capture (``VISION_POSITION``); which bit is
-used follows the fixes that actually arrive.
+The vehicle publishes every sample as it arrives (T_IMU, T_MAG, T_BARO, T_POSITION_FIX), so ``SensorWatch``
+subscribes to them and remembers when each kind last arrived: that is what "healthy" means for a sensor here
+(fresh), and for the gyro also calibrated (``EstimatorStatus``). Position comes from GPS (fixes with
+satellites) or motion capture (``VISION_POSITION``); which bit is used follows the fixes that actually arrive.
+The loops' bits follow the ``VehicleStatus``: armed, the mode flown and what it needs.
 
 QGroundControl's "ready to fly" and MAVSDK's ``is_armable`` read the PREARM_CHECK bit (enabled and
 healthy when the commander's pre-arm check passes); MAVSDK's calibration and position health read the
@@ -18,7 +18,9 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.modes import FlightMode
+from autopilot.core.messages import FlightMode
+from autopilot.core.topics import T_BARO, T_IMU, T_MAG, T_POSITION_FIX
+from autopilot.mavlink.state import VehicleState
 
 # How old a sample may be and still count as healthy, s: a few of each sensor's periods.
 IMU_TIMEOUT_S = 0.1
@@ -43,33 +45,39 @@ PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 class SensorWatch:
-    """A sensor source that is another sensor source, watched. Install with ``SensorWatch.install``."""
+    """When each kind of sample last arrived, on the loop's clock.
 
-    def __init__(self, source) -> None:
-        self.source = source
+    A sample carries the time it was taken, not when it arrived, so arrival is the time of the loop's tick:
+    ``tick(now_s)`` comes first in every round of the server (before the vehicle reads its sensors in the
+    same tick), and every sample published after it arrived at ``now_s``."""
+
+    def __init__(self, bus) -> None:
+        self.now_s = -math.inf
         self.imu_s = self.mag_s = self.baro_s = self.position_s = -math.inf
         self.position_is_gps = False
+        self._unsubscribe = [bus.subscribe(T_IMU, self._imu), bus.subscribe(T_MAG, self._mag),
+                             bus.subscribe(T_BARO, self._baro), bus.subscribe(T_POSITION_FIX, self._position)]
 
-    @classmethod
-    def install(cls, vehicle) -> SensorWatch:
-        """Wrap ``vehicle.source`` (once: a second call returns the watch already there)."""
-        if isinstance(vehicle.source, cls):
-            return vehicle.source
-        vehicle.source = watch = cls(vehicle.source)
-        return watch
+    def tick(self, now_s: float) -> None:
+        self.now_s = now_s
 
-    def read(self, now_s: float):
-        r = self.source.read(now_s)
-        if r.imu is not None:
-            self.imu_s = now_s
-        if r.mag is not None:
-            self.mag_s = now_s
-        if r.baro is not None:
-            self.baro_s = now_s
-        if r.position is not None:
-            self.position_s = now_s
-            self.position_is_gps = r.position.num_sats > 0
-        return r
+    def close(self) -> None:
+        for unsubscribe in self._unsubscribe:
+            unsubscribe()
+        self._unsubscribe = []
+
+    def _imu(self, sample) -> None:
+        self.imu_s = self.now_s
+
+    def _mag(self, sample) -> None:
+        self.mag_s = self.now_s
+
+    def _baro(self, sample) -> None:
+        self.baro_s = self.now_s
+
+    def _position(self, fix) -> None:
+        self.position_s = self.now_s
+        self.position_is_gps = fix.num_sats > 0
 
 
 class SensorBits(NamedTuple):
@@ -78,7 +86,7 @@ class SensorBits(NamedTuple):
     health: int
 
 
-def sensor_bits(vehicle, watch: SensorWatch, now_s: float) -> SensorBits:
+def sensor_bits(state: VehicleState, params, watch: SensorWatch, now_s: float) -> SensorBits:
     present = enabled = health = 0
 
     def bit(flag: int, is_present: bool, is_enabled: bool, is_healthy: bool) -> None:
@@ -90,25 +98,26 @@ def sensor_bits(vehicle, watch: SensorWatch, now_s: float) -> SensorBits:
             if is_healthy:
                 health |= flag
 
-    p = vehicle.p
-    c = vehicle.commander
+    p = params
+    estimator = state.estimator
     imu_seen, imu_fresh = watch.imu_s > -math.inf, now_s - watch.imu_s <= IMU_TIMEOUT_S
-    bit(GYRO, imu_seen, True, imu_fresh and vehicle.gyro_cal.done)
+    bit(GYRO, imu_seen, True, imu_fresh and estimator.gyro_calibrated)
     bit(ACCEL, imu_seen, True, imu_fresh)
     bit(MAG, watch.mag_s > -math.inf, bool(p["ATT_USE_MAG"]), now_s - watch.mag_s <= MAG_TIMEOUT_S)
     bit(BARO, watch.baro_s > -math.inf, bool(p["EST_USE_BARO"]), now_s - watch.baro_s <= BARO_TIMEOUT_S)
-    lp = vehicle.local_position
+    lp = state.local_position
     position_ok = now_s - watch.position_s <= POSITION_TIMEOUT_S and lp is not None and lp.xy_valid
     bit(GPS if watch.position_is_gps else VISION, watch.position_s > -math.inf, True, position_ok)
-    bit(AHRS, True, True, vehicle.health().attitude_ok)
+    bit(AHRS, True, True, estimator.attitude_ok)
     # The control loops: always there, enabled while they fly the vehicle.
-    armed = c.armed
-    attitude_loop = armed and c.mode.name is not FlightMode.ACRO
-    position_loop = armed and (c.mode.requires_position or c.mode.requires_altitude)
+    status = state.status
+    armed = status.armed
+    attitude_loop = armed and status.mode != FlightMode.ACRO.value
+    position_loop = armed and (status.requires_position or status.requires_altitude)
     bit(RATE_CONTROL, True, armed, True)
     bit(ATTITUDE_CONTROL | YAW_CONTROL, True, attitude_loop, True)
     bit(Z_CONTROL, True, position_loop, True)
-    bit(XY_CONTROL, True, armed and c.mode.requires_position, True)
+    bit(XY_CONTROL, True, armed and status.requires_position, True)
     bit(MOTORS, True, armed, True)
-    bit(PREARM, True, True, c.armed or c.prearm_check().ok)
+    bit(PREARM, True, True, armed or status.prearm_ok)
     return SensorBits(present, enabled, health)

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.modes import FlightMode
+from autopilot.core.messages import FlightMode
 
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
 MAV_AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4

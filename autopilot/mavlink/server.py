@@ -1,8 +1,13 @@
-"""The vehicle's MAVLink server: the endpoint with its services for one Vehicle, and the links.
+"""The vehicle's MAVLink server: the endpoint with its services for one vehicle, and the links.
 
-``poll(now_s)`` is one round, called every tick of the loop (in SIL: appended to ``Sil.services``):
-read every link without blocking, dispatch, tick the services, send what they produced. Services are
-added one per protocol; a new one (commands, missions, setpoints) is one more ``endpoint.add``.
+The server sees the vehicle through the two seams only: what the vehicle publishes on the bus (read through
+``VehicleState``, or subscribed to) and ``VehicleCommands`` for everything it asks. What it says to the operator
+it publishes as an ``Announcement`` on the bus, like the commander's lines, and STATUSTEXT sends them all; the
+console and the flight log subscribe to the same topic.
+
+``poll(now_s)`` is one round, called every tick of the loop (before the vehicle's step) and while a paced
+loop waits: read every link without blocking, dispatch, tick the services, send what they produced. Services
+are added one per protocol; a new one is one more ``endpoint.add``.
 """
 
 from __future__ import annotations
@@ -13,9 +18,13 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.bus import Bus
+from autopilot.core.commands import VehicleCommands
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import SEVERITY_INFO, Announcement
+from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.flightlog.logger import FlightLogger
 from autopilot.mavlink.endpoint import Endpoint
-from autopilot.mavlink.frames import GeoOrigin
 from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.services.calibration import GyroCalibrationService
 from autopilot.mavlink.services.commands import CommandService
@@ -31,6 +40,7 @@ from autopilot.mavlink.services.statustext import StatusText
 from autopilot.mavlink.services.telemetry import Telemetry
 from autopilot.mavlink.services.timesync import Timesync
 from autopilot.mavlink.services.version import AutopilotVersion, protocol_version
+from autopilot.mavlink.state import VehicleState
 from autopilot.mavlink.transport import DEFAULT_URLS, Transport
 
 PROTOCOL_VERSION_ID = 300  # not in pymavlink's dialects; services/version.py defines it
@@ -39,44 +49,42 @@ PROTOCOL_VERSION_ID = 300  # not in pymavlink's dialects; services/version.py de
 class MavlinkServer:
     def __init__(
         self,
-        vehicle,
+        bus: Bus,
+        commands: VehicleCommands,
         params,
         origin: tuple[float, float, float],
         urls: Iterable[str] = DEFAULT_URLS,
         transport=None,
-        echo: Callable[[float, str], None] | None = None,
         unix_time_s: Callable[[], float] | None = time.time,
         raise_errors: bool = False,
         state_dir: str | Path | None = None,
-        battery=None,
+        flight_log: FlightLogger | None = None,
     ) -> None:
-        """``origin`` (lat deg, lon deg, alt m) is where local NED (0, 0, 0) is on the globe. ``transport``
-        (anything with ``receive()``, ``send(packets)``, ``close()``) replaces the links opened from
-        ``urls``. ``echo(now_s, text)`` hears every commander announcement sent as STATUSTEXT. ``state_dir``
-        keeps the accepted mission across restarts and the flight logs (``<state_dir>/log``; None: no logs, the
-        mission in memory only). ``battery`` (anything with
-        ``state()``, e.g. ``Sil.battery``) feeds BATTERY_STATUS and SYS_STATUS; None reports no battery."""
-        self.vehicle = vehicle
+        """``bus`` and ``commands`` are the vehicle's seams; ``params`` its parameter table. ``origin`` (lat deg,
+        lon deg, alt m) is where local NED (0, 0, 0) is on the globe. ``transport`` (anything with ``receive()``,
+        ``send(packets)``, ``close()``) replaces the links opened from ``urls``. ``state_dir`` keeps the accepted
+        mission across restarts (None: in memory only). ``flight_log`` (built and closed by the runtime) is what
+        the log protocol lists and downloads, and gets every packet both ways in its .tlog; None: no logs."""
+        self.bus = bus
+        self.vehicle_commands = commands
+        self.state = state = VehicleState(bus)
         self.origin = GeoOrigin(*origin)
+        self.flight_log = flight_log
+        self._now_s = 0.0
         self.endpoint = ep = Endpoint(raise_errors=raise_errors)
-        # With a state directory the vehicle logs each flight (ULog + .tlog) under <state_dir>/log.
-        self.flight_log = None if state_dir is None else FlightLogger.for_vehicle(
-            vehicle, params, Path(state_dir) / "log", unix_time_s, say=lambda text, sev: self.statustext.say(text, sev))
-        if self.flight_log is not None:
-            echo = self.flight_log.tee(echo)  # the commander's announcements go into the log too
-        # The vehicle reports no per-sensor health of its own: watch its sensor source (see health.py).
-        self.sensors = SensorWatch.install(vehicle)
-        self.statustext = ep.add(StatusText(vehicle.commander, ep.send, echo))
-        self.heartbeat = ep.add(Heartbeat(vehicle, ep.send))
-        self.params = ep.add(ParamService(params, ep.send, self.statustext.say))
-        self.telemetry = ep.add(Telemetry(vehicle, self.origin, ep.send, self.sensors, unix_time_s))
-        self.commands = ep.add(CommandService(vehicle, self.origin, ep.send, self.statustext.say, self.telemetry))
-        self.mission = ep.add(MissionService(vehicle, self.origin, ep.send, self.statustext.say, state_dir))
+        say = self.say
+        self.sensors = SensorWatch(bus)
+        self.statustext = ep.add(StatusText(bus, ep.send))
+        self.heartbeat = ep.add(Heartbeat(state, commands, ep.send))
+        self.params = ep.add(ParamService(params, ep.send, say))
+        self.telemetry = ep.add(Telemetry(state, params, self.origin, ep.send, self.sensors, unix_time_s))
+        self.commands = ep.add(CommandService(state, commands, params, self.origin, ep.send, say, self.telemetry))
+        self.mission = ep.add(MissionService(state, commands, self.origin, ep.send, say, state_dir))
         self.commands.handlers.update(self.mission.command_handlers())
-        self.calibration = ep.add(GyroCalibrationService(vehicle, self.statustext.say))
+        self.calibration = ep.add(GyroCalibrationService(state, commands, params, say))
         self.commands.handlers.update(self.calibration.command_handlers())
-        self.setpoints = ep.add(SetpointService(vehicle, self.origin, self.statustext.say))
-        self.modes = ep.add(StandardModes(vehicle.commander, ep.send))
+        self.setpoints = ep.add(SetpointService(state, commands, self.origin, say))
+        self.modes = ep.add(StandardModes(state, ep.send))
         self.version = AutopilotVersion(ep.handled, ep.system_id)
         # Other services' messages, streamed and requested (REQUEST_MESSAGE) like the telemetry's own.
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, self.version.message)
@@ -84,23 +92,33 @@ class MavlinkServer:
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_CURRENT_MODE, self.modes.current_mode, CURRENT_MODE_HZ)
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR, self.modes.monitor)
         self.commands.requests[mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES] = self.modes.request
-        self.sensor_telemetry = SensorTelemetry(vehicle, self.origin, SampleTap.install(self.sensors), battery)
-        for msg_id, build, rate_hz in (*self.sensor_telemetry.streams(), *SetpointTelemetry(vehicle).streams()):
+        self.sensor_telemetry = SensorTelemetry(state, self.origin, SampleTap(bus, self.sensors))
+        self.sensor_telemetry.register(self.telemetry.add_stream)
+        for msg_id, build, rate_hz in SetpointTelemetry(state).streams():
             self.telemetry.add_stream(msg_id, build, rate_hz)
         self.telemetry.battery_fields = self.sensor_telemetry.sys_status_battery
         self.telemetry.battery_healthy = self.sensor_telemetry.battery_healthy
         self.timesync = ep.add(Timesync(ep.send))
-        self.logs = ep.add(LogService(self.flight_log.store if self.flight_log else None, ep.send,
-                                      lambda: self.flight_log.path if self.flight_log else None))
+        self.logs = ep.add(LogService(flight_log.store if flight_log is not None else None, ep.send,
+                                      lambda: flight_log.path if flight_log is not None else None))
         self.transport = transport if transport is not None else Transport(urls)
 
+    def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
+        """A service's words to the operator: an announcement on the bus, so STATUSTEXT, the console and the
+        flight log all get it, once."""
+        self.bus.publish(T_ANNOUNCEMENT, Announcement(self._now_s, text, severity))
+
     def poll(self, now_s: float) -> None:
+        self._now_s = now_s
+        self.sensors.tick(now_s)  # samples published from now on arrived at now_s
         ep = self.endpoint
         log = self.flight_log
         for link, data in self.transport.receive():
-            ep.receive(data, now_s, link)
+            # Into the .tlog before it is acted on: the log open when a packet arrived is the one it belongs
+            # to (an arming starts a log and a disarming ends one while the command is handled).
             if log is not None:
                 log.record_received(data, now_s, link)
+            ep.receive(data, now_s, link)
         ep.tick(now_s)
         packets = ep.drain()
         if packets:
@@ -109,6 +127,7 @@ class MavlinkServer:
                 log.record_sent(packets, now_s)
 
     def close(self) -> None:
-        if self.flight_log is not None:
-            self.flight_log.close()
+        """Close the links and stop listening to the bus (the flight log is the runtime's to close)."""
+        for part in (self.sensors, self.sensor_telemetry, self.statustext, self.mission):
+            part.close()
         self.transport.close()

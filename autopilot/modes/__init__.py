@@ -1,7 +1,8 @@
 """Flight modes: each a class that turns inputs (sticks, a target, a mission) into a demand on the cascade."""
 
+from autopilot.core.messages import FlightMode
 from autopilot.modes.auto import Land, Mission, ReturnToLaunch, Takeoff
-from autopilot.modes.base import FlightMode, Mode, ModeInputs, ModeOutput
+from autopilot.modes.base import Mode, ModeInputs, ModeOutput
 from autopilot.modes.manual import Acro, AltitudeHold, Stabilized
 from autopilot.modes.position import Hold, Offboard, PositionControl
 

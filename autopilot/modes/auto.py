@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from autopilot.messages import NAN, TrajectorySetpoint
-from autopilot.modes.base import FlightMode, Mode, ModeInputs, ModeOutput, hold_point
+from autopilot.core.messages import NAN, FlightMode, TrajectorySetpoint
+from autopilot.modes.base import Mode, ModeInputs, ModeOutput, hold_point
 from autopilot.navigation.mission import Action, MissionRunner
 from autopilot.navigation.mission import Mission as MissionModel
 from autopilot.navigation.trajectory import Trajectory
@@ -189,12 +189,14 @@ class Mission(Mode):
     def __init__(self, params) -> None:
         super().__init__(params)
         self.runner = MissionRunner(trajectory_from_params(params), params["MPC_TKO_SPEED"])
-        self.reached: list[int] = []  # item seqs reached, drained by whoever reports them
+        self.reached: list[int] = []  # item seqs reached since the mission was set, in order (the vehicle
+        # publishes each new one); a new mission starts a new list
         self._yaw_rad = NAN
         self._landing: Land | None = None  # a LAND item in progress
 
     def set_mission(self, mission: MissionModel) -> None:
         self.runner.load(mission)
+        self.reached = []  # the old mission's progress is not this one's
 
     def has_mission(self) -> bool:
         return len(self.runner.mission) > 0

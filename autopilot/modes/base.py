@@ -2,31 +2,18 @@
 
 from __future__ import annotations
 
-import enum
 import math
 from typing import NamedTuple
 
-from autopilot.messages import (
+from autopilot.core.messages import (
     AttitudeEstimate,
     AttitudeSetpoint,
+    FlightMode,
     LocalPosition,
     ManualControl,
     RateSetpoint,
     TrajectorySetpoint,
 )
-
-
-class FlightMode(enum.Enum):
-    ACRO = "ACRO"  # the paper's rate stabilisation
-    STABILIZED = "STABILIZED"  # the paper's angle stabilisation
-    ALTITUDE = "ALTITUDE"  # angle stabilisation + altitude hold
-    POSITION = "POSITION"  # sticks move a held position (PX4 POSCTL)
-    HOLD = "HOLD"  # the paper's position hold: hold a point (PX4 AUTO.LOITER)
-    OFFBOARD = "OFFBOARD"  # external setpoints (guided)
-    TAKEOFF = "TAKEOFF"
-    LAND = "LAND"
-    RTL = "RTL"
-    MISSION = "MISSION"  # the paper's trajectory mode
 
 
 class ModeInputs(NamedTuple):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from autopilot.messages import NAN, AttitudeSetpoint, RateSetpoint, TrajectorySetpoint
-from autopilot.modes.base import FlightMode, Mode, ModeInputs, ModeOutput, deadzone
+from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint
+from autopilot.modes.base import Mode, ModeInputs, ModeOutput, deadzone
 
 DEG = math.pi / 180.0
 

@@ -24,7 +24,7 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
 
-from autopilot.messages import NAN, TrajectorySetpoint
+from autopilot.core.messages import NAN, TrajectorySetpoint
 from autopilot.navigation.trajectory import Trajectory, Waypoint
 
 

@@ -30,7 +30,7 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
 
-from autopilot.messages import NAN, TrajectorySetpoint
+from autopilot.core.messages import NAN, TrajectorySetpoint
 
 # Floating slack when comparing distances to multiples of the step: 3 * 0.1 is 0.30000000000000004.
 _EPS = 1e-9

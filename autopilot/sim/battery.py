@@ -12,7 +12,7 @@ On hardware a driver (a power module's ADC) will be the battery source instead; 
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from autopilot.core.messages import BatteryState
 
 # Open-circuit voltage of one LiPo cell against state of charge: the plateau near 3.7-3.9 V and the
 # knees at both ends are what make "remaining %" from voltage alone unreliable, hence coulomb counting.
@@ -29,18 +29,6 @@ def cell_ocv_v(soc: float) -> float:
         if soc <= s1:
             return v0 + (v1 - v0) * (soc - s0) / (s1 - s0)
     return _OCV_CURVE[-1][1]
-
-
-class BatteryState(NamedTuple):
-    """What a battery source reports. SI units; ``remaining`` is 0..1."""
-
-    timestamp_s: float
-    voltage_v: float  # at the terminals, under the present load
-    current_a: float  # drawn, positive discharging
-    consumed_mah: float
-    remaining: float
-    cells: int
-    capacity_mah: float
 
 
 class LipoBattery:

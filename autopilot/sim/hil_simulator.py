@@ -1,14 +1,14 @@
 """``autopilot sim``: our JSBSim quadrotor and sensor models as a simulator speaking PX4's simulator MAVLink
 API, so it can drive this autopilot on another machine (a Pi) or PX4 itself.
 
-The world is the SIL's (``sil.build_world``: the same JSBSim model, MPU-6050, magnetometer, barometer and
-position sensor, from one seed). Each step k, in lockstep as PX4's simulators do:
+The world is the SIL's (``autopilot.sim.world.build_world``: the same JSBSim model, MPU-6050, magnetometer,
+barometer and position sensor, from one seed). Each step k, in lockstep as PX4's simulators do:
 
 1. sample the sensors at the truth of time t_k and send, as one write, HIL_STATE_QUATERNION (ground truth),
    the position sensor's fix when it has one (HIL_GPS for the ``gps`` profile, ODOMETRY for ``mocap``), and
    HIL_SENSOR (IMU every step; mag and baro when they sampled, flagged in ``fields_updated``) stamped t_k;
 2. wait for the HIL_ACTUATOR_CONTROLS answering step k (``time_usec`` >= t_k); PX4's quad-X order is mapped
-   to ours at the protocol edge (``hil_protocol``); disarmed means motors off;
+   to ours at the protocol edge (``autopilot.hil.protocol``); disarmed means motors off;
 3. integrate JSBSim to t_k + 1/rate with those motor commands.
 
 Nothing advances while the autopilot is silent (that is lockstep); after ``timeout_s`` the operator is told,
@@ -17,7 +17,7 @@ lost; the autopilot answers a repeated step without flying it twice) and counted
 paces the steps to the wall clock; ``max`` runs as fast as both ends allow. The round trip (HIL_SENSOR out
 -> HIL_ACTUATOR_CONTROLS in: the network both ways and the autopilot's tick) is measured here.
 
-The motion-capture profile's 100 Hz fixes travel as ODOMETRY (see ``hil_protocol``); PX4 files those as
+The motion-capture profile's 100 Hz fixes travel as ODOMETRY (see ``autopilot.hil.protocol``); PX4 files those as
 motion-capture odometry, which its EKF2 does not fuse by default, so PX4 as the autopilot wants ``--profile gps``.
 """
 
@@ -28,13 +28,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from autopilot.mavlink.frames import GeoOrigin
-from autopilot.messages import MotorOutputs, VehicleTruth
-from autopilot.params import atomic_write_text
-from autopilot.sim import hil_protocol as hp
-from autopilot.sim.hil_link import HilStats
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import MotorOutputs, VehicleTruth
+from autopilot.core.params import atomic_write_text
+from autopilot.hil import protocol as hp
+from autopilot.hil.link import HilStats
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
-from autopilot.sim.sil import build_world
+from autopilot.sim.world import build_world
 
 TRUTH_COLUMNS = ("t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad", "yaw_rad",
                  "armed", "m_fl", "m_fr", "m_rr", "m_rl")

@@ -19,14 +19,13 @@ import math
 
 import jsbsim
 
-from autopilot.messages import MotorOutputs, VehicleTruth
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import MotorOutputs, VehicleTruth
 from jsbsim_models import MODEL_DIR
 
 FT = 0.3048  # metres per foot
 LBF = 4.4482216152605  # newtons per pound-force
 SLUG = 14.593902937  # kilograms per slug
-_WGS84_A = 6378137.0
-_WGS84_E2 = 6.69437999014e-3
 
 PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m: PX4 SITL's default home
 
@@ -89,13 +88,9 @@ class JSBSimQuad:
         if not start_height_m >= 0.0:
             raise ValueError(f"start_height_m must be >= 0 (0: on the ground), got {start_height_m!r}")
         self.physics_hz = int(physics_hz)
-        lat0_deg, lon0_deg, alt0_m = origin
-        self._lat0 = math.radians(lat0_deg)
-        self._lon0 = math.radians(lon0_deg)
-        self._alt0 = float(alt0_m)
-        k = math.sqrt(1.0 - _WGS84_E2 * math.sin(self._lat0) ** 2)
-        self._m_per_rad_lat = _WGS84_A * (1.0 - _WGS84_E2) / k**3 + self._alt0  # meridian radius
-        self._m_per_rad_lon = (_WGS84_A / k + self._alt0) * math.cos(self._lat0)  # prime vertical radius
+        geo = GeoOrigin(*origin)  # the flight stack's own geodesy, so SIL's reported positions land exactly here
+        self._lat0, self._lon0, self._alt0 = geo.lat_rad, geo.lon_rad, geo.alt_m
+        self._m_per_rad_lat, self._m_per_rad_lon = geo.m_per_rad_lat, geo.m_per_rad_lon
         self._steps = 0
 
         # debug_lvl (process-wide in JSBSim) 0 before the executive exists silences its banner;

@@ -34,16 +34,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.estimation.rotation import ned_to_body
-from autopilot.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth
-
-GRAVITY_M_S2 = 9.80665  # standard gravity: the MPU-6050's "g"
-
-# ISA troposphere (valid below 11 km).
-ISA_P0_PA = 101325.0
-ISA_T0_K = 288.15
-ISA_LAPSE_K_M = 0.0065
-_ISA_EXP = GRAVITY_M_S2 * 0.0289644 / (8.3144598 * ISA_LAPSE_K_M)  # g M / (R L), about 5.2559
+from autopilot.core.frames import GRAVITY_M_S2, ISA_LAPSE_K_M, ISA_T0_K, isa_altitude_m, isa_pressure_pa, ned_to_body
+from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth
 
 # MPU-6050 sensitivity per full-scale setting (datasheet, section 6.1 and 6.2).
 GYRO_LSB_PER_DPS = {250: 131.0, 500: 65.5, 1000: 32.8, 2000: 16.4}
@@ -60,16 +52,6 @@ _STREAM_IMU = 1
 _STREAM_MAG = 2
 _STREAM_BARO = 3
 _STREAM_POSITION = 4
-
-
-def isa_pressure_pa(alt_m: float) -> float:
-    """ISA static pressure at an altitude above mean sea level."""
-    return ISA_P0_PA * (1.0 - ISA_LAPSE_K_M * alt_m / ISA_T0_K) ** _ISA_EXP
-
-
-def isa_altitude_m(pressure_pa: float) -> float:
-    """The altitude above mean sea level at which the ISA has this pressure (inverse of the above)."""
-    return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / _ISA_EXP))
 
 
 class _Normals:
@@ -632,3 +614,12 @@ class SensorSuite:
         return SensorReadings(
             self.imu.sample(truth), self.mag.sample(truth), self.baro.sample(truth), self.position.sample(truth)
         )
+
+
+class DerivedSensors:
+    """GPS, barometer and magnetometer from the ground truth, each with its own seeded noise stream."""
+
+    def __init__(self, seed: int, origin_alt_m: float) -> None:
+        self.gps = PositionModel(GPS, seed)
+        self.baro = BaroModel(BARO, seed, origin_alt_m)
+        self.mag = MagModel(MAG_SIL, seed)

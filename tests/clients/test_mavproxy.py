@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core.frames import GeoOrigin
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
 from tests.processes import free_udp_port, stop
 
@@ -168,7 +168,7 @@ def sil(tmp_path):
     log_path = tmp_path / "sil.log"
     log = open(log_path, "w")  # noqa: SIM115 (closed below)
     proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from autopilot.cli import main; sys.exit(main())", "sil",
+        [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
          "--speed", str(SPEED), "--profile", "gps", "--state-dir", str(tmp_path), "--duration", "400",
          "--mavlink", f"udpout:127.0.0.1:{gcs_port}", "--mavlink", f"udpout:127.0.0.1:{monitor_port}"],
         stdout=log, stderr=subprocess.STDOUT,

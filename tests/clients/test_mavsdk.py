@@ -24,7 +24,7 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core.frames import GeoOrigin
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
 from tests.processes import free_udp_port, stop
 
@@ -44,7 +44,7 @@ class Flight:
         self.log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
         # --profile gps: MAVSDK's global-position health reads SYS_STATUS's GPS bit, which mocap honestly lacks.
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", "import sys; from autopilot.cli import main; sys.exit(main())", "sil",
+            [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
              "--speed", str(SPEED), "--profile", "gps", "--state-dir", str(tmp), "--duration", "600",
              "--mavlink", f"udpout:127.0.0.1:{port}"],
             stdout=self.log, stderr=subprocess.STDOUT,

@@ -85,7 +85,7 @@ def start_sil(tmp_path):
         log_path = tmp_path / f"sil{len(started)}.log"
         log = open(log_path, "w")  # noqa: SIM115 (closed in the teardown)
         proc = subprocess.Popen(
-            [sys.executable, "-m", "autopilot.cli", "sil", "--speed", speed, "--profile", profile,
+            [sys.executable, "-m", "autopilot", "sil", "--speed", speed, "--profile", profile,
              "--state-dir", str(state), "--duration", "3000",
              "--mavlink", f"udpout:127.0.0.1:{cli_port}", "--mavlink", f"udpout:127.0.0.1:{monitor_port}"],
             stdout=log, stderr=subprocess.STDOUT)

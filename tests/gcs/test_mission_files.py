@@ -8,7 +8,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import development as M
 
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core.frames import GeoOrigin
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
 from mavlink_gcs import mission_files as mf
 from mavlink_gcs.errors import FileFormatError, UsageError

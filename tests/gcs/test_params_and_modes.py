@@ -7,9 +7,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as M
 
+from autopilot.core.params import Params
 from autopilot.mavlink import identity
 from autopilot.mavlink.services.params import int_to_wire, wire_to_int
-from autopilot.params import Params
 from mavlink_gcs import modes, params_file
 from mavlink_gcs.errors import FileFormatError, UsageError
 from mavlink_gcs.params_protocol import Param, decode, encode

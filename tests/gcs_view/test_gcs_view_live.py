@@ -111,9 +111,9 @@ def test_a_resized_terminal_gets_frames_of_the_new_size(fake_vehicle_view):
 
 def test_against_the_real_autopilot_sil_hold_disarmed_level(tmp_path):
     port = free_udp_port()
-    sil = subprocess.Popen(["autopilot", "sil", "--speed", "2", "--mavlink", f"udpout:127.0.0.1:{port}",
-                            "--state-dir", str(tmp_path), "--quiet"], stdout=subprocess.DEVNULL,
-                           stderr=subprocess.PIPE)
+    sil = subprocess.Popen([sys.executable, "-m", "autopilot", "sil", "--speed", "2", "--mavlink",
+                            f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path), "--quiet"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     view = None
     try:
         view = PtyWatch(watch_command(f"udpin:127.0.0.1:{port}", "--no-color", timeout_s=15), COLS, ROWS)

@@ -20,17 +20,18 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from autopilot.params import Params
-from autopilot.sim.hil_runner import HilRunner, LockstepLoop
+from autopilot.core.params import Params
+from autopilot.hil.transport import HilSocket
+from autopilot.runtime.hil import HilRunner
+from autopilot.runtime.loop import LockstepLoop
 from autopilot.sim.hil_simulator import HilSimulator
-from autopilot.sim.hil_transport import HilSocket
 from tests.processes import free_ports
 
 REPO = Path(__file__).resolve().parents[2]
-AUTOPILOT = [sys.executable, "-m", "autopilot.cli"]
+AUTOPILOT = [sys.executable, "-m", "autopilot"]
 # The same CLI in an interpreter where jsbsim cannot be imported: as on a Pi that only flies.
 AUTOPILOT_WITHOUT_JSBSIM = [sys.executable, "-c", "import sys; sys.modules['jsbsim'] = None; "
-                            "from autopilot.cli import main; sys.exit(main(sys.argv[1:]))"]
+                            "from autopilot.cli.main import main; sys.exit(main(sys.argv[1:]))"]
 SQUARE = [(2.0, 2.0), (2.0, -2.0), (-2.0, -2.0), (-2.0, 2.0), (2.0, 2.0)]  # NED north, east: square.txt's
 HEIGHT_M = 2.5
 STEP_WAIT_S = 5.0  # wall seconds one in-process step may take on a loaded machine
@@ -56,6 +57,7 @@ class LoopbackPair(LockstepLoop):
         self.runner = HilRunner(autopilot_end, params or Params(), seed=seed, timeout_s=runner_timeout_s)
         self.dt_s = self.sim.dt_s
         self.vehicle, self.params, self.services = self.runner.vehicle, self.runner.params, self.runner.services
+        self.bus, self.commands = self.runner.bus, self.runner.commands
         self.sim.send_step()
         self.runner.wait_for_origin(STEP_WAIT_S)
         self._finish()

@@ -6,7 +6,7 @@ import socket
 
 import pytest
 
-from autopilot import cli
+from autopilot.cli import main as common
 
 
 @pytest.mark.parametrize("argv, says", [
@@ -20,12 +20,12 @@ from autopilot import cli
 ])
 def test_bad_options_are_usage_errors(argv, says, capsys):
     with pytest.raises(SystemExit) as e:
-        cli.main(argv)
+        common.main(argv)
     assert e.value.code == 2 and says in capsys.readouterr().err
 
 
 def test_a_step_rate_the_physics_cannot_follow_fails_before_listening(capsys):
-    assert cli.main(["sim", "--rate", "300", "--tcp", "127.0.0.1:0", "--quiet"]) == cli.EXIT_FAILED
+    assert common.main(["sim", "--rate", "300", "--tcp", "127.0.0.1:0", "--quiet"]) == common.EXIT_FAILED
     err = capsys.readouterr().err
     assert err.startswith("autopilot: physics rate 1000 Hz must be a multiple of") and err.count("\n") == 1
 
@@ -35,8 +35,8 @@ def test_a_port_already_taken_is_one_line_and_exit_1(capsys):
     taken.bind(("127.0.0.1", 0))
     taken.listen(1)
     try:
-        code = cli.main(["sim", "--tcp", f"127.0.0.1:{taken.getsockname()[1]}", "--quiet"])
+        code = common.main(["sim", "--tcp", f"127.0.0.1:{taken.getsockname()[1]}", "--quiet"])
     finally:
         taken.close()
     err = capsys.readouterr().err
-    assert code == cli.EXIT_FAILED and err.startswith("autopilot: ") and "in use" in err and err.count("\n") == 1
+    assert code == common.EXIT_FAILED and err.startswith("autopilot: ") and "in use" in err and err.count("\n") == 1

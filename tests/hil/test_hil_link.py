@@ -7,11 +7,12 @@ import math
 
 import pytest
 
-from autopilot.mavlink.frames import GeoOrigin
-from autopilot.messages import ImuSample, MagSample, MotorOutputs, VehicleTruth
-from autopilot.params import Params
-from autopilot.sim import hil_protocol as hp
-from autopilot.sim.hil_link import NEW_STEP, NOTHING, REPEAT, STALE, HilError, HilLink
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import ImuSample, MagSample, MotorOutputs, VehicleTruth
+from autopilot.core.params import Params
+from autopilot.hil import protocol as hp
+from autopilot.hil.link import NEW_STEP, NOTHING, REPEAT, STALE, HilError, HilLink
+from autopilot.sim.sensors import DerivedSensors
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 GEO = GeoOrigin(*ORIGIN)
@@ -88,7 +89,7 @@ def test_a_unix_time_clock_starts_at_zero():
 
 def derived_run(params: Params, seed: int = 0, seconds: float = 2.0) -> list:
     """A minimal simulator (HIL_SENSOR with the IMU only, and HIL_STATE_QUATERNION) flying north at 1 m/s."""
-    link = HilLink(params, seed=seed)
+    link = HilLink(params, seed=seed, derive=DerivedSensors)
     out = []
     for k in range(round(seconds * 250)):
         t = k * 0.004
@@ -127,7 +128,7 @@ def test_the_derived_noise_is_seeded():
 def test_with_the_parameter_set_the_simulators_own_sample_is_not_used():
     params = Params()
     params.set("SENS_EN_MAGSIM", 1)
-    link = HilLink(params, origin=ORIGIN)
+    link = HilLink(params, origin=ORIGIN, derive=DerivedSensors)
     feed_step(link, 0.0, mag=True)
     mag = link.read(0.0).mag
     assert mag is not None and mag.x_ga != pytest.approx(0.2, abs=1e-6)  # SIL's field and noise, not the 0.2 sent

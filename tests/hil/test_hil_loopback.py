@@ -7,10 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from autopilot.modes import FlightMode
-from autopilot.params import Params
-from autopilot.sim import scenario
-from autopilot.sim.sil import Sil
+from autopilot.core.messages import FlightMode
+from autopilot.core.params import Params
+from autopilot.core.topics import T_ANNOUNCEMENT
+from autopilot.runtime import scenario
+from autopilot.runtime.sil import Sil
 from tests.hil.helpers import REPO, SQUARE, LoopbackPair
 from tools.experiments.metrics import all_points_passed, cross_track_error
 
@@ -62,8 +63,9 @@ def test_a_minimal_simulator_is_flown_on_gps_baro_and_mag_derived_from_its_groun
     pair = LoopbackPair("tcp", **minimal)
     try:
         c = pair.vehicle.commander
+        told = []
+        pair.bus.subscribe(T_ANNOUNCEMENT, lambda a: told.append(a.text))
         pair.run_for(2.5)  # past the advice
-        told = list(c.messages)
         assert any("no HIL_GPS" in t and "SENS_EN_GPSSIM 1" in t for t in told), told
         assert "no valid position estimate" in c.prearm_check().reason  # without a position it will not arm
         assert not pair.vehicle.local_position.xy_valid

@@ -1,4 +1,4 @@
-"""hil_protocol against the MAVLink definitions: every message goes through real bytes (pymavlink packs it, a
+"""autopilot.hil.protocol against the MAVLink definitions: every message goes through real bytes (pymavlink packs it, a
 separate parser reads it back), units are checked against the units common.xml declares, and our messages
 come back as they went (to the wire's resolution)."""
 
@@ -9,10 +9,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.mavlink.frames import GeoOrigin
-from autopilot.messages import BaroSample, ImuSample, MagSample, MotorOutputs, PositionFix, VehicleTruth
-from autopilot.sim import hil_protocol as hp
-from autopilot.sim.sensors import isa_altitude_m, isa_pressure_pa
+from autopilot.core.frames import GeoOrigin, isa_altitude_m, isa_pressure_pa
+from autopilot.core.messages import BaroSample, ImuSample, MagSample, MotorOutputs, PositionFix, VehicleTruth
+from autopilot.hil import protocol as hp
 
 M = mavlink
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)

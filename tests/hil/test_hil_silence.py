@@ -14,10 +14,10 @@ import time
 
 from pymavlink import mavutil
 
-from autopilot.mavlink.frames import GeoOrigin
-from autopilot.messages import ImuSample, MotorOutputs, VehicleTruth
-from autopilot.sim import hil_protocol as hp
-from autopilot.sim.hil_transport import HilSocket
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import ImuSample, MotorOutputs, VehicleTruth
+from autopilot.hil import protocol as hp
+from autopilot.hil.transport import HilSocket
 from tests.hil.helpers import AUTOPILOT, AUTOPILOT_WITHOUT_JSBSIM, Proc, StatusTexts, free_port
 
 M = mavutil.mavlink

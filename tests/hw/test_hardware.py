@@ -13,14 +13,15 @@ from pathlib import Path
 
 import pytest
 
+from autopilot.core.messages import FlightMode, ManualControl, MotorOutputs
+from autopilot.core.params import Params
+from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.drivers.chip_models import ChipBus, Mpu6050Model, Pca9685Model
 from autopilot.drivers.hardware import HardwareSensors, PcaMotors
 from autopilot.drivers.mpu6050 import Mpu6050
 from autopilot.drivers.pca9685 import Pca9685
 from autopilot.mavlink.health import ACCEL, GYRO, PREARM, SensorWatch, sensor_bits
-from autopilot.messages import ManualControl, MotorOutputs
-from autopilot.modes import FlightMode
-from autopilot.params import Params
+from autopilot.mavlink.state import VehicleState
 from autopilot.vehicle import Vehicle
 
 REPO = Path(__file__).resolve().parents[2]
@@ -113,7 +114,7 @@ def test_motors_stop_at_interpreter_exit():
         from autopilot.drivers.chip_models import ChipBus, Pca9685Model
         from autopilot.drivers.hardware import PcaMotors
         from autopilot.drivers.pca9685 import Pca9685
-        from autopilot.messages import MotorOutputs
+        from autopilot.core.messages import MotorOutputs
         chip = Pca9685Model()
         atexit.register(lambda: print("at exit", [chip.pulse_us(c) for c in range(4)]))
         motors = PcaMotors(Pca9685(ChipBus(chip), sleep=lambda s: None), armed=lambda: True)
@@ -207,19 +208,22 @@ class Lockstep:
         self.c = c = self.vehicle.commander
         self.motors.armed = self.sensors.in_flight = lambda: c.armed
         self.sensors.say = c.say
-        self.watch = SensorWatch.install(self.vehicle)
+        self.watch = SensorWatch(self.vehicle.bus)
+        self.said: list[str] = []  # every announcement, as the console would print them
+        self.vehicle.bus.subscribe(T_ANNOUNCEMENT, lambda a: self.said.append(a.text))
         self.t = 0.0
         self.throttle: float | None = None  # sticks sent every tick when set
 
     def run(self, seconds: float) -> None:
         for _ in range(round(seconds * self.p["LOOP_HZ"])):
+            self.watch.tick(self.t)  # the loop's time, as the MAVLink server gives it each round
             if self.throttle is not None:
                 self.vehicle.set_manual(ManualControl(self.t, 0.0, 0.0, 0.0, self.throttle))
             self.vehicle.step(self.t)
             self.t += 1.0 / self.p["LOOP_HZ"]
 
     def bits(self):
-        return sensor_bits(self.vehicle, self.watch, self.t)
+        return sensor_bits(VehicleState(self.vehicle.bus), self.p, self.watch, self.t)
 
 
 def test_gyro_calibration_runs_on_hardware_samples():
@@ -285,5 +289,5 @@ def test_an_i2c_error_burst_shows_in_sys_status_and_the_prearm_check():
     assert not rig.c.prearm_check().ok and rig.sensors.withheld > 0
     rig.run(0.3)
     assert rig.mpu.healthy and rig.c.prearm_check().ok and rig.bits().health & GYRO
-    said = [m for m in rig.c.messages if m.startswith("IMU")]
+    said = [m for m in rig.said if m.startswith("IMU")]
     assert said == ["IMU: I2C errors (3), samples missing", "IMU: recovered"]  # said once, at the first miss

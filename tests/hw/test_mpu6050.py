@@ -9,14 +9,7 @@ import struct
 import pytest
 
 from autopilot.drivers.chip_models import ChipBus, Mpu6050Model, Transfer
-from autopilot.drivers.mpu6050 import (
-    Mpu6050,
-    Mpu6050Error,
-    board_rotation,
-    chip_to_body,
-    dlpf_for_rate,
-    sample_divider,
-)
+from autopilot.drivers.mpu6050 import Mpu6050, Mpu6050Error, board_rotation, chip_to_body, dlpf_for_rate, sample_divider
 
 G = 9.80665
 DEG = math.pi / 180.0

@@ -14,13 +14,13 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from autopilot.clock import SimClock, WallClock
-from autopilot.drivers import run as hw_run
+from autopilot.cli import run as hw_run
+from autopilot.core.clock import SimClock, WallClock
+from autopilot.core.messages import FlightMode, ManualControl
+from autopilot.core.params import ParamError, Params
+from autopilot.core.topics import T_LOOP_TIMING
 from autopilot.drivers.chip_models import ChipBus, Mpu6050Model, Pca9685Model
-from autopilot.messages import ManualControl
-from autopilot.modes import FlightMode
-from autopilot.params import Params
-from autopilot.vehicle import T_LOOP_TIMING
+from autopilot.runtime.assemble import assemble
 
 MPU, PCA = 0x68, 0x40
 REPO = Path(__file__).resolve().parents[2]
@@ -180,15 +180,19 @@ def test_no_i2c_device_file_is_one_line(tmp_path, capsys):
     assert "cannot open I2C bus 57 (/dev/i2c-57)" in line and "raspi-config" in line
 
 
-def test_imu_rate_that_does_not_divide_the_loop_is_refused_before_touching_the_bus(tmp_path, capsys):
-    Params(tmp_path / "params.params").set("IMU_RATE_HZ", 100)  # 250 / 100 is not whole
-    pca = running_pca()
-    bus = ChipBus(Mpu6050Model(MPU), pca)
-    n = len(bus.log)
-    code = hw_run.cmd_run(parse("--no-mavlink", "--state-dir", str(tmp_path)), open_bus=lambda n: bus, sleep=no_sleep)
-    assert code == 1
-    assert "IMU_RATE_HZ 100 must be LOOP_HZ 250 over a whole number" in one_line(capsys.readouterr().err)
-    assert len(bus.log) == n
+def test_imu_rate_that_does_not_divide_the_loop_is_refused_and_a_state_file_with_it_flies_the_default(
+        tmp_path, capsys):
+    state = tmp_path / "params.params"
+    with pytest.raises(ParamError, match="LOOP_HZ to be IMU_RATE_HZ times a whole number"):
+        Params(state).set("IMU_RATE_HZ", 100)  # 250 / 100 is not whole
+    state.write_text("1\t1\tIMU_RATE_HZ\t100\t6\n")  # written by hand: the vehicle still boots
+    bus = ChipBus(Mpu6050Model(MPU), running_pca())
+    code = hw_run.cmd_run(parse("--no-mavlink", "--state-dir", str(tmp_path), "--duration", "0.05"),
+                          open_bus=lambda n: bus, sleep=no_sleep)
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert f"{state}:1: IMU_RATE_HZ 100 not loaded: the set needs LOOP_HZ to be IMU_RATE_HZ times" in out
+    assert "MPU-6050 0x68: 250 Hz" in out
 
 
 def test_a_link_is_required(tmp_path, capsys):
@@ -207,7 +211,7 @@ def test_bad_arguments_are_usage_errors(argv, capsys):
 
 SIGTERM_SCRIPT = """
 import sys
-from autopilot.drivers import run as hw_run
+from autopilot.cli import run as hw_run
 from autopilot.drivers.chip_models import ChipBus, Mpu6050Model, Pca9685Model
 import argparse
 parser = argparse.ArgumentParser()
@@ -248,8 +252,7 @@ def test_overruns_are_counted_announced_and_printed(capsys):
     run = hw_run.HardwareRun(Params(), ChipBus(Mpu6050Model(MPU), Pca9685Model(PCA)), clock=clock,
                              sleep=no_sleep, timer=clock.now)
     said = []
-    reporter = hw_run._Reporter(run, said.append, drain=True, every_s=5.0)
-    run.services.append(reporter)
+    assemble(run, say=said.append, report_every_s=5.0)
     run.services.append(lambda now_s: clock.advance(0.006) if 2.0 <= now_s < 2.004 else None)
     try:
         run.run(duration_s=5.5)  # simulated time: as fast as the CPU allows

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from pyulog import ULog
 
-from autopilot.flightlog.logger import FlightLogger
+from autopilot.core.messages import FlightMode
+from autopilot.core.topics import T_TRUTH
 from autopilot.flightlog.store import LogStore
-from autopilot.modes import FlightMode
 from autopilot.navigation.mission import Command, Mission, MissionItem
-from autopilot.sim.sil import Sil
-from autopilot.vehicle import T_TRUTH
+from autopilot.runtime.assemble import flight_logger
+from autopilot.runtime.sil import Sil
 from mavlink_gcs import ulog as reader
 
 UTC = 1_700_000_000.0  # 2023-11-14 22:13:20 UTC
@@ -19,7 +19,7 @@ UTC = 1_700_000_000.0  # 2023-11-14 22:13:20 UTC
 
 def rig(tmp_path, **kwargs):
     sil = Sil(seed=0)
-    logger = FlightLogger.for_vehicle(sil.vehicle, sil.params, tmp_path / "log", lambda: UTC, **kwargs)
+    logger = flight_logger(sil, tmp_path / "log", lambda: UTC, **kwargs)
     c = sil.vehicle.commander
     assert sil.run_until(lambda: c.prearm_check().ok, timeout_s=10)
     return sil, logger
@@ -124,7 +124,7 @@ def test_sdlog_mode_off_logs_nothing_and_mode_2_logs_from_boot_to_shutdown(tmp_p
 
     sil = Sil(seed=0)
     sil.params.set("SDLOG_MODE", 2)
-    logger = FlightLogger.for_vehicle(sil.vehicle, sil.params, tmp_path / "boot" / "log", lambda: UTC)
+    logger = flight_logger(sil, tmp_path / "boot" / "log", lambda: UTC)
     sil.run_for(0.1)
     assert logger.active  # from boot
     c = sil.vehicle.commander
@@ -140,7 +140,7 @@ def test_sdlog_mode_off_logs_nothing_and_mode_2_logs_from_boot_to_shutdown(tmp_p
 def test_sdlog_mode_1_logs_from_boot_until_the_first_disarming_then_per_flight(tmp_path):
     sil = Sil(seed=0)
     sil.params.set("SDLOG_MODE", 1)
-    logger = FlightLogger.for_vehicle(sil.vehicle, sil.params, tmp_path / "log", lambda: UTC)
+    logger = flight_logger(sil, tmp_path / "log", lambda: UTC)
     sil.run_for(0.1)
     assert logger.active
     c = sil.vehicle.commander
@@ -158,8 +158,8 @@ def test_parameters_changes_messages_and_mission_are_in_the_log(tmp_path):
     sil, logger = rig(tmp_path)
     mission = Mission([MissionItem(0, Command.TAKEOFF, 0.0, 0.0, -2.0),
                        MissionItem(1, Command.WAYPOINT, 3.0, 1.0, -2.0), MissionItem(2, Command.LAND, 3.0, 1.0)])
-    sil.vehicle.commander.modes[FlightMode.MISSION].set_mission(mission)
-    c = sil.vehicle.commander
+    c = sil.commands
+    assert c.set_mission(mission).ok
     c.arm()
     sil.run_for(0.1)
     sil.params.set("MPC_XY_CRUISE", 3.0)
@@ -169,7 +169,8 @@ def test_parameters_changes_messages_and_mission_are_in_the_log(tmp_path):
     log = reader.read(logger.logs_written[0])
     assert log.params["MPC_XY_CRUISE"] == pytest.approx(2.0)
     assert [(name, round(v, 3)) for _t, name, v in log.param_changes] == [("MPC_XY_CRUISE", 3.0)]
-    assert [m.text for m in log.messages] == ["Takeoff detected"]
+    # Ours, and the commander's: its announcements reach the log by the bus, with or without a MAVLink link.
+    assert [m.text for m in log.messages] == ["Takeoff detected", "Disarmed"]
     items = log.topic("mission_item")
     assert items["seq"].tolist() == [0, 1, 2]
     assert items["command"].tolist() == ["takeoff", "waypoint", "land"]

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from pyulog import ULog
 
-from autopilot.flightlog.logger import FlightLogger
-from autopilot.modes import FlightMode
+from autopilot.core.messages import FlightMode
 from autopilot.navigation.mission import Command, Mission, MissionItem
-from autopilot.sim.sil import Sil
+from autopilot.runtime.assemble import flight_logger
+from autopilot.runtime.sil import Sil
 from mavlink_gcs import log_commands
 from mavlink_gcs import ulog as reader
 from mavlink_gcs.plot import FIGURES, PlotError, load_points, plot_log
@@ -24,12 +24,12 @@ WAYPOINTS = [(0.0, 0.0, -2.0), (3.0, 0.0, -2.0), (3.0, 3.0, -2.0)]
 def mission_log(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("mission")
     sil = Sil(seed=1)
-    logger = FlightLogger.for_vehicle(sil.vehicle, sil.params, tmp / "log", lambda: 1_700_000_000.0)
+    logger = flight_logger(sil, tmp / "log", lambda: 1_700_000_000.0)
     c = sil.vehicle.commander
     items = [MissionItem(0, Command.TAKEOFF, *WAYPOINTS[0])]
     items += [MissionItem(i, Command.WAYPOINT, *p) for i, p in enumerate(WAYPOINTS[1:], start=1)]
     items.append(MissionItem(len(items), Command.LAND, *WAYPOINTS[-1][:2]))
-    c.modes[FlightMode.MISSION].set_mission(Mission(items))
+    assert sil.commands.set_mission(Mission(items)).ok
     assert sil.run_until(lambda: c.prearm_check().ok, timeout_s=10)
     assert c.set_mode(FlightMode.MISSION).ok and c.arm().ok
     assert sil.run_until(lambda: not c.armed, timeout_s=60)

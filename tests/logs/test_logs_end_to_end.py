@@ -18,7 +18,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as M
 from pyulog import ULog
 
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core.frames import GeoOrigin
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
 from mavlink_gcs import cli, logs
 from mavlink_gcs.plot import FIGURES, plot_log
@@ -75,7 +75,7 @@ def flight(tmp_path):
     gcs_port = gcs.port.getsockname()[1]
     relay = LossyRelay(gcs_port)
     state = tmp_path / "state"
-    proc = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "sil", "--speed", "max", "--quiet",
+    proc = subprocess.Popen([sys.executable, "-m", "autopilot", "sil", "--speed", "max", "--quiet",
                              "--mavlink", f"udpout:127.0.0.1:{relay.port}", "--state-dir", str(state)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from pyulog import ULog
 
+from autopilot.core.messages import ImuSample, PositionFix, VehicleStatus, VehicleTruth
 from autopilot.flightlog import ulog_writer as ulog
-from autopilot.messages import ImuSample, PositionFix, VehicleStatus, VehicleTruth
 from mavlink_gcs import ulog as reader
 
 TOPICS = {"sensor_imu": ImuSample, "vehicle_status": VehicleStatus, "sim_truth": VehicleTruth,
@@ -153,7 +153,7 @@ def test_values_a_float32_cannot_hold_are_clamped_not_dropped(tmp_path):
 def test_strings_are_cut_at_a_character_boundary():
     fmt = ulog.TopicFormat("vehicle_status", VehicleStatus, str_lengths={"prearm_reason": 5})
     values = fmt.coerce(VehicleStatus(1.0, "HOLD", False, True, False, False, "abcdé"))  # é is 2 bytes
-    assert values[-1] == b"abcd"
+    assert values[VehicleStatus._fields.index("prearm_reason")] == b"abcd"
 
 
 def test_what_cannot_be_logged_is_refused_by_name():

@@ -9,8 +9,9 @@ from types import SimpleNamespace
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY
 from autopilot.mavlink.server import MavlinkServer
-from autopilot.sim.sil import Sil
+from autopilot.runtime.sil import Sil
 
 GCS_SYSTEM, GCS_COMPONENT = 255, 190
 UNIX_TIME_S = 1_700_000_000.25
@@ -87,13 +88,30 @@ class Rig(SimpleNamespace):
         self.take()
 
 
-def make_rig(**sil_kwargs) -> Rig:
+class NoBattery:
+    """The vehicle's bus as on a vehicle without a battery monitor: nothing on T_BATTERY."""
+
+    def __init__(self, bus) -> None:
+        self._bus = bus
+
+    def latest(self, topic: str, default=None):
+        return default if topic == T_BATTERY else self._bus.latest(topic, default)
+
+    def subscribe(self, topic: str, callback):
+        return (lambda: None) if topic == T_BATTERY else self._bus.subscribe(topic, callback)
+
+    def __getattr__(self, name: str):
+        return getattr(self._bus, name)
+
+
+def make_rig(battery: bool = False, **sil_kwargs) -> Rig:
+    """``battery``: the server sees the simulated pack (as the CLI's SIL); without, it is a vehicle with none."""
     sil = Sil(seed=0, **sil_kwargs)
     transport = MemoryTransport()
-    echoed: list[tuple[float, str]] = []
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, transport=transport,
-                           echo=lambda t, s: echoed.append((t, s)), unix_time_s=lambda: UNIX_TIME_S,
-                           raise_errors=True)
+    echoed: list[tuple[float, str]] = []  # every announcement, as the console hears them
+    sil.bus.subscribe(T_ANNOUNCEMENT, lambda a: echoed.append((a.timestamp_s, a.text)))
+    server = MavlinkServer(sil.bus if battery else NoBattery(sil.bus), sil.commands, sil.params, sil.origin,
+                           transport=transport, unix_time_s=lambda: UNIX_TIME_S, raise_errors=True)
     sil.services.append(server.poll)
     return Rig(sil=sil, server=server, transport=transport, gcs=BytesGcs(), echoed=echoed)
 
@@ -112,7 +130,7 @@ class UdpStation:
         self.gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
         port = self.gcs.port.getsockname()[1]
         self.sil = Sil(seed=0)
-        self.server = MavlinkServer(self.sil.vehicle, self.sil.params, self.sil.origin,
+        self.server = MavlinkServer(self.sil.bus, self.sil.commands, self.sil.params, self.sil.origin,
                                     urls=[f"udpout:127.0.0.1:{port}"], raise_errors=True)
         self.sil.services.append(self.server.poll)
         self.seen: list = []

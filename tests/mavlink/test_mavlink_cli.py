@@ -7,7 +7,7 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot import cli
+from autopilot.cli import main as common
 from tests.mavlink.helpers import BytesGcs
 
 
@@ -34,14 +34,14 @@ def opened(monkeypatch):
 
 
 def test_an_interactive_run_opens_px4_sitls_two_ports(opened, tmp_path):
-    assert cli.main(["sil", "--speed", "max", "--duration", "0.1", "--quiet", "--state-dir", str(tmp_path)]) == 0
+    assert common.main(["sil", "--speed", "max", "--duration", "0.1", "--quiet", "--state-dir", str(tmp_path)]) == 0
     assert opened == [["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"]]
 
 
 def test_links_given_replace_the_defaults_and_no_mavlink_opens_none(opened, tmp_path):
     base = ["sil", "--speed", "max", "--duration", "0.1", "--quiet", "--state-dir", str(tmp_path)]
-    assert cli.main([*base, "--mavlink", "udpin:0.0.0.0:14551", "--mavlink", "tcpin:127.0.0.1:5760"]) == 0
-    assert cli.main([*base, "--no-mavlink"]) == 0
+    assert common.main([*base, "--mavlink", "udpin:0.0.0.0:14551", "--mavlink", "tcpin:127.0.0.1:5760"]) == 0
+    assert common.main([*base, "--no-mavlink"]) == 0
     assert opened == [["udpin:0.0.0.0:14551", "tcpin:127.0.0.1:5760"]]
 
 
@@ -49,16 +49,16 @@ def test_a_scenario_run_opens_no_link_unless_asked(opened, tmp_path):
     scenario = tmp_path / "wait.txt"
     scenario.write_text("wait prearm 10\n")
     base = ["sil", "--speed", "max", "--scenario", str(scenario), "--quiet", "--state-dir", str(tmp_path)]
-    assert cli.main(base) == 0
+    assert common.main(base) == 0
     assert opened == []
-    assert cli.main([*base, "--mavlink", "udpout:127.0.0.1:14560"]) == 0
+    assert common.main([*base, "--mavlink", "udpout:127.0.0.1:14560"]) == 0
     assert opened == [["udpout:127.0.0.1:14560"]]
 
 
 @pytest.mark.parametrize("url", ["bogus", "udpout:127.0.0.1", "udpin::14550", "tcpin:host:port"])
 def test_a_bad_url_is_a_usage_error(url, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
-        cli.main(["sil", "--mavlink", url, "--state-dir", str(tmp_path)])
+        common.main(["sil", "--mavlink", url, "--state-dir", str(tmp_path)])
     assert e.value.code == 2 and "MAVLink URL" in capsys.readouterr().err
 
 
@@ -68,7 +68,7 @@ def test_a_ground_station_on_a_given_port_hears_the_vehicle(tmp_path):
     listener.setblocking(False)
     port = listener.getsockname()[1]
     try:
-        code = cli.main(["sil", "--speed", "max", "--duration", "1.5", "--quiet", "--state-dir", str(tmp_path),
+        code = common.main(["sil", "--speed", "max", "--duration", "1.5", "--quiet", "--state-dir", str(tmp_path),
                          "--mavlink", f"udpout:127.0.0.1:{port}"])
         assert code == 0
         packets = []  # all queued by now: the run has ended

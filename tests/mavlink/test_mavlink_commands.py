@@ -8,9 +8,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.messages import FlightMode, ManualControl, TrajectorySetpoint
 from autopilot.mavlink import identity
-from autopilot.messages import ManualControl, TrajectorySetpoint
-from autopilot.modes import FlightMode
 from tests.mavlink.helpers import of_type
 
 M = mavlink

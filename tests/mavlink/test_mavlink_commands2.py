@@ -19,11 +19,10 @@ import time
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.messages import FlightMode, TrajectorySetpoint
 from autopilot.mavlink import identity
 from autopilot.mavlink.services import standard_modes
-from autopilot.messages import TrajectorySetpoint
-from autopilot.modes import FlightMode
-from autopilot.sim.sil import Sil
+from autopilot.runtime.sil import Sil
 from tests.mavlink.helpers import of_type
 from tests.mavlink.test_mavlink_commands import ack_of, long
 from tests.mavlink.test_mavlink_udp_gcs import Station
@@ -427,7 +426,7 @@ def test_command_ack_latency_at_real_time_pacing(capsys):
     gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
     port = gcs.port.getsockname()[1]
     sil = Sil(seed=0)
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"])
+    server = MavlinkServer(sil.bus, sil.commands, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"])
     sil.services.append(server.poll)
     commands = {
         "REQUEST_MESSAGE(AUTOPILOT_VERSION)": (M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION),

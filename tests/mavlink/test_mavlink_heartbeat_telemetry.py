@@ -10,9 +10,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.messages import FlightMode, ManualControl, MotorOutputs
+from autopilot.core.topics import T_MOTORS
 from autopilot.mavlink import health, identity
-from autopilot.messages import ManualControl, MotorOutputs
-from autopilot.modes import FlightMode
 from tests.mavlink.helpers import UNIX_TIME_S, make_rig, of_type
 
 M = mavlink
@@ -196,7 +196,7 @@ def test_servo_outputs_are_in_pxs_wire_order(rig):
     rig.ready()
     v = rig.sil.vehicle
     assert v.commander.arm().ok
-    v.motors = MotorOutputs(0.0, m_fl=0.1, m_fr=0.2, m_rr=0.3, m_rl=0.4)  # as if the mixer had said so
+    v.bus.publish(T_MOTORS, MotorOutputs(0.0, m_fl=0.1, m_fr=0.2, m_rr=0.3, m_rl=0.4))  # as if the mixer had said so
     s = rig.server.telemetry.servo_output_raw(rig.sil.now_s)
     assert (s.servo1_raw, s.servo2_raw, s.servo3_raw, s.servo4_raw) == (1200, 1400, 1100, 1300)  # FR, RL, FL, RR
     assert v.commander.disarm().ok

@@ -9,9 +9,10 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.mavlink import frames, identity
-from autopilot.mavlink.frames import GeoOrigin
-from autopilot.modes import FlightMode
+from autopilot.core import units
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import FlightMode
+from autopilot.mavlink import identity
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
 
 # px4_custom_mode.h: main MANUAL 1, ALTCTL 2, POSCTL 3, AUTO 4, ACRO 5, OFFBOARD 6, STABILIZED 7;
@@ -135,11 +136,11 @@ def test_origin_out_of_range_is_refused():
 
 
 def test_unit_helpers():
-    assert frames.heading_cdeg(0.0) == 0
-    assert frames.heading_cdeg(-math.pi / 2) == 27000  # west
-    assert frames.heading_cdeg(math.radians(359.999)) == 0  # rounds onto north, never 36000
-    assert frames.heading_cdeg(math.nan) == 65535  # unknown
-    assert frames.heading_deg(-0.0) == 0.0 and frames.heading_deg(2 * math.pi + 0.1) == pytest.approx(5.7296, 1e-4)
-    assert frames.cm_s(1.234) == 123 and frames.cm_s(-1e6) == -32767
-    assert frames.mm(-0.0015) == -2 and frames.mm(1e9) == 2**31 - 1
+    assert units.heading_cdeg(0.0) == 0
+    assert units.heading_cdeg(-math.pi / 2) == 27000  # west
+    assert units.heading_cdeg(math.radians(359.999)) == 0  # rounds onto north, never 36000
+    assert units.heading_cdeg(math.nan) == 65535  # unknown
+    assert units.heading_deg(-0.0) == 0.0 and units.heading_deg(2 * math.pi + 0.1) == pytest.approx(5.7296, 1e-4)
+    assert units.cm_s(1.234) == 123 and units.cm_s(-1e6) == -32767
+    assert units.mm(-0.0015) == -2 and units.mm(1e9) == 2**31 - 1
 

@@ -9,17 +9,19 @@ import math
 import random
 import time
 from collections import Counter
+from pathlib import Path
 
 import pytest
 from pymavlink import mavwp
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import FlightMode
 from autopilot.mavlink.server import MavlinkServer
 from autopilot.mavlink.services import mission as ms
-from autopilot.modes import FlightMode
 from autopilot.navigation.mission import Command
-from autopilot.sim.sil import Sil
+from autopilot.runtime.assemble import flight_logger
+from autopilot.runtime.sil import Sil
 from tests.mavlink.helpers import UNIX_TIME_S, BytesGcs, MemoryTransport, Rig, UdpStation, of_type
 
 M = mavlink
@@ -32,10 +34,14 @@ WALL_TIMEOUT_S = 10.0
 
 
 def mission_rig(state_dir=None) -> Rig:
+    """With a state directory, the mission file is kept there and each flight logged under ``log`` (as the CLI
+    assembles a vehicle)."""
     sil = Sil(seed=0)
     transport = MemoryTransport()
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, transport=transport, unix_time_s=lambda: UNIX_TIME_S,
-                           raise_errors=True, state_dir=state_dir)
+    flight_log = None if state_dir is None else flight_logger(sil, Path(state_dir) / "log", lambda: UNIX_TIME_S)
+    server = MavlinkServer(sil.bus, sil.commands, sil.params, sil.origin, transport=transport,
+                           unix_time_s=lambda: UNIX_TIME_S, raise_errors=True, state_dir=state_dir,
+                           flight_log=flight_log)
     sil.services.append(server.poll)
     return Rig(sil=sil, server=server, transport=transport, gcs=BytesGcs(), echoed=[])
 
@@ -456,7 +462,7 @@ def test_mission_current_streams_at_1_hz_and_set_current_moves_it(rig):
     answer = rig.send(M.MAVLink_mission_set_current_message(1, 1, 3))
     assert [c.seq for c in of_type(answer, "MISSION_CURRENT")] == [3]
     answer = rig.send(M.MAVLink_mission_set_current_message(1, 1, 7))
-    assert "not in the mission" in texts(answer) and rig.server.mission.mode.current_seq == 3
+    assert "not in the mission" in texts(answer) and rig.server.mission.current_seq == 3
     cmd = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 5, 0, 0, 0, 0, 0, 0)
     answer = rig.send(cmd)
     assert [a.result for a in of_type(answer, "COMMAND_ACK")] == [M.MAV_RESULT_ACCEPTED]
@@ -494,7 +500,7 @@ def test_clearing_the_mission_in_flight_holds_where_the_vehicle_is(rig):
     c = rig.sil.vehicle.commander
     assert upload(rig, square_items(origin_of(rig))).type == M.MAV_MISSION_ACCEPTED
     assert c.arm().ok and c.set_mode(FlightMode.MISSION).ok
-    assert rig.sil.run_until(lambda: rig.server.mission.mode.current_seq >= 2, timeout_s=20)
+    assert rig.sil.run_until(lambda: rig.server.mission.current_seq >= 2, timeout_s=20)
     rig.take()
     answer = rig.send(M.MAVLink_mission_clear_all_message(1, 1, 0))
     assert [a.type for a in acks(answer)] == [M.MAV_MISSION_ACCEPTED]
@@ -511,10 +517,10 @@ def test_relative_altitudes_follow_home_when_arming_sets_it(rig):
     c = rig.sil.vehicle.commander
     assert c.arm().ok
     c.home = (c.home[0], c.home[1], c.home[2] - 1.0)  # as if armed standing on a 1 m platform
-    svc.mode.set_current(2)
+    rig.sil.commands.set_mission_current(2)
     rig.step()
     assert svc.mission[1].z_m == pytest.approx(before - 1.0, abs=0.01)
-    assert svc.mode.current_seq == 2  # converting again kept the current item
+    assert svc.current_seq == 2  # converting again kept the current item
 
 
 # --- persistence -------------------------------------------------------------------------------------------------

@@ -7,10 +7,10 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.params import TABLE, Params
 from autopilot.mavlink.server import MavlinkServer
 from autopilot.mavlink.services.params import float32, int_to_wire, shortest_decimal, wire_to_int
-from autopilot.params import TABLE, Params
-from autopilot.sim.sil import Sil
+from autopilot.runtime.sil import Sil
 from tests.mavlink.helpers import BytesGcs, MemoryTransport, of_type
 
 M = mavlink
@@ -140,7 +140,7 @@ def test_a_set_is_persisted(tmp_path):
     path = tmp_path / "params.params"
     sil = Sil(Params(path), seed=0)
     transport, gcs = MemoryTransport(), BytesGcs()
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, transport=transport, raise_errors=True)
+    server = MavlinkServer(sil.bus, sil.commands, sil.params, sil.origin, transport=transport, raise_errors=True)
     transport.inbox.append((0, gcs.encode(set_msg("MC_PITCH_P", 7.25))))
     server.poll(0.0)
     assert Params(path)["MC_PITCH_P"] == 7.25  # a fresh load from the file

@@ -12,10 +12,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.estimation.madgwick import quaternion_from_euler
+from autopilot.core.frames import quaternion_from_euler
+from autopilot.core.messages import AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint
 from autopilot.mavlink import identity
-from autopilot.messages import AttitudeSetpoint, RateSetpoint, TrajectorySetpoint
-from autopilot.modes import FlightMode
 from tests.mavlink.helpers import of_type
 from tests.mavlink.test_mavlink_commands import ack_of, set_mode
 from tests.mavlink.test_mavlink_commands2 import fly

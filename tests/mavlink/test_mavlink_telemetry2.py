@@ -10,24 +10,26 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.messages import FlightMode
+from autopilot.core.topics import T_BATTERY
 from autopilot.mavlink import identity
 from autopilot.mavlink.server import MavlinkServer
 from autopilot.mavlink.services import sensor_telemetry as st
-from autopilot.modes import FlightMode
-from autopilot.sim.sil import Sil
-from tests.mavlink.helpers import UNIX_TIME_S, BytesGcs, MemoryTransport, Rig, of_type
+from autopilot.runtime.sil import Sil
+from tests.mavlink import helpers
+from tests.mavlink.helpers import Rig, of_type
 
 M = mavlink
 WALL_TIMEOUT_S = 20.0
 
 
+def publish_battery(rig: Rig) -> None:
+    """The pack's state on the bus now, as the loop publishes it every tick."""
+    rig.sil.bus.publish(T_BATTERY, rig.sil.battery.state())
+
+
 def make_rig(battery: bool = True, **sil_kwargs) -> Rig:
-    sil = Sil(seed=0, **sil_kwargs)
-    transport = MemoryTransport()
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, transport=transport, unix_time_s=lambda: UNIX_TIME_S,
-                           raise_errors=True, battery=sil.battery if battery else None)
-    sil.services.append(server.poll)
-    return Rig(sil=sil, server=server, transport=transport, gcs=BytesGcs(), echoed=[])
+    return helpers.make_rig(battery=battery, **sil_kwargs)
 
 
 def command(cmd: int, *params: float):
@@ -87,9 +89,8 @@ class NoPosition:
 def test_a_silent_receiver_reports_no_fix():
     rig = make_rig(position_profile="gps")
     rig.run(2.0)
-    tap = rig.server.sensor_telemetry.tap
     assert rig.server.sensor_telemetry.gps_raw_int(rig.sil.now_s).fix_type == M.GPS_FIX_TYPE_3D_FIX
-    tap.source = NoPosition(tap.source)
+    rig.sil.vehicle.source = NoPosition(rig.sil.vehicle.source)
     rig.run(1.5)  # the receiver says nothing for longer than GPS_TIMEOUT_S
     g = rig.server.sensor_telemetry.gps_raw_int(rig.sil.now_s)
     assert (g.fix_type, g.satellites_visible) == (M.GPS_FIX_TYPE_NO_FIX, 0)
@@ -172,6 +173,7 @@ def test_low_charge_states_follow_px4s_thresholds():
     for charge, state in [(0.5, M.MAV_BATTERY_CHARGE_STATE_OK), (0.12, M.MAV_BATTERY_CHARGE_STATE_LOW),
                           (0.06, M.MAV_BATTERY_CHARGE_STATE_CRITICAL), (0.02, M.MAV_BATTERY_CHARGE_STATE_EMERGENCY)]:
         battery.consumed_mah = (1.0 - charge) * battery.capacity_mah
+        publish_battery(rig)
         msg = rig.server.sensor_telemetry.battery_status(rig.sil.now_s)
         assert msg.charge_state == state and msg.battery_remaining == round(100 * charge)
 
@@ -190,6 +192,7 @@ def test_sys_status_battery_bit_healthy_until_the_critical_level():
     battery, bit = rig.sil.battery, M.MAV_SYS_STATUS_SENSOR_BATTERY
     for charge, healthy in [(1.0, True), (0.1, True), (0.06, False)]:
         battery.consumed_mah = (1.0 - charge) * battery.capacity_mah
+        publish_battery(rig)
         s = rig.server.telemetry.sys_status(rig.sil.now_s)
         assert s.onboard_control_sensors_present & bit and s.onboard_control_sensors_enabled & bit
         assert bool(s.onboard_control_sensors_health & bit) is healthy, charge
@@ -215,7 +218,8 @@ def test_gcs_silence_over_udp_triggers_rtl_when_nav_dll_act_says_so():
     gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
     port = gcs.port.getsockname()[1]
     sil = Sil(seed=0)
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"], raise_errors=True)
+    server = MavlinkServer(sil.bus, sil.commands, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"],
+                           raise_errors=True)
     sil.services.append(server.poll)
     seen: list = []
     deadline = time.monotonic() + WALL_TIMEOUT_S

@@ -14,10 +14,10 @@ import time
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.messages import FlightMode
+from autopilot.core.params import TABLE
 from autopilot.mavlink import identity
 from autopilot.mavlink.transport import Transport
-from autopilot.modes import FlightMode
-from autopilot.params import TABLE
 from tests.mavlink.helpers import BytesGcs, UdpStation
 
 M = mavlink

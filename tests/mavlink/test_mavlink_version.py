@@ -8,9 +8,9 @@ import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
 import autopilot
+from autopilot.core.messages import FlightMode
 from autopilot.mavlink.endpoint import Endpoint
 from autopilot.mavlink.services import version
-from autopilot.modes import FlightMode
 from tests.mavlink.helpers import make_rig, of_type
 from tests.mavlink.test_mavlink_commands import ack_of, long
 from tests.mavlink.test_mavlink_udp_gcs import Station

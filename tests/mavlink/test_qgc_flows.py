@@ -10,8 +10,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.messages import FlightMode
 from autopilot.mavlink import identity
-from autopilot.modes import FlightMode
 from tests.mavlink.helpers import of_type
 from tests.mavlink.test_mavlink_commands import ack_of
 from tests.mavlink.test_mavlink_mission import mission_rig, origin_of, square_items, upload

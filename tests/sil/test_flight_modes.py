@@ -14,12 +14,12 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.messages import AttitudeSetpoint, ManualControl, RateSetpoint, TrajectorySetpoint
-from autopilot.modes import FlightMode
+from autopilot.core.messages import AttitudeSetpoint, FlightMode, ManualControl, RateSetpoint, TrajectorySetpoint
+from autopilot.core.params import ParamError
+from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.modes.auto import trajectory_config
-from autopilot.params import ParamError
-from autopilot.sim.scenario import waypoints_mission
-from autopilot.sim.sil import Sil
+from autopilot.runtime.scenario import waypoints_mission
+from autopilot.runtime.sil import Sil
 from tools.experiments import metrics, paper
 
 M = FlightMode
@@ -88,9 +88,16 @@ class Log:
         return {name: a[:, i] for i, name in enumerate(self.FIELDS)}
 
 
+def listened(sil: Sil) -> Sil:
+    """``sil`` with every announcement kept in ``sil.said`` (the commander's, as the console hears them)."""
+    sil.said = []
+    sil.bus.subscribe(T_ANNOUNCEMENT, lambda a: sil.said.append(a.text))
+    return sil
+
+
 def start_up(seed: int = 0) -> Sil:
     """A fresh SIL run until the pre-arm checks pass (gyro calibration and filter init done)."""
-    sil = Sil(seed=seed)
+    sil = listened(Sil(seed=seed))
     c = sil.vehicle.commander
     assert sil.run_until(lambda: c.prearm_check().ok, 10.0), c.prearm_check().reason
     return sil
@@ -98,7 +105,7 @@ def start_up(seed: int = 0) -> Sil:
 
 def hovering(seed: int = 0, settle_s: float = 3.0) -> Sil:
     """Started up, armed, taken off to 2.5 m and settled ``settle_s`` in HOLD."""
-    sil = Sil(seed=seed)
+    sil = listened(Sil(seed=seed))
     paper._hover(sil, ALT_M, settle_s)
     assert sil.vehicle.commander.mode.name is M.HOLD
     return sil
@@ -119,7 +126,7 @@ def report(name: str, **values) -> None:
 
 
 def messages(sil: Sil) -> list[str]:
-    return list(sil.vehicle.commander.messages)
+    return list(sil.said)
 
 
 # --- 1. take-off --------------------------------------------------------------------------------------

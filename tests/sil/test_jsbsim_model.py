@@ -9,7 +9,7 @@ from itertools import pairwise
 
 import pytest
 
-from autopilot.messages import MotorOutputs
+from autopilot.core.messages import MotorOutputs
 from autopilot.sim.jsbsim_vehicle import JSBSimQuad
 
 Q = JSBSimQuad

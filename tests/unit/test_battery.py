@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.messages import MotorOutputs
+from autopilot.core.messages import MotorOutputs
+from autopilot.runtime.sil import Sil
 from autopilot.sim.battery import LipoBattery, cell_ocv_v
-from autopilot.sim.sil import Sil
 
 
 def motors(u: float) -> MotorOutputs:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from autopilot.bus import Bus
+from autopilot.core.bus import Bus
 
 
 def test_latest_is_the_last_published_and_default_otherwise():

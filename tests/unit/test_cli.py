@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot import cli
-from autopilot.params import TABLE
+from autopilot.cli import main as common
+from autopilot.core.params import TABLE
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -28,7 +28,7 @@ wait disarmed 30
 
 
 def _autopilot(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "autopilot.cli", *args], cwd=REPO, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "autopilot", *args], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout)
 
 
@@ -101,7 +101,7 @@ def test_bad_wind_is_a_usage_error_naming_the_option(tmp_path):
 )
 def test_usage_errors_exit_2(argv, words, capsys, tmp_path):
     with pytest.raises(SystemExit) as info:
-        cli.main([*argv, "--state-dir", str(tmp_path)] if argv[:1] == ["sil"] else argv)
+        common.main([*argv, "--state-dir", str(tmp_path)] if argv[:1] == ["sil"] else argv)
     assert info.value.code == 2
     assert words in capsys.readouterr().err.splitlines()[-1]
 
@@ -109,7 +109,7 @@ def test_usage_errors_exit_2(argv, words, capsys, tmp_path):
 def test_refused_command_in_flight_names_the_line_and_reason(tmp_path, capsys):
     scenario = tmp_path / "hasty.txt"
     scenario.write_text("# no waiting for the gyro calibration\narm\n")
-    code = cli.main(["sil", "--speed", "max", "--scenario", str(scenario), "--state-dir", str(tmp_path), "--quiet"])
+    code = common.main(["sil", "--speed", "max", "--scenario", str(scenario), "--state-dir", str(tmp_path), "--quiet"])
     err = capsys.readouterr().err
     assert code == 1
     line = _one_line(err)
@@ -120,7 +120,7 @@ def test_refused_command_in_flight_names_the_line_and_reason(tmp_path, capsys):
 def test_a_wait_that_times_out_fails(tmp_path, capsys):
     scenario = tmp_path / "wait.txt"
     scenario.write_text("wait airborne 0.2\n")
-    code = cli.main(["sil", "--speed", "max", "--scenario", str(scenario), "--state-dir", str(tmp_path), "--quiet"])
+    code = common.main(["sil", "--speed", "max", "--scenario", str(scenario), "--state-dir", str(tmp_path), "--quiet"])
     out, err = capsys.readouterr()
     assert code == 1
     assert out == ""  # --quiet
@@ -129,17 +129,18 @@ def test_a_wait_that_times_out_fails(tmp_path, capsys):
 
 def test_params_prints_the_table_with_the_stored_values(tmp_path, capsys):
     (tmp_path / "params.params").write_text("1\t1\tMPC_XY_CRUISE\t3.25\t9\n")
-    assert cli.main(["params", "--state-dir", str(tmp_path)]) == 0
+    assert common.main(["params", "--state-dir", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [ln.split()[0] for ln in lines] == [p.name for p in TABLE]
     cruise = next(ln for ln in lines if ln.startswith("MPC_XY_CRUISE"))
     assert cruise.split()[1] == "3.25"
 
 
-def test_a_corrupt_state_file_fails_with_file_and_line(tmp_path, capsys):
+def test_a_corrupt_state_file_is_named_with_its_line_and_the_rest_of_it_still_loads(tmp_path, capsys):
     state = tmp_path / "params.params"
     state.write_text("# ok\n1\t1\tMPC_XY_CRUISE\t3.25\t9\n1\t1\tLOOP_HZ\t12\t6\n")
-    assert cli.main(["params", "--state-dir", str(tmp_path)]) == 1
+    assert common.main(["params", "--state-dir", str(tmp_path)]) == 0
     out, err = capsys.readouterr()
-    assert out == ""
     assert _one_line(err).startswith(f"autopilot: {state}:3: LOOP_HZ: 12 is outside 50..1000")
+    rows = {line.split()[0]: line.split()[1] for line in out.splitlines()}
+    assert rows["MPC_XY_CRUISE"] == "3.25" and rows["LOOP_HZ"] == "250"

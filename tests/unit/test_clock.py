@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from autopilot import clock as clock_module
-from autopilot.clock import RateGroup, Scheduler, SimClock, TickStats, WallClock
+from autopilot.core import clock as clock_module
+from autopilot.core.clock import RateGroup, Scheduler, SimClock, TickStats, WallClock
 
 # --- SimClock ----------------------------------------------------------------------------------------
 

@@ -8,10 +8,9 @@ import math
 import pytest
 
 from autopilot.commander import Commander, Health
-from autopilot.messages import AttitudeEstimate, LocalPosition, ManualControl, TrajectorySetpoint
-from autopilot.modes import FlightMode
+from autopilot.core.messages import AttitudeEstimate, FlightMode, LocalPosition, ManualControl, TrajectorySetpoint
+from autopilot.core.params import Params
 from autopilot.navigation.mission import Command, Mission, MissionItem
-from autopilot.params import Params
 
 DT = 1.0 / 64  # exact in binary, so elapsed times compare exactly
 HOVER = Params()["MPC_THR_HOVER"]

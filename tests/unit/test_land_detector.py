@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.land_detector import LandDetector
+from autopilot.modes.land_detector import LandDetector
 
 HOVER = 0.6
 DT = 1.0 / 64  # exact in binary: times below add up without rounding

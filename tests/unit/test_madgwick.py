@@ -10,12 +10,8 @@ import numpy as np
 import pytest
 from ahrs.filters import Madgwick as AhrsMadgwick
 
-from autopilot.estimation.madgwick import (
-    Madgwick,
-    attitude_from_vectors,
-    euler_from_quaternion,
-    quaternion_from_euler,
-)
+from autopilot.core.frames import euler_from_quaternion, quaternion_from_euler
+from autopilot.estimation.madgwick import Madgwick, attitude_from_vectors
 
 G = 9.81
 FIELD_NED = (0.2, 0.0, 0.45)  # gauss, magnetic north and down (northern hemisphere); yaw is magnetic

@@ -2,14 +2,8 @@ import math
 
 import pytest
 
-from autopilot.control.mixer import (
-    NO_SATURATION,
-    Mixer,
-    MixerSaturation,
-    command_from_thrust,
-    thrust_from_command,
-)
-from autopilot.messages import TorqueSetpoint
+from autopilot.control.mixer import NO_SATURATION, Mixer, MixerSaturation, command_from_thrust, thrust_from_command
+from autopilot.core.messages import TorqueSetpoint
 
 
 def thrusts(mixer, roll=0.0, pitch=0.0, yaw=0.0, thrust=0.0):

@@ -1,8 +1,8 @@
 import pytest
 
 from autopilot.control.mixer import Mixer
-from autopilot.messages import MotorOutputs, TorqueSetpoint
-from autopilot.motor_order import PX4_QUAD_X, from_px4_quad_x, to_px4_quad_x
+from autopilot.core.messages import MotorOutputs, TorqueSetpoint
+from autopilot.core.motor_order import PX4_QUAD_X, from_px4_quad_x, to_px4_quad_x
 
 
 def test_paper_order_to_px4_quad_x():

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot import params as params_module
-from autopilot.params import BY_NAME, INT32, MAV_PARAM_TYPE, REAL32, TABLE, Param, ParamError, Params
+from autopilot.core import params as params_module
+from autopilot.core.params import BY_NAME, INT32, MAV_PARAM_TYPE, REAL32, TABLE, Param, ParamError, Params
 
 # --- the table ---------------------------------------------------------------------------------------
 
@@ -236,11 +236,69 @@ def test_malformed_file_names_the_line_and_changes_nothing(tmp_path, bad_line, w
     assert state.read_text() == saved
 
 
-def test_malformed_state_file_refuses_to_start(tmp_path):
+def test_a_bad_state_file_boots_on_the_defaults_for_what_is_bad_and_says_so(tmp_path):
     state = tmp_path / "params.params"
-    state.write_text("1\t1\tLOOP_HZ\t5\t6\n")
-    with pytest.raises(ParamError, match=rf"{state}:1: LOOP_HZ"):
-        Params(state)
+    state.write_text("1\t1\tLOOP_HZ\t5\t6\n"  # out of range
+                     "1\t1\tMPC_XY_CRUISE\t3.5\t9\n"  # fine
+                     "garbage line\n"
+                     "1\t1\tMPC_THR_MAX\t0.5\t9\n")  # in range, but below the hover thrust
+    p = Params(state)
+    assert p["LOOP_HZ"] == BY_NAME["LOOP_HZ"].default and p["MPC_THR_MAX"] == BY_NAME["MPC_THR_MAX"].default
+    assert p["MPC_XY_CRUISE"] == 3.5
+    assert len(p.warnings) == 3
+    assert p.warnings[0].startswith(f"{state}:1: LOOP_HZ: 5 is outside 50..1000")
+    assert p.warnings[1].startswith(f"{state}:3: expected 5 fields")
+    assert p.warnings[2].startswith(f"{state}:4: MPC_THR_MAX 0.5 not loaded: the set needs MPC_THR_MIN <= ")
+    assert state.read_text().count("MPC_THR_MAX") == 1  # the file is not rewritten until a change is accepted
+    p.set("POS_XY_P", 0.3)  # the first accepted change writes a whole, consistent file
+    again = Params(state)
+    assert again.warnings == [] and again["MPC_THR_MAX"] == BY_NAME["MPC_THR_MAX"].default
+    assert again["POS_XY_P"] == 0.3 and again["MPC_XY_CRUISE"] == 3.5
+
+
+def test_an_unreadable_state_file_boots_on_every_default(tmp_path):
+    state = tmp_path / "params.params"
+    state.write_bytes(b"\xff\xfe\x00 not text")
+    p = Params(state)
+    assert p.items() == Params().items()
+    assert len(p.warnings) == 1 and "cannot read it" in p.warnings[0]
+
+
+# --- rules on several parameters together ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("changes", "words"), [
+    ({"MPC_THR_MAX": 0.5}, "MPC_THR_MIN <= MPC_THR_HOVER <= MPC_THR_MAX"),
+    ({"MPC_THR_MIN": 0.5, "MPC_THR_HOVER": 0.45}, "MPC_THR_MIN <= MPC_THR_HOVER <= MPC_THR_MAX"),
+    ({"POS_LOOP_HZ": 100}, "LOOP_HZ to be POS_LOOP_HZ times a whole number"),
+    ({"LOOP_HZ": 275}, "LOOP_HZ to be POS_LOOP_HZ times a whole number"),
+    ({"IMU_RATE_HZ": 200}, "LOOP_HZ to be IMU_RATE_HZ times a whole number"),
+    ({"PWM_MAIN_DISARM": 1100}, "PWM_MAIN_DISARM at most PWM_MAIN_MIN"),
+    ({"PCA_CH_MOT2": 0}, "four different channels"),
+])
+def test_a_set_that_breaks_a_rule_is_refused_and_changes_nothing(tmp_path, changes, words):
+    state = tmp_path / "params.params"
+    p = Params(state)
+    p.set("POS_XY_P", 0.5)
+    saved = state.read_text()
+    heard = []
+    p.subscribe(lambda n, v: heard.append(n))
+    with pytest.raises(ParamError, match="refused, the set needs") as info:
+        p.set_many(changes)
+    assert words in str(info.value)
+    assert heard == [] and state.read_text() == saved
+    assert all(p[n] == BY_NAME[n].default for n in changes)
+
+
+def test_a_set_that_keeps_the_rules_may_move_several_parameters_at_once():
+    p = Params()
+    p.set_many({"LOOP_HZ": 500, "POS_LOOP_HZ": 100, "IMU_RATE_HZ": 500})
+    p.set_many({"MPC_THR_HOVER": 0.45, "MPC_THR_MAX": 0.5})
+    assert (p["LOOP_HZ"], p["MPC_THR_MAX"]) == (500, 0.5)
+
+
+def test_the_defaults_keep_every_rule():
+    assert Params().broken_rule(dict(Params().items())) is None
 
 
 def _fail_replace(*args, **kwargs):

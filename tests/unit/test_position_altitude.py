@@ -4,7 +4,7 @@ import pytest
 
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.position import PositionController
-from autopilot.messages import LocalPosition, TrajectorySetpoint
+from autopilot.core.messages import LocalPosition, TrajectorySetpoint
 
 NAN = math.nan
 DEG = math.pi / 180.0
@@ -215,7 +215,7 @@ def test_cascade_flies_a_rigid_body_quad_to_a_point_and_heading():
     from autopilot.control.mixer import Mixer, thrust_from_command
     from autopilot.control.pid import PidGains
     from autopilot.control.rate import RateController
-    from autopilot.messages import AttitudeEstimate, AttitudeSetpoint
+    from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint
 
     mass, g, ixx, izz = 1.5, 9.81, 0.0458929, 0.0977  # the paper's Ardrone
     f_max, arm, k_yaw = mass * g / 4.0 / 0.6, 0.13, 0.016  # hovers at 0.6; arm as seen from x and y

@@ -8,8 +8,8 @@ import random
 
 import pytest
 
+from autopilot.core.messages import BaroSample, PositionFix
 from autopilot.estimation.position import G, PositionEstimator
-from autopilot.messages import BaroSample, PositionFix
 
 IMU_DT = 0.004
 

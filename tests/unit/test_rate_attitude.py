@@ -6,7 +6,7 @@ from autopilot.control.attitude import AttitudeController, wrap_pi
 from autopilot.control.mixer import Mixer, MixerSaturation
 from autopilot.control.pid import PidGains
 from autopilot.control.rate import RateController
-from autopilot.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint, TorqueSetpoint
+from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint, TorqueSetpoint
 
 NAN = math.nan
 DEG = math.pi / 180.0

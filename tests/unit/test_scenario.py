@@ -1,4 +1,4 @@
-"""Scenario files: parsing, and running against a stand-in SIL (a real Commander, no physics)."""
+"""Scenario files: parsing, and running against a stand-in SIL (a real Vehicle and Commander, no physics)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.commander import Commander
-from autopilot.messages import AttitudeEstimate, LocalPosition, ManualControl
-from autopilot.modes import FlightMode
-from autopilot.params import Params
-from autopilot.sim import scenario
-from autopilot.sim.scenario import ScenarioError, Step, parse
+from autopilot.core.messages import AttitudeEstimate, FlightMode, LocalPosition
+from autopilot.core.params import Params
+from autopilot.core.topics import Readings
+from autopilot.runtime import scenario
+from autopilot.runtime.scenario import ScenarioError, Step, parse
+from autopilot.vehicle import Vehicle
 
 SQUARE = Path(__file__).resolve().parents[2] / "tools" / "scenarios" / "square.txt"
 
@@ -63,21 +63,24 @@ def test_the_shipped_square_scenario_parses():
 # --- running against a stand-in SIL --------------------------------------------------------------------
 
 
-class FakeVehicle:
-    def __init__(self, params: Params) -> None:
-        self.commander = Commander(params)
-        self.manual: ManualControl | None = None
+class NoSensors:
+    def read(self, now_s: float) -> Readings:
+        return Readings(None, None, None, None)
 
-    def set_manual(self, manual: ManualControl) -> None:
-        self.manual = manual
+
+class NoMotors:
+    def write(self, motors) -> None:
+        pass
 
 
 class FakeSil:
-    """What scenario.run touches: time, stepping, the vehicle, params and services; no physics."""
+    """What scenario.run touches: time, stepping, the vehicle's bus and commands, params and services; no
+    physics, and the vehicle is never stepped."""
 
     def __init__(self) -> None:
         self.params = Params()
-        self.vehicle = FakeVehicle(self.params)
+        self.vehicle = Vehicle(self.params, NoSensors(), NoMotors())
+        self.bus, self.commands = self.vehicle.bus, self.vehicle.commands
         self.services = []
         self.now_s = 0.0
         self.calls = []

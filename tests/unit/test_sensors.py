@@ -7,11 +7,11 @@ import statistics
 
 import pytest
 
-from autopilot.messages import VehicleTruth
+from autopilot.core.frames import GRAVITY_M_S2, isa_altitude_m, isa_pressure_pa
+from autopilot.core.messages import VehicleTruth
 from autopilot.sim.sensors import (
     ACCEL_LSB_PER_G,
     GPS,
-    GRAVITY_M_S2,
     GYRO_LSB_PER_DPS,
     MAG_ZURICH,
     MOCAP,
@@ -22,8 +22,6 @@ from autopilot.sim.sensors import (
     MagModel,
     PositionModel,
     SensorSuite,
-    isa_altitude_m,
-    isa_pressure_pa,
     noise_bandwidth_hz,
 )
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import statistics
 import time
 
+from autopilot.core.messages import FlightMode
 from autopilot.estimation.linear_accel import remove_acceleration
-from autopilot.modes import FlightMode
-from autopilot.sim.sil import Sil
+from autopilot.runtime.sil import Sil
 from autopilot.vehicle import Vehicle
 
 
@@ -65,7 +65,7 @@ def replay(ticks, flown: Vehicle) -> list[float]:
     sat = None
     out = []
     clock = time.perf_counter_ns
-    from autopilot.messages import AttitudeSetpoint
+    from autopilot.core.messages import AttitudeSetpoint
 
     for k, (r, traj) in enumerate(ticks):
         start = clock()

@@ -33,13 +33,12 @@ import struct
 import sys
 import time
 
+from autopilot.core.messages import FlightMode, ManualControl, MotorOutputs
+from autopilot.core.params import Params
 from autopilot.drivers.chip_models import ChipBus, Mpu6050Model, Pca9685Model
 from autopilot.drivers.hardware import HardwareSensors, PcaMotors
 from autopilot.drivers.mpu6050 import Mpu6050
 from autopilot.drivers.pca9685 import Pca9685
-from autopilot.messages import ManualControl, MotorOutputs
-from autopilot.modes import FlightMode
-from autopilot.params import Params
 from autopilot.vehicle import Vehicle
 
 N_CALLS = 2000

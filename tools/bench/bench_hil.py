@@ -27,9 +27,9 @@ import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
-from autopilot.sim.hil_link import HilStats, percentile
+from autopilot.hil.link import HilStats, percentile
+from autopilot.hil.transport import HilSocket
 from autopilot.sim.hil_simulator import HilSimulator
-from autopilot.sim.hil_transport import HilSocket
 
 REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = 250
@@ -53,7 +53,7 @@ def _free_udp_port() -> int:
 
 def _autopilot(url: str, scenario: Path, state: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.Popen([sys.executable, "-m", "autopilot.cli", "hil", "--sim", url, "--no-mavlink", "--quiet",
+    return subprocess.Popen([sys.executable, "-m", "autopilot", "hil", "--sim", url, "--no-mavlink", "--quiet",
                              "--scenario", str(scenario), "--state-dir", str(state)],
                             cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 

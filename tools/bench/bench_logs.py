@@ -26,10 +26,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from autopilot.core.messages import FlightMode
 from autopilot.flightlog.logger import FlightLogger
-from autopilot.modes import FlightMode
-from autopilot.sim import scenario
-from autopilot.sim.sil import Sil
+from autopilot.runtime import scenario
+from autopilot.runtime.assemble import flight_logger
+from autopilot.runtime.sil import Sil
 
 SQUARE = Path(__file__).resolve().parents[1] / "scenarios" / "square.txt"
 UTC = 1_700_000_000.0
@@ -39,7 +40,7 @@ def _hovering(tmp: Path, log: bool) -> tuple[Sil, FlightLogger]:
     sil = Sil(seed=0)
     if not log:
         sil.params.set("SDLOG_MODE", -1)
-    logger = FlightLogger.for_vehicle(sil.vehicle, sil.params, tmp / "log", lambda: UTC)
+    logger = flight_logger(sil, tmp / "log", lambda: UTC)
     c = sil.vehicle.commander
     sil.run_until(lambda: c.prearm_check().ok, timeout_s=10)
     c.arm()
@@ -122,7 +123,7 @@ def size_per_minute() -> dict[str, tuple[float, str]]:
         mb, span, top = _per_minute(logger.stop())
         out["hover"] = (mb, f"{span:.0f} s armed; biggest: {top}")
         sil = Sil(seed=0)
-        logger = FlightLogger.for_vehicle(sil.vehicle, sil.params, Path(d) / "square" / "log", lambda: UTC)
+        logger = flight_logger(sil, Path(d) / "square" / "log", lambda: UTC)
         scenario.run(sil, scenario.load(SQUARE), str(SQUARE), log=lambda s: None)
         logger.close()
         mb, span, top = _per_minute(logger.logs_written[0])
@@ -143,7 +144,7 @@ def download_rate(speed: str, repeats: int, size: int = 2_000_000) -> tuple[floa
         path.write_bytes(os.urandom(size))
         gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
         port = gcs.port.getsockname()[1]
-        proc = subprocess.Popen([sys.executable, "-m", "autopilot.cli", "sil", "--speed", speed, "--quiet",
+        proc = subprocess.Popen([sys.executable, "-m", "autopilot", "sil", "--speed", speed, "--quiet",
                                  "--mavlink", f"udpout:127.0.0.1:{port}", "--state-dir", d],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:

@@ -15,14 +15,14 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as M
 
 from autopilot.mavlink.server import MavlinkServer
-from autopilot.sim.sil import Sil
+from autopilot.runtime.sil import Sil
 
 
 def _rig():
     gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
     port = gcs.port.getsockname()[1]
     sil = Sil(seed=0)
-    server = MavlinkServer(sil.vehicle, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"])
+    server = MavlinkServer(sil.bus, sil.commands, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"])
     sil.services.append(server.poll)
     sil.idle.append(server.poll)
     return gcs, sil, server

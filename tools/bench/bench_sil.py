@@ -24,10 +24,10 @@ import time
 from pathlib import Path
 from typing import NamedTuple
 
-from autopilot.messages import MotorOutputs
-from autopilot.sim import scenario
+from autopilot.core.messages import MotorOutputs
+from autopilot.runtime import scenario
+from autopilot.runtime.sil import Sil
 from autopilot.sim.jsbsim_vehicle import JSBSimQuad
-from autopilot.sim.sil import Sil
 
 SQUARE = Path(__file__).resolve().parents[1] / "scenarios" / "square.txt"
 

@@ -12,10 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from autopilot.messages import ManualControl
-from autopilot.modes import FlightMode
-from autopilot.sim.scenario import waypoints_mission
-from autopilot.sim.sil import Sil
+from autopilot.core.messages import FlightMode, ManualControl
+from autopilot.runtime.scenario import waypoints_mission
+from autopilot.runtime.sil import Sil
 from tools.experiments import metrics
 
 DEG = 180.0 / math.pi

@@ -12,12 +12,14 @@ severity, which is PX4's: INFO while it goes, CRITICAL when it ends badly)::
     [cal] calibration failed: <why>      (CRITICAL; motion detected, vehicle armed, reading sensor)
     [cal] calibration cancelled          (CRITICAL; an all-zero PREFLIGHT_CALIBRATION while one runs)
 
-The work is the vehicle's own start-up calibration (estimation/gyro_cal.py): starting one configures it
-from CAL_GYRO_TIME and CAL_GYRO_MAXDEV as they are now and resets it, so it averages a new still window.
+The work is the vehicle's own start-up calibration (estimation/gyro_cal.py), asked for through
+``VehicleCommands.start_gyro_calibration`` with CAL_GYRO_TIME and CAL_GYRO_MAXDEV as they are now: it averages
+a new still window, and its progress (done, windows restarted) is the ``EstimatorStatus`` on the bus.
 Meanwhile the old bias stays applied (the attitude does not jump), pre-arm fails ("gyro calibrating")
 and the heartbeat says CALIBRATING, as PX4's ``calibration_enabled`` does. A failed or cancelled
-calibration puts the previous result back, as PX4 keeps its old CAL_GYRO offsets; if there was none
-(the start-up calibration had not finished) the vehicle goes on collecting as at start-up.
+calibration puts the previous result back (``cancel_gyro_calibration``), as PX4 keeps its old CAL_GYRO
+offsets; if there was none (the start-up calibration had not finished) the vehicle goes on collecting as at
+start-up.
 
 One COMMAND_ACK per command. Parameters are read as PX4 reads them, truncated to integers; NaN is "not
 set" (MAVSDK sends NaN for the ones it leaves out). param1 = 1 starts (ACCEPTED); all seven 0 cancels
@@ -39,8 +41,10 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.commands import VehicleCommands
 from autopilot.mavlink.services.commands import Answer, Command
 from autopilot.mavlink.services.statustext import CRITICAL, INFO
+from autopilot.mavlink.state import VehicleState
 
 M = mavlink
 
@@ -79,12 +83,15 @@ def _flag(value: float) -> int | None:
 class GyroCalibrationService:
     handles: tuple[str, ...] = ()  # commands reach it through the command service's table
 
-    def __init__(self, vehicle, say: Callable[[str, int], None]) -> None:
-        self.vehicle = vehicle
+    def __init__(self, state: VehicleState, commands: VehicleCommands, params,
+                 say: Callable[[str, int], None]) -> None:
+        self.state = state
+        self.commands = commands
+        self.params = params
         self._say = say
         self._phase = _IDLE
         self._cancel = False
-        self._previous: tuple | None = None  # (bias, std) of the result before this calibration
+        self._duration_s = 0.0  # the window asked for
         self._window_s = 0.0
         self._restarts = 0
         self._tries = 0
@@ -113,7 +120,7 @@ class GyroCalibrationService:
             if name is None:
                 return Answer(M.MAV_RESULT_UNSUPPORTED, "PREFLIGHT_CALIBRATION: no such calibration")
             return Answer(M.MAV_RESULT_UNSUPPORTED, f"{name} calibration not supported: gyro only")
-        if self.vehicle.commander.armed:
+        if self.state.armed:
             return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED, "Calibration denied: vehicle is armed")
         if cancel:
             # Nothing running: PX4 accepts it without a word (it ends an RC calibration, had one run).
@@ -130,40 +137,45 @@ class GyroCalibrationService:
     def tick(self, now_s: float) -> None:
         if self._phase is _IDLE:
             return
-        cal = self.vehicle.gyro_cal
         if self._phase is _STARTING:
-            self._start(cal, now_s)
+            self._start(now_s)
             return
+        cal = self.state.estimator
         if self._cancel:
             self._say(CANCELLED, CRITICAL)
-            self._finish(cal, restore=True)
-        elif self.vehicle.commander.armed:
-            self._fail(cal, "vehicle armed")  # forced: arming is refused while the calibration runs
-        elif cal.done:
+            self._finish(restore=True)
+        elif self.state.armed:
+            self._fail("vehicle armed")  # forced: arming is refused while the calibration runs
+        elif cal.gyro_calibrated:
             self._announce(100)
             self._say(DONE, INFO)
-            self._finish(cal, restore=False)
-        elif cal.restarts != self._restarts:
-            self._tries += cal.restarts - self._restarts
-            self._restarts = cal.restarts
+            self._finish(restore=False)
+        elif cal.gyro_cal_restarts != self._restarts:
+            self._tries += cal.gyro_cal_restarts - self._restarts
+            self._restarts = cal.gyro_cal_restarts
             if self._tries >= MAX_TRIES:
-                self._fail(cal, "motion detected")
+                self._fail("motion detected")
             else:
                 if now_s - self._retry_said_s >= RETRY_TEXT_S:
                     self._say(RETRYING, CRITICAL)
                     self._retry_said_s = now_s
                 self._window_s = now_s  # the progress said holds until the new window passes it
-        elif now_s - self._window_s > cal.duration_s + SENSOR_TIMEOUT_S:
-            self._fail(cal, "reading sensor")
-        elif cal.duration_s > 0.0:
+        elif now_s - self._window_s > self._duration_s + SENSOR_TIMEOUT_S:
+            self._fail("reading sensor")
+        elif self._duration_s > 0.0:
             # Ninety at most: a hundred is for the window actually closing (the IMU's clock, not this one).
-            self._announce(min(90, 10 * int(10.0 * (now_s - self._window_s) / cal.duration_s)))
+            self._announce(min(90, 10 * int(10.0 * (now_s - self._window_s) / self._duration_s)))
 
-    def _start(self, cal, now_s: float) -> None:
-        p = self.vehicle.p
-        cal.configure(p["CAL_GYRO_TIME"], p["CAL_GYRO_MAXDEV"])  # as PX4, today's parameters, not start-up's
-        self._previous = cal.recalibrate()
-        self._restarts = cal.restarts
+    def _start(self, now_s: float) -> None:
+        p = self.params
+        # As PX4, today's parameters, not start-up's; a negative time is no window (the calibration's own rule).
+        self._duration_s = max(0.0, float(p["CAL_GYRO_TIME"]))
+        result = self.commands.start_gyro_calibration(self._duration_s, p["CAL_GYRO_MAXDEV"])
+        if not result.ok:
+            self._say(FAILED.format(result.reason), CRITICAL)
+            self._phase = _IDLE
+            return
+        self._restarts = self.state.estimator.gyro_cal_restarts
         self._tries = 0
         self._retry_said_s = -math.inf
         self._window_s = now_s
@@ -177,13 +189,12 @@ class GyroCalibrationService:
             self._progress = progress
             self._say(PROGRESS.format(progress), INFO)
 
-    def _fail(self, cal, why: str) -> None:
+    def _fail(self, why: str) -> None:
         self._say(FAILED.format(why), CRITICAL)
-        self._finish(cal, restore=True)
+        self._finish(restore=True)
 
-    def _finish(self, cal, restore: bool) -> None:
-        if restore and self._previous is not None:
-            cal.restore(self._previous)  # as PX4 keeps its old offsets
-        self._previous = None
+    def _finish(self, restore: bool) -> None:
+        if restore:
+            self.commands.cancel_gyro_calibration()  # the previous result back, as PX4 keeps its old offsets
         self._cancel = False
         self._phase = _IDLE

@@ -1,9 +1,9 @@
 """The command protocol: COMMAND_LONG and COMMAND_INT, exactly one COMMAND_ACK for each one received.
 
 A command we do not carry out is answered UNSUPPORTED at once (a ground station then stops asking).
-One we do goes to the commander, whose Result decides the answer: ACCEPTED; TEMPORARILY_REJECTED when
-the refusal may pass by itself (estimator converging); DENIED otherwise, with the commander's reason
-as a STATUSTEXT. Handlers are a table keyed by MAV_CMD: a new command is one entry.
+One we do goes to the vehicle (``VehicleCommands``), whose Result decides the answer: ACCEPTED;
+TEMPORARILY_REJECTED when the refusal may pass by itself (estimator converging); DENIED otherwise, with the
+vehicle's reason as a STATUSTEXT. Handlers are a table keyed by MAV_CMD: a new command is one entry.
 
 As PX4 reads them: ARM_DISARM param1 1 arms, 0 disarms, param2 21196 forces; DO_SET_MODE param1 is
 base_mode, param2/3 PX4's main and sub mode (without the custom-mode flag, base_mode's flags pick the
@@ -41,13 +41,15 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.commander import Result
+from autopilot.core.commands import Result, VehicleCommands
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import FlightMode
+from autopilot.core.params import ParamError
+from autopilot.core.units import INT32_MAX
 from autopilot.mavlink import identity
-from autopilot.mavlink.frames import INT32_MAX, GeoOrigin
 from autopilot.mavlink.services import standard_modes
 from autopilot.mavlink.services.statustext import CRITICAL, WARNING
-from autopilot.modes import FlightMode
-from autopilot.params import ParamError
+from autopilot.mavlink.state import VehicleState
 
 M = mavlink
 FORCE_MAGIC = 21196  # PX4's param2 for "arm/disarm regardless of checks"
@@ -108,11 +110,13 @@ def _int(value: float) -> int | None:
 class CommandService:
     handles = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")
 
-    def __init__(self, vehicle, origin: GeoOrigin, send: Callable, say: Callable[[str, int], None],
-                 telemetry=None) -> None:
-        """``telemetry`` (the streams) is what SET_MESSAGE_INTERVAL and REQUEST_MESSAGE act on; without
-        it those commands are UNSUPPORTED."""
-        self.vehicle = vehicle
+    def __init__(self, state: VehicleState, commands: VehicleCommands, params, origin: GeoOrigin, send: Callable,
+                 say: Callable[[str, int], None], telemetry=None) -> None:
+        """``say(text, severity)`` reaches the operator. ``telemetry`` (the streams) is what
+        SET_MESSAGE_INTERVAL and REQUEST_MESSAGE act on; without it those commands are UNSUPPORTED."""
+        self.state = state
+        self.commands = commands
+        self.params = params
         self.origin = origin
         self._send = send
         self._say = say
@@ -164,7 +168,7 @@ class CommandService:
     def arm_disarm(self, cmd: Command) -> Answer:
         action = cmd.params[0]
         force = math.isfinite(cmd.params[1]) and round(cmd.params[1]) == FORCE_MAGIC
-        c = self.vehicle.commander
+        c = self.commands
         if action == 1.0:
             answer = _answer(c.arm(force=force))
             return answer._replace(reason=f"Arming denied: {answer.reason}") if answer.reason else answer
@@ -191,14 +195,13 @@ class CommandService:
         if mode is None:
             return Answer(FAILED, f"DO_SET_STANDARD_MODE: standard mode {cmd.params[0]:g} is not one we fly")
         if mode is FlightMode.TAKEOFF:
-            return _answer(self.vehicle.commander.takeoff())  # to MIS_TAKEOFF_ALT, whatever was asked before
+            return _answer(self.commands.takeoff())  # to MIS_TAKEOFF_ALT, whatever was asked before
         return self._enter(mode)
 
     def _enter(self, mode: FlightMode) -> Answer:
-        c = self.vehicle.commander
-        if mode is FlightMode.RTL and c.landed:
+        if mode is FlightMode.RTL and self.state.landed:
             return Answer(DENIED, "RTL: the vehicle is on the ground")
-        return _answer(c.set_mode(mode))
+        return _answer(self.commands.set_mode(mode))
 
     def takeoff(self, cmd: Command) -> Answer:
         altitude = cmd.params[6]
@@ -212,10 +215,10 @@ class CommandService:
                 above_home = altitude - (self.origin.alt_m - home_z)
         else:
             above_home = math.nan  # MIS_TAKEOFF_ALT
-        return _answer(self.vehicle.commander.takeoff(above_home))
+        return _answer(self.commands.takeoff(above_home))
 
     def land(self, cmd: Command) -> Answer:
-        return _answer(self.vehicle.commander.set_mode(FlightMode.LAND))
+        return _answer(self.commands.land())
 
     def return_to_launch(self, cmd: Command) -> Answer:
         return self._enter(FlightMode.RTL)
@@ -223,9 +226,9 @@ class CommandService:
     # --- guided flight ---
     def reposition(self, cmd: Command) -> Answer:
         _, flags, _, yaw, lat, lon, alt = cmd.params
-        c = self.vehicle.commander
+        home_now = self.state.home
         change_mode = (_int(flags) or 0) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
-        if not change_mode and c.mode.name is not FlightMode.HOLD:
+        if not change_mode and self.state.mode is not FlightMode.HOLD:
             return Answer(DENIED, "Reposition: only in HOLD, or with the change-mode flag (param2 = 1)")
         if cmd.frame is not None and cmd.frame not in _GLOBAL_AMSL + _GLOBAL_RELATIVE:
             return Answer(DENIED, f"Reposition: frame {cmd.frame} not supported (GLOBAL, GLOBAL_RELATIVE_ALT)")
@@ -234,23 +237,23 @@ class CommandService:
             if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
                 return Answer(DENIED, f"Reposition: ({lat:g}, {lon:g}) is not a latitude and longitude")
             x, y, _ = self.origin.to_local(lat, lon, self.origin.alt_m)
-            home = c.home or (0.0, 0.0, 0.0)
+            home = home_now or (0.0, 0.0, 0.0)
             if math.hypot(x - home[0], y - home[1]) > REPOSITION_MAX_M:
                 return Answer(DENIED, f"Reposition: more than {REPOSITION_MAX_M / 1000:g} km from home")
         if math.isfinite(alt):
             if cmd.frame in _GLOBAL_RELATIVE:
-                if c.home is None:
+                if home_now is None:
                     return Answer(TEMPORARILY_REJECTED, "Reposition: no home yet for a relative altitude")
-                z = c.home[2] - alt
+                z = home_now[2] - alt
             else:
                 z = self.origin.alt_m - alt
-        return _answer(c.goto(x, y, z, yaw if math.isfinite(yaw) else math.nan))
+        return _answer(self.commands.goto(x, y, z, yaw if math.isfinite(yaw) else math.nan))
 
     def set_home(self, cmd: Command) -> Answer:
         use_current, lat, lon, alt = cmd.params[0], cmd.params[4], cmd.params[5], cmd.params[6]
-        c = self.vehicle.commander
+        c = self.commands
         if use_current == 1.0:
-            lp = self.vehicle.local_position
+            lp = self.state.local_position
             if lp is None or not (lp.xy_valid and lp.z_valid):
                 return Answer(TEMPORARILY_REJECTED, "Set home: no position estimate yet")
             return _answer(c.set_home(lp.x_m, lp.y_m, lp.z_m))
@@ -260,7 +263,7 @@ class CommandService:
                 and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return Answer(DENIED, "Set home: param5..7 must be a latitude, longitude and AMSL altitude")
         x, y, z = self.origin.to_local(lat, lon, alt)
-        here = c.home or (0.0, 0.0, 0.0)
+        here = self.state.home or (0.0, 0.0, 0.0)
         if math.hypot(x - here[0], y - here[1]) > REPOSITION_MAX_M:
             return Answer(DENIED, f"Set home: more than {REPOSITION_MAX_M / 1000:g} km from the current home")
         return _answer(c.set_home(x, y, z))
@@ -273,7 +276,7 @@ class CommandService:
             return Answer(DENIED, f"DO_CHANGE_SPEED: unknown speed type {cmd.params[0]:g}")
         if speed == -1.0:
             return Answer(ACCEPTED)  # "no change"
-        params = self.vehicle.p
+        params = self.params
         if speed == -2.0:
             speed = params.spec("MPC_XY_CRUISE").default
         try:
@@ -281,11 +284,8 @@ class CommandService:
         except ParamError as e:
             return Answer(DENIED, f"DO_CHANGE_SPEED: {e}")
         # A mission or return under way flies its trajectory at the new speed from now on (at most MPC_XY_VEL_MAX).
-        speed = min(speed, params["MPC_XY_VEL_MAX"])
-        modes = self.vehicle.commander.modes
-        modes[FlightMode.MISSION].runner.trajectory.set_cruise_speed(speed)
-        modes[FlightMode.RTL].trajectory.set_cruise_speed(speed)
-        return Answer(ACCEPTED)
+        result = self.commands.set_cruise_speed(speed)
+        return Answer(ACCEPTED) if result.ok else Answer(FAILED, f"DO_CHANGE_SPEED: {result.reason}")
 
     # --- messages on request ---
     def set_message_interval(self, cmd: Command) -> Answer:
@@ -320,10 +320,10 @@ class CommandService:
         return Answer(ACCEPTED if self.telemetry.send_now(msg_id) else TEMPORARILY_REJECTED)
 
     def _home_z(self) -> float | None:
-        c = self.vehicle.commander
-        if c.home is not None:
-            return c.home[2]
-        lp = self.vehicle.local_position
+        home = self.state.home
+        if home is not None:
+            return home[2]
+        lp = self.state.local_position
         return lp.z_m if lp is not None and lp.z_valid else None
 
 

@@ -1,5 +1,5 @@
 """HEARTBEAT out at 1 Hz with PX4's identity and the mode actually flown; ground-station heartbeats
-noted and fed to the commander's link-loss failsafe every tick."""
+noted and fed to the vehicle's link-loss failsafe every tick (``VehicleCommands.gcs_link``)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.commands import VehicleCommands
 from autopilot.mavlink import identity
 from autopilot.mavlink.services.periodic import Periodic
-from autopilot.messages import RateSetpoint
-from autopilot.modes import FlightMode
+from autopilot.mavlink.state import VehicleState
 
 PERIOD_S = 1.0
 
@@ -19,8 +19,10 @@ PERIOD_S = 1.0
 class Heartbeat:
     handles = ("HEARTBEAT",)
 
-    def __init__(self, vehicle, send: Callable, period_s: float = PERIOD_S) -> None:
-        self.vehicle = vehicle
+    def __init__(self, state: VehicleState, commands: VehicleCommands, send: Callable,
+                 period_s: float = PERIOD_S) -> None:
+        self.state = state
+        self.commands = commands
         self._send = send
         self.schedule = Periodic(period_s)
         self.gcs_last_seen_s = math.nan  # the latest heartbeat from any ground station
@@ -35,20 +37,19 @@ class Heartbeat:
             self.gcs_last_seen_s = now_s
 
     def tick(self, now_s: float) -> None:
-        self.vehicle.commander.gcs_link(now_s, self.gcs_last_seen_s)
+        self.commands.gcs_link(now_s, self.gcs_last_seen_s)
         if self.schedule.due(now_s):
             self._send(self.message())
 
     def message(self) -> mavlink.MAVLink_heartbeat_message:
-        v = self.vehicle
-        c = v.commander
-        mode = c.mode.name
-        rates_only = mode is FlightMode.OFFBOARD and isinstance(getattr(c.mode, "setpoint", None), RateSetpoint)
+        state = self.state
+        status = state.status
+        mode = state.mode
         return mavlink.MAVLink_heartbeat_message(
             identity.MAV_TYPE,
             identity.MAV_AUTOPILOT,
-            identity.base_mode(mode, c.armed, rates_only),
+            identity.base_mode(mode, status.armed, status.rates_only),
             identity.TO_PX4[mode].custom_mode,
-            identity.system_status(c.armed, not v.gyro_cal.done, v.attitude is not None),
+            identity.system_status(status.armed, not state.estimator.gyro_calibrated, state.attitude is not None),
             3,  # MAVLink version
         )

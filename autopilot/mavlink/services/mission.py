@@ -18,14 +18,14 @@ As the MAVLink mission protocol (mavlink.io/en/services/mission.html) and PX4's 
   converted mission. Fence and rally downloads get MISSION_COUNT 0 (PX4 answers every type with its count);
   fence and rally uploads and clears are refused MAV_MISSION_UNSUPPORTED.
 - **Progress**: MISSION_CURRENT at 1 Hz and at once on a change (seq, total, mission_state, mission_mode),
-  MISSION_ITEM_REACHED for each item the runner reports. MISSION_SET_CURRENT and
-  MAV_CMD_DO_SET_MISSION_CURRENT move the current item; MAV_CMD_MISSION_START switches to the mission and
-  arms, as PX4's commander does. MISSION_CLEAR_ALL empties it; if the mission was being flown the vehicle
-  holds where it is (PX4 loiters).
+  from the vehicle's ``MissionProgress``; MISSION_ITEM_REACHED for each ``MissionItemReached`` it publishes.
+  MISSION_SET_CURRENT and MAV_CMD_DO_SET_MISSION_CURRENT move the current item; MAV_CMD_MISSION_START
+  switches to the mission and arms, as PX4's commander does. MISSION_CLEAR_ALL empties it; if the mission was
+  being flown the vehicle holds where it is (PX4 loiters).
 
 Items are converted to local NED (``frames``) with the server's origin: GLOBAL altitudes are AMSL,
 GLOBAL_RELATIVE_ALT ones are above home. Home is set when arming, so before that the current altitude
-estimate stands in, and the mission is converted again when the commander's home changes. Latitude and
+estimate stands in, and the mission is converted again when the vehicle's home changes. Latitude and
 longitude 0 (or NaN in MISSION_ITEM) mean "here" for take-off, land and loiter items, as QGroundControl and
 MAVSDK send them (a PX4 multicopter takes off where it stands); a waypoint has no "here". In
 MISSION_ITEM_INT global x, y are degrees x 1e7 whatever the frame's name (as PX4 reads them), local ones
@@ -36,21 +36,25 @@ from __future__ import annotations
 
 import json
 import math
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.mavlink import frames
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core import units
+from autopilot.core.commands import VehicleCommands
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import FlightMode, MissionItemReached
+from autopilot.core.params import atomic_write_text
+from autopilot.core.topics import T_MISSION_ITEM_REACHED, T_MISSION_PLAN
 from autopilot.mavlink.services.commands import Answer
 from autopilot.mavlink.services.commands import Command as CommandMessage
 from autopilot.mavlink.services.periodic import Periodic
 from autopilot.mavlink.services.statustext import CRITICAL, INFO, WARNING
-from autopilot.modes import FlightMode
+from autopilot.mavlink.state import VehicleState
 from autopilot.navigation.mission import Command, Mission, MissionError, MissionItem
-from autopilot.params import atomic_write_text
 
 M = mavlink
 NAN = math.nan
@@ -109,8 +113,8 @@ def _name(enum: str, value: int) -> str:
 
 def _int_scale(frame: int) -> float:
     if frame in _GLOBAL_FRAMES:
-        return frames.E7
-    return frames.LOCAL_E4 if frame in _LOCAL_FRAMES else 1.0
+        return units.E7
+    return units.LOCAL_E4 if frame in _LOCAL_FRAMES else 1.0
 
 
 class WireItem(NamedTuple):
@@ -142,8 +146,8 @@ class WireItem(NamedTuple):
                 self.param1, self.param2, self.param3, self.param4)
         if as_int:
             scale = _int_scale(self.frame)
-            return M.MAVLink_mission_item_int_message(*head, frames.int_field(self.x, scale),
-                                                      frames.int_field(self.y, scale), self.z, MISSION)
+            return M.MAVLink_mission_item_int_message(*head, units.int_field(self.x, scale),
+                                                      units.int_field(self.y, scale), self.z, MISSION)
         return M.MAVLink_mission_item_message(*head, self.x, self.y, self.z, MISSION)
 
 
@@ -235,7 +239,7 @@ class Converter:
                 return NAN, NAN
             if not -90.0 <= lat <= 90.0:
                 raise Refused(INVALID_PARAM[5], f"{where}: latitude {lat:g} is not -90..90 deg")
-            if not frames.valid_lat_lon(lat, lon):
+            if not units.valid_lat_lon(lat, lon):
                 raise Refused(INVALID_PARAM[6], f"{where}: longitude {lon:g} is not -180..180 deg")
             north, east, _ = self.origin.to_local(lat, lon, self.origin.alt_m)
         else:
@@ -259,7 +263,7 @@ class Converter:
         if w.frame in _AMSL_FRAMES:
             return self.origin.down_m(w.z)
         if w.frame in _RELATIVE_FRAMES:
-            return frames.down_from_height(w.z, self.home_z_m)
+            return units.down_from_height(w.z, self.home_z_m)
         return w.z  # local NED already
 
 
@@ -283,10 +287,12 @@ def _radius(value: float, param: int, where: str) -> float:
 def _yaw(value: float, where: str) -> float:
     if math.isinf(value):
         raise Refused(INVALID_PARAM[4], f"{where}: yaw must be finite degrees (or NaN), got {value:g}")
-    return frames.yaw_from_deg(value)
+    return units.yaw_from_deg(value)
 
 
 # --- the service -----------------------------------------------------------------------------------------
+
+_NO_MISSION = Mission(())
 
 
 class _Transfer:
@@ -310,12 +316,14 @@ class MissionService:
     handles = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST", "MISSION_REQUEST",
                "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT")
 
-    def __init__(self, vehicle, origin: GeoOrigin, send: Callable, say: Callable[[str, int], None],
-                 state_dir: str | Path | None = None, retry_s: float = RETRY_S, timeout_s: float = TIMEOUT_S,
-                 max_items: int = MAX_ITEMS, max_distance_m: float = MAX_DISTANCE_M) -> None:
+    def __init__(self, state: VehicleState, commands: VehicleCommands, origin: GeoOrigin, send: Callable,
+                 say: Callable[[str, int], None], state_dir: str | Path | None = None, retry_s: float = RETRY_S,
+                 timeout_s: float = TIMEOUT_S, max_items: int = MAX_ITEMS,
+                 max_distance_m: float = MAX_DISTANCE_M) -> None:
         """``state_dir``: where the accepted mission is kept (``mission.json``) and loaded from at start;
         None keeps it in memory only. ``say(text, severity)`` reaches the operator (STATUSTEXT)."""
-        self.vehicle = vehicle
+        self.state = state
+        self.commands = commands
         self.origin = origin
         self._send = send
         self._say = say
@@ -324,29 +332,41 @@ class MissionService:
         self.timeout_s = timeout_s
         self.max_items = max_items
         self.max_distance_m = max_distance_m
-        self.mode = vehicle.commander.modes[FlightMode.MISSION]
         self.schedule = Periodic(CURRENT_PERIOD_S)
         self.wire: tuple[WireItem, ...] = ()  # the accepted mission as uploaded
         self._transfer: _Transfer | None = None
         self._last_upload: tuple[tuple[int, int], int] | None = None  # (partner, count) of the last accepted
-        self._home_seen = vehicle.commander.home
+        self._home_seen = state.home
         self._built_home_z = 0.0
         self._started = False
         self._current_sent: tuple[int, int, int, int] | None = None
+        self._reached: deque[int] = deque()  # items reached, for MISSION_ITEM_REACHED at the next tick
+        self._unsubscribe = state.bus.subscribe(T_MISSION_ITEM_REACHED, self._on_reached)
         if self.path is not None and self.path.exists():
             self._load_file()
+
+    def close(self) -> None:
+        self._unsubscribe()
 
     # --- the accepted mission ---
     @property
     def mission(self) -> Mission:
-        return self.mode.runner.mission
+        """The mission the vehicle flies, as last set (T_MISSION_PLAN)."""
+        return self.state.bus.latest(T_MISSION_PLAN) or _NO_MISSION
+
+    @property
+    def current_seq(self) -> int:
+        return self.state.mission.current_seq
+
+    def _on_reached(self, reached: MissionItemReached) -> None:
+        self._reached.append(reached.seq)
 
     def _home_z(self) -> float:
         """Home's local z; before arming sets it, where the vehicle is now (0 before any estimate)."""
-        home = self.vehicle.commander.home
+        home = self.state.home
         if home is not None:
             return home[2]
-        lp = self.vehicle.local_position
+        lp = self.state.local_position
         return lp.z_m if lp is not None and lp.z_valid else 0.0
 
     def converter(self) -> Converter:
@@ -359,21 +379,21 @@ class MissionService:
         return mission
 
     def _fly(self, wire: tuple[WireItem, ...], mission: Mission, keep_current: bool = False) -> None:
-        current = self.mode.current_seq
+        current = self.current_seq
         self.wire = wire
-        self.mode.set_mission(mission)
-        self.mode.reached.clear()  # the old mission's progress is not this one's
+        self.commands.set_mission(mission)
+        self._reached.clear()  # the old mission's progress is not this one's
         if keep_current and 0 <= current < len(mission):
-            self.mode.set_current(current)
+            self.commands.set_mission_current(current)
         else:
             self._started = False
 
     def _accept(self, wire: tuple[WireItem, ...], mission: Mission) -> None:
         """Make a validated mission the one flown: on disk first, so a failed write changes nothing."""
         self._save(wire)
-        if not wire and self.vehicle.commander.mode is self.mode:
+        if not wire and self.state.mode is FlightMode.MISSION:
             # As PX4, which loiters when the mission it flies is cleared.
-            result = self.vehicle.commander.set_mode(FlightMode.HOLD)
+            result = self.commands.set_mode(FlightMode.HOLD)
             if not result.ok:
                 self._say(f"Mission cleared; cannot hold: {result.reason}", WARNING)
         self._fly(wire, mission)
@@ -398,7 +418,7 @@ class MissionService:
 
     def _follow_home(self) -> None:
         """Relative altitudes are above home: convert again when arming sets (or moves) it."""
-        home = self.vehicle.commander.home
+        home = self.state.home
         if home is None or home == self._home_seen:
             return
         self._home_seen = home
@@ -548,7 +568,7 @@ class MissionService:
             self._ack(src, ERROR)
             return
         t.seq = max(t.seq, msg.seq + 1)
-        current = msg.seq == self.mode.current_seq
+        current = msg.seq == self.current_seq
         self._send(self.wire[msg.seq].message(msg.seq, src, msg.get_type() == "MISSION_REQUEST_INT", current))
 
     def _ack_in(self, msg, src, now_s: float) -> None:
@@ -589,9 +609,8 @@ class MissionService:
             self._say(f"WP CURR CMD: item {msg.seq} not in the mission ({len(self.wire)} items)", WARNING)
 
     def _set_current(self, seq: int) -> bool:
-        if not 0 <= seq < len(self.wire):
+        if not 0 <= seq < len(self.wire) or not self.commands.set_mission_current(seq).ok:
             return False
-        self.mode.set_current(seq)
         self._send_current()  # the spec's answer, even when it did not change
         return True
 
@@ -606,18 +625,20 @@ class MissionService:
 
     def _current_fields(self) -> tuple[int, int, int, int]:
         n = len(self.wire)
-        in_mission = self.vehicle.commander.mode is self.mode
+        state = self.state
+        in_mission = state.mode is FlightMode.MISSION
         if n == 0:
             return 0, UINT16_MAX, M.MISSION_STATE_NO_MISSION, 1 if in_mission else 2
-        if in_mission and self.vehicle.commander.armed:
+        if in_mission and state.armed:
             self._started = True
-        if self.mode.runner.finished and self._started:
-            state = M.MISSION_STATE_COMPLETE
+        progress = state.mission
+        if progress.finished and self._started:
+            mission_state = M.MISSION_STATE_COMPLETE
         elif not self._started:
-            state = M.MISSION_STATE_NOT_STARTED
+            mission_state = M.MISSION_STATE_NOT_STARTED
         else:
-            state = M.MISSION_STATE_ACTIVE if in_mission else M.MISSION_STATE_PAUSED
-        return max(self.mode.current_seq, 0), n, state, 1 if in_mission else 2
+            mission_state = M.MISSION_STATE_ACTIVE if in_mission else M.MISSION_STATE_PAUSED
+        return max(progress.current_seq, 0), n, mission_state, 1 if in_mission else 2
 
     def current_message(self, now_s: float = 0.0):
         """MISSION_CURRENT as of now: what the 1 Hz stream sends, and what REQUEST_MESSAGE should."""
@@ -630,9 +651,9 @@ class MissionService:
     # --- the tick ---
     def tick(self, now_s: float) -> None:
         self._follow_home()
-        reached = self.mode.reached
+        reached = self._reached
         while reached:
-            self._send(M.MAVLink_mission_item_reached_message(reached.pop(0)))
+            self._send(M.MAVLink_mission_item_reached_message(reached.popleft()))
         if self.schedule.due(now_s) or self._current_fields() != self._current_sent:
             self._send_current()
         t = self._transfer
@@ -659,8 +680,8 @@ class MissionService:
         if not (math.isfinite(first) and -1 <= first < n):
             return Answer(M.MAV_RESULT_DENIED, f"Mission start denied: no item {first:g} in {n}")
         if first >= 0:
-            self.mode.set_current(int(first))
-        c = self.vehicle.commander
+            self.commands.set_mission_current(int(first))
+        c = self.commands
         for step in (lambda: c.set_mode(FlightMode.MISSION), c.arm):
             result = step()
             if not result.ok:
@@ -672,7 +693,7 @@ class MissionService:
         """DO_SET_MISSION_CURRENT: param1 the item (-1: keep), FAILED when it is not in the mission."""
         seq = cmd.params[0]
         if seq == -1:
-            seq = max(self.mode.current_seq, 0)
+            seq = max(self.current_seq, 0)
         if not (math.isfinite(seq) and seq == int(seq) and self._set_current(int(seq))):
             return Answer(M.MAV_RESULT_FAILED, f"Set mission current: no item {seq:g} in {len(self.wire)}")
         return Answer(M.MAV_RESULT_ACCEPTED)

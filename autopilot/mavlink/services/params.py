@@ -1,4 +1,4 @@
-"""The parameter protocol over ``autopilot.params.Params``: list, read (by name or index), set.
+"""The parameter protocol over ``autopilot.core.params.Params``: list, read (by name or index), set.
 
 On the wire every value travels in PARAM_VALUE's float field. REAL32 parameters are that float.
 INT32 parameters are sent **bytewise**, the float field carrying the integer's four bytes, which is what
@@ -25,8 +25,8 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.params import INT32, MAV_PARAM_TYPE, REAL32, ParamError, Params
 from autopilot.mavlink.services.statustext import WARNING
-from autopilot.params import INT32, MAV_PARAM_TYPE, REAL32, ParamError, Params
 
 PER_TICK = 20
 _INT32_WIRE = MAV_PARAM_TYPE[INT32]

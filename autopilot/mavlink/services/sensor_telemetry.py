@@ -1,8 +1,9 @@
 """The raw-sensor and battery streams: GPS_RAW_INT, HIGHRES_IMU, BATTERY_STATUS (and SYS_STATUS's
 battery fields), built from the latest samples and registered on ``Telemetry`` with ``add_stream``.
 
-``SampleTap`` sits in the vehicle's sensor chain (inside the ``SensorWatch``) and keeps the latest
-sample of each kind, untouched. As PX4:
+``SampleTap`` subscribes to the samples the vehicle publishes as they arrive and keeps the latest of each
+kind; the battery is the latest ``BatteryState`` on the bus (T_BATTERY: the simulated LiPo in SIL and HIL;
+nothing on hardware, and then there is no BATTERY_STATUS and SYS_STATUS reports no battery). As PX4:
 
 - GPS_RAW_INT describes a GNSS receiver. PX4 sends it only when its GPS driver publishes, so a PX4 SITL
   flying on vision (motion capture) sends none; with the mocap profile we send none either, rather than a
@@ -12,7 +13,9 @@ sample of each kind, untouched. As PX4:
   start-up calibration's bias; the accelerometer as measured (our accel bias lives in the position filter,
   in NED). ``fields_updated`` flags what arrived since the last HIGHRES_IMU. Not streamed on a GCS link by
   default (PX4's "Normal" mode does not), only on request or SET_MESSAGE_INTERVAL.
-- BATTERY_STATUS at 0.5 Hz; no per-cell measurement, so the pack voltage is in cell 0 (the spec's rule).
+- BATTERY_STATUS at 0.5 Hz, streamed from the first battery state on (a vehicle that has none has no such
+  stream, as PX4 without a battery monitor); no per-cell measurement, so the pack voltage is in cell 0 (the
+  spec's rule).
 """
 
 from __future__ import annotations
@@ -22,8 +25,12 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.mavlink import frames
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core import units
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import BatteryState
+from autopilot.core.topics import T_BARO, T_BATTERY, T_IMU, T_MAG, T_POSITION_FIX
+from autopilot.mavlink.health import SensorWatch
+from autopilot.mavlink.state import VehicleState
 
 M = mavlink
 GPS_RAW_INT_HZ = 1.0
@@ -47,38 +54,38 @@ TEMPERATURE_BIT = 1 << 12
 
 
 class SampleTap:
-    """A sensor source that is another sensor source, remembering the latest sample of each kind."""
+    """The latest sample of each kind the vehicle published; arrival times on the watch's clock."""
 
-    def __init__(self, source) -> None:
-        self.source = source
+    def __init__(self, bus, watch: SensorWatch) -> None:
+        self.watch = watch
         self.imu = self.mag = self.baro = self.position = None
         self.gnss = None  # the latest fix that came with satellites
         self.gnss_arrival_s = -math.inf
         self.updated = 0  # HIGHRES_IMU bits of what arrived since ``take_updated``
+        self._unsubscribe = [bus.subscribe(T_IMU, self._imu), bus.subscribe(T_MAG, self._mag),
+                             bus.subscribe(T_BARO, self._baro), bus.subscribe(T_POSITION_FIX, self._position)]
 
-    @classmethod
-    def install(cls, watch) -> SampleTap:
-        """Tap the source inside a SensorWatch (so ``vehicle.source`` stays the watch)."""
-        if not isinstance(watch.source, cls):
-            watch.source = cls(watch.source)
-        return watch.source
+    def close(self) -> None:
+        for unsubscribe in self._unsubscribe:
+            unsubscribe()
+        self._unsubscribe = []
 
-    def read(self, now_s: float):
-        r = self.source.read(now_s)
-        if r.imu is not None:
-            self.imu = r.imu
-            self.updated |= ACCEL_BITS | GYRO_BITS | (0 if math.isnan(r.imu.temperature_c) else TEMPERATURE_BIT)
-        if r.mag is not None:
-            self.mag = r.mag
-            self.updated |= MAG_BITS
-        if r.baro is not None:
-            self.baro = r.baro
-            self.updated |= ABS_PRESSURE_BIT | PRESSURE_ALT_BIT
-        if r.position is not None:
-            self.position = r.position
-            if r.position.num_sats > 0:
-                self.gnss, self.gnss_arrival_s = r.position, now_s
-        return r
+    def _imu(self, imu) -> None:
+        self.imu = imu
+        self.updated |= ACCEL_BITS | GYRO_BITS | (0 if math.isnan(imu.temperature_c) else TEMPERATURE_BIT)
+
+    def _mag(self, mag) -> None:
+        self.mag = mag
+        self.updated |= MAG_BITS
+
+    def _baro(self, baro) -> None:
+        self.baro = baro
+        self.updated |= ABS_PRESSURE_BIT | PRESSURE_ALT_BIT
+
+    def _position(self, fix) -> None:
+        self.position = fix
+        if fix.num_sats > 0:
+            self.gnss, self.gnss_arrival_s = fix, self.watch.now_s
 
     def take_updated(self) -> int:
         bits, self.updated = self.updated, 0
@@ -90,20 +97,38 @@ def _clamp_u16(value: float) -> int:
 
 
 class SensorTelemetry:
-    def __init__(self, vehicle, origin: GeoOrigin, tap: SampleTap, battery=None) -> None:
-        """``battery``: anything with ``state()`` -> BatteryState (autopilot.sim.battery); None: no battery."""
-        self.vehicle = vehicle
+    def __init__(self, state: VehicleState, origin: GeoOrigin, tap: SampleTap) -> None:
+        self.state = state
         self.origin = origin
         self.tap = tap
-        self.battery = battery
+        self._unsubscribe_battery: Callable[[], None] | None = None
 
-    def streams(self) -> list[tuple[int, Callable, float]]:
-        """(message id, builder, default rate Hz) for ``Telemetry.add_stream``."""
-        s = [(M.MAVLINK_MSG_ID_GPS_RAW_INT, self.gps_raw_int, GPS_RAW_INT_HZ),
-             (M.MAVLINK_MSG_ID_HIGHRES_IMU, self.highres_imu, HIGHRES_IMU_HZ)]
-        if self.battery is not None:
-            s.append((M.MAVLINK_MSG_ID_BATTERY_STATUS, self.battery_status, BATTERY_STATUS_HZ))
-        return s
+    def battery(self) -> BatteryState | None:
+        """The latest battery state on the bus; None where nobody publishes one (no battery)."""
+        return self.state.bus.latest(T_BATTERY)
+
+    def register(self, add_stream: Callable[[int, Callable, float], None]) -> None:
+        """Add the streams with ``add_stream(message id, builder, default rate Hz)`` (``Telemetry.add_stream``):
+        BATTERY_STATUS once a battery state is on the bus (now, or when the first is published)."""
+        add_stream(M.MAVLINK_MSG_ID_GPS_RAW_INT, self.gps_raw_int, GPS_RAW_INT_HZ)
+        add_stream(M.MAVLINK_MSG_ID_HIGHRES_IMU, self.highres_imu, HIGHRES_IMU_HZ)
+
+        def add_battery(_state=None) -> None:
+            if self._unsubscribe_battery is not None:
+                self._unsubscribe_battery()
+                self._unsubscribe_battery = None
+            add_stream(M.MAVLINK_MSG_ID_BATTERY_STATUS, self.battery_status, BATTERY_STATUS_HZ)
+
+        if self.battery() is not None:
+            add_battery()
+        else:
+            self._unsubscribe_battery = self.state.bus.subscribe(T_BATTERY, add_battery)
+
+    def close(self) -> None:
+        if self._unsubscribe_battery is not None:
+            self._unsubscribe_battery()
+            self._unsubscribe_battery = None
+        self.tap.close()
 
     def gps_raw_int(self, now_s: float):
         fix = self.tap.gnss
@@ -115,14 +140,14 @@ class SensorTelemetry:
         lat, lon, alt = self.origin.to_global_int(fix.x_m, fix.y_m, fix.z_m)
         if math.isfinite(fix.vx_m_s) and math.isfinite(fix.vy_m_s):
             vel = _clamp_u16(100.0 * math.hypot(fix.vx_m_s, fix.vy_m_s))
-            cog = frames.heading_cdeg(math.atan2(fix.vy_m_s, fix.vx_m_s))
+            cog = units.heading_cdeg(math.atan2(fix.vy_m_s, fix.vx_m_s))
         else:
             vel = cog = UINT16_MAX
         h_acc_mm, v_acc_mm = round(fix.h_acc_m * 1000.0), round(fix.v_acc_m * 1000.0)
         return M.MAVLink_gps_raw_int_message(
             round(fix.timestamp_s * 1e6), fix_type, lat, lon, alt,
             _clamp_u16(fix.h_acc_m * 100.0), _clamp_u16(fix.v_acc_m * 100.0), vel, cog, sats,
-            alt,  # ellipsoid altitude: no geoid model, the same as the one reported as MSL (frames.py)
+            alt,  # ellipsoid altitude: no geoid model, the same as the one reported as MSL (units.py)
             h_acc_mm, v_acc_mm, 0, 0, 0)
 
     def highres_imu(self, now_s: float):
@@ -130,7 +155,8 @@ class SensorTelemetry:
         imu = tap.imu
         if imu is None:
             return None
-        bx, by, bz = self.vehicle.gyro_cal.bias
+        est = self.state.estimator
+        bx, by, bz = est.gyro_bias_x_rad_s, est.gyro_bias_y_rad_s, est.gyro_bias_z_rad_s
         mag, baro = tap.mag, tap.baro
         mx, my, mz = (mag.x_ga, mag.y_ga, mag.z_ga) if mag is not None else (math.nan,) * 3
         pressure_hpa, pressure_alt = (baro.pressure_pa / 100.0, baro.alt_m) if baro is not None else (math.nan,) * 2
@@ -140,7 +166,9 @@ class SensorTelemetry:
             pressure_hpa, math.nan, pressure_alt, imu.temperature_c, tap.take_updated(), 0)
 
     def battery_status(self, now_s: float):
-        b = self.battery.state()
+        b = self.battery()
+        if b is None:
+            return None  # no battery: no BATTERY_STATUS, as PX4 without a battery monitor
         mv = min(round(b.voltage_v * 1000.0), UINT16_MAX - 1)
         voltages = [mv] + [UINT16_MAX] * 9
         if b.remaining <= EMERGENCY:
@@ -164,11 +192,12 @@ class SensorTelemetry:
 
     def battery_healthy(self) -> bool | None:
         """SYS_STATUS's battery bit: unhealthy from the critical level on, where PX4's failsafe acts."""
-        return None if self.battery is None else self.battery.state().remaining > CRITICAL
+        b = self.battery()
+        return None if b is None else b.remaining > CRITICAL
 
     def sys_status_battery(self) -> tuple[int, int, int]:
         """SYS_STATUS's (voltage mV, current cA, remaining %); the spec's "unknown" without a battery."""
-        if self.battery is None:
+        b = self.battery()
+        if b is None:
             return UINT16_MAX, -1, -1
-        b = self.battery.state()
         return min(round(b.voltage_v * 1000.0), UINT16_MAX - 1), round(b.current_a * 100.0), self.remaining_pct(b)

@@ -9,6 +9,9 @@ import math
 
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.topics import T_ATTITUDE_SP, T_RATE_SP, T_TRAJECTORY_SP
+from autopilot.mavlink.state import VehicleState
+
 M = mavlink
 ATTITUDE_TARGET_HZ = 2.0  # PX4's "Normal" link rates
 POSITION_TARGET_HZ = 1.5
@@ -40,8 +43,8 @@ def _or_zero(value: float) -> float:
 
 
 class SetpointTelemetry:
-    def __init__(self, vehicle) -> None:
-        self.vehicle = vehicle
+    def __init__(self, state: VehicleState) -> None:
+        self.state = state
 
     def streams(self):
         """(message id, build(now_s), default rate Hz) for ``Telemetry.add_stream``."""
@@ -49,13 +52,15 @@ class SetpointTelemetry:
                 (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, self.position_target_local_ned, POSITION_TARGET_HZ)]
 
     def attitude_target(self, now_s: float):
-        v = self.vehicle
-        if not v.commander.armed or v.rate_sp is None:
+        state, bus = self.state, self.state.bus
+        rate = bus.latest(T_RATE_SP)
+        if not state.armed or rate is None:
             return None
-        rate, att = v.rate_sp, v.attitude_sp
+        att = bus.latest(T_ATTITUDE_SP)  # the last one flown: none is made while rates are flown directly
         mask = 0
         if att is not None and math.isfinite(att.roll_rad) and math.isfinite(att.pitch_rad):
-            yaw = att.yaw_rad if math.isfinite(att.yaw_rad) else (v.attitude.yaw_rad if v.attitude else 0.0)
+            attitude = state.attitude
+            yaw = att.yaw_rad if math.isfinite(att.yaw_rad) else (attitude.yaw_rad if attitude else 0.0)
             q = quaternion_from_euler(att.roll_rad, att.pitch_rad, yaw)
         else:  # acro, or offboard rates: no attitude is asked for
             q = (1.0, 0.0, 0.0, 0.0)
@@ -65,9 +70,8 @@ class SetpointTelemetry:
                                                  _or_zero(rate.thrust))
 
     def position_target_local_ned(self, now_s: float):
-        v = self.vehicle
-        sp = v.trajectory_sp
-        if not v.commander.armed or sp is None:
+        sp = self.state.bus.latest(T_TRAJECTORY_SP)
+        if not self.state.armed or sp is None:
             return None
         mask = _IGNORE_ACCEL if not math.isfinite(sp.az_m_s2) else (M.POSITION_TARGET_TYPEMASK_AX_IGNORE
                                                                     | M.POSITION_TARGET_TYPEMASK_AY_IGNORE)

@@ -30,11 +30,11 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.estimation.madgwick import euler_from_quaternion
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core.commands import VehicleCommands
+from autopilot.core.frames import GeoOrigin, euler_from_quaternion
+from autopilot.core.messages import NAN, AttitudeSetpoint, ManualControl, RateSetpoint, TrajectorySetpoint
 from autopilot.mavlink.services.statustext import WARNING
-from autopilot.messages import NAN, AttitudeSetpoint, ManualControl, RateSetpoint, TrajectorySetpoint
-from autopilot.modes import FlightMode
+from autopilot.mavlink.state import VehicleState
 
 M = mavlink
 SAY_EVERY_S = 1.0
@@ -93,8 +93,10 @@ class SetpointService:
     handles = ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET",
                "MANUAL_CONTROL")
 
-    def __init__(self, vehicle, origin: GeoOrigin, say: Callable[[str, int], None]) -> None:
-        self.vehicle = vehicle
+    def __init__(self, state: VehicleState, commands: VehicleCommands, origin: GeoOrigin,
+                 say: Callable[[str, int], None]) -> None:
+        self.state = state
+        self.commands = commands
         self.origin = origin
         self._say = say
         self._said_s = -math.inf
@@ -103,7 +105,7 @@ class SetpointService:
     def handle(self, msg, now_s: float) -> None:
         name = msg.get_type()
         if name == "MANUAL_CONTROL":
-            self.vehicle.set_manual(manual_from_message(msg, now_s))
+            self.commands.set_manual(manual_from_message(msg, now_s))
             return
         try:
             if name == "SET_ATTITUDE_TARGET":
@@ -118,7 +120,7 @@ class SetpointService:
                 self._said_s = now_s
                 self._say(f"{name} refused: {why}", WARNING)
             return
-        self.vehicle.commander.modes[FlightMode.OFFBOARD].set_setpoint(setpoint, now_s)
+        self.commands.set_offboard_setpoint(setpoint, now_s)
 
     def tick(self, now_s: float) -> None:
         pass
@@ -134,7 +136,7 @@ class SetpointService:
             raise Refused(f"frame {frame} not supported (LOCAL_NED, BODY_NED)")
         if (mask & (_XY | _Z)) != _XY | _Z:
             raise Refused("BODY_NED carries velocities only")
-        att = self.vehicle.attitude
+        att = self.state.attitude
         if att is None:
             raise Refused("no attitude estimate to turn BODY_NED by")
         sp = self._trajectory(msg, mask, NAN, NAN, NAN, now_s)
@@ -157,7 +159,7 @@ class SetpointService:
             if frame in _GLOBAL_AMSL:
                 z = self.origin.alt_m - alt
             else:
-                home = self.vehicle.commander.home
+                home = self.state.home
                 if home is None:
                     raise Refused("no home yet (arm first) for a relative altitude")
                 z = home[2] - alt

@@ -19,8 +19,9 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
+from autopilot.core.messages import FlightMode
 from autopilot.mavlink import identity
-from autopilot.modes import FlightMode
+from autopilot.mavlink.state import VehicleState
 
 M = mavlink
 CURRENT_MODE_HZ = 0.5  # the spec's nominal rate, besides every change
@@ -62,8 +63,8 @@ def from_standard(standard: int) -> FlightMode | None:
 class StandardModes:
     handles: tuple[str, ...] = ()
 
-    def __init__(self, commander, send: Callable) -> None:
-        self.commander = commander
+    def __init__(self, state: VehicleState, send: Callable) -> None:
+        self.state = state
         self._send = send
         self._reported: tuple[FlightMode, FlightMode] | None = None
 
@@ -91,10 +92,9 @@ class StandardModes:
         return False
 
     def current_mode(self, now_s: float = 0.0) -> mavlink.MAVLink_current_mode_message:
-        c = self.commander
-        mode = c.mode.name
+        mode = self.state.mode
         return M.MAVLink_current_mode_message(standard_of(mode), identity.TO_PX4[mode].custom_mode,
-                                              identity.TO_PX4[c.intended].custom_mode)
+                                              identity.TO_PX4[self.state.intended_mode].custom_mode)
 
     def monitor(self, now_s: float = 0.0) -> mavlink.MAVLink_available_modes_monitor_message:
         return M.MAVLink_available_modes_monitor_message(0)
@@ -103,8 +103,7 @@ class StandardModes:
         pass
 
     def tick(self, now_s: float) -> None:
-        c = self.commander
-        state = (c.mode.name, c.intended)
+        state = (self.state.mode, self.state.intended_mode)
         if state != self._reported:
             self._reported = state
             self._send(self.current_mode(now_s))

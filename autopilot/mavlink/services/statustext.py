@@ -1,9 +1,9 @@
-"""STATUSTEXT: the commander's announcements, and any service's words to the operator.
+"""STATUSTEXT: every announcement on the bus (T_ANNOUNCEMENT), whoever made it: the commander's mode
+changes, refusals and failsafes, the services' own words to the operator, the runtime's reports.
 
-Each tick drains ``commander.messages`` (the commander keeps them until someone does). A text longer
-than one message's 50 characters goes out in chunks sharing a non-zero ``id``, numbered by
-``chunk_seq``; the last chunk ends in a NUL, so a text of exactly n x 50 characters gets an empty
-final chunk (MAVLink's STATUSTEXT rules).
+Each is sent as it is published, once. A text longer than one message's 50 characters goes out in chunks
+sharing a non-zero ``id``, numbered by ``chunk_seq``; the last chunk ends in a NUL, so a text of exactly
+n x 50 characters gets an empty final chunk (MAVLink's STATUSTEXT rules).
 """
 
 from __future__ import annotations
@@ -11,6 +11,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
+
+from autopilot.core.messages import Announcement
+from autopilot.core.topics import T_ANNOUNCEMENT
 
 CHUNK = 50
 MAX_CHUNKS = 20  # longer texts are cut: nobody reads a kilobyte of STATUSTEXT
@@ -20,29 +23,21 @@ NOTICE = mavlink.MAV_SEVERITY_NOTICE
 WARNING = mavlink.MAV_SEVERITY_WARNING
 CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
 
-# As PX4 logs them: failsafes and failed pre-flight checks are critical (QGC speaks them aloud).
-_SEVERITY_BY_PREFIX = (("Failsafe", CRITICAL), ("Preflight Fail", CRITICAL))
-
-
-def severity_of(text: str) -> int:
-    for prefix, severity in _SEVERITY_BY_PREFIX:
-        if text.startswith(prefix):
-            return severity
-    return INFO
-
 
 class StatusText:
     handles: tuple[str, ...] = ()
 
-    def __init__(self, commander, send: Callable, echo: Callable[[float, str], None] | None = None) -> None:
-        """``echo(now_s, text)`` also hears every commander announcement (the CLI prints them), since
-        draining the commander's queue takes them away from anyone else reading it."""
-        self.commander = commander
+    def __init__(self, bus, send: Callable) -> None:
         self._send = send
-        self.echo = echo
         self._next_id = 0
+        self._unsubscribe = bus.subscribe(T_ANNOUNCEMENT, self._announced)
 
-    def say(self, text: str, severity: int = INFO) -> None:
+    def _announced(self, a: Announcement) -> None:
+        self.send_text(a.text, a.severity)
+
+    def send_text(self, text: str, severity: int = INFO) -> None:
+        """One text as STATUSTEXT (in chunks if long). Only for what is not on the bus: a service that
+        speaks to the operator publishes an Announcement, which comes here and to everyone else."""
         data = text.encode("ascii", errors="replace")[:CHUNK * MAX_CHUNKS]
         if len(data) <= CHUNK:
             self._send(mavlink.MAVLink_statustext_message(severity, data, 0, 0))
@@ -58,9 +53,7 @@ class StatusText:
         pass
 
     def tick(self, now_s: float) -> None:
-        messages = self.commander.messages
-        while messages:
-            text = messages.popleft()
-            self.say(text, severity_of(text))
-            if self.echo is not None:
-                self.echo(now_s, text)
+        pass
+
+    def close(self) -> None:
+        self._unsubscribe()

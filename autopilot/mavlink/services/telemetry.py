@@ -7,8 +7,9 @@ MAV_CMD_REQUEST_MESSAGE need; ``add_stream`` lets another service's message (AUT
 CURRENT_MODE) be streamed and requested the same way. Every link gets the same streams.
 
 What goes out is the vehicle's own estimate (attitude filter, position estimator), never the
-simulator's truth. A stream whose data does not exist yet (no attitude before the filter is up, no
-global position without a valid estimate) skips its turn. Units and frames convert in ``frames``.
+simulator's truth: the latest of each on the bus (``state``), as are the setpoints, motors and status. A
+stream whose data does not exist yet (no attitude before the filter is up, no global position without a valid
+estimate) skips its turn. Units and frames convert in ``frames``.
 """
 
 from __future__ import annotations
@@ -18,13 +19,14 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.estimation.rotation import ned_to_body
-from autopilot.mavlink import frames
-from autopilot.mavlink.frames import GeoOrigin
+from autopilot.core import units
+from autopilot.core.frames import GeoOrigin, ned_to_body
+from autopilot.core.messages import FlightMode
+from autopilot.core.motor_order import to_px4_quad_x
+from autopilot.core.topics import T_MOTORS, T_TORQUE_SP
 from autopilot.mavlink.health import SensorWatch, sensor_bits
 from autopilot.mavlink.services.periodic import Periodic
-from autopilot.modes import FlightMode
-from autopilot.motor_order import to_px4_quad_x
+from autopilot.mavlink.state import VehicleState
 
 M = mavlink
 DEFAULT_RATES_HZ: dict[int, float] = {
@@ -56,11 +58,13 @@ def _us(t_s: float) -> int:
 class Telemetry:
     handles: tuple[str, ...] = ()
 
-    def __init__(self, vehicle, origin: GeoOrigin, send: Callable, watch: SensorWatch,
+    def __init__(self, state: VehicleState, params, origin: GeoOrigin, send: Callable, watch: SensorWatch,
                  unix_time_s: Callable[[], float] | None = None, rates_hz: dict[int, float] | None = None) -> None:
-        """``unix_time_s`` gives SYSTEM_TIME's wall-clock time (the server passes ``time.time``); None
-        reports it unknown (0). ``rates_hz`` overrides defaults per message id (0 disables)."""
-        self.vehicle = vehicle
+        """``params`` say which sensors are used (SYS_STATUS). ``unix_time_s`` gives SYSTEM_TIME's wall-clock
+        time (the server passes ``time.time``); None reports it unknown (0). ``rates_hz`` overrides defaults
+        per message id (0 disables)."""
+        self.state = state
+        self.params = params
         self.origin = origin
         self._send = send
         self.watch = watch
@@ -138,39 +142,40 @@ class Telemetry:
                 msg = self._build[msg_id](now_s)
                 if msg is not None:
                     self._send(msg)
-        home = self.vehicle.commander.home
+        home = self.state.home
         if home is not None and home != self._home_sent:  # a new home is news: tell at once
             self.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)
 
     # --- the messages ---
     def _position(self):
-        lp = self.vehicle.local_position
+        lp = self.state.local_position
         return lp if lp is not None and lp.xy_valid and lp.z_valid else None
 
     def _home(self) -> tuple[float, float, float] | None:
         """The commander's home once armed; before that, where it would be set if armed now."""
-        c = self.vehicle.commander
-        if c.home is not None:
-            return c.home
+        state = self.state
+        home = state.home
+        if home is not None:
+            return home
         lp = self._position()
-        return (lp.x_m, lp.y_m, lp.z_m) if lp is not None and not c.armed else None
+        return (lp.x_m, lp.y_m, lp.z_m) if lp is not None and not state.armed else None
 
     def attitude(self, now_s: float):
-        a = self.vehicle.attitude
+        a = self.state.attitude
         if a is None:
             return None
         return M.MAVLink_attitude_message(_ms(a.timestamp_s), a.roll_rad, a.pitch_rad, a.yaw_rad,
                                           a.rollspeed_rad_s, a.pitchspeed_rad_s, a.yawspeed_rad_s)
 
     def attitude_quaternion(self, now_s: float):
-        a = self.vehicle.attitude
+        a = self.state.attitude
         if a is None:
             return None
         return M.MAVLink_attitude_quaternion_message(_ms(a.timestamp_s), a.qw, a.qx, a.qy, a.qz, a.rollspeed_rad_s,
                                                      a.pitchspeed_rad_s, a.yawspeed_rad_s, [0.0, 0.0, 0.0, 0.0])
 
     def local_position_ned(self, now_s: float):
-        lp = self.vehicle.local_position
+        lp = self.state.local_position
         if lp is None or not (lp.xy_valid or lp.z_valid):
             return None
         return M.MAVLink_local_position_ned_message(_ms(lp.timestamp_s), lp.x_m, lp.y_m, lp.z_m,
@@ -178,7 +183,7 @@ class Telemetry:
 
     def odometry(self, now_s: float):
         """As PX4 sends it: pose in local NED, velocity in body FRD (the child frame), covariances unknown."""
-        lp, a = self._position(), self.vehicle.attitude
+        lp, a = self._position(), self.state.attitude
         if lp is None or a is None:
             return None
         q = (a.qw, a.qx, a.qy, a.qz)
@@ -196,14 +201,14 @@ class Telemetry:
         lat, lon, alt = self.origin.to_global_int(lp.x_m, lp.y_m, lp.z_m)
         home = self._home()
         home_z = home[2] if home is not None else 0.0
-        a = self.vehicle.attitude
-        hdg = frames.heading_cdeg(a.yaw_rad) if a is not None else frames.UINT16_MAX
+        a = self.state.attitude
+        hdg = units.heading_cdeg(a.yaw_rad) if a is not None else units.UINT16_MAX
         return M.MAVLink_global_position_int_message(
-            _ms(lp.timestamp_s), lat, lon, alt, frames.mm(home_z - lp.z_m),
-            frames.cm_s(lp.vx_m_s), frames.cm_s(lp.vy_m_s), frames.cm_s(lp.vz_m_s), hdg)
+            _ms(lp.timestamp_s), lat, lon, alt, units.mm(home_z - lp.z_m),
+            units.cm_s(lp.vx_m_s), units.cm_s(lp.vy_m_s), units.cm_s(lp.vz_m_s), hdg)
 
     def sys_status(self, now_s: float):
-        bits = sensor_bits(self.vehicle, self.watch, now_s)
+        bits = sensor_bits(self.state, self.params, self.watch, now_s)
         present, enabled, health = bits.present, bits.enabled, bits.health
         battery_ok = self.battery_healthy()
         if battery_ok is not None:
@@ -215,12 +220,13 @@ class Telemetry:
                                             remaining_pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def extended_sys_state(self, now_s: float):
-        c = self.vehicle.commander
-        if c.landed:
+        state = self.state
+        mode = state.mode
+        if state.landed:
             landed = M.MAV_LANDED_STATE_ON_GROUND
-        elif c.mode.name is FlightMode.TAKEOFF:
+        elif mode is FlightMode.TAKEOFF:
             landed = M.MAV_LANDED_STATE_TAKEOFF
-        elif c.mode.name is FlightMode.LAND:
+        elif mode is FlightMode.LAND:
             landed = M.MAV_LANDED_STATE_LANDING
         else:
             landed = M.MAV_LANDED_STATE_IN_AIR
@@ -230,29 +236,30 @@ class Telemetry:
         home = self._home()
         if home is None:
             return None
-        self._home_sent = self.vehicle.commander.home
+        self._home_sent = self.state.home
         x, y, z = home
         lat, lon, alt = self.origin.to_global_int(x, y, z)
         return M.MAVLink_home_position_message(lat, lon, alt, x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                                                _us(now_s))
 
     def vfr_hud(self, now_s: float):
-        v = self.vehicle
-        lp, a = v.local_position, v.attitude
+        state = self.state
+        lp, a = state.local_position, state.attitude
         if lp is None or a is None:
             return None
         ground_speed = math.hypot(lp.vx_m_s, lp.vy_m_s)
-        thrust = v.torque_sp.thrust if v.commander.armed and v.torque_sp is not None else 0.0
+        torque = state.bus.latest(T_TORQUE_SP)
+        thrust = torque.thrust if state.armed and torque is not None else 0.0
         # No air data: airspeed is reported as ground speed, as for a multicopter without a sensor.
-        return M.MAVLink_vfr_hud_message(ground_speed, ground_speed, round(frames.heading_deg(a.yaw_rad)) % 360,
+        return M.MAVLink_vfr_hud_message(ground_speed, ground_speed, round(units.heading_deg(a.yaw_rad)) % 360,
                                          round(100.0 * min(max(thrust, 0.0), 1.0)),
                                          self.origin.alt_m - lp.z_m, -lp.vz_m_s)
 
     def servo_output_raw(self, now_s: float):
-        v = self.vehicle
-        if v.commander.armed:
+        motors = self.state.bus.latest(T_MOTORS)
+        if self.state.armed and motors is not None:
             pwm = [round(PWM_MIN + (PWM_MAX - PWM_MIN) * min(max(u, 0.0), 1.0))
-                   for u in to_px4_quad_x(v.motors)]
+                   for u in to_px4_quad_x(motors)]
         else:
             pwm = [PWM_DISARMED] * 4
         return M.MAVLink_servo_output_raw_message(_us(now_s) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)

@@ -1,6 +1,6 @@
 """The autopilot's side of HIL: a sensor source fed by a simulator's HIL_* messages and a motor sink
 answering with HIL_ACTUATOR_CONTROLS, as PX4's ``simulator_mavlink`` module is. No sockets and no clock:
-the runner (``hil_runner``) hands in each decoded message and the wall time it arrived.
+the runner (``autopilot.runtime.hil``) hands in each decoded message and the wall time it arrived.
 
 One HIL_SENSOR is one step of the vehicle's loop, and its ``time_usec`` is the vehicle's clock (PX4 sets its
 clock from it); the HIL_GPS (or motion-capture ODOMETRY) and HIL_STATE_QUATERNION that came before it belong
@@ -11,7 +11,8 @@ Not every simulator sends every sensor (some send only HIL_SENSOR and HIL_STATE_
 ``sensor_gps_sim``, ``sensor_baro_sim`` and ``sensor_mag_sim`` do, and switched by the same parameters
 (SENS_EN_GPSSIM, SENS_EN_BAROSIM, SENS_EN_MAGSIM), the GPS, barometer and magnetometer can instead be
 derived from the simulator's ground truth (HIL_STATE_QUATERNION) with seeded noise, by the SIL's own sensor
-models (``autopilot.sim.sensors``: GPS, BARO, MAG_SIL; the field has no declination, as in SIL). With a
+models (``autopilot.sim.sensors.DerivedSensors``, handed in by the runtime: GPS, BARO, MAG_SIL; the field
+has no declination, as in SIL). With a
 parameter at 1 the simulator's own sample of that sensor is not used.
 
 The local frame starts at the first position the simulator reports (HIL_STATE_QUATERNION, else HIL_GPS),
@@ -26,12 +27,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 
-from autopilot.mavlink.frames import GeoOrigin
-from autopilot.messages import NAN, MotorOutputs, PositionFix, VehicleTruth
-from autopilot.sim import hil_protocol as hp
-from autopilot.sim.sensors import BARO, GPS, MAG_SIL, BaroModel, MagModel, PositionModel
-from autopilot.vehicle import Readings
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import NAN, MotorOutputs, PositionFix, VehicleTruth
+from autopilot.core.topics import Readings
+from autopilot.hil import protocol as hp
 
 NOTHING, NEW_STEP, REPEAT, STALE = 0, 1, 2, 3  # what a message meant for the loop
 UNIX_EPOCH_US = 10**15  # a HIL_SENSOR time above this (2001 on) is UNIX time: the clock starts at the first
@@ -80,23 +81,20 @@ class HilStats:
         return text
 
 
-class DerivedSensors:
-    """GPS, barometer and magnetometer from the ground truth, each with its own seeded noise stream."""
-
-    def __init__(self, seed: int, origin_alt_m: float) -> None:
-        self.gps = PositionModel(GPS, seed)
-        self.baro = BaroModel(BARO, seed, origin_alt_m)
-        self.mag = MagModel(MAG_SIL, seed)
-
-
 class HilLink:
     """The vehicle's sensor source and motor sink over a simulator's HIL messages (see the module doc)."""
 
-    def __init__(self, params, seed: int = 0, origin: tuple[float, float, float] | None = None) -> None:
+    def __init__(self, params, seed: int = 0, origin: tuple[float, float, float] | None = None,
+                 derive: Callable[[int, float], object] | None = None) -> None:
+        """``derive(seed, origin_alt_m)`` builds the models that derive GPS, baro and mag from the ground truth
+        (``autopilot.sim.sensors.DerivedSensors``: attributes ``gps``, ``baro``, ``mag``, each with
+        ``sample(truth)``); the runtime hands it in, so this package needs none of the simulator's code. None:
+        nothing is derived, whatever SENS_EN_*SIM say."""
         self.params = params
         self.seed = seed
+        self._derive = derive
         self.geo: GeoOrigin | None = None
-        self.derived: DerivedSensors | None = None
+        self.derived = None
         if origin is not None:
             self._set_origin(origin)
         self.stats = HilStats()
@@ -124,7 +122,7 @@ class HilLink:
 
     def _set_origin(self, origin: tuple[float, float, float]) -> None:
         self.geo = GeoOrigin(*origin)
-        self.derived = DerivedSensors(self.seed, self.geo.alt_m)
+        self.derived = None if self._derive is None else self._derive(self.seed, self.geo.alt_m)
 
     # --- messages in ---
     def handle(self, msg, arrival_s: float) -> int:

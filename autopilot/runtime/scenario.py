@@ -1,4 +1,4 @@
-"""Scenario files: a flight written as lines of commands, run headless against the SIL.
+"""Scenario files: a flight written as lines of commands, run headless against a loop (SIL, HIL).
 
 One command per line; ``#`` starts a comment. Positions are local NED metres (z down: 2.5 m up is
 z = -2.5), angles in degrees, times in seconds of simulated time::
@@ -18,6 +18,9 @@ z = -2.5), angles in degrees, times in seconds of simulated time::
 Conditions for ``wait``: ``mode NAME``, ``landed``, ``airborne``, ``disarmed``, ``armed``, ``mission_done``,
 ``prearm`` (the pre-arm checks pass). A refused command or a wait that times out stops the run with
 an error naming the file and line.
+
+The runner sees the vehicle as the MAVLink server does: it asks through the loop's ``commands``
+(``VehicleCommands``) and its waits read the loop's ``bus`` (``VehicleStatus``, ``MissionProgress``).
 """
 
 from __future__ import annotations
@@ -27,10 +30,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
-from autopilot.messages import NAN, ManualControl
-from autopilot.modes import FlightMode
+from autopilot.core.messages import NAN, FlightMode, ManualControl, MissionProgress, VehicleStatus
+from autopilot.core.params import ParamError
+from autopilot.core.topics import T_MANUAL, T_MISSION_PROGRESS, T_STATUS
 from autopilot.navigation.mission import Command, Mission, MissionItem
-from autopilot.params import ParamError
 
 
 class ScenarioError(Exception):
@@ -89,10 +92,11 @@ def waypoints_mission(points: list[tuple[float, float, float]]) -> Mission:
     return Mission(MissionItem(i, Command.WAYPOINT, x, y, z) for i, (x, y, z) in enumerate(points))
 
 
-def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], None] = lambda s: None) -> None:
-    """Fly the steps on a ``Sil``; raises ScenarioError at the first step that fails."""
-    v = sil.vehicle
-    c = v.commander
+def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], None] = lambda s: None) -> None:
+    """Fly the steps on a loop (``Sil``, ``HilRunner``: anything with ``bus``, ``commands``, ``params``,
+    ``services``, ``now_s``, ``run_for`` and ``run_until``); raises ScenarioError at the first step that fails."""
+    c = loop.commands
+    bus = loop.bus
 
     def fail(step: Step, why: str):
         raise ScenarioError(f"{name}:{step.line}: {' '.join((step.verb, *step.args))}: {why}")
@@ -101,10 +105,10 @@ def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], N
         if not result.ok:
             fail(step, result.reason)
 
-    repeater = _StickRepeater(v)
+    repeater = _StickRepeater(bus, c)
     for step in steps:
         a = step.args
-        log(f"[{sil.now_s:8.2f}s] {step.verb} {' '.join(a)}")
+        log(f"[{loop.now_s:8.2f}s] {step.verb} {' '.join(a)}")
         if step.verb == "arm":
             check(step, c.arm(force=a[:1] == ("force",)))
         elif step.verb == "disarm":
@@ -113,7 +117,7 @@ def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], N
             alt = _floats(step, name, a, 1)[0] if a else NAN
             check(step, c.takeoff(alt))
         elif step.verb == "land":
-            check(step, c.set_mode(FlightMode.LAND))
+            check(step, c.land())
         elif step.verb == "rtl":
             check(step, c.set_mode(FlightMode.RTL))
         elif step.verb == "goto":
@@ -123,7 +127,7 @@ def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], N
             points = [tuple(_floats(step, name, w.split(","), 3)) for w in a]
             if not points:
                 fail(step, "give at least one x,y,z waypoint")
-            c.modes[FlightMode.MISSION].set_mission(waypoints_mission(points))
+            check(step, c.set_mission(waypoints_mission(points)))
             check(step, c.set_mode(FlightMode.MISSION))
         elif step.verb == "mode":
             try:
@@ -137,16 +141,16 @@ def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], N
             check(step, c.set_altitude_hold(a[:1] != ("off",)))
         elif step.verb == "sticks":
             r, p, y, t = _floats(step, name, a, 4)
-            v.set_manual(ManualControl(sil.now_s, r, p, y, t))
-            if repeater not in sil.services:
-                sil.services.append(repeater)
+            check(step, c.set_manual(ManualControl(loop.now_s, r, p, y, t)))
+            if repeater not in loop.services:
+                loop.services.append(repeater)
         elif step.verb == "sleep":
-            sil.run_for(_floats(step, name, a, 1)[0])
+            loop.run_for(_floats(step, name, a, 1)[0])
         elif step.verb == "param":
             if len(a) != 2:
                 fail(step, "param NAME VALUE")
             try:
-                sil.params.set(a[0], a[1])
+                loop.params.set(a[0], a[1])
             except ParamError as e:
                 fail(step, str(e))
         elif step.verb == "wait":
@@ -155,32 +159,43 @@ def run(sil, steps: list[Step], name: str = "<scenario>", log: Callable[[str], N
                 if not rest:
                     fail(step, "wait mode NAME [timeout]")
                 target, rest = rest[0].upper(), rest[1:]
-                predicate = lambda t=target: c.mode.name.value == t  # noqa: E731
+                predicate = lambda t=target: _status(bus).mode == t  # noqa: E731
             else:
-                predicate = _CONDITIONS[cond](v)
+                predicate = _CONDITIONS[cond](bus)
             timeout = _floats(step, name, rest, 1)[0] if rest else DEFAULT_WAIT_S
-            if not sil.run_until(predicate, timeout):
-                fail(step, f"not true after {timeout:g} s (mode {c.mode.name.value}, armed {c.armed}, "
-                     f"landed {c.landed})")
+            if not loop.run_until(predicate, timeout):
+                s = _status(bus)
+                fail(step, f"not true after {timeout:g} s (mode {s.mode}, armed {s.armed}, landed {s.landed})")
 
 
+def _status(bus) -> VehicleStatus:
+    return bus.latest(T_STATUS)
+
+
+def _mission(bus) -> MissionProgress:
+    return bus.latest(T_MISSION_PROGRESS)
+
+
+# Each reads what the vehicle published last: its state as of the latest tick (or request).
 _CONDITIONS = {
-    "landed": lambda v: lambda: v.commander.landed,
-    "airborne": lambda v: lambda: not v.commander.landed,
-    "disarmed": lambda v: lambda: not v.commander.armed,
-    "armed": lambda v: lambda: v.commander.armed,
-    "mission_done": lambda v: lambda: v.commander.modes[FlightMode.MISSION].runner.finished,
-    "prearm": lambda v: lambda: v.commander.prearm_check().ok,
+    "landed": lambda bus: lambda: _status(bus).landed,
+    "airborne": lambda bus: lambda: not _status(bus).landed,
+    "disarmed": lambda bus: lambda: not _status(bus).armed,
+    "armed": lambda bus: lambda: _status(bus).armed,
+    "mission_done": lambda bus: lambda: _mission(bus).finished,
+    "prearm": lambda bus: lambda: _status(bus).prearm_ok,
 }
 
 
 class _StickRepeater:
-    """A transmitter repeats its sticks every frame; so does a scenario, until the next ``sticks`` line."""
+    """A transmitter repeats its sticks every frame; so does a scenario, until the next ``sticks`` line (or
+    whatever stick input came last, as the vehicle published it)."""
 
-    def __init__(self, vehicle) -> None:
-        self.vehicle = vehicle
+    def __init__(self, bus, commands) -> None:
+        self.bus = bus
+        self.commands = commands
 
     def __call__(self, now_s: float) -> None:
-        m = self.vehicle.manual
+        m = self.bus.latest(T_MANUAL)
         if m is not None:
-            self.vehicle.set_manual(m._replace(timestamp_s=now_s))
+            self.commands.set_manual(m._replace(timestamp_s=now_s))

@@ -8,25 +8,25 @@ import math
 import sys
 from pathlib import Path
 
-from autopilot.cli import (
+from autopilot.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
-    StatusPrinter,
     add_gcs_options,
+    ground_station_urls,
     load_params,
-    mavlink_server,
     positive_seconds,
     sigterm_as_interrupt,
     speed_arg,
-    standalone_flight_log,
     vector3_arg,
 )
+from autopilot.core.topics import T_STATUS
+from autopilot.runtime.assemble import assemble
 
 # --- HIL: `autopilot sim` (the simulator) and `autopilot hil` (the autopilot flying it) ---------------------
 
 
 def _address(text: str) -> tuple[str, int]:
-    from autopilot.sim.hil_transport import parse_address
+    from autopilot.hil.transport import parse_address
 
     try:
         return parse_address(text)
@@ -41,7 +41,7 @@ def _host_port(text: str) -> tuple[str, int]:
 
 
 def _sim_url(text: str) -> tuple[str, str, int]:
-    from autopilot.sim.hil_transport import parse_sim_url
+    from autopilot.hil.transport import parse_sim_url
 
     try:
         return parse_sim_url(text)
@@ -108,8 +108,8 @@ def cmd_hil(args) -> int:
 
 
 def _sim(args) -> int:
+    from autopilot.hil.transport import HilClosed, HilSocket
     from autopilot.sim.hil_simulator import HilSimulator
-    from autopilot.sim.hil_transport import HilClosed, HilSocket
 
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     warn = lambda s: print(f"simulator: {s}", file=sys.stderr, flush=True)  # noqa: E731
@@ -147,15 +147,15 @@ def _sim(args) -> int:
 
 
 def _hil(args) -> int:
-    from autopilot.sim import scenario
-    from autopilot.sim.hil_link import HilError
-    from autopilot.sim.hil_runner import HilRunner
-    from autopilot.sim.hil_transport import HilClosed, HilSocket
+    from autopilot.hil.link import HilError
+    from autopilot.hil.transport import HilClosed, HilSocket
+    from autopilot.runtime import scenario
+    from autopilot.runtime.hil import HilRunner
 
     steps = scenario.load(args.scenario) if args.scenario else None
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     scheme, host, port = args.sim
-    params = load_params(args.state_dir)
+    params = load_params(args.state_dir, stderr=args.quiet)
     try:
         if scheme == "tcp":
             say(f"HIL: connecting to the simulator at tcp:{host}:{port} (retrying until it listens)")
@@ -166,21 +166,19 @@ def _hil(args) -> int:
     except KeyboardInterrupt:
         return EXIT_OK
     runner = HilRunner(conn, params, seed=args.seed, origin=args.origin, timeout_s=args.timeout_s)
-    server = log = None
+    parts = None
     try:
         lat, lon, alt = runner.wait_for_origin()
         say(f"HIL: simulator connected; local origin {lat:.7f}, {lon:.7f}, {alt:.2f} m")
-        server = mavlink_server(runner, args, steps is not None, say)
-        if server is None:
-            runner.services.append(_Announcer(runner.vehicle.commander, say))
-            log = standalone_flight_log(runner.vehicle, params, args.state_dir)
-            runner.idle.append(runner.services[-1])
+        urls = ground_station_urls(args, headless=steps is not None)
+        parts = assemble(runner, urls=urls, origin=runner.origin, state_dir=args.state_dir,
+                         say=None if args.quiet else say, report_every_s=None if steps is not None else 5.0)
+        if urls:
+            say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")
         if steps is not None:
             scenario.run(runner, steps, str(args.scenario), log=say)
-            say(f"scenario done at {runner.now_s:.2f} s, mode {runner.vehicle.commander.mode.name.value}")
+            say(f"scenario done at {runner.now_s:.2f} s, mode {runner.bus.latest(T_STATUS).mode}")
         else:
-            if not args.quiet:
-                runner.services.append(StatusPrinter(runner, every_s=5.0))
             runner.run(duration_s=args.duration)
     except HilClosed:
         if steps is not None:
@@ -194,23 +192,8 @@ def _hil(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        for closing in (server, log):
-            if closing is not None:
-                closing.close()
+        if parts is not None:
+            parts.close()
         conn.close()
         say(runner.report())
     return EXIT_OK
-
-
-class _Announcer:
-    """Without a ground-station link nobody drains the commander's announcements: print them."""
-
-    def __init__(self, commander, say) -> None:
-        self.commander, self.say = commander, say
-
-    def __call__(self, now_s: float) -> None:
-        messages = self.commander.messages
-        while messages:
-            self.say(f"[{now_s:7.1f}s] {messages.popleft()}")
-
-

@@ -8,7 +8,7 @@ with the motor commands, as in SIL.
 
 The wall clock (injected) is read only for the link's statistics, the loop's timing (LoopTiming, as SIL
 publishes it) and to notice a silent simulator: after ``timeout_s`` without a step the operator is told
-(STATUSTEXT, and stdout through the server's echo, and so the flight log), and again when it comes back.
+(an announcement on the bus: STATUSTEXT, the console and the flight log), and again when it comes back.
 Round trips and missed steps are reported the same way every ``REPORT_EVERY_S`` of flight.
 """
 
@@ -19,34 +19,20 @@ import time
 from collections import deque
 from collections.abc import Callable
 
-from autopilot.clock import TickStats
-from autopilot.messages import LoopTiming, VehicleTruth
-from autopilot.params import Params
+from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, VehicleTruth
+from autopilot.core.params import Params
+from autopilot.core.topics import T_BATTERY, T_TRUTH
+from autopilot.hil.link import NEW_STEP, REPEAT, HilError, HilLink, percentile
+from autopilot.runtime.assemble import announce
+from autopilot.runtime.loop import Loop
 from autopilot.sim.battery import LipoBattery
-from autopilot.sim.hil_link import NEW_STEP, REPEAT, HilError, HilLink, percentile
-from autopilot.vehicle import T_LOOP_TIMING, T_TRUTH, Vehicle
+from autopilot.sim.sensors import DerivedSensors
+from autopilot.vehicle import Vehicle
 
 
-class LockstepLoop:
-    """``run_for`` and ``run_until`` in simulated time, for a loop that has ``step()``, ``now_s`` and ``dt_s``
-    (what ``scenario.run`` needs besides ``vehicle``, ``params`` and ``services``)."""
+class HilRunner(Loop):
+    """The HIL backend: the simulator drives, one tick per HIL_SENSOR, on the simulator's clock."""
 
-    def run_for(self, seconds: float) -> None:
-        end = self.now_s + seconds - 0.5 * self.dt_s
-        while self.now_s < end:
-            self.step()
-
-    def run_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
-        """Step until ``condition()`` holds (True) or ``timeout_s`` of simulated time pass (False)."""
-        end = self.now_s + timeout_s - 0.5 * self.dt_s
-        while self.now_s < end:
-            if condition():
-                return True
-            self.step()
-        return condition()
-
-
-class HilRunner(LockstepLoop):
     IDLE_POLL_S = 0.001  # the ground-station links are polled this often while the loop waits
     REPORT_EVERY_S = 20.0  # simulated seconds between link reports
     ADVICE_AFTER_S = 2.0  # simulated seconds of flying before telling what the simulator does not send
@@ -55,20 +41,13 @@ class HilRunner(LockstepLoop):
                  origin: tuple[float, float, float] | None = None, timeout_s: float = 1.0,
                  wall_clock: Callable[[], float] = time.perf_counter) -> None:
         """``connection``: a ``HilSocket`` (anything with ``send(*msgs)`` and ``receive(timeout_s)``)."""
-        self.params = params or Params()
-        self.loop_hz = int(self.params["LOOP_HZ"])
-        self.dt_s = 1.0 / self.loop_hz
+        params = params or Params()
         self.connection = connection
-        self.link = HilLink(self.params, seed, origin)
-        self.vehicle = Vehicle(self.params, self.link, self.link)
+        self.link = HilLink(params, seed, origin, derive=DerivedSensors)
+        super().__init__(Vehicle(params, self.link, self.link), params, timer=wall_clock)
         self.battery = LipoBattery()
-        self.services: list[Callable[[float], None]] = []  # every tick (MAVLink, loggers)
-        self.idle: list[Callable[[float], None]] = []  # while waiting for the simulator (MAVLink links)
         self.timeout_s = timeout_s
-        self.ticks = 0
-        self.tick_stats = TickStats(self.dt_s)  # the tick's wall-clock cost: HIL_SENSOR in -> reply out
         self._wall = wall_clock
-        self._arrival_s = math.nan
         self._inbox: deque = deque()
         self._last_step_wall_s = math.nan
         self._silent = False
@@ -91,9 +70,9 @@ class HilRunner(LockstepLoop):
         """The simulator's ground truth (HIL_STATE_QUATERNION), None if it sends none."""
         return self.link.truth
 
-    def say(self, text: str) -> None:
-        """To the operator: STATUSTEXT through the commander's announcements (and stdout by the echo)."""
-        self.vehicle.commander.say(text)
+    def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
+        """To the operator, as an announcement on the bus: STATUSTEXT, the console and the flight log get it."""
+        announce(self, text, severity)
 
     # --- the loop ---
     def wait_for_origin(self, timeout_s: float | None = None) -> tuple[float, float, float]:
@@ -161,27 +140,23 @@ class HilRunner(LockstepLoop):
     def _fly(self) -> None:
         link = self.link
         now = link.time_s
-        arrival = link.arrival_s
         if self._silent:
             self._silent = False
             gap = self._wall() - self._last_step_wall_s
             self.say(f"HIL: simulator back after {gap:.1f} s silent")
-        for service in self.services:
-            service(now)
-        motors = self.vehicle.step(now)
-        self.battery.update(now, motors, link.period_us * 1e-6 if link.period_us else self.dt_s)
+        self.tick(now, start_s=link.arrival_s)  # the tick's cost: HIL_SENSOR in -> reply out
+        self._report(now)
+
+    def after_tick(self, now_s: float, motors) -> None:
+        link = self.link
+        self.battery.update(now_s, motors, link.period_us * 1e-6 if link.period_us else self.dt_s)
+        self.bus.publish(T_BATTERY, self.battery.state())
         self.connection.send(link.reply(self.vehicle.commander.armed))
         sent = self._wall()
         link.replied(sent)
         self._last_step_wall_s = sent
-        bus = self.vehicle.bus
         if link.truth is not None:
-            bus.publish(T_TRUTH, link.truth)
-        self.tick_stats.record(sent - arrival, 0.0)
-        bus.publish(T_LOOP_TIMING, LoopTiming(now, sent - arrival, arrival - self._arrival_s, self.tick_stats.overruns))
-        self._arrival_s = arrival
-        self.ticks += 1
-        self._report(now)
+            self.bus.publish(T_TRUTH, link.truth)
 
     def _check_silence(self, now_wall_s: float) -> None:
         if self._silent or math.isnan(self._last_step_wall_s):
@@ -189,7 +164,8 @@ class HilRunner(LockstepLoop):
         silent_s = now_wall_s - self._last_step_wall_s
         if silent_s >= self.timeout_s:
             self._silent = True
-            self.say(f"HIL: simulator silent for {silent_s:.1f} s (last step at {self.now_s:.3f} s); waiting")
+            self.say(f"HIL: simulator silent for {silent_s:.1f} s (last step at {self.now_s:.3f} s); waiting",
+                     SEVERITY_WARNING)
             for poll in self.idle:  # out now, not at the next step that may never come
                 poll(self.now_s)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import NamedTuple
 
@@ -156,6 +156,36 @@ TABLE: tuple[Param, ...] = (
     _p("NAV_DLL_ACT", I, 0, 0, 3, "", "Data link loss while armed: 0 Disabled, 1 Hold, 2 Return, 3 Land"),
 )
 
+
+
+class Rule(NamedTuple):
+    """A condition on several parameters together: a set of values breaking one would leave a controller or a
+    driver inconsistent, so a change that breaks it is refused and a file that breaks it is not loaded."""
+
+    names: tuple[str, ...]
+    holds: Callable[[Mapping[str, float]], bool]
+    says: str  # the rule, in the words a refusal gives
+
+
+def _whole_multiple(a: float, b: float) -> bool:
+    return b > 0 and a >= b and a % b == 0
+
+
+RULES: tuple[Rule, ...] = (
+    Rule(("MPC_THR_MIN", "MPC_THR_HOVER", "MPC_THR_MAX"),
+         lambda v: v["MPC_THR_MIN"] <= v["MPC_THR_HOVER"] <= v["MPC_THR_MAX"],
+         "needs MPC_THR_MIN <= MPC_THR_HOVER <= MPC_THR_MAX"),
+    Rule(("LOOP_HZ", "POS_LOOP_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"]),
+         "needs LOOP_HZ to be POS_LOOP_HZ times a whole number"),
+    Rule(("LOOP_HZ", "IMU_RATE_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["IMU_RATE_HZ"]),
+         "needs LOOP_HZ to be IMU_RATE_HZ times a whole number"),
+    Rule(("PWM_MAIN_DISARM", "PWM_MAIN_MIN"), lambda v: v["PWM_MAIN_DISARM"] <= v["PWM_MAIN_MIN"],
+         "needs PWM_MAIN_DISARM at most PWM_MAIN_MIN (0: no pulses)"),
+    Rule(("PCA_CH_MOT1", "PCA_CH_MOT2", "PCA_CH_MOT3", "PCA_CH_MOT4"),
+         lambda v: len({v[f"PCA_CH_MOT{i}"] for i in range(1, 5)}) == 4,
+         "needs PCA_CH_MOT1..4 on four different channels"),
+)
+
 BY_NAME: dict[str, Param] = {p.name: p for p in TABLE}
 assert len(BY_NAME) == len(TABLE), "duplicate parameter name"
 assert all(len(p.name) <= 16 for p in TABLE), "MAVLink parameter names are at most 16 characters"
@@ -171,14 +201,20 @@ Listener = Callable[[str, float], None]
 class Params:
     """The live parameter values. ``set`` validates; listeners hear every change; ``path`` persists."""
 
-    def __init__(self, path: str | os.PathLike | None = None, table: Iterable[Param] = TABLE) -> None:
+    def __init__(self, path: str | os.PathLike | None = None, table: Iterable[Param] = TABLE,
+                 rules: Iterable[Rule] = RULES) -> None:
+        """``path``: the state file, read at boot and written on every change. A bad value in it (unreadable line,
+        out of range, breaking a rule) is skipped with a line in ``warnings``: the vehicle boots, on the default."""
         self.table: tuple[Param, ...] = tuple(table)
+        self.rules: tuple[Rule, ...] = tuple(rules)
         self._spec = {p.name: p for p in self.table}
         self._values: dict[str, float] = {p.name: p.default for p in self.table}
         self._listeners: list[Listener] = []
         self.path = Path(path) if path is not None else None
+        # What a state file at boot had wrong; each such value stays at its default (the vehicle always boots).
+        self.warnings: list[str] = []
         if self.path is not None and self.path.exists():
-            self._values.update(self._parse_file(self.path))
+            self._boot_from(self.path)
 
     # --- reading ---
     def __getitem__(self, name: str) -> float:
@@ -220,6 +256,17 @@ class Params:
             raise ParamError(f"{name}: {value:g} is outside {p.min:g}..{p.max:g} {p.unit}".rstrip())
         return value
 
+    def broken_rule(self, values: Mapping[str, float], changed: Iterable[str] | None = None) -> Rule | None:
+        """The first rule that ``values`` (a whole set) break among those naming a ``changed`` parameter (None:
+        every rule); None when they hold. Rules on parameters this store does not have are skipped."""
+        changed = None if changed is None else set(changed)
+        for rule in self.rules:
+            if changed is not None and changed.isdisjoint(rule.names):
+                continue
+            if all(n in values for n in rule.names) and not rule.holds(values):
+                return rule
+        return None
+
     def set(self, name: str, value: float) -> float:
         value = self.validate(name, value)
         self.set_many({name: value})
@@ -231,6 +278,11 @@ class Params:
         changed = {n: v for n, v in checked.items() if self._values[n] != v}
         if not changed:
             return
+        merged = {**self._values, **changed}
+        rule = self.broken_rule(merged, changed)
+        if rule is not None:
+            now = ", ".join(f"{n} {merged[n]:g}" for n in rule.names)
+            raise ParamError(f"{', '.join(changed)}: refused, the set {rule.says} (would be {now})")
         if self.path is not None:
             # Persist first: if the disk refuses, memory (and so the controllers) keep the old values.
             self._write(self.path, {**self._values, **changed})
@@ -258,22 +310,46 @@ class Params:
         """Import a QGroundControl .params file: every line checked first, then all applied at once."""
         self.set_many(self._parse_file(Path(path)))
 
+    def _boot_from(self, path: Path) -> None:
+        """Each good value of the file in turn; a value the rules refuse, given those before it, is left out."""
+        try:
+            lines = self._parse_lines(path, self.warnings)
+        except (OSError, UnicodeDecodeError) as e:
+            self.warnings.append(f"{path}: cannot read it ({e}); every parameter at its default")
+            return
+        for lineno, (name, value) in lines.items():
+            candidate = {**self._values, name: value}
+            rule = self.broken_rule(candidate, (name,))
+            if rule is not None:
+                self.warnings.append(f"{path}:{lineno}: {name} {value:g} not loaded: the set {rule.says}; "
+                                     f"{name} stays {self._values[name]:g}")
+                continue
+            self._values[name] = value
+
     def _parse_file(self, path: Path) -> dict[str, float]:
-        values: dict[str, float] = {}
+        """Strict: the first bad line raises ParamError naming it."""
+        return dict(self._parse_lines(path, None).values())
+
+    def _parse_lines(self, path: Path, problems: list[str] | None) -> dict[int, tuple[str, float]]:
+        """line number -> (name, value) of every good line. With ``problems`` (boot), a bad line is reported there
+        and skipped; without, it raises."""
+        values: dict[int, tuple[str, float]] = {}
         for lineno, raw in enumerate(path.read_text().splitlines(), start=1):
             line = raw.strip()
             if not line or line.startswith("#"):
                 continue
             fields = line.split("\t") if "\t" in line else line.split()
-            if len(fields) != 5:
-                raise ParamError(f"{path}:{lineno}: expected 5 fields (sysid compid name value type)")
-            name, value = fields[2], fields[3]
-            if name not in self._spec:
-                continue  # a parameter of another firmware: not ours to set
             try:
-                values[name] = self.validate(name, value)
+                if len(fields) != 5:
+                    raise ParamError("expected 5 fields (sysid compid name value type)")
+                name, value = fields[2], fields[3]
+                if name not in self._spec:
+                    continue  # a parameter of another firmware: not ours to set
+                values[lineno] = (name, self.validate(name, value))
             except ParamError as e:
-                raise ParamError(f"{path}:{lineno}: {e}") from None
+                if problems is None:
+                    raise ParamError(f"{path}:{lineno}: {e}") from None
+                problems.append(f"{path}:{lineno}: {e}; not loaded")
         return values
 
 

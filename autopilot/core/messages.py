@@ -12,7 +12,22 @@ A NaN in a setpoint field means "do not control this axis" (PX4's TrajectorySetp
 
 from __future__ import annotations
 
+import enum
 from typing import NamedTuple
+
+
+class FlightMode(enum.Enum):
+    ACRO = "ACRO"  # the paper's rate stabilisation
+    STABILIZED = "STABILIZED"  # the paper's angle stabilisation
+    ALTITUDE = "ALTITUDE"  # angle stabilisation + altitude hold
+    POSITION = "POSITION"  # sticks move a held position (PX4 POSCTL)
+    HOLD = "HOLD"  # the paper's position hold: hold a point (PX4 AUTO.LOITER)
+    OFFBOARD = "OFFBOARD"  # external setpoints (guided)
+    TAKEOFF = "TAKEOFF"
+    LAND = "LAND"
+    RTL = "RTL"
+    MISSION = "MISSION"  # the paper's trajectory mode
+
 
 NAN = float("nan")
 
@@ -223,15 +238,101 @@ class ManualControl(NamedTuple):
 
 
 class VehicleStatus(NamedTuple):
-    """What the commander decided: the mode actually flown, arming, landing."""
+    """What the commander decided: the mode actually flown, arming, landing, home.
+
+    Published whenever any field but the timestamp changes (at once after a request) and at least at the
+    position-loop rate, so the latest on the bus is always the commander's present state."""
 
     timestamp_s: float
-    mode: str  # a FlightMode name, e.g. "POSITION"
+    mode: str  # a FlightMode name, e.g. "POSITION": the mode flown now
     armed: bool
     landed: bool
     altitude_hold: bool  # the paper's altitude hold switched on in acro/stabilized
-    prearm_ok: bool
+    prearm_ok: bool  # True while armed (the question is moot then)
     prearm_reason: str  # why arming would be refused now, "" when it would not
+    # The mode last chosen by a request or an automatic hand-over; a failsafe leaves it behind, so it differs
+    # from ``mode`` while one is in force (MAVLink CURRENT_MODE.intended_custom_mode). "" if unknown.
+    intended_mode: str = ""
+    home_x_m: float = NAN  # home in local NED; NaN until arming (or a request) sets it
+    home_y_m: float = NAN
+    home_z_m: float = NAN
+    requires_position: bool = False  # the mode flown needs a horizontal position (its position loop runs)
+    requires_altitude: bool = False  # the mode flown needs an altitude estimate (its altitude loop runs)
+    rates_only: bool = False  # offboard flying body-rate setpoints: no attitude loop runs
+
+
+class EstimatorStatus(NamedTuple):
+    """What the estimators say of themselves: the gyro calibration and the attitude filter.
+
+    Published whenever a field but the timestamp changes (at once after a calibration request)."""
+
+    timestamp_s: float
+    gyro_calibrated: bool  # the gyro calibration has a result (False while one runs, at start-up or asked)
+    gyro_cal_restarts: int  # still windows spoilt by motion so far (a count that only grows)
+    gyro_bias_x_rad_s: float  # the bias subtracted from the gyro now, body FRD (zero before the first result)
+    gyro_bias_y_rad_s: float
+    gyro_bias_z_rad_s: float
+    attitude_initialised: bool  # the attitude filter has converged from its start
+    reason: str  # why the attitude is not usable yet, "" when it is (the pre-arm check's words)
+
+    @property
+    def attitude_ok(self) -> bool:
+        return self.gyro_calibrated and self.attitude_initialised
+
+
+class MissionProgress(NamedTuple):
+    """Where the mission mode is in its mission (PX4's mission_result), whether or not it is being flown.
+
+    Published whenever a field but the timestamp changes (at once after a mission request)."""
+
+    timestamp_s: float
+    current_seq: int  # the item flown or to be flown next; -1 before any
+    count: int  # items in the mission
+    finished: bool  # the last item is done
+
+
+class MissionItemReached(NamedTuple):
+    """One mission item reached (MAVLink MISSION_ITEM_REACHED): one message per item, as it happens."""
+
+    timestamp_s: float
+    seq: int
+
+
+class BatteryState(NamedTuple):
+    """What a battery source reports. SI units; ``remaining`` is 0..1."""
+
+    timestamp_s: float
+    voltage_v: float  # at the terminals, under the present load
+    current_a: float  # drawn, positive discharging
+    consumed_mah: float
+    remaining: float
+    cells: int
+    capacity_mah: float
+
+
+class Announcement(NamedTuple):
+    """A line for the operator (STATUSTEXT, the console, the flight log): the commander's mode changes,
+    refusals and failsafes, and what the edges (MAVLink, the loop) have to say."""
+
+    timestamp_s: float
+    text: str
+    severity: int  # MAVLink's MAV_SEVERITY numbering: SEVERITY_* below
+
+
+# MAV_SEVERITY's numbers (syslog's), so the MAVLink edge passes them through unchanged.
+SEVERITY_EMERGENCY, SEVERITY_ALERT, SEVERITY_CRITICAL, SEVERITY_ERROR = 0, 1, 2, 3
+SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO, SEVERITY_DEBUG = 4, 5, 6, 7
+
+# As PX4 logs them: failsafes and failed pre-flight checks are critical (QGroundControl speaks them aloud).
+_SEVERITY_BY_PREFIX = (("Failsafe", SEVERITY_CRITICAL), ("Preflight Fail", SEVERITY_CRITICAL))
+
+
+def severity_of(text: str) -> int:
+    """The severity of a commander announcement, from its words (the commander says only the text)."""
+    for prefix, severity in _SEVERITY_BY_PREFIX:
+        if text.startswith(prefix):
+            return severity
+    return SEVERITY_INFO
 
 
 # --- the loop ----------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ The spins are the mixer's (``autopilot.control.mixer``: FL and RR clockwise), wh
 
 from __future__ import annotations
 
-from autopilot.messages import MotorOutputs
+from autopilot.core.messages import MotorOutputs
 
 # PX4 quad-X index -> (position, spin seen from above, MotorOutputs field).
 PX4_QUAD_X = (

@@ -26,7 +26,7 @@ local NED, body FRD) and each ``decode_*`` does the reverse. What the wire carri
   position as HIL_GPS, velocity cm/s NED, airspeeds cm/s, acceleration in mG (the spec's unit; PX4's
   simulators fill it with mm/s^2, a factor g apart; nothing here flies on it).
 - HIL_ACTUATOR_CONTROLS (autopilot -> simulator, one per HIL_SENSOR): ``controls[0..3]`` the motors 0..1
-  in PX4's quad-X order (``autopilot.motor_order``), ``mode`` with MAV_MODE_FLAG_SAFETY_ARMED when armed,
+  in PX4's quad-X order (``autopilot.core.motor_order``), ``mode`` with MAV_MODE_FLAG_SAFETY_ARMED when armed,
   ``flags`` HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP, ``time_usec`` the HIL_SENSOR time it answers.
 
 Timestamps: a HIL_GPS or HIL_STATE_QUATERNION ``time_usec`` far from the step being flown (a simulator
@@ -39,12 +39,10 @@ import math
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.estimation.madgwick import euler_from_quaternion
-from autopilot.mavlink import frames
-from autopilot.mavlink.frames import GeoOrigin
-from autopilot.messages import NAN, BaroSample, ImuSample, MagSample, MotorOutputs, PositionFix, VehicleTruth
-from autopilot.motor_order import from_px4_quad_x, to_px4_quad_x
-from autopilot.sim.sensors import isa_altitude_m
+from autopilot.core import units
+from autopilot.core.frames import GeoOrigin, euler_from_quaternion, isa_altitude_m
+from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, MotorOutputs, PositionFix, VehicleTruth
+from autopilot.core.motor_order import from_px4_quad_x, to_px4_quad_x
 
 M = mavlink
 G_M_S2 = 9.80665  # one g: the spec's mG unit
@@ -146,8 +144,8 @@ def encode_gps(fix: PositionFix, origin: GeoOrigin, gps_id: int = 0):
     vn, ve, vd = fix.vx_m_s, fix.vy_m_s, fix.vz_m_s
     if math.isfinite(vn + ve + vd):
         speed = math.hypot(vn, ve)
-        vel, cog = _uint16(speed * 100.0), frames.heading_cdeg(math.atan2(ve, vn))
-        vn_cm, ve_cm, vd_cm = frames.cm_s(vn), frames.cm_s(ve), frames.cm_s(vd)
+        vel, cog = _uint16(speed * 100.0), units.heading_cdeg(math.atan2(ve, vn))
+        vn_cm, ve_cm, vd_cm = units.cm_s(vn), units.cm_s(ve), units.cm_s(vd)
     else:
         vel = cog = UINT16_MAX
         vn_cm = ve_cm = vd_cm = 0
@@ -231,8 +229,8 @@ def encode_state(truth: VehicleTruth, origin: GeoOrigin, wind_ned_m_s: tuple[flo
     mg = 1000.0 / G_M_S2
     return M.MAVLink_hil_state_quaternion_message(
         usec(truth.timestamp_s), [truth.qw, truth.qx, truth.qy, truth.qz], truth.p_rad_s, truth.q_rad_s,
-        truth.r_rad_s, lat, lon, alt_mm, frames.cm_s(truth.vx_m_s), frames.cm_s(truth.vy_m_s),
-        frames.cm_s(truth.vz_m_s), airspeed, airspeed, _int16(truth.ax_m_s2 * mg), _int16(truth.ay_m_s2 * mg),
+        truth.r_rad_s, lat, lon, alt_mm, units.cm_s(truth.vx_m_s), units.cm_s(truth.vy_m_s),
+        units.cm_s(truth.vz_m_s), airspeed, airspeed, _int16(truth.ax_m_s2 * mg), _int16(truth.ay_m_s2 * mg),
         _int16(truth.az_m_s2 * mg))
 
 

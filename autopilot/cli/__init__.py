@@ -1,0 +1,1 @@
+"""``autopilot``: one module per command; ``autopilot.cli.main`` builds the parser."""

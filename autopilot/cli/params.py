@@ -1,0 +1,20 @@
+"""``autopilot params``: print the parameter table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from autopilot.cli.common import DEFAULT_STATE_DIR, EXIT_OK, load_params
+
+
+def register(sub) -> None:
+    params = sub.add_parser("params", help="print the parameter table")
+    params.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR)
+    params.set_defaults(func=cmd_params)
+
+
+def cmd_params(args) -> int:
+    p = load_params(args.state_dir)
+    for spec in p.table:
+        print(f"{spec.name:16} {p[spec.name]!s:>10} {spec.unit:10} [{spec.min:g}..{spec.max:g}]  {spec.doc}")
+    return EXIT_OK

@@ -1,0 +1,67 @@
+"""``autopilot sil``: the simulated quadrotor (JSBSim, lockstep), paced for a ground station or headless."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from autopilot.cli.common import EXIT_OK, add_gcs_options, ground_station_urls, load_params, speed_arg, vector3_arg
+from autopilot.core.topics import T_STATUS
+from autopilot.runtime.assemble import assemble
+
+
+def register(sub) -> None:
+    sil = sub.add_parser("sil", help="fly the simulated quadrotor (JSBSim, lockstep)")
+    sil.add_argument("--speed", type=speed_arg, default=1.0, help="times real time, or 'max' (default 1)")
+    sil.add_argument("--scenario", type=Path, help="fly this scenario file headless, then exit")
+    sil.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    sil.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    sil.add_argument("--profile", choices=("mocap", "gps"), default="mocap", help="position sensor")
+    sil.add_argument("--wind", type=vector3_arg, default=(0.0, 0.0, 0.0), help="steady wind N,E,D m/s")
+    add_gcs_options(sil)
+    sil.set_defaults(func=cmd_sil)
+
+
+def cmd_sil(args) -> int:
+    from autopilot.runtime import scenario
+    from autopilot.runtime.sil import Sil
+
+    steps = scenario.load(args.scenario) if args.scenario else None
+    params = load_params(args.state_dir, stderr=args.quiet)
+    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind)
+    say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+    urls = ground_station_urls(args, headless=steps is not None)
+    # A status line every 5 s only when flying free: a scenario prints its own progress.
+    parts = assemble(sil, urls=urls, origin=sil.origin, state_dir=args.state_dir, say=None if args.quiet else say,
+                     report_every_s=None if steps is not None else 5.0)
+    if urls:
+        say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")
+    try:
+        return _fly(sil, args, steps, say)
+    finally:
+        parts.close()
+
+
+def _fly(sil, args, steps, say) -> int:
+    from autopilot.runtime import scenario
+
+    if steps is not None:
+        scenario.run(sil, steps, str(args.scenario), log=say)
+        t = sil.truth
+        say(f"scenario done at {sil.now_s:.2f} s: position N {t.x_m:.2f} E {t.y_m:.2f} D {t.z_m:.2f} m, "
+            f"mode {sil.bus.latest(T_STATUS).mode}")
+        return EXIT_OK
+    say(f"simulated quadrotor running at {'max' if math.isinf(args.speed) else args.speed} x real time; Ctrl-C stops")
+    try:
+        if math.isinf(args.speed) and args.duration is not None:
+            sil.run_for(args.duration)
+        elif math.isinf(args.speed):
+            while True:
+                sil.step()
+        else:
+            sil.run_paced(args.duration, args.speed)
+    except KeyboardInterrupt:
+        pass
+    return EXIT_OK
+
+

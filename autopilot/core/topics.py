@@ -1,0 +1,54 @@
+"""The bus's vocabulary: topic names, and the two interfaces a vehicle's edges implement.
+
+Each topic carries one message type of ``autopilot.core.messages`` (named beside it); the latest value of each
+is on the bus (``Bus.latest``) and every publish reaches the subscribers. A ``SensorSource`` (JSBSim's sensor
+models in SIL, the HIL link, the MPU-6050 driver) yields ``Readings``; a ``MotorSink`` takes ``MotorOutputs``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol
+
+from autopilot.core.messages import BaroSample, ImuSample, MagSample, MotorOutputs, PositionFix
+
+# Topic names: the bus's whole vocabulary.
+T_IMU = "sensor_imu"
+T_MAG = "sensor_mag"
+T_BARO = "sensor_baro"
+T_POSITION_FIX = "sensor_position"  # a mocap or GPS fix, as it arrived (delayed)
+T_ATTITUDE = "vehicle_attitude"
+T_LOCAL_POSITION = "vehicle_local_position"
+T_STATUS = "vehicle_status"
+T_TRAJECTORY_SP = "trajectory_setpoint"
+T_ATTITUDE_SP = "vehicle_attitude_setpoint"
+T_RATE_SP = "vehicle_rates_setpoint"
+T_TORQUE_SP = "vehicle_torque_setpoint"
+T_MOTORS = "actuator_motors"
+T_MANUAL = "manual_control_setpoint"
+T_LOOP_TIMING = "loop_timing"  # LoopTiming, published by whoever owns the loop (Sil, HIL, hardware)
+T_TRUTH = "sim_truth"  # VehicleTruth: the simulator's ground truth (SIL, HIL), for logs and plots
+T_BATTERY = "battery_status"  # BatteryState, published by whoever has a battery (the simulated LiPo in SIL, HIL)
+T_ANNOUNCEMENT = "announcement"  # Announcement: every line for the operator, whoever said it
+T_ESTIMATOR_STATUS = "estimator_status"  # EstimatorStatus: gyro calibration, attitude filter
+T_MISSION_PROGRESS = "mission_progress"  # MissionProgress: current item, count, finished
+T_MISSION_ITEM_REACHED = "mission_item_reached"  # MissionItemReached: one per item reached
+# The mission the mission mode flies, as set: an ``autopilot.navigation.mission.Mission`` (immutable, its items
+# in local NED), published each time it is set. Not a timestamped message: the flight log writes its items.
+T_MISSION_PLAN = "mission_plan"
+
+
+class Readings(NamedTuple):
+    """One tick's new samples from the sensor source; None where nothing new arrived."""
+
+    imu: ImuSample | None
+    mag: MagSample | None
+    baro: BaroSample | None
+    position: PositionFix | None
+
+
+class SensorSource(Protocol):
+    def read(self, now_s: float) -> Readings: ...
+
+
+class MotorSink(Protocol):
+    def write(self, motors: MotorOutputs) -> None: ...

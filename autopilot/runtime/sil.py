@@ -1,0 +1,112 @@
+"""Lockstep software-in-the-loop: JSBSim, the sensor models and the flight stack in one process.
+
+One tick: the sensors sample the simulator's state at time t, the vehicle computes its motor
+commands, JSBSim integrates them to t + 1/LOOP_HZ, the simulated clock follows. Nothing waits on
+the wall clock unless pacing is asked for, so a run is as fast as the CPU allows and, for a given
+seed, bit-identical every time.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from autopilot.core.clock import SimClock
+from autopilot.core.messages import MotorOutputs, VehicleTruth
+from autopilot.core.params import Params
+from autopilot.core.topics import T_BATTERY, T_TRUTH, Readings
+from autopilot.runtime.loop import Loop
+from autopilot.sim.battery import LipoBattery
+from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
+from autopilot.sim.sensors import SensorSuite
+from autopilot.sim.world import build_world
+from autopilot.vehicle import Vehicle
+
+
+class SimSensors:
+    """The vehicle's sensor source in SIL: the sensor models read the simulator's current state."""
+
+    def __init__(self, sim: JSBSimQuad, suite: SensorSuite) -> None:
+        self.sim = sim
+        self.suite = suite
+        self.truth: VehicleTruth = sim.truth()
+
+    def read(self, now_s: float) -> Readings:
+        return Readings(*self.suite.sample(self.truth))
+
+
+class SimMotors:
+    """The vehicle's motor sink in SIL: holds the commands for the next physics step."""
+
+    def __init__(self) -> None:
+        self.motors = MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def write(self, motors: MotorOutputs) -> None:
+        self.motors = motors
+
+
+class Sil(Loop):
+    """The SIL backend: one tick is the vehicle's, then JSBSim integrates its motor commands over the tick."""
+
+    IDLE_POLL_S = 0.0005
+
+    def __init__(
+        self,
+        params: Params | None = None,
+        seed: int = 0,
+        position_profile: str = "mocap",
+        wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        physics_hz: int = 1000,
+        origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
+        ideal_sensors: bool = False,
+    ) -> None:
+        params = params or Params()
+        loop_hz = int(params["LOOP_HZ"])
+        self.origin = origin
+        self.clock = SimClock()
+        self.sim, self.suite = build_world(loop_hz, seed, position_profile, wind_ned_m_s, physics_hz, origin,
+                                           ideal_sensors)
+        self.sensors = SimSensors(self.sim, self.suite)
+        self.motors = SimMotors()
+        super().__init__(Vehicle(params, self.sensors, self.motors), params)
+        self.battery = LipoBattery()  # drained by the motor commands; published for the MAVLink server
+
+    @property
+    def now_s(self) -> float:
+        return self.clock.now()
+
+    @property
+    def truth(self) -> VehicleTruth:
+        return self.sensors.truth
+
+    def step(self) -> VehicleTruth:
+        self.tick(self.clock.now())
+        return self.sensors.truth
+
+    def after_tick(self, now_s: float, motors: MotorOutputs) -> None:
+        self.battery.update(now_s, motors, self.dt_s)
+        self.bus.publish(T_BATTERY, self.battery.state())
+        self.sensors.truth = truth = self.sim.step(motors, self.dt_s)
+        self.bus.publish(T_TRUTH, truth)
+        self.clock.advance(self.dt_s)
+
+    def run_paced(
+        self,
+        seconds: float | None = None,
+        speed: float = 1.0,
+        stop: Callable[[], bool] = lambda: False,
+        wall_clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        """Step in time with the wall clock at ``speed`` times real time (for a ground station watching).
+
+        While it waits for the next tick it keeps calling the ``idle`` callbacks (the MAVLink links), so a
+        ground station's request is answered within about a millisecond, not at the next tick.
+        """
+        start_wall, start_sim = wall_clock(), self.now_s
+        while not stop() and (seconds is None or self.now_s - start_sim < seconds):
+            self.step()
+            while (ahead := (self.now_s - start_sim) / speed - (wall_clock() - start_wall)) > 0:
+                for poll in self.idle:
+                    poll(self.now_s)
+                sleep(min(ahead, self.IDLE_POLL_S) if self.idle else ahead)

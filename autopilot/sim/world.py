@@ -1,0 +1,25 @@
+"""The simulated world as SIL and the HIL simulator both fly it: JSBSim and the sensor models."""
+
+from __future__ import annotations
+
+from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
+from autopilot.sim.sensors import MAG_SIL, MPU6050_CALIBRATED, SensorSuite
+
+
+def build_world(
+    loop_hz: int,
+    seed: int = 0,
+    position_profile: str = "mocap",
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    physics_hz: int = 1000,
+    origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
+    ideal_sensors: bool = False,
+) -> tuple[JSBSimQuad, SensorSuite]:
+    """JSBSim and the sensor models as SIL flies them, stepped at ``loop_hz``: the HIL simulator
+    (``autopilot.sim.hil_simulator``) builds the same world, so both fly the same vehicle and sensors."""
+    if physics_hz % loop_hz:
+        raise ValueError(f"physics rate {physics_hz} Hz must be a multiple of LOOP_HZ {loop_hz} Hz")
+    sim = JSBSimQuad(physics_hz=physics_hz, origin=origin, wind_ned_m_s=wind_ned_m_s)
+    suite = SensorSuite(seed, imu_hz=loop_hz, position_profile=position_profile, origin_alt_m=origin[2],
+                        imu=MPU6050_CALIBRATED, mag=MAG_SIL, ideal=ideal_sensors)
+    return sim, suite

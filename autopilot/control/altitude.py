@@ -19,9 +19,10 @@ from __future__ import annotations
 import math
 
 from autopilot.control.pid import PID, clamp
+from autopilot.core.frames import GRAVITY_M_S2
 
 NAN = math.nan
-G = 9.80665  # m/s^2
+G = GRAVITY_M_S2
 
 
 class AltitudeController:

@@ -31,7 +31,8 @@ import math
 import random
 from typing import NamedTuple
 
-GRAVITY_M_S2 = 9.80665
+from autopilot.core.frames import GRAVITY_M_S2
+
 BLOCK_MAX = 32  # smbus2 / SMBus block transfers carry at most 32 bytes
 
 

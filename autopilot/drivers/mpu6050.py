@@ -31,10 +31,9 @@ import struct
 import time
 from collections.abc import Callable
 
+from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import ImuSample
 from autopilot.drivers.i2c import I2cDevice
-
-GRAVITY_M_S2 = 9.80665  # the chip's "g"
 
 WHO_AM_I, WHO_AM_I_VALUE = 0x75, 0x68
 PWR_MGMT_1, SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG = 0x6B, 0x19, 0x1A, 0x1B, 0x1C

@@ -39,9 +39,10 @@ from bisect import bisect_right
 from collections import deque
 from math import sqrt
 
+from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import BaroSample, LocalPosition, PositionFix
 
-G = 9.81
+G = GRAVITY_M_S2
 _INF = float("inf")
 # Initial variances: position unknown, vehicle about still, bias up to an uncalibrated MPU-6050's.
 _P0 = (1e4, 1.0, 0.3**2)

@@ -40,12 +40,12 @@ import math
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core import units
-from autopilot.core.frames import GeoOrigin, euler_from_quaternion, isa_altitude_m
+from autopilot.core.frames import GRAVITY_M_S2, GeoOrigin, euler_from_quaternion, isa_altitude_m
 from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, MotorOutputs, PositionFix, VehicleTruth
 from autopilot.core.motor_order import from_px4_quad_x, to_px4_quad_x
 
 M = mavlink
-G_M_S2 = 9.80665  # one g: the spec's mG unit
+G_M_S2 = GRAVITY_M_S2  # one g: the spec's mG unit
 PA_PER_HPA = 100.0
 UINT8_MAX = 255
 UINT16_MAX = 65535

@@ -19,7 +19,7 @@ import math
 
 import jsbsim
 
-from autopilot.core.frames import GeoOrigin
+from autopilot.core.frames import GRAVITY_M_S2, GeoOrigin
 from autopilot.core.messages import MotorOutputs, VehicleTruth
 from jsbsim_models import MODEL_DIR
 
@@ -56,7 +56,7 @@ class JSBSimQuad:
     TIME_CONSTANT_UP_S = 0.0125
     TIME_CONSTANT_DOWN_S = 0.025
     ROTOR_DRAG_COEFFICIENT = 8.06428e-05  # N per (m/s) of in-plane airspeed per (rad/s) of rotor speed
-    GRAVITY = 9.80665  # m/s^2; JSBSim's WGS-84 gravity at the PX4 origin is within 0.01 % of it
+    GRAVITY = GRAVITY_M_S2  # JSBSim's WGS-84 gravity at the PX4 origin is within 0.01 % of it
     MAX_ROTOR_THRUST_N = MOTOR_CONSTANT * MAX_ROTOR_SPEED**2  # 6.00 N
     MAX_THRUST_N = 4.0 * MAX_ROTOR_THRUST_N  # 24.0 N, all four rotors
     HOVER_THRUST_FRACTION = MASS_KG * GRAVITY / MAX_THRUST_N  # 0.613 of MAX_THRUST_N

@@ -70,6 +70,10 @@ OFFBOARD_LOSS_ACTIONS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.ST
 _STICK_FALLBACKS = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED)
 # NAV_DLL_ACT, PX4's numbering (PX4's 5 Terminate and 6 Lockdown are not offered): what a GCS link loss does.
 DATA_LINK_LOSS_ACTIONS = (None, FlightMode.HOLD, FlightMode.RTL, FlightMode.LAND)
+# Modes a pilot flies on the sticks: a lost estimate hands them down to a stick mode that needs less, not to Land.
+_STICK_MODES = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED, FlightMode.ACRO)
+# Battery levels, worst first: (parameter, name in the announcement).
+BATTERY_LEVELS = (("BAT_EMERGEN_THR", "emergency"), ("BAT_CRIT_THR", "critical"), ("BAT_LOW_THR", "low"))
 _NO_HOME = (NAN, NAN, NAN)
 
 
@@ -88,6 +92,18 @@ def _request(method):
                 self.on_change()
 
     return request
+
+
+def _asks_descent(out: ModeOutput | None, position, z_vel_max_m_s: float) -> bool:
+    """Does the demand go down, as PX4's land detector reads "in descend": a descent faster than 1.1
+    LNDMC_Z_VEL_MAX, or an altitude setpoint more than DESCENT_LEAD_M below the vehicle."""
+    traj = out.trajectory if out is not None else None
+    if traj is None:
+        return False
+    return traj.vz_m_s > 1.1 * z_vel_max_m_s or traj.z_m - position.z_m > DESCENT_LEAD_M
+
+
+DESCENT_LEAD_M = 0.3
 
 
 class Commander:
@@ -109,7 +125,9 @@ class Commander:
         self.home: tuple[float, float, float] | None = None
         self._home_is_set = False  # by set_home: arming then keeps it, as PX4 keeps a manual home
         self.health_source: Callable[[], Health] = Health  # the vehicle's estimators report here
-        self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"])
+        self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"],
+                                          math.radians(params["LNDMC_ROT_MAX"]))
+        self._tilted_since_s = NAN  # roll or pitch beyond FD_FAIL_R / FD_FAIL_P since then (NaN: not now)
         # Announcements for the operator: to ``announce(text)`` when set (the vehicle publishes them on the bus
         # at once), else kept here for whoever reads them; bounded if nobody does.
         self.messages: deque[str] = deque(maxlen=100)
@@ -123,6 +141,9 @@ class Commander:
         self._took_off = False
         self._gcs_lost = False  # the link is lost now (announced)
         self._gcs_loss_acted = False  # this loss already moved the mode once; a pilot may switch back
+        self._descent_demanded = False  # last tick's demand went down (PX4's land detector "in descend")
+        self.battery_remaining = NAN  # 0..1, from the battery monitor (NaN: no battery known)
+        self._battery_level = ""  # the worst level announced so far ("" none); a failsafe acts once per level
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -143,6 +164,10 @@ class Commander:
         return VehicleStatus(now_s, mode.name.value, self.armed, self.landed, alt_hold, check.ok, check.reason,
                              self.intended.value, home_x, home_y, home_z, bool(mode.requires_position),
                              bool(mode.requires_altitude), rates_only)
+
+    def set_battery(self, remaining: float) -> None:
+        """The battery's charge, 0..1 (the vehicle passes on what the battery monitor publishes)."""
+        self.battery_remaining = remaining
 
     def set_manual(self, manual) -> None:
         """New stick input: counts at once for requests made before the next tick."""
@@ -312,8 +337,15 @@ class Commander:
         ``thrust`` is the collective thrust the cascade commanded last tick (the land detector's clue).
         """
         speed = math.hypot(position.vx_m_s, position.vy_m_s)
+        # Without an altitude estimate the vertical speed is the accelerometer's integral only, which a touchdown's
+        # jolt may not reach: the detector then goes by thrust and stillness alone (a blind descent ends so).
+        vz = position.vz_m_s if position.z_valid else 0.0
+        if not position.z_valid and abs(attitude.rollspeed_rad_s) + abs(attitude.pitchspeed_rad_s) > 0.3:
+            vz = math.inf  # tumbling or manoeuvring: not resting on the ground, whatever the thrust says
+        rotation = math.sqrt(attitude.rollspeed_rad_s ** 2 + attitude.pitchspeed_rad_s ** 2
+                             + attitude.yawspeed_rad_s ** 2)
         self.landed = landed = self.land_detector.update(
-            now_s, self.armed, thrust, self.p["MPC_THR_HOVER"], position.vz_m_s, speed
+            now_s, self.armed, thrust, self.p["MPC_THR_HOVER"], vz, speed, self._descent_demanded, rotation
         )
         home = self.home if self.home is not None else (position.x_m, position.y_m, position.z_m)
         self._inputs = inputs = ModeInputs(now_s, attitude, position, manual, home, landed)
@@ -323,6 +355,7 @@ class Commander:
         if not self.armed:
             return None
         self._auto_disarm(now_s)
+        self._attitude_failure(now_s, attitude)
         if not self.armed:
             return None
         self._failsafes(inputs)
@@ -333,7 +366,9 @@ class Commander:
                 # The next mode carries on from the point the finished one aimed at, not from where the
                 # vehicle was when it was declared done (take-off: REACHED_M short; RTL: still moving).
                 self.mode.set_target(*finished.handover)  # type: ignore[attr-defined]
-        return self.mode.run(inputs, dt_s)
+        out = self.mode.run(inputs, dt_s)
+        self._descent_demanded = _asks_descent(out, position, self.p["LNDMC_Z_VEL_MAX"])
+        return out
 
     # --- internals ---
     def _can_enter(self, mode: Mode, inputs: ModeInputs) -> Result:
@@ -373,18 +408,78 @@ class Commander:
                 self._disarm("Disarmed: no takeoff")
 
     def _failsafes(self, inputs: ModeInputs) -> None:
-        m = self.mode
-        if m.requires_position and not inputs.position.xy_valid:
-            self.say("Failsafe: position lost, landing")
-            self._switch(self.modes[FlightMode.LAND], intended=False)
-        elif m.requires_manual and not self.manual_fresh(inputs) and not self.landed:
-            fallback = FlightMode.HOLD if inputs.position.xy_valid else FlightMode.LAND
-            self.say(f"Failsafe: stick input lost, {fallback.value}")
-            self._switch(self.modes[fallback], intended=False)
+        """PX4's failsafes, checked every tick against what the mode flown needs now (its declared needs follow
+        its setpoint: an offboard velocity needs the position, an attitude with its own thrust nothing), first
+        one that fires wins, each says why (STATUSTEXT, the flight log). Land, with no estimate left, descends
+        blind."""
+        m, pos = self.mode, inputs.position
+        sticks = self.manual_fresh(inputs)
+        if m.requires_altitude and not pos.z_valid:
+            # COM_POSCTL_NAVL's idea one level down: a pilot on live sticks keeps flying on the throttle.
+            fallback = FlightMode.STABILIZED if m.name in _STICK_MODES and sticks else FlightMode.LAND
+            self._failsafe(f"Failsafe: altitude lost, {fallback.value}", fallback)
+        elif m.requires_position and not pos.xy_valid:
+            stick_fallback = m.name in _STICK_MODES and sticks and int(self.p["COM_POSCTL_NAVL"]) == 0
+            if stick_fallback:
+                self._failsafe("Failsafe: position lost, ALTITUDE", FlightMode.ALTITUDE)
+            else:
+                self._failsafe("Failsafe: position lost, landing", FlightMode.LAND)
+        elif m.requires_manual and not sticks and not self.landed:
+            fallback = FlightMode.HOLD if pos.xy_valid else FlightMode.LAND
+            self._failsafe(f"Failsafe: stick input lost, {fallback.value}", fallback)
         elif m.name is FlightMode.OFFBOARD and not self.offboard_fresh(inputs.now_s):
             fallback = self._offboard_fallback(inputs)
-            self.say(f"Failsafe: offboard setpoints lost, {fallback.value}")
-            self._switch(self.modes[fallback], intended=False)
+            self._failsafe(f"Failsafe: offboard setpoints lost, {fallback.value}", fallback)
+        else:
+            self._battery_failsafe(inputs)
+
+    def _attitude_failure(self, now_s: float, attitude) -> None:
+        """PX4's failure detector: roll beyond FD_FAIL_R for FD_FAIL_R_TTRI, or pitch beyond FD_FAIL_P for
+        FD_FAIL_P_TTRI, is a vehicle out of control (a motor gone, a prop off): the motors are cut, so it comes
+        down where it is instead of flying off or thrashing on the ground. Not on the ground before a take-off, nor
+        in ACRO, where a pilot's flip is no failure."""
+        p = self.p
+        roll_lim, pitch_lim = math.radians(p["FD_FAIL_R"]), math.radians(p["FD_FAIL_P"])
+        roll_out = roll_lim > 0.0 and abs(attitude.roll_rad) > roll_lim
+        pitch_out = pitch_lim > 0.0 and abs(attitude.pitch_rad) > pitch_lim
+        if not (roll_out or pitch_out) or (self.landed and not self._took_off) or self.mode.name is FlightMode.ACRO:
+            self._tilted_since_s = NAN
+            return
+        if math.isnan(self._tilted_since_s):
+            self._tilted_since_s = now_s
+        trigger = min(p["FD_FAIL_R_TTRI"] if roll_out else math.inf, p["FD_FAIL_P_TTRI"] if pitch_out else math.inf)
+        if now_s - self._tilted_since_s >= trigger:
+            self._tilted_since_s = NAN
+            what = "roll" if roll_out else "pitch"
+            self._disarm(f"Failsafe: attitude failure ({what} {math.degrees(abs(getattr(attitude, what + '_rad'))):.0f}"
+                         f" deg), motors cut")
+
+    def _failsafe(self, why: str, fallback: FlightMode) -> None:
+        self.say(why)
+        self._switch(self.modes[fallback], intended=False)
+
+    def _battery_failsafe(self, inputs: ModeInputs) -> None:
+        """BAT_LOW_THR / BAT_CRIT_THR / BAT_EMERGEN_THR and COM_LOW_BAT_ACT, as PX4: each level is announced once
+        as the charge falls through it; at critical (action 2: Land; 1 and 3: Return) and at emergency (Land)
+        the mode changes once, and a pilot may choose another afterwards."""
+        remaining = self.battery_remaining
+        level = next((name for param, name in BATTERY_LEVELS if remaining < self.p[param]), "")
+        order = ("", "low", "critical", "emergency")
+        if order.index(level) <= order.index(self._battery_level):
+            return
+        self._battery_level = level
+        action = int(self.p["COM_LOW_BAT_ACT"])
+        wanted = None
+        if level == "critical" and action:
+            wanted = FlightMode.LAND if action == 2 else FlightMode.RTL
+        elif level == "emergency" and action:
+            wanted = FlightMode.LAND
+        if wanted is FlightMode.RTL and (self.landed or not self._can_enter(self.modes[wanted], inputs).ok):
+            wanted = FlightMode.LAND
+        if wanted is None or self.landed or self.mode.name in (wanted, FlightMode.LAND):
+            self.say(f"Battery {level}: {100 * remaining:.0f} % left")
+            return
+        self._failsafe(f"Failsafe: battery {level} ({100 * remaining:.0f} % left), {wanted.value}", wanted)
 
     def _offboard_fallback(self, inputs: ModeInputs) -> FlightMode:
         """COM_OBL_RC_ACT if it can fly now (the stick modes only with live sticks, as PX4's "when RC is

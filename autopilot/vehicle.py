@@ -48,6 +48,7 @@ from autopilot.core.topics import (
     T_ATTITUDE,
     T_ATTITUDE_SP,
     T_BARO,
+    T_BATTERY,
     T_ESTIMATOR_STATUS,
     T_IMU,
     T_LOCAL_POSITION,
@@ -123,6 +124,8 @@ class Vehicle:
         self._armed = False
         # The seams: the commander's announcements and the effects of requests go onto the bus at once.
         self.commander.announce = self._announce
+        # The battery monitor (the simulated pack in SIL and HIL) publishes; the battery failsafe listens.
+        self.bus.subscribe(T_BATTERY, lambda battery: self.commander.set_battery(battery.remaining))
         self.commander.on_change = self._publish_state
         self.commands = Commands(self)
         self._status: VehicleStatus | None = None
@@ -153,11 +156,13 @@ class Vehicle:
     def _attitude_gains(self):
         p = self.p
         return (p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"],
-                p["MC_ROLLRATE_MAX"] * DEG, p["MC_PITCHRATE_MAX"] * DEG, p["MC_YAWRATE_MAX"] * DEG)
+                p["MC_ROLLRATE_MAX"] * DEG, p["MC_PITCHRATE_MAX"] * DEG, p["MC_YAWRATE_MAX"] * DEG,
+                p["MC_YAW_WEIGHT"], p["MPC_YAWRAUTO_ACC"] * DEG)
 
     def _position_gains(self):
         p = self.p
-        return (p["POS_XY_P"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG)
+        return (p["POS_XY_P"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG,
+                p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
 
     def _altitude_gains(self):
         p = self.p
@@ -179,7 +184,8 @@ class Vehicle:
         self.attitude_filter.use_mag = bool(self.p["ATT_USE_MAG"])
         self.attitude_filter.set_declination(self.p["ATT_MAG_DECL"] * DEG)
         self.position_estimator.configure(**self._position_estimator_config())
-        self.commander.land_detector.set_config(self.p["LNDMC_Z_VEL_MAX"], self.p["LNDMC_TRIG_TIME"])
+        self.commander.land_detector.set_config(self.p["LNDMC_Z_VEL_MAX"], self.p["LNDMC_TRIG_TIME"],
+                                                self.p["LNDMC_ROT_MAX"] * DEG)
 
     # --- the tick ---
     def step(self, now_s: float) -> MotorOutputs:
@@ -269,8 +275,14 @@ class Vehicle:
             cal = self.gyro_cal
             if not cal.done and not self.commander.armed:
                 cal.update(imu.timestamp_s, imu.gyro_x, imu.gyro_y, imu.gyro_z)
-            bx, by, bz = cal.bias
-            gx, gy, gz = imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz
+            if cal.done or self.commander.armed:
+                bx, by, bz = cal.bias
+                gx, gy, gz = imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz
+            else:
+                # Until the bias is known the gyro is worse than nothing (an MPU-6050's turn-on bias is up to
+                # 20 deg/s): the vehicle is still, or the calibration starts over, so the filter holds on the
+                # accelerometer (and the mag) alone and the attitude is right when arming becomes possible.
+                gx = gy = gz = 0.0
             mag = r.mag
             if mag is not None:
                 self.bus.publish(T_MAG, mag)
@@ -349,7 +361,10 @@ class Vehicle:
             if att_sp is None and rate_sp is None:
                 if self.tick % self.pos_divider == 0:
                     if _finite(traj.x_m, traj.y_m) or _finite(traj.vx_m_s, traj.vy_m_s):
-                        self._tilt_sp = self.position_control.update(traj, pos, att.yaw_rad, dt * self.pos_divider)
+                        # The altitude loop's vertical demand (NaN: none) bounds the tilt (altitude first).
+                        thrust_z = self.altitude_control.vertical_demand if math.isfinite(thrust) else NAN
+                        self._tilt_sp = self.position_control.update(traj, pos, att.yaw_rad, dt * self.pos_divider,
+                                                                     thrust_z)
                     else:
                         self._tilt_sp = (0.0, 0.0)  # no horizontal demand: level (e.g. landing blind)
                 yaw_rate = traj.yawspeed_rad_s if math.isfinite(traj.yawspeed_rad_s) else 0.0

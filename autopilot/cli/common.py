@@ -5,12 +5,21 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import sys
 from pathlib import Path
 
 from autopilot.core.params import Params
 
-DEFAULT_STATE_DIR = Path("state")
+
+def default_state_dir(vehicle: str) -> Path:
+    """Where a vehicle keeps its parameters, mission, logs and keys unless told (``--state-dir``): one directory
+    per vehicle, ``$XDG_STATE_HOME/pyquad/<vehicle>`` (``~/.local/state/pyquad/<vehicle>``), whatever directory
+    it is started from. ``vehicle``: ``sil``, ``hil`` or ``hardware``."""
+    base = os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state"
+    return Path(base) / "pyquad" / vehicle
+
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
@@ -55,23 +64,40 @@ def positive_seconds(text: str) -> float:
     return value
 
 
-def add_gcs_options(p: argparse.ArgumentParser) -> None:
+def add_gcs_options(p: argparse.ArgumentParser, vehicle: str) -> None:
     """The ground-station link and state options, as ``autopilot sil`` has them."""
-    p.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR,
-                   help="where parameters persist (default ./state)")
+    p.add_argument("--state-dir", type=Path, default=default_state_dir(vehicle),
+                   help=f"parameters, mission, flight logs (default {default_state_dir(vehicle)})")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     links = p.add_mutually_exclusive_group()
     links.add_argument("--mavlink", action="append", type=mavlink_url, metavar="URL",
                        help="a ground-station MAVLink link (pymavlink URL), repeatable; default udpout:127.0.0.1:14550 "
                             "and :14540 as PX4 SITL (a --scenario run opens none unless given)")
     links.add_argument("--no-mavlink", action="store_true", help="open no ground-station links")
+    p.add_argument("--signing-setup-link", type=mavlink_url, metavar="URL",
+                   help="the MAVLink link that takes a signing key (SETUP_SIGNING), one of the links (default: the "
+                        "first); a link given as URL?signing=off stays unsigned")
+    parse = p.parse_known_args
+
+    def parse_and_check(args=None, namespace=None):  # a setup link that is no link is a usage error, at once
+        ns, rest = parse(args, namespace)
+        try:
+            ground_station_urls(ns, headless=getattr(ns, "scenario", None) is not None)
+        except ValueError as e:
+            p.error(str(e))
+        return ns, rest
+
+    p.parse_known_args = parse_and_check  # type: ignore[method-assign]
 
 
 def ground_station_urls(args, headless: bool) -> tuple[str, ...]:
-    """The MAVLink links asked for; by default PX4 SITL's two, unless flying a scenario (headless)."""
-    from autopilot.mavlink.transport import DEFAULT_URLS
+    """The MAVLink links asked for; by default PX4 SITL's two, unless flying a scenario (headless); the one
+    ``--signing-setup-link`` names is marked ``?signing=setup`` (ValueError if it is none of them)."""
+    from autopilot.mavlink.transport import DEFAULT_URLS, mark_signing_setup
 
-    return () if args.no_mavlink else tuple(args.mavlink or (() if headless else DEFAULT_URLS))
+    urls = () if args.no_mavlink else tuple(args.mavlink or (() if headless else DEFAULT_URLS))
+    setup = getattr(args, "signing_setup_link", None)
+    return mark_signing_setup(urls, setup) if setup is not None else urls
 
 
 @contextlib.contextmanager

@@ -93,7 +93,7 @@ def register(sub) -> None:
                      help="report the simulator silent after this long without a step (default 1)")
     hil.add_argument("--origin", type=_origin, metavar="LAT,LON,ALT",
                      help="the local frame's origin (default: the simulator's first reported position)")
-    add_gcs_options(hil)
+    add_gcs_options(hil, "hil")
     hil.set_defaults(func=cmd_hil)
 
 

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from autopilot.cli.common import DEFAULT_STATE_DIR, EXIT_OK, load_params
+from autopilot.cli.common import EXIT_OK, default_state_dir, load_params
 
 
 def register(sub) -> None:
     params = sub.add_parser("params", help="print the parameter table")
-    params.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR)
+    params.add_argument("--state-dir", type=Path, default=default_state_dir("sil"),
+                        help=f"the vehicle's state directory (default the simulated one's, {default_state_dir('sil')})")
     params.set_defaults(func=cmd_params)
 
 

@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from autopilot.cli.common import load_params, mavlink_url, positive_seconds, sigterm_as_interrupt
+from autopilot.cli.common import default_state_dir, load_params, mavlink_url, positive_seconds, sigterm_as_interrupt
 from autopilot.core.params import ParamError
 from autopilot.drivers.mpu6050 import Mpu6050Error
 from autopilot.drivers.pca9685 import Pca9685Error
@@ -58,7 +58,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                        help="a MAVLink link, repeatable: udpout:GCS_IP:14550 (Wi-Fi), /dev/serial0,57600 (radio), "
                             "udpin:0.0.0.0:14550, tcpin:0.0.0.0:5760; one is required unless --no-mavlink")
     links.add_argument("--no-mavlink", action="store_true", help="open no link (bench run: nothing can arm)")
-    run.add_argument("--state-dir", type=Path, default=Path("state"), help="where parameters persist (default ./state)")
+    run.add_argument("--state-dir", type=Path, default=default_state_dir("hardware"),
+                     help=f"parameters, mission, flight logs (default {default_state_dir('hardware')})")
     run.add_argument("--duration", type=positive_seconds, help="stop after this many seconds (default: until Ctrl-C)")
     run.add_argument("--quiet", action="store_true", help="print only errors")
     run.set_defaults(func=cmd_run)

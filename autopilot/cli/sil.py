@@ -18,7 +18,7 @@ def register(sub) -> None:
     sil.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     sil.add_argument("--profile", choices=("mocap", "gps"), default="mocap", help="position sensor")
     sil.add_argument("--wind", type=vector3_arg, default=(0.0, 0.0, 0.0), help="steady wind N,E,D m/s")
-    add_gcs_options(sil)
+    add_gcs_options(sil, "sil")
     sil.set_defaults(func=cmd_sil)
 
 

@@ -10,6 +10,8 @@ power. The thrust limits are applied to the PID in vertical terms, so its integr
 An acceleration setpoint ``az_sp`` (NED, up negative; NaN none) scales the hover feed-forward by
 1 - az/g: the thrust that makes that acceleration, so a setpoint that starts or stops a climb is followed
 without lag (the PID would otherwise learn of it only from the error it leaves).
+``vertical_demand`` is the vertical thrust the PID asks before its limits: the position loop keeps the
+tilt to what leaves room for it under MPC_THR_MAX (altitude first, horizontal gets the rest).
 Climb-rate control: with z_sp NaN and vz_sp finite, the position error is dropped; the integral holds
 the trim it had and kd acts on the climb-rate error. Both NaN is treated as a climb rate of zero.
 """
@@ -66,6 +68,7 @@ class AltitudeController:
     def reset(self) -> None:
         self.pid.reset()
         self.thrust = self.hover_thrust  # what a refused first update returns
+        self.vertical_demand = self.hover_thrust  # thrust fraction along the vertical, before the limits
 
     def set_saturation(self, up: bool, down: bool) -> None:
         """The mixer's collective flags: it had to cut thrust (``up``) or add thrust (``down``)."""
@@ -101,5 +104,7 @@ class AltitudeController:
         if self.pid.rejected != refused_before:
             self.rejected += 1  # the PID's last output predates the hover feed-forward on a first step
             return self.thrust
+        pid = self.pid
+        self.vertical_demand = pid.p_term + pid.i_term + pid.d_term + pid.ff_term
         self.thrust = clamp(vertical / tilt_gain, self.thrust_min, self.thrust_max)
         return self.thrust

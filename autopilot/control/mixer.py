@@ -16,8 +16,12 @@ speeding up.
 When the demand does not fit in [0, 1] per motor, attitude wins over thrust and yaw comes last:
 roll and pitch are scaled down only if their spread alone exceeds the motors' range, then collective
 thrust shifts to make them fit (this lifts thrust off zero for a large correction near idle, as PX4's
-air mode does), then yaw gets what headroom is left. The flags say which axes could not be delivered
-in which direction, for the rate PIDs' anti-windup.
+air mode for roll and pitch does), then yaw gets what headroom is left. Yaw never moves the collective
+(PX4 lets it take up to 15 % of thrust; here the altitude demand wins over yaw), and roll, pitch and the
+collective come out the same whatever yaw is asked. The flags say which axes could not be delivered
+in which direction, for the rate PIDs' and the altitude loop's anti-windup. Keeping the collective
+the altitude loop asks for at the top is the position loop's job: it limits the tilt so that the
+vertical demand fits under MPC_THR_MAX (control/position.py).
 
 Finally the command is the thrust model inverted (PX4's THR_MDL_FAC):
 ``thrust = fac*u**2 + (1 - fac)*u``, with u the fraction of maximum rotor speed; fac=1 is a rotor

@@ -82,6 +82,7 @@ TABLE: tuple[Param, ...] = (
     # --- attitude control -----------------------------------------------------------------------------
     _p("MC_ROLL_P", R, 6.5, 0.0, 20.0, "1/s", "Roll angle P: rate setpoint per rad of error"),
     _p("MC_PITCH_P", R, 6.5, 0.0, 20.0, "1/s", "Pitch angle P: rate setpoint per rad of error"),
+    _p("MC_YAW_WEIGHT", R, 0.4, 0.0, 1.0, "", "Heading error's weight while roll/pitch errors are large (yaw last)"),
     _p("MC_YAW_P", R, 2.8, 0.0, 10.0, "1/s", "Heading P: yaw rate setpoint per rad of error"),
     _p("MPC_MAN_TILT_MAX", R, 35.0, 0.0, 90.0, "deg", "Stabilized/altitude modes: tilt at full stick"),
     _p("MPC_MAN_Y_MAX", R, 150.0, 0.0, 400.0, "deg/s", "Manual modes: yaw rate at full stick"),
@@ -98,6 +99,8 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_THR_MIN", R, 0.08, 0.0, 0.5, "", "Lowest collective thrust in controlled flight"),
     _p("MPC_THR_MAX", R, 0.95, 0.5, 1.0, "", "Highest collective thrust"),
     _p("MPC_TILTMAX_AIR", R, 30.0, 1.0, 80.0, "deg", "Largest tilt the position controller commands"),
+    _p("MPC_THR_XY_MARG", R, 0.3, 0.0, 0.5, "", "Thrust kept for horizontal control when vertical takes MPC_THR_MAX"),
+    _p("MPC_YAWRAUTO_ACC", R, 60.0, 5.0, 1800.0, "deg/s^2", "Yaw deceleration a heading step is planned to stop with"),
     _p("MPC_ACC_HOR", R, 1.0, 0.2, 15.0, "m/s^2", "Deceleration the trajectory plans for before a stop or a turn"),
     _p("MPC_XY_CRUISE", R, 2.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
     _p("MPC_XY_VEL_MAX", R, 12.0, 0.5, 20.0, "m/s",
@@ -154,6 +157,20 @@ TABLE: tuple[Param, ...] = (
        "Offboard loss: 0 Position, 1 Altitude, 2 Stabilized (these need sticks), 3 Return, 4 Land, 5 Hold"),
     _p("COM_DL_LOSS_T", R, 10.0, 5.0, 300.0, "s", "Ground station silent this long (no HEARTBEAT): data link lost"),
     _p("NAV_DLL_ACT", I, 0, 0, 3, "", "Data link loss while armed: 0 Disabled, 1 Hold, 2 Return, 3 Land"),
+    _p("LNDMC_ROT_MAX", R, 20.0, 5.0, 360.0, "deg/s", "Landed: rotating slower than this too (a spinning quad flies)"),
+    _p("FD_FAIL_R", R, 60.0, 0.0, 180.0, "deg", "Attitude failure: roll beyond this (0 off) for FD_FAIL_R_TTRI..."),
+    _p("FD_FAIL_P", R, 60.0, 0.0, 180.0, "deg", "...or pitch beyond this (0 off) for FD_FAIL_P_TTRI: motors cut"),
+    _p("FD_FAIL_R_TTRI", R, 0.3, 0.02, 5.0, "s", "Roll beyond FD_FAIL_R this long is an attitude failure"),
+    _p("FD_FAIL_P_TTRI", R, 0.3, 0.02, 5.0, "s", "Pitch beyond FD_FAIL_P this long is an attitude failure"),
+    _p("COM_POSCTL_NAVL", I, 0, 0, 1, "",
+       "Position lost in a stick mode: 0 Altitude mode while the sticks are live, else Land; 1 Land"),
+    _p("COM_LOW_BAT_ACT", I, 0, 0, 3, "",
+       "Battery failsafe: 0 Warning only, 1 and 3 Return at critical and Land at emergency, 2 Land at critical"),
+    _p("BAT_LOW_THR", R, 0.15, 0.12, 0.5, "", "Battery charge (0..1) below which it is low: a warning"),
+    _p("BAT_CRIT_THR", R, 0.07, 0.05, 0.25, "", "Battery charge below which it is critical (COM_LOW_BAT_ACT)"),
+    _p("BAT_EMERGEN_THR", R, 0.05, 0.03, 0.1, "", "Battery charge below which it is an emergency (COM_LOW_BAT_ACT)"),
+    # --- failure injection ----------------------------------------------------------------------------
+    _p("SYS_FAILURE_EN", I, 0, 0, 1, "", "Failure injection (MAV_CMD_INJECT_FAILURE, SIL only): 0 disabled, 1 enabled"),
 )
 
 
@@ -175,6 +192,9 @@ RULES: tuple[Rule, ...] = (
     Rule(("MPC_THR_MIN", "MPC_THR_HOVER", "MPC_THR_MAX"),
          lambda v: v["MPC_THR_MIN"] <= v["MPC_THR_HOVER"] <= v["MPC_THR_MAX"],
          "needs MPC_THR_MIN <= MPC_THR_HOVER <= MPC_THR_MAX"),
+    Rule(("BAT_EMERGEN_THR", "BAT_CRIT_THR", "BAT_LOW_THR"),
+         lambda v: v["BAT_EMERGEN_THR"] < v["BAT_CRIT_THR"] < v["BAT_LOW_THR"],
+         "needs BAT_EMERGEN_THR < BAT_CRIT_THR < BAT_LOW_THR"),
     Rule(("LOOP_HZ", "POS_LOOP_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"]),
          "needs LOOP_HZ to be POS_LOOP_HZ times a whole number"),
     Rule(("LOOP_HZ", "IMU_RATE_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["IMU_RATE_HZ"]),

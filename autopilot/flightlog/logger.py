@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import autopilot
+from autopilot.core.failures import T_FAILURE, FailureInjected
 from autopilot.core.messages import (
     Announcement,
     AttitudeEstimate,
@@ -108,6 +109,7 @@ TOPICS: dict[str, type] = {
     T_LOOP_TIMING: LoopTiming,
     T_TRUTH: VehicleTruth,
     T_MISSION: MissionWaypoint,
+    T_FAILURE: FailureInjected,
 }
 
 CHUNK_BYTES = 64 * 1024

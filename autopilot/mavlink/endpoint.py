@@ -10,15 +10,24 @@ running sequence number, and waits in an outbox until ``drain()``.
 A service is any object with ``handles`` (message type names, e.g. ``("PARAM_SET",)``),
 ``handle(msg, now_s)`` and ``tick(now_s)``; it gets a send function at construction and so never sees
 the endpoint. Services are ticked in the order they were added.
+
+With ``signing`` (``autopilot/mavlink/signing.py``) each link's parser checks signatures once there is a key:
+what it refuses never reaches a service (counted in ``refused``), and SETUP_SIGNING goes to the signing state
+with the link it came on, never to a service. Each signed link then has its own encoder (its own link id and
+timestamp), so every message sent is encoded once per signed link, and once unsigned for the links outside
+signing; ``drain_routed()`` says which packet is for which links.
 """
 
 from __future__ import annotations
 
 from collections import Counter, deque
 from collections.abc import Hashable
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from pymavlink.dialects.v20 import development as mavlink
+
+if TYPE_CHECKING:
+    from autopilot.mavlink.signing import Signing
 
 SYSTEM_ID = 1
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -33,32 +42,41 @@ class Service(Protocol):
     def tick(self, now_s: float) -> None: ...
 
 
+Route = tuple | None  # the links a packet is for; None: every link
+
+
 class _Outbox:
-    """The file pymavlink's encoder writes to: one bytes object per packet."""
+    """The file pymavlink's encoders write to: one (route, bytes) per packet, the route set before each send."""
 
     def __init__(self) -> None:
-        self.packets: deque[bytes] = deque(maxlen=OUTBOX_LIMIT)
+        self.packets: deque[tuple[Route, bytes]] = deque(maxlen=OUTBOX_LIMIT)
+        self.route: Route = None
 
     def write(self, data) -> None:
-        self.packets.append(bytes(data))
+        self.packets.append((self.route, bytes(data)))
 
 
 class Endpoint:
     def __init__(self, system_id: int = SYSTEM_ID, component_id: int = COMPONENT_ID,
-                 raise_errors: bool = False) -> None:
+                 raise_errors: bool = False, signing: Signing | None = None) -> None:
         """``raise_errors``: let a service's exception propagate (tests); otherwise it is counted and
-        kept in ``errors`` and the loop flies on: one bad message must not stop the vehicle."""
+        kept in ``errors`` and the loop flies on: one bad message must not stop the vehicle. ``signing``: the
+        vehicle's MAVLink 2 signing (None: none, every link unsigned)."""
         self.system_id = system_id
         self.component_id = component_id
         self.raise_errors = raise_errors
         self._outbox = _Outbox()
         self._encoder = mavlink.MAVLink(self._outbox, srcSystem=system_id, srcComponent=component_id)
         self._parsers: dict[Hashable, mavlink.MAVLink] = {}
+        self.signing = signing
+        self._signed_encoders: dict[Hashable, mavlink.MAVLink] = {}
+        self._unsigned_route: Route = tuple(signing.unsigned_links) if signing is not None else None
         self._services: list[Service] = []
         self._routes: dict[str, list[Service]] = {}
         self.received: Counter[str] = Counter()  # by message type, including ignored ones
         self.ignored = 0  # addressed to another system or component
         self.bad = 0  # failed CRC, unknown message id, garbage
+        self.refused = 0  # unsigned or wrongly signed while signing is on (and not on PX4's allow-list)
         self.errors: deque[str] = deque(maxlen=20)
 
     def add(self, service):
@@ -81,6 +99,8 @@ class Endpoint:
             parser = self._parsers[link] = mavlink.MAVLink(None, srcSystem=self.system_id,
                                                            srcComponent=self.component_id)
             parser.robust_parsing = True
+            if self.signing is not None:
+                parser.signing = self.signing.link_state(link)
         try:
             msgs = parser.parse_buffer(data) or []
         except Exception:  # robust parsing reports bad data as messages; anything else is garbage too
@@ -90,13 +110,19 @@ class Endpoint:
         for msg in msgs:
             name = msg.get_type()
             if name == "BAD_DATA":
-                self.bad += 1
+                if getattr(msg, "reason", "") == "Invalid signature":  # pymavlink's word for a refusal
+                    self.refused += 1
+                else:
+                    self.bad += 1
                 continue
             self.received[name] += 1
             if not self._for_us(msg):
                 self.ignored += 1
                 continue
             accepted.append(msg)
+            if name == "SETUP_SIGNING" and self.signing is not None:
+                self._call(self.signing.setup, msg, link, now_s)  # it names the link; never forwarded
+                continue
             for service in self._routes.get(name, ()):
                 self._call(service.handle, msg, now_s)
         return accepted
@@ -118,15 +144,43 @@ class Endpoint:
 
     # --- out ---
     def send(self, msg: mavlink.MAVLink_message) -> None:
-        """Encode a message built from the dialect's classes (``mavlink.MAVLink_heartbeat_message(...)``)."""
-        self._encoder.send(msg)
+        """Encode a message built from the dialect's classes (``mavlink.MAVLink_heartbeat_message(...)``):
+        once for every link while signing is off; with signing on, once signed for each signed link and once
+        unsigned for the links outside signing."""
+        outbox, signing = self._outbox, self.signing
+        if signing is None or signing.key is None:
+            outbox.route = None
+            self._encoder.send(msg)
+            return
+        if self._unsigned_route:
+            outbox.route = self._unsigned_route
+            self._encoder.send(msg)
+        for link in signing.signed_links:
+            outbox.route = (link,)
+            self._signed_encoder(link).send(msg)
+
+    def _signed_encoder(self, link: Hashable) -> mavlink.MAVLink:
+        encoder = self._signed_encoders.get(link)
+        if encoder is None:
+            encoder = mavlink.MAVLink(self._outbox, srcSystem=self.system_id, srcComponent=self.component_id)
+            encoder.signing = self.signing.link_state(link)  # the parser's too: one link id, one timestamp
+            encoder.seq = self._encoder.seq  # the sequence carries on where it was
+            self._signed_encoders[link] = encoder
+        return encoder
 
     def tick(self, now_s: float) -> None:
+        if self.signing is not None:
+            self._call(self.signing.tick, now_s)  # timestamps to the clock before anything is sent
         for service in self._services:
             self._call(service.tick, now_s)
 
     def drain(self) -> list[bytes]:
-        """Every packet sent since the last drain, oldest first, one bytes object each."""
+        """Every packet sent since the last drain, oldest first, one bytes object each (with signing on, one
+        message gives a packet per signed link: ``drain_routed`` says where each goes)."""
+        return [packet for _, packet in self.drain_routed()]
+
+    def drain_routed(self) -> list[tuple[Route, bytes]]:
+        """Every packet sent since the last drain, oldest first, with the links it is for (None: every link)."""
         packets = list(self._outbox.packets)
         self._outbox.packets.clear()
         return packets

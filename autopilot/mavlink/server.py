@@ -8,6 +8,9 @@ console and the flight log subscribe to the same topic.
 ``poll(now_s)`` is one round, called every tick of the loop (before the vehicle's step) and while a paced
 loop waits: read every link without blocking, dispatch, tick the services, send what they produced. Services
 are added one per protocol; a new one is one more ``endpoint.add``.
+
+MAVLink 2 signing (``signing.py``) is the endpoint's, for the links of ``urls``: the one marked ``?signing=setup``
+(else the first) takes SETUP_SIGNING, those marked ``?signing=off`` stay unsigned; the key lives in ``state_dir``.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core.bus import Bus
 from autopilot.core.commands import VehicleCommands
+from autopilot.core.failures import FailureInjector
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.messages import SEVERITY_INFO, Announcement
 from autopilot.core.topics import T_ANNOUNCEMENT
@@ -40,8 +44,9 @@ from autopilot.mavlink.services.statustext import StatusText
 from autopilot.mavlink.services.telemetry import Telemetry
 from autopilot.mavlink.services.timesync import Timesync
 from autopilot.mavlink.services.version import AutopilotVersion, protocol_version
+from autopilot.mavlink.signing import Signing
 from autopilot.mavlink.state import VehicleState
-from autopilot.mavlink.transport import DEFAULT_URLS, Transport
+from autopilot.mavlink.transport import DEFAULT_URLS, Transport, signing_links, split_url
 
 PROTOCOL_VERSION_ID = 300  # not in pymavlink's dialects; services/version.py defines it
 
@@ -59,26 +64,37 @@ class MavlinkServer:
         raise_errors: bool = False,
         state_dir: str | Path | None = None,
         flight_log: FlightLogger | None = None,
+        failures: FailureInjector | None = None,
     ) -> None:
         """``bus`` and ``commands`` are the vehicle's seams; ``params`` its parameter table. ``origin`` (lat deg,
         lon deg, alt m) is where local NED (0, 0, 0) is on the globe. ``transport`` (anything with ``receive()``,
         ``send(packets)``, ``close()``) replaces the links opened from ``urls``. ``state_dir`` keeps the accepted
         mission across restarts (None: in memory only). ``flight_log`` (built and closed by the runtime) is what
-        the log protocol lists and downloads, and gets every packet both ways in its .tlog; None: no logs."""
+        the log protocol lists and downloads, and gets every packet both ways in its .tlog; None: no logs.
+        ``state_dir`` also keeps the MAVLink signing key (``signing.py``); a URL's ``?signing=`` marks its link.
+        ``failures`` is the simulated world MAV_CMD_INJECT_FAILURE breaks (SIL's ``Sil.failures``); None: the command
+        is UNSUPPORTED, as on a vehicle without a simulator."""
         self.bus = bus
         self.vehicle_commands = commands
         self.state = state = VehicleState(bus)
         self.origin = GeoOrigin(*origin)
         self.flight_log = flight_log
         self._now_s = 0.0
-        self.endpoint = ep = Endpoint(raise_errors=raise_errors)
+        urls = tuple(urls)
+        setup_link, unsigned_links = signing_links(urls)  # ValueError for two setup links
+        links = {i: split_url(url)[0] for i, url in enumerate(urls)} or {0: "link 0"}
+        self.signing = Signing(links, setup_link, unsigned_links, state_dir, unix_time_s, self.say,
+                               lambda: state.armed)
+        self._log_link = next(iter(links))  # with signing on each link gets its own copy: the .tlog keeps one
+        self.endpoint = ep = Endpoint(raise_errors=raise_errors, signing=self.signing)
         say = self.say
         self.sensors = SensorWatch(bus)
         self.statustext = ep.add(StatusText(bus, ep.send))
         self.heartbeat = ep.add(Heartbeat(state, commands, ep.send))
         self.params = ep.add(ParamService(params, ep.send, say))
         self.telemetry = ep.add(Telemetry(state, params, self.origin, ep.send, self.sensors, unix_time_s))
-        self.commands = ep.add(CommandService(state, commands, params, self.origin, ep.send, say, self.telemetry))
+        self.commands = ep.add(CommandService(state, commands, params, self.origin, ep.send, say, self.telemetry,
+                                              failures))
         self.mission = ep.add(MissionService(state, commands, self.origin, ep.send, say, state_dir))
         self.commands.handlers.update(self.mission.command_handlers())
         self.calibration = ep.add(GyroCalibrationService(state, commands, params, say))
@@ -120,14 +136,25 @@ class MavlinkServer:
                 log.record_received(data, now_s, link)
             ep.receive(data, now_s, link)
         ep.tick(now_s)
-        packets = ep.drain()
-        if packets:
-            self.transport.send(packets)
-            if log is not None:
-                log.record_sent(packets, now_s)
+        routed = ep.drain_routed()
+        run: list[bytes] = []
+        for i, (route, packet) in enumerate(routed):  # runs of packets for the same links, in order
+            run.append(packet)
+            if i + 1 == len(routed) or routed[i + 1][0] != route:
+                self._send(run, route, now_s)
+                run = []
+
+    def _send(self, packets: list[bytes], route, now_s: float) -> None:
+        if route is None:
+            self.transport.send(packets)  # signing off: any transport with send(packets) will do
+        else:
+            self.transport.send(packets, links=route)
+        if self.flight_log is not None and (route is None or self._log_link in route):
+            self.flight_log.record_sent(packets, now_s)
 
     def close(self) -> None:
         """Close the links and stop listening to the bus (the flight log is the runtime's to close)."""
         for part in (self.sensors, self.sensor_telemetry, self.statustext, self.mission):
             part.close()
+        self.signing.close()  # the latest signing timestamp, so the next start carries on after it
         self.transport.close()

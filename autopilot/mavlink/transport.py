@@ -6,32 +6,88 @@ offboard APIs) by default, so they find it with no configuration. Any pymavlink 
 answer whoever wrote), ``tcpin:HOST:PORT`` (one client at a time), ``tcp:HOST:PORT``, or a serial device
 ``/dev/ttyAMA0,921600`` (pyserial needed). Every link gets all of the vehicle's traffic.
 
+A URL may end in a link option for MAVLink 2 signing (``autopilot/mavlink/signing.py``): ``?signing=setup`` marks
+the one link on which SETUP_SIGNING is accepted (default: the first link), ``?signing=off`` keeps a link outside
+signing (a telemetry radio, a companion that has no key): ``/dev/ttyAMA0,57600?signing=off``.
+
 The sockets are pymavlink's (``mavutil``; its UDP and TCP sockets are non-blocking, serial has a zero
 timeout), but only their raw bytes are used: decoding is the endpoint's job.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable
 
 DEFAULT_URLS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
 READ_SIZE = 4096  # per read, for stream links (TCP, serial); a UDP read is one datagram
 MAX_READS_PER_POLL = 64  # per link: a flood cannot starve the control loop
 _NET_SCHEMES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcpin:", "tcp:")
+SIGNING_SETUP, SIGNING_OFF = "setup", "off"  # the values of a link's ?signing= option
+
+
+def split_url(url: str) -> tuple[str, dict[str, str]]:
+    """``("udpin:0.0.0.0:14550", {"signing": "off"})`` for ``udpin:0.0.0.0:14550?signing=off``: the link as
+    pymavlink opens it, and its options; ValueError for an option we do not know."""
+    base, sep, query = url.partition("?")
+    options: dict[str, str] = {}
+    for part in query.split("&") if sep else ():
+        name, eq, value = part.partition("=")
+        if not (eq and name == "signing" and value in (SIGNING_SETUP, SIGNING_OFF)) or name in options:
+            raise ValueError(f"MAVLink URL {url!r}: the only link option is ?signing=setup or ?signing=off")
+        options[name] = value
+    return base, options
 
 
 def check_url(url: str) -> str:
     """The URL if we can open links like it; ValueError saying what is expected otherwise."""
+    base, _ = split_url(url)
     for scheme in _NET_SCHEMES:
-        if url.startswith(scheme):
-            host, sep, port = url[len(scheme):].rpartition(":")
+        if base.startswith(scheme):
+            host, sep, port = base[len(scheme):].rpartition(":")
             if not (sep and host and port.isdigit() and 0 <= int(port) <= 65535):
                 raise ValueError(f"MAVLink URL {url!r}: expected {scheme}HOST:PORT")
             return url
-    if url.startswith("/") or url.upper().startswith("COM"):
+    if base.startswith("/") or base.upper().startswith("COM"):
         return url  # a serial device, optionally ",BAUD"
     raise ValueError(f"MAVLink URL {url!r}: expected udpout:HOST:PORT, udpin:HOST:PORT, tcpin:HOST:PORT, "
                      f"tcp:HOST:PORT or a serial device such as /dev/ttyAMA0,921600")
+
+
+def signing_links(urls: Iterable[str]) -> tuple[int | None, frozenset[int]]:
+    """Which links (indices into ``urls``) the URLs mark: the one that takes SETUP_SIGNING (None: unmarked, so the
+    first) and those outside signing. ValueError if two links claim the setup."""
+    setup: list[int] = []
+    unsigned = set()
+    for i, url in enumerate(urls):
+        value = split_url(url)[1].get("signing")
+        if value == SIGNING_SETUP:
+            setup.append(i)
+        elif value == SIGNING_OFF:
+            unsigned.add(i)
+    if len(setup) > 1:
+        raise ValueError("MAVLink links: only one may be ?signing=setup, the link that takes SETUP_SIGNING")
+    return (setup[0] if setup else None), frozenset(unsigned)
+
+
+def mark_signing_setup(urls: Iterable[str], setup_url: str) -> tuple[str, ...]:
+    """``urls`` with the one naming the same link as ``setup_url`` marked ``?signing=setup``; ValueError saying why
+    if no link is that one, or it is outside signing, or another link is marked already."""
+    urls = tuple(urls)
+    want = split_url(setup_url)[0]
+    bases = [split_url(u) for u in urls]
+    matches = [i for i, (base, _) in enumerate(bases) if base == want]
+    if not matches:
+        listed = ", ".join(urls) if urls else "none"
+        raise ValueError(f"--signing-setup-link {setup_url}: not one of the MAVLink links ({listed})")
+    i = matches[0]
+    if bases[i][1].get("signing") == SIGNING_OFF:
+        raise ValueError(f"--signing-setup-link {setup_url}: that link is ?signing=off; the link that takes the "
+                         f"key must be signed")
+    others = [urls[j] for j, (_, o) in enumerate(bases) if j != i and o.get("signing") == SIGNING_SETUP]
+    if others:
+        raise ValueError(f"--signing-setup-link {setup_url}: {others[0]} is marked ?signing=setup already")
+    marked = f"{bases[i][0]}?signing={SIGNING_SETUP}"
+    return urls[:i] + (marked,) + urls[i + 1:]
 
 
 class Link:
@@ -41,9 +97,10 @@ class Link:
         from pymavlink import mavutil  # only where links are opened: the core never needs it
 
         self.url = check_url(url)
+        base = split_url(url)[0]  # the link options are ours, not pymavlink's
         # Reconnecting is blocking for TCP (connect with retries and sleeps): only serial reopens by itself.
-        serial = not url.startswith(_NET_SCHEMES)
-        self.conn = mavutil.mavlink_connection(url, source_system=1, source_component=1, autoreconnect=serial)
+        serial = not base.startswith(_NET_SCHEMES)
+        self.conn = mavutil.mavlink_connection(base, source_system=1, source_component=1, autoreconnect=serial)
         self.bytes_in = self.bytes_out = 0
 
     def read(self) -> bytes:
@@ -63,7 +120,8 @@ class Link:
 
 
 class Transport:
-    """All links at once: ``receive()`` polls every link, ``send()`` writes every packet to every link."""
+    """All links at once: ``receive()`` polls every link, ``send()`` writes every packet to every link (or to the
+    ones named: with signing on, each signed link gets its own signed copy of each packet)."""
 
     def __init__(self, urls: Iterable[str] = DEFAULT_URLS) -> None:
         self.links: list[Link] = []
@@ -88,9 +146,12 @@ class Transport:
                 chunks.append((i, data))
         return chunks
 
-    def send(self, packets: Iterable[bytes]) -> None:
+    def send(self, packets: Iterable[bytes], links: Collection[int] | None = None) -> None:
+        """Write ``packets`` to every link, or only to those whose index is in ``links``."""
         packets = list(packets)
-        for link in self.links:
+        for i, link in enumerate(self.links):
+            if links is not None and i not in links:
+                continue
             for packet in packets:
                 try:
                     link.write(packet)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from autopilot.core.messages import NAN, FlightMode, TrajectorySetpoint
+from autopilot.core.frames import GRAVITY_M_S2
+from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, hold_point
 from autopilot.navigation.mission import Action, MissionRunner
 from autopilot.navigation.mission import Mission as MissionModel
@@ -90,18 +91,31 @@ class Land(Mode):
     vehicle: on the ground that lead, and the integrator behind it, bring the thrust down, which is
     what the land detector waits for. It flies without a horizontal position if it must (the
     position-loss failsafe lands this way), keeping the vehicle level instead.
+
+    Without an altitude estimate too (the last resort of the failsafes, PX4's Descend) it descends blind: level,
+    at a thrust a little under hover (``BLIND_ACCEL_M_S2`` downwards, PX4's value), until, having picked up speed,
+    it no longer accelerates downwards (the ground holds it) for LNDMC_TRIG_TIME; then the thrust goes to idle, so
+    the land detector sees a landing and the commander disarms. The acceleration, not the vertical speed, tells
+    the ground: the speed is the accelerometer's integral, and a touchdown's short jolt between two samples is
+    lost to it.
     """
 
     name = FlightMode.LAND
-    requires_altitude = True
     allows_arming = False
 
     LEAD_M = 1.0
+    BLIND_ACCEL_M_S2 = 0.3
+    BLIND_MOVING_M_S = 0.5  # the descent has really begun once the vehicle sinks this fast
+    BLIND_STOPPED_M_S2 = 0.1  # ...and has ended when it accelerates down less than this (a third of the planned)
+    BLIND_FILTER_S = 0.3  # time constant of the low-pass on the vertical acceleration
 
     def __init__(self, params) -> None:
         super().__init__(params)
         self.target = (NAN, NAN, NAN)
         self.z_m = NAN
+        self._sinking = False
+        self._still_since_s = NAN
+        self._az_m_s2 = 0.0
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
@@ -110,6 +124,9 @@ class Land(Mode):
             x = y = NAN
         self.target = (x, y, yaw)
         self.z_m = z
+        self._sinking = False
+        self._still_since_s = NAN
+        self._az_m_s2 = self.BLIND_ACCEL_M_S2
 
     def set_target(self, x_m: float, y_m: float, z_m: float = NAN, yaw_rad: float = NAN) -> None:
         """Land at (x, y) instead of where the mode began; z is the landing's own business."""
@@ -118,10 +135,28 @@ class Land(Mode):
 
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
         x, y, yaw = self.target
+        pos = inputs.position
+        if not pos.z_valid:
+            return ModeOutput(attitude=self._blind(inputs, yaw, dt_s))
         v = self.p["MPC_LAND_SPEED"]
-        self.z_m = min(self.z_m + v * dt_s, inputs.position.z_m + self.LEAD_M)
+        self.z_m = min(self.z_m + v * dt_s, pos.z_m + self.LEAD_M)
         # Without a position, x and y stay NaN and the zero velocity keeps the vehicle from drifting off.
         return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, self.z_m, 0.0, 0.0, v, yaw))
+
+    def _blind(self, inputs: ModeInputs, yaw: float, dt_s: float) -> AttitudeSetpoint:
+        pos, now = inputs.position, inputs.now_s
+        self._az_m_s2 += (pos.az_m_s2 - self._az_m_s2) * min(1.0, dt_s / self.BLIND_FILTER_S)
+        if pos.vz_m_s > self.BLIND_MOVING_M_S:
+            self._sinking = True
+        if self._sinking and self._az_m_s2 < self.BLIND_STOPPED_M_S2:
+            if math.isnan(self._still_since_s):
+                self._still_since_s = now
+        else:
+            self._still_since_s = NAN
+        down = self._sinking and now - self._still_since_s >= self.p["LNDMC_TRIG_TIME"]
+        thrust = 0.0 if down else self.p["MPC_THR_HOVER"] * (1.0 - self.BLIND_ACCEL_M_S2 / GRAVITY_M_S2)
+        heading = yaw if math.isfinite(yaw) else inputs.attitude.yaw_rad
+        return AttitudeSetpoint(now, 0.0, 0.0, heading, 0.0, thrust)
 
 
 class ReturnToLaunch(Mode):

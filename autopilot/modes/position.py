@@ -102,7 +102,6 @@ class Offboard(Mode):
     """
 
     name = FlightMode.OFFBOARD
-    requires_altitude = True
 
     def __init__(self, params) -> None:
         super().__init__(params)
@@ -111,6 +110,26 @@ class Offboard(Mode):
         self._hold: TrajectorySetpoint | None = None
         self._z_now_m = NAN
         self._hold_z_m = NAN
+
+    # What it needs follows what it is asked to fly (PX4's offboard control mode): a position or velocity setpoint
+    # needs the horizontal position estimate, anything with z, vz or a NaN thrust the altitude; an attitude or rate
+    # setpoint with its own thrust needs neither. Before the first setpoint it holds where it entered: both.
+    @property
+    def requires_position(self) -> bool:  # type: ignore[override]
+        sp = self.setpoint
+        if sp is None:
+            return True
+        return isinstance(sp, TrajectorySetpoint) and not (
+            math.isnan(sp.x_m) and math.isnan(sp.y_m) and math.isnan(sp.vx_m_s) and math.isnan(sp.vy_m_s))
+
+    @property
+    def requires_altitude(self) -> bool:  # type: ignore[override]
+        sp = self.setpoint
+        if sp is None:
+            return True
+        if isinstance(sp, TrajectorySetpoint):
+            return not (math.isnan(sp.z_m) and math.isnan(sp.vz_m_s))
+        return math.isnan(sp.thrust)
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)

@@ -54,7 +54,8 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
         from autopilot.mavlink.server import MavlinkServer
 
         server = MavlinkServer(loop.bus, loop.commands, loop.params, origin, urls, unix_time_s=unix_time_s,
-                               state_dir=state_dir, flight_log=flight_log)
+                               state_dir=state_dir, flight_log=flight_log,
+                               failures=getattr(loop, "failures", None))  # SIL's simulated world; HIL: none yet
         loop.services.append(server.poll)
         loop.idle.append(server.poll)
     reporter = None

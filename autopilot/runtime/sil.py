@@ -12,11 +12,14 @@ import time
 from collections.abc import Callable
 
 from autopilot.core.clock import SimClock
-from autopilot.core.messages import MotorOutputs, VehicleTruth
+from autopilot.core.commands import Result
+from autopilot.core.failures import OK, T_FAILURE, FailureInjected, describe
+from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcement, MotorOutputs, VehicleTruth
 from autopilot.core.params import Params
-from autopilot.core.topics import T_BATTERY, T_TRUTH, Readings
+from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_TRUTH, Readings
 from autopilot.runtime.loop import Loop
 from autopilot.sim.battery import LipoBattery
+from autopilot.sim.failures import SimFailures
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
 from autopilot.sim.sensors import SensorSuite
 from autopilot.sim.world import build_world
@@ -45,6 +48,34 @@ class SimMotors:
         self.motors = motors
 
 
+class SilFailures:
+    """The SIL's ``autopilot.core.failures.FailureInjector``: failures of the simulated world (``SimFailures``:
+    the sensor models, the battery's reading, the motor commands before JSBSim), while SYS_FAILURE_EN is 1.
+
+    Each accepted injection is published on ``T_FAILURE`` and announced in PX4's words ("Failure injection: gyro
+    off"), so the console, STATUSTEXT and the flight log all have it, whoever asked (MAVLink, a scenario, a test).
+    """
+
+    def __init__(self, loop: Sil, world: SimFailures) -> None:
+        self._loop = loop
+        self.world = world
+
+    def supports(self, unit: int, kind: int) -> bool:
+        return self.world.supports(unit, kind)
+
+    def inject(self, unit: int, kind: int, instance: int) -> Result:
+        loop = self._loop
+        if not int(loop.params["SYS_FAILURE_EN"]):
+            return Result(False, "Failure injection is disabled (SYS_FAILURE_EN 0)")
+        result = self.world.inject(unit, kind, instance)
+        if result.ok:
+            now_s = loop.now_s
+            loop.bus.publish(T_FAILURE, FailureInjected(now_s, unit, kind, instance))
+            severity = SEVERITY_INFO if kind == OK else SEVERITY_WARNING
+            loop.bus.publish(T_ANNOUNCEMENT, Announcement(now_s, describe(unit, kind, instance), severity))
+        return result
+
+
 class Sil(Loop):
     """The SIL backend: one tick is the vehicle's, then JSBSim integrates its motor commands over the tick."""
 
@@ -70,6 +101,9 @@ class Sil(Loop):
         self.motors = SimMotors()
         super().__init__(Vehicle(params, self.sensors, self.motors), params)
         self.battery = LipoBattery()  # drained by the motor commands; published for the MAVLink server
+        # Failures of the simulated world, injected on request (MAV_CMD_INJECT_FAILURE, scenarios, tests).
+        self.faults = SimFailures(self.suite, seed, origin)
+        self.failures = SilFailures(self, self.faults)
 
     @property
     def now_s(self) -> float:
@@ -84,8 +118,10 @@ class Sil(Loop):
         return self.sensors.truth
 
     def after_tick(self, now_s: float, motors: MotorOutputs) -> None:
+        faults = self.faults
+        motors = faults.motors.apply(motors)  # what the failed motors make of the vehicle's commands
         self.battery.update(now_s, motors, self.dt_s)
-        self.bus.publish(T_BATTERY, self.battery.state())
+        self.bus.publish(T_BATTERY, faults.battery.apply(self.battery.state()))
         self.sensors.truth = truth = self.sim.step(motors, self.dt_s)
         self.bus.publish(T_TRUTH, truth)
         self.clock.advance(self.dt_s)

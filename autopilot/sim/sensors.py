@@ -602,6 +602,9 @@ class SensorSuite:
         self.mag = MagModel(mag, seed)
         self.baro = BaroModel(baro, seed, origin_alt_m)
         self.position = PositionModel(position, seed)
+        # Failures injected into the samples (``autopilot.sim.failures.SensorFaults``: ``apply(readings, t)``);
+        # None: the sensors work.
+        self.faults = None
 
     def reset(self) -> None:
         """Restart every sensor from the seed: the same truth then gives the same output again."""
@@ -611,9 +614,11 @@ class SensorSuite:
         self.position.reset()
 
     def sample(self, truth: VehicleTruth) -> SensorReadings:
-        return SensorReadings(
+        readings = SensorReadings(
             self.imu.sample(truth), self.mag.sample(truth), self.baro.sample(truth), self.position.sample(truth)
         )
+        faults = self.faults
+        return readings if faults is None else faults.apply(readings, truth.timestamp_s)
 
 
 class DerivedSensors:

@@ -105,6 +105,9 @@ def test_a_value_at_the_range_edge_is_not_refused_for_float32_rounding(rig):
         ("ATT_USE_MAG", 0.5, REAL32, ["not a whole number"]),
         ("LOOP_HZ", 250.0, INT32, ["outside 50..1000", "bytewise"]),  # a float where the int's bytes belong
         ("MC_ROLLRATE_P", 1.0, M.MAV_PARAM_TYPE_UINT8, ["type 1 not supported"]),
+        # In range, but below the hover thrust: the set would leave the altitude controller inconsistent.
+        ("MPC_THR_MAX", 0.5, REAL32, ["MPC_THR_MAX", "MPC_THR_MIN <= MPC_THR_HOVER <= MPC_THR_MAX"]),
+        ("POS_LOOP_HZ", int_to_wire(100), INT32, ["LOOP_HZ to be POS_LOOP_HZ times a whole number"]),
     ],
 )
 def test_a_refused_set_answers_the_unchanged_value_and_says_why(rig, name, value, kind, words):

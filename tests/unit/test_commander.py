@@ -8,7 +8,14 @@ import math
 import pytest
 
 from autopilot.commander import Commander, Health
-from autopilot.core.messages import AttitudeEstimate, FlightMode, LocalPosition, ManualControl, TrajectorySetpoint
+from autopilot.core.messages import (
+    AttitudeEstimate,
+    AttitudeSetpoint,
+    FlightMode,
+    LocalPosition,
+    ManualControl,
+    TrajectorySetpoint,
+)
 from autopilot.core.params import Params
 from autopilot.navigation.mission import Command, Mission, MissionItem
 
@@ -26,7 +33,7 @@ class Rig:
         self.c = Commander(self.params)
         self.c.health_source = lambda: Health(attitude_ok=True, imu_ok=True)
         self.t = 0.0
-        self.x = self.y = self.z = self.vz = 0.0
+        self.x = self.y = self.z = self.vz = self.az = 0.0
         self.xy_valid = self.z_valid = True
         self.manual: ManualControl | None = None
         self.stick_time_fresh = True  # re-stamp the sticks every tick, as a transmitter does
@@ -35,8 +42,8 @@ class Rig:
 
     def tick_inputs(self) -> tuple[AttitudeEstimate, LocalPosition, ManualControl | None]:
         att = AttitudeEstimate(self.t, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        pos = LocalPosition(self.t, self.x, self.y, self.z, 0.0, 0.0, self.vz, xy_valid=self.xy_valid,
-                            z_valid=self.z_valid)
+        pos = LocalPosition(self.t, self.x, self.y, self.z, 0.0, 0.0, self.vz, az_m_s2=self.az,
+                            xy_valid=self.xy_valid, z_valid=self.z_valid)
         if self.manual is not None and self.stick_time_fresh:
             self.manual = self.manual._replace(timestamp_s=self.t)
         return att, pos, self.manual
@@ -373,11 +380,13 @@ def test_stick_loss_on_the_ground_is_no_failsafe():
 # --- offboard: setpoints first, and the loss failsafe --------------------------------------------------
 
 
-def _stream(rig: Rig, seconds: float) -> None:
-    """Fly ``seconds`` with an offboard setpoint (hold here) sent every tick, as a companion computer does."""
+def _stream(rig: Rig, seconds: float, horizontal: bool = True) -> None:
+    """Fly ``seconds`` with an offboard setpoint (hold here; without ``horizontal`` only the altitude) sent every
+    tick, as a companion computer does."""
     offboard = rig.c.modes[M.OFFBOARD]
     for _ in range(round(seconds / DT)):
-        offboard.set_setpoint(TrajectorySetpoint(rig.t, rig.x, rig.y, rig.z), rig.t)
+        x, y = (rig.x, rig.y) if horizontal else (math.nan, math.nan)
+        offboard.set_setpoint(TrajectorySetpoint(rig.t, x, y, rig.z), rig.t)
         rig.tick(follow=True)
 
 
@@ -427,7 +436,9 @@ def test_offboard_loss_goes_where_com_obl_rc_act_says(action, sticks, xy_valid, 
     if sticks:
         rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
     rig.fly_to_hold()
-    _stream(rig, 0.5)
+    # Without a position, an altitude-only stream: a horizontal one would lose its position first (that failsafe
+    # is tested below); here the question is where the offboard loss goes with no position to hold.
+    _stream(rig, 0.5, horizontal=xy_valid)
     assert rig.c.set_mode(M.OFFBOARD).ok
     rig.xy_valid = xy_valid
     assert rig.run(2.0, follow=True, until=lambda: rig.c.mode.name is not M.OFFBOARD)
@@ -521,3 +532,117 @@ def test_gcs_link_loss_without_a_position_lands():
     heard = rig.t
     _fly_with_gcs(rig, 5.5, gcs_until=heard)
     assert rig.c.mode.name is M.LAND and "Failsafe: data link lost, LAND" in rig.c.messages
+
+
+# --- declared needs: every mode's estimate losses (COM_POSCTL_NAVL), blind descent, battery ---------------------
+
+
+@pytest.mark.parametrize(("setpoint", "expected", "why"), [
+    (lambda r: TrajectorySetpoint(r.t, r.x, r.y, r.z), M.LAND, "Failsafe: position lost, landing"),
+    (lambda r: TrajectorySetpoint(r.t, vx_m_s=1.0, vy_m_s=0.0, z_m=r.z), M.LAND, "Failsafe: position lost, landing"),
+    # An altitude-only or an attitude-with-thrust setpoint does not need the horizontal position: it flies on.
+    (lambda r: TrajectorySetpoint(r.t, z_m=r.z), M.OFFBOARD, None),
+    (lambda r: AttitudeSetpoint(r.t, 0.0, 0.0, 0.0, 0.0, HOVER), M.OFFBOARD, None),
+])
+def test_offboard_needs_what_its_setpoint_flies(setpoint, expected, why):
+    rig = Rig()
+    rig.fly_to_hold()
+    offboard = rig.c.modes[M.OFFBOARD]
+    for _ in range(10):
+        offboard.set_setpoint(setpoint(rig), rig.t)
+        rig.tick(follow=True)
+    assert rig.c.set_mode(M.OFFBOARD).ok
+    rig.xy_valid = False
+    for _ in range(20):
+        offboard.set_setpoint(setpoint(rig), rig.t)  # the stream goes on: only the position is gone
+        rig.tick(follow=True)
+    assert rig.c.mode.name is expected
+    if why is not None:
+        assert why in rig.c.messages and rig.c.intended is M.OFFBOARD
+
+
+def test_offboard_with_a_position_setpoint_cannot_be_entered_without_a_position():
+    rig = Rig()
+    rig.fly_to_hold()
+    rig.xy_valid = False
+    rig.tick(follow=True)  # HOLD loses its position: Land
+    assert rig.c.mode.name is M.LAND
+    rig.c.modes[M.OFFBOARD].set_setpoint(TrajectorySetpoint(rig.t, 1.0, 2.0, -1.5), rig.t)
+    result = rig.c.set_mode(M.OFFBOARD)
+    assert not result.ok and "no valid position estimate" in result.reason
+
+
+@pytest.mark.parametrize("mode", [M.HOLD, M.MISSION, M.RTL, M.OFFBOARD])
+def test_altitude_lost_descends_blind_in_every_mode_that_needs_it(mode):
+    rig = Rig()
+    rig.fly_to_hold()
+    if mode is M.MISSION:
+        rig.c.modes[M.MISSION].set_mission(Mission([MissionItem(0, Command.WAYPOINT, 5.0, 0.0, -1.5)]))
+    if mode is M.OFFBOARD:
+        rig.c.modes[M.OFFBOARD].set_setpoint(TrajectorySetpoint(rig.t, rig.x, rig.y, rig.z), rig.t)
+    if mode is M.RTL:
+        rig.c.set_home(10.0, 0.0, 0.0)
+    assert rig.c.set_mode(mode).ok
+    rig.z_valid = False
+    rig.tick()
+    assert rig.c.mode.name is M.LAND
+    assert f"Failsafe: altitude lost, {M.LAND.value}" in rig.c.messages
+    out = rig.tick()
+    # Blind: level, a thrust a little under hover, no trajectory for the altitude loop.
+    assert out.trajectory is None and out.attitude.roll_rad == 0.0 and out.attitude.pitch_rad == 0.0
+    assert 0.9 * rig.params["MPC_THR_HOVER"] < out.attitude.thrust < rig.params["MPC_THR_HOVER"]
+
+
+def test_a_blind_descent_cuts_the_thrust_once_it_stops_sinking():
+    rig = Rig()
+    rig.fly_to_hold()
+    rig.z_valid = False
+    rig.tick()
+    assert rig.c.mode.name is M.LAND
+    rig.vz, rig.az = 1.2, 0.3  # sinking, and still speeding up: in the air
+    rig.run(2.0)
+    assert rig.out.attitude.thrust > 0.5
+    rig.az = 0.0  # the ground holds it (the speed, the accelerometer's integral, may not have seen the jolt)
+    rig.run(rig.params["LNDMC_TRIG_TIME"] + 0.5)
+    assert rig.out.attitude.thrust == 0.0
+
+
+@pytest.mark.parametrize(("navl", "sticks", "expected"), [
+    (0, True, M.ALTITUDE), (1, True, M.LAND), (0, False, M.LAND)])
+def test_position_lost_in_position_mode_follows_com_posctl_navl(navl, sticks, expected):
+    rig = Rig(COM_POSCTL_NAVL=navl)
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
+    rig.fly_to_hold()
+    assert rig.c.set_mode(M.POSITION).ok
+    if not sticks:
+        rig.stick_time_fresh = False
+        rig.run(1.5, follow=True)  # the sticks go stale; centred, POSITION holds on without them
+        assert rig.c.mode.name is M.POSITION
+    rig.xy_valid = False
+    rig.tick(follow=True)
+    assert rig.c.mode.name is expected
+
+
+def test_altitude_lost_on_live_sticks_falls_back_to_stabilized():
+    rig = Rig()
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
+    rig.fly_to_hold()
+    assert rig.c.set_mode(M.ALTITUDE).ok
+    rig.z_valid = False
+    rig.tick()
+    assert rig.c.mode.name is M.STABILIZED and "Failsafe: altitude lost, STABILIZED" in rig.c.messages
+
+
+@pytest.mark.parametrize(("action", "at_critical", "at_emergency"), [
+    (0, M.HOLD, M.HOLD), (2, M.LAND, M.LAND), (3, M.RTL, M.LAND)])
+def test_battery_levels_are_announced_once_and_act_as_com_low_bat_act_says(action, at_critical, at_emergency):
+    rig = Rig(COM_LOW_BAT_ACT=action)
+    rig.fly_to_hold()
+    rig.c.set_home(20.0, 0.0, 0.0)  # somewhere to return to
+    for remaining, level in ((0.12, "low"), (0.06, "critical"), (0.04, "emergency")):
+        rig.c.set_battery(remaining)
+        rig.run(0.2, follow=True)
+        said = [m for m in rig.c.messages if "battery" in m.lower()]
+        assert any(level in m for m in said), said
+        assert rig.c.mode.name is {"low": M.HOLD, "critical": at_critical, "emergency": at_emergency}[level]
+    assert sum("battery low" in m.lower() for m in rig.c.messages) == 1

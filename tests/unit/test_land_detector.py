@@ -97,3 +97,28 @@ def test_set_config_changes_trigger_time_and_speed_limit():
     t = _flying(det)
     _, first = _run(det, t, 1.0, thrust=0.1, vz=0.4)  # 0.4 m/s is quiet under the new limit
     assert first == t + 0.25
+
+
+def test_still_while_asked_down_and_held_up_below_hover_is_landed_as_px4s_hit_ground():
+    d = LandDetector(0.25, 1.0)
+    d.update(0.0, True, 0.7, 0.6, -1.0, 0.0)  # took off
+    assert not d.landed
+    t = 0.0
+    for _ in range(60):  # 1.2 s at the ground, a descent asked for, thrust at 0.8 hover (the ground carries some)
+        t += 0.02
+        d.update(t, True, 0.48, 0.6, 0.0, 0.0, descent_demanded=True)
+    assert d.landed
+
+
+def test_still_while_asked_down_but_at_hover_thrust_is_flying():
+    d = LandDetector(0.25, 1.0)
+    d.update(0.0, True, 0.7, 0.6, -1.0, 0.0)
+    t = 0.0
+    for _ in range(200):  # a vehicle that hangs at hover thrust is carried by its rotors, whatever is asked
+        t += 0.02
+        d.update(t, True, 0.6, 0.6, 0.0, 0.0, descent_demanded=True)
+    assert not d.landed
+    for _ in range(200):  # and still, at a thrust below hover, but not asked down: flying (the old rule)
+        t += 0.02
+        d.update(t, True, 0.48, 0.6, 0.0, 0.0, descent_demanded=False)
+    assert not d.landed

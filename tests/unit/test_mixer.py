@@ -131,3 +131,61 @@ def test_bad_thrust_model_factor_refused():
     with pytest.raises(ValueError):
         mixer.configure(-0.1)
     assert mixer.thr_mdl_fac == 0.5
+
+
+# --- priority order: roll/pitch, then collective, then yaw; yaw never moves the collective --------------
+
+
+def test_yaw_never_moves_the_collective_at_the_top():
+    # PX4 lets yaw lower the thrust by up to 15 %; here altitude wins: yaw gets the 0.05 of headroom left.
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), yaw=0.3, thrust=0.95)
+    assert delivered(t) == pytest.approx((0.0, 0.0, 0.05, 0.95))
+    assert sat == MixerSaturation(yaw_pos=True)
+
+
+def test_yaw_is_cut_before_roll_and_pitch_and_before_the_collective():
+    # Roll and pitch fit at this collective (spread 0.25 around 0.7); yaw does not: only yaw gives way.
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), roll=0.15, pitch=-0.1, yaw=-0.4, thrust=0.7)
+    roll, pitch, yaw, thrust = delivered(t)
+    assert (roll, pitch, thrust) == pytest.approx((0.15, -0.1, 0.7))
+    assert -0.4 < yaw < 0.0 and max(t) == pytest.approx(1.0)  # all the headroom there was, no more
+    assert sat == MixerSaturation(yaw_neg=True)
+
+
+def test_near_idle_roll_lifts_the_collective_but_yaw_does_not():
+    # Air mode for roll and pitch (PX4 MC_AIRMODE 1): the collective rises so the roll is delivered...
+    t, sat = thrusts(Mixer(thr_mdl_fac=0.0), roll=0.1, yaw=0.2, thrust=0.02)
+    roll, pitch, yaw, thrust = delivered(t)
+    assert (roll, thrust) == pytest.approx((0.1, 0.1))
+    # ...and yaw gets only what that leaves (0.0 here: two motors sit at zero), never more collective.
+    assert yaw == pytest.approx(0.0, abs=1e-12)
+    assert sat == MixerSaturation(yaw_pos=True, thrust_neg=True)
+
+
+@pytest.mark.parametrize("fac", [0.0, 1.0])
+def test_priority_order_holds_for_any_demand(fac):
+    """Random demands: roll/pitch are delivered whenever they fit the motors' range, the collective
+    whenever roll/pitch fit around it, yaw is only ever reduced (same sign), and the collective and the
+    roll/pitch delivered do not depend on the yaw asked."""
+    import random
+
+    rng = random.Random(1)
+    mixer = Mixer(thr_mdl_fac=fac)
+    for _ in range(3000):
+        roll, pitch, yaw = (rng.uniform(-0.6, 0.6) for _ in range(3))
+        thrust = rng.uniform(-0.1, 1.1)
+        t, sat = thrusts(mixer, roll, pitch, yaw, thrust)
+        d_roll, d_pitch, d_yaw, d_thrust = delivered(t)
+        rp = abs(roll) + abs(pitch)
+        if rp <= 0.5:
+            assert (d_roll, d_pitch) == pytest.approx((roll, pitch), abs=1e-9)
+            if rp <= min(thrust, 1.0 - thrust):
+                assert d_thrust == pytest.approx(thrust, abs=1e-9)
+                assert not (sat.thrust_pos or sat.thrust_neg)
+        assert d_yaw * yaw >= -1e-12 and abs(d_yaw) <= abs(yaw) + 1e-9
+        if abs(d_yaw) < abs(yaw) - 1e-9:
+            assert max(t) >= 1.0 - 1e-9 or min(t) <= 1e-9  # yaw was given all the headroom there was
+            assert sat.yaw_pos or sat.yaw_neg
+        without_yaw = delivered(thrusts(mixer, roll, pitch, 0.0, thrust)[0])
+        assert (d_roll, d_pitch, d_thrust) == pytest.approx((without_yaw[0], without_yaw[1], without_yaw[3]),
+                                                              abs=1e-9)

@@ -257,3 +257,78 @@ def test_cascade_flies_a_rigid_body_quad_to_a_point_and_heading():
     assert math.remainder(yaw + 2.0, 2.0 * math.pi) == pytest.approx(0.0, abs=1.0 * DEG)
     assert abs(roll) < 1.0 * DEG and abs(pitch) < 1.0 * DEG
     assert math.hypot(vx, vy) < 0.05
+
+
+# --- altitude first: the tilt limit keeps the vertical thrust (PX4's MPC_THR_XY_MARG) -----------------
+
+
+def keeping_controller(tilt_max=30.0 * DEG, thrust_max=0.95, margin=0.3):
+    return PositionController(1.0, 0.0, 0.0, 0.1, tilt_max, thrust_max, margin)
+
+
+FAR_NORTH = TrajectorySetpoint(0.0, x_m=10.0, y_m=0.0)  # 10 rad of demand: always cut
+
+
+def test_at_hover_thrust_the_tilt_limit_is_mpc_tiltmax_air():
+    pc = keeping_controller()
+    roll, pitch = pc.update(FAR_NORTH, here(), 0.0, DT, thrust_z=0.6)
+    assert tilt_of(roll, pitch) == pytest.approx(30.0 * DEG)
+    assert pc.tilt_limit == pytest.approx(30.0 * DEG)
+    roll, pitch = pc.update(FAR_NORTH, here(), 0.0, DT)  # no vertical demand: the same
+    assert tilt_of(roll, pitch) == pytest.approx(30.0 * DEG)
+
+
+def test_a_large_vertical_demand_leaves_horizontal_only_what_is_left():
+    pc = keeping_controller()
+    # 0.85 of the 0.95 goes to the vertical: tan(tilt) = sqrt(0.95^2 - 0.85^2) / 0.85, 26.6 deg.
+    roll, pitch = pc.update(FAR_NORTH, here(), 0.0, DT, thrust_z=0.85)
+    tilt = tilt_of(roll, pitch)
+    assert tilt == pytest.approx(math.atan2(math.sqrt(0.95**2 - 0.85**2), 0.85))
+    assert 0.85 / math.cos(tilt) == pytest.approx(0.95)  # the vertical demand still fits under MPC_THR_MAX
+    assert pitch < 0.0 and roll == pytest.approx(0.0, abs=1e-12)  # still toward the demand
+
+
+def test_a_vertical_demand_above_full_thrust_keeps_the_horizontal_margin():
+    pc = keeping_controller()
+    for thrust_z in (0.95, 1.3, 5.0):
+        roll, pitch = pc.update(FAR_NORTH, here(), 0.0, DT, thrust_z=thrust_z)
+        tilt = tilt_of(roll, pitch)
+        # At full collective: 0.3 horizontal, sqrt(0.95^2 - 0.3^2) = 0.901 vertical (18.4 deg).
+        assert 0.95 * math.sin(tilt) == pytest.approx(0.3)
+        assert 0.95 * math.cos(tilt) == pytest.approx(math.sqrt(0.95**2 - 0.3**2))
+    # No margin: vertical takes it all, no tilt at all.
+    roll, pitch = keeping_controller(margin=0.0).update(FAR_NORTH, here(), 0.0, DT, thrust_z=1.3)
+    assert (roll, pitch) == pytest.approx((0.0, 0.0), abs=1e-12)
+
+
+def test_a_small_horizontal_demand_inside_the_margin_is_not_cut():
+    pc = keeping_controller()
+    sp = TrajectorySetpoint(0.0, x_m=0.0, y_m=5.0 * DEG)  # kp 1: 5 deg east
+    roll, pitch = pc.update(sp, here(), 0.0, DT, thrust_z=1.3)
+    assert tilt_of(roll, pitch) == pytest.approx(5.0 * DEG)
+    assert roll > 0.0
+
+
+def test_position_integrator_stops_at_the_vertical_keeping_limit():
+    pc = PositionController(1.0, 1.0, 0.0, 1.0, 30.0 * DEG, 0.95, 0.3)
+    sp = TrajectorySetpoint(0.0, x_m=0.4, y_m=0.0)  # 23 deg: inside MPC_TILTMAX_AIR, beyond the margin's 18.4
+    for _ in range(100):
+        roll, pitch = pc.update(sp, here(), 0.0, DT, thrust_z=1.2)
+    assert tilt_of(roll, pitch) == pytest.approx(math.asin(0.3 / 0.95))
+    assert pc.north.i_term == pytest.approx(0.4 * DT)  # integrated before the cut was seen, never after
+
+
+def test_thrust_limits_checked():
+    with pytest.raises(ValueError):
+        keeping_controller(thrust_max=1.2)
+    with pytest.raises(ValueError):
+        keeping_controller(thrust_max=0.5, margin=0.6)
+
+
+def test_altitude_vertical_demand_is_before_the_limits():
+    ac = alt_controller()
+    assert ac.vertical_demand == pytest.approx(0.6)
+    assert ac.update(-12.0, -2.0, 0.0, DT) == 0.95  # 10 m too low: thrust at its limit...
+    assert ac.vertical_demand == pytest.approx(0.6 + 0.25 * 10.0)  # ...the demand is what it would take
+    ac.update(-2.0, -2.0, 0.0, DT, roll=20.0 * DEG)
+    assert ac.vertical_demand == pytest.approx(0.6)  # vertical: the tilt's share is not in it

@@ -186,3 +186,100 @@ def test_attitude_set_gains():
     assert (out.roll_rad_s, out.pitch_rad_s, out.yaw_rad_s) == pytest.approx((0.1, 0.2, 0.3))
     with pytest.raises(ValueError):
         ac.set_gains(-1.0, 2.0, 3.0, 10.0, 10.0, 10.0)
+
+
+# --- yaw comes last: the heading loop cannot tip the vehicle -------------------------------------------
+
+
+def att_rates(roll=0.0, pitch=0.0, yaw=0.0, p=0.0, q=0.0, r=0.0):
+    return AttitudeEstimate(7.0, 1.0, 0.0, 0.0, 0.0, roll, pitch, yaw, p, q, r)
+
+
+def yaw_last_controller(yaw_weight=0.4, yaw_acc=60.0 * DEG):
+    return AttitudeController(6.5, 6.5, 2.8, 220.0 * DEG, 220.0 * DEG, 200.0 * DEG, yaw_weight, yaw_acc)
+
+
+def test_heading_step_while_banked_asks_little_pitch_or_roll_rate():
+    """The issue's failure: a 180 deg heading step at 30 deg of roll. The Euler yaw rate wanted used to be
+    2.8 * pi = 8.8 rad/s, limited only as body r after the map, so q got sin(30 deg) * 8.8 -> the 3.8 rad/s
+    pitch-rate limit while the yaw motors could not turn it at all: the vehicle pitched over."""
+    roll = 30.0 * DEG
+    sp = att_sp(roll=roll, yaw=math.pi - 0.01)
+    for ac in (attitude_controller(), yaw_last_controller()):
+        out = ac.update(sp, att_rates(roll=roll))  # not yet turning
+        # The turn asked runs at most 1 rad/s ahead of the turn flown (0 here): its p and q parts too.
+        assert abs(out.pitch_rad_s) <= math.sin(roll) * 1.0 + 1e-12
+        assert abs(out.roll_rad_s) <= 1e-12
+        assert out.yaw_rad_s == pytest.approx(math.cos(roll) * 1.0)
+        # Turning already at 1.5 rad/s about the vertical: the rate asked may lead that by 1 rad/s.
+        flying = att_rates(roll=roll, q=math.sin(roll) * 1.5, r=math.cos(roll) * 1.5)
+        out = ac.update(sp, flying)
+        assert out.pitch_rad_s == pytest.approx(math.sin(roll) * 2.5)
+        assert out.yaw_rad_s == pytest.approx(math.cos(roll) * 2.5)
+
+
+def test_euler_yaw_rate_is_limited_before_the_map():
+    ac = AttitudeController(6.5, 6.5, 2.8, 10.0, 10.0, 0.5)
+    roll = 30.0 * DEG
+    # Turning as fast as asked (no lead limit acting): the whole turn, its p and q parts too, is capped.
+    out = ac.update(att_sp(roll=roll, yaw_rate=3.0), att_rates(roll=roll, q=math.sin(roll) * 3.0,
+                                                              r=math.cos(roll) * 3.0))
+    assert out.pitch_rad_s == pytest.approx(math.sin(roll) * 0.5)
+    assert out.yaw_rad_s == pytest.approx(math.cos(roll) * 0.5)
+
+
+def test_heading_weight_drops_with_the_roll_pitch_error():
+    ac = yaw_last_controller(yaw_weight=0.4)
+    assert ac.heading_weight(0.0, 0.0) == 1.0
+    assert ac.heading_weight(10.0 * DEG, 0.0) == pytest.approx(0.7)  # half-way at 10 deg
+    assert ac.heading_weight(6.0 * DEG, -8.0 * DEG) == pytest.approx(0.7)  # the tilt error as a whole
+    assert ac.heading_weight(60.0 * DEG, 0.0) == pytest.approx(0.4 + 0.6 / 37.0)
+    assert yaw_last_controller(yaw_weight=1.0).heading_weight(60.0 * DEG, 0.0) == 1.0
+    # In the loop: a 5 deg heading error alone gets the full gain, with 20 deg of roll error a third less.
+    alone = ac.update(att_sp(yaw=5.0 * DEG), att_rates())
+    assert alone.yaw_rad_s == pytest.approx(2.8 * 5.0 * DEG)
+    busy = ac.update(att_sp(roll=20.0 * DEG, yaw=5.0 * DEG), att_rates())
+    assert busy.yaw_rad_s == pytest.approx(2.8 * 5.0 * DEG * (0.4 + 0.6 / 5.0))
+
+
+def test_heading_law_is_linear_near_the_heading_and_stoppable_beyond():
+    ac = yaw_last_controller(yaw_acc=60.0 * DEG)
+    acc, kp = 60.0 * DEG, 2.8
+    linear = acc / kp**2  # 7.65 deg
+    for e in (0.0, 1.0 * DEG, -5.0 * DEG, linear):
+        assert ac.heading_rate(e) == pytest.approx(kp * e)
+    for e in (linear * 1.0001, 30.0 * DEG, 90.0 * DEG, math.pi):
+        rate = ac.heading_rate(e)
+        assert rate == pytest.approx(math.sqrt(2.0 * acc * (e - 0.5 * linear)))
+        assert rate == -ac.heading_rate(-e)
+        assert rate * rate <= 2.0 * acc * e  # braking at acc from this rate stops before the heading
+        assert rate < kp * e
+    # Continuous, with the same slope, where the two meet.
+    assert ac.heading_rate(linear * (1 + 1e-9)) == pytest.approx(kp * linear)
+    # With no acceleration limit the law is the paper's P everywhere.
+    assert attitude_controller().heading_rate(math.pi) == pytest.approx(2.8 * math.pi)
+
+
+def test_heading_step_on_a_yaw_axis_that_brakes_at_the_planned_rate_does_not_overshoot():
+    """A toy yaw axis that accelerates at no more than MPC_YAWRAUTO_ACC (the rate loop gives all it has):
+    a 180 deg step settles without passing the heading, where the linear law overshot by ~60 deg."""
+    acc = 60.0 * DEG
+    for ac, overshoot_max in ((yaw_last_controller(yaw_acc=acc), 1.0 * DEG), (attitude_controller(), None)):
+        yaw, r, dt, target, worst = 0.0, 0.0, 0.004, math.pi - 0.01, 0.0
+        for _ in range(5000):  # 20 s
+            out = ac.update(att_sp(yaw=target), att_rates(yaw=yaw, r=r))
+            r += max(-acc * dt, min(acc * dt, (out.yaw_rad_s - r) * dt / 0.05))  # a 50 ms lag, accel-limited
+            yaw += r * dt
+            worst = max(worst, yaw - target)
+        assert yaw == pytest.approx(target, abs=0.5 * DEG)
+        if overshoot_max is None:
+            assert worst > 20.0 * DEG  # the linear law, for contrast
+        else:
+            assert worst < overshoot_max
+
+
+def test_yaw_weight_and_acceleration_checked():
+    with pytest.raises(ValueError):
+        yaw_last_controller(yaw_weight=1.5)
+    with pytest.raises(ValueError):
+        yaw_last_controller(yaw_acc=0.0)

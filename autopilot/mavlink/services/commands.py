@@ -42,6 +42,8 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core.commands import Result, VehicleCommands
+from autopilot.core.failures import FailureInjector
+from autopilot.core.failures import describe as failure_text
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.messages import FlightMode
 from autopilot.core.params import ParamError
@@ -111,9 +113,10 @@ class CommandService:
     handles = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")
 
     def __init__(self, state: VehicleState, commands: VehicleCommands, params, origin: GeoOrigin, send: Callable,
-                 say: Callable[[str, int], None], telemetry=None) -> None:
+                 say: Callable[[str, int], None], telemetry=None, failures: FailureInjector | None = None) -> None:
         """``say(text, severity)`` reaches the operator. ``telemetry`` (the streams) is what
-        SET_MESSAGE_INTERVAL and REQUEST_MESSAGE act on; without it those commands are UNSUPPORTED."""
+        SET_MESSAGE_INTERVAL and REQUEST_MESSAGE act on; without it those commands are UNSUPPORTED. ``failures``
+        is the simulated world INJECT_FAILURE breaks (None: there is none, the command is UNSUPPORTED)."""
         self.state = state
         self.commands = commands
         self.params = params
@@ -121,6 +124,7 @@ class CommandService:
         self._send = send
         self._say = say
         self.telemetry = telemetry
+        self.failures = failures
         # REQUEST_MESSAGE for messages that need its parameters: msg id -> send(params 1..7) -> sent?
         self.requests: dict[int, Callable[[tuple[float, ...]], bool]] = {}
         self.handlers: dict[int, Callable[[Command], Answer]] = {
@@ -133,6 +137,7 @@ class CommandService:
             M.MAV_CMD_DO_REPOSITION: self.reposition,
             M.MAV_CMD_DO_SET_HOME: self.set_home,
             M.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,
+            M.MAV_CMD_INJECT_FAILURE: self.inject_failure,
         }
         if telemetry is not None:
             self.handlers.update({
@@ -318,6 +323,24 @@ class CommandService:
         if msg_id not in self.telemetry.streams:
             return Answer(DENIED)  # not a message of ours
         return Answer(ACCEPTED if self.telemetry.send_now(msg_id) else TEMPORARILY_REJECTED)
+
+    # --- failure injection ---
+    def inject_failure(self, cmd: Command) -> Answer:
+        """MAV_CMD_INJECT_FAILURE (param1 FAILURE_UNIT, param2 FAILURE_TYPE, param3 instance, 0 all), as PX4: DENIED
+        while SYS_FAILURE_EN is 0 (PX4's MAVLink receiver answers so before any simulator hears of it); UNSUPPORTED
+        without a simulated world (``failures`` None: a vehicle on its own hardware, or HIL for now) and for a unit
+        and type the world does not model; otherwise the world's answer: ACCEPTED, or DENIED for an instance it does
+        not have. The world announces what it did ("Failure injection: gyro off")."""
+        unit, kind, instance = (_int(v) for v in cmd.params[:3])
+        if not int(self.params["SYS_FAILURE_EN"]):
+            return Answer(DENIED, "Failure injection is disabled (SYS_FAILURE_EN 0)")
+        if unit is None or kind is None or instance is None:
+            return Answer(DENIED, "INJECT_FAILURE: param1..3 (unit, type, instance) must be finite")
+        if self.failures is None:
+            return Answer(UNSUPPORTED, "Failure injection: no simulated world on this vehicle")
+        if not self.failures.supports(unit, kind):
+            return Answer(UNSUPPORTED, f"{failure_text(unit, kind)} is not simulated")
+        return _answer(self.failures.inject(unit, kind, instance))
 
     def _home_z(self) -> float | None:
         home = self.state.home

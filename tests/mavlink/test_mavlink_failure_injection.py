@@ -1,0 +1,197 @@
+"""MAV_CMD_INJECT_FAILURE end to end over UDP loopback: pymavlink's mavutil as the ground station (what MAVSDK's
+failure plugin sends), the vehicle assembled as the CLI's SIL is (``assemble``: the server gets ``Sil.failures``),
+lockstep SIL stepped in the test thread. Every wait is bounded by simulated time and by wall time.
+
+PX4's own test (test/mavsdk_tests/test_multicopter_failure_injection.cpp) checks that with SYS_FAILURE_EN 0 an
+injection is refused before arming and mid-air, and that the vehicle then returns and disarms as usual; MAVSDK
+reads SYS_FAILURE_EN (an INT32) first and maps DENIED and UNSUPPORTED to its results.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+from pymavlink.dialects.v20 import development as mavlink
+
+from autopilot.core import failures as F
+from autopilot.core.topics import T_IMU, T_STATUS
+from autopilot.runtime.assemble import assemble
+from autopilot.runtime.sil import Sil
+from tests.mavlink.helpers import UdpStation
+
+M = mavlink
+
+
+class Station(UdpStation):
+    """The ground station, and the SIL assembled with its MAVLink server as ``autopilot sil`` builds it."""
+
+    def __init__(self) -> None:
+        from pymavlink import mavutil
+
+        self.gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
+        port = self.gcs.port.getsockname()[1]
+        self.sil = Sil(seed=0)
+        self.assembly = assemble(self.sil, urls=[f"udpout:127.0.0.1:{port}"], origin=self.sil.origin)
+        self.server = self.assembly.server
+        self.seen: list = []
+
+    def close(self) -> None:
+        self.assembly.close()
+        self.gcs.close()
+
+
+@pytest.fixture
+def station():
+    s = Station()
+    c = s.sil.vehicle.commander
+    assert s.sil.run_until(lambda: c.prearm_check().ok, timeout_s=10)
+    s.drain()
+    yield s
+    s.close()
+
+
+def command(station: UdpStation, cmd: int, *params: float, sim_s: float = 2.0):
+    """Send a COMMAND_LONG; its COMMAND_ACK and the STATUSTEXTs said meanwhile."""
+    p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+    texts: list[str] = []
+
+    def ack(msgs):
+        texts.extend(m.text for m in msgs if m.get_type() == "STATUSTEXT")
+        return next((m for m in msgs if m.get_type() == "COMMAND_ACK" and m.command == cmd), None)
+
+    station.drain()
+    station.gcs.mav.command_long_send(1, 1, cmd, 0, *p)
+    got = station.pump(ack, sim_s)
+    station.pump(lambda msgs: texts.extend(m.text for m in msgs if m.get_type() == "STATUSTEXT") or True, 0.1)
+    return got.result, texts
+
+
+def inject(station, unit: int, kind: int, instance: int = 0):
+    return command(station, M.MAV_CMD_INJECT_FAILURE, unit, kind, instance)
+
+
+def param(station, name: str):
+    def value(msgs):
+        return next((m for m in msgs if m.get_type() == "PARAM_VALUE" and m.param_id == name), None)
+
+    station.drain()
+    station.gcs.mav.param_request_read_send(1, 1, name.encode(), -1)
+    return station.pump(value, 2.0)
+
+
+def enable(station) -> None:
+    """As MAVSDK's failure plugin expects it: SYS_FAILURE_EN is an INT32, sent bytewise."""
+    station.drain()
+    station.gcs.mav.param_set_send(1, 1, b"SYS_FAILURE_EN", struct.unpack("<f", struct.pack("<i", 1))[0],
+                                   M.MAV_PARAM_TYPE_INT32)
+    station.pump(lambda msgs: any(m.get_type() == "PARAM_VALUE" and m.param_id == "SYS_FAILURE_EN" for m in msgs),
+                 2.0)
+    assert station.sil.params["SYS_FAILURE_EN"] == 1
+
+
+def take_off(station, alt_m: float = 5.0) -> None:
+    assert command(station, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0] == M.MAV_RESULT_ACCEPTED
+    amsl = station.sil.origin[2] + alt_m  # COMMAND_LONG's take-off altitude is AMSL, home at the origin
+    assert command(station, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, amsl)[0] == \
+        M.MAV_RESULT_ACCEPTED
+    station.pump(lambda msgs: station.sil.bus.latest(T_STATUS).mode == "HOLD", 20.0)  # the climb is done
+    station.sil.run_for(2.0)
+    assert -station.sil.truth.z_m == pytest.approx(alt_m, abs=0.3)
+
+
+def armed(station) -> bool:
+    return station.sil.bus.latest(T_STATUS).armed
+
+
+# --- disabled: PX4's two test cases ---------------------------------------------------------------------
+
+
+def test_sys_failure_en_is_px4s_int32_parameter_and_0_by_default(station):
+    pv = param(station, "SYS_FAILURE_EN")
+    assert pv.param_type == M.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 0
+
+
+def test_refused_before_arming_when_disabled(station):
+    injected = []
+    station.sil.bus.subscribe(F.T_FAILURE, injected.append)
+    result, texts = inject(station, F.UNIT_MOTOR, F.OFF, 1)
+    assert result == M.MAV_RESULT_DENIED
+    assert any("SYS_FAILURE_EN" in t for t in texts)
+    assert injected == [] and not station.sil.faults.motors.active
+
+
+def test_refused_mid_air_when_disabled_and_the_vehicle_returns_and_disarms(station):
+    take_off(station)
+    x0, y0, z0 = station.sil.truth.x_m, station.sil.truth.y_m, station.sil.truth.z_m
+    result, _ = inject(station, F.UNIT_MOTOR, F.OFF, 1)
+    assert result == M.MAV_RESULT_DENIED
+    station.sil.run_for(1.0)
+    assert math.dist((station.sil.truth.x_m, station.sil.truth.y_m, station.sil.truth.z_m), (x0, y0, z0)) < 0.2
+    assert command(station, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == M.MAV_RESULT_ACCEPTED
+    station.pump(lambda msgs: not armed(station), 180.0)  # PX4's test waits up to 180 s
+    assert station.sil.truth.on_ground
+
+
+# --- enabled -------------------------------------------------------------------------------------------
+
+
+def test_gyro_off_is_accepted_said_and_seen_then_ok_restores_it(station):
+    enable(station)
+    imu = []
+    station.sil.bus.subscribe(T_IMU, imu.append)
+    result, texts = inject(station, F.UNIT_GYRO, F.OFF, 0)
+    assert result == M.MAV_RESULT_ACCEPTED
+    assert "Failure injection: gyro off" in texts
+
+    def gyro_health(healthy: bool):
+        def check(msgs):
+            return any(m.get_type() == "SYS_STATUS" and bool(m.onboard_control_sensors_health
+                                                             & M.MAV_SYS_STATUS_SENSOR_3D_GYRO) is healthy
+                       for m in msgs)
+        return check
+
+    station.pump(gyro_health(False), 3.0)  # SYS_STATUS: the ground station sees the gyro go unhealthy
+    n = len(imu)
+    station.sil.run_for(0.5)
+    assert len(imu) == n  # no sample reaches the flight stack
+    result, texts = inject(station, F.UNIT_GYRO, F.OK, 0)
+    assert result == M.MAV_RESULT_ACCEPTED and "Failure injection: gyro ok" in texts
+    station.pump(gyro_health(True), 3.0)
+    assert len(imu) > n
+
+
+def test_unsupported_pairs_and_missing_instances(station):
+    enable(station)
+    assert inject(station, F.UNIT_OPTICAL_FLOW, F.OFF)[0] == M.MAV_RESULT_UNSUPPORTED
+    assert inject(station, F.UNIT_GPS, F.OFF)[0] == M.MAV_RESULT_UNSUPPORTED  # this SIL flies motion capture
+    assert inject(station, F.UNIT_VIO, F.GARBAGE)[0] == M.MAV_RESULT_UNSUPPORTED
+    assert inject(station, F.UNIT_MOTOR, F.INTERMITTENT, 1)[0] == M.MAV_RESULT_UNSUPPORTED
+    result, texts = inject(station, F.UNIT_MOTOR, F.OFF, 5)
+    assert result == M.MAV_RESULT_DENIED and any("no motor 5" in t for t in texts)
+    assert command(station, M.MAV_CMD_INJECT_FAILURE, F.UNIT_GYRO, math.nan, 0)[0] == M.MAV_RESULT_DENIED
+    assert not station.sil.faults.motors.active and not station.sil.faults.sensors.active
+
+
+def test_motor_off_mid_air_is_accepted_and_the_quad_falls(station):
+    enable(station)
+    take_off(station)
+    result, texts = inject(station, F.UNIT_MOTOR, F.OFF, 1)
+    assert result == M.MAV_RESULT_ACCEPTED and "Failure injection: motor 1 off" in texts
+    station.pump(lambda msgs: station.sil.truth.on_ground, 2.0)
+    assert station.sil.sim.rotor_speeds_rad_s[1] < 5.0  # PX4's motor 1 is the front-right rotor
+
+
+def test_a_vehicle_without_a_simulated_world_answers_unsupported():
+    s = UdpStation()  # a MavlinkServer given no failure injector, as on hardware (and HIL, for now)
+    try:
+        s.pump(lambda msgs: any(m.get_type() == "HEARTBEAT" for m in msgs), 2.0)  # the station hears the vehicle
+        s.sil.params.set("SYS_FAILURE_EN", 1)
+        result, texts = inject(s, F.UNIT_GYRO, F.OFF)
+        assert result == M.MAV_RESULT_UNSUPPORTED
+        s.sil.params.set("SYS_FAILURE_EN", 0)
+        assert inject(s, F.UNIT_GYRO, F.OFF)[0] == M.MAV_RESULT_DENIED  # as PX4's receiver: disabled first
+    finally:
+        s.close()

@@ -1,0 +1,108 @@
+"""Failsafes flown in lockstep SIL: the estimate a mode needs goes away mid-flight and the vehicle must come down
+near where it was, say why, and disarm. The losses are made in the simulated sensors (the flight stack meets them
+as it would meet a dead mocap link or barometer), over several seeds."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.core.messages import AttitudeSetpoint, FlightMode, TrajectorySetpoint
+from autopilot.core.topics import T_LOCAL_POSITION, T_STATUS
+from tests.sil.test_flight_modes import Stream, hold_here, hovering
+
+M = FlightMode
+SEEDS = (0, 1, 2)
+
+
+def status(sil):
+    return sil.bus.latest(T_STATUS)
+
+
+def fly_offboard(sil, setpoint) -> Stream:
+    stream = Stream(sil, setpoint)
+    assert sil.commands.set_mode(M.OFFBOARD).ok
+    sil.run_for(2.0)
+    assert status(sil).mode == M.OFFBOARD.value
+    return stream
+
+
+def drift_m(sil, x0: float, y0: float) -> float:
+    return math.hypot(sil.truth.x_m - x0, sil.truth.y_m - y0)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_offboard_position_hold_that_loses_its_position_lands_near_where_it_was(seed):
+    sil = hovering(seed)
+    fly_offboard(sil, hold_here(sil))  # the companion keeps streaming throughout
+    x0, y0 = sil.truth.x_m, sil.truth.y_m
+    sil.suite.position.sample = lambda truth: None  # the motion-capture fixes stop
+    t0 = sil.now_s
+    assert sil.run_until(lambda: status(sil).mode == M.LAND.value, 1.0)
+    assert sil.now_s - t0 < 0.6  # the estimator's 0.5 s validity timeout, then at once
+    assert "Failsafe: position lost, landing" in sil.said
+    assert status(sil).intended_mode == M.OFFBOARD.value  # what was asked for, which the failsafe overrode
+    assert sil.run_until(lambda: not status(sil).armed, 20.0)
+    assert sil.truth.on_ground
+    # Before: OFFBOARD went on flying the stale estimate, 8 m off in 10 s and 74 m in 20 s.
+    assert drift_m(sil, x0, y0) < 2.5
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_offboard_attitude_with_its_own_thrust_flies_on_without_a_position(seed):
+    sil = hovering(seed)
+    hover = sil.params["MPC_THR_HOVER"]
+    fly_offboard(sil, AttitudeSetpoint(sil.now_s, 0.0, 0.0, 0.0, 0.0, hover + 0.02))
+    sil.suite.position.sample = lambda truth: None
+    sil.run_for(1.5)
+    assert not sil.bus.latest(T_LOCAL_POSITION).xy_valid
+    assert status(sil).mode == M.OFFBOARD.value  # it needs nothing the loss took: the companion flies it
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_losing_position_and_altitude_in_hold_descends_blind_and_disarms(seed):
+    sil = hovering(seed)
+    x0, y0, z0 = sil.truth.x_m, sil.truth.y_m, sil.truth.z_m
+    sil.suite.position.sample = lambda truth: None  # mocap gone...
+    sil.suite.baro.sample = lambda truth: None  # ...and the barometer
+    t0 = sil.now_s
+    assert sil.run_until(lambda: status(sil).mode == M.LAND.value and not sil.bus.latest(T_LOCAL_POSITION).z_valid,
+                         3.0)
+    assert any(s.startswith("Failsafe: ") for s in sil.said)
+    assert sil.run_until(lambda: sil.truth.on_ground, 15.0)
+    touchdown_s = sil.now_s - t0
+    assert sil.run_until(lambda: not status(sil).armed, 10.0), "a blind landing must still end disarmed"
+    assert drift_m(sil, x0, y0) < 3.0
+    assert touchdown_s < 12.0  # 2.5 m at 0.3 m/s^2 down: about 4 s after the losses are noticed
+    assert z0 < -2.0
+
+
+def test_an_offboard_velocity_setpoint_needs_the_position_to_enter():
+    sil = hovering(0)
+    sil.suite.position.sample = lambda truth: None
+    assert sil.run_until(lambda: status(sil).mode == M.LAND.value, 1.0)
+    Stream(sil, TrajectorySetpoint(sil.now_s, vx_m_s=1.0, vy_m_s=0.0, z_m=-2.5))
+    result = sil.commands.set_mode(M.OFFBOARD)
+    assert not result.ok and "no valid position estimate" in result.reason
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("how", ["velocity down", "setpoint below the ground"])
+def test_an_offboard_descent_to_the_ground_is_a_landing_and_disarms(seed, how):
+    sil = hovering(seed)
+    lp = sil.bus.latest(T_LOCAL_POSITION)
+    if how == "velocity down":
+        sp = TrajectorySetpoint(sil.now_s, vx_m_s=0.0, vy_m_s=0.0, vz_m_s=0.5, yaw_rad=0.0)
+    else:
+        sp = TrajectorySetpoint(sil.now_s, lp.x_m, lp.y_m, 0.5, yaw_rad=0.0)
+    Stream(sil, sp)
+    assert sil.commands.set_mode(M.OFFBOARD).ok
+    x0, y0 = sil.truth.x_m, sil.truth.y_m
+    assert sil.run_until(lambda: sil.truth.on_ground, 15.0)
+    touchdown_s = sil.now_s
+    # Before: the thrust stayed at 0.3-0.5 on the ground (above the low-thrust threshold) and it never landed.
+    assert sil.run_until(lambda: status(sil).landed, 3.0)
+    assert sil.now_s - touchdown_s < 2.5  # LNDMC_TRIG_TIME after the touchdown settles
+    assert sil.run_until(lambda: not status(sil).armed, sil.params["COM_DISARM_LAND"] + 1.0)
+    assert drift_m(sil, x0, y0) < 0.5

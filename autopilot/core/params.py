@@ -171,6 +171,22 @@ TABLE: tuple[Param, ...] = (
     _p("BAT_EMERGEN_THR", R, 0.05, 0.03, 0.1, "", "Battery charge below which it is an emergency (COM_LOW_BAT_ACT)"),
     # --- failure injection ----------------------------------------------------------------------------
     _p("SYS_FAILURE_EN", I, 0, 0, 1, "", "Failure injection (MAV_CMD_INJECT_FAILURE, SIL only): 0 disabled, 1 enabled"),
+    # --- PX4 parameters its integration tests and ground stations set: PX4's names, defaults, ranges, units ------
+    _p("EKF2_HGT_REF", I, 1, 0, 3, "", "Height reference the estimate converges to: 0 baro, 1 GNSS, 2 range, 3 vision"),
+    _p("SENS_BAR_AUTOCAL", I, 1, 0, 1, "", "1: calibrate the barometer's offset to the GNSS height"),
+    _p("COM_RCL_EXCEPT", I, 0, 0, 31, "",
+       "Stick-loss exceptions (bits: Mission, Auto, Offboard, External, Altitude cruise). No effect here: stick "
+       "loss fails safe only in stick modes"),
+    _p("RTL_TYPE", I, 0, 0, 3, "",
+       "Return: 0 home direct, 1 mission landing/rally direct, 2 along the mission, 3 closest of home/landing/rally"),
+    _p("MC_AIRMODE", I, 0, 0, 2, "",
+       "Mixer air-mode: 0 off, 1 roll/pitch, 2 roll/pitch/yaw (thrust raised to keep control)"),
+    _p("CA_FAILURE_MODE", I, 0, 0, 1, "",
+       "Motor failure handling: 0 ignore, 1 remove the first failed motor from the allocation"),
+    _p("SIM_GPS_USED", I, 10, 0, 50, "", "Simulated GNSS: satellites used"),
+    *(_p(f"PWM_MAIN_FUNC{i}", I, 100 + i, 0, 2070, "",
+         f"Output {i}'s function (PX4 output function: 0 off, 101..112 Motor 1..12, 201.. servos); quad-X: {100 + i}")
+      for i in range(1, 5)),
 )
 
 
@@ -182,6 +198,12 @@ class Rule(NamedTuple):
     names: tuple[str, ...]
     holds: Callable[[Mapping[str, float]], bool]
     says: str  # the rule, in the words a refusal gives
+
+
+# PX4's output functions (src/lib/mixer_module/output_functions.yaml), the values PWM_MAIN_FUNCn may take.
+OUTPUT_FUNCTIONS = frozenset(
+    [0, 1, 2, *range(101, 113), *range(201, 216), *range(301, 307), *range(400, 413), 420, 421, 422, 430, 440,
+     450, 451, 452, 453, 2000, 2032, 2064, 2070])
 
 
 def _whole_multiple(a: float, b: float) -> bool:
@@ -204,6 +226,9 @@ RULES: tuple[Rule, ...] = (
     Rule(("PCA_CH_MOT1", "PCA_CH_MOT2", "PCA_CH_MOT3", "PCA_CH_MOT4"),
          lambda v: len({v[f"PCA_CH_MOT{i}"] for i in range(1, 5)}) == 4,
          "needs PCA_CH_MOT1..4 on four different channels"),
+    *(Rule((f"PWM_MAIN_FUNC{i}",), lambda v, n=f"PWM_MAIN_FUNC{i}": v[n] in OUTPUT_FUNCTIONS,
+           f"needs PWM_MAIN_FUNC{i} to be one of PX4's output functions (0, 1, 2, 101..112, 201..215, ...)")
+      for i in range(1, 5)),
 )
 
 BY_NAME: dict[str, Param] = {p.name: p for p in TABLE}

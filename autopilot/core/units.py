@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+from autopilot.core.frames import GRAVITY_M_S2
+
 INT16_MAX = 32767
 INT32_MAX = 2**31 - 1
 UINT16_MAX = 65535
@@ -51,6 +53,18 @@ def mm(metres: float) -> int:
 def cm_s(m_s: float) -> int:
     """m/s -> cm/s in an int16 (GLOBAL_POSITION_INT's velocities)."""
     return _clamp_int(m_s * 100.0, INT16_MAX)
+
+
+def cm_s_speed(m_s: float) -> int:
+    """A speed (m/s, >= 0) -> cm/s in a uint16 whose UINT16_MAX means "unknown" (HIL_STATE_QUATERNION's
+    airspeeds): clamped below it; NaN is 0."""
+    return 0 if not math.isfinite(m_s) else min(UINT16_MAX - 1, max(0, round(m_s * 100.0)))
+
+
+def milli_g(m_s2: float) -> int:
+    """An acceleration (m/s²) -> mG in an int16 (HIL_STATE_QUATERNION, HIGHRES-style raw units); one g is
+    ``frames.GRAVITY_M_S2``; NaN is 0."""
+    return 0 if not math.isfinite(m_s2) else _clamp_int(m_s2 * 1000.0 / GRAVITY_M_S2, INT16_MAX)
 
 
 def deg(rad: float) -> float:

@@ -32,6 +32,7 @@ from autopilot.mavlink.endpoint import Endpoint
 from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.services.calibration import GyroCalibrationService
 from autopilot.mavlink.services.commands import CommandService
+from autopilot.mavlink.services.ground_truth import GroundTruth
 from autopilot.mavlink.services.heartbeat import Heartbeat
 from autopilot.mavlink.services.logs import LogService
 from autopilot.mavlink.services.mission import MissionService
@@ -108,6 +109,9 @@ class MavlinkServer:
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_CURRENT_MODE, self.modes.current_mode, CURRENT_MODE_HZ)
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR, self.modes.monitor)
         self.commands.requests[mavlink.MAVLINK_MSG_ID_AVAILABLE_MODES] = self.modes.request
+        truth = self.ground_truth = GroundTruth(bus, self.origin)  # SIL and HIL only: T_TRUTH on the bus
+        self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, truth.message,
+                                  available=truth.available)
         self.sensor_telemetry = SensorTelemetry(state, self.origin, SampleTap(bus, self.sensors))
         self.sensor_telemetry.register(self.telemetry.add_stream)
         for msg_id, build, rate_hz in SetpointTelemetry(state).streams():

@@ -15,6 +15,13 @@ What each command uses (NaN = "not given"):
 | LOITER_TIME      | x, y, z, or all NaN: where it is then     | hold_time_s (the loiter time), radius   |
 | LOITER_UNLIM     | x, y, z, or all NaN: where it is then     | acceptance_radius_m, yaw                |
 | CHANGE_SPEED     | none                                      | speed_m_s required                      |
+| DELAY            | none: where it is when the item begins    | hold_time_s (the delay)                 |
+| PAYLOAD          | none                                      | none: a camera, gimbal or actuator item |
+
+PAYLOAD items are kept so the mission is the one uploaded (and its numbering the ground station's), and are
+passed through in order, each counted reached when the vehicle gets to it: this vehicle carries no payload.
+A RETURN_TO_LAUNCH that is the last item completes the mission when the return begins (PX4 reports the mission
+complete then, and MAVSDK waits for it); one with items after it is done once landed.
 """
 
 from __future__ import annotations
@@ -36,6 +43,8 @@ class Command(enum.Enum):
     LOITER_TIME = "loiter_time"
     LOITER_UNLIM = "loiter_unlim"
     CHANGE_SPEED = "change_speed"
+    DELAY = "delay"
+    PAYLOAD = "payload"
 
 
 class Action(enum.Enum):
@@ -60,6 +69,7 @@ class MissionItem(NamedTuple):
     acceptance_radius_m: float = NAN  # NaN: the trajectory's NAV_ACC_RAD
     yaw_rad: float = NAN  # NaN: heading free
     speed_m_s: float = NAN  # CHANGE_SPEED only
+    # NaN otherwise; PAYLOAD items keep nothing here (the MAVLink edge keeps their wire form)
 
 
 class MissionError(ValueError):
@@ -88,6 +98,8 @@ def _problems(item: MissionItem) -> list[str]:
         given = [not math.isnan(v) for v in xyz.values()]
         if any(given) and not all(given):
             out.append("x_m, y_m, z_m must all be given or all be NaN")
+    elif cmd in (Command.DELAY, Command.PAYLOAD) and any(not math.isnan(v) for v in xyz.values()):
+        out.append("x_m, y_m, z_m must be NaN (the item has no position)")
     elif cmd is Command.CHANGE_SPEED and not (math.isfinite(item.speed_m_s) and item.speed_m_s > 0.0):
         out.append(f"speed_m_s must be positive and finite, got {item.speed_m_s!r}")
     if not (math.isfinite(item.hold_time_s) and item.hold_time_s >= 0.0):
@@ -138,8 +150,10 @@ class MissionStatus(NamedTuple):
     finished: bool
 
 
-# Items one trajectory can fly in a row: waypoints and timed loiters, with speed changes in between.
-_PATH_COMMANDS = (Command.WAYPOINT, Command.LOITER_TIME, Command.CHANGE_SPEED)
+# Items one trajectory can fly in a row: waypoints, timed loiters and delays, with speed changes and payload
+# items in between (those two act when the vehicle gets to them, between waypoints).
+_PATH_COMMANDS = (Command.WAYPOINT, Command.LOITER_TIME, Command.DELAY, Command.CHANGE_SPEED, Command.PAYLOAD)
+_BETWEEN = (Command.CHANGE_SPEED, Command.PAYLOAD)
 
 _TRAJ, _LAND, _RTL, _DONE = "traj", "land", "rtl", "done"
 
@@ -147,11 +161,13 @@ _TRAJ, _LAND, _RTL, _DONE = "traj", "land", "rtl", "done"
 class MissionRunner:
     """Walks a mission, driving ``trajectory``; ``update`` says what to do now.
 
-    Consecutive WAYPOINT / LOITER_TIME / CHANGE_SPEED items (optionally ended by a LOITER_UNLIM) form one
-    trajectory, so corners keep their speed; a CHANGE_SPEED takes effect when the waypoint before it is
-    reached. TAKEOFF climbs along the same algorithm at ``takeoff_speed_m_s`` to the item's altitude
+    Consecutive WAYPOINT / LOITER_TIME / DELAY / CHANGE_SPEED / PAYLOAD items (optionally ended by a
+    LOITER_UNLIM) form one trajectory, so corners keep their speed; a CHANGE_SPEED (or PAYLOAD, which does
+    nothing) takes effect when the waypoint before it is reached; a DELAY holds where the vehicle then is.
+    TAKEOFF climbs along the same algorithm at ``takeoff_speed_m_s`` to the item's altitude
     above the current x, y (and is done at once if already that high and airborne). LAND and
-    RETURN_TO_LAUNCH are actions for the commander; the runner counts them done when ``landed``.
+    RETURN_TO_LAUNCH are actions for the commander; the runner counts them done when ``landed``, except a
+    last RETURN_TO_LAUNCH, done (and the mission finished) as the return begins.
     CHANGE_SPEED sets the trajectory's cruise speed, which outlives the mission.
     After the last item it holds the last point (or keeps reporting LAND / RTL if that was last).
     """
@@ -262,7 +278,10 @@ class MissionRunner:
                 self._land_xy = (item.x_m, item.y_m)
                 self._land_after_traj = True
                 self._activity, self._action = _TRAJ, Action.FLY
-        else:  # RETURN_TO_LAUNCH
+        elif self._index == len(self._mission) - 1:  # RETURN_TO_LAUNCH, last: the return is the mission's end
+            reached.append(item.seq)
+            self._activity, self._action = _DONE, Action.RTL
+        else:  # RETURN_TO_LAUNCH with items after it: done once landed
             self._activity = _RTL
 
     def _begin_path(self, pos: tuple[float, float, float], reached: list[int]) -> None:
@@ -274,7 +293,7 @@ class MissionRunner:
         while j < len(items) and (items[j].command in _PATH_COMMANDS or items[j].command is Command.LOITER_UNLIM):
             it = items[j]
             j += 1
-            if it.command is Command.CHANGE_SPEED:
+            if it.command in _BETWEEN:  # PAYLOAD: a speed of NaN, nothing to change
                 self._speed_after.setdefault(len(wps) - 1, []).append((it.seq, it.speed_m_s))
                 continue
             xyz = prev if math.isnan(it.x_m) else (it.x_m, it.y_m, it.z_m)
@@ -294,7 +313,8 @@ class MissionRunner:
 
     def _apply_speed(self, after_wp: int, reached: list[int]) -> None:
         for seq, speed in self._speed_after.pop(after_wp, ()):
-            self.trajectory.set_cruise_speed(speed)
+            if not math.isnan(speed):
+                self.trajectory.set_cruise_speed(speed)
             reached.append(seq)
 
     def _run(

@@ -156,6 +156,17 @@ def test_goto_a_global_location(flight):
     assert math.remainder(heading.heading_deg - 90.0, 360.0) == pytest.approx(0.0, abs=5.0)
 
 
+def test_ground_truth_on_request_is_where_the_vehicle_hovers(flight):
+    flight.run(flight.telemetry.set_rate_ground_truth(10.0), 5.0)  # SET_MESSAGE_INTERVAL(HIL_STATE_QUATERNION)
+    truth = flight.until(flight.telemetry.subscribe_ground_truth(), lambda t: t.latitude_deg != 0.0, 5.0)
+    assert truth is not None
+    north, east, down = ORIGIN.to_local(truth.latitude_deg, truth.longitude_deg, truth.absolute_altitude_m)
+    assert math.hypot(north - 3.0, east + 2.0) < 0.5  # the simulator's truth, not the estimate: near it
+    # Height above the simulated ground (the origin's altitude): the GNSS-profile estimate's altitude error (about
+    # a metre or two at this seed) is in the estimate, not here, so only "flying, a few metres up".
+    assert 1.5 < -down < 8.0
+
+
 def test_land_and_disarm(flight):
     flight.run(flight.action.land(), 10.0)
     assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.LAND, 5.0)
@@ -172,6 +183,33 @@ def _waypoint(north: float, east: float, height: float) -> MissionItem:
 
 
 MISSION = [(0.0, 0.0, 3.0), (4.0, 0.0, 3.0), (4.0, 4.0, 3.0), (0.0, 4.0, 3.0)]
+
+
+def test_mavsdk_pythons_example_mission_and_camera_gimbal_items_upload_and_download(flight):
+    nan = float("nan")
+    example = [MissionItem(lat, lon, 25, 10, True, nan, nan, MissionItem.CameraAction.NONE, nan, nan, nan, nan, nan)
+               for lat, lon in ((47.398039859999997, 8.5455725400000002), (47.398036222362471, 8.5450146439425509),
+                                (47.397825620791885, 8.5450092830163271))]  # examples/mission.py's three
+    lat, lon, _ = ORIGIN.to_global(5.0, 0.0, 0.0)
+    payload = MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=4.0, speed_m_s=3.0,
+                          is_fly_through=False, gimbal_pitch_deg=-45.0, gimbal_yaw_deg=10.0,
+                          camera_action=MissionItem.CameraAction.TAKE_PHOTO, loiter_time_s=2.0)
+    try:
+        flight.run(flight.mission.set_return_to_launch_after_mission(True), 5.0)
+        for items in (example, example + [payload]):
+            flight.run(flight.mission.upload_mission(MissionPlan(items)), 15.0)  # raises MissionError if refused
+            got = flight.run(flight.mission.download_mission(), 15.0).mission_items
+            assert len(got) == len(items)
+            for g, i in zip(got, items, strict=True):
+                assert (g.latitude_deg, g.longitude_deg) == pytest.approx((i.latitude_deg, i.longitude_deg), abs=1e-7)
+            assert all(g.speed_m_s == pytest.approx(i.speed_m_s) for g, i in zip(got, items, strict=True))
+            assert flight.run(flight.mission.get_return_to_launch_after_mission(), 5.0) is True
+        last = got[-1]
+        assert (last.gimbal_pitch_deg, last.gimbal_yaw_deg) == pytest.approx((-45.0, 10.0))
+        assert last.camera_action == MissionItem.CameraAction.TAKE_PHOTO
+        assert last.loiter_time_s == pytest.approx(2.0)
+    finally:
+        flight.run(flight.mission.set_return_to_launch_after_mission(False), 5.0)
 
 
 def test_mission_upload_and_download_agree(flight):

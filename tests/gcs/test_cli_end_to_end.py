@@ -161,7 +161,8 @@ def test_params_modes_and_exit_codes(start_sil, tmp_path):
 
     fails(1, "params", "set", "MPC_XY_CRUISE", "1e6", words="REFUSED")
     fails(1, "params", "get", "NO_SUCH_PARAM", words="DOES_NOT_EXIST")
-    fails(1, "rtl", words="return: DENIED (RTL: the vehicle is on the ground)")
+    rtl = sil.main("rtl")  # on the ground a return is accepted and does nothing, as PX4's
+    assert rtl.returncode == 0, rtl.stderr
     fails(2, "mode", "Circle", words="unknown flight mode 'Circle'")
     fails(2, "mission", "upload", str(tmp_path / "missing.plan"), words="missing.plan: cannot read")
     fails(2, "takeoff", "-3", words="must be positive")

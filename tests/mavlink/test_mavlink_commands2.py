@@ -185,12 +185,13 @@ def test_current_mode_tells_the_intended_mode_while_a_failsafe_overrides_it(rig)
 # --- RTL, reposition, speed ------------------------------------------------------------------------------
 
 
-def test_return_to_launch_is_refused_on_the_ground_and_flown_in_the_air(rig):
+def test_return_to_launch_does_nothing_on_the_ground_and_is_flown_in_the_air(rig):
     rig.ready()
     answer = rig.send(long(M.MAV_CMD_NAV_RETURN_TO_LAUNCH))
-    assert ack_of(answer, M.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == M.MAV_RESULT_DENIED
-    assert "on the ground" in texts(answer)
+    assert ack_of(answer, M.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == M.MAV_RESULT_ACCEPTED  # as PX4
+    assert "landed, nothing to do" in texts(answer)
     c = rig.sil.vehicle.commander
+    assert c.mode.name is FlightMode.HOLD and not c.armed
     assert c.arm().ok and c.takeoff(2.0).ok
     assert rig.sil.run_until(lambda: c.mode.name is FlightMode.HOLD, timeout_s=15)
     answer = rig.send(long(M.MAV_CMD_NAV_RETURN_TO_LAUNCH))

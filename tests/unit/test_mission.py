@@ -153,16 +153,54 @@ def test_land_at_a_position_flies_there_first():
     assert _reached(log) == [0, 1]
 
 
-def test_rtl_is_an_action_until_landed():
+def test_rtl_with_items_after_it_is_an_action_until_landed():
     runner = _runner()
-    runner.load(Mission([MissionItem(0, C.WAYPOINT, 1.0, 0.0, -2.0), MissionItem(1, C.RETURN_TO_LAUNCH)]))
+    runner.load(Mission([MissionItem(0, C.WAYPOINT, 1.0, 0.0, -2.0), MissionItem(1, C.RETURN_TO_LAUNCH),
+                         MissionItem(2, C.TAKEOFF, z_m=-2.0)]))
     st = runner.update(0.0, (1.0, 0.0, -2.0), False)
     assert st.action is Action.RTL and st.seq == 1 and st.reached == (0,)
     assert math.isnan(st.setpoint.x_m)
     st = runner.update(1.0, (0.0, 0.0, -1.0), False)
     assert st.action is Action.RTL and not st.finished and st.reached == ()
     st = runner.update(2.0, (0.0, 0.0, 0.0), True)
-    assert st.finished and st.reached == (1,)
+    assert not st.finished and st.reached == (1,) and st.seq == 2
+
+
+def test_a_last_rtl_finishes_the_mission_as_the_return_begins():
+    runner = _runner()
+    runner.load(Mission([MissionItem(0, C.WAYPOINT, 1.0, 0.0, -2.0), MissionItem(1, C.PAYLOAD),
+                         MissionItem(2, C.RETURN_TO_LAUNCH)]))
+    st = runner.update(0.0, (1.0, 0.0, -2.0), False)
+    assert st.action is Action.RTL and st.finished and st.seq == 2 and st.reached == (0, 1, 2)
+    st = runner.update(1.0, (0.0, 0.0, -1.0), False)
+    assert st.action is Action.RTL and st.finished and st.reached == ()  # each reported once
+
+
+def test_delay_holds_where_the_vehicle_is_and_payload_items_pass_in_order():
+    runner = _runner()
+    runner.load(Mission([MissionItem(0, C.WAYPOINT, 1.0, 0.0, -2.0), MissionItem(1, C.PAYLOAD),
+                         MissionItem(2, C.DELAY, hold_time_s=2.0), MissionItem(3, C.PAYLOAD),
+                         MissionItem(4, C.WAYPOINT, 3.0, 0.0, -2.0)]))
+    st = runner.update(0.0, (1.0, 0.0, -2.0), False)
+    assert st.reached[:2] == (0, 1)
+    t, seen = 0.0, list(st.reached)
+    holds = []
+    while t < 3.0:
+        t += 0.05
+        st = runner.update(t, (1.0, 0.0, -2.0), False)
+        seen += st.reached
+        if st.seq == 2:
+            holds.append((t, st.action, st.setpoint.x_m))
+    assert seen[:4] == [0, 1, 2, 3]
+    assert holds and holds[-1][0] >= 1.9  # held about its 2 s
+    assert all(action is Action.HOLD and abs(x - 1.0) < 1e-6 for _, action, x in holds)  # where it was
+
+
+def test_delay_and_payload_items_take_no_position():
+    with pytest.raises(MissionError, match="must be NaN"):
+        Mission([MissionItem(0, C.DELAY, 1.0, 0.0, -2.0, hold_time_s=1.0)])
+    with pytest.raises(MissionError, match="hold_time_s"):
+        Mission([MissionItem(0, C.DELAY, hold_time_s=-1.0)])
 
 
 def test_loiter_time_holds_then_goes_on():

@@ -12,7 +12,7 @@ from autopilot.runtime.sil import Sil
 
 HARDWARE_ONLY = {"IMU_RATE_HZ", "IMU_MPU_DLPF", "IMU_GYRO_FS", "IMU_ACCEL_FS", "SENS_BOARD_ROT", "PWM_MAIN_RATE",
                  "PWM_MAIN_MIN", "PWM_MAIN_MAX", "PWM_MAIN_DISARM", "PCA_CH_MOT1", "PCA_CH_MOT2", "PCA_CH_MOT3",
-                 "PCA_CH_MOT4"}
+                 "PCA_CH_MOT4", "PWM_MAIN_FUNC1", "PWM_MAIN_FUNC2", "PWM_MAIN_FUNC3", "PWM_MAIN_FUNC4"}
 
 
 def _ends(p) -> list[float]:

@@ -9,9 +9,14 @@ As PX4 reads them: ARM_DISARM param1 1 arms, 0 disarms, param2 21196 forces; DO_
 base_mode, param2/3 PX4's main and sub mode (without the custom-mode flag, base_mode's flags pick the
 mode), and the SET_MODE message is the same request, answered with DO_SET_MODE's COMMAND_ACK as PX4
 does; NAV_TAKEOFF's param7 is the altitude AMSL (COMMAND_INT: z in its frame; NaN: MIS_TAKEOFF_ALT);
-NAV_LAND lands where the vehicle is; NAV_RETURN_TO_LAUNCH returns (refused on the ground, where PX4's
-return does nothing). DO_SET_HOME puts home at the vehicle (param1 1) or at param5/6/7 (lat, lon, AMSL;
-QGroundControl's "Set Home Here"); arming then keeps it, as PX4 keeps a home set by hand.
+NAV_LAND lands where the vehicle is; NAV_RETURN_TO_LAUNCH returns (on the ground it is ACCEPTED and does
+nothing, as PX4's return, which does not take off). A NAV_WAYPOINT is a mission item, DENIED as a command.
+DO_SET_HOME puts home at the vehicle (param1 1) or at param5/6/7 (lat, lon, AMSL; QGroundControl's "Set Home
+Here"); arming then keeps it, as PX4 keeps a home set by hand.
+
+Parameters a command does not use must be 0 or NaN, as PX4 checks them (its mavsdk_tests
+``test_mavlink_param_validation.py``): one set to anything else is DENIED, naming it, before the command
+is looked at (``UNUSED_PARAMS``).
 
 DO_REPOSITION flies to param5/6/7 (lat, lon, alt; NaN keeps that coordinate; COMMAND_LONG altitudes are
 AMSL, COMMAND_INT's follow its frame) and holds there, heading param4 (radians, as the spec and PX4;
@@ -23,13 +28,14 @@ once for one under way; it is a parameter write, so it persists (PX4 keeps it on
 DO_SET_STANDARD_MODE takes a MAV_STANDARD_MODE (``standard_modes``); one we do not fly is FAILED, as the
 spec says.
 
-SET_MESSAGE_INTERVAL and REQUEST_MESSAGE work on the telemetry streams (and what other services added
-to them): an interval for a message we do not stream (HEARTBEAT included) FAILS, a request for one we do
-not know is DENIED, both as PX4; a known message with nothing to say yet (no position, no home) is
-TEMPORARILY_REJECTED; these answers come without a STATUSTEXT. Messages that need the request's
-parameters (AVAILABLE_MODES by index) are in ``requests``. MESSAGE_INTERVAL answers GET_MESSAGE_INTERVAL
-and REQUEST_MESSAGE(244, param2 id); the old REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION are
-requests for AUTOPILOT_VERSION and HOME_POSITION, REQUEST_PROTOCOL_VERSION one for PROTOCOL_VERSION.
+SET_MESSAGE_INTERVAL and REQUEST_MESSAGE work on the telemetry streams (and what other services added to
+them): an interval for a message we do not stream (HEARTBEAT included; HIL_STATE_QUATERNION without a
+simulator) FAILS, a request for one we do not know is DENIED, both as PX4; a known message with nothing to say
+yet (no position, no home) is TEMPORARILY_REJECTED; these answers come without a STATUSTEXT. Messages that
+need the request's parameters (AVAILABLE_MODES by index) are in ``requests``. MESSAGE_INTERVAL answers
+GET_MESSAGE_INTERVAL and REQUEST_MESSAGE(244, param2 id); the old REQUEST_AUTOPILOT_CAPABILITIES and
+GET_HOME_POSITION are requests for AUTOPILOT_VERSION and HOME_POSITION, REQUEST_PROTOCOL_VERSION one for
+PROTOCOL_VERSION.
 Messages go out on every link (param7, the response target, is not needed: every link gets everything).
 """
 
@@ -50,7 +56,7 @@ from autopilot.core.params import ParamError
 from autopilot.core.units import INT32_MAX
 from autopilot.mavlink import identity
 from autopilot.mavlink.services import standard_modes
-from autopilot.mavlink.services.statustext import CRITICAL, WARNING
+from autopilot.mavlink.services.statustext import CRITICAL, INFO, WARNING
 from autopilot.mavlink.state import VehicleState
 
 M = mavlink
@@ -63,6 +69,15 @@ TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
 DENIED = M.MAV_RESULT_DENIED
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 FAILED = M.MAV_RESULT_FAILED
+
+# Per MAV_CMD, the params (1..7) it does not use and that must be 0 or NaN (PX4's per-command masks). NAV_TAKEOFF's
+# param1 (pitch, fixed-wing only) stays free: QGroundControl sends -1 there.
+UNUSED_PARAMS: dict[int, tuple[int, ...]] = {
+    M.MAV_CMD_COMPONENT_ARM_DISARM: (3, 4, 5, 6, 7),
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: (1, 2, 3, 4, 5, 6, 7),
+    M.MAV_CMD_NAV_TAKEOFF: (2, 3),
+    M.MAV_CMD_NAV_WAYPOINT: (3,),
+}
 
 _GLOBAL_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
 _GLOBAL_RELATIVE = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
@@ -134,6 +149,8 @@ class CommandService:
             M.MAV_CMD_NAV_TAKEOFF: self.takeoff,
             M.MAV_CMD_NAV_LAND: self.land,
             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self.return_to_launch,
+            M.MAV_CMD_NAV_WAYPOINT: lambda cmd: Answer(
+                DENIED, "NAV_WAYPOINT is a mission item; to fly to a point use DO_REPOSITION"),
             M.MAV_CMD_DO_REPOSITION: self.reposition,
             M.MAV_CMD_DO_SET_HOME: self.set_home,
             M.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,
@@ -154,7 +171,9 @@ class CommandService:
         cmd = Command.from_message(msg)
         handler = self.handlers.get(cmd.command)
         try:
-            answer = handler(cmd) if handler is not None else Answer(UNSUPPORTED)
+            answer = _unused_set(cmd)
+            if answer is None:
+                answer = handler(cmd) if handler is not None else Answer(UNSUPPORTED)
         except Exception:
             self._ack(cmd, M.MAV_RESULT_FAILED)  # a bug still owes the sender its one answer
             raise
@@ -226,6 +245,9 @@ class CommandService:
         return _answer(self.commands.land())
 
     def return_to_launch(self, cmd: Command) -> Answer:
+        if self.state.landed:
+            self._say("RTL: landed, nothing to do", INFO)  # PX4's return does not take off either
+            return Answer(ACCEPTED)
         return self._enter(FlightMode.RTL)
 
     # --- guided flight ---
@@ -320,8 +342,8 @@ class CommandService:
         request = self.requests.get(msg_id)
         if request is not None:
             return Answer(ACCEPTED if request(cmd.params) else DENIED)  # e.g. no mode of that index
-        if msg_id not in self.telemetry.streams:
-            return Answer(DENIED)  # not a message of ours
+        if not self.telemetry.offers(msg_id):
+            return Answer(DENIED)  # not a message of ours (ground truth without a simulator)
         return Answer(ACCEPTED if self.telemetry.send_now(msg_id) else TEMPORARILY_REJECTED)
 
     # --- failure injection ---
@@ -348,6 +370,21 @@ class CommandService:
             return home[2]
         lp = self.state.local_position
         return lp.z_m if lp is not None and lp.z_valid else None
+
+
+def _unused_set(cmd: Command) -> Answer | None:
+    """DENIED for a parameter the command does not use set to other than 0 or NaN; None if all are clear."""
+    for i in UNUSED_PARAMS.get(cmd.command, ()):
+        value = cmd.params[i - 1]
+        if not (value == 0.0 or math.isnan(value)):
+            name = _cmd_name(cmd.command)
+            return Answer(DENIED, f"{name}: param{i} is not used and must be 0 or NaN, got {value:g}")
+    return None
+
+
+def _cmd_name(command: int) -> str:
+    entry = M.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry is not None else str(command)
 
 
 def _mode_from_base_flags(base: int) -> FlightMode | None:

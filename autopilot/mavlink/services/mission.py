@@ -11,7 +11,9 @@ As the MAVLink mission protocol (mavlink.io/en/services/mission.html) and PX4's 
   MISSION_COUNT from the same partner restarts the upload; count 0 clears the mission.
 - **Every item is checked on arrival**, the first bad one ends the upload with the MISSION_ACK code that
   names the fault (frame, command, which parameter, sequence); the mission flown until then stays, since only
-  a complete upload whose converted Mission validates replaces it (and is on disk first).
+  a complete upload whose converted Mission validates replaces it (and is on disk first). Accepted: NAV_WAYPOINT,
+  TAKEOFF, LAND, RETURN_TO_LAUNCH, LOITER_TIME, LOITER_UNLIM, DELAY (param1 s; not a time of day), DO_CHANGE_SPEED,
+  and the camera, gimbal and actuator items of ``PAYLOAD_COMMANDS``, flown as no-ops (no payload here).
 - **Download** (vehicle -> GCS): MISSION_REQUEST_LIST -> MISSION_COUNT, the GCS pulls items with
   MISSION_REQUEST_INT (answered MISSION_ITEM_INT) or legacy MISSION_REQUEST (answered MISSION_ITEM, as PX4)
   and ends with its MISSION_ACK. Items go back exactly as they came: the wire form is kept beside the
@@ -98,9 +100,31 @@ _COMMANDS = {
     M.MAV_CMD_NAV_LOITER_TIME: Command.LOITER_TIME,
     M.MAV_CMD_NAV_LOITER_UNLIM: Command.LOITER_UNLIM,
     M.MAV_CMD_DO_CHANGE_SPEED: Command.CHANGE_SPEED,
+    M.MAV_CMD_NAV_DELAY: Command.DELAY,
+}
+# Camera, gimbal and actuator items, as PX4's mission accepts them (MAVSDK's mission plugin sends the gimbal-manager,
+# image, video and trigger-distance ones for its MissionItem's gimbal and camera fields). This vehicle has no
+# payload: they are stored, downloaded as uploaded and passed through in order as no-ops. Not here: items that
+# would change how the vehicle flies (DO_SET_ROI_*: PX4 yaws a multicopter toward the ROI), DO_JUMP, gripper, winch.
+PAYLOAD_COMMANDS = (
+    M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, M.MAV_CMD_DO_MOUNT_CONTROL,
+    M.MAV_CMD_DO_MOUNT_CONFIGURE, M.MAV_CMD_DO_SET_CAM_TRIGG_DIST, M.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
+    M.MAV_CMD_DO_TRIGGER_CONTROL, M.MAV_CMD_DO_DIGICAM_CONTROL, M.MAV_CMD_DO_DIGICAM_CONFIGURE,
+    M.MAV_CMD_SET_CAMERA_MODE, M.MAV_CMD_SET_CAMERA_ZOOM, M.MAV_CMD_SET_CAMERA_FOCUS,
+    M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_IMAGE_STOP_CAPTURE, M.MAV_CMD_VIDEO_START_CAPTURE,
+    M.MAV_CMD_VIDEO_STOP_CAPTURE, M.MAV_CMD_DO_SET_ACTUATOR,
+)
+_COMMANDS.update(dict.fromkeys(PAYLOAD_COMMANDS, Command.PAYLOAD))
+# Per command, the params (1..7; 5..7 are x, y, z) it does not use, which must be 0 or NaN, else the item is refused
+# INVALID_PARAMn, as PX4's mission checks them (its mavsdk_tests ``test_mavlink_param_validation.py``).
+UNUSED_PARAMS: dict[Command, tuple[int, ...]] = {
+    Command.WAYPOINT: (3,),  # the pass-by orbit radius: fixed-wing
+    Command.TAKEOFF: (1, 2, 3),  # pitch (fixed-wing), empty, the payload's horizontal navigation
+    Command.RETURN_TO_LAUNCH: (1, 2, 3, 4),
+    Command.DELAY: (5, 6, 7),
 }
 # Items that take no position may come in any supported frame (MAV_FRAME_MISSION is theirs).
-_UNPLACED = (Command.RETURN_TO_LAUNCH, Command.CHANGE_SPEED)
+_UNPLACED = (Command.RETURN_TO_LAUNCH, Command.CHANGE_SPEED, Command.DELAY, Command.PAYLOAD)
 
 
 def _name(enum: str, value: int) -> str:
@@ -178,7 +202,12 @@ class Converter:
         command = _COMMANDS.get(w.command)
         if command is None:
             raise Refused(UNSUPPORTED, f"{where}: command {_name('MAV_CMD', w.command)} not supported")
-        where = f"{where} ({command.name})"
+        where = f"{where} ({_name('MAV_CMD', w.command) if command is Command.PAYLOAD else command.name})"
+        values = (w.param1, w.param2, w.param3, w.param4, w.x, w.y, w.z)
+        for i in UNUSED_PARAMS.get(command, ()):
+            v = values[i - 1]
+            if not (v == 0.0 or math.isnan(v) or (i in (5, 6) and v == units.INT32_MAX)):  # INT32_MAX: "unset"
+                raise Refused(INVALID_PARAM[i], f"{where}: param{i} is not used and must be 0 or NaN, got {v:g}")
         if w.frame == M.MAV_FRAME_MISSION and command not in _UNPLACED:
             raise Refused(UNSUPPORTED_FRAME, f"{where}: needs a position frame, not MAV_FRAME_MISSION")
         build = getattr(self, f"_{command.value}")
@@ -224,6 +253,19 @@ class Converter:
             raise Refused(INVALID_PARAM[2], f"{where}: speed must be positive m/s, got {w.param2:g} "
                                             "(-1 'no change' and -2 'default' are not supported)")
         return MissionItem(seq, Command.CHANGE_SPEED, speed_m_s=w.param2)
+
+    def _delay(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        if w.param1 == -1.0:  # -1: wait for the time of day in param2..4
+            raise Refused(INVALID_PARAM[1], f"{where}: a delay until a time of day is not supported "
+                                            "(param1 must be the delay in s)")
+        return MissionItem(seq, Command.DELAY, hold_time_s=_non_negative(w.param1, 1, where, "delay"))
+
+    def _payload(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        if w.command == M.MAV_CMD_DO_SET_ACTUATOR:  # param1..6 are outputs -1..1, NaN: unchanged (param7: index)
+            for i, value in enumerate((w.param1, w.param2, w.param3, w.param4, w.x, w.y), start=1):
+                if not (math.isnan(value) or -1.0 <= value <= 1.0):
+                    raise Refused(INVALID_PARAM[i], f"{where}: actuator {i} must be -1..1 or NaN, got {value:g}")
+        return MissionItem(seq, Command.PAYLOAD)
 
     # --- positions ---
     def _place(self, w: WireItem, where: str) -> tuple[float, float, float]:

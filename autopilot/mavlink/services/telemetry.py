@@ -7,9 +7,10 @@ MAV_CMD_REQUEST_MESSAGE need; ``add_stream`` lets another service's message (AUT
 CURRENT_MODE) be streamed and requested the same way. Every link gets the same streams.
 
 What goes out is the vehicle's own estimate (attitude filter, position estimator), never the
-simulator's truth: the latest of each on the bus (``state``), as are the setpoints, motors and status. A
-stream whose data does not exist yet (no attitude before the filter is up, no global position without a valid
-estimate) skips its turn. Units and frames convert in ``frames``.
+simulator's truth (HIL_STATE_QUATERNION, on request and only with a simulator, is ``ground_truth``'s): the
+latest of each on the bus (``state``), as are the setpoints, motors and status. A stream whose data does
+not exist yet (no attitude before the filter is up, no global position without a valid estimate) skips its
+turn. Units and frames convert in ``frames``.
 """
 
 from __future__ import annotations
@@ -91,21 +92,33 @@ class Telemetry:
         self.battery_healthy: Callable[[], bool | None] = lambda: None
         self._home_sent: tuple[float, float, float] | None = None
         self._now_s = 0.0
+        # Streams that exist only while their data can (ground truth: with a simulator): msg id -> offered now?
+        self._available: dict[int, Callable[[], bool]] = {}
 
     def add_stream(self, msg_id: int, build: Callable[[float], mavlink.MAVLink_message | None],
-                   rate_hz: float = 0.0) -> None:
+                   rate_hz: float = 0.0, available: Callable[[], bool] | None = None) -> None:
         """Another service's message, streamed and requested like ours: ``build(now_s)`` makes it (None:
-        nothing to say yet); ``rate_hz`` 0 sends it only on request until SET_MESSAGE_INTERVAL asks."""
+        nothing to say yet); ``rate_hz`` 0 sends it only on request until SET_MESSAGE_INTERVAL asks.
+        ``available()`` False makes it a message we do not have (not merely nothing to say yet)."""
         self._build[msg_id] = build
         self.default_period_s[msg_id] = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.streams[msg_id] = Periodic(self.default_period_s[msg_id])
+        if available is not None:
+            self._available[msg_id] = available
+
+    def offers(self, msg_id: int) -> bool:
+        """Whether this is a message of ours now (REQUEST_MESSAGE's DENIED, SET_MESSAGE_INTERVAL's FAILED if not)."""
+        if msg_id not in self.streams:
+            return False
+        available = self._available.get(msg_id)
+        return available is None or available()
 
     # --- rates (for MAV_CMD_SET_MESSAGE_INTERVAL / REQUEST_MESSAGE) ---
     def set_interval_us(self, msg_id: int, interval_us: float) -> bool:
         """SET_MESSAGE_INTERVAL's semantics: -1 stops the stream, 0 restores its default, > 0 is the
         interval. False for a message we do not stream (the command's UNSUPPORTED)."""
         stream = self.streams.get(msg_id)
-        if stream is None or not math.isfinite(interval_us):
+        if stream is None or not self.offers(msg_id) or not math.isfinite(interval_us):
             return False
         if interval_us < 0:
             stream.set_period(0.0)
@@ -118,7 +131,7 @@ class Telemetry:
     def interval_us(self, msg_id: int) -> int:
         """MESSAGE_INTERVAL's answer: the interval in us, -1 if stopped, 0 if we do not stream it."""
         stream = self.streams.get(msg_id)
-        if stream is None:
+        if stream is None or not self.offers(msg_id):
             return 0
         return round(stream.period_s * 1e6) if stream.period_s > 0 else -1
 

@@ -258,6 +258,14 @@ def decode_state(msg, origin: GeoOrigin, step_s: float) -> VehicleTruth | None:
 # --- HIL_ACTUATOR_CONTROLS ----------------------------------------------------------------------------------
 
 
+def encode_heartbeat(armed: bool):
+    """The autopilot's HEARTBEAT on the simulator link, as PX4's simulator_mavlink sends one from the moment it
+    connects: third-party simulators (RotorPy's PX4 bridge) wait for it before their first step."""
+    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    status = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, 0, status, 3)
+
+
 def encode_actuators(time_s: float, motors: MotorOutputs, armed: bool, lockstep: bool = True):
     """Our motor commands as PX4 sends them to a simulator: quad-X order, 0..1, the rest of the 16 zero."""
     controls = [0.0] * N_CONTROLS

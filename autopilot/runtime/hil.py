@@ -22,6 +22,7 @@ from collections.abc import Callable
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, VehicleTruth
 from autopilot.core.params import Params
 from autopilot.core.topics import T_BATTERY, T_TRUTH
+from autopilot.hil import protocol as hp
 from autopilot.hil.link import NEW_STEP, REPEAT, HilError, HilLink, percentile
 from autopilot.runtime.assemble import announce
 from autopilot.runtime.loop import Loop
@@ -34,6 +35,7 @@ class HilRunner(Loop):
     """The HIL backend: the simulator drives, one tick per HIL_SENSOR, on the simulator's clock."""
 
     IDLE_POLL_S = 0.001  # the ground-station links are polled this often while the loop waits
+    HEARTBEAT_EVERY_S = 1.0  # wall seconds between HEARTBEATs on the simulator link
     REPORT_EVERY_S = 20.0  # simulated seconds between link reports
     ADVICE_AFTER_S = 2.0  # simulated seconds of flying before telling what the simulator does not send
 
@@ -54,6 +56,7 @@ class HilRunner(Loop):
         self._next_report_s = math.nan
         self._advice_s = math.nan
         self._advised = False
+        self._heartbeat_due_s = -math.inf  # wall time of the next HEARTBEAT to the simulator: at once
 
     # --- what the CLI and the MAVLink server read ---
     @property
@@ -80,7 +83,9 @@ class HilRunner(Loop):
         coming for ``timeout_s`` (default: the silence timeout) with no HIL_STATE_QUATERNION or HIL_GPS."""
         limit = self.timeout_s if timeout_s is None else timeout_s
         first_sensor_s = math.nan
+        self._heartbeat()
         while self.link.origin is None:
+            self._heartbeat()
             if not self._inbox:
                 self._receive(self.IDLE_POLL_S * 10)
                 continue
@@ -104,6 +109,7 @@ class HilRunner(Loop):
         deadline = wall() + (self.timeout_s if wait_s is None else wait_s)
         link = self.link
         while not link.pending:
+            self._heartbeat()
             if self._inbox:
                 msg, arrival = self._inbox.popleft()
                 kind = link.handle(msg, arrival)
@@ -122,6 +128,13 @@ class HilRunner(Loop):
                 self._check_silence(wall())
         self._fly()
         return True
+
+    def _heartbeat(self) -> None:
+        """A HEARTBEAT to the simulator once a second of wall time (the first as soon as the loop runs)."""
+        now = self._wall()
+        if now >= self._heartbeat_due_s:
+            self._heartbeat_due_s = now + self.HEARTBEAT_EVERY_S
+            self.connection.send(hp.encode_heartbeat(self.vehicle.commander.armed))
 
     def run(self, stop: Callable[[], bool] = lambda: False, duration_s: float | None = None) -> None:
         """Fly whatever steps come, until ``stop()`` or ``duration_s`` of simulated time."""

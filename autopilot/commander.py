@@ -120,6 +120,9 @@ class Commander:
         # The mode last chosen by a request or an automatic hand-over; a failsafe leaves it behind, so it
         # differs from ``mode`` while one is in force (MAVLink CURRENT_MODE.intended_custom_mode).
         self.intended: FlightMode = FlightMode.HOLD
+        # PX4's "mode after disarming": the last mode chosen that allows arming (not Land, Return, Take-off), which
+        # the vehicle goes back to when it disarms, so a ground station can arm and fly again after a landing.
+        self._mode_after_disarm: FlightMode = FlightMode.HOLD
         self.armed = False
         self.landed = True
         self.home: tuple[float, float, float] | None = None
@@ -377,18 +380,24 @@ class Commander:
                 return Result(False, f"{mode.name.value}: {reason}", temporary)
         return OK
 
-    def _switch(self, mode: Mode, intended: bool = True) -> None:
+    def _switch(self, mode: Mode, intended: bool = True, quiet: bool = False) -> None:
         self.mode.exit()
         self.mode = mode
         if intended:
             self.intended = mode.name
+            if mode.allows_arming and mode.name is not FlightMode.TAKEOFF:
+                self._mode_after_disarm = mode.name
         mode.enter(self._inputs)
-        self.say(f"Mode {mode.name.value}")
+        if not quiet:
+            self.say(f"Mode {mode.name.value}")
 
     def _disarm(self, why: str) -> None:
         self.armed = False
         self._landed_since_s = NAN
         self.say(why)
+        back = self.modes[self._mode_after_disarm]
+        if self.mode is not back and self._inputs is not None:
+            self._switch(back, quiet=True)  # the disarm is the news; the mode shows in the HEARTBEAT
 
     def _auto_disarm(self, now_s: float) -> None:
         if not self.landed:

@@ -78,7 +78,8 @@ def test_a_minimal_simulator_is_flown_on_gps_baro_and_mag_derived_from_its_groun
     try:
         track = _fly(pair)
         c = pair.vehicle.commander
-        assert c.mode is c.modes[FlightMode.LAND] and not c.armed
+        # Landed and disarmed; as PX4, back in the mode last chosen that allows arming (the mission's).
+        assert c.mode is c.modes[FlightMode.MISSION] and not c.armed and c.landed
     finally:
         pair.close()
     ct = _cross_track(track)

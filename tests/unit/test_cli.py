@@ -47,7 +47,8 @@ def test_headless_scenario_flies_lands_and_exits_0(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stderr == ""
     last = r.stdout.splitlines()[-1]
-    m = re.fullmatch(r"scenario done at ([\d.]+) s: position N (\S+) E (\S+) D (\S+) m, mode LAND", last)
+    # Disarmed after the landing, it is back in the last mode it could arm in (PX4's mode after disarming).
+    m = re.fullmatch(r"scenario done at ([\d.]+) s: position N (\S+) E (\S+) D (\S+) m, mode HOLD", last)
     assert m, last
     t, north, east, down = map(float, m.groups())
     # Took off at ~1 s (gyro calibration), climbed 1.5 m, landed at 1 m/s, disarmed 2 s after touching down.

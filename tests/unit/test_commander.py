@@ -646,3 +646,28 @@ def test_battery_levels_are_announced_once_and_act_as_com_low_bat_act_says(actio
         assert any(level in m for m in said), said
         assert rig.c.mode.name is {"low": M.HOLD, "critical": at_critical, "emergency": at_emergency}[level]
     assert sum("battery low" in m.lower() for m in rig.c.messages) == 1
+
+
+def test_after_an_automatic_landing_the_vehicle_can_arm_and_take_off_again_as_px4():
+    rig = Rig()
+    rig.fly_to_hold()
+    assert rig.c.set_mode(M.LAND).ok
+    assert rig.run(30.0, follow=True, until=lambda: not rig.c.armed)
+    # PX4 goes back to the last mode chosen that allows arming (Land, Return, Take-off do not): here HOLD.
+    assert rig.c.mode.name is M.HOLD
+    rig.tick(follow=True)
+    assert rig.c.arm().ok and rig.c.takeoff(2.0).ok
+    assert rig.run(10.0, follow=True, until=lambda: rig.c.mode.name is M.HOLD and not rig.c.landed)
+
+
+def test_after_a_failsafe_landing_it_goes_back_to_the_mode_the_pilot_had_chosen():
+    rig = Rig()
+    rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
+    rig.fly_to_hold()
+    assert rig.c.set_mode(M.POSITION).ok
+    rig.manual = None  # the sticks go away for good: POSITION holds on, then the position goes too
+    rig.xy_valid = False
+    rig.tick(follow=True)
+    assert rig.c.mode.name is M.LAND
+    assert rig.run(30.0, follow=True, until=lambda: not rig.c.armed)
+    assert rig.c.mode.name is M.POSITION

@@ -146,6 +146,17 @@ class Transport:
                 chunks.append((i, data))
         return chunks
 
+    def fds(self) -> list[int] | None:
+        """The links' file descriptors, for a loop that sleeps until input arrives; None if a link has none (it
+        must be polled). Asked again before every wait: a TCP link's descriptor changes when a client connects."""
+        fds = []
+        for link in self.links:
+            fd = getattr(link.conn, "fd", None)
+            if fd is None:
+                return None
+            fds.append(fd)
+        return fds
+
     def send(self, packets: Iterable[bytes], links: Collection[int] | None = None) -> None:
         """Write ``packets`` to every link, or only to those whose index is in ``links``."""
         packets = list(packets)

@@ -58,6 +58,7 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
                                failures=getattr(loop, "failures", None))  # SIL's simulated world; HIL: none yet
         loop.services.append(server.poll)
         loop.idle.append(server.poll)
+        loop.wake_fds.append(server.transport.fds)
     reporter = None
     if say is not None:
         reporter = Reporter(loop, say, report_every_s)

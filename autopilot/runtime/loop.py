@@ -55,6 +55,8 @@ class Loop(LockstepLoop):
         self.dt_s = 1.0 / self.loop_hz
         self.services: list[Callable[[float], None]] = []  # every tick, before the vehicle (MAVLink, reporters)
         self.idle: list[Callable[[float], None]] = []  # while the loop waits (MAVLink links, so requests get answers)
+        # The descriptors whose input should wake a waiting loop for the idle callbacks (None from one: poll it).
+        self.wake_fds: list[Callable[[], list[int] | None]] = []
         self.ticks = 0
         # The tick's cost on the host's CPU (a fact about the machine, not flight time), for the flight log.
         self.tick_stats = TickStats(self.dt_s)

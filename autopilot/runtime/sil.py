@@ -8,6 +8,8 @@ seed, bit-identical every time.
 
 from __future__ import annotations
 
+import math
+import select
 import time
 from collections.abc import Callable
 
@@ -136,13 +138,37 @@ class Sil(Loop):
     ) -> None:
         """Step in time with the wall clock at ``speed`` times real time (for a ground station watching).
 
-        While it waits for the next tick it keeps calling the ``idle`` callbacks (the MAVLink links), so a
-        ground station's request is answered within about a millisecond, not at the next tick.
+        Between ticks it sleeps on the links' sockets (``select``) until the next tick is due or a packet arrives,
+        and then runs the ``idle`` callbacks (the MAVLink links), so a ground station's request is answered within
+        about a millisecond, not at the next tick, and an idle vehicle costs only its ticks. A link without a
+        descriptor is polled every ``IDLE_POLL_S`` instead.
         """
         start_wall, start_sim = wall_clock(), self.now_s
+        last_wake = -math.inf
         while not stop() and (seconds is None or self.now_s - start_sim < seconds):
             self.step()
             while (ahead := (self.now_s - start_sim) / speed - (wall_clock() - start_wall)) > 0:
+                fds = self._wake_fds() if self.wake_fds else None  # idle callbacks with no descriptors: poll
+                if fds is None or not self.idle:
+                    for poll in self.idle:
+                        poll(self.now_s)
+                    sleep(min(ahead, self.IDLE_POLL_S) if self.idle else ahead)
+                    continue
+                if not select.select(fds, (), (), ahead)[0]:
+                    continue  # the tick is due
+                # A socket can stay readable with nothing to take (a TCP peer gone): wake no more often than the
+                # old polling did.
+                if (gap := wall_clock() - last_wake) < self.IDLE_POLL_S:
+                    sleep(self.IDLE_POLL_S - gap)
+                last_wake = wall_clock()
                 for poll in self.idle:
                     poll(self.now_s)
-                sleep(min(ahead, self.IDLE_POLL_S) if self.idle else ahead)
+
+    def _wake_fds(self) -> list[int] | None:
+        fds: list[int] = []
+        for source in self.wake_fds:
+            more = source()
+            if more is None:
+                return None
+            fds.extend(more)
+        return fds

@@ -1,6 +1,6 @@
 """The benchmark table: ``python -m tools.bench [--quick] [--repeats N]``.
 
-Four measurements, each repeated; the table gives the median over the repeats and the best repeat:
+Nine measurements, each repeated; the table gives the median over the repeats and the best repeat:
 
 1. one control step of the flight stack (``Vehicle.step`` without the simulator's sensor models) while
    hovering in SIL, all ticks and those where the position controller is due (target median <= 20 us);
@@ -12,6 +12,8 @@ Four measurements, each repeated; the table gives the median over the repeats an
 7. HIL on loopback: the step round trip and the largest lockstep rate, simulator and autopilot as two processes
    (``bench_hil``).
 8. the flight log: write cost per tick, size per minute of flight, download over loopback (``bench_logs``).
+9. a vehicle at real time: ``autopilot sil`` hovering after a take-off from a ground station, process CPU
+   (``bench_hover_cpu``).
 
 The table is Markdown, on stdout; progress goes to stderr. Nothing here asserts a speed: the figures
 are for reading (tests never time anything).
@@ -26,7 +28,7 @@ import statistics
 import sys
 import time
 
-from tools.bench import bench_drivers, bench_hil, bench_logs, bench_madgwick, bench_sil, bench_view
+from tools.bench import bench_drivers, bench_hil, bench_hover_cpu, bench_logs, bench_madgwick, bench_sil, bench_view
 
 US = 1e-3  # microseconds per nanosecond
 
@@ -162,6 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     rows += [Row("6", *row) for row in bench_drivers.rows(repeats)]  # hardware drivers, the Pi 3 estimate
     rows += [Row("7", *row) for row in bench_hil.rows(repeats, quick)]  # HIL: round trip, lockstep rate
     rows += [Row("8", *row) for row in bench_logs.rows(repeats, quick)]  # flight log: cost, size, download
+    progress("hover CPU at 1x (autopilot sil + a pymavlink ground station)")
+    shares = [100.0 * bench_hover_cpu.hover_cpu(8.0 if quick else 20.0) for _ in range(min(repeats, 3))]
+    rows.append(Row("9", "autopilot sil at 1x, hovering, one GCS link: process CPU", *_over_runs(shares), "% of a core",
+                    "paced loop sleeps on its sockets between ticks; goal <= 5 %", 1))
     today = datetime.date.today().isoformat()
     cpu = platform.processor() or platform.machine()
     print(f"Benchmarks {today}, Python {platform.python_version()}, {cpu}, {platform.system()}; "

@@ -11,8 +11,8 @@ its own figure is reported, nothing is subtracted.
 
 ``square_flight``: the shipped ``tools/scenarios/square.txt`` with its square repeated ``laps`` times
 (at the default cruise speed), run through ``scenario.run`` exactly as ``autopilot sil --speed max
---scenario`` does, uninstrumented; then ``JSBSimQuad.step`` alone, hover commands held, for the same
-number of ticks. Both as real-time factors (simulated s / wall s).
+--quiet --scenario`` does (flight log on), uninstrumented; then ``JSBSimQuad.step`` alone, hover commands
+held, for the same number of ticks. Both as real-time factors (simulated s / wall s).
 
     python -m tools.bench          (the table; this module only measures)
 """
@@ -20,12 +20,14 @@ number of ticks. Both as real-time factors (simulated s / wall s).
 from __future__ import annotations
 
 import statistics
+import tempfile
 import time
 from pathlib import Path
 from typing import NamedTuple
 
 from autopilot.core.messages import MotorOutputs
 from autopilot.runtime import scenario
+from autopilot.runtime.assemble import assemble
 from autopilot.runtime.sil import Sil
 from autopilot.sim.jsbsim_vehicle import JSBSimQuad
 
@@ -170,10 +172,14 @@ def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
     runs = []
     for _ in range(repeats):
         sil = Sil()
-        t_sim0, tick0 = sil.now_s, sil.ticks
-        t0 = time.perf_counter()
-        scenario.run(sil, steps, str(SQUARE))
-        sil_wall = time.perf_counter() - t0
+        # As `autopilot sil --speed max --quiet --scenario` runs it: the flight log on (a scenario opens no links).
+        with tempfile.TemporaryDirectory() as state:
+            parts = assemble(sil, urls=(), origin=sil.origin, state_dir=Path(state), say=None)
+            t_sim0, tick0 = sil.now_s, sil.ticks
+            t0 = time.perf_counter()
+            scenario.run(sil, steps, str(SQUARE))
+            sil_wall = time.perf_counter() - t0
+            parts.close()
         ticks, sim_s = sil.ticks - tick0, sil.now_s - t_sim0
         if sil.vehicle.commander.armed:
             raise RuntimeError("the square flight did not end disarmed")

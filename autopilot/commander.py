@@ -32,6 +32,7 @@ from autopilot.modes import (
     Takeoff,
 )
 from autopilot.modes.land_detector import LandDetector
+from autopilot.navigation.geofence import NO_FENCE, Geofence, RallyPoint, distance_breach
 
 MANUAL_TIMEOUT_S = 1.0  # stick input older than this is lost (PX4 COM_RC_LOSS_T's default)
 IMU_TIMEOUT_S = 0.1
@@ -75,6 +76,8 @@ _STICK_MODES = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED,
 # Battery levels, worst first: (parameter, name in the announcement).
 BATTERY_LEVELS = (("BAT_EMERGEN_THR", "emergency"), ("BAT_CRIT_THR", "critical"), ("BAT_LOW_THR", "low"))
 _NO_HOME = (NAN, NAN, NAN)
+# GF_ACTION, PX4's numbering: what a geofence breach does (None: no mode change; "terminate": motors cut).
+GEOFENCE_ACTIONS = (None, None, FlightMode.HOLD, FlightMode.RTL, "terminate", FlightMode.LAND)
 
 
 def _request(method):
@@ -147,6 +150,8 @@ class Commander:
         self._descent_demanded = False  # last tick's demand went down (PX4's land detector "in descend")
         self.battery_remaining = NAN  # 0..1, from the battery monitor (NaN: no battery known)
         self._battery_level = ""  # the worst level announced so far ("" none); a failsafe acts once per level
+        self.geofence: Geofence = NO_FENCE  # the uploaded fence (local NED), checked with GF_MAX_* in flight
+        self._fence_breached = False  # outside the fence now (announced, acted on once until back inside)
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -285,6 +290,32 @@ class Commander:
         self.modes[FlightMode.RTL].trajectory.set_cruise_speed(speed)  # type: ignore[attr-defined]
         return OK
 
+    @_request
+    def set_geofence(self, fence: Geofence) -> Result:
+        """The fence checked from the next tick on (an empty one: only GF_MAX_HOR_DIST / GF_MAX_VER_DIST)."""
+        self.geofence = fence
+        return OK
+
+    @_request
+    def set_rally_points(self, points: tuple[RallyPoint, ...]) -> Result:
+        """The safe points a return (RTL_TYPE 0) may land at instead of home; from the next return on."""
+        self.modes[FlightMode.RTL].rally_points = tuple(points)  # type: ignore[attr-defined]
+        return OK
+
+    def geofence_breach(self, inputs: ModeInputs):
+        """How the position breaks the fence or GF_MAX_* from home (None: it does not, or no position to tell)."""
+        pos = inputs.position
+        breach = None
+        if pos.xy_valid and len(self.geofence):
+            breach = self.geofence.breach(pos.x_m, pos.y_m)
+        if breach is None:
+            max_hor, max_ver = self.p["GF_MAX_HOR_DIST"], self.p["GF_MAX_VER_DIST"]
+            if max_hor > 0.0 or max_ver > 0.0:
+                # Without a horizontal position only the vertical limit can be checked (and the reverse).
+                breach = distance_breach((pos.x_m, pos.y_m, pos.z_m), inputs.home,
+                                         max_hor if pos.xy_valid else 0.0, max_ver if pos.z_valid else 0.0)
+        return breach
+
     def prearm_check(self) -> Result:
         i = self._inputs
         if i is None:
@@ -301,6 +332,9 @@ class Commander:
             return Result(False, f"Preflight Fail: {check.reason}", temporary=check.temporary)
         if self.mode.manual_throttle and i.manual is not None and i.manual.throttle > 0.1:
             return Result(False, "Preflight Fail: throttle not low")
+        if int(self.p["GF_ACTION"]) != 0 and len(self.geofence) and self.geofence_breach(i) is not None:
+            # As PX4's geofence pre-arm check: a breach action would fire at take-off.
+            return Result(False, "Preflight Fail: vehicle outside geofence", temporary=True)
         return OK
 
     @_request
@@ -362,6 +396,10 @@ class Commander:
         if not self.armed:
             return None
         self._failsafes(inputs)
+        if not landed and (len(self.geofence) or self.p["GF_MAX_HOR_DIST"] > 0.0 or self.p["GF_MAX_VER_DIST"] > 0.0):
+            self._geofence_failsafe(inputs)
+            if not self.armed:
+                return None
         if self.mode.done and self.mode.next_mode is not None:
             finished = self.mode
             self._switch(self.modes[finished.next_mode])
@@ -489,6 +527,35 @@ class Commander:
             self.say(f"Battery {level}: {100 * remaining:.0f} % left")
             return
         self._failsafe(f"Failsafe: battery {level} ({100 * remaining:.0f} % left), {wanted.value}", wanted)
+
+    def _geofence_failsafe(self, inputs: ModeInputs) -> None:
+        """GF_ACTION, as PX4's geofence failsafe: a breach is announced in PX4's words with how far past the
+        boundary the vehicle is, and acts once; back inside, the next breach acts again. A pilot may choose
+        another mode meanwhile. Return that cannot fly lands; terminate cuts the motors."""
+        breach = self.geofence_breach(inputs)
+        if breach is None:
+            self._fence_breached = False
+            return
+        if self._fence_breached:
+            return
+        self._fence_breached = True
+        action = int(self.p["GF_ACTION"])
+        if action == 0:
+            return
+        wanted = GEOFENCE_ACTIONS[action]
+        if wanted is None:
+            self.say(breach.describe())
+            return
+        if wanted == "terminate":
+            self._disarm(f"{breach.describe()}, terminating: motors cut")
+            return
+        if wanted is not FlightMode.LAND and not self._can_enter(self.modes[wanted], inputs).ok:
+            wanted = FlightMode.LAND
+        if self.mode.name is wanted and wanted is not FlightMode.HOLD:
+            self.say(f"{breach.describe()}, {wanted.value}")  # already doing it: a return restarted climbs again
+            return
+        self.say(f"{breach.describe()}, {wanted.value}")
+        self._switch(self.modes[wanted], intended=False)  # Hold re-entered holds here, not at a goto's target
 
     def _offboard_fallback(self, inputs: ModeInputs) -> FlightMode:
         """COM_OBL_RC_ACT if it can fly now (the stick modes only with live sticks, as PX4's "when RC is

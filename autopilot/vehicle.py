@@ -71,6 +71,7 @@ from autopilot.estimation.gyro_cal import GyroCalibration
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.position import PositionEstimator
+from autopilot.navigation.geofence import Geofence, RallyPoint
 from autopilot.navigation.mission import Mission
 
 DEG = math.pi / 180.0
@@ -446,6 +447,17 @@ class Commands:
         self._vehicle.bus.publish(T_MISSION_PLAN, mission)
         self._vehicle._publish_state()
         return OK
+
+    def set_geofence(self, fence: Geofence) -> Result:
+        if not isinstance(fence, Geofence):
+            return Result(False, f"not a geofence: {type(fence).__name__}")
+        return self._commander.set_geofence(fence)
+
+    def set_rally_points(self, points) -> Result:
+        points = tuple(points)
+        if not all(isinstance(p, RallyPoint) and _finite(p.x_m, p.y_m) for p in points):
+            return Result(False, "rally points must be RallyPoints with a finite north and east")
+        return self._commander.set_rally_points(points)
 
     def set_mission_current(self, seq: int) -> Result:
         mode = self._commander.modes[FlightMode.MISSION]

@@ -66,6 +66,16 @@ class VehicleCommands(Protocol):
         published on T_MISSION_PLAN."""
         ...
 
+    def set_geofence(self, fence: Any) -> Result:
+        """The geofence (an ``autopilot.navigation.geofence.Geofence``, local NED) the commander checks in flight
+        from now on, with GF_ACTION; an empty one removes it."""
+        ...
+
+    def set_rally_points(self, points: Any) -> Result:
+        """The rally points (``autopilot.navigation.geofence.RallyPoint``s, local NED) a return may go to
+        instead of home (RTL_TYPE 0: the closest of them and home)."""
+        ...
+
     def set_mission_current(self, seq: int) -> Result:
         """Make item ``seq`` the one flown next."""
         ...

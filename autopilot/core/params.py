@@ -169,6 +169,11 @@ TABLE: tuple[Param, ...] = (
     _p("BAT_LOW_THR", R, 0.15, 0.12, 0.5, "", "Battery charge (0..1) below which it is low: a warning"),
     _p("BAT_CRIT_THR", R, 0.07, 0.05, 0.25, "", "Battery charge below which it is critical (COM_LOW_BAT_ACT)"),
     _p("BAT_EMERGEN_THR", R, 0.05, 0.03, 0.1, "", "Battery charge below which it is an emergency (COM_LOW_BAT_ACT)"),
+    # --- geofence (PX4's GF_*) ------------------------------------------------------------------------
+    _p("GF_ACTION", I, 2, 0, 5, "",
+       "Geofence breach: 0 None, 1 Warning, 2 Hold, 3 Return, 4 Terminate (motors cut), 5 Land"),
+    _p("GF_MAX_HOR_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: horizontal distance from home allowed; 0 off"),
+    _p("GF_MAX_VER_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: height above home allowed; 0 off"),
     # --- failure injection ----------------------------------------------------------------------------
     _p("SYS_FAILURE_EN", I, 0, 0, 1, "", "Failure injection (MAV_CMD_INJECT_FAILURE, SIL only): 0 disabled, 1 enabled"),
     # --- PX4 parameters its integration tests and ground stations set: PX4's names, defaults, ranges, units ------
@@ -178,7 +183,7 @@ TABLE: tuple[Param, ...] = (
        "Stick-loss exceptions (bits: Mission, Auto, Offboard, External, Altitude cruise). No effect here: stick "
        "loss fails safe only in stick modes"),
     _p("RTL_TYPE", I, 0, 0, 3, "",
-       "Return: 0 home direct, 1 mission landing/rally direct, 2 along the mission, 3 closest of home/landing/rally"),
+       "Return: 0 to the closest of home and the rally points; 1, 2, 3 (mission landing, mission path) fly home"),
     _p("MC_AIRMODE", I, 0, 0, 2, "",
        "Mixer air-mode: 0 off, 1 roll/pitch, 2 roll/pitch/yaw (thrust raised to keep control)"),
     _p("CA_FAILURE_MODE", I, 0, 0, 1, "",

@@ -7,6 +7,7 @@ import math
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, hold_point
+from autopilot.navigation.geofence import RallyPoint, closest_safe_point
 from autopilot.navigation.mission import Action, MissionRunner
 from autopilot.navigation.mission import Mission as MissionModel
 from autopilot.navigation.trajectory import Trajectory
@@ -160,7 +161,12 @@ class Land(Mode):
 
 
 class ReturnToLaunch(Mode):
-    """Climb to RTL_RETURN_ALT, fly home along the paper's trajectory, wait RTL_LAND_DELAY, land."""
+    """Climb to RTL_RETURN_ALT, fly home along the paper's trajectory, wait RTL_LAND_DELAY, land.
+
+    With RTL_TYPE 0 (PX4's "closest safe point") the destination, chosen as the return begins, is the closest
+    of home and the rally points (horizontally from where the vehicle is); the climb is to RTL_RETURN_ALT above
+    home wherever it lands. Other RTL_TYPEs (PX4's mission-landing and mission-path returns) fly home.
+    """
 
     name = FlightMode.RTL
     requires_position = True
@@ -177,11 +183,16 @@ class ReturnToLaunch(Mode):
         self.return_z_m = NAN
         self.yaw_rad = NAN
         self.arrived_s = NAN
+        self.rally_points: tuple[RallyPoint, ...] = ()
+        self.destination = (NAN, NAN)  # north, east where this return lands
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
         x, y, z, self.yaw_rad = hold_point(inputs)
         self.xy = (x, y)
+        home = inputs.home
+        rally = self.rally_points if int(self.p["RTL_TYPE"]) == 0 else ()
+        self.destination = closest_safe_point(x, y, home, rally)
         self.return_z_m = min(z, inputs.home[2] - self.p["RTL_RETURN_ALT"])
         self.ramp.reset(z)
         self.phase = "climb"
@@ -195,7 +206,7 @@ class ReturnToLaunch(Mode):
             if vz == 0.0 and abs(pos.z_m - self.return_z_m) < 0.3:
                 self.phase = "return"
                 self.trajectory = trajectory_from_params(self.p)
-                hx, hy, _ = inputs.home
+                hx, hy = self.destination
                 self.trajectory.start([(hx, hy, self.return_z_m)], (pos.x_m, pos.y_m, pos.z_m))
             return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, *self.xy, z, 0.0, 0.0, vz, self.yaw_rad,
                                                             az_m_s2=az))
@@ -205,7 +216,7 @@ class ReturnToLaunch(Mode):
                 self.phase, self.arrived_s = "delay", inputs.now_s
             if inputs.now_s - self.arrived_s >= self.p["RTL_LAND_DELAY"]:
                 self.done = True
-                self.handover = (inputs.home[0], inputs.home[1], NAN, self.yaw_rad)
+                self.handover = (*self.destination, NAN, self.yaw_rad)
         return ModeOutput(trajectory=sp._replace(yaw_rad=self.yaw_rad))
 
 

@@ -311,15 +311,15 @@ def test_too_many_items_is_no_space(rig):
     assert [a.type for a in acks(answer)] == [M.MAV_MISSION_NO_SPACE] and not requests(answer)
 
 
-def test_fence_and_rally_are_unsupported_but_download_as_empty(rig):
+def test_fence_and_rally_are_kept_apart_from_the_mission(rig):
+    """Was: fence and rally refused UNSUPPORTED. Now each type is its own plan (test_mavlink_fence_rally.py
+    tests them): none stored downloads as count 0, and clearing one leaves the mission."""
     assert upload(rig, square_items(origin_of(rig))).type == M.MAV_MISSION_ACCEPTED
     for kind in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
-        answer = rig.send(count(3, kind))
-        assert [(a.type, a.mission_type) for a in acks(answer)] == [(M.MAV_MISSION_UNSUPPORTED, kind)]
-        answer = rig.send(M.MAVLink_mission_clear_all_message(1, 1, kind))
-        assert [(a.type, a.mission_type) for a in acks(answer)] == [(M.MAV_MISSION_UNSUPPORTED, kind)]
         counts = of_type(rig.send(M.MAVLink_mission_request_list_message(1, 1, kind)), "MISSION_COUNT")
         assert [(c.count, c.mission_type) for c in counts] == [(0, kind)]
+        answer = rig.send(M.MAVLink_mission_clear_all_message(1, 1, kind))
+        assert [(a.type, a.mission_type) for a in acks(answer)] == [(M.MAV_MISSION_ACCEPTED, kind)]
     assert len(rig.server.mission.mission) == 7
 
 

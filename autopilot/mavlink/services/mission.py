@@ -17,8 +17,16 @@ As the MAVLink mission protocol (mavlink.io/en/services/mission.html) and PX4's 
 - **Download** (vehicle -> GCS): MISSION_REQUEST_LIST -> MISSION_COUNT, the GCS pulls items with
   MISSION_REQUEST_INT (answered MISSION_ITEM_INT) or legacy MISSION_REQUEST (answered MISSION_ITEM, as PX4)
   and ends with its MISSION_ACK. Items go back exactly as they came: the wire form is kept beside the
-  converted mission. Fence and rally downloads get MISSION_COUNT 0 (PX4 answers every type with its count);
-  fence and rally uploads and clears are refused MAV_MISSION_UNSUPPORTED.
+  converted mission.
+- **Fence and rally plans** (MAV_MISSION_TYPE_FENCE, _RALLY) go over the same messages, one transfer at a time
+  whatever its type, each type stored (and persisted: ``fence.json``, ``rally.json``) on its own. Fence items:
+  NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION (param1 the vertex count, rounded to the nearest, >= 3; a
+  polygon's vertices in a row with one command and one count), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION (param1
+  the radius, > 0), NAV_FENCE_RETURN_POINT (one; fixed-wing's); rally items: NAV_RALLY_POINT; global frames only.
+  Refusals as PX4's: another type's item MAV_MISSION_UNSUPPORTED, a bad count or radius INVALID_PARAM1, a broken
+  polygon MAV_MISSION_INVALID, a local frame UNSUPPORTED_FRAME; a refused upload leaves the stored plan. The
+  accepted fence goes to the vehicle as a ``Geofence``, the rally points as ``RallyPoint``s (local NED).
+  MISSION_CLEAR_ALL with MAV_MISSION_TYPE_ALL clears all three.
 - **Progress**: MISSION_CURRENT at 1 Hz and at once on a change (seq, total, mission_state, mission_mode),
   from the vehicle's ``MissionProgress``; MISSION_ITEM_REACHED for each ``MissionItemReached`` it publishes.
   MISSION_SET_CURRENT and MAV_CMD_DO_SET_MISSION_CURRENT move the current item; MAV_CMD_MISSION_START
@@ -56,6 +64,7 @@ from autopilot.mavlink.services.commands import Command as CommandMessage
 from autopilot.mavlink.services.periodic import Periodic
 from autopilot.mavlink.services.statustext import CRITICAL, INFO, WARNING
 from autopilot.mavlink.state import VehicleState
+from autopilot.navigation.geofence import Circle, Geofence, GeofenceError, Polygon, RallyPoint, Shape
 from autopilot.navigation.mission import Command, Mission, MissionError, MissionItem
 
 M = mavlink
@@ -72,7 +81,18 @@ FILE_VERSION = 1
 UINT16_MAX = 65535
 
 MISSION = M.MAV_MISSION_TYPE_MISSION
-_OTHER_TYPES = (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)
+FENCE = M.MAV_MISSION_TYPE_FENCE
+RALLY = M.MAV_MISSION_TYPE_RALLY
+_TYPES = (MISSION, FENCE, RALLY)
+PLAN_NAMES = {MISSION: "Mission", FENCE: "Geofence", RALLY: "Rally points"}
+MAX_FENCE_ITEMS = 64  # PX4's fence storage (its test_fence_upload.py's STORED_ITEMS)
+MAX_RALLY_ITEMS = 32  # safe points kept; PX4's dataman keeps a few dozen
+# Per plan type: the state file and its format name.
+PLAN_FILES = {MISSION: (FILE_NAME, FILE_FORMAT), FENCE: ("fence.json", "pyquad-fence"),
+              RALLY: ("rally.json", "pyquad-rally")}
+FENCE_POLYGON_COMMANDS = {M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION: True,
+                          M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION: False}
+FENCE_CIRCLE_COMMANDS = {M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION: True, M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION: False}
 
 ACCEPTED = M.MAV_MISSION_ACCEPTED
 ERROR = M.MAV_MISSION_ERROR
@@ -165,14 +185,14 @@ class WireItem(NamedTuple):
         return cls(msg.frame, msg.command, msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z,
                    msg.autocontinue)
 
-    def message(self, seq: int, target: tuple[int, int], as_int: bool, current: bool):
+    def message(self, seq: int, target: tuple[int, int], as_int: bool, current: bool, mission_type: int = MISSION):
         head = (*target, seq, self.frame, self.command, int(current), self.autocontinue,
                 self.param1, self.param2, self.param3, self.param4)
         if as_int:
             scale = _int_scale(self.frame)
             return M.MAVLink_mission_item_int_message(*head, units.int_field(self.x, scale),
-                                                      units.int_field(self.y, scale), self.z, MISSION)
-        return M.MAVLink_mission_item_message(*head, self.x, self.y, self.z, MISSION)
+                                                      units.int_field(self.y, scale), self.z, mission_type)
+        return M.MAVLink_mission_item_message(*head, self.x, self.y, self.z, mission_type)
 
 
 # --- wire item -> mission item ---------------------------------------------------------------------------
@@ -332,6 +352,106 @@ def _yaw(value: float, where: str) -> float:
     return units.yaw_from_deg(value)
 
 
+# --- fence and rally items -> Geofence, rally points ------------------------------------------------------
+
+
+def _global_frame(w: WireItem, where: str) -> None:
+    if w.frame not in _GLOBAL_FRAMES:
+        raise Refused(UNSUPPORTED_FRAME, f"{where}: frame {_name('MAV_FRAME', w.frame)} not supported "
+                                         "(GLOBAL, GLOBAL_RELATIVE_ALT)")
+
+
+class FenceBuilder:
+    """Fence items one at a time, checked on arrival as PX4 checks them: each polygon's vertices come in a row,
+    all with the polygon's command and its vertex count (param1, rounded to the nearest whole number, 3 or more);
+    circles have a radius (param1 > 0); at most one return point (kept, flown by fixed-wing only). ``finish``
+    refuses a polygon left unfinished. Vertex counts are stored rounded, as PX4 stores them."""
+
+    def __init__(self, converter: Converter, total: int, max_items: int = MAX_FENCE_ITEMS) -> None:
+        self.converter = converter
+        self.total = total
+        self.max_items = max_items
+        self.shapes: list[Shape] = []
+        self._vertices: list[tuple[float, float]] = []
+        self._count = 0
+        self._command = 0
+        self._return_point = False
+
+    def add(self, seq: int, w: WireItem) -> WireItem:
+        where = f"item {seq}"
+        inclusion = FENCE_POLYGON_COMMANDS.get(w.command)
+        circle = FENCE_CIRCLE_COMMANDS.get(w.command)
+        if inclusion is None and circle is None and w.command != M.MAV_CMD_NAV_FENCE_RETURN_POINT:
+            raise Refused(UNSUPPORTED, f"{where}: command {_name('MAV_CMD', w.command)} is not a fence item")
+        where = f"{where} ({_name('MAV_CMD', w.command)})"
+        _global_frame(w, where)
+        if self._vertices and w.command != self._command:
+            raise Refused(INVALID, f"{where}: the polygon begun has {len(self._vertices)} of its "
+                                   f"{self._count} vertices")
+        north, east = self.converter._horizontal(w, where, optional=False)
+        if inclusion is not None:
+            count = self._vertex_count(w.param1, seq, where)
+            if self._vertices and count != self._count:
+                raise Refused(INVALID_PARAM[1], f"{where}: vertex count {w.param1:g}, the polygon's is {self._count}")
+            self._count, self._command = count, w.command
+            self._vertices.append((north, east))
+            if len(self._vertices) == count:
+                self.shapes.append(Polygon(tuple(self._vertices), inclusion))
+                self._vertices = []
+            return w._replace(param1=float(count))
+        if circle is not None:
+            if not (math.isfinite(w.param1) and w.param1 > 0.0):
+                raise Refused(INVALID_PARAM[1], f"{where}: radius must be > 0 m, got {w.param1:g}")
+            self.shapes.append(Circle(north, east, w.param1, circle))
+            return w
+        if self._return_point:
+            raise Refused(INVALID, f"{where}: a second return point")
+        self._return_point = True
+        return w
+
+    def _vertex_count(self, value: float, seq: int, where: str) -> int:
+        if not math.isfinite(value):
+            raise Refused(INVALID_PARAM[1], f"{where}: vertex count {value:g} is not a number")
+        count = math.floor(value + 0.5)  # to the nearest, halves up (PX4: 2.5 is 3)
+        left = self.total - seq + len(self._vertices)  # this polygon's vertices so far and the items still to come
+        if not 3 <= count <= min(self.max_items, left):
+            raise Refused(INVALID_PARAM[1], f"{where}: vertex count {value:g}: a polygon has 3 to "
+                                            f"{min(self.max_items, left)} vertices here")
+        return count
+
+    def finish(self) -> Geofence:
+        if self._vertices:
+            raise Refused(INVALID, f"the last polygon has {len(self._vertices)} of its {self._count} vertices")
+        try:
+            return Geofence(self.shapes)
+        except GeofenceError as e:
+            raise Refused(INVALID, str(e)) from e
+
+
+class RallyBuilder:
+    """Rally items: NAV_RALLY_POINT in a global frame (altitude AMSL or above home), each a safe point."""
+
+    def __init__(self, converter: Converter, total: int = 0) -> None:
+        self.converter = converter
+        self.points: list[RallyPoint] = []
+
+    def add(self, seq: int, w: WireItem) -> WireItem:
+        where = f"item {seq}"
+        if w.command != M.MAV_CMD_NAV_RALLY_POINT:
+            raise Refused(UNSUPPORTED, f"{where}: command {_name('MAV_CMD', w.command)} is not a rally point")
+        where = f"{where} (NAV_RALLY_POINT)"
+        _global_frame(w, where)
+        north, east = self.converter._horizontal(w, where, optional=False)
+        self.points.append(RallyPoint(north, east, self.converter._down(w, where)))
+        return w
+
+    def finish(self) -> tuple[RallyPoint, ...]:
+        return tuple(self.points)
+
+
+_BUILDERS = {FENCE: FenceBuilder, RALLY: RallyBuilder}
+
+
 # --- the service -----------------------------------------------------------------------------------------
 
 _NO_MISSION = Mission(())
@@ -341,8 +461,12 @@ class _Transfer:
     """One upload or download in progress with one partner."""
 
     def __init__(self, upload: bool, partner: tuple[int, int], count: int, now_s: float,
-                 converter: Converter | None = None) -> None:
+                 converter: Converter | None = None, mission_type: int = MISSION) -> None:
         self.upload = upload
+        self.mission_type = mission_type
+        # Fence and rally uploads check their items with a builder; missions with the converter.
+        builder = _BUILDERS.get(mission_type)
+        self.builder = builder(converter, count) if builder is not None and upload else None
         self.converter = converter  # upload: one home altitude for every item
         self.partner = partner
         self.count = count
@@ -369,13 +493,18 @@ class MissionService:
         self.origin = origin
         self._send = send
         self._say = say
-        self.path = Path(state_dir) / FILE_NAME if state_dir is not None else None
+        self.state_dir = Path(state_dir) if state_dir is not None else None
+        self.path = self.state_dir / FILE_NAME if self.state_dir is not None else None
         self.retry_s = retry_s
         self.timeout_s = timeout_s
         self.max_items = max_items
         self.max_distance_m = max_distance_m
         self.schedule = Periodic(CURRENT_PERIOD_S)
         self.wire: tuple[WireItem, ...] = ()  # the accepted mission as uploaded
+        # The accepted fence and rally points as uploaded (vertex counts rounded), and what they became.
+        self.plans: dict[int, tuple[WireItem, ...]] = {FENCE: (), RALLY: ()}
+        self.geofence = Geofence()
+        self.rally_points: tuple[RallyPoint, ...] = ()
         self._transfer: _Transfer | None = None
         self._last_upload: tuple[tuple[int, int], int] | None = None  # (partner, count) of the last accepted
         self._home_seen = state.home
@@ -386,6 +515,10 @@ class MissionService:
         self._unsubscribe = state.bus.subscribe(T_MISSION_ITEM_REACHED, self._on_reached)
         if self.path is not None and self.path.exists():
             self._load_file()
+        for mission_type in (FENCE, RALLY):
+            path = self._plan_path(mission_type)
+            if path is not None and path.exists():
+                self._load_plan(mission_type, path)
 
     def close(self) -> None:
         self._unsubscribe()
@@ -458,6 +591,59 @@ class MissionService:
             return
         self._fly(wire, mission)
 
+    # --- the fence and the rally points ---
+    def _plan_path(self, mission_type: int) -> Path | None:
+        return self.state_dir / PLAN_FILES[mission_type][0] if self.state_dir is not None else None
+
+    def wire_of(self, mission_type: int) -> tuple[WireItem, ...]:
+        return self.wire if mission_type == MISSION else self.plans[mission_type]
+
+    def _build_plan(self, mission_type: int, wire: tuple[WireItem, ...]):
+        """(normalised wire, plan) of a whole fence or rally upload; raises Refused."""
+        builder = _BUILDERS[mission_type](self.converter(), len(wire))
+        normalised = tuple(builder.add(seq, w) for seq, w in enumerate(wire))
+        return normalised, builder.finish()
+
+    def _use_plan(self, mission_type: int, wire: tuple[WireItem, ...], plan) -> None:
+        """Hand a validated fence or rally set to the vehicle and keep its wire form."""
+        if mission_type == FENCE:
+            result = self.commands.set_geofence(plan)
+            self.geofence = plan
+        else:
+            result = self.commands.set_rally_points(plan)
+            self.rally_points = plan
+        if not result.ok:
+            raise OSError(result.reason)  # the vehicle refused it: reported as a store failure
+        self.plans[mission_type] = wire
+
+    def _accept_plan(self, mission_type: int, wire: tuple[WireItem, ...], plan) -> None:
+        """On disk first, so a failed write changes nothing; then the vehicle's."""
+        path = self._plan_path(mission_type)
+        if path is not None:
+            _, fmt = PLAN_FILES[mission_type]
+            doc = {"format": fmt, "version": FILE_VERSION, "items": [w._asdict() for w in wire]}
+            atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
+        self._use_plan(mission_type, wire, plan)
+
+    def _load_plan(self, mission_type: int, path: Path) -> None:
+        name = PLAN_NAMES[mission_type]
+        _, fmt = PLAN_FILES[mission_type]
+        try:
+            doc = json.loads(path.read_text())
+            if doc.get("format") != fmt or doc.get("version") != FILE_VERSION:
+                raise ValueError(f"not a version {FILE_VERSION} {fmt} file")
+            wire, plan = self._build_plan(mission_type, tuple(WireItem(**item) for item in doc["items"]))
+            self._use_plan(mission_type, wire, plan)
+        except (OSError, ValueError, TypeError, KeyError, AttributeError, Refused) as e:
+            self._say(f"{name} in {path} not loaded: {e}", WARNING)
+
+    def _plan_summary(self, mission_type: int, wire) -> str:
+        if mission_type == RALLY:
+            return f"{len(wire)} points"
+        fence = self.geofence
+        polygons = sum(isinstance(s, Polygon) for s in fence.shapes)
+        return f"{polygons} polygons, {len(fence) - polygons} circles"
+
     def _follow_home(self) -> None:
         """Relative altitudes are above home: convert again when arming sets (or moves) it."""
         home = self.state.home
@@ -505,38 +691,44 @@ class MissionService:
         self._say(f"Mission {what} refused: busy with another transfer", WARNING)
         self._ack(src, ERROR, mission_type)
 
+    def _max_items(self, mission_type: int) -> int:
+        return {MISSION: self.max_items, FENCE: MAX_FENCE_ITEMS, RALLY: MAX_RALLY_ITEMS}[mission_type]
+
     def _count(self, msg, src, now_s: float) -> None:
-        if msg.mission_type != MISSION:
-            self._ack(src, UNSUPPORTED, msg.mission_type)
+        mt = msg.mission_type
+        if mt not in _TYPES:
+            self._ack(src, UNSUPPORTED, mt)
             return
         if self._busy_for(src):
-            self._refuse_busy(src, MISSION, "upload")
+            self._refuse_busy(src, mt, "upload")
             return
         self._transfer = None  # the same partner starting again abandons what it was doing
-        if msg.count > self.max_items:
-            self._say(f"Mission upload refused: {msg.count} items, at most {self.max_items}", WARNING)
-            self._ack(src, NO_SPACE)
+        limit = self._max_items(mt)
+        if msg.count > limit:
+            self._say(f"{PLAN_NAMES[mt]} upload refused: {msg.count} items, at most {limit}", WARNING)
+            self._ack(src, NO_SPACE, mt)
             return
         if msg.count == 0:
             self._last_upload = None
-            self._clear_mission(src)
+            self._clear_types(src, (mt,), mt)
             return
-        self._transfer = _Transfer(True, src, msg.count, now_s, self.converter())
+        self._transfer = _Transfer(True, src, msg.count, now_s, self.converter(), mt)
         self._request_item(self._transfer, now_s)
 
     def _item(self, msg, src, now_s: float) -> None:
         t = self._transfer
         if t is None or not t.upload or t.partner != src:
-            if t is None and self._last_upload == (src, msg.seq + 1):
-                self._ack(src, ACCEPTED)  # the last item again: our final ACK was lost
+            if t is None and self._last_upload == (src, msg.seq + 1, msg.mission_type):
+                self._ack(src, ACCEPTED, msg.mission_type)  # the last item again: our final ACK was lost
             elif self._busy_for(src):
                 self._refuse_busy(src, msg.mission_type, "item")
             else:
                 self._say("Mission item ignored: no upload in progress", WARNING)
                 self._ack(src, ERROR, msg.mission_type)
             return
-        if msg.mission_type != MISSION:
-            self._abort(f"item {msg.seq} is of mission type {msg.mission_type}, not a mission item", ERROR)
+        if msg.mission_type != t.mission_type:
+            self._abort(f"item {msg.seq} is of mission type {msg.mission_type}, not "
+                        f"{_name('MAV_MISSION_TYPE', t.mission_type)}", ERROR)
             return
         t.as_int = msg.get_type() == "MISSION_ITEM_INT"
         if msg.seq >= t.count:
@@ -548,12 +740,14 @@ class MissionService:
             return
         wire = WireItem.from_message(msg)
         try:
-            item = t.converter.item(msg.seq, wire)
+            if t.builder is not None:
+                wire = t.builder.add(msg.seq, wire)
+            else:
+                t.converted.append(t.converter.item(msg.seq, wire))
         except Refused as e:
             self._abort(str(e), e.code)
             return
         t.items.append(wire)
-        t.converted.append(item)
         t.seq += 1
         if t.seq < t.count:
             self._request_item(t, now_s)
@@ -562,6 +756,9 @@ class MissionService:
 
     def _finish_upload(self, t: _Transfer) -> None:
         self._transfer = None
+        if t.builder is not None:
+            self._finish_plan(t)
+            return
         try:
             mission = Mission(t.converted)
         except MissionError as e:
@@ -576,75 +773,100 @@ class MissionService:
             self._ack(t.partner, ERROR)
             return
         self._built_home_z = t.converter.home_z_m
-        self._last_upload = (t.partner, t.count)
+        self._last_upload = (t.partner, t.count, MISSION)
         self._ack(t.partner, ACCEPTED)
         self._say(f"Mission accepted: {len(mission)} items", INFO)
+
+    def _finish_plan(self, t: _Transfer) -> None:
+        mt, name = t.mission_type, PLAN_NAMES[t.mission_type]
+        try:
+            plan = t.builder.finish()
+        except Refused as e:
+            self._say(f"{name} upload refused: {e}", WARNING)
+            self._ack(t.partner, e.code, mt)
+            return
+        wire = tuple(t.items)
+        try:
+            self._accept_plan(mt, wire, plan)
+        except OSError as e:
+            self._say(f"{name} upload failed: cannot store it: {e}", CRITICAL)
+            self._ack(t.partner, ERROR, mt)
+            return
+        self._last_upload = (t.partner, t.count, mt)
+        self._ack(t.partner, ACCEPTED, mt)
+        self._say(f"{name} accepted: {self._plan_summary(mt, wire)}", INFO)
 
     def _abort(self, reason: str, code: int) -> None:
         t = self._transfer
         self._transfer = None
-        self._say(f"Mission upload refused: {reason}", WARNING)
-        self._ack(t.partner, code)
+        self._say(f"{PLAN_NAMES[t.mission_type]} upload refused: {reason}", WARNING)
+        self._ack(t.partner, code, t.mission_type)
 
     def _request_list(self, msg, src, now_s: float) -> None:
-        if msg.mission_type in _OTHER_TYPES:
-            self._send(M.MAVLink_mission_count_message(*src, 0, msg.mission_type))  # none stored, as PX4 counts
-            return
-        if msg.mission_type != MISSION:
-            self._ack(src, UNSUPPORTED, msg.mission_type)
+        mt = msg.mission_type
+        if mt not in _TYPES:
+            self._ack(src, UNSUPPORTED, mt)
             return
         if self._busy_for(src):
-            self._refuse_busy(src, MISSION, "download")
+            self._refuse_busy(src, mt, "download")
             return
-        count = len(self.wire)
-        self._transfer = _Transfer(False, src, count, now_s) if count else None
-        self._send(M.MAVLink_mission_count_message(*src, count, MISSION))
+        count = len(self.wire_of(mt))
+        self._transfer = _Transfer(False, src, count, now_s, mission_type=mt) if count else None
+        self._send(M.MAVLink_mission_count_message(*src, count, mt))
 
     def _request(self, msg, src) -> None:
         t = self._transfer
-        if t is None or t.upload or t.partner != src or msg.mission_type != MISSION:
+        if t is None or t.upload or t.partner != src or msg.mission_type != t.mission_type:
             return  # no download of ours: ignored, as PX4 does (some OSDs send these unasked)
+        mt = t.mission_type
         if msg.seq >= t.count:
             self._transfer = None
-            self._say(f"Mission download: item {msg.seq} requested of {t.count}", WARNING)
-            self._ack(src, ERROR)
+            self._say(f"{PLAN_NAMES[mt]} download: item {msg.seq} requested of {t.count}", WARNING)
+            self._ack(src, ERROR, mt)
             return
         t.seq = max(t.seq, msg.seq + 1)
-        current = msg.seq == self.current_seq
-        self._send(self.wire[msg.seq].message(msg.seq, src, msg.get_type() == "MISSION_REQUEST_INT", current))
+        current = mt == MISSION and msg.seq == self.current_seq
+        self._send(self.wire_of(mt)[msg.seq].message(msg.seq, src, msg.get_type() == "MISSION_REQUEST_INT",
+                                                      current, mt))
 
     def _ack_in(self, msg, src, now_s: float) -> None:
         t = self._transfer
-        if t is None or t.partner != src or msg.mission_type != MISSION:
+        if t is None or t.partner != src or msg.mission_type != t.mission_type:
             return
         if not t.upload:
             self._transfer = None  # the download is over, whatever the GCS thought of it
         elif msg.type == CANCELLED:
             self._transfer = None
-            self._say("Mission upload cancelled", INFO)
+            self._say(f"{PLAN_NAMES[t.mission_type]} upload cancelled", INFO)
         elif msg.type == UNSUPPORTED:
             t.as_int = not t.as_int  # as PX4: the partner does not speak this request; try the other one
             self._request_item(t, now_s)
 
     def _clear(self, msg, src) -> None:
-        if msg.mission_type not in (MISSION, M.MAV_MISSION_TYPE_ALL):
-            self._ack(src, UNSUPPORTED, msg.mission_type)
+        mt = msg.mission_type
+        if mt not in (*_TYPES, M.MAV_MISSION_TYPE_ALL):
+            self._ack(src, UNSUPPORTED, mt)
             return
         if self._busy_for(src):
-            self._refuse_busy(src, msg.mission_type, "clear")
+            self._refuse_busy(src, mt, "clear")
             return
         self._transfer = None
         self._last_upload = None
-        self._clear_mission(src, msg.mission_type)
+        self._clear_types(src, _TYPES if mt == M.MAV_MISSION_TYPE_ALL else (mt,), mt)
 
-    def _clear_mission(self, src, mission_type: int = MISSION) -> None:
-        try:
-            self._accept((), Mission(()))
-        except OSError as e:
-            self._say(f"Mission clear failed: cannot store it: {e}", CRITICAL)
-            self._ack(src, ERROR, mission_type)
-            return
-        self._ack(src, ACCEPTED, mission_type)
+    def _clear_types(self, src, types: tuple[int, ...], ack_type: int) -> None:
+        """Empty each plan type in ``types`` (MAV_MISSION_TYPE_ALL: all three), one answer for the lot."""
+        for mt in types:
+            try:
+                if mt == MISSION:
+                    self._accept((), Mission(()))
+                else:
+                    self._accept_plan(mt, (), Geofence() if mt == FENCE else ())
+            except OSError as e:
+                self._say(f"{PLAN_NAMES[mt]} clear failed: cannot store it: {e}", CRITICAL)
+                self._ack(src, ERROR, ack_type)
+                return
+        self._ack(src, ACCEPTED, ack_type)
 
     def _set_current_msg(self, msg) -> None:
         if not self._set_current(msg.seq):
@@ -662,7 +884,7 @@ class MissionService:
 
     def _request_item(self, t: _Transfer, now_s: float) -> None:
         build = M.MAVLink_mission_request_int_message if t.as_int else M.MAVLink_mission_request_message
-        self._send(build(*t.partner, t.seq, MISSION))
+        self._send(build(*t.partner, t.seq, t.mission_type))
         t.last_sent_s = now_s
 
     def _current_fields(self) -> tuple[int, int, int, int]:

@@ -46,6 +46,10 @@ _EARNED_BY: tuple[tuple[tuple[str, ...], int], ...] = (
     (("SET_POSITION_TARGET_LOCAL_NED",), M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED),
     (("SET_POSITION_TARGET_GLOBAL_INT",), M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT),
     (("SET_ATTITUDE_TARGET",), M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET),
+    # The mission service takes fence and rally plans over the same messages (QGroundControl plans a geofence
+    # and rally points only for a vehicle that claims these).
+    (("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL"),
+     M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY),
 )
 
 PX4_INTERFACE = "1.15.0dev"  # standard modes (AVAILABLE_MODES, CURRENT_MODE) came with PX4 v1.15

@@ -1,0 +1,190 @@
+"""The geofence without MAVLink: polygons and circles in local NED, and where the vehicle stands against them.
+
+As PX4's geofence (``src/modules/navigator/geofence.cpp``): the vehicle is inside the fence when it is inside at
+least one inclusion shape (if there is any) and outside every exclusion shape. Beside the shapes, PX4's two
+distance limits from home: ``GF_MAX_HOR_DIST`` horizontally and ``GF_MAX_VER_DIST`` above home (0 = off).
+
+Everything is in local NED metres (x north, y east, z down); the MAVLink edge converts the uploaded latitudes
+and longitudes with the vehicle's ``GeoOrigin`` before building a ``Geofence``. Pure: no clock, no I/O.
+A breach says how far past the boundary the vehicle is (``Breach.distance_m``), which the commander reports.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import NamedTuple
+
+
+class Polygon(NamedTuple):
+    """A simple polygon, its vertices (north, east) in m in order (either direction); at least 3."""
+
+    vertices: tuple[tuple[float, float], ...]
+    inclusion: bool = True
+
+    def contains(self, x_m: float, y_m: float) -> bool:
+        """Even-odd rule (a ray to the north); a point on an edge may count either way."""
+        inside = False
+        v = self.vertices
+        xj, yj = v[-1]
+        for xi, yi in v:
+            if (yi > y_m) != (yj > y_m) and x_m < (xj - xi) * (y_m - yi) / (yj - yi) + xi:
+                inside = not inside
+            xj, yj = xi, yi
+        return inside
+
+    def edge_distance_m(self, x_m: float, y_m: float) -> float:
+        """Horizontal distance to the nearest edge (unsigned)."""
+        v = self.vertices
+        best = math.inf
+        ax, ay = v[-1]
+        for bx, by in v:
+            best = min(best, _segment_distance(x_m, y_m, ax, ay, bx, by))
+            ax, ay = bx, by
+        return best
+
+
+class Circle(NamedTuple):
+    """A circle, its centre (north, east) in m and its radius (> 0)."""
+
+    x_m: float
+    y_m: float
+    radius_m: float
+    inclusion: bool = True
+
+    def contains(self, x_m: float, y_m: float) -> bool:
+        return math.hypot(x_m - self.x_m, y_m - self.y_m) <= self.radius_m
+
+    def edge_distance_m(self, x_m: float, y_m: float) -> float:
+        return abs(math.hypot(x_m - self.x_m, y_m - self.y_m) - self.radius_m)
+
+
+Shape = Polygon | Circle
+
+
+class Breach(NamedTuple):
+    """Why the vehicle is outside the fence, and how far past the boundary (m, > 0)."""
+
+    kind: str  # "inclusion", "exclusion", "horizontal", "vertical"
+    distance_m: float
+
+    def describe(self) -> str:
+        """In PX4's words ("Geofence exceeded max horizontal distance ...")."""
+        d = self.distance_m
+        if self.kind == "horizontal":
+            return f"Geofence exceeded max horizontal distance by {d:.1f} m"
+        if self.kind == "vertical":
+            return f"Geofence exceeded max vertical distance by {d:.1f} m"
+        if self.kind == "exclusion":
+            return f"Geofence exceeded: {d:.1f} m inside an exclusion zone"
+        return f"Geofence exceeded: {d:.1f} m outside the inclusion zone"
+
+
+class GeofenceError(ValueError):
+    """A fence that cannot be checked; the message names the offending shape."""
+
+
+def _segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    dx, dy = bx - ax, by - ay
+    length2 = dx * dx + dy * dy
+    t = 0.0 if length2 == 0.0 else max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / length2))
+    return math.hypot(px - (ax + t * dx), py - (ay + t * dy))
+
+
+def _check(index: int, shape: object) -> str | None:
+    if isinstance(shape, Polygon):
+        if len(shape.vertices) < 3:
+            return f"fence shape {index}: a polygon needs at least 3 vertices, got {len(shape.vertices)}"
+        if not all(len(p) == 2 and math.isfinite(p[0]) and math.isfinite(p[1]) for p in shape.vertices):
+            return f"fence shape {index}: polygon vertices must be finite (north, east) pairs"
+        return None
+    if isinstance(shape, Circle):
+        if not (math.isfinite(shape.x_m) and math.isfinite(shape.y_m)):
+            return f"fence shape {index}: circle centre must be finite"
+        if not (math.isfinite(shape.radius_m) and shape.radius_m > 0.0):
+            return f"fence shape {index}: circle radius must be positive, got {shape.radius_m!r}"
+        return None
+    return f"fence shape {index}: not a Polygon or Circle ({type(shape).__name__})"
+
+
+class Geofence:
+    """An immutable, validated set of inclusion and exclusion shapes (local NED); empty means no shape fence."""
+
+    def __init__(self, shapes: Iterable[Shape] = ()) -> None:
+        self.shapes: tuple[Shape, ...] = tuple(shapes)
+        for index, shape in enumerate(self.shapes):
+            problem = _check(index, shape)
+            if problem:
+                raise GeofenceError(problem)
+        self.inclusions = tuple(s for s in self.shapes if s.inclusion)
+        self.exclusions = tuple(s for s in self.shapes if not s.inclusion)
+
+    def __len__(self) -> int:
+        return len(self.shapes)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Geofence) and other.shapes == self.shapes
+
+    def __hash__(self) -> int:
+        return hash(self.shapes)
+
+    def __repr__(self) -> str:
+        return f"Geofence({list(self.shapes)!r})"
+
+    def breach(self, x_m: float, y_m: float) -> Breach | None:
+        """None inside the fence; else the first reason it is outside (an exclusion before the inclusions)."""
+        for shape in self.exclusions:
+            if shape.contains(x_m, y_m):
+                return Breach("exclusion", max(shape.edge_distance_m(x_m, y_m), 1e-3))
+        if self.inclusions and not any(s.contains(x_m, y_m) for s in self.inclusions):
+            return Breach("inclusion", max(min(s.edge_distance_m(x_m, y_m) for s in self.inclusions), 1e-3))
+        return None
+
+    def clearance_m(self, x_m: float, y_m: float) -> float:
+        """Signed distance to the boundary: positive inside the fence, negative outside (inf without shapes)."""
+        breach = self.breach(x_m, y_m)
+        if breach is not None:
+            return -breach.distance_m
+        inner = [s.edge_distance_m(x_m, y_m) for s in self.exclusions]
+        if self.inclusions:
+            inner.append(max(s.edge_distance_m(x_m, y_m) for s in self.inclusions if s.contains(x_m, y_m)))
+        return min(inner, default=math.inf)
+
+
+NO_FENCE = Geofence()
+
+
+def distance_breach(position: Sequence[float], home: Sequence[float], max_hor_m: float,
+                    max_ver_m: float) -> Breach | None:
+    """GF_MAX_HOR_DIST / GF_MAX_VER_DIST (m, 0 = off): horizontally from home, and above home (NED z up is
+    negative). ``position`` and ``home`` are (x, y, z) local NED."""
+    if max_hor_m > 0.0:
+        d = math.hypot(position[0] - home[0], position[1] - home[1])
+        if d > max_hor_m:
+            return Breach("horizontal", d - max_hor_m)
+    if max_ver_m > 0.0:
+        height = home[2] - position[2]
+        if height > max_ver_m:
+            return Breach("vertical", height - max_ver_m)
+    return None
+
+
+class RallyPoint(NamedTuple):
+    """A safe point a return may land at instead of home; local NED (m)."""
+
+    x_m: float
+    y_m: float
+    z_m: float
+
+
+def closest_safe_point(x_m: float, y_m: float, home: Sequence[float],
+                       rally: Iterable[RallyPoint]) -> tuple[float, float]:
+    """PX4's RTL_TYPE 0 destination: the closest (horizontally) of home and the rally points, as (north, east);
+    home wins a tie."""
+    best = (home[0], home[1])
+    best_d = math.hypot(x_m - home[0], y_m - home[1])
+    for p in rally:
+        d = math.hypot(x_m - p.x_m, y_m - p.y_m)
+        if d < best_d:
+            best, best_d = (p.x_m, p.y_m), d
+    return best

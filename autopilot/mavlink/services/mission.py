@@ -390,9 +390,12 @@ class FenceBuilder:
                                    f"{self._count} vertices")
         north, east = self.converter._horizontal(w, where, optional=False)
         if inclusion is not None:
-            count = self._vertex_count(w.param1, seq, where)
-            if self._vertices and count != self._count:
-                raise Refused(INVALID_PARAM[1], f"{where}: vertex count {w.param1:g}, the polygon's is {self._count}")
+            if self._vertices:  # a vertex of the polygon begun: its count again
+                count = self._count
+                if not (math.isfinite(w.param1) and math.floor(w.param1 + 0.5) == count):
+                    raise Refused(INVALID_PARAM[1], f"{where}: vertex count {w.param1:g}, the polygon's is {count}")
+            else:
+                count = self._vertex_count(w.param1, seq, where)
             self._count, self._command = count, w.command
             self._vertices.append((north, east))
             if len(self._vertices) == count:

@@ -212,6 +212,7 @@ class Commander:
                 return check
         self.armed = True
         self._took_off = False
+        self._fence_breached = False  # a new flight: the first breach acts
         self._armed_since_s = self._inputs.now_s if self._inputs else 0.0
         if self._inputs is not None:
             pos = self._inputs.position
@@ -396,7 +397,9 @@ class Commander:
         if not self.armed:
             return None
         self._failsafes(inputs)
-        if not landed and (len(self.geofence) or self.p["GF_MAX_HOR_DIST"] > 0.0 or self.p["GF_MAX_VER_DIST"] > 0.0):
+        if not (len(self.geofence) or self.p["GF_MAX_HOR_DIST"] > 0.0 or self.p["GF_MAX_VER_DIST"] > 0.0):
+            self._fence_breached = False  # no fence any more: the next one's first breach acts
+        elif not landed:
             self._geofence_failsafe(inputs)
             if not self.armed:
                 return None
@@ -551,8 +554,11 @@ class Commander:
             return
         if wanted is not FlightMode.LAND and not self._can_enter(self.modes[wanted], inputs).ok:
             wanted = FlightMode.LAND
-        if self.mode.name is wanted and wanted is not FlightMode.HOLD:
-            self.say(f"{breach.describe()}, {wanted.value}")  # already doing it: a return restarted climbs again
+        severity = (FlightMode.HOLD, FlightMode.RTL, FlightMode.LAND)  # PX4's failsafe actions, mildest first
+        if self.mode.name in severity[1:] and severity.index(self.mode.name) >= severity.index(wanted):
+            # Already returning or landing (a return restarted would climb again; a landing is not undone): as
+            # PX4's failsafe, the more severe action in force stays.
+            self.say(f"{breach.describe()}, {self.mode.name.value}")
             return
         self.say(f"{breach.describe()}, {wanted.value}")
         self._switch(self.modes[wanted], intended=False)  # Hold re-entered holds here, not at a goto's target

@@ -168,3 +168,46 @@ def test_no_fence_check_without_a_position_estimate():
     sil.run_for(2.0)
     assert not any(s.startswith("Geofence") for s in sil.said)
     assert status(sil).mode == M.LAND.value
+
+
+def test_the_breach_and_its_action_are_in_the_flight_log(tmp_path):
+    from pyulog import ULog
+
+    from autopilot.runtime.assemble import flight_logger
+    from autopilot.runtime.sil import Sil
+    from tests.sil.test_flight_modes import listened
+
+    sil = listened(Sil(seed=0))
+    logger = flight_logger(sil, tmp_path / "log", lambda: 1_700_000_000.0)
+    c = sil.vehicle.commander
+    assert sil.run_until(lambda: c.prearm_check().ok, 10.0)
+    sil.params.set("GF_ACTION", 3)
+    sil.params.set("GF_MAX_VER_DIST", 4.0)
+    assert c.arm().ok and c.takeoff(6.0).ok  # the climb itself goes through the ceiling
+    assert sil.run_until(lambda: status(sil).mode == M.RTL.value, 20.0)
+    assert sil.run_until(lambda: not status(sil).armed, 60.0)
+    sil.run_for(0.1)
+    (path,) = logger.logs_written
+    logged = [m.message for m in ULog(str(path)).logged_messages]
+    breach = [t for t in logged if t.startswith("Geofence exceeded max vertical distance by")]
+    assert len(breach) == 1 and breach[0].endswith(", RTL"), logged
+    assert logged.index(breach[0]) < logged.index("Mode RTL")
+
+
+def test_a_breach_while_landing_keeps_landing_and_a_warning_only_warns():
+    sil = hovering(0)
+    hx, hy, _ = home(sil)
+    sil.params.set("GF_ACTION", 1)
+    assert sil.commands.set_geofence(Geofence([Circle(hx + 100.0, hy, 5.0)])).ok  # far outside it now
+    sil.run_for(1.0)
+    assert status(sil).mode == M.HOLD.value
+    assert [s for s in sil.said if s.startswith("Geofence")] == ["Geofence exceeded: 95.0 m outside the inclusion zone"]
+    assert sil.commands.set_geofence(Geofence()).ok
+    sil.run_for(0.1)  # back "inside": the next breach is news again
+    sil.params.set("GF_ACTION", 3)
+    assert sil.commands.land().ok
+    assert sil.commands.set_geofence(Geofence([Circle(hx + 100.0, hy, 5.0)])).ok
+    sil.run_for(1.0)
+    assert status(sil).mode == M.LAND.value  # a return would climb away from the landing
+    assert sil.said[-1] == "Geofence exceeded: 95.0 m outside the inclusion zone, LAND"
+    assert sil.run_until(lambda: not status(sil).armed, 20.0)

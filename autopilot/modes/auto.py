@@ -163,9 +163,10 @@ class Land(Mode):
 class ReturnToLaunch(Mode):
     """Climb to RTL_RETURN_ALT, fly home along the paper's trajectory, wait RTL_LAND_DELAY, land.
 
-    With RTL_TYPE 0 (PX4's "closest safe point") the destination, chosen as the return begins, is the closest
-    of home and the rally points (horizontally from where the vehicle is); the climb is to RTL_RETURN_ALT above
-    home wherever it lands. Other RTL_TYPEs (PX4's mission-landing and mission-path returns) fly home.
+    The destination is chosen as the return begins, horizontally from where the vehicle is, by RTL_TYPE as PX4's:
+    0 the closest of home and the rally points; 1 the closest rally point (home without any); 3 the closest of
+    home, the rally points and a mission landing, which this vehicle does not plan (so as 0); 2 (along the
+    mission) flies home. The climb is to RTL_RETURN_ALT above home wherever it lands.
     """
 
     name = FlightMode.RTL
@@ -191,8 +192,9 @@ class ReturnToLaunch(Mode):
         x, y, z, self.yaw_rad = hold_point(inputs)
         self.xy = (x, y)
         home = inputs.home
-        rally = self.rally_points if int(self.p["RTL_TYPE"]) == 0 else ()
-        self.destination = closest_safe_point(x, y, home, rally)
+        rtl_type = int(self.p["RTL_TYPE"])
+        rally = self.rally_points if rtl_type != 2 else ()
+        self.destination = closest_safe_point(x, y, home, rally, include_home=rtl_type != 1)
         self.return_z_m = min(z, inputs.home[2] - self.p["RTL_RETURN_ALT"])
         self.ramp.reset(z)
         self.phase = "climb"

@@ -177,12 +177,12 @@ class RallyPoint(NamedTuple):
     z_m: float
 
 
-def closest_safe_point(x_m: float, y_m: float, home: Sequence[float],
-                       rally: Iterable[RallyPoint]) -> tuple[float, float]:
+def closest_safe_point(x_m: float, y_m: float, home: Sequence[float], rally: Iterable[RallyPoint],
+                       include_home: bool = True) -> tuple[float, float]:
     """PX4's RTL_TYPE 0 destination: the closest (horizontally) of home and the rally points, as (north, east);
-    home wins a tie."""
+    home wins a tie. ``include_home`` False (RTL_TYPE 1: "other than home") takes home only without rally points."""
     best = (home[0], home[1])
-    best_d = math.hypot(x_m - home[0], y_m - home[1])
+    best_d = math.hypot(x_m - home[0], y_m - home[1]) if include_home else math.inf
     for p in rally:
         d = math.hypot(x_m - p.x_m, y_m - p.y_m)
         if d < best_d:

@@ -130,16 +130,19 @@ def test_a_return_lands_on_a_rally_point_nearer_than_home(seed):
     assert off < 1.0 and sil.truth.on_ground
 
 
-def test_with_rtl_type_other_than_0_the_return_goes_home():
+@pytest.mark.parametrize("rtl_type, lands_at", [(1, "rally"), (2, "home")])
+def test_rtl_type_1_takes_a_rally_point_even_if_home_is_closer_and_2_goes_home(rtl_type, lands_at):
     sil = hovering(0)
-    sil.params.set("RTL_TYPE", 1)
+    sil.params.set("RTL_TYPE", rtl_type)
     hx, hy, hz = home(sil)
-    assert sil.commands.set_rally_points([RallyPoint(hx + 8.0, hy, hz)]).ok
-    assert sil.commands.goto(hx + 10.0, hy, sil.vehicle.local_position.z_m).ok
-    assert sil.run_until(lambda: abs(sil.truth.x_m - hx - 10.0) < 0.5, 30.0)
+    rally = RallyPoint(hx + 14.0, hy, hz)
+    assert sil.commands.set_rally_points([rally]).ok
+    assert sil.commands.goto(hx + 5.0, hy, sil.vehicle.local_position.z_m).ok  # home is nearer than the rally point
+    assert sil.run_until(lambda: abs(sil.truth.x_m - hx - 5.0) < 0.3, 30.0)
     assert sil.commands.set_mode(M.RTL).ok
     assert sil.run_until(lambda: not status(sil).armed, 60.0)
-    assert math.hypot(sil.truth.x_m - hx, sil.truth.y_m - hy) < 1.0
+    x, y = (rally.x_m, rally.y_m) if lands_at == "rally" else (hx, hy)
+    assert math.hypot(sil.truth.x_m - x, sil.truth.y_m - y) < 1.0
 
 
 def test_arming_outside_the_fence_is_refused_unless_gf_action_is_none():

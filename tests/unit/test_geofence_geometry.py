@@ -111,3 +111,6 @@ def test_the_closest_safe_point_is_home_or_a_rally_point():
     assert closest_safe_point(90.0, -90.0, home, rally) == (100.0, -100.0)
     assert closest_safe_point(15.0, 0.0, home, rally) == (0.0, 0.0)  # a tie: home
     assert closest_safe_point(40.0, 0.0, home, ()) == (0.0, 0.0)
+    # RTL_TYPE 1: a rally point even when home is nearer; home only without any.
+    assert closest_safe_point(5.0, 0.0, home, rally, include_home=False) == (30.0, 0.0)
+    assert closest_safe_point(5.0, 0.0, home, (), include_home=False) == (0.0, 0.0)

@@ -164,9 +164,10 @@ class ReturnToLaunch(Mode):
     """Climb to RTL_RETURN_ALT, fly home along the paper's trajectory, wait RTL_LAND_DELAY, land.
 
     The destination is chosen as the return begins, horizontally from where the vehicle is, by RTL_TYPE as PX4's:
-    0 the closest of home and the rally points; 1 the closest rally point (home without any); 3 the closest of
-    home, the rally points and a mission landing, which this vehicle does not plan (so as 0); 2 (along the
-    mission) flies home. The climb is to RTL_RETURN_ALT above home wherever it lands.
+    0 the closest of home and the rally points; 1 and 5 the closest rally point (home without any); 3 the closest
+    of home, the rally points and a mission landing, which this vehicle does not plan (so as 0); 2 and 4 (a
+    mission landing or the reverse mission path, without rally points) fly home. The climb is to RTL_RETURN_ALT
+    above home wherever it lands.
     """
 
     name = FlightMode.RTL
@@ -193,8 +194,8 @@ class ReturnToLaunch(Mode):
         self.xy = (x, y)
         home = inputs.home
         rtl_type = int(self.p["RTL_TYPE"])
-        rally = self.rally_points if rtl_type != 2 else ()
-        self.destination = closest_safe_point(x, y, home, rally, include_home=rtl_type != 1)
+        rally = self.rally_points if rtl_type not in (2, 4) else ()
+        self.destination = closest_safe_point(x, y, home, rally, include_home=rtl_type not in (1, 5))
         self.return_z_m = min(z, inputs.home[2] - self.p["RTL_RETURN_ALT"])
         self.ramp.reset(z)
         self.phase = "climb"

@@ -291,3 +291,24 @@ def test_autopilot_version_claims_fence_and_rally(rig):
     (v,) = of_type(answer, "AUTOPILOT_VERSION")
     assert v.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     assert v.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+
+
+# --- end to end: an uploaded fence acts in flight, and the ground station hears why ---------------------------
+
+
+def test_a_fence_uploaded_in_flight_that_leaves_the_vehicle_outside_returns_it_and_says_so(rig):
+    sil, c = rig.sil, rig.sil.vehicle.commander
+    sil.params.set("GF_ACTION", 3)
+    assert c.arm().ok and c.takeoff(2.5).ok
+    assert sil.run_until(lambda: c.mode.name is FlightMode.HOLD and not c.landed, 20.0)
+    rig.take()
+    here = sil.vehicle.local_position
+    far = renumber([item(rig, 0, CINC, here.x_m + 60.0, here.y_m, 20.0)])  # 40 m outside it
+    ack, seen = upload(rig, far)
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    seen += rig.run(0.5)
+    alarms = [t for t in of_type(seen, "STATUSTEXT") if t.text.startswith("Geofence exceeded")]
+    assert len(alarms) == 1 and alarms[0].severity == M.MAV_SEVERITY_CRITICAL
+    # Longer than one STATUSTEXT: sent in chunks (MAVLink 2's id / chunk_seq), joined here as a GCS does.
+    assert "Geofence exceeded: 40.0 m outside the inclusion zone, RTL" in texts(seen)
+    assert c.mode.name is FlightMode.RTL

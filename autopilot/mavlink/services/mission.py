@@ -509,7 +509,7 @@ class MissionService:
         self.geofence = Geofence()
         self.rally_points: tuple[RallyPoint, ...] = ()
         self._transfer: _Transfer | None = None
-        self._last_upload: tuple[tuple[int, int], int] | None = None  # (partner, count) of the last accepted
+        self._last_upload: tuple[tuple[int, int], int, int] | None = None  # (partner, count, type) last accepted
         self._home_seen = state.home
         self._built_home_z = 0.0
         self._started = False

@@ -182,9 +182,9 @@ TABLE: tuple[Param, ...] = (
     _p("COM_RCL_EXCEPT", I, 0, 0, 31, "",
        "Stick-loss exceptions (bits: Mission, Auto, Offboard, External, Altitude cruise). No effect here: stick "
        "loss fails safe only in stick modes"),
-    _p("RTL_TYPE", I, 0, 0, 5, "",
-       "Return to: 0 and 3 the closest of home and rally points, 1 and 5 the closest rally point (else home), "
-       "2 and 4 home (no mission landing or mission path here)"),
+    _p("RTL_TYPE", I, 0, 0, 6, "",
+       "Return to: 0, 3 and 6 the closest of home and rally points (6: reach by battery is not estimated), "
+       "1 and 5 the closest rally point (else home), 2 and 4 home (no mission landing or mission path here)"),
     _p("MC_AIRMODE", I, 0, 0, 2, "",
        "Mixer air-mode: 0 off, 1 roll/pitch, 2 roll/pitch/yaw (thrust raised to keep control)"),
     _p("CA_FAILURE_MODE", I, 0, 0, 1, "",

@@ -165,7 +165,8 @@ class ReturnToLaunch(Mode):
 
     The destination is chosen as the return begins, horizontally from where the vehicle is, by RTL_TYPE as PX4's:
     0 the closest of home and the rally points; 1 and 5 the closest rally point (home without any); 3 the closest
-    of home, the rally points and a mission landing, which this vehicle does not plan (so as 0); 2 and 4 (a
+    of home, the rally points and a mission landing, which this vehicle does not plan (so as 0); 6 the closest
+    safe point the battery can still reach, where the reach is not estimated here (so as 0); 2 and 4 (a
     mission landing or the reverse mission path, without rally points) fly home. The climb is to RTL_RETURN_ALT
     above home wherever it lands.
     """

@@ -35,7 +35,7 @@ def test_px4s_values_are_accepted(rig, name, value):
 
 
 @pytest.mark.parametrize("name, value, words", [
-    ("EKF2_HGT_REF", 4, "outside 0..3"), ("COM_RCL_EXCEPT", 32, "outside 0..31"), ("RTL_TYPE", -1, "outside 0..5"),
+    ("EKF2_HGT_REF", 4, "outside 0..3"), ("COM_RCL_EXCEPT", 32, "outside 0..31"), ("RTL_TYPE", -1, "outside 0..6"),
     ("MC_AIRMODE", 3, "outside 0..2"), ("SIM_GPS_USED", 51, "outside 0..50"),
     ("PWM_MAIN_FUNC3", 150, "one of PX4's output functions"), ("PWM_MAIN_FUNC1", 3000, "outside 0..2070"),
 ])

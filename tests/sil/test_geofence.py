@@ -130,8 +130,8 @@ def test_a_return_lands_on_a_rally_point_nearer_than_home(seed):
     assert off < 1.0 and sil.truth.on_ground
 
 
-@pytest.mark.parametrize("rtl_type, lands_at", [(1, "rally"), (5, "rally"), (2, "home"), (4, "home")])
-def test_rtl_types_1_and_5_take_a_rally_point_even_if_home_is_closer_and_2_and_4_go_home(rtl_type, lands_at):
+@pytest.mark.parametrize("rtl_type, lands_at", [(1, "rally"), (5, "rally"), (2, "home"), (4, "home"), (6, "home")])
+def test_rtl_types_1_and_5_take_a_rally_point_even_if_home_is_closer_and_2_4_and_6_go_home(rtl_type, lands_at):
     sil = hovering(0)
     sil.params.set("RTL_TYPE", rtl_type)
     hx, hy, hz = home(sil)

@@ -172,7 +172,9 @@ class Vehicle:
     def _position_estimator_config(self) -> dict:
         p = self.p
         return dict(acc_noise=p["EST_ACC_NOISE"], acc_bias_noise=p["EST_ACC_BIAS_NS"], pos_noise=p["EST_POS_NOISE"],
-                    baro_noise=p["EST_BARO_NOISE"], pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]))
+                    baro_noise=p["EST_BARO_NOISE"], pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]),
+                    hgt_ref=int(p["EKF2_HGT_REF"]), gnss_bias_noise=p["EST_GNSS_HB_NS"],
+                    vision_bias_noise=p["EST_EV_HB_NS"])
 
     def _on_param(self, name: str, value: float) -> None:
         self.rate_control.set_gains(*self._rate_gains())

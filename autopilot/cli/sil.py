@@ -28,6 +28,7 @@ def cmd_sil(args) -> int:
 
     steps = scenario.load(args.scenario) if args.scenario else None
     params = load_params(args.state_dir, stderr=args.quiet)
+    _profile_height_reference(params, args.profile)
     sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)
@@ -40,6 +41,22 @@ def cmd_sil(args) -> int:
         return _fly(sil, args, steps, say)
     finally:
         parts.close()
+
+
+def _profile_height_reference(params, profile: str) -> None:
+    """The profile's height reference (vision for mocap, see ``PROFILE_HGT_REF``) unless the state file chose one;
+    not written to the file: it follows the profile of each run."""
+    from autopilot.runtime.sil import PROFILE_HGT_REF
+
+    path = params.path
+    if profile not in PROFILE_HGT_REF or (path is not None and path.exists()
+                                          and "EKF2_HGT_REF" in params._parse_file(path)):
+        return
+    params.path = None
+    try:
+        params.set("EKF2_HGT_REF", PROFILE_HGT_REF[profile])
+    finally:
+        params.path = path
 
 
 def _fly(sil, args, steps, say) -> int:

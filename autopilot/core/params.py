@@ -59,6 +59,10 @@ TABLE: tuple[Param, ...] = (
     _p("EST_BARO_NOISE", R, 0.5, 0.01, 100.0, "m", "Barometric altitude noise"),
     _p("EST_POS_DELAY", R, 0.0, 0.0, 1.0, "s", "Extra delay of position fixes beyond their timestamps"),
     _p("EST_USE_BARO", I, 1, 0, 1, "", "Fuse the barometer into the altitude estimate"),
+    _p("EST_GNSS_HB_NS", R, 0.13, 0.0, 10.0, "m/rts",
+       "GNSS height bias random walk when the baro is the height reference (PX4's gps_hgt_bias_nsd)"),
+    _p("EST_EV_HB_NS", R, 0.005, 0.0, 10.0, "m/rts",
+       "Vision (mocap) height bias random walk when the baro is the height reference"),
     # --- rate control (PX4 names and units) ---------------------------------------------------------
     _p("MC_ROLLRATE_P", R, 0.15, 0.0, 2.0, "", "Roll rate P: torque per rad/s of error"),
     _p("MC_ROLLRATE_I", R, 0.2, 0.0, 5.0, "", "Roll rate I"),
@@ -172,7 +176,8 @@ TABLE: tuple[Param, ...] = (
     # --- failure injection ----------------------------------------------------------------------------
     _p("SYS_FAILURE_EN", I, 0, 0, 1, "", "Failure injection (MAV_CMD_INJECT_FAILURE, SIL only): 0 disabled, 1 enabled"),
     # --- PX4 parameters its integration tests and ground stations set: PX4's names, defaults, ranges, units ------
-    _p("EKF2_HGT_REF", I, 1, 0, 3, "", "Height reference the estimate converges to: 0 baro, 1 GNSS, 2 range, 3 vision"),
+    _p("EKF2_HGT_REF", I, 0, 0, 3, "",
+       "Height reference the estimate converges to: 0 baro, 1 GNSS, 3 vision (2 range refused: none fitted)"),
     _p("SENS_BAR_AUTOCAL", I, 1, 0, 1, "", "1: calibrate the barometer's offset to the GNSS height"),
     _p("COM_RCL_EXCEPT", I, 0, 0, 31, "",
        "Stick-loss exceptions (bits: Mission, Auto, Offboard, External, Altitude cruise). No effect here: stick "
@@ -217,6 +222,8 @@ RULES: tuple[Rule, ...] = (
     Rule(("BAT_EMERGEN_THR", "BAT_CRIT_THR", "BAT_LOW_THR"),
          lambda v: v["BAT_EMERGEN_THR"] < v["BAT_CRIT_THR"] < v["BAT_LOW_THR"],
          "needs BAT_EMERGEN_THR < BAT_CRIT_THR < BAT_LOW_THR"),
+    Rule(("EKF2_HGT_REF",), lambda v: v["EKF2_HGT_REF"] != 2,
+         "needs EKF2_HGT_REF 0 (baro), 1 (GNSS) or 3 (vision): this vehicle has no rangefinder"),
     Rule(("LOOP_HZ", "POS_LOOP_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"]),
          "needs LOOP_HZ to be POS_LOOP_HZ times a whole number"),
     Rule(("LOOP_HZ", "IMU_RATE_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["IMU_RATE_HZ"]),

@@ -28,6 +28,22 @@ consistent past. Measurements are assumed to arrive in the order of their validi
 The down axis hears two sources: when the (current) baro has moved its covariance past an older fix's
 time, that fix is weighed with the later covariance, a small approximation.
 
+Height reference (EKF2_HGT_REF, as PX4's EKF2). The down axis has two offset states: the baro offset
+``o`` (baro altitude = o - z) and the fix height bias ``g`` (a GNSS or vision fix's z = z + g). The
+reference source defines z and has no bias state of its own: its offset is frozen (no random walk, its
+covariance row zeroed), while the other source aids through its own slowly walking offset, so that its
+slow error (a GNSS height wandering by metres over a minute) goes into its bias and not into z.
+Baro reference: ``o`` frozen, ``g`` walks (``gnss_bias_noise`` or ``vision_bias_noise``). GNSS or vision
+reference: ``g`` frozen (at zero from the start: the old filter exactly), ``o`` walks (``baro_drift``).
+The reference's origin is taken over a short window (``origin_s``) of baro samples averaged, so that one
+sample's noise does not shift the frame; until then, from cold, z fixes wait (they would put their own
+error into the frame). Fallback when the reference source is absent (no sample for ``timeout_s``), in
+PX4's order (checkHeightSensorRefFallback; no rangefinder here): baro -> GNSS/vision; GNSS -> baro ->
+vision; vision -> baro -> GNSS. A fix of the wrong kind (vision with EKF2_HGT_REF=1, GNSS with 3) counts as
+its own kind, so it comes after the baro. Switching keeps z continuous: the new reference's offset is
+frozen at its present value (the baro's after a new origin window if the baro was away); when the
+preferred source is back it becomes the reference again the same way.
+
 Validity. ``xy_valid`` and ``z_valid`` say a fix (or, for z, the baro) was accepted within ``timeout_s``.
 The first fix after a lapse is taken whole (its position uncertainty is blown up first), so that a moved
 mocap origin or a GPS that wandered while lost is not gated out forever.
@@ -48,30 +64,46 @@ _INF = float("inf")
 _P0 = (1e4, 1.0, 0.3**2)
 # Floor for a fix's own accuracy: a sensor claiming zero error would make the filter singular.
 _MIN_SIGMA = 1e-3
-# Measurement rows, as (state index, coefficient): position, velocity, baro altitude = offset - z.
+# Measurement rows, as (state index, coefficient): position, velocity, baro altitude = offset - z, a fix's
+# height = z + its bias.
 _H_POS = ((0, 1.0),)
 _H_VEL = ((1, 1.0),)
 _H_BARO = ((0, -1.0), (3, 1.0))
+_H_FIX_Z = ((0, 1.0), (4, 1.0))
+# EKF2_HGT_REF values; RANGE is refused (no rangefinder).
+HGT_BARO, HGT_GNSS, HGT_RANGE, HGT_VISION = 0, 1, 2, 3
+# The effective reference: the barometer or the position fix (GNSS or vision, whichever is fitted).
+REF_BARO, REF_FIX = "baro", "fix"
+# Fewest baro samples averaged into a new origin, whatever origin_s says.
+_ORIGIN_MIN_SAMPLES = 5
 
 
 class _Axis:
-    """State and covariance of one axis: position, velocity, accel bias (and on z the baro offset).
+    """State and covariance of one axis: position, velocity, accel bias (and on z the baro offset and the
+    fix's height bias).
 
     The state moves with every ``predict``; ``P`` is valid at time ``t_cov`` and moves only when needed.
     """
 
-    __slots__ = ("p", "v", "b", "o", "P", "t_cov")
+    __slots__ = ("p", "v", "b", "o", "g", "P", "t_cov")
 
     def __init__(self, n: int) -> None:
-        self.p = self.v = self.b = self.o = 0.0
+        self.p = self.v = self.b = self.o = self.g = 0.0
         self.P = [[0.0] * n for _ in range(n)]
         for i in range(3):
             self.P[i][i] = _P0[i]
-        if n == 4:
+        if n > 3:
             self.P[3][3] = _P0[0]
+        # The fix's height bias starts frozen at zero (P row zero): it is a state only while it aids.
         self.t_cov: float | None = None
 
-    def propagate(self, t: float, qa: float, qb: float, qo: float) -> None:
+    def freeze(self, k: int) -> None:
+        """State k becomes a constant: no uncertainty, so no update moves it (a reference's offset)."""
+        P = self.P
+        for j in range(len(P)):
+            P[k][j] = P[j][k] = 0.0
+
+    def propagate(self, t: float, qa: float, qb: float, qo: float, qg: float = 0.0) -> None:
         """Move P to time t: P = F P F^T + Q over the elapsed time (never backwards)."""
         if self.t_cov is None:
             self.t_cov = t
@@ -102,14 +134,14 @@ class _Axis:
         r0[0], r0[1], r0[2] = n00, n01, n02
         r1[0], r1[1], r1[2] = n01, n11, n12
         r2[0], r2[1], r2[2] = n02, n12, n22
-        if len(P) == 4:
-            r3 = P[3]
-            p03, p13, p23 = r3[0], r3[1], r3[2]
-            a13 = p13 - T * p23
-            n03 = p03 + T * p13 + c * p23
-            r3[0] = r0[3] = n03
-            r3[1] = r1[3] = a13
-            r3[3] += qo * T
+        if len(P) > 3:
+            # The offsets are random walks, outside F: only their cross terms with p and v move.
+            for k, q in ((3, qo), (4, qg)):
+                rk = P[k]
+                p0k, p1k, p2k = rk[0], rk[1], rk[2]
+                rk[0] = r0[k] = p0k + T * p1k + c * p2k
+                rk[1] = r1[k] = p1k - T * p2k
+                rk[k] += q * T
 
     def update(self, h: tuple[tuple[int, float], ...], y: float, r: float, gate: float) -> list[float] | None:
         """Scalar Kalman update: measurement row h as (index, coefficient) pairs, innovation y, noise
@@ -149,21 +181,28 @@ class PositionEstimator:
 
     def __init__(self, acc_noise: float = 0.35, acc_bias_noise: float = 0.01, pos_noise: float = 0.0,
                  baro_noise: float = 0.5, pos_delay_s: float = 0.0, use_baro: bool = True, vel_noise: float = 0.3,
-                 baro_drift: float = 0.02, timeout_s: float = 0.5, history_s: float = 0.5, gate: float = 5.0) -> None:
+                 baro_drift: float = 0.02, timeout_s: float = 0.5, history_s: float = 0.5, gate: float = 5.0,
+                 hgt_ref: int = HGT_BARO, gnss_bias_noise: float = 0.13, vision_bias_noise: float = 0.005,
+                 origin_s: float = 0.5) -> None:
         """Noises are one-sigma: ``acc_noise`` EST_ACC_NOISE, ``acc_bias_noise`` EST_ACC_BIAS_NS,
         ``pos_noise`` EST_POS_NOISE (m; 0: trust each fix's own h_acc/v_acc), ``baro_noise`` EST_BARO_NOISE
         (m), ``pos_delay_s`` EST_POS_DELAY (s, added to what the fix's timestamp says), ``use_baro``
         EST_USE_BARO; ``vel_noise`` (m/s) for fixes that carry velocity; ``timeout_s`` for the validity
         flags; ``history_s`` bounds the delay that can be compensated (at least
         ``pos_delay_s`` + 0.25 s is kept); ``gate`` is the innovation gate in
-        sigmas."""
+        sigmas; ``hgt_ref`` EKF2_HGT_REF (0 baro, 1 GNSS, 3 vision); ``gnss_bias_noise`` EST_GNSS_HB_NS and
+        ``vision_bias_noise`` EST_EV_HB_NS (m/sqrt(s)), the fix height bias's random walk when the baro is the
+        reference; ``origin_s`` the baro averaging window of a new baro reference."""
+        self.origin_s = float(origin_s)
         self.configure(acc_noise, acc_bias_noise, pos_noise, baro_noise, pos_delay_s, use_baro, vel_noise,
-                       baro_drift, timeout_s, history_s, gate)
+                       baro_drift, timeout_s, history_s, gate, hgt_ref, gnss_bias_noise, vision_bias_noise)
         self.reset()
 
     def configure(self, acc_noise: float, acc_bias_noise: float, pos_noise: float, baro_noise: float,
                   pos_delay_s: float, use_baro: bool, vel_noise: float | None = None, baro_drift: float | None = None,
-                  timeout_s: float | None = None, history_s: float | None = None, gate: float | None = None) -> None:
+                  timeout_s: float | None = None, history_s: float | None = None, gate: float | None = None,
+                  hgt_ref: int | None = None, gnss_bias_noise: float | None = None,
+                  vision_bias_noise: float | None = None) -> None:
         """Change the tuning, keeping the state. The arguments without a parameter in the table keep
         their current values when left out."""
         self._qa = acc_noise * acc_noise
@@ -182,18 +221,36 @@ class PositionEstimator:
             self.history_s = float(history_s)
         if gate is not None:
             self.gate = float(gate)
+        if hgt_ref is not None:
+            if int(hgt_ref) not in (HGT_BARO, HGT_GNSS, HGT_VISION):
+                raise ValueError(f"hgt_ref must be 0 (baro), 1 (GNSS) or 3 (vision), got {hgt_ref!r}")
+            # A change acts at the next measurement, through the same switch as a fallback.
+            self.hgt_ref = int(hgt_ref)
+        if gnss_bias_noise is not None:
+            self._qg_gnss = gnss_bias_noise * gnss_bias_noise
+        if vision_bias_noise is not None:
+            self._qg_vision = vision_bias_noise * vision_bias_noise
         # The history must reach back past the configured delay, whatever history_s says.
         self._keep_s = max(self.history_s, self.pos_delay_s + 0.25)
 
     def reset(self) -> None:
         """Back to knowing nothing: no position, no fixes, no history."""
-        self._x, self._y, self._z = _Axis(3), _Axis(3), _Axis(4)
+        self._x, self._y, self._z = _Axis(3), _Axis(3), _Axis(5)
         self._acc = (0.0, 0.0, 0.0)
         self._t = None
         # (t, px, py, pz, vx, vy, vz) after each predict, oldest first.
         self._hist: deque[tuple[float, ...]] = deque()
         self._t_xy = self._t_zfix = self._t_baro = -_INF
         self._baro_ready = False
+        # Height reference: the effective one (None until a measurement), the kind of fix (None until one
+        # arrives), when each source last delivered a usable sample, the origin window, z known at all.
+        self.reference: str | None = None
+        self._fix_kind: int | None = None
+        self._t_first = self._t_baro_seen = self._t_fix_seen = -_INF
+        self._window: list[float] | None = None  # [sum of alt + z, count, start time] while averaging
+        self._z_known = False
+        self._qo_eff = self._qo
+        self._qg_eff = 0.0
         self.refused = 0  # bad samples
         self.rejected = 0  # fix or baro components outside the innovation gate
         self.late = 0  # measurements older than the history
@@ -252,10 +309,29 @@ class PositionEstimator:
         rv = max(sv, _MIN_SIGMA) ** 2
         vel = (fix.vx_m_s, fix.vy_m_s, fix.vz_m_s)
         has_vel = -_INF < vel[0] + vel[1] + vel[2] < _INF
+        self._fix_kind = HGT_GNSS if fix.num_sats > 0 else HGT_VISION
+        self._t_fix_seen = now
+        self._choose_reference(now)
         fresh_xy = now - self._t_xy <= self.timeout_s
         fresh_z = now - self._t_zfix <= self.timeout_s
         dx, dy = self._correct_xy(tm, fix.x_m - px, fix.y_m - py, rh, fresh_xy)
-        dz = self._correct(self._z, tm, _H_POS, fix.z_m - pz, rv, fresh_z, True)
+        Z = self._z
+        yz = fix.z_m - pz - Z.g
+        if self.reference == REF_BARO and not self._z_known:
+            dz = None  # from cold the baro's origin comes first: the fix would put its own error in the frame
+        elif self.reference == REF_BARO and self._window is None:
+            if fresh_z:
+                dz = self._correct(Z, tm, _H_FIX_Z, yz, rv)
+            else:
+                # New or back after a lapse: its bias takes the difference whole; z stays where the baro says.
+                Z.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
+                Z.P[4][4] += max(1e4, 100.0 * yz * yz)
+                dz = Z.update(_H_FIX_Z, yz, rv, _INF)
+        else:
+            # The fix is the reference (or carries z while a new baro origin is averaged): its bias frozen.
+            dz = self._correct(Z, tm, _H_POS, yz, rv, fresh_z, True)
+        if dz is not None:
+            self._z_known = True
         # Validity follows the position alone: accepted velocity must not keep a gated-out position "valid".
         if dx is not None and dy is not None:
             self._t_xy = now
@@ -279,15 +355,41 @@ class PositionEstimator:
         past = self._at(sample.timestamp_s)
         if past is None:
             return False
+        self._t_baro_seen = now
+        self._choose_reference(now)
         tm, pz = past[0], past[3]
         Z = self._z
+        w = self._window
+        if w is not None:
+            # A new baro reference: its origin is the mean over the window, then frozen.
+            if w[1] == 0:
+                w[2] = tm
+            w[0] += sample.alt_m + pz
+            w[1] += 1
+            if w[1] >= _ORIGIN_MIN_SAMPLES and tm - w[2] >= self.origin_s:
+                Z.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
+                Z.o = w[0] / w[1]
+                Z.freeze(3)
+                if not self._z_known:
+                    # The origin is where z is now, as well as the window's mean knows it (not the 1e4 of cold:
+                    # the next sample alone would then set z, its noise and all).
+                    P = Z.P
+                    for j in range(1, len(P)):
+                        P[0][j] = P[j][0] = 0.0
+                    P[0][0] = self._r_baro / w[1]
+                    self._z_known = True
+                self._window = None
+                self._baro_ready = True
+                self._qg_eff = self._qg_fix()
+            return False
         if not self._baro_ready:
-            Z.propagate(tm, self._qa, self._qb, self._qo)
+            Z.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
             # The offset is whatever makes this sample agree with the current z, and as uncertain as z.
             Z.o = sample.alt_m + pz
             P = Z.P
-            for j in range(3):
-                P[3][j] = P[j][3] = P[0][j]
+            for j in range(len(P)):
+                if j != 3:
+                    P[3][j] = P[j][3] = P[0][j]
             P[3][3] = P[0][0] + self._r_baro
             self._baro_ready = True
             self._t_baro = now
@@ -297,7 +399,65 @@ class PositionEstimator:
         if d is None:
             return False
         self._t_baro = now
+        self._z_known = True
         return True
+
+    # --- height reference ------------------------------------------------------------------------
+
+    def _qg_fix(self) -> float:
+        return self._qg_gnss if self._fix_kind == HGT_GNSS else self._qg_vision
+
+    def _preferred(self) -> str | None:
+        """The reference EKF2_HGT_REF asks for among the sources fitted; None: not known yet (GNSS or
+        vision asked for, no fix seen to tell which kind this vehicle has)."""
+        if not self.use_baro:
+            return REF_FIX
+        if self.hgt_ref == HGT_BARO:
+            return REF_BARO
+        if self._fix_kind is None:
+            return None
+        # PX4's fallback lists put the baro right after GNSS, and after vision (range absent): a fix of the
+        # other kind comes last.
+        return REF_FIX if self._fix_kind == self.hgt_ref else REF_BARO
+
+    def _choose_reference(self, now: float) -> None:
+        """The preferred reference if its source is delivering, else the other one if that is."""
+        if self._t_first == -_INF:
+            self._t_first = now
+        pref = self._preferred()
+        if pref is None:
+            want = REF_FIX  # the old filter until the first fix says which kind it is
+        else:
+            # A source never seen still counts for a first timeout_s: the other may just have spoken first.
+            starting = now - self._t_first <= self.timeout_s
+            baro_ok = self.use_baro and (now - self._t_baro_seen <= self.timeout_s
+                                         or (starting and self._t_baro_seen == -_INF))
+            fix_ok = now - self._t_fix_seen <= self.timeout_s or (starting and self._t_fix_seen == -_INF)
+            ok, other_ok = (baro_ok, fix_ok) if pref == REF_BARO else (fix_ok, baro_ok)
+            want = pref if ok or not other_ok else (REF_FIX if pref == REF_BARO else REF_BARO)
+        if want != self.reference:
+            self._switch(want, now)
+
+    def _switch(self, ref: str, now: float) -> None:
+        """Make ``ref`` the reference: its offset frozen where it is, the other's offset walking."""
+        Z = self._z
+        self.reference = ref
+        if ref == REF_FIX:
+            self._window = None
+            Z.freeze(4)
+            self._qo_eff, self._qg_eff = self._qo, 0.0
+            return
+        self._qo_eff = 0.0
+        if self._z_known and self._baro_ready and now - self._t_baro <= self.timeout_s:
+            # The baro is being fused: its offset is known relative to z, so it can simply stop walking.
+            Z.freeze(3)
+            self._qg_eff = self._qg_fix()
+        else:
+            # From cold or after the baro was away: a new origin from a window of samples; the fix's bias
+            # stays frozen until then, so a known z carries on from the fix.
+            self._window = [0.0, 0, now]
+            self._baro_ready = False
+            self._qg_eff = 0.0
 
     def _at(self, tm: float) -> tuple[float, ...] | None:
         """The recorded state at time tm, interpolated; the latest if tm is newer; None if too old."""
@@ -318,7 +478,7 @@ class PositionEstimator:
     def _correct(self, ax: _Axis, tm: float, hrow: tuple[tuple[int, float], ...], y: float, r: float,
                  fresh: bool = True, with_offset: bool = False) -> list[float] | None:
         """Kalman update of one axis at time tm; a stale axis first forgets its position, ungated."""
-        ax.propagate(tm, self._qa, self._qb, self._qo)
+        ax.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
         if fresh:
             d = ax.update(hrow, y, r, self.gate)
             if d is None:
@@ -369,8 +529,9 @@ class PositionEstimator:
                 ax.p += d[0] + tau * d[1] - 0.5 * tau * tau * d[2]
                 ax.v += d[1] - tau * d[2]
                 ax.b += d[2]
-                if len(d) == 4:
+                if len(d) > 3:
                     ax.o += d[3]
+                    ax.g += d[4]
         h = self._hist
         zero = (0.0, 0.0, 0.0)
         ex, ey, ez = dx or zero, dy or zero, dz or zero
@@ -409,6 +570,11 @@ class PositionEstimator:
     def baro_offset(self) -> float:
         """Baro altitude (m) at local z = 0."""
         return self._z.o
+
+    @property
+    def fix_height_bias(self) -> float:
+        """What the position fix's z reads too much (m, down); stays 0 while the fix is the reference."""
+        return self._z.g
 
     def sigmas(self) -> tuple[float, float, float]:
         """One-sigma position uncertainty (north, east, down) as of the last measurement."""

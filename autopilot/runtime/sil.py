@@ -25,6 +25,23 @@ from autopilot.sim.sensors import SensorSuite
 from autopilot.sim.world import build_world
 from autopilot.vehicle import Vehicle
 
+# The height reference (EKF2_HGT_REF) a position profile is flown with when nobody chose one: motion capture is
+# the vision source, and with 2 cm of white noise and no drift it is a better height than the baro (0.2 m of noise
+# and a 0.01 m/sqrt(s) drift: 6 cm in the 40 s of the altitude experiment), so a mocap vehicle is set up as PX4's
+# are for motion capture, with vision as the reference. GPS keeps the table's default, the baro: its 1.5 m
+# vertical wander is worse than the baro's. Applied by ``Sil`` when it makes its own parameters and by
+# ``autopilot sil`` when the state file does not set it: a value someone chose always wins.
+PROFILE_HGT_REF = {"mocap": 3}
+
+
+def profile_params(profile: str) -> Params:
+    """Fresh parameters (no state file) as a ``profile`` vehicle is flown: the table, and the profile's height
+    reference."""
+    params = Params()
+    if profile in PROFILE_HGT_REF:
+        params.set("EKF2_HGT_REF", PROFILE_HGT_REF[profile])
+    return params
+
 
 class SimSensors:
     """The vehicle's sensor source in SIL: the sensor models read the simulator's current state."""
@@ -91,7 +108,7 @@ class Sil(Loop):
         origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
         ideal_sensors: bool = False,
     ) -> None:
-        params = params or Params()
+        params = params if params is not None else profile_params(position_profile)
         loop_hz = int(params["LOOP_HZ"])
         self.origin = origin
         self.clock = SimClock()

@@ -9,7 +9,7 @@ import random
 import pytest
 
 from autopilot.core.messages import BaroSample, PositionFix
-from autopilot.estimation.position import G, PositionEstimator
+from autopilot.estimation.position import HGT_BARO, HGT_GNSS, HGT_VISION, REF_BARO, REF_FIX, G, PositionEstimator
 
 IMU_DT = 0.004
 
@@ -62,7 +62,7 @@ class Run:
         return quat(0.1 * math.sin(0.9 * t), -0.08 * math.cos(0.6 * t), 0.6)
 
     def fly(self, duration, fix_dt=None, delay=0.0, sigma=0.02, stamp_at_arrival=False, gps_error=None,
-            vel_sigma=None, baro=None, on_step=None):
+            vel_sigma=None, baro=None, on_step=None, sats=0):
         """``gps_error`` (sigma, tau): a correlated Gauss-Markov error added to each fix; ``baro(t, z)``
         gives an altitude to send every 20 ms; ``on_step(t, truth, out)`` is called every IMU tick."""
         rng = self.rng
@@ -88,7 +88,7 @@ class Run:
                 vel = [vi + rng.gauss(0.0, vel_sigma) for vi in vv] if vel_sigma else [math.nan] * 3
                 stamp = tv + delay if stamp_at_arrival else tv
                 fix = PositionFix(stamp, *meas, *vel, h_acc_m=max(sigma, gps_error[0] if gps_error else 0.0),
-                                  v_acc_m=max(sigma, gps_error[0] if gps_error else 0.0))
+                                  v_acc_m=max(sigma, gps_error[0] if gps_error else 0.0), num_sats=sats)
                 self.pending.append((tv + delay, fix))
                 next_fix += fix_dt
             while self.pending and self.pending[0][0] <= t + 1e-9:
@@ -216,8 +216,9 @@ def test_a_fix_older_than_the_history_is_refused():
 
 
 def test_baro_offset_is_learned_and_carries_altitude_when_fixes_stop():
+    # Vision (these fixes have no satellites) as the height reference: the baro aids through its offset.
     rng = random.Random(6)
-    est = PositionEstimator(baro_noise=0.3)
+    est = PositionEstimator(baro_noise=0.3, hgt_ref=HGT_VISION)
 
     def baro(t, z):
         return 432.0 - z + 0.002 * t + rng.gauss(0.0, 0.3)  # offset 432 m, drifting 2 mm/s
@@ -253,6 +254,87 @@ def test_baro_alone_gives_altitude_relative_to_the_start():
     # It started at z = 0 (the truth was at 0 then too) and climbed 3 m.
     assert o.z_m == pytest.approx(-3.0, abs=0.4)
     assert o.vz_m_s == pytest.approx(-0.3, abs=0.15)
+
+
+def test_baro_reference_keeps_a_wandering_gnss_height_out_of_the_altitude():
+    """EKF2_HGT_REF=0: a GNSS height wandering by metres goes into its bias; z stays on the baro. With
+    EKF2_HGT_REF=1 the same flight's z follows the GNSS (honest GNSS referencing)."""
+    worst = {}
+    for ref in (HGT_BARO, HGT_GNSS):
+        rng = random.Random(11)
+        est = PositionEstimator(hgt_ref=ref, baro_noise=0.3)
+        errs = []
+        run = Run(est, hover((0.0, 0.0, -2.0)), rng, acc_noise=0.1)
+        run.fly(60.0, fix_dt=0.1, sigma=0.2, gps_error=(1.5, 30.0), sats=12,
+                baro=lambda t, z, rng=rng: 432.0 - z + rng.gauss(0.0, 0.3),
+                on_step=lambda t, truth, o, errs=errs: errs.append(o.z_m - truth[0][2]) if t > 5.0 else None)
+        # The baro reference's frame is where the vehicle was at the first samples (2 m up here).
+        worst[ref] = rms([e - (2.0 if ref == HGT_BARO else 0.0) for e in errs])
+        assert est.reference == (REF_BARO if ref == HGT_BARO else REF_FIX)
+    assert worst[HGT_BARO] < 0.15, worst  # 0.087
+    assert worst[HGT_GNSS] > 0.3, worst  # 0.495: the GNSS error itself
+
+
+def test_baro_reference_frame_starts_at_zero_and_the_fix_bias_takes_the_difference():
+    rng = random.Random(12)
+    est = PositionEstimator(hgt_ref=HGT_BARO, baro_noise=0.3)
+    run = Run(est, hover((0.0, 0.0, 0.0)), rng, acc_noise=0.1)
+    run.fly(20.0, fix_dt=0.1, sigma=0.05, sats=12, baro=lambda t, z: 432.0 - z + rng.gauss(0.0, 0.3),
+            gps_error=None)
+    # A fix 0.8 m off from the start: its bias says so, z does not.
+    est2 = shifted_fixes(PositionEstimator(hgt_ref=HGT_BARO, baro_noise=0.3), 0.8)
+    run2 = Run(est2, hover((0.0, 0.0, 0.0)), rng, acc_noise=0.1)
+    run2.fly(20.0, fix_dt=0.1, sigma=0.05, sats=12, baro=lambda t, z: 432.0 - z + rng.gauss(0.0, 0.3))
+    assert abs(est.output(run.t).z_m) < 0.25 and abs(est2.output(run2.t).z_m) < 0.25
+    assert est2.fix_height_bias == pytest.approx(0.8, abs=0.1)
+    assert est2.baro_offset == pytest.approx(432.0, abs=0.1)
+
+
+@pytest.mark.parametrize("ref, use_baro, sats, expected", [
+    (HGT_BARO, True, 0, REF_BARO), (HGT_BARO, False, 0, REF_FIX),
+    (HGT_GNSS, True, 12, REF_FIX), (HGT_GNSS, True, 0, REF_BARO),  # no GNSS: PX4's next is the baro
+    (HGT_VISION, True, 0, REF_FIX), (HGT_VISION, True, 12, REF_BARO),  # no vision: range (none), then baro
+])
+def test_the_reference_falls_back_in_px4s_order(ref, use_baro, sats, expected):
+    rng = random.Random(13)
+    est = PositionEstimator(hgt_ref=ref, use_baro=use_baro)
+    Run(est, hover((0.0, 0.0, -1.0)), rng).fly(3.0, fix_dt=0.1, sigma=0.05, sats=sats,
+                                                 baro=lambda t, z: 100.0 - z + rng.gauss(0.0, 0.2))
+    assert est.reference == expected
+    assert est.output(3.0).z_valid
+
+
+def shifted_fixes(est, dz):
+    """``est`` hearing every fix ``dz`` metres lower than it is (a GNSS height error)."""
+    fuse = est.fuse_position
+    est.fuse_position = lambda fix, now: fuse(fix._replace(z_m=fix.z_m + dz), now)
+    return est
+
+
+def test_a_lost_baro_hands_the_reference_to_the_fix_and_takes_it_back_without_a_jump():
+    """A reset to the fix's height would jump 1 m: a switch keeps the frame."""
+    rng = random.Random(14)
+    est = shifted_fixes(PositionEstimator(hgt_ref=HGT_BARO, baro_noise=0.3), 1.0)
+    run = Run(est, hover((0.0, 0.0, 0.0)), rng, acc_noise=0.1)
+
+    def baro(t, z):
+        return 432.0 - z + rng.gauss(0.0, 0.3)
+
+    errs = []
+    run.fly(10.0, fix_dt=0.1, sigma=0.05, sats=12, baro=baro)
+    assert est.reference == REF_BARO
+    run.fly(5.0, fix_dt=0.1, sigma=0.05, sats=12, on_step=lambda t, truth, o: errs.append(o.z_m))
+    assert est.reference == REF_FIX
+    run.fly(5.0, fix_dt=0.1, sigma=0.05, sats=12, baro=baro, on_step=lambda t, truth, o: errs.append(o.z_m))
+    assert est.reference == REF_BARO
+    assert max(abs(e) for e in errs) < 0.4
+
+
+def test_a_range_height_reference_is_refused():
+    est = PositionEstimator()
+    with pytest.raises(ValueError):
+        est.configure(0.35, 0.01, 0.0, 0.5, 0.0, True, hgt_ref=2)
+    assert est.hgt_ref == HGT_BARO
 
 
 def test_baro_is_ignored_when_disabled():

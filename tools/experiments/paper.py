@@ -14,7 +14,7 @@ import numpy as np
 
 from autopilot.core.messages import FlightMode, ManualControl
 from autopilot.runtime.scenario import waypoints_mission
-from autopilot.runtime.sil import Sil
+from autopilot.runtime.sil import Sil, profile_params
 from tools.experiments import metrics
 
 DEG = 180.0 / math.pi
@@ -64,7 +64,10 @@ class Recorder:
 
 
 def _new_sil(seed: int, profile: str, wind: tuple[float, float, float]) -> Sil:
-    return Sil(seed=seed, position_profile=profile, wind_ned_m_s=wind)
+    # Explicitly the profile's height reference: vision (EKF2_HGT_REF=3) for motion capture, whose 2 cm beat the
+    # baro's drift (with the baro as reference the altitude experiment's error was 0.059 m, not 0.008 m); the
+    # table's default, the baro, for GPS.
+    return Sil(profile_params(profile), seed=seed, position_profile=profile, wind_ned_m_s=wind)
 
 
 def _hover(sil: Sil, alt_m: float = HOVER_ALT_M, settle_s: float = 5.0) -> None:

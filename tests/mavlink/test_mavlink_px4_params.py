@@ -12,7 +12,9 @@ from tests.mavlink.test_mavlink_params import INT32, read_msg, set_msg, wire_val
 
 M = mavlink
 
-PX4_DEFAULTS = {"EKF2_HGT_REF": 1, "COM_RCL_EXCEPT": 0, "RTL_TYPE": 0, "SENS_BAR_AUTOCAL": 1, "MC_AIRMODE": 0,
+# EKF2_HGT_REF is left out: PX4's default is 1 (GNSS); ours is 0 (baro, issue 11), and a motion-capture vehicle
+# (this rig) flies with 3 (vision), see test_the_height_reference_is_the_profiles below.
+PX4_DEFAULTS = {"COM_RCL_EXCEPT": 0, "RTL_TYPE": 0, "SENS_BAR_AUTOCAL": 1, "MC_AIRMODE": 0,
                 "CA_FAILURE_MODE": 0, "SIM_GPS_USED": 10,
                 # PX4's table says 0 (disabled); its quad-X airframes, as this vehicle, set Motor 1..4
                 "PWM_MAIN_FUNC1": 101, "PWM_MAIN_FUNC2": 102, "PWM_MAIN_FUNC3": 103, "PWM_MAIN_FUNC4": 104}
@@ -24,8 +26,13 @@ def test_read_by_name_as_int32_with_px4s_default(rig, name, default):
     assert pv.param_id == name and pv.param_type == INT32 and wire_value(pv) == default
 
 
+def test_the_height_reference_is_the_profiles(rig):
+    (pv,) = of_type(rig.send(read_msg("EKF2_HGT_REF")), "PARAM_VALUE")
+    assert pv.param_type == INT32 and wire_value(pv) == 3  # mocap: vision; the table's default is 0 (baro)
+
+
 @pytest.mark.parametrize("name, value", [
-    ("EKF2_HGT_REF", 0), ("COM_RCL_EXCEPT", 4), ("COM_RCL_EXCEPT", 31), ("RTL_TYPE", 3), ("SENS_BAR_AUTOCAL", 0),
+    ("EKF2_HGT_REF", 0), ("EKF2_HGT_REF", 1), ("COM_RCL_EXCEPT", 4), ("COM_RCL_EXCEPT", 31), ("RTL_TYPE", 3), ("SENS_BAR_AUTOCAL", 0),
     ("MC_AIRMODE", 2), ("CA_FAILURE_MODE", 1), ("SIM_GPS_USED", 50), ("PWM_MAIN_FUNC1", 0),
     ("PWM_MAIN_FUNC2", 2000), ("PWM_MAIN_FUNC4", 201),
 ])
@@ -35,7 +42,7 @@ def test_px4s_values_are_accepted(rig, name, value):
 
 
 @pytest.mark.parametrize("name, value, words", [
-    ("EKF2_HGT_REF", 4, "outside 0..3"), ("COM_RCL_EXCEPT", 32, "outside 0..31"), ("RTL_TYPE", -1, "outside 0..3"),
+    ("EKF2_HGT_REF", 4, "outside 0..3"), ("EKF2_HGT_REF", 2, "no rangefinder"), ("COM_RCL_EXCEPT", 32, "outside 0..31"), ("RTL_TYPE", -1, "outside 0..3"),
     ("MC_AIRMODE", 3, "outside 0..2"), ("SIM_GPS_USED", 51, "outside 0..50"),
     ("PWM_MAIN_FUNC3", 150, "one of PX4's output functions"), ("PWM_MAIN_FUNC1", 3000, "outside 0..2070"),
 ])

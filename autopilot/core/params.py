@@ -178,7 +178,8 @@ TABLE: tuple[Param, ...] = (
     # --- PX4 parameters its integration tests and ground stations set: PX4's names, defaults, ranges, units ------
     _p("EKF2_HGT_REF", I, 0, 0, 3, "",
        "Height reference the estimate converges to: 0 baro, 1 GNSS, 3 vision (2 range refused: none fitted)"),
-    _p("SENS_BAR_AUTOCAL", I, 1, 0, 1, "", "1: calibrate the barometer's offset to the GNSS height"),
+    _p("SENS_BAR_AUTOCAL", I, 1, 0, 1, "",
+       "Accepted as PX4's; no effect: the height filter itself learns the baro's offset (see EKF2_HGT_REF)"),
     _p("COM_RCL_EXCEPT", I, 0, 0, 31, "",
        "Stick-loss exceptions (bits: Mission, Auto, Offboard, External, Altitude cruise). No effect here: stick "
        "loss fails safe only in stick modes"),

@@ -17,7 +17,8 @@ Cost. ``predict`` runs every IMU tick, so it only integrates the state and recor
 covariance is moved forward only when a measurement arrives, in one step over the whole elapsed time:
 for this time-invariant model that is exact (the transition matrix and the integrated process noise
 have closed forms for any interval), not an approximation. A fix costs ~25 us (mocap) to ~65 us (GPS
-with velocity, 0.2 s late), a baro sample ~13 us.
+with velocity, 0.2 s late), a baro sample ~13 us (measured with four states on the down axis; it now carries
+five, the two offsets, whichever the reference: a frozen one has a zero covariance row).
 
 Delay. A fix is valid at its ``timestamp_s`` (minus ``pos_delay_s``), earlier than it arrives. The filter
 keeps a short history of its predicted states, compares the fix with the state at that time, and updates
@@ -46,7 +47,8 @@ preferred source is back it becomes the reference again the same way.
 
 Validity. ``xy_valid`` and ``z_valid`` say a fix (or, for z, the baro) was accepted within ``timeout_s``.
 The first fix after a lapse is taken whole (its position uncertainty is blown up first), so that a moved
-mocap origin or a GPS that wandered while lost is not gated out forever.
+mocap origin or a GPS that wandered while lost is not gated out forever; with the baro as the reference it is
+the fix's height bias that is blown up, so the altitude does not jump to the fix.
 """
 
 from __future__ import annotations
@@ -249,8 +251,10 @@ class PositionEstimator:
         self._t_first = self._t_baro_seen = self._t_fix_seen = -_INF
         self._window: list[float] | None = None  # [sum of alt + z, count, start time] while averaging
         self._z_known = False
-        self._qo_eff = self._qo
-        self._qg_eff = 0.0
+        # Which offset walks: the baro's while the fix is the reference, the fix's while the baro is (and its
+        # origin is set). Looked up at each use, so that a tuning change acts at once.
+        self._o_walks = True
+        self._g_walks = False
         self.refused = 0  # bad samples
         self.rejected = 0  # fix or baro components outside the innovation gate
         self.late = 0  # measurements older than the history
@@ -324,7 +328,7 @@ class PositionEstimator:
                 dz = self._correct(Z, tm, _H_FIX_Z, yz, rv)
             else:
                 # New or back after a lapse: its bias takes the difference whole; z stays where the baro says.
-                Z.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
+                Z.propagate(tm, self._qa, self._qb, *self._offset_noise())
                 Z.P[4][4] += max(1e4, 100.0 * yz * yz)
                 dz = Z.update(_H_FIX_Z, yz, rv, _INF)
         else:
@@ -367,7 +371,7 @@ class PositionEstimator:
             w[0] += sample.alt_m + pz
             w[1] += 1
             if w[1] >= _ORIGIN_MIN_SAMPLES and tm - w[2] >= self.origin_s:
-                Z.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
+                Z.propagate(tm, self._qa, self._qb, *self._offset_noise())
                 Z.o = w[0] / w[1]
                 Z.freeze(3)
                 if not self._z_known:
@@ -380,10 +384,10 @@ class PositionEstimator:
                     self._z_known = True
                 self._window = None
                 self._baro_ready = True
-                self._qg_eff = self._qg_fix()
+                self._g_walks = True
             return False
         if not self._baro_ready:
-            Z.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
+            Z.propagate(tm, self._qa, self._qb, *self._offset_noise())
             # The offset is whatever makes this sample agree with the current z, and as uncertain as z.
             Z.o = sample.alt_m + pz
             P = Z.P
@@ -399,13 +403,16 @@ class PositionEstimator:
         if d is None:
             return False
         self._t_baro = now
-        self._z_known = True
+        if self.reference == REF_BARO:
+            self._z_known = True  # the baro defines z; aiding, it knows only the offset's difference with z
         return True
 
     # --- height reference ------------------------------------------------------------------------
 
-    def _qg_fix(self) -> float:
-        return self._qg_gnss if self._fix_kind == HGT_GNSS else self._qg_vision
+    def _offset_noise(self) -> tuple[float, float]:
+        """The random-walk densities (squared) of the baro offset and of the fix's height bias, now."""
+        qg = (self._qg_gnss if self._fix_kind == HGT_GNSS else self._qg_vision) if self._g_walks else 0.0
+        return (self._qo if self._o_walks else 0.0), qg
 
     def _preferred(self) -> str | None:
         """The reference EKF2_HGT_REF asks for among the sources fitted; None: not known yet (GNSS or
@@ -445,19 +452,19 @@ class PositionEstimator:
         if ref == REF_FIX:
             self._window = None
             Z.freeze(4)
-            self._qo_eff, self._qg_eff = self._qo, 0.0
+            self._o_walks, self._g_walks = True, False
             return
-        self._qo_eff = 0.0
+        self._o_walks = False
         if self._z_known and self._baro_ready and now - self._t_baro <= self.timeout_s:
             # The baro is being fused: its offset is known relative to z, so it can simply stop walking.
             Z.freeze(3)
-            self._qg_eff = self._qg_fix()
+            self._g_walks = True
         else:
             # From cold or after the baro was away: a new origin from a window of samples; the fix's bias
             # stays frozen until then, so a known z carries on from the fix.
             self._window = [0.0, 0, now]
             self._baro_ready = False
-            self._qg_eff = 0.0
+            self._g_walks = False
 
     def _at(self, tm: float) -> tuple[float, ...] | None:
         """The recorded state at time tm, interpolated; the latest if tm is newer; None if too old."""
@@ -478,7 +485,7 @@ class PositionEstimator:
     def _correct(self, ax: _Axis, tm: float, hrow: tuple[tuple[int, float], ...], y: float, r: float,
                  fresh: bool = True, with_offset: bool = False) -> list[float] | None:
         """Kalman update of one axis at time tm; a stale axis first forgets its position, ungated."""
-        ax.propagate(tm, self._qa, self._qb, self._qo_eff, self._qg_eff)
+        ax.propagate(tm, self._qa, self._qb, *self._offset_noise())
         if fresh:
             d = ax.update(hrow, y, r, self.gate)
             if d is None:

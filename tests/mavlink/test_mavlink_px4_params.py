@@ -32,7 +32,8 @@ def test_the_height_reference_is_the_profiles(rig):
 
 
 @pytest.mark.parametrize("name, value", [
-    ("EKF2_HGT_REF", 0), ("EKF2_HGT_REF", 1), ("COM_RCL_EXCEPT", 4), ("COM_RCL_EXCEPT", 31), ("RTL_TYPE", 3), ("SENS_BAR_AUTOCAL", 0),
+    ("EKF2_HGT_REF", 0), ("EKF2_HGT_REF", 1), ("COM_RCL_EXCEPT", 4), ("COM_RCL_EXCEPT", 31), ("RTL_TYPE", 3),
+    ("SENS_BAR_AUTOCAL", 0),
     ("MC_AIRMODE", 2), ("CA_FAILURE_MODE", 1), ("SIM_GPS_USED", 50), ("PWM_MAIN_FUNC1", 0),
     ("PWM_MAIN_FUNC2", 2000), ("PWM_MAIN_FUNC4", 201),
 ])
@@ -42,7 +43,8 @@ def test_px4s_values_are_accepted(rig, name, value):
 
 
 @pytest.mark.parametrize("name, value, words", [
-    ("EKF2_HGT_REF", 4, "outside 0..3"), ("EKF2_HGT_REF", 2, "no rangefinder"), ("COM_RCL_EXCEPT", 32, "outside 0..31"), ("RTL_TYPE", -1, "outside 0..3"),
+    ("EKF2_HGT_REF", 4, "outside 0..3"), ("EKF2_HGT_REF", 2, "no rangefinder"),
+    ("COM_RCL_EXCEPT", 32, "outside 0..31"), ("RTL_TYPE", -1, "outside 0..3"),
     ("MC_AIRMODE", 3, "outside 0..2"), ("SIM_GPS_USED", 51, "outside 0..50"),
     ("PWM_MAIN_FUNC3", 150, "one of PX4's output functions"), ("PWM_MAIN_FUNC1", 3000, "outside 0..2070"),
 ])

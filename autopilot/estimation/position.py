@@ -464,6 +464,7 @@ class PositionEstimator:
             # stays frozen until then, so a known z carries on from the fix.
             self._window = [0.0, 0, now]
             self._baro_ready = False
+            self._t_baro = -_INF  # not fused until the origin is set: it no longer makes z valid
             self._g_walks = False
 
     def _at(self, tm: float) -> tuple[float, ...] | None:

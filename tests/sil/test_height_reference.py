@@ -89,3 +89,37 @@ def test_a_range_height_reference_is_refused_and_changes_nothing():
     with pytest.raises(ParamError, match="no rangefinder"):
         params.set("EKF2_HGT_REF", 2)
     assert params["EKF2_HGT_REF"] == 0
+
+
+def test_a_failed_baro_hands_the_reference_to_the_gnss_in_flight_and_takes_it_back_without_a_jump():
+    """PX4's fallback after the baro: GNSS. The switch keeps z (the GNSS bias is frozen where it is), so the
+    vehicle does not jump to the GPS's height; with the baro back, the baro is the reference again."""
+    from autopilot.core import failures as F
+
+    params = Params()
+    params.set("SYS_FAILURE_EN", 1)
+    sil = Sil(params, seed=0, position_profile="gps")
+    c = sil.vehicle.commander
+    est = sil.vehicle.position_estimator
+    assert sil.run_until(lambda: c.prearm_check().ok, 20.0), c.prearm_check().reason
+    assert c.arm().ok and c.takeoff(TAKEOFF_M).ok
+    assert sil.run_until(lambda: c.mode.name is M.HOLD, 20.0)
+    sil.run_for(5.0)
+    assert est.reference == "baro" and abs(est.fix_height_bias) > 0.5  # seed 0: the GPS is ~2 m off by now
+    assert sil.failures.inject(F.UNIT_BARO, F.OFF, 0).ok
+    heights = []
+
+    def fly(seconds):
+        for _ in range(round(seconds * sil.loop_hz)):
+            sil.step()
+            heights.append(-sil.truth.z_m)
+
+    fly(1.0)
+    assert est.reference == "fix"
+    fly(3.0)
+    assert sil.failures.inject(F.UNIT_BARO, F.OK, 0).ok
+    fly(1.5)  # a new baro origin is averaged over 0.5 s
+    assert est.reference == "baro" and c.mode.name is M.HOLD
+    jump = float(np.max(np.abs(np.array(heights) - TAKEOFF_M)))
+    print(f"baro off 3 s and back: largest height error {jump:.3f} m")
+    assert jump < 0.3

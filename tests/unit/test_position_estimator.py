@@ -330,6 +330,18 @@ def test_a_lost_baro_hands_the_reference_to_the_fix_and_takes_it_back_without_a_
     assert max(abs(e) for e in errs) < 0.4
 
 
+def test_with_the_baro_as_reference_z_is_valid_once_its_origin_is_averaged():
+    rng = random.Random(15)
+    est = PositionEstimator(hgt_ref=HGT_BARO, origin_s=0.5)
+    run = Run(est, hover((0.0, 0.0, 0.0)), rng, acc_noise=0.1)
+    run.fly(0.4, fix_dt=0.1, sigma=0.05, sats=12, baro=lambda t, z: 300.0 - z + rng.gauss(0.0, 0.2))
+    assert est.reference == REF_BARO and not est.output(run.t).z_valid  # fixes wait for the origin too
+    run.fly(0.3, fix_dt=0.1, sigma=0.05, sats=12, baro=lambda t, z: 300.0 - z + rng.gauss(0.0, 0.2))
+    o = est.output(run.t)
+    assert o.z_valid and abs(o.z_m) < 0.15
+    assert est.baro_offset == pytest.approx(300.0, abs=0.15)  # the mean of 25 samples, not one
+
+
 def test_a_range_height_reference_is_refused():
     est = PositionEstimator()
     with pytest.raises(ValueError):

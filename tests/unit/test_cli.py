@@ -145,3 +145,22 @@ def test_a_corrupt_state_file_is_named_with_its_line_and_the_rest_of_it_still_lo
     assert _one_line(err).startswith(f"autopilot: {state}:3: LOOP_HZ: 12 is outside 50..1000")
     rows = {line.split()[0]: line.split()[1] for line in out.splitlines()}
     assert rows["MPC_XY_CRUISE"] == "3.25" and rows["LOOP_HZ"] == "250"
+
+
+def test_sil_profile_mocap_flies_with_vision_as_height_reference_unless_the_state_file_chose(tmp_path):
+    from autopilot.cli.common import load_params
+    from autopilot.cli.sil import _profile_height_reference
+
+    fresh = tmp_path
+    params = load_params(fresh, stderr=False)
+    _profile_height_reference(params, "mocap")
+    assert params["EKF2_HGT_REF"] == 3
+    assert not (tmp_path / "params.params").exists()  # a per-run choice: nothing written
+    gps = load_params(fresh, stderr=False)
+    _profile_height_reference(gps, "gps")
+    assert gps["EKF2_HGT_REF"] == 0  # the table's default, the baro
+    chosen = load_params(fresh, stderr=False)
+    chosen.set("EKF2_HGT_REF", 1)  # persisted: someone chose GNSS
+    again = load_params(fresh, stderr=False)
+    _profile_height_reference(again, "mocap")
+    assert again["EKF2_HGT_REF"] == 1

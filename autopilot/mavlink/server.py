@@ -21,6 +21,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import development as mavlink
 
+import autopilot
 from autopilot.core.bus import Bus
 from autopilot.core.commands import VehicleCommands
 from autopilot.core.failures import FailureInjector
@@ -32,6 +33,8 @@ from autopilot.mavlink.endpoint import Endpoint
 from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.services.calibration import GyroCalibrationService
 from autopilot.mavlink.services.commands import CommandService
+from autopilot.mavlink.services.component_metadata import MSG_ID_COMPONENT_METADATA, ComponentMetadata
+from autopilot.mavlink.services.ftp import FtpService
 from autopilot.mavlink.services.ground_truth import GroundTruth
 from autopilot.mavlink.services.heartbeat import Heartbeat
 from autopilot.mavlink.services.logs import LogService
@@ -121,6 +124,15 @@ class MavlinkServer:
         self.timesync = ep.add(Timesync(ep.send))
         self.logs = ep.add(LogService(flight_log.store if flight_log is not None else None, ep.send,
                                       lambda: flight_log.path if flight_log is not None else None))
+        # MAVLink FTP: param.pck, the logs (read-only), the component metadata, a scratch directory in the state.
+        self.metadata = ComponentMetadata(params.table, firmware=autopilot.__version__)
+        self.telemetry.add_stream(MSG_ID_COMPONENT_METADATA, self.metadata.message)
+        scratch = Path(state_dir) / "ftp" if state_dir is not None else None
+        if scratch is not None:
+            scratch.mkdir(parents=True, exist_ok=True)
+        self.ftp = ep.add(FtpService(params, ep.send, say,
+                                     log_root=flight_log.store.root if flight_log is not None else None,
+                                     scratch=scratch, files=self.metadata.files, system_id=ep.system_id))
         self.transport = transport if transport is not None else Transport(urls)
 
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:

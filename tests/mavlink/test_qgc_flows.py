@@ -127,7 +127,7 @@ def test_connect_questions_each_get_one_immediate_answer():
     expected = {
         M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: (M.MAV_RESULT_ACCEPTED, "AUTOPILOT_VERSION"),
         300: (M.MAV_RESULT_ACCEPTED, "PROTOCOL_VERSION"),
-        397: (M.MAV_RESULT_DENIED, None),  # COMPONENT_METADATA: we have none (PX4 without it denies)
+        397: (M.MAV_RESULT_ACCEPTED, "COMPONENT_METADATA"),  # general.json's URI and CRC (component_metadata.py)
         395: (M.MAV_RESULT_DENIED, None),  # COMPONENT_INFORMATION, the deprecated fallback
         M.MAVLINK_MSG_ID_AVAILABLE_MODES: (M.MAV_RESULT_ACCEPTED, "AVAILABLE_MODES"),
         M.MAVLINK_MSG_ID_CAMERA_INFORMATION: (M.MAV_RESULT_DENIED, None),

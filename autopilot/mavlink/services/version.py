@@ -6,9 +6,9 @@ the mission service, SET_ATTITUDE_TARGET with the setpoint service. MAVLINK2 is 
 nothing else). PARAM_ENCODE_BYTEWISE comes with the parameter service, which puts an INT32's bytes into
 the float field as PX4 does (QGroundControl and MAVSDK read PX4's values that way); PARAM_FLOAT stays
 clear although PX4 still sets it: deprecated, it now means C-cast encoding, which is not ours, and a
-client trusting it would misread every INT32. Not claimed because not done:
-FTP, MISSION_FENCE and MISSION_RALLY (QGroundControl then plans no fence or rally points), TERRAIN,
-FLIGHT_TERMINATION, COMPASS_CALIBRATION.
+client trusting it would misread every INT32. FTP comes with the FTP service (``ftp.py``: param.pck, the logs,
+the component metadata). Not claimed because not done: MISSION_FENCE and MISSION_RALLY (QGroundControl then
+plans no fence or rally points), TERRAIN, FLIGHT_TERMINATION, COMPASS_CALIBRATION.
 
 Versions are packed as PX4 packs its own (major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE).
 ``flight_sw_version`` is the PX4 release whose MAVLink interface we answer as (``PX4_INTERFACE``, a
@@ -46,6 +46,7 @@ _EARNED_BY: tuple[tuple[tuple[str, ...], int], ...] = (
     (("SET_POSITION_TARGET_LOCAL_NED",), M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED),
     (("SET_POSITION_TARGET_GLOBAL_INT",), M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT),
     (("SET_ATTITUDE_TARGET",), M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET),
+    (("FILE_TRANSFER_PROTOCOL",), M.MAV_PROTOCOL_CAPABILITY_FTP),
 )
 
 PX4_INTERFACE = "1.15.0dev"  # standard modes (AVAILABLE_MODES, CURRENT_MODE) came with PX4 v1.15

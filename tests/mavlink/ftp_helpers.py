@@ -90,3 +90,58 @@ class FtpClient:
         replies = self.request(*args, **kwargs)
         assert len(replies) == 1, replies
         return replies[0]
+
+
+class FtpVehicle:
+    """A lockstep SIL with its MAVLink server (state directory, flight log store) on UDP, sending to ``url``, stepped
+    on a thread paced to ``speed`` times real time (the clients' timeouts and retries are wall-clock, the FTP
+    service's idle close is simulated time). A log file of ``log_size`` random bytes is in the store."""
+
+    def __init__(self, tmp, url: str, speed: float = 1.0, log_size: int = 20_000) -> None:
+        import os
+        import threading
+
+        from autopilot.flightlog.logger import FlightLogger
+        from autopilot.mavlink.server import MavlinkServer
+        from autopilot.runtime.sil import Sil
+
+        self.log_bytes = os.urandom(log_size)
+        day = tmp / "log" / "2026-12-21"
+        day.mkdir(parents=True)
+        (day / "07_00_00.ulg").write_bytes(self.log_bytes)
+        self.sil = Sil(seed=0)
+        from autopilot.core.topics import T_ANNOUNCEMENT
+
+        self.said: list[str] = []  # what the operator is told (STATUSTEXT sends each of these)
+        self.sil.bus.subscribe(T_ANNOUNCEMENT, lambda a: self.said.append(a.text))
+        self.flight_log = FlightLogger(self.sil.bus, self.sil.params, tmp / "log")
+        self.server = MavlinkServer(self.sil.bus, self.sil.commands, self.sil.params, self.sil.origin,
+                                    urls=[url], state_dir=tmp, flight_log=self.flight_log)
+        self.sil.services.append(self.server.poll)
+        self.scratch = tmp / "ftp"
+        self.speed = speed
+        self.error: BaseException | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import time
+
+        start_wall, start_sim = time.monotonic(), self.sil.now_s
+        try:
+            while not self._stop.is_set():
+                self.sil.step()
+                ahead = (self.sil.now_s - start_sim) / self.speed - (time.monotonic() - start_wall)
+                if ahead > 0:
+                    time.sleep(ahead)
+        except BaseException as e:  # seen by the test in close()
+            self.error = e
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10)
+        self.server.close()
+        self.flight_log.close()
+        assert self.error is None, self.error
+        assert not self.server.endpoint.errors, list(self.server.endpoint.errors)

@@ -148,7 +148,6 @@ class FtpService:
         self._files: dict[tuple[str, ...], bytes] = {tuple(_names(p)): bytes(b) for p, b in (files or {}).items()}
         self._files[tuple(_names(param_pack.PATH))] = b""  # listed; read through param_pack
         self._sessions: dict[int, Session] = {}
-        self._next_id = 0
         self._last_reply: tuple[tuple[int, int], int, mavlink.MAVLink_file_transfer_protocol_message] | None = None
         self._burst_cursor = 0
         self.now_s = 0.0
@@ -318,9 +317,9 @@ class FtpService:
             raise FtpError(NO_SESSIONS_AVAILABLE)
         for_write = op != OPEN_FILE_RO
         kind, *rest = self._resolve_for_write(path) if for_write else self._resolve(path)
-        while self._next_id in self._sessions:
-            self._next_id = (self._next_id + 1) & 0xFF
-        s = Session(self._next_id, sender, last_s=self.now_s)
+        # The lowest free id: a client with one file open at a time always gets session 0, which MAVSDK 4.1 assumes
+        # (it sends 0 whatever the Open's ACK said), as PX4 answered before it had several sessions.
+        s = Session(min(set(range(MAX_SESSIONS)) - set(self._sessions)), sender, last_s=self.now_s)
         if kind == "param":
             if for_write:
                 s.pack = bytearray()
@@ -363,7 +362,6 @@ class FtpService:
 
     def _opened(self, s: Session) -> Session:
         self._sessions[s.id] = s
-        self._next_id = (s.id + 1) & 0xFF
         return s
 
     def _read(self, s: Session, offset: int, n: int) -> bytes:

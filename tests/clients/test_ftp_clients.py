@@ -167,3 +167,48 @@ def test_mavsdk_fetches_our_parameter_metadata(station):
         assert entry["type"] == ("Int32" if p.type == INT32 else "Float")
         assert (entry["min"], entry["max"], entry["default"]) == (p.min, p.max, p.default)
         assert entry.get("units", "") == p.unit and entry["shortDesc"] == p.doc and entry["group"]
+
+
+# --- MAVProxy's ftp module ---
+
+@pytest.fixture(scope="module")
+def mavproxy(tmp_path_factory):
+    from tests.clients.test_mavproxy import MavProxy
+
+    tmp = tmp_path_factory.mktemp("ftp_mavproxy")
+    port = free_udp_port()
+    vehicle = FtpVehicle(tmp, f"udpout:127.0.0.1:{port}", log_size=40_000)
+    proxy = MavProxy(port, tmp)
+    try:
+        assert proxy.expect(r"(?i)online system 1|Detected vehicle 1", 20.0), proxy.output()
+        proxy.send("module load ftp")
+        assert proxy.expect(r"(?i)loaded module ftp", 10.0), proxy.output()
+        yield proxy, vehicle, tmp
+    finally:
+        proxy.close()
+        vehicle.close()
+
+
+def test_mavproxy_lists_and_downloads_a_log_byte_exact_with_its_crc(mavproxy):
+    proxy, vehicle, tmp = mavproxy
+    proxy.send("ftp list /fs/microsd/log/2026-12-21")
+    assert proxy.expect(r"07_00_00\.ulg\s+40000", 15.0), proxy.output()
+    proxy.send(f"ftp get {LOG} {tmp / 'got.ulg'}")
+    assert proxy.expect(r"Wrote 40000 bytes", 30.0), proxy.output()
+    # MAVProxy prints that line before it closes (flushes) the file: wait for the close.
+    got = tmp / "got.ulg"
+    deadline = time.monotonic() + 10.0
+    while got.read_bytes() != vehicle.log_bytes and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert got.read_bytes() == vehicle.log_bytes
+    proxy.send(f"ftp crc {LOG}")
+    from tests.mavlink.ftp_helpers import nuttx_crc32
+
+    assert proxy.expect(f"0x{nuttx_crc32(vehicle.log_bytes):08x}", 15.0), proxy.output()
+
+
+def test_mavproxy_is_refused_a_log_removal(mavproxy):
+    proxy, vehicle, tmp = mavproxy
+    proxy.send(f"ftp rm {LOG}")
+    assert proxy.expect(r"(?i)remove failed|protected", 15.0), proxy.output()
+    assert (tmp / "log" / "2026-12-21" / "07_00_00.ulg").read_bytes() == vehicle.log_bytes

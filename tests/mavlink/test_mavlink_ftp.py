@@ -8,6 +8,7 @@ from __future__ import annotations
 import errno
 import os
 import struct
+import time
 
 import pytest
 from pymavlink.mavftp import MAVFTP
@@ -81,6 +82,10 @@ def test_the_tree_lists_the_logs_the_metadata_and_param_pck(tree):
     assert listing(c, LOG + "/2026-12-21") == [b"F07_00_00.ulg\t5000"]
     assert listing(c, "@MAV_LOG/2026-12-21") == [b"F07_00_00.ulg\t5000"]  # PX4's alias
     assert listing(c, "/etc/extras") == [b"Fhello.json\t12"]
+    # PX4's ListDirectoryWithTime (16): a UTC modification time after the size.
+    r = c.one(F.LIST_DIRECTORY_WITH_TIME, data=(LOG + "/2026-12-21").encode())
+    name, size, mtime = r.data.rstrip(b"\0")[1:].split(b"\t")
+    assert r.data[:1] == b"F" and (name, size) == (b"07_00_00.ulg", b"5000") and abs(int(mtime) - time.time()) < 60
     # Past the last entry is EOF, as PX4.
     assert nak(c.one(F.LIST_DIRECTORY, data=LOG.encode(), offset=1)) == F.EOF
 
@@ -246,6 +251,16 @@ def test_sessions_run_out_come_back_and_reset_closes_them_all(tree):
     assert len([open_ro(c, "/etc/extras/hello.json") for _ in range(F.MAX_SESSIONS)]) == F.MAX_SESSIONS
 
 
+def test_the_session_asked_for_is_given_when_free_else_the_lowest_free(tree):
+    c, *_ = tree
+    r = c.one(F.OPEN_FILE_RO, session=226, data=b"/etc/extras/hello.json")  # MAVProxy picks its own ids
+    assert (r.opcode, r.session) == (F.ACK, 226)
+    r2 = c.one(F.OPEN_FILE_RO, session=226, data=b"/etc/extras/hello.json")  # taken: the lowest free
+    assert (r2.opcode, r2.session) == (F.ACK, 0)
+    assert c.one(F.READ_FILE, session=226, size=5).data == b'{"hel'
+    assert c.one(F.READ_FILE, session=0, offset=5, size=5).data == b'lo": '
+
+
 def test_a_retried_request_gets_the_same_reply_and_is_not_done_twice(tree):
     c, _, _, scratch, _ = tree
     first = c.one(F.CREATE_DIRECTORY, data=b"/fs/microsd/ftp/once", seq=40)
@@ -258,6 +273,11 @@ def test_a_retried_request_gets_the_same_reply_and_is_not_done_twice(tree):
     assert c.one(F.REMOVE_FILE, data=b"/fs/microsd/ftp/f", seq=50).opcode == F.ACK  # not FileNotFound
     # The same seq from another ground station is its own request.
     assert nak(c.one(F.REMOVE_FILE, data=b"/fs/microsd/ftp/f", seq=50, gcs=c.other)) == F.FILE_NOT_FOUND
+    # The same seq with another request (another of MAVProxy's transfers, which each count from 0) is done.
+    (scratch / "g").write_bytes(b"1")
+    assert c.one(F.CREATE_DIRECTORY, data=b"/fs/microsd/ftp/d1", seq=60).opcode == F.ACK
+    assert c.one(F.REMOVE_FILE, data=b"/fs/microsd/ftp/g", seq=60).opcode == F.ACK
+    assert (scratch / "d1").is_dir() and not (scratch / "g").exists()
 
 
 def test_an_idle_session_is_closed(tree):

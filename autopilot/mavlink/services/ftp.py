@@ -21,12 +21,14 @@ it is not allowed is FileProtected too.
 Protocol, as PX4: every request is answered with its ``seq_number`` + 1, ``req_opcode`` the request's opcode, an
 ACK or a NAK whose first data byte is the error (FailErrno adds the errno). ``MAX_SESSIONS`` files may be open at
 once, each owned by the system/component that opened it; one more Open is NoSessionsAvailable; a session that saw
-no request for ``IDLE_CLOSE_S`` is closed. A request whose ``seq_number`` + 1 is the last reply's (same sender)
-is a retry after a lost reply: the reply is sent again, not the operation done again (which matters for writes,
-removes and renames). BurstReadFile answers with a stream of ACKs, ``BURST_PER_TICK`` a tick (the rest the next
-ticks: a download never takes more than a slice of the control loop), until the end of the file, which is a NAK
-EOF, as PX4's stream; ``burst_complete`` is set on a packet that ends a ``BURST_CHUNK`` (the client asks for the
-rest with a new burst), so one request never holds the link for long.
+no request for ``IDLE_CLOSE_S`` is closed. A request identical to the last one answered (same sender, same bytes:
+seq, session, opcode, offset, data) is a retry after a lost reply: the reply is sent again, not the operation done
+again (which matters for writes, removes and renames). PX4 compares the seq only; MAVProxy runs several transfers
+from one system id, each counting its seq from 0, and would get another transfer's reply. BurstReadFile answers
+with a stream of ACKs, ``BURST_PER_TICK`` a tick (the rest the next ticks: a download never takes more than a slice
+of the control loop), until the end of the file, which is a NAK EOF, as PX4's stream; ``burst_complete`` is set on a
+packet that ends a ``BURST_CHUNK`` (the client asks for the rest with a new burst), so one request never holds the
+link for long.
 
 CalcFileCRC32 is PX4's CRC-32 (NuttX ``crc32part``: the reflected 0xEDB88320 polynomial, initial value 0, no final
 inversion), which is what MAVSDK compares its local file with.
@@ -53,7 +55,7 @@ from autopilot.mavlink.services.statustext import WARNING
 # Opcodes
 TERMINATE_SESSION, RESET_SESSIONS, LIST_DIRECTORY, OPEN_FILE_RO, READ_FILE, CREATE_FILE = 1, 2, 3, 4, 5, 6
 WRITE_FILE, REMOVE_FILE, CREATE_DIRECTORY, REMOVE_DIRECTORY, OPEN_FILE_WO, TRUNCATE_FILE = 7, 8, 9, 10, 11, 12
-RENAME, CALC_FILE_CRC32, BURST_READ_FILE = 13, 14, 15
+RENAME, CALC_FILE_CRC32, BURST_READ_FILE, LIST_DIRECTORY_WITH_TIME = 13, 14, 15, 16
 ACK, NAK = 128, 129
 # NAK error codes
 FAIL, FAIL_ERRNO, INVALID_DATA_SIZE, INVALID_SESSION, NO_SESSIONS_AVAILABLE, EOF = 1, 2, 3, 4, 5, 6
@@ -148,7 +150,7 @@ class FtpService:
         self._files: dict[tuple[str, ...], bytes] = {tuple(_names(p)): bytes(b) for p, b in (files or {}).items()}
         self._files[tuple(_names(param_pack.PATH))] = b""  # listed; read through param_pack
         self._sessions: dict[int, Session] = {}
-        self._last_reply: tuple[tuple[int, int], int, mavlink.MAVLink_file_transfer_protocol_message] | None = None
+        self._last_reply: tuple[tuple[int, int], bytes, mavlink.MAVLink_file_transfer_protocol_message] | None = None
         self._burst_cursor = 0
         self.now_s = 0.0
 
@@ -163,8 +165,11 @@ class FtpService:
         req = Request(seq, session, opcode, size, req_opcode, burst_complete, offset,
                       raw[HEADER.size:HEADER.size + min(size, DATA_LEN)])
         last = self._last_reply
-        if last is not None and last[0] == sender and (seq + 1) & 0xFFFF == last[1]:
-            self._send(last[2])  # the reply was lost and the request repeated: answer again, do nothing again
+        request = raw[:HEADER.size + min(size, DATA_LEN)]
+        if last is not None and last[0] == sender and last[1] == request:
+            # The reply was lost and the request repeated: answer again, do nothing again. The whole request must be
+            # the same, not only its seq: MAVProxy's transfers each count their own seq from 0 on one system id.
+            self._send(last[2])
             return
         try:
             if size > DATA_LEN:
@@ -181,7 +186,7 @@ class FtpService:
                 self._last_reply = None
                 return
         # Like PX4, keep small replies only: the large ones are reads, which are safe to do again.
-        self._last_reply = (sender, (seq + 1) & 0xFFFF, out) if len(data) <= 4 else None
+        self._last_reply = (sender, request, out) if len(data) <= 4 else None
 
     def _reply(self, to: tuple[int, int], req_seq: int, session: int, opcode: int, req_opcode: int, data: bytes,
                offset: int, burst_complete: int = 0, seq: int | None = None):
@@ -194,10 +199,10 @@ class FtpService:
     def _dispatch(self, req: Request, sender: tuple[int, int]):
         """(reply session, reply data, reply offset), None as session for a burst, or FtpError."""
         op = req.opcode
-        if op == LIST_DIRECTORY:
-            return req.session, self._list(_path(req.data), req.offset), req.offset
+        if op in (LIST_DIRECTORY, LIST_DIRECTORY_WITH_TIME):
+            return req.session, self._list(_path(req.data), req.offset, op == LIST_DIRECTORY_WITH_TIME), req.offset
         if op in (OPEN_FILE_RO, CREATE_FILE, OPEN_FILE_WO):
-            s = self._open(_path(req.data), op, sender)
+            s = self._open(_path(req.data), op, sender, req.session)
             return s.id, struct.pack("<I", s.size), 0
         if op == READ_FILE:
             s = self._session(req.session, sender)
@@ -262,19 +267,27 @@ class FtpService:
             return ("dir", children)
         raise FtpError(FILE_NOT_FOUND)
 
-    def _list(self, path: str, offset: int) -> bytes:
+    def _list(self, path: str, offset: int, with_time: bool = False) -> bytes:
+        """ListDirectory: "F<name> TAB <size>" and "D<name>"; ListDirectoryWithTime (PX4's opcode 16, which MAVProxy
+        tries first): "<name> TAB <size> TAB <mtime>" for both, directories with size 0, mtime 0 when unknown."""
         kind, *rest = self._resolve(path)
         entries: list[bytes] = []
+
+        def entry(is_dir: bool, name: str, size: int = 0, mtime: float = 0) -> bytes:
+            if with_time:
+                return (b"D" if is_dir else b"F") + f"{name}\t{size}\t{int(mtime)}".encode()
+            return b"D" + name.encode() if is_dir else b"F" + f"{name}\t{size}".encode()
+
         if kind == "dir":
             for name in rest[0]:
                 full = f"{path.rstrip('/')}/{name}"
                 sub = self._resolve(full)
                 if sub[0] == "file":
-                    entries.append(b"F" + f"{name}\t{len(sub[1])}".encode())
+                    entries.append(entry(False, name, len(sub[1])))
                 elif sub[0] == "param":
-                    entries.append(b"F" + f"{name}\t0".encode())
+                    entries.append(entry(False, name))
                 else:
-                    entries.append(b"D" + name.encode())
+                    entries.append(entry(True, name))
         elif kind == "real":
             real, mount = rest
             if real == mount.root and not real.exists():
@@ -287,10 +300,11 @@ class FtpService:
                 raise _oserror(e) from None
             for item in items:
                 try:
+                    st = item.stat()
                     if item.is_dir():
-                        entries.append(b"D" + item.name.encode())
+                        entries.append(entry(True, item.name, 0, st.st_mtime))
                     elif item.is_file():
-                        entries.append(b"F" + f"{item.name}\t{item.stat().st_size}".encode())
+                        entries.append(entry(False, item.name, st.st_size, st.st_mtime))
                 except OSError:
                     continue  # deleted meanwhile
         else:
@@ -312,14 +326,16 @@ class FtpService:
         s.last_s = self.now_s
         return s
 
-    def _open(self, path: str, op: int, sender: tuple[int, int]) -> Session:
+    def _open(self, path: str, op: int, sender: tuple[int, int], requested: int = 0) -> Session:
         if len(self._sessions) >= MAX_SESSIONS:
             raise FtpError(NO_SESSIONS_AVAILABLE)
         for_write = op != OPEN_FILE_RO
         kind, *rest = self._resolve_for_write(path) if for_write else self._resolve(path)
-        # The lowest free id: a client with one file open at a time always gets session 0, which MAVSDK 4.1 assumes
-        # (it sends 0 whatever the Open's ACK said), as PX4 answered before it had several sessions.
-        s = Session(min(set(range(MAX_SESSIONS)) - set(self._sessions)), sender, last_s=self.now_s)
+        # The id the request names when it is free: ArduPilot lets the client choose, and MAVProxy routes replies
+        # to its transfers by it; else the lowest free id. A client that always asks for 0 (MAVSDK 4.1 sends 0
+        # whatever the Open's ACK said, as PX4 answered before it had several sessions) gets 0.
+        sid = requested if requested not in self._sessions else min(set(range(256)) - set(self._sessions))
+        s = Session(sid, sender, last_s=self.now_s)
         if kind == "param":
             if for_write:
                 s.pack = bytearray()

@@ -212,3 +212,15 @@ def test_mavproxy_is_refused_a_log_removal(mavproxy):
     proxy.send(f"ftp rm {LOG}")
     assert proxy.expect(r"(?i)remove failed|protected", 15.0), proxy.output()
     assert (tmp / "log" / "2026-12-21" / "07_00_00.ulg").read_bytes() == vehicle.log_bytes
+
+
+def test_mavproxy_param_ftp_downloads_the_whole_table(mavproxy):
+    """MAVProxy's "param ftp" (what its startup does when the ftp module is loaded): @PARAM/param.pck?withdefaults=1,
+    decoded by MAVProxy itself, every parameter."""
+    proxy, vehicle, _ = mavproxy
+    proxy.send("param ftp")
+    found = proxy.expect(r"Received (\d+) parameters \(ftp\)", 20.0)
+    assert found and int(found.group(1)) == len(vehicle.sil.params.table), proxy.output()
+    proxy.send("param show MPC_XY_CRUISE")
+    found = proxy.expect(r"MPC_XY_CRUISE\s+([0-9.]+)", 10.0)
+    assert found and float(found.group(1)) == pytest.approx(vehicle.sil.params["MPC_XY_CRUISE"]), proxy.output()

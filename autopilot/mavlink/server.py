@@ -132,7 +132,7 @@ class MavlinkServer:
             scratch.mkdir(parents=True, exist_ok=True)
         self.ftp = ep.add(FtpService(params, ep.send, say,
                                      log_root=flight_log.store.root if flight_log is not None else None,
-                                     scratch=scratch, files=self.metadata.files, system_id=ep.system_id))
+                                     scratch=scratch, files=self.metadata.files))
         self.transport = transport if transport is not None else Transport(urls)
 
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:

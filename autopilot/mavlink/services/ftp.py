@@ -43,14 +43,14 @@ import shutil
 import struct
 import zlib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core.params import ParamError, Params
 from autopilot.mavlink.services import param_pack
-from autopilot.mavlink.services.statustext import WARNING
+from autopilot.mavlink.services.statustext import INFO, WARNING
 
 # Opcodes
 TERMINATE_SESSION, RESET_SESSIONS, LIST_DIRECTORY, OPEN_FILE_RO, READ_FILE, CREATE_FILE = 1, 2, 3, 4, 5, 6
@@ -110,7 +110,6 @@ class Session:
     burst_sent: int = 0
     burst_to: tuple[int, int] = (0, 0)
     burst_size: int = 0  # bytes a packet, as the request asked (0: as many as fit)
-    closed: bool = field(default=False)
 
 
 def _oserror(e: OSError) -> FtpError:
@@ -132,14 +131,12 @@ class FtpService:
 
     def __init__(self, params: Params, send: Callable, say: Callable[[str, int], None],
                  log_root: Path | None = None, scratch: Path | None = None,
-                 files: Mapping[str, bytes] | None = None, system_id: int = 1,
-                 burst_per_tick: int = BURST_PER_TICK) -> None:
+                 files: Mapping[str, bytes] | None = None, burst_per_tick: int = BURST_PER_TICK) -> None:
         """``log_root``: the flight log store's root (None: no logs); ``scratch``: the writable directory (None:
         nothing writable but param.pck); ``files``: virtual read-only files, path -> bytes (the metadata)."""
         self.params = params
         self._send = send
         self._say = say
-        self.system_id = system_id
         self.burst_per_tick = burst_per_tick
         self._mounts: dict[tuple[str, ...], _Mount] = {}
         if log_root is not None:
@@ -413,13 +410,12 @@ class FtpService:
         except (param_pack.PackError, ParamError) as e:
             self._say(f"param.pck refused, nothing set: {e}", WARNING)
             raise FtpError(FAIL_ERRNO, errno.EINVAL) from None
-        self._say(f"param.pck: {len(values)} parameters set", 6)
+        self._say(f"param.pck: {len(values)} parameters set", INFO)
 
     def _close(self, s: Session) -> None:
         if s.file is not None:
             with contextlib.suppress(OSError):
                 s.file.close()
-        s.closed = True
         self._sessions.pop(s.id, None)
 
     # --- the other operations ---

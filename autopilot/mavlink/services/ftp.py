@@ -488,6 +488,8 @@ class FtpService:
     # --- the tick: bursts, idle sessions ---
     def tick(self, now_s: float) -> None:
         self.now_s = now_s
+        if not self._sessions:
+            return  # the usual tick: nothing open, nothing to do
         for s in [s for s in self._sessions.values() if now_s - s.last_s > IDLE_CLOSE_S]:
             self._close(s)
             self._say(f"FTP: session {s.id} closed after {IDLE_CLOSE_S:g} s without a request", WARNING)

@@ -402,3 +402,16 @@ def test_a_bad_pack_is_refused_whole_and_says_why(tree, pack, why):
     assert r.opcode == F.NAK and r.data[:2] == bytes([F.FAIL_ERRNO, errno.EINVAL])
     assert params.items() == before
     assert any(why in text and "nothing set" in text for text, _ in c.said), c.said
+
+
+def test_an_unexpected_error_is_still_answered_with_fail(tree, monkeypatch):
+    c, *_ = tree
+
+    def broken(*args, **kwargs):
+        raise ValueError("disk gone")
+
+    monkeypatch.setattr(c.service, "_list", broken)
+    r = c.one(F.LIST_DIRECTORY, data=b"/")
+    assert nak(r) == F.FAIL and r.size == 1
+    assert any("disk gone" in text for text, _ in c.said)
+    assert c.one(F.CALC_FILE_CRC32, data=b"/etc/extras/hello.json").opcode == F.ACK  # and it serves on

@@ -176,3 +176,21 @@ def test_a_written_pack_takes_effect_and_a_bad_one_is_refused_whole(peer):
     assert params.items() == before
     refusals = [t for t in peer.vehicle.said if "param.pck refused" in t]
     assert refusals and "MIS_TAKEOFF_ALT" in refusals[-1], peer.vehicle.said
+
+
+def test_getparams_saves_the_values_and_defaults_files(peer):
+    """pymavlink's ``getparams`` (``mavftp.py getparams VALUES DEFAULTS``): param.pck with defaults, decoded and
+    written as two parameter files."""
+    values, defaults = peer.tmp / "values.param", peer.tmp / "defaults.param"
+    assert peer.run("getparams", str(values), str(defaults)).error_code == FtpError.Success
+    params = peer.vehicle.sil.params
+
+    def read(path):
+        rows = [line.split(",") for line in path.read_text().splitlines() if line and not line.startswith("#")]
+        return {name: float(value) for name, value, *_ in rows}
+
+    got, got_defaults = read(values), read(defaults)
+    assert set(got) == set(got_defaults) == set(params.names())
+    for p in params.table:
+        assert got[p.name] == pytest.approx(params[p.name], rel=1e-6), p.name
+        assert got_defaults[p.name] == pytest.approx(p.default, rel=1e-6), p.name

@@ -176,6 +176,11 @@ class FtpService:
                 self._last_reply = None
                 return
             out = self._reply(sender, seq, reply_session, ACK, opcode, data, reply_offset)
+        except (OSError, ValueError) as unexpected:  # what no branch above names: still an answer, Fail
+            e = FtpError(FAIL)
+            self._say(f"FTP: {opcode} failed: {unexpected}", WARNING)
+            data = _nak_data(e)
+            out = self._reply(sender, seq, req.session, NAK, opcode, data, offset)
         except FtpError as e:
             data = _nak_data(e)
             out = self._reply(sender, seq, req.session, NAK, opcode, data, offset)

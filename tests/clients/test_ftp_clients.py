@@ -178,11 +178,11 @@ def mavproxy(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ftp_mavproxy")
     port = free_udp_port()
     vehicle = FtpVehicle(tmp, f"udpout:127.0.0.1:{port}", log_size=40_000)
-    proxy = MavProxy(port, tmp)
+    proxy = MavProxy(port, tmp, modules="link,param,ftp,misc")  # with ftp loaded, as MAVProxy's startup uses it
     try:
-        assert proxy.expect(r"(?i)online system 1|Detected vehicle 1", 20.0), proxy.output()
-        proxy.send("module load ftp")
-        assert proxy.expect(r"(?i)loaded module ftp", 10.0), proxy.output()
+        # MAVProxy's startup: the parameters come by FTP (@PARAM/param.pck?withdefaults=1), every one of them.
+        found = proxy.expect(r"Received (\d+) parameters( \(ftp\))?", 30.0)
+        assert found and found.group(2) and int(found.group(1)) == len(vehicle.sil.params.table), proxy.output()
         yield proxy, vehicle, tmp
     finally:
         proxy.close()

@@ -94,7 +94,7 @@ class Monitor:
 class MavProxy:
     """MAVProxy as a subprocess: commands written to stdin, every output line queued by a reader thread."""
 
-    def __init__(self, port: int, tmp) -> None:
+    def __init__(self, port: int, tmp, modules: str = "link,wp,param,arm,mode,cmdlong,misc") -> None:
         # The script pip installed beside this interpreter (the venv's), not whatever PATH finds first: on a
         # machine with pyenv that is a bash shim, which python cannot run.
         beside = Path(sys.executable).parent / "mavproxy.py"
@@ -103,8 +103,7 @@ class MavProxy:
         env = dict(os.environ, PYTHONUNBUFFERED="1", TERM="dumb")
         env.pop("DISPLAY", None)  # headless: no wx console or map
         self.proc = subprocess.Popen(
-            [sys.executable, exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--default-modules",
-             "link,wp,param,arm,mode,cmdlong,misc"],
+            [sys.executable, exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--default-modules", modules],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
             cwd=tmp, env=env,
         )

@@ -82,6 +82,7 @@ def test_the_tree_lists_the_logs_the_metadata_and_param_pck(tree):
     assert listing(c, LOG + "/2026-12-21") == [b"F07_00_00.ulg\t5000"]
     assert listing(c, "@MAV_LOG/2026-12-21") == [b"F07_00_00.ulg\t5000"]  # PX4's alias
     assert listing(c, "/etc/extras") == [b"Fhello.json\t12"]
+    assert listing(c, "@PARAM") == [f"Fparam.pck\t{len(read_file(c, '@PARAM/param.pck'))}".encode()]
     # PX4's ListDirectoryWithTime (16): a UTC modification time after the size.
     r = c.one(F.LIST_DIRECTORY_WITH_TIME, data=(LOG + "/2026-12-21").encode())
     name, size, mtime = r.data.rstrip(b"\0")[1:].split(b"\t")

@@ -287,7 +287,7 @@ class FtpService:
                 if sub[0] == "file":
                     entries.append(entry(False, name, len(sub[1])))
                 elif sub[0] == "param":
-                    entries.append(entry(False, name))
+                    entries.append(entry(False, name, len(param_pack.encode(self.params))))
                 else:
                     entries.append(entry(True, name))
         elif kind == "real":

@@ -39,7 +39,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
-import shutil
 import struct
 import zlib
 from collections.abc import Callable, Mapping
@@ -486,7 +485,7 @@ class FtpService:
         if not src.exists():
             raise FtpError(FILE_NOT_FOUND)
         try:
-            shutil.move(src, dst) if src.parent != dst.parent else os.replace(src, dst)
+            os.replace(src, dst)  # both inside the scratch directory: one file system
         except OSError as e:
             raise _oserror(e) from None
 

@@ -16,7 +16,8 @@ def register(sub) -> None:
     sil.add_argument("--scenario", type=Path, help="fly this scenario file headless, then exit")
     sil.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     sil.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
-    sil.add_argument("--profile", choices=("mocap", "gps"), default="mocap", help="position sensor")
+    sil.add_argument("--profile", choices=("mocap", "gps"), default="gps",
+                     help="position sensor: gps (default, with baro and mag, as PX4 SITL) or mocap (the paper's)")
     sil.add_argument("--wind", type=vector3_arg, default=(0.0, 0.0, 0.0), help="steady wind N,E,D m/s")
     add_gcs_options(sil, "sil")
     sil.set_defaults(func=cmd_sil)

@@ -54,7 +54,8 @@ def test_headless_scenario_flies_lands_and_exits_0(tmp_path):
     # Took off at ~1 s (gyro calibration), climbed 1.5 m, landed at 1 m/s, disarmed 2 s after touching down.
     assert 4.0 < t < 15.0
     assert abs(north) < 0.3 and abs(east) < 0.3 and abs(down) < 0.05
-    assert "[    1.00s] takeoff 1.5" in r.stdout
+    # The default profile is GPS (as PX4 SITL): ready once the gyro is calibrated and the GPS and baro agree.
+    assert re.search(r"\[    1\.0\ds\] takeoff 1\.5", r.stdout), r.stdout
     # The scenario's parameter change persisted in the state directory.
     saved = (state / "params.params").read_text()
     assert "\tMPC_LAND_SPEED\t1.0\t9" in saved

@@ -8,6 +8,7 @@ from pathlib import Path
 from autopilot.cli.common import EXIT_OK, add_gcs_options, ground_station_urls, load_params, speed_arg, vector3_arg
 from autopilot.core.topics import T_STATUS
 from autopilot.runtime.assemble import assemble
+from autopilot.sim.sensors import DEFAULT_GRADE, SENSOR_GRADES
 
 
 def register(sub) -> None:
@@ -18,6 +19,10 @@ def register(sub) -> None:
     sil.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     sil.add_argument("--profile", choices=("mocap", "gps"), default="mocap", help="position sensor")
     sil.add_argument("--wind", type=vector3_arg, default=(0.0, 0.0, 0.0), help="steady wind N,E,D m/s")
+    sil.add_argument("--sensors", choices=sorted(SENSOR_GRADES), default=DEFAULT_GRADE,
+                     help="sensor grade: ideal, legacy (the default until 'calibrated' passes the experiments), "
+                          "datasheet (the chips as specified, uncalibrated), calibrated (datasheet after the "
+                          "product's own calibrations)")
     add_gcs_options(sil, "sil")
     sil.set_defaults(func=cmd_sil)
 
@@ -28,7 +33,7 @@ def cmd_sil(args) -> int:
 
     steps = scenario.load(args.scenario) if args.scenario else None
     params = load_params(args.state_dir, stderr=args.quiet)
-    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind)
+    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors)
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)
     # A status line every 5 s only when flying free: a scenario prints its own progress.

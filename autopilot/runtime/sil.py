@@ -21,7 +21,7 @@ from autopilot.runtime.loop import Loop
 from autopilot.sim.battery import LipoBattery
 from autopilot.sim.failures import SimFailures
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
-from autopilot.sim.sensors import SensorSuite
+from autopilot.sim.sensors import DEFAULT_GRADE, SensorSuite
 from autopilot.sim.world import build_world
 from autopilot.vehicle import Vehicle
 
@@ -90,13 +90,17 @@ class Sil(Loop):
         physics_hz: int = 1000,
         origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
         ideal_sensors: bool = False,
+        sensors: str = DEFAULT_GRADE,
     ) -> None:
+        """``sensors``: the sensor grade (``autopilot.sim.sensors.SENSOR_GRADES``: ideal, legacy, datasheet,
+        calibrated); ``ideal_sensors`` is the grade ideal."""
         params = params or Params()
         loop_hz = int(params["LOOP_HZ"])
         self.origin = origin
         self.clock = SimClock()
+        self.sensor_grade = "ideal" if ideal_sensors else sensors
         self.sim, self.suite = build_world(loop_hz, seed, position_profile, wind_ned_m_s, physics_hz, origin,
-                                           ideal_sensors)
+                                           sensors=self.sensor_grade)
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
         super().__init__(Vehicle(params, self.sensors, self.motors), params)

@@ -52,6 +52,10 @@ _STREAM_IMU = 1
 _STREAM_MAG = 2
 _STREAM_BARO = 3
 _STREAM_POSITION = 4
+# The datasheet grade's extra turn-on errors (cross-axis terms, temperature coefficients, soft iron): their own
+# streams, so that adding them changed none of the draws the older grades make.
+_STREAM_IMU_EXTRA = 5
+_STREAM_MAG_EXTRA = 6
 
 
 class _Normals:
@@ -110,6 +114,15 @@ class ImuConfig(NamedTuple):
     temperature_c: float = 25.0
     temperature_noise_c: float = 0.05
     quantize: bool = True  # round to the 16-bit output registers
+    # --- the datasheet grade's extra errors (zero here, so that the older grades fly bit for bit as before) ---
+    accel_bias_z_mg: float = 20.0  # turn-on bias sigma of the z axis (the datasheet's zero-g offset is wider on z)
+    gyro_cross_axis: float = 0.0  # cross-axis sensitivity sigma per off-diagonal term (datasheet: +-2 %)
+    accel_cross_axis: float = 0.0
+    gyro_tempco_dps_c: float = 0.0  # sigma of the bias' temperature coefficient, per axis
+    accel_tempco_mg_c: float = 0.0  # x and y
+    accel_tempco_z_mg_c: float = 0.0
+    warmup_c: float = 0.0  # the board warms by this much after power-on (the chip's own and the regulator's heat)...
+    warmup_tau_s: float = 300.0  # ...with this time constant: temperature_c + warmup_c * (1 - exp(-t / tau))
 
     def ideal(self) -> ImuConfig:
         """No noise, bias, scale error, DLPF or quantisation; the full-scale clip stays (it is the range)."""
@@ -125,6 +138,13 @@ class ImuConfig(NamedTuple):
             accel_scale_error=0.0,
             temperature_noise_c=0.0,
             quantize=False,
+            accel_bias_z_mg=0.0,
+            gyro_cross_axis=0.0,
+            accel_cross_axis=0.0,
+            gyro_tempco_dps_c=0.0,
+            accel_tempco_mg_c=0.0,
+            accel_tempco_z_mg_c=0.0,
+            warmup_c=0.0,
         )
 
 
@@ -132,7 +152,17 @@ MPU6050 = ImuConfig()
 # What is left after a good ground calibration (PX4/QGC six-side accelerometer calibration): 1.5 mg
 # (one sigma) of bias and a few tenths of a percent of scale. The gyro bias stays: the autopilot measures it at
 # every start-up (estimation/gyro_cal.py), as the MPU-6050's turn-on bias demands.
-MPU6050_CALIBRATED = MPU6050._replace(accel_bias_mg=1.5, accel_scale_error=0.003)
+# Kept as the SIL default ("legacy" grade) until the datasheet sensor, calibrated by the product's own calibrations,
+# passes the paper's experiments; it is an assumption, not what the product's calibrations were shown to leave.
+MPU6050_CALIBRATED = MPU6050._replace(accel_bias_mg=1.5, accel_bias_z_mg=1.5, accel_scale_error=0.003)
+# The MPU-6050 as its datasheet (PS-MPU-6000A-00 rev 3.4, tables 6.1 and 6.2) specifies it, each limit taken as two
+# sigma: gyro zero-rate output +-20 deg/s at 25 C and a further +-20 deg/s over -40..85 C (0.16 deg/s/C); accel
+# zero-g offset +-50 mg on x and y, +-80 mg on z, and +-35 / +-60 mg over 0..70 C (0.5 / 0.86 mg/C); sensitivity
+# +-3 %; cross-axis sensitivity +-2 %; noise densities as above. The board warms 12 C in the first minutes.
+MPU6050_DATASHEET = MPU6050._replace(
+    gyro_bias_dps=10.0, accel_bias_mg=25.0, accel_bias_z_mg=40.0, gyro_cross_axis=0.01, accel_cross_axis=0.01,
+    gyro_tempco_dps_c=0.08, accel_tempco_mg_c=0.25, accel_tempco_z_mg_c=0.43, warmup_c=12.0, warmup_tau_s=300.0,
+)
 
 
 def noise_bandwidth_hz(config: ImuConfig) -> float:
@@ -221,6 +251,19 @@ class ImuModel(_Periodic):
         self._abx, self._aby, self._abz = (_clamped(ab, v) for v in n[3:6])
         self._gsx, self._gsy, self._gsz = ((1.0 + _clamped(c.gyro_scale_error, v)) * kg for v in n[6:9])
         self._asx, self._asy, self._asz = ((1.0 + _clamped(c.accel_scale_error, v)) * ka for v in n[9:12])
+        if c.accel_bias_z_mg != c.accel_bias_mg:
+            self._abz = _clamped(c.accel_bias_z_mg * 1e-3 * GRAVITY_M_S2 * ka, n[5])
+        e = _Normals(self._seed, _STREAM_IMU_EXTRA, 1).draw(18)
+        # Cross-axis terms, as fractions of the other axes' input: (xy, xz, yx, yz, zx, zy).
+        self._gyro_cross = tuple(_clamped(c.gyro_cross_axis, v) for v in e[0:6])
+        self._accel_cross = tuple(_clamped(c.accel_cross_axis, v) for v in e[6:12])
+        self._cross = any(self._gyro_cross) or any(self._accel_cross)
+        # Bias change per degree C away from temperature_c, in output counts.
+        self._gyro_tempco = tuple(_clamped(math.radians(c.gyro_tempco_dps_c) * kg, v) for v in e[12:15])
+        amg = 1e-3 * GRAVITY_M_S2 * ka
+        self._accel_tempco = (_clamped(c.accel_tempco_mg_c * amg, e[15]), _clamped(c.accel_tempco_mg_c * amg, e[16]),
+                              _clamped(c.accel_tempco_z_mg_c * amg, e[17]))
+        self._thermal = c.warmup_c != 0.0 and (any(self._gyro_tempco) or any(self._accel_tempco))
         self._next_s = -math.inf
         self._primed = False
         self._walk_countdown = self._WALK_EVERY
@@ -233,7 +276,37 @@ class ImuModel(_Periodic):
 
     @property
     def accel_bias_m_s2(self) -> tuple[float, float, float]:
+        """The turn-on (and walking) accel bias at temperature_c; ``accel_bias_at`` adds the warming board's part."""
         return (self._abx / self._ka, self._aby / self._ka, self._abz / self._ka)
+
+    def board_temperature_c(self, t: float) -> float:
+        """The board's temperature ``t`` seconds after power-on (without the register's noise)."""
+        c = self.config
+        if c.warmup_c == 0.0:
+            return c.temperature_c
+        return c.temperature_c + c.warmup_c * (1.0 - math.exp(-max(t, 0.0) / c.warmup_tau_s))
+
+    def accel_bias_at(self, t: float) -> tuple[float, float, float]:
+        """The accel bias (m/s^2) at time ``t``: turn-on + walk + the temperature's part; for tests."""
+        dT = self.board_temperature_c(t) - self.config.temperature_c
+        ka = self._ka
+        kx, ky, kz = self._accel_tempco
+        return ((self._abx + kx * dT) / ka, (self._aby + ky * dT) / ka, (self._abz + kz * dT) / ka)
+
+    def gyro_bias_at(self, t: float) -> tuple[float, float, float]:
+        dT = self.board_temperature_c(t) - self.config.temperature_c
+        kg = self._kg
+        kx, ky, kz = self._gyro_tempco
+        return ((self._gbx + kx * dT) / kg, (self._gby + ky * dT) / kg, (self._gbz + kz * dT) / kg)
+
+    def accel_reading_at_rest(self, fx: float, fy: float, fz: float, t: float) -> tuple[float, float, float]:
+        """What the accelerometer reads on average (no noise, no quantisation) for a specific force (m/s^2) held
+        still at time ``t``: the truth the calibration tests compare against."""
+        ka = self._ka
+        cxy, cxz, cyx, cyz, czx, czy = self._accel_cross
+        bx, by, bz = self.accel_bias_at(t)
+        return ((fx + cxy * fy + cxz * fz) * self._asx / ka + bx, (fy + cyx * fx + cyz * fz) * self._asy / ka + by,
+                (fz + czx * fx + czy * fy) * self._asz / ka + bz)
 
     @property
     def scale_factors(self) -> tuple[float, float, float, float, float, float]:
@@ -250,12 +323,26 @@ class ImuModel(_Periodic):
         gw = self._gyro_white
         aw = self._accel_white
 
-        gx = truth.p_rad_s * self._gsx + self._gbx + gw * n[0]
-        gy = truth.q_rad_s * self._gsy + self._gby + gw * n[1]
-        gz = truth.r_rad_s * self._gsz + self._gbz + gw * n[2]
-        ax = truth.ax_m_s2 * self._asx + self._abx + aw * n[3]
-        ay = truth.ay_m_s2 * self._asy + self._aby + aw * n[4]
-        az = truth.az_m_s2 * self._asz + self._abz + aw * n[5]
+        p, q, r = truth.p_rad_s, truth.q_rad_s, truth.r_rad_s
+        fx, fy, fz = truth.ax_m_s2, truth.ay_m_s2, truth.az_m_s2
+        if self._cross:
+            cxy, cxz, cyx, cyz, czx, czy = self._gyro_cross
+            p, q, r = p + cxy * q + cxz * r, q + cyx * p + cyz * r, r + czx * p + czy * q
+            cxy, cxz, cyx, cyz, czx, czy = self._accel_cross
+            fx, fy, fz = fx + cxy * fy + cxz * fz, fy + cyx * fx + cyz * fz, fz + czx * fx + czy * fy
+        gbx, gby, gbz, abx, aby, abz = self._gbx, self._gby, self._gbz, self._abx, self._aby, self._abz
+        if self._thermal:
+            dT = self.board_temperature_c(t) - self.config.temperature_c
+            kx, ky, kz = self._gyro_tempco
+            gbx, gby, gbz = gbx + kx * dT, gby + ky * dT, gbz + kz * dT
+            kx, ky, kz = self._accel_tempco
+            abx, aby, abz = abx + kx * dT, aby + ky * dT, abz + kz * dT
+        gx = p * self._gsx + gbx + gw * n[0]
+        gy = q * self._gsy + gby + gw * n[1]
+        gz = r * self._gsz + gbz + gw * n[2]
+        ax = fx * self._asx + abx + aw * n[3]
+        ay = fy * self._asy + aby + aw * n[4]
+        az = fz * self._asz + abz + aw * n[5]
         gx = -32768.0 if gx < -32768.0 else (32767.0 if gx > 32767.0 else gx)
         gy = -32768.0 if gy < -32768.0 else (32767.0 if gy > 32767.0 else gy)
         gz = -32768.0 if gz < -32768.0 else (32767.0 if gz > 32767.0 else gz)
@@ -277,7 +364,7 @@ class ImuModel(_Periodic):
             self._primed = True
 
         c = self.config
-        temp = c.temperature_c + c.temperature_noise_c * n[6]
+        temp = (c.temperature_c if c.warmup_c == 0.0 else self.board_temperature_c(t)) + c.temperature_noise_c * n[6]
         if c.quantize:
             gx, gy, gz, ax, ay, az = round(gx), round(gy), round(gz), round(ax), round(ay), round(az)
             temp = round(temp * 340.0) / 340.0  # the temperature register: 340 LSB per deg C
@@ -314,19 +401,42 @@ class MagConfig(NamedTuple):
     field_d_ga: float = 0.43
     noise_ga: float = 0.003  # white noise sigma per axis (HMC5883L-class)
     hard_iron_ga: float = 0.02  # sigma of the constant body-frame offset, drawn per seed
+    soft_iron: float = 0.0  # sigma of each term of the symmetric soft-iron matrix's departure from identity
 
     def ideal(self) -> MagConfig:
-        return self._replace(noise_ga=0.0, hard_iron_ga=0.0)
+        return self._replace(noise_ga=0.0, hard_iron_ga=0.0, soft_iron=0.0)
+
+
+def earth_field_ned_ga(strength_ga: float, declination_deg: float,
+                       inclination_deg: float) -> tuple[float, float, float]:
+    """The earth's field in NED from its strength, declination (east of true north, positive) and inclination
+    (below the horizon, positive), as a world magnetic model gives them."""
+    d, i = math.radians(declination_deg), math.radians(inclination_deg)
+    h = strength_ga * math.cos(i)
+    return (h * math.cos(d), h * math.sin(d), strength_ga * math.sin(i))
+
+
+# The field at PX4's SITL origin (Zurich, 47.398 N 8.546 E, 488 m), WMM2025 for 2026: 0.482 gauss, declination
+# +3.3 deg, inclination 63.6 deg. The SIL flies at that origin; another origin needs its own figures.
+ORIGIN_DECLINATION_DEG = 3.3
+ORIGIN_INCLINATION_DEG = 63.6
+ORIGIN_FIELD_GA = 0.482
 
 
 MAG_ZURICH = MagConfig()
 # The SIL world: magnetic north is grid north (no declination to configure), hard iron calibrated out
 # down to a residual.
 MAG_SIL = MAG_ZURICH._replace(field_e_ga=0.0, hard_iron_ga=0.002)
+_FN, _FE, _FD = earth_field_ned_ga(ORIGIN_FIELD_GA, ORIGIN_DECLINATION_DEG, ORIGIN_INCLINATION_DEG)
+# An HMC5883L-class chip on a quadrotor, uncalibrated: the real field at the origin, the airframe's hard iron
+# (ESC and battery wiring, screws: 0.1 gauss sigma per axis, as big as a fifth of the field) and soft iron (3 %).
+MAG_DATASHEET = MAG_ZURICH._replace(field_n_ga=_FN, field_e_ga=_FE, field_d_ga=_FD, hard_iron_ga=0.1,
+                                    soft_iron=0.03)
 
 
 class MagModel(_Periodic):
-    """Magnetometer, body FRD, gauss: R(q)^T * field_ned + hard iron + white noise. No soft iron."""
+    """Magnetometer, body FRD, gauss: S * R(q)^T * field_ned + hard iron + white noise, S the symmetric soft-iron
+    matrix (identity unless ``soft_iron``)."""
 
     def __init__(self, config: MagConfig = MAG_ZURICH, seed: int = 0) -> None:
         self._seed = seed
@@ -341,7 +451,23 @@ class MagModel(_Periodic):
         self._normals = _Normals(self._seed, _STREAM_MAG, 3)
         h = self.config.hard_iron_ga
         self.hard_iron_ga = tuple(h * v for v in self._normals.draw(3))
+        si = self.config.soft_iron
+        e = _Normals(self._seed, _STREAM_MAG_EXTRA, 1).draw(6)
+        # Symmetric: (xx, yy, zz, xy, xz, yz).
+        self.soft_iron = (1.0 + _clamped(si, e[0]), 1.0 + _clamped(si, e[1]), 1.0 + _clamped(si, e[2]),
+                          _clamped(si, e[3]), _clamped(si, e[4]), _clamped(si, e[5]))
+        self._soft = si != 0.0
         self._next_s = -math.inf
+
+    def reading(self, qw: float, qx: float, qy: float, qz: float) -> tuple[float, float, float]:
+        """The noiseless reading in an attitude (body to NED): for tests and the calibration's checks."""
+        c = self.config
+        bx, by, bz = ned_to_body((qw, qx, qy, qz), c.field_n_ga, c.field_e_ga, c.field_d_ga)
+        if self._soft:
+            sxx, syy, szz, sxy, sxz, syz = self.soft_iron
+            bx, by, bz = sxx * bx + sxy * by + sxz * bz, sxy * bx + syy * by + syz * bz, sxz * bx + syz * by + szz * bz
+        hx, hy, hz = self.hard_iron_ga
+        return bx + hx, by + hy, bz + hz
 
     def sample(self, truth: VehicleTruth) -> MagSample | None:
         t = truth.timestamp_s
@@ -351,6 +477,9 @@ class MagModel(_Periodic):
         c = self.config
         fn, fe, fd = c.field_n_ga, c.field_e_ga, c.field_d_ga
         bx, by, bz = ned_to_body((truth.qw, truth.qx, truth.qy, truth.qz), fn, fe, fd)
+        if self._soft:
+            sxx, syy, szz, sxy, sxz, syz = self.soft_iron
+            bx, by, bz = sxx * bx + sxy * by + sxz * bz, sxy * bx + syy * by + syz * bz, sxz * bx + syz * by + szz * bz
         n = self._normals.row()
         s = c.noise_ga
         hx, hy, hz = self.hard_iron_ga
@@ -364,12 +493,22 @@ class BaroConfig(NamedTuple):
     rate_hz: float = 50.0
     noise_m: float = 0.2  # white noise, as altitude
     drift_m_rt_s: float = 0.01  # random-walk drift: ~0.1 m in 100 s, ~0.6 m in an hour
+    # The rotors' wash lowers the static pressure at the port: the baro reads this much high at hover thrust,
+    # in proportion to the thrust (the specific force along -z while airborne, as a fraction of g).
+    prop_wash_m: float = 0.0
+    # Close to the ground the wash's cushion raises the pressure: this much low at hover thrust when the
+    # vehicle sits just off the ground, fading as exp(-height / ground_effect_height_m).
+    ground_effect_m: float = 0.0
+    ground_effect_height_m: float = 0.5
 
     def ideal(self) -> BaroConfig:
-        return self._replace(noise_m=0.0, drift_m_rt_s=0.0)
+        return self._replace(noise_m=0.0, drift_m_rt_s=0.0, prop_wash_m=0.0, ground_effect_m=0.0)
 
 
 BARO = BaroConfig()
+# A BMP280-class sensor under the rotors: 0.3 m of prop-wash at hover, 0.4 m of ground effect at lift-off, and a
+# drift of 0.3 m in 15 minutes (the board warming).
+BARO_DATASHEET = BaroConfig(noise_m=0.2, drift_m_rt_s=0.01, prop_wash_m=0.3, ground_effect_m=0.4)
 
 
 class BaroModel(_Periodic):
@@ -401,7 +540,13 @@ class BaroModel(_Periodic):
         self._advance(t)
         n = self._normals.row()
         alt = self.origin_alt_m - truth.z_m
-        p = isa_pressure_pa(alt + self.drift_m + self.config.noise_m * n[0])
+        c = self.config
+        wrong = alt + self.drift_m + c.noise_m * n[0]
+        if (c.prop_wash_m or c.ground_effect_m) and not truth.on_ground:
+            thrust_g = max(0.0, -truth.az_m_s2 / GRAVITY_M_S2)  # ~1 in a hover
+            height = max(0.0, -truth.z_m)
+            wrong += thrust_g * (c.prop_wash_m - c.ground_effect_m * math.exp(-height / c.ground_effect_height_m))
+        p = isa_pressure_pa(wrong)
         self.drift_m += self._walk * n[1]
         temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
         return BaroSample(t, p, isa_altitude_m(p), temp_c)
@@ -548,6 +693,38 @@ class PositionModel(_Periodic):
         return PositionFix(
             truth.timestamp_s, x, y, z, vx, vy, vz, max(h_acc, _MIN_ACC_M), max(v_acc, _MIN_ACC_M), sats
         )
+
+
+# --- grades -------------------------------------------------------------------------------------------
+
+
+class SensorGrade(NamedTuple):
+    imu: ImuConfig
+    mag: MagConfig
+    baro: BaroConfig
+    ideal: bool = False  # every error off, the position sensor's too
+    calibrate: bool = False  # the runtime runs the product's own calibrations before handing the vehicle over
+
+
+# ``legacy`` is the SIL's sensor before issue 11 (1.5 mg of accel bias "left after a six-side calibration", mag
+# "calibrated", no declination): an assumption the product's calibrations never produced. It stays the default
+# until ``calibrated`` passes the paper's experiments. ``datasheet``: the chips as specified, nothing calibrated but
+# the gyro at start-up (as the flight stack always does). ``calibrated``: the same chips after the product's own
+# calibrations (accelerometer six sides, level horizon), run in the simulator before the flight.
+SENSOR_GRADES: dict[str, SensorGrade] = {
+    "ideal": SensorGrade(MPU6050_CALIBRATED, MAG_SIL, BARO, ideal=True),
+    "legacy": SensorGrade(MPU6050_CALIBRATED, MAG_SIL, BARO),
+    "datasheet": SensorGrade(MPU6050_DATASHEET, MAG_DATASHEET, BARO_DATASHEET),
+    "calibrated": SensorGrade(MPU6050_DATASHEET, MAG_DATASHEET, BARO_DATASHEET, calibrate=True),
+}
+DEFAULT_GRADE = "legacy"
+
+
+def sensor_grade(name: str) -> SensorGrade:
+    try:
+        return SENSOR_GRADES[name]
+    except KeyError:
+        raise ValueError(f"sensor grade must be one of {sorted(SENSOR_GRADES)}, got {name!r}") from None
 
 
 # --- the suite ----------------------------------------------------------------------------------------

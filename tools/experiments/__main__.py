@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from autopilot.sim.sensors import DEFAULT_GRADE, SENSOR_GRADES
 from tools.experiments import paper
 from tools.experiments.report import ResultRow, TimePanel, TrackPanel, plot_experiment, write_results
 
@@ -54,19 +55,20 @@ def _row(flight: paper.Flight, with_targets: bool) -> ResultRow:
     return row
 
 
-def run(out: Path, seed: int = 0, quiet: bool = False) -> list[ResultRow]:
+def run(out: Path, seed: int = 0, quiet: bool = False, sensors: str = DEFAULT_GRADE,
+        variants: int = 3) -> list[ResultRow]:
     out.mkdir(parents=True, exist_ok=True)
     say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
     rows: list[ResultRow] = []
     extra: dict[str, list[dict]] = {}
-    variants = [("mocap, no wind", "mocap", (0.0, 0.0, 0.0), ""),
+    all_variants = [("mocap, no wind", "mocap", (0.0, 0.0, 0.0), ""),
                 ("gps, no wind", "gps", (0.0, 0.0, 0.0), "_gps"),
                 ("mocap, 3 m/s wind", "mocap", WIND_NED, "_wind")]
-    for label, profile, wind, suffix in variants:
+    for label, profile, wind, suffix in all_variants[:variants]:
         table = []
         for name, fly in paper.EXPERIMENTS.items():
             start = time.perf_counter()
-            flight = fly(seed=seed, profile=profile, wind=wind)
+            flight = fly(seed=seed, profile=profile, wind=wind, sensors=sensors)
             _plot(flight, out / f"{name}{suffix}.png", label)
             row = _row(flight, with_targets=not suffix)
             say(f"{label:18} {name:18} error {row.steady_state_error:.3f} {row.unit}"
@@ -95,8 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.experiments", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="directory for the plots and results")
     parser.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    parser.add_argument("--sensors", choices=sorted(SENSOR_GRADES), default=DEFAULT_GRADE,
+                        help=f"sensor grade (default {DEFAULT_GRADE})")
+    parser.add_argument("--only", choices=("mocap", "all"), default="all",
+                        help="mocap: the default table alone (no GPS and wind variants)")
     args = parser.parse_args(argv)
-    rows = run(args.out, args.seed)
+    rows = run(args.out, args.seed, sensors=args.sensors, variants=1 if args.only == "mocap" else 3)
     failed = [r.experiment for r in rows if not r.passed]
     if failed:
         print(f"experiments: above the 'must' threshold: {', '.join(failed)}", file=sys.stderr)

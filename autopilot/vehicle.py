@@ -30,6 +30,7 @@ from autopilot.core.messages import (
     Announcement,
     AttitudeEstimate,
     AttitudeSetpoint,
+    CalibrationEvent,
     EstimatorStatus,
     FlightMode,
     LocalPosition,
@@ -49,6 +50,7 @@ from autopilot.core.topics import (
     T_ATTITUDE_SP,
     T_BARO,
     T_BATTERY,
+    T_CALIBRATION,
     T_ESTIMATOR_STATUS,
     T_IMU,
     T_LOCAL_POSITION,
@@ -67,6 +69,7 @@ from autopilot.core.topics import (
     Readings,
     SensorSource,
 )
+from autopilot.estimation.accel_cal import LevelCalibration, SixSideCalibration
 from autopilot.estimation.gyro_cal import GyroCalibration
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
@@ -101,6 +104,14 @@ class Vehicle:
         self.position_control = PositionController(*self._position_gains())
         self.altitude_control = AltitudeController(*self._altitude_gains())
         self.mixer = Mixer(params["THR_MDL_FAC"])
+        # The accelerometer's calibration (CAL_ACC0_*) and the board's offsets (SENS_BOARD_X/Y_OFF), applied to
+        # every IMU sample before anything reads it; a ground calibration asked for, while it runs.
+        self._accel_offsets = (0.0, 0.0, 0.0)
+        self._accel_scales = (1.0, 1.0, 1.0)
+        self._board: tuple[float, ...] | None = None  # sensor -> body rotation, row-major; None: none
+        self._load_sensor_calibration()
+        self.ground_cal: SixSideCalibration | LevelCalibration | None = None
+        self._ground_cal_sensor = ""
         params.subscribe(self._on_param)
 
         self.tick = 0
@@ -174,7 +185,21 @@ class Vehicle:
         return dict(acc_noise=p["EST_ACC_NOISE"], acc_bias_noise=p["EST_ACC_BIAS_NS"], pos_noise=p["EST_POS_NOISE"],
                     baro_noise=p["EST_BARO_NOISE"], pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]))
 
+    def _load_sensor_calibration(self) -> None:
+        p = self.p
+        self._accel_offsets = (p["CAL_ACC0_XOFF"], p["CAL_ACC0_YOFF"], p["CAL_ACC0_ZOFF"])
+        self._accel_scales = (p["CAL_ACC0_XSCALE"], p["CAL_ACC0_YSCALE"], p["CAL_ACC0_ZSCALE"])
+        roll, pitch = p["SENS_BOARD_X_OFF"] * DEG, p["SENS_BOARD_Y_OFF"] * DEG
+        if roll == 0.0 and pitch == 0.0:
+            self._board = None  # no rotation: the samples go through untouched (bit for bit)
+        else:
+            # v_body = Ry(pitch) Rx(roll) v_sensor: the board sits rolled and pitched by these on the airframe.
+            cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+            self._board = (cp, sp * sr, sp * cr, 0.0, cr, -sr, -sp, cp * sr, cp * cr)
+
     def _on_param(self, name: str, value: float) -> None:
+        if name.startswith(("CAL_ACC0_", "SENS_BOARD_")):
+            self._load_sensor_calibration()
         self.rate_control.set_gains(*self._rate_gains())
         self.attitude_control.set_gains(*self._attitude_gains())
         self.position_control.set_gains(*self._position_gains())
@@ -239,12 +264,13 @@ class Vehicle:
                 self._status = status
                 bus.publish(T_STATUS, status)
         cal, f = self.gyro_cal, self.attitude_filter
-        key = (cal.done, cal.restarts, cal.bias, cal.refusal, f.initialised)
+        key = (cal.done, cal.restarts, cal.bias, cal.refusal, f.initialised, self.ground_cal is not None)
         if key != self._estimator_key:
             self._estimator_key = key
             bx, by, bz = cal.bias
             self._estimator = estimator = EstimatorStatus(t, cal.done, cal.restarts, bx, by, bz, f.initialised,
-                                                          self._attitude_reason())
+                                                          self._attitude_reason(),
+                                                          self._ground_cal_sensor if self.ground_cal else "")
             bus.publish(T_ESTIMATOR_STATUS, estimator)
         mission = c.modes[FlightMode.MISSION]
         runner = mission.runner  # type: ignore[attr-defined]
@@ -283,11 +309,23 @@ class Vehicle:
                 # 20 deg/s): the vehicle is still, or the calibration starts over, so the filter holds on the
                 # accelerometer (and the mag) alone and the attitude is right when arming becomes possible.
                 gx = gy = gz = 0.0
+            # The accelerometer's calibration first (PX4's corrected = (raw - offset) * scale), then the board's
+            # offsets on both sensors: everything below sees the airframe's axes.
+            (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
+            ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
+            if self.ground_cal is not None:
+                self._ground_calibration_step(imu, ax, ay, az)
+            board = self._board
+            if board is not None:
+                r00, r01, r02, r10, r11, r12, r20, r21, r22 = board
+                ax, ay, az = (r00 * ax + r01 * ay + r02 * az, r10 * ax + r11 * ay + r12 * az,
+                              r20 * ax + r21 * ay + r22 * az)
+                gx, gy, gz = (r00 * gx + r01 * gy + r02 * gz, r10 * gx + r11 * gy + r12 * gz,
+                              r20 * gx + r21 * gy + r22 * gz)
             mag = r.mag
             if mag is not None:
                 self.bus.publish(T_MAG, mag)
             f = self.attitude_filter
-            ax, ay, az = imu.accel_x, imu.accel_y, imu.accel_z
             lp = self.local_position
             if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
@@ -298,9 +336,8 @@ class Vehicle:
             if f.initialised:
                 self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
                 self.bus.publish(T_ATTITUDE, att)
-                self.position_estimator.predict(
-                    imu.timestamp_s, imu.accel_x, imu.accel_y, imu.accel_z, (att.qw, att.qx, att.qy, att.qz), dt
-                )
+                fx, fy, fz = self._body_accel(imu)
+                self.position_estimator.predict(imu.timestamp_s, fx, fy, fz, (att.qw, att.qx, att.qy, att.qz), dt)
         elif r.mag is not None:
             self.bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
         est = self.position_estimator
@@ -314,16 +351,87 @@ class Vehicle:
         self.bus.publish(T_LOCAL_POSITION, lp)
         return dt
 
+    def _body_accel(self, imu) -> tuple[float, float, float]:
+        """The sample's specific force, calibrated and in the airframe's axes (what the estimators read)."""
+        (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
+        ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
+        board = self._board
+        if board is None:
+            return ax, ay, az
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = board
+        return r00 * ax + r01 * ay + r02 * az, r10 * ax + r11 * ay + r12 * az, r20 * ax + r21 * ay + r22 * az
+
+    # --- ground calibrations (accelerometer six sides, level horizon), asked through the commands ---
+    def start_ground_calibration(self, sensor: str) -> Result:
+        if self.commander.armed:
+            return Result(False, "Calibration denied: vehicle is armed", temporary=True)
+        if self.ground_cal is not None or not self.gyro_cal.done:
+            return Result(False, "calibration already running", temporary=True)
+        self.ground_cal = SixSideCalibration() if sensor == "accel" else LevelCalibration()
+        self._ground_cal_sensor = sensor
+        self._publish_cal_events(self.ground_cal.start())
+        self._publish_state()
+        return OK
+
+    def cancel_ground_calibration(self) -> Result:
+        if self.ground_cal is not None:
+            self._end_ground_calibration([("cancelled", "", (), -1, "")])
+        return OK
+
+    def _ground_calibration_step(self, imu, ax: float, ay: float, az: float) -> None:
+        cal = self.ground_cal
+        if self.commander.armed:
+            self._end_ground_calibration([("failed", "", (), -1, "vehicle armed")])
+            return
+        if isinstance(cal, SixSideCalibration):
+            # The raw sample: the fit replaces the present calibration, it does not correct it.
+            events = cal.update(imu.timestamp_s, imu.accel_x, imu.accel_y, imu.accel_z)
+        else:
+            events = cal.update(imu.timestamp_s, ax, ay, az)
+        if not cal.finished:
+            self._publish_cal_events(events)
+            return
+        if cal.result is not None:
+            try:
+                if isinstance(cal, SixSideCalibration):
+                    offsets, scales = cal.result
+                    self.p.set_many({**{f"CAL_ACC0_{a}OFF": o for a, o in zip("XYZ", offsets, strict=True)},
+                                     **{f"CAL_ACC0_{a}SCALE": k for a, k in zip("XYZ", scales, strict=True)}})
+                else:
+                    roll, pitch = cal.result
+                    self.p.set_many({"SENS_BOARD_X_OFF": math.degrees(roll), "SENS_BOARD_Y_OFF": math.degrees(pitch)})
+            except ValueError as e:  # a result out of the parameters' ranges: nothing is stored
+                events = [ev for ev in events if ev[0] != "done"] + [("failed", "", (), -1, str(e))]
+        self._end_ground_calibration(events)
+
+    def _end_ground_calibration(self, events) -> None:
+        self.ground_cal = None
+        self._publish_cal_events(events)
+        # The vehicle was turned over: the attitude forms again from the accelerometer, as at start-up, and the
+        # position filter starts afresh from the next fix.
+        self.attitude_filter.reset()
+        self.position_estimator.reset()
+        self.attitude = None
+        self._publish_state()
+
+    def _publish_cal_events(self, events) -> None:
+        t = self._time_s()
+        for kind, side, sides, progress, detail in events:
+            self.bus.publish(T_CALIBRATION, CalibrationEvent(t, self._ground_cal_sensor, kind, side, sides, progress,
+                                                             detail))
+
     def health(self) -> Health:
         """What the estimators say of themselves; the commander asks when it checks before arming."""
         now_s = self._last_tick_s
         imu_ok = math.isfinite(self._last_imu_arrival_s) and now_s - self._last_imu_arrival_s < 0.1
-        attitude_ok = self.gyro_cal.done and self.attitude_filter.initialised
+        attitude_ok = self.gyro_cal.done and self.attitude_filter.initialised and self.ground_cal is None
         return Health(attitude_ok, imu_ok, "no samples" if not imu_ok else self._attitude_reason())
 
     def _attitude_reason(self) -> str:
         """Why the attitude is not usable yet, "" when it is."""
         cal = self.gyro_cal
+        if self.ground_cal is not None:
+            return f"{self._ground_cal_sensor} calibrating"
         if cal.done and self.attitude_filter.initialised:
             return ""
         if not cal.done and cal.refusal:
@@ -485,3 +593,13 @@ class Commands:
             self._vehicle.gyro_cal.restore(previous)  # as PX4 keeps its old offsets
         self._vehicle._publish_state()
         return OK
+
+    # --- the ground calibrations' ---
+    def start_accel_calibration(self) -> Result:
+        return self._vehicle.start_ground_calibration("accel")
+
+    def start_level_calibration(self) -> Result:
+        return self._vehicle.start_ground_calibration("level")
+
+    def cancel_calibration(self) -> Result:
+        return self._vehicle.cancel_ground_calibration()

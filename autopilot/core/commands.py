@@ -96,3 +96,17 @@ class VehicleCommands(Protocol):
         """End the calibration started last without its result: the one before it is put back (if there
         was none, the start-up calibration goes on collecting)."""
         ...
+
+    def start_accel_calibration(self) -> Result:
+        """PX4's six-side accelerometer calibration: the vehicle asks (``CalibrationEvent`` on T_CALIBRATION) to be
+        held still on each side in turn; at the end CAL_ACC0_* hold the offsets and scales, applied from then on.
+        Refused while armed or while another calibration runs."""
+        ...
+
+    def start_level_calibration(self) -> Result:
+        """Level horizon: held level and still, the measured tilt becomes SENS_BOARD_X_OFF / Y_OFF."""
+        ...
+
+    def cancel_calibration(self) -> Result:
+        """End the running accel or level calibration without a result (the parameters keep their values)."""
+        ...

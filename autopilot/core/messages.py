@@ -274,10 +274,29 @@ class EstimatorStatus(NamedTuple):
     gyro_bias_z_rad_s: float
     attitude_initialised: bool  # the attitude filter has converged from its start
     reason: str  # why the attitude is not usable yet, "" when it is (the pre-arm check's words)
+    ground_calibration: str = ""  # the ground calibration running ("accel", "level"), "" when none
 
     @property
     def attitude_ok(self) -> bool:
         return self.gyro_calibrated and self.attitude_initialised
+
+
+class CalibrationEvent(NamedTuple):
+    """One step of a ground calibration the vehicle runs on request (accelerometer six sides, level horizon), as
+    it happens: the MAVLink edge says each in PX4's "[cal]" words, a simulated handler turns the airframe on it.
+
+    ``kind``: started, pending (``sides`` still to do), still (rest detected), motion, detected (``side``),
+    already (``side`` was done), measuring (``side``), side_done (``side``, ``detail`` the side's mean), progress
+    (``progress`` 0..100), done, failed (``detail`` why), cancelled. Sides are PX4's names: back (tail down),
+    front (nose down), left, right, up (upside down), down (right side up)."""
+
+    timestamp_s: float
+    sensor: str  # "accel" or "level"
+    kind: str
+    side: str = ""
+    sides: tuple[str, ...] = ()
+    progress: int = -1
+    detail: str = ""
 
 
 class MissionProgress(NamedTuple):

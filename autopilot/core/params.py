@@ -53,6 +53,13 @@ TABLE: tuple[Param, ...] = (
     _p("ATT_MAG_DECL", R, 0.0, -180.0, 180.0, "deg", "Magnetic declination, east positive (PX4 EKF2_MAG_DECL)"),
     _p("CAL_GYRO_TIME", R, 1.0, 0.0, 10.0, "s", "Gyro-bias calibration at start-up (vehicle must be still)"),
     _p("CAL_GYRO_MAXDEV", R, 0.05, 0.001, 1.0, "rad/s", "Gyro spread above which start-up calibration refuses"),
+    # Accelerometer calibration (PX4's): corrected = (raw - offset) * scale, per axis, before anything else reads it.
+    *(_p(f"CAL_ACC0_{a}OFF", R, 0.0, -20.0, 20.0, "m/s^2", f"Accelerometer {a.lower()} offset (six-side calibration)")
+      for a in "XYZ"),
+    *(_p(f"CAL_ACC0_{a}SCALE", R, 1.0, 0.5, 1.5, "", f"Accelerometer {a.lower()} scale (six-side calibration)")
+      for a in "XYZ"),
+    _p("SENS_BOARD_X_OFF", R, 0.0, -45.0, 45.0, "deg", "Board roll offset on the airframe (level horizon calibration)"),
+    _p("SENS_BOARD_Y_OFF", R, 0.0, -45.0, 45.0, "deg", "Board pitch offset on the airframe (level calibration)"),
     _p("EST_ACC_NOISE", R, 0.35, 0.01, 10.0, "m/s^2/rtHz", "Accelerometer noise density fed to the position filter"),
     _p("EST_ACC_BIAS_NS", R, 0.01, 0.0, 1.0, "m/s^3/rtHz", "Accelerometer bias random walk in the position filter"),
     _p("EST_POS_NOISE", R, 0.0, 0.0, 100.0, "m", "Position-fix noise; 0: use the fix's own accuracy"),

@@ -30,6 +30,7 @@ T_TRUTH = "sim_truth"  # VehicleTruth: the simulator's ground truth (SIL, HIL), 
 T_BATTERY = "battery_status"  # BatteryState, published by whoever has a battery (the simulated LiPo in SIL, HIL)
 T_ANNOUNCEMENT = "announcement"  # Announcement: every line for the operator, whoever said it
 T_ESTIMATOR_STATUS = "estimator_status"  # EstimatorStatus: gyro calibration, attitude filter
+T_CALIBRATION = "calibration_event"  # CalibrationEvent: each step of an accel or level calibration as it happens
 T_MISSION_PROGRESS = "mission_progress"  # MissionProgress: current item, count, finished
 T_MISSION_ITEM_REACHED = "mission_item_reached"  # MissionItemReached: one per item reached
 # The mission the mission mode flies, as set: an ``autopilot.navigation.mission.Mission`` (immutable, its items

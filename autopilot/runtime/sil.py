@@ -16,12 +16,13 @@ from autopilot.core.commands import Result
 from autopilot.core.failures import OK, T_FAILURE, FailureInjected, describe
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcement, MotorOutputs, VehicleTruth
 from autopilot.core.params import Params
-from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_TRUTH, Readings
+from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_CALIBRATION, T_TRUTH, Readings
 from autopilot.runtime.loop import Loop
 from autopilot.sim.battery import LipoBattery
 from autopilot.sim.failures import SimFailures
+from autopilot.sim.handling import Handling
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
-from autopilot.sim.sensors import DEFAULT_GRADE, SensorSuite
+from autopilot.sim.sensors import DEFAULT_GRADE, SensorSuite, sensor_grade
 from autopilot.sim.world import build_world
 from autopilot.vehicle import Vehicle
 
@@ -29,13 +30,15 @@ from autopilot.vehicle import Vehicle
 class SimSensors:
     """The vehicle's sensor source in SIL: the sensor models read the simulator's current state."""
 
-    def __init__(self, sim: JSBSimQuad, suite: SensorSuite) -> None:
+    def __init__(self, sim: JSBSimQuad, suite: SensorSuite, handling: Handling | None = None) -> None:
         self.sim = sim
         self.suite = suite
+        self.handling = handling  # the hands that may hold the airframe on a side (ground calibrations)
         self.truth: VehicleTruth = sim.truth()
 
     def read(self, now_s: float) -> Readings:
-        return Readings(*self.suite.sample(self.truth))
+        truth = self.truth if self.handling is None else self.handling.apply(self.truth)
+        return Readings(*self.suite.sample(truth))
 
 
 class SimMotors:
@@ -104,10 +107,14 @@ class Sil(Loop):
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
         super().__init__(Vehicle(params, self.sensors, self.motors), params)
+        # The person who turns the airframe for the ground calibrations (MAVLink MAV_CMD_USER_1, scenarios, tests).
+        self.handling = self.sensors.handling = Handling(self.bus, seed)
         self.battery = LipoBattery()  # drained by the motor commands; published for the MAVLink server
         # Failures of the simulated world, injected on request (MAV_CMD_INJECT_FAILURE, scenarios, tests).
         self.faults = SimFailures(self.suite, seed, origin)
         self.failures = SilFailures(self, self.faults)
+        if sensor_grade(self.sensor_grade).calibrate:
+            self.calibration_report = calibrate_on_the_ground(self)
 
     @property
     def now_s(self) -> float:
@@ -127,7 +134,8 @@ class Sil(Loop):
         self.battery.update(now_s, motors, self.dt_s)
         self.bus.publish(T_BATTERY, faults.battery.apply(self.battery.state()))
         self.sensors.truth = truth = self.sim.step(motors, self.dt_s)
-        self.bus.publish(T_TRUTH, truth)
+        handling = self.handling
+        self.bus.publish(T_TRUTH, truth if not handling.held else handling.apply(truth))
         self.clock.advance(self.dt_s)
 
     def run_paced(
@@ -150,3 +158,39 @@ class Sil(Loop):
                 for poll in self.idle:
                     poll(self.now_s)
                 sleep(min(ahead, self.IDLE_POLL_S) if self.idle else ahead)
+
+
+def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
+    """The product's own ground calibrations, as a person does them before a first flight: the accelerometer on
+    its six sides, then the level horizon, asked through the command interface with the simulated hands turning
+    the airframe (``Sil.handling`` in auto). Returns what was stored; raises if a calibration fails. The clock
+    runs on (a minute or so): the flight that follows starts later, with a warmer board, as a real one would."""
+    from autopilot.core.params import BY_NAME
+
+    events: list = []
+    unsubscribe = sil.bus.subscribe(T_CALIBRATION, events.append)
+    hands = sil.handling
+    try:
+        hands.set_auto(True)
+        c = sil.vehicle.commander
+        if not sil.run_until(lambda: c.prearm_check().ok, timeout_s=30.0):
+            raise RuntimeError(f"ground calibration: the vehicle never became ready ({c.prearm_check().reason})")
+        for name, start in (("accel", sil.commands.start_accel_calibration),
+                            ("level", sil.commands.start_level_calibration)):
+            result = start()
+            if not result.ok:
+                raise RuntimeError(f"{name} calibration refused: {result.reason}")
+            if not sil.run_until(lambda: events and events[-1].kind in ("done", "failed", "cancelled"), timeout_s):
+                raise RuntimeError(f"{name} calibration did not end in {timeout_s} s")
+            if events[-1].kind != "done":
+                raise RuntimeError(f"{name} calibration {events[-1].kind}: {events[-1].detail}")
+            events.clear()
+            # Back on its legs, and a second's rest, before the next one (the level horizon needs it level).
+            sil.run_until(lambda: not hands.held, timeout_s=10.0)
+            sil.run_for(1.0)
+        sil.run_until(lambda: c.prearm_check().ok, timeout_s=30.0)
+    finally:
+        hands.set_auto(False)
+        unsubscribe()
+    names = [n for n in BY_NAME if n.startswith(("CAL_ACC0_", "SENS_BOARD_"))]
+    return {n: sil.params[n] for n in names}

@@ -45,11 +45,14 @@ class Heartbeat:
         state = self.state
         status = state.status
         mode = state.mode
+        estimator = state.estimator
+        # CALIBRATING while the gyro calibration or a ground calibration (accel, level) runs, as PX4's.
+        calibrating = not estimator.gyro_calibrated or bool(estimator.ground_calibration)
         return mavlink.MAVLink_heartbeat_message(
             identity.MAV_TYPE,
             identity.MAV_AUTOPILOT,
             identity.base_mode(mode, status.armed, status.rates_only),
             identity.TO_PX4[mode].custom_mode,
-            identity.system_status(status.armed, not state.estimator.gyro_calibrated, state.attitude is not None),
+            identity.system_status(status.armed, calibrating, state.attitude is not None),
             3,  # MAVLink version
         )

@@ -286,7 +286,7 @@ class CalibrationEvent(NamedTuple):
     it happens: the MAVLink edge says each in PX4's "[cal]" words, a simulated handler turns the airframe on it.
 
     ``kind``: started, pending (``sides`` still to do), still (rest detected), motion, detected (``side``),
-    already (``side`` was done), measuring (``side``), side_done (``side``, ``detail`` the side's mean), progress
+    already (``side`` was done), measuring (``side``), measured (``side``, ``detail`` its mean), side_done, progress
     (``progress`` 0..100), done, failed (``detail`` why), cancelled. Sides are PX4's names: back (tail down),
     front (nose down), left, right, up (upside down), down (right side up)."""
 

@@ -185,8 +185,10 @@ class SixSideCalibration:
             return [_event("measuring", side=side)]
         mean = (self._mean[0], self._mean[1], self._mean[2])
         self.means[side] = mean
-        events = [_event("side_done", side=side, detail=f"[{mean[0]:.3f} {mean[1]:.3f} {mean[2]:.3f}]"),
-                  _event("progress", progress=min(100, 17 * len(self.means)))]
+        # PX4's order: the side's mean, the progress (17 a side; PX4's 102 at the end is held to 100 here, a
+        # percentage), then "side done".
+        events = [_event("measured", side=side, detail=f"[{mean[0]:.3f} {mean[1]:.3f} {mean[2]:.3f}]"),
+                  _event("progress", progress=min(100, 17 * len(self.means))), _event("side_done", side=side)]
         if len(self.means) == len(SIDES):
             self.finished = True
             self.result = fit_six_sides(self.means)

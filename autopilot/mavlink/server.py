@@ -25,6 +25,7 @@ from autopilot.core.bus import Bus
 from autopilot.core.commands import VehicleCommands
 from autopilot.core.failures import FailureInjector
 from autopilot.core.frames import GeoOrigin
+from autopilot.core.handling import AirframeHandler
 from autopilot.core.messages import SEVERITY_INFO, Announcement
 from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.flightlog.logger import FlightLogger
@@ -33,6 +34,7 @@ from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.services.calibration import GyroCalibrationService
 from autopilot.mavlink.services.commands import CommandService
 from autopilot.mavlink.services.ground_truth import GroundTruth
+from autopilot.mavlink.services.handling import HandlingService
 from autopilot.mavlink.services.heartbeat import Heartbeat
 from autopilot.mavlink.services.logs import LogService
 from autopilot.mavlink.services.mission import MissionService
@@ -66,6 +68,7 @@ class MavlinkServer:
         state_dir: str | Path | None = None,
         flight_log: FlightLogger | None = None,
         failures: FailureInjector | None = None,
+        handling: AirframeHandler | None = None,
     ) -> None:
         """``bus`` and ``commands`` are the vehicle's seams; ``params`` its parameter table. ``origin`` (lat deg,
         lon deg, alt m) is where local NED (0, 0, 0) is on the globe. ``transport`` (anything with ``receive()``,
@@ -74,7 +77,8 @@ class MavlinkServer:
         the log protocol lists and downloads, and gets every packet both ways in its .tlog; None: no logs.
         ``state_dir`` also keeps the MAVLink signing key (``signing.py``); a URL's ``?signing=`` marks its link.
         ``failures`` is the simulated world MAV_CMD_INJECT_FAILURE breaks (SIL's ``Sil.failures``); None: the command
-        is UNSUPPORTED, as on a vehicle without a simulator."""
+        is UNSUPPORTED, as on a vehicle without a simulator. ``handling`` is the simulated world's hands that turn the
+        airframe for the ground calibrations (SIL's ``Sil.handling``, MAV_CMD_USER_1); None: UNSUPPORTED."""
         self.bus = bus
         self.vehicle_commands = commands
         self.state = state = VehicleState(bus)
@@ -100,6 +104,8 @@ class MavlinkServer:
         self.commands.handlers.update(self.mission.command_handlers())
         self.calibration = ep.add(GyroCalibrationService(state, commands, params, say))
         self.commands.handlers.update(self.calibration.command_handlers())
+        self.handling = HandlingService(handling)
+        self.commands.handlers.update(self.handling.command_handlers())
         self.setpoints = ep.add(SetpointService(state, commands, self.origin, say))
         self.modes = ep.add(StandardModes(state, ep.send))
         self.version = AutopilotVersion(ep.handled, ep.system_id)
@@ -158,7 +164,7 @@ class MavlinkServer:
 
     def close(self) -> None:
         """Close the links and stop listening to the bus (the flight log is the runtime's to close)."""
-        for part in (self.sensors, self.sensor_telemetry, self.statustext, self.mission):
+        for part in (self.sensors, self.sensor_telemetry, self.statustext, self.mission, self.calibration):
             part.close()
         self.signing.close()  # the latest signing timestamp, so the next start carries on after it
         self.transport.close()

@@ -55,7 +55,8 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
 
         server = MavlinkServer(loop.bus, loop.commands, loop.params, origin, urls, unix_time_s=unix_time_s,
                                state_dir=state_dir, flight_log=flight_log,
-                               failures=getattr(loop, "failures", None))  # SIL's simulated world; HIL: none yet
+                               failures=getattr(loop, "failures", None),  # SIL's simulated world; HIL: none yet
+                               handling=getattr(loop, "handling", None))
         loop.services.append(server.poll)
         loop.idle.append(server.poll)
     reporter = None

@@ -111,7 +111,8 @@ def make_rig(battery: bool = False, **sil_kwargs) -> Rig:
     echoed: list[tuple[float, str]] = []  # every announcement, as the console hears them
     sil.bus.subscribe(T_ANNOUNCEMENT, lambda a: echoed.append((a.timestamp_s, a.text)))
     server = MavlinkServer(sil.bus if battery else NoBattery(sil.bus), sil.commands, sil.params, sil.origin,
-                           transport=transport, unix_time_s=lambda: UNIX_TIME_S, raise_errors=True)
+                           transport=transport, unix_time_s=lambda: UNIX_TIME_S, raise_errors=True,
+                           handling=sil.handling)
     sil.services.append(server.poll)
     return Rig(sil=sil, server=server, transport=transport, gcs=BytesGcs(), echoed=echoed)
 

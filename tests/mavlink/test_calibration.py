@@ -174,8 +174,7 @@ def test_a_moving_vehicle_fails_the_calibration_and_keeps_the_previous_one(rig):
     ((0, 1, 0, 0, 0, 0, 0), "Magnetometer"),
     ((0, 0, 1, 0, 0, 0, 0), "Barometer"),
     ((0, 0, 0, 1, 0, 0, 0), "RC"),
-    ((0, 0, 0, 0, 1, 0, 0), "Accelerometer"),
-    ((0, 0, 0, 0, 2, 0, 0), "Level horizon"),
+    ((0, 0, 0, 0, 4, 0, 0), "Quick accelerometer"),  # six sides (1) and level (2): test_accel_calibration.py
     ((0, 0, 0, 0, 0, 1, 0), "Airspeed"),
     ((0, 0, 0, 0, 0, 0, 1), "ESC"),
     ((3, 0, 0, 0, 0, 0, 0), "Temperature"),

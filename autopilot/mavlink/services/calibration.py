@@ -1,5 +1,6 @@
-"""MAV_CMD_PREFLIGHT_CALIBRATION for the gyroscope, answered as PX4's commander answers it, so that
-QGroundControl's sensor page and MAVSDK's calibration plugin (``calibrate_gyro()``) can run one.
+"""MAV_CMD_PREFLIGHT_CALIBRATION for the gyroscope, the accelerometer (six sides) and the level horizon, answered as
+PX4's commander answers it, so that QGroundControl's sensor page and MAVSDK's calibration plugin
+(``calibrate_gyro()``, ``calibrate_accelerometer()``, ``calibrate_level_horizon()``) can run them.
 
 PX4's protocol: the command is ACKed at once, then the calibration reports in STATUSTEXT lines that both
 clients read by their text alone (PX4's calibration_messages.h; MAVSDK and QGroundControl ignore the
@@ -27,8 +28,24 @@ set" (MAVSDK sends NaN for the ones it leaves out). param1 = 1 starts (ACCEPTED)
 STATUSTEXT; a second start while one runs: TEMPORARILY_REJECTED (PX4's commander while its calibration
 worker is busy), said in the worker's words. Every other calibration is UNSUPPORTED
 with a STATUSTEXT naming it, and nothing changes: magnetometer (param2 1), barometer (param3 1), RC
-(param4 1, trim 2), accelerometer (param5 1, quick 4), level horizon (param5 2), airspeed (param6 1 or
-2), ESC (param7 1), temperature (param1, 5 or 7 = 3).
+(param4 1, trim 2), quick accelerometer (param5 4), airspeed (param6 1 or 2), ESC (param7 1), temperature
+(param1, 5 or 7 = 3).
+
+The accelerometer (param5 1) and the level horizon (param5 2) are run by the vehicle itself
+(``VehicleCommands.start_accel_calibration`` / ``start_level_calibration``, the work in
+estimation/accel_cal.py); each step it takes comes on the bus (``CalibrationEvent``) and is said here in PX4's
+words (``ground_text``)::
+
+    [cal] calibration started: 2 accel
+    [cal] pending: back front left right up down     [cal] hold vehicle still on a pending side
+    [cal] detected rest position, hold still...       [cal] detected motion, hold still...
+    [cal] <side> orientation detected                 [cal] Hold still, measuring <side> side
+    [cal] <side> side result: [x y z]                 [cal] progress <17 a side>
+    [cal] <side> side done, rotate to a different side
+    [cal] <side> side already completed               [cal] calibration done: accel
+    [cal] calibration started: 2 level  ...  [cal] progress <n>  ...  [cal] calibration done: level
+
+Refused as the gyro's (armed, busy); the all-zero cancel ends them too ("[cal] calibration cancelled").
 
 No clock of its own: the state machine moves only in ``tick(now_s)`` (the loop's time); the command
 handler only decides the answer, so the ACK goes out before the first "[cal]" line, as PX4 sends them.
@@ -42,6 +59,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core.commands import VehicleCommands
+from autopilot.core.topics import T_CALIBRATION
 from autopilot.mavlink.services.commands import Answer, Command
 from autopilot.mavlink.services.statustext import CRITICAL, INFO
 from autopilot.mavlink.state import VehicleState
@@ -69,8 +87,50 @@ _IDLE, _STARTING, _RUNNING = "idle", "starting", "running"
 _OTHERS = (
     (0, (3,), "Temperature"), (4, (3,), "Temperature"), (6, (3,), "Temperature"),
     (1, (1,), "Magnetometer"), (2, (1,), "Barometer"), (3, (1, 2), "RC"),
-    (4, (1, 4), "Accelerometer"), (4, (2,), "Level horizon"), (5, (1, 2), "Airspeed"), (6, (1,), "ESC"),
+    (4, (4,), "Quick accelerometer"), (5, (1, 2), "Airspeed"), (6, (1,), "ESC"),
 )
+# The ground calibrations the vehicle runs itself (param5): 1 accelerometer six sides, 2 level horizon.
+_GROUND = {1: "accel", 2: "level"}
+
+
+def ground_text(event) -> list[tuple[str, int]]:
+    """PX4's "[cal]" lines (and severities) for one step of a ground calibration (``CalibrationEvent``), as
+    PX4's calibration_routines.cpp and accelerometer_calibration.cpp word them."""
+    line = _ground_line(event)
+    if event.kind == "pending":
+        return [line, ("[cal] hold vehicle still on a pending side", INFO)]
+    return [] if line is None else [line]
+
+
+def _ground_line(event) -> tuple[str, int] | None:
+    k, side = event.kind, event.side
+    if k == "started":
+        return f"[cal] calibration started: 2 {event.sensor}", INFO
+    if k == "pending":
+        return "[cal] pending: " + " ".join(event.sides), INFO
+    if k == "measured":
+        return f"[cal] {side} side result: {event.detail}", INFO
+    if k == "still":
+        return "[cal] detected rest position, hold still...", INFO
+    if k == "motion":
+        return "[cal] detected motion, hold still...", INFO
+    if k == "detected":
+        return f"[cal] {side} orientation detected", INFO
+    if k == "already":
+        return f"[cal] {side} side already completed", INFO
+    if k == "measuring":
+        return f"[cal] Hold still, measuring {side} side", INFO
+    if k == "side_done":
+        return f"[cal] {side} side done, rotate to a different side", INFO
+    if k == "progress":
+        return PROGRESS.format(event.progress), INFO
+    if k == "done":
+        return f"[cal] calibration done: {event.sensor}", INFO
+    if k == "failed":
+        return FAILED.format(event.detail), CRITICAL
+    if k == "cancelled":
+        return CANCELLED, CRITICAL
+    return None
 
 
 def _flag(value: float) -> int | None:
@@ -97,10 +157,15 @@ class GyroCalibrationService:
         self._tries = 0
         self._retry_said_s = -math.inf
         self._progress = 0
+        self._ground_events: list = []  # the vehicle's ground-calibration steps, said at the next tick
+        self._unsubscribe = state.bus.subscribe(T_CALIBRATION, self._ground_events.append)
 
     @property
     def running(self) -> bool:
-        return self._phase is not _IDLE
+        return self._phase is not _IDLE or bool(self.state.estimator.ground_calibration)
+
+    def close(self) -> None:
+        self._unsubscribe()
 
     def command_handlers(self) -> dict[int, Callable[[Command], Answer]]:
         return {M.MAV_CMD_PREFLIGHT_CALIBRATION: self.preflight_calibration}
@@ -115,6 +180,9 @@ class GyroCalibrationService:
             i = flags.index(None)
             return Answer(M.MAV_RESULT_DENIED, f"PREFLIGHT_CALIBRATION: param{i + 1} must be a number")
         cancel = not any(flags)
+        ground = _GROUND.get(flags[4]) if flags[0] == 0 and not any(flags[1:4]) and not any(flags[5:]) else None
+        if ground is not None:
+            return self._start_ground(ground)
         if flags[0] != 1 and not cancel:
             name = next((n for i, values, n in _OTHERS if flags[i] in values), None)
             if name is None:
@@ -124,7 +192,9 @@ class GyroCalibrationService:
             return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED, "Calibration denied: vehicle is armed")
         if cancel:
             # Nothing running: PX4 accepts it without a word (it ends an RC calibration, had one run).
-            self._cancel = self.running
+            self._cancel = self._phase is not _IDLE
+            if self.state.estimator.ground_calibration:
+                self.commands.cancel_calibration()  # its "[cal] calibration cancelled" comes as its last step
             return Answer(M.MAV_RESULT_ACCEPTED)
         if self.running:
             return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED,
@@ -133,8 +203,27 @@ class GyroCalibrationService:
         self._cancel = False
         return Answer(M.MAV_RESULT_ACCEPTED)
 
+    def _start_ground(self, sensor: str) -> Answer:
+        """Accelerometer or level horizon: the vehicle runs it (``VehicleCommands``); its steps come on the bus."""
+        if self.state.armed:
+            return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED, "Calibration denied: vehicle is armed")
+        if self.running:
+            return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED,
+                          f"command denied during calibration: {M.MAV_CMD_PREFLIGHT_CALIBRATION}")
+        result = (self.commands.start_accel_calibration() if sensor == "accel"
+                  else self.commands.start_level_calibration())
+        if not result.ok:
+            return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED if result.temporary else M.MAV_RESULT_DENIED,
+                          result.reason)
+        return Answer(M.MAV_RESULT_ACCEPTED)
+
     # --- the state machine ---
     def tick(self, now_s: float) -> None:
+        if self._ground_events:
+            events, self._ground_events[:] = list(self._ground_events), []
+            for event in events:
+                for text, severity in ground_text(event):
+                    self._say(text, severity)
         if self._phase is _IDLE:
             return
         if self._phase is _STARTING:

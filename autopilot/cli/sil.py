@@ -23,6 +23,9 @@ def register(sub) -> None:
                      help="sensor grade: ideal, legacy (the default until 'calibrated' passes the experiments), "
                           "datasheet (the chips as specified, uncalibrated), calibrated (datasheet after the "
                           "product's own calibrations)")
+    sil.add_argument("--hands", choices=("off", "auto"), default="off",
+                     help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
+                          "six sides, level), so a ground station's calibration runs unattended (default off)")
     add_gcs_options(sil, "sil")
     sil.set_defaults(func=cmd_sil)
 
@@ -34,6 +37,7 @@ def cmd_sil(args) -> int:
     steps = scenario.load(args.scenario) if args.scenario else None
     params = load_params(args.state_dir, stderr=args.quiet)
     sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors)
+    sil.handling.set_auto(args.hands == "auto")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)
     # A status line every 5 s only when flying free: a scenario prints its own progress.

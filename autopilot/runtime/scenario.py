@@ -14,6 +14,9 @@ z = -2.5), angles in degrees, times in seconds of simulated time::
     sleep 5
     land | rtl | disarm [force]
     param MPC_XY_CRUISE 1.5
+    calibrate accel          # or level: the ground calibration, to its end (at most 180 s; the default)
+    hands auto               # the simulator's hands (SIL): auto (follow the calibration prompts), off,
+                             # side back|front|left|right|up|down, place ROLL PITCH, release
 
 Conditions for ``wait``: ``mode NAME``, ``landed``, ``airborne``, ``disarmed``, ``armed``, ``mission_done``,
 ``prearm`` (the pre-arm checks pass). A refused command or a wait that times out stops the run with
@@ -32,7 +35,7 @@ from typing import NamedTuple
 
 from autopilot.core.messages import NAN, FlightMode, ManualControl, MissionProgress, VehicleStatus
 from autopilot.core.params import ParamError
-from autopilot.core.topics import T_MANUAL, T_MISSION_PROGRESS, T_STATUS
+from autopilot.core.topics import T_CALIBRATION, T_MANUAL, T_MISSION_PROGRESS, T_STATUS
 from autopilot.navigation.mission import Command, Mission, MissionItem
 
 
@@ -48,7 +51,8 @@ class Step(NamedTuple):
 
 DEFAULT_WAIT_S = 30.0
 VERBS = {"arm", "disarm", "takeoff", "land", "rtl", "goto", "mission", "mode", "althold", "sticks", "sleep",
-         "wait", "param"}
+         "wait", "param", "calibrate", "hands"}
+CALIBRATE_S = 180.0
 CONDITIONS = {"mode", "landed", "airborne", "disarmed", "armed", "mission_done", "prearm"}
 
 
@@ -153,6 +157,24 @@ def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], 
                 loop.params.set(a[0], a[1])
             except ParamError as e:
                 fail(step, str(e))
+        elif step.verb == "calibrate":
+            _calibrate(loop, step, a, fail, check)
+        elif step.verb == "hands":
+            hands = getattr(loop, "handling", None)
+            if hands is None:
+                fail(step, "no simulated world to handle the airframe (SIL only)")
+            what, rest = (a[0], a[1:]) if a else ("", ())
+            if what in ("auto", "off") and not rest:
+                check(step, hands.set_auto(what == "auto"))
+            elif what == "release" and not rest:
+                check(step, hands.release())
+            elif what == "side" and len(rest) == 1:
+                check(step, hands.place_side(rest[0]))
+            elif what == "place":
+                roll, pitch = _floats(step, name, rest, 2)
+                check(step, hands.place(roll, pitch))
+            else:
+                fail(step, "hands auto | off | release | side NAME | place ROLL PITCH")
         elif step.verb == "wait":
             cond, rest = a[0], a[1:]
             if cond == "mode":
@@ -166,6 +188,25 @@ def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], 
             if not loop.run_until(predicate, timeout):
                 s = _status(bus)
                 fail(step, f"not true after {timeout:g} s (mode {s.mode}, armed {s.armed}, landed {s.landed})")
+
+
+def _calibrate(loop, step: Step, a, fail, check) -> None:
+    if not a or a[0] not in ("accel", "level") or len(a) > 2:
+        fail(step, "calibrate accel | level [timeout]")
+    timeout = float(a[1]) if len(a) == 2 else CALIBRATE_S
+    events: list = []
+    unsubscribe = loop.bus.subscribe(T_CALIBRATION, events.append)
+    try:
+        c = loop.commands
+        check(step, c.start_accel_calibration() if a[0] == "accel" else c.start_level_calibration())
+        ended = lambda: bool(events) and events[-1].kind in ("done", "failed", "cancelled")  # noqa: E731
+        if not loop.run_until(ended, timeout):
+            c.cancel_calibration()
+            fail(step, f"not done after {timeout:g} s (last: {events[-1].kind if events else 'nothing'})")
+        if events[-1].kind != "done":
+            fail(step, f"{events[-1].kind}: {events[-1].detail}")
+    finally:
+        unsubscribe()
 
 
 def _status(bus) -> VehicleStatus:

@@ -286,9 +286,11 @@ class ImuModel(_Periodic):
             return c.temperature_c
         return c.temperature_c + c.warmup_c * (1.0 - math.exp(-max(t, 0.0) / c.warmup_tau_s))
 
-    def accel_bias_at(self, t: float) -> tuple[float, float, float]:
-        """The accel bias (m/s^2) at time ``t``: turn-on + walk + the temperature's part; for tests."""
-        dT = self.board_temperature_c(t) - self.config.temperature_c
+    def accel_bias_at(self, t: float, temperature_c: float | None = None) -> tuple[float, float, float]:
+        """The accel bias (m/s^2) at time ``t`` (or at a board temperature): turn-on + walk + the temperature's
+        part; for tests."""
+        temp = self.board_temperature_c(t) if temperature_c is None else temperature_c
+        dT = temp - self.config.temperature_c
         ka = self._ka
         kx, ky, kz = self._accel_tempco
         return ((self._abx + kx * dT) / ka, (self._aby + ky * dT) / ka, (self._abz + kz * dT) / ka)
@@ -299,12 +301,13 @@ class ImuModel(_Periodic):
         kx, ky, kz = self._gyro_tempco
         return ((self._gbx + kx * dT) / kg, (self._gby + ky * dT) / kg, (self._gbz + kz * dT) / kg)
 
-    def accel_reading_at_rest(self, fx: float, fy: float, fz: float, t: float) -> tuple[float, float, float]:
+    def accel_reading_at_rest(self, fx: float, fy: float, fz: float, t: float,
+                              temperature_c: float | None = None) -> tuple[float, float, float]:
         """What the accelerometer reads on average (no noise, no quantisation) for a specific force (m/s^2) held
-        still at time ``t``: the truth the calibration tests compare against."""
+        still at time ``t`` (or at a board temperature): the truth the calibration tests compare against."""
         ka = self._ka
         cxy, cxz, cyx, cyz, czx, czy = self._accel_cross
-        bx, by, bz = self.accel_bias_at(t)
+        bx, by, bz = self.accel_bias_at(t, temperature_c)
         return ((fx + cxy * fy + cxz * fz) * self._asx / ka + bx, (fy + cyx * fx + cyz * fz) * self._asy / ka + by,
                 (fz + czx * fx + czy * fy) * self._asz / ka + bz)
 

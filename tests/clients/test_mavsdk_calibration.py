@@ -1,0 +1,107 @@
+"""MAVSDK's calibration plugin against the SIL in a subprocess with the datasheet MPU-6050, unattended: the
+simulator's hands follow the vehicle's prompts (``autopilot sil --hands auto``), as a person would follow
+QGroundControl's. ``calibrate_accelerometer()`` then ``calibrate_level_horizon()``: PREFLIGHT_CALIBRATION param5 1
+and 2, PX4's "[cal]" STATUSTEXTs, which MAVSDK turns into progress, instructions and success; the stored CAL_ACC0_*
+leave under 2 mg of zero-g offset per axis, measured against the sensor model's own turn-on errors (the same seed
+draws the same chip) at the board temperature the vehicle reports."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+
+import pytest
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.calibration import CalibrationAsync, CalibrationResult
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+from autopilot.core.frames import GRAVITY_M_S2
+from autopilot.sim.sensors import MPU6050_DATASHEET, ImuModel
+from tests.processes import free_udp_port, stop
+
+SPEED = 3.0  # times real time: the six sides take about a minute of simulated time
+MG = 1e-3 * GRAVITY_M_S2
+
+
+@pytest.fixture(scope="module")
+def sil(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("mavsdk_cal")
+    port = free_udp_port()
+    log = open(tmp / "sil.log", "w")  # noqa: SIM115 (closed below)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
+         "--speed", str(SPEED), "--sensors", "datasheet", "--hands", "auto", "--state-dir", str(tmp),
+         "--duration", "400", "--mavlink", f"udpout:127.0.0.1:{port}"],
+        stdout=log, stderr=subprocess.STDOUT,
+    )
+    loop = asyncio.new_event_loop()
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+
+    def run(coro, timeout_s):
+        return loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
+
+    try:
+        run(sdk.add_any_connection(f"udpin://127.0.0.1:{port}"), 5.0)
+        system = run(sdk.first_autopilot(timeout_s=10.0), 15.0)
+        assert system is not None, "no autopilot heard"
+        yield run, system, tmp
+    finally:
+        sdk.destroy()
+        loop.close()
+        stop(proc)
+        log.close()
+
+
+def test_accelerometer_then_level_horizon_unattended(sil):
+    run, system, tmp = sil
+    calibration, param, telemetry = CalibrationAsync(system), ParamAsync(system), TelemetryAsync(system)
+
+    async def ready():
+        while not (await telemetry.health()).is_armable:
+            await asyncio.sleep(0.2)
+
+    run(ready(), 30.0)
+
+    async def steps(generator):
+        return [(result, data) async for result, data in generator]
+
+    accel = run(steps(calibration.calibrate_accelerometer()), 120.0)
+    assert accel[-1][0] == CalibrationResult.SUCCESS, accel[-3:]
+    assert all(result == CalibrationResult.NEXT for result, _ in accel[:-1])
+    progress = [d.progress for _, d in accel[:-1] if d.has_progress]
+    assert progress == sorted(progress) and progress[-1] == pytest.approx(1.0)
+    assert len(set(progress)) >= 6  # a step a side
+    instructions = [d.status_text for _, d in accel[:-1] if d.has_status_text]
+    assert instructions, "MAVSDK passed on none of PX4's prompts"
+
+    async def temperature():
+        await telemetry.set_rate_imu(20.0)  # HIGHRES_IMU is not streamed until asked for
+        async for imu in telemetry.subscribe_imu():
+            return imu.temperature_degc
+
+    board_c = run(temperature(), 10.0)
+    cal = {n: run(param.get_param_float(f"CAL_ACC0_{n}"), 5.0)
+           for n in ("XOFF", "YOFF", "ZOFF", "XSCALE", "YSCALE", "ZSCALE")}
+    chip = ImuModel(MPU6050_DATASHEET._replace(rate_hz=250.0), seed=0)  # the SIL's: seed 0, the loop's rate
+    residual = []
+    for i, a in enumerate("XYZ"):
+        f = [0.0, 0.0, 0.0]
+        f[i] = GRAVITY_M_S2
+        plus = chip.accel_reading_at_rest(*f, 0.0, temperature_c=board_c)[i]
+        f[i] = -GRAVITY_M_S2
+        minus = chip.accel_reading_at_rest(*f, 0.0, temperature_c=board_c)[i]
+        residual.append(0.5 * (plus + minus - 2.0 * cal[f"{a}OFF"]) * cal[f"{a}SCALE"] / MG)
+    before = [b / MG for b in chip.accel_bias_at(0.0, temperature_c=board_c)]
+    assert max(abs(b) for b in before) > 20.0  # what the flight stack would have flown with
+    assert max(abs(r) for r in residual) < 2.0, residual
+
+    level = run(steps(calibration.calibrate_level_horizon()), 60.0)
+    assert level[-1][0] == CalibrationResult.SUCCESS, level[-3:]
+    board = [run(param.get_param_float(n), 5.0) for n in ("SENS_BOARD_X_OFF", "SENS_BOARD_Y_OFF")]
+    assert 0.01 < max(abs(b) for b in board) < 3.0, board
+    # Stored in the state directory, for the next boot.
+    text = (tmp / "params.params").read_text()
+    assert "CAL_ACC0_ZOFF" in text and "SENS_BOARD_X_OFF" in text
+    run(ready(), 30.0)  # armable again once it is back on its legs

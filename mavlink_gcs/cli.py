@@ -227,6 +227,18 @@ def _same(a, b, param_type) -> bool:
     return same_value(a, b, param_type)
 
 
+# --- calibrations ---------------------------------------------------------------------------------------------
+
+def cmd_calibrate(args) -> int:
+    from mavlink_gcs.calibration import calibrate
+
+    with open_vehicle(args) as v:
+        lines = calibrate(v, args.sensor, turn=args.turn, timeout_s=args.wait,
+                          on_line=(lambda line: None) if args.json else (lambda line: print(line, flush=True)))
+    emit(args, {"sensor": args.sensor, "lines": lines}, f"{args.sensor} calibration done")
+    return EXIT_OK
+
+
 # --- modes, arming, simple flight -------------------------------------------------------------------------
 
 def cmd_mode(args) -> int:
@@ -501,6 +513,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("load", cmd_params_load, "set the parameters of a .params file (only those that differ)", psub)
     p.add_argument("file")
     p.add_argument("--skip-unknown", action="store_true", help="skip names the vehicle does not have")
+
+    p = add("calibrate", cmd_calibrate, "a ground calibration as QGroundControl's sensor page runs it on a PX4: "
+                                        "gyro, accel (six sides), level (horizon); prints PX4's [cal] lines")
+    p.add_argument("sensor", choices=("gyro", "accel", "level"))
+    p.add_argument("--turn", action="store_true",
+                   help="simulated vehicle: turn it onto each side the vehicle asks for (MAV_CMD_USER_1)")
+    p.add_argument("--wait", type=positive_number, default=180.0, metavar="S",
+                   help="longest calibration (default 180 s)")
 
     p = add("mode", cmd_mode, "switch flight mode by name (Hold, Position, Mission, Return, ...); "
                               "without a name, print the current one")

@@ -79,7 +79,7 @@ def start_sil(tmp_path):
     """``start_sil(speed)`` -> Sil with ``url`` (for the CLI), ``monitor`` (a connected Vehicle), ``tmp``."""
     started: list[tuple[subprocess.Popen, object, object]] = []
 
-    def start(speed: str = "max", profile: str = "mocap") -> Sil:
+    def start(speed: str = "max", profile: str = "mocap", *extra: str) -> Sil:
         cli_port, monitor_port = free_ports(2)
         state = tmp_path / f"state{len(started)}"
         log_path = tmp_path / f"sil{len(started)}.log"
@@ -87,7 +87,7 @@ def start_sil(tmp_path):
         proc = subprocess.Popen(
             [sys.executable, "-m", "autopilot", "sil", "--speed", speed, "--profile", profile,
              "--state-dir", str(state), "--duration", "3000",
-             "--mavlink", f"udpout:127.0.0.1:{cli_port}", "--mavlink", f"udpout:127.0.0.1:{monitor_port}"],
+             "--mavlink", f"udpout:127.0.0.1:{cli_port}", "--mavlink", f"udpout:127.0.0.1:{monitor_port}", *extra],
             stdout=log, stderr=subprocess.STDOUT)
         started.append((proc, log, None))
         # A generous first wait: JSBSim's start-up on a loaded CI machine; answers after that come at once.

@@ -73,6 +73,7 @@ from autopilot.estimation.accel_cal import LevelCalibration, SixSideCalibration
 from autopilot.estimation.gyro_cal import GyroCalibration
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
+from autopilot.estimation.mag_cal import MagCalibration, heading_check
 from autopilot.estimation.position import PositionEstimator
 from autopilot.navigation.mission import Mission
 
@@ -109,8 +110,11 @@ class Vehicle:
         self._accel_offsets = (0.0, 0.0, 0.0)
         self._accel_scales = (1.0, 1.0, 1.0)
         self._board: tuple[float, ...] | None = None  # sensor -> body rotation, row-major; None: none
+        self._mag_offsets = (0.0, 0.0, 0.0)
+        self._mag_soft: tuple[float, ...] | None = None  # W row-major; None: identity (the sample untouched)
         self._load_sensor_calibration()
         self.ground_cal: SixSideCalibration | LevelCalibration | None = None
+        self._declination_deg = NAN
         self._ground_cal_sensor = ""
         params.subscribe(self._on_param)
 
@@ -189,6 +193,11 @@ class Vehicle:
         p = self.p
         self._accel_offsets = (p["CAL_ACC0_XOFF"], p["CAL_ACC0_YOFF"], p["CAL_ACC0_ZOFF"])
         self._accel_scales = (p["CAL_ACC0_XSCALE"], p["CAL_ACC0_YSCALE"], p["CAL_ACC0_ZSCALE"])
+        self._mag_offsets = (p["CAL_MAG0_XOFF"], p["CAL_MAG0_YOFF"], p["CAL_MAG0_ZOFF"])
+        xx, yy, zz = p["CAL_MAG0_XSCALE"], p["CAL_MAG0_YSCALE"], p["CAL_MAG0_ZSCALE"]
+        xy, xz, yz = p["CAL_MAG0_XODIAG"], p["CAL_MAG0_YODIAG"], p["CAL_MAG0_ZODIAG"]
+        soft = (xx, xy, xz, xy, yy, yz, xz, yz, zz)
+        self._mag_soft = None if soft == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0) else soft
         roll, pitch = p["SENS_BOARD_X_OFF"] * DEG, p["SENS_BOARD_Y_OFF"] * DEG
         if roll == 0.0 and pitch == 0.0:
             self._board = None  # no rotation: the samples go through untouched (bit for bit)
@@ -198,7 +207,7 @@ class Vehicle:
             self._board = (cp, sp * sr, sp * cr, 0.0, cr, -sr, -sp, cp * sr, cp * cr)
 
     def _on_param(self, name: str, value: float) -> None:
-        if name.startswith(("CAL_ACC0_", "SENS_BOARD_")):
+        if name.startswith(("CAL_ACC0_", "CAL_MAG0_", "SENS_BOARD_")):
             self._load_sensor_calibration()
         self.rate_control.set_gains(*self._rate_gains())
         self.attitude_control.set_gains(*self._attitude_gains())
@@ -314,7 +323,7 @@ class Vehicle:
             (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
             ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
             if self.ground_cal is not None:
-                self._ground_calibration_step(imu, ax, ay, az)
+                self._ground_calibration_step(imu, ax, ay, az, (gx, gy, gz), r.mag)
             board = self._board
             if board is not None:
                 r00, r01, r02, r10, r11, r12, r20, r21, r22 = board
@@ -325,6 +334,7 @@ class Vehicle:
             mag = r.mag
             if mag is not None:
                 self.bus.publish(T_MAG, mag)
+                mag = self._calibrated_mag(mag)
             f = self.attitude_filter
             lp = self.local_position
             if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
@@ -351,6 +361,21 @@ class Vehicle:
         self.bus.publish(T_LOCAL_POSITION, lp)
         return dt
 
+    def _calibrated_mag(self, mag):
+        """The magnetometer's calibration (PX4's W (raw - offset)) and the board's offsets (an on-board chip)."""
+        ox, oy, oz = self._mag_offsets
+        x, y, z = mag.x_ga - ox, mag.y_ga - oy, mag.z_ga - oz
+        w = self._mag_soft
+        if w is not None:
+            x, y, z = w[0] * x + w[1] * y + w[2] * z, w[3] * x + w[4] * y + w[5] * z, w[6] * x + w[7] * y + w[8] * z
+        board = self._board
+        if board is not None:
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = board
+            x, y, z = r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
+        if (x, y, z) == (mag.x_ga, mag.y_ga, mag.z_ga):
+            return mag
+        return mag._replace(x_ga=x, y_ga=y, z_ga=z)
+
     def _body_accel(self, imu) -> tuple[float, float, float]:
         """The sample's specific force, calibrated and in the airframe's axes (what the estimators read)."""
         (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
@@ -362,12 +387,14 @@ class Vehicle:
         return r00 * ax + r01 * ay + r02 * az, r10 * ax + r11 * ay + r12 * az, r20 * ax + r21 * ay + r22 * az
 
     # --- ground calibrations (accelerometer six sides, level horizon), asked through the commands ---
-    def start_ground_calibration(self, sensor: str) -> Result:
+    def start_ground_calibration(self, sensor: str, declination_deg: float = NAN) -> Result:
         if self.commander.armed:
             return Result(False, "Calibration denied: vehicle is armed", temporary=True)
         if self.ground_cal is not None or not self.gyro_cal.done:
             return Result(False, "calibration already running", temporary=True)
-        self.ground_cal = SixSideCalibration() if sensor == "accel" else LevelCalibration()
+        kinds = {"accel": SixSideCalibration, "level": LevelCalibration, "mag": MagCalibration}
+        self.ground_cal = kinds[sensor]()
+        self._declination_deg = declination_deg
         self._ground_cal_sensor = sensor
         self._publish_cal_events(self.ground_cal.start())
         self._publish_state()
@@ -378,12 +405,16 @@ class Vehicle:
             self._end_ground_calibration([("cancelled", "", (), -1, "")])
         return OK
 
-    def _ground_calibration_step(self, imu, ax: float, ay: float, az: float) -> None:
+    def _ground_calibration_step(self, imu, ax: float, ay: float, az: float, gyro, mag) -> None:
         cal = self.ground_cal
         if self.commander.armed:
             self._end_ground_calibration([("failed", "", (), -1, "vehicle armed")])
             return
-        if isinstance(cal, SixSideCalibration):
+        if isinstance(cal, MagCalibration):
+            # The raw magnetometer (the fit replaces its calibration), the calibrated accelerometer for the sides.
+            events = cal.update(imu.timestamp_s, ax, ay, az, gyro,
+                                None if mag is None else (mag.x_ga, mag.y_ga, mag.z_ga))
+        elif isinstance(cal, SixSideCalibration):
             # The raw sample: the fit replaces the present calibration, it does not correct it.
             events = cal.update(imu.timestamp_s, imu.accel_x, imu.accel_y, imu.accel_z)
         else:
@@ -393,7 +424,17 @@ class Vehicle:
             return
         if cal.result is not None:
             try:
-                if isinstance(cal, SixSideCalibration):
+                if isinstance(cal, MagCalibration):
+                    offsets, w = cal.result
+                    if not heading_check(offsets, w):
+                        raise ValueError(f"mag calibration: an implausible fit (offsets {offsets}, soft iron {w})")
+                    values = {**{f"CAL_MAG0_{a}OFF": o for a, o in zip("XYZ", offsets, strict=True)},
+                              **{f"CAL_MAG0_{a}SCALE": k for a, k in zip("XYZ", w[:3], strict=True)},
+                              **{f"CAL_MAG0_{a}ODIAG": k for a, k in zip("XYZ", w[3:], strict=True)}}
+                    if math.isfinite(self._declination_deg):
+                        values["ATT_MAG_DECL"] = self._declination_deg  # the origin's, from the world model
+                    self.p.set_many(values)
+                elif isinstance(cal, SixSideCalibration):
                     offsets, scales = cal.result
                     self.p.set_many({**{f"CAL_ACC0_{a}OFF": o for a, o in zip("XYZ", offsets, strict=True)},
                                      **{f"CAL_ACC0_{a}SCALE": k for a, k in zip("XYZ", scales, strict=True)}})
@@ -600,6 +641,9 @@ class Commands:
 
     def start_level_calibration(self) -> Result:
         return self._vehicle.start_ground_calibration("level")
+
+    def start_mag_calibration(self, declination_deg: float = NAN) -> Result:
+        return self._vehicle.start_ground_calibration("mag", declination_deg)
 
     def cancel_calibration(self) -> Result:
         return self._vehicle.cancel_ground_calibration()

@@ -107,6 +107,12 @@ class VehicleCommands(Protocol):
         """Level horizon: held level and still, the measured tilt becomes SENS_BOARD_X_OFF / Y_OFF."""
         ...
 
+    def start_mag_calibration(self, declination_deg: float = NAN) -> Result:
+        """PX4's magnetometer calibration: each side in turn, turned a full circle about the vertical; at the end
+        CAL_MAG0_* hold the hard and soft iron, and ATT_MAG_DECL ``declination_deg`` (the origin's, from the
+        world magnetic model; NaN: unchanged)."""
+        ...
+
     def cancel_calibration(self) -> Result:
         """End the running accel or level calibration without a result (the parameters keep their values)."""
         ...

@@ -39,7 +39,12 @@ class AirframeHandler(Protocol):
         """Put it back on its legs: from then on the sensors read the simulator's own attitude again."""
         ...
 
+    def spin(self, turns: float, duration_s: float) -> Result:
+        """Turn the held airframe ``turns`` full circles about the vertical over ``duration_s`` seconds."""
+        ...
+
     def set_auto(self, on: bool) -> Result:
         """``on``: follow the vehicle's calibration prompts (T_CALIBRATION) unattended, as a person reading the
-        ground station would: each pending side in turn, back on its legs for the level horizon and at the end."""
+        ground station would: each pending side in turn (turned a full circle when the magnetometer's asks), back
+        on its legs for the level horizon and at the end."""
         ...

@@ -58,6 +58,12 @@ TABLE: tuple[Param, ...] = (
       for a in "XYZ"),
     *(_p(f"CAL_ACC0_{a}SCALE", R, 1.0, 0.5, 1.5, "", f"Accelerometer {a.lower()} scale (six-side calibration)")
       for a in "XYZ"),
+    # Magnetometer calibration (PX4's): corrected = W (raw - offset), W symmetric (scales on, ODIAG off the diagonal).
+    *(_p(f"CAL_MAG0_{a}OFF", R, 0.0, -2.0, 2.0, "gauss", f"Magnetometer {a.lower()} offset (hard iron)")
+      for a in "XYZ"),
+    *(_p(f"CAL_MAG0_{a}SCALE", R, 1.0, 0.5, 1.5, "", f"Magnetometer {a.lower()} scale (soft iron)") for a in "XYZ"),
+    *(_p(f"CAL_MAG0_{a}ODIAG", R, 0.0, -0.5, 0.5, "", f"Magnetometer off-diagonal {pair} (soft iron)")
+      for a, pair in zip("XYZ", ("xy", "xz", "yz"), strict=True)),
     _p("SENS_BOARD_X_OFF", R, 0.0, -45.0, 45.0, "deg", "Board roll offset on the airframe (level horizon calibration)"),
     _p("SENS_BOARD_Y_OFF", R, 0.0, -45.0, 45.0, "deg", "Board pitch offset on the airframe (level calibration)"),
     _p("EST_ACC_NOISE", R, 0.35, 0.01, 10.0, "m/s^2/rtHz", "Accelerometer noise density fed to the position filter"),

@@ -35,7 +35,7 @@ EXPECTED = {"back": (G, 0.0, 0.0), "front": (-G, 0.0, 0.0), "left": (0.0, G, 0.0
 
 EMA_S = 0.5  # rest detector's mean time constant
 STILL_THR2 = 0.25**2  # (m/s^2)^2: dispersion below this is rest...
-MOTION_THR2 = 4.0 * STILL_THR2  # ...and above this motion (the hysteresis between)
+# ...and above four times it motion (the hysteresis between)
 STILL_TIME_S = 1.3  # rest this long before the side is judged
 SIDE_ERR_M_S2 = 5.0  # how far from +-g / 0 a side may read
 JUMP_M_S2 = 0.5  # a sample this far from the previous restarts the side's mean
@@ -74,6 +74,9 @@ def fit_six_sides(means: dict[str, tuple[float, float, float]]):
 
 
 class SixSideCalibration:
+    still_thr2 = STILL_THR2
+    still_time_s = STILL_TIME_S
+
     def __init__(self, measure_s: float = 3.0) -> None:
         self.measure_s = measure_s
         self.means: dict[str, tuple[float, float, float]] = {}
@@ -123,16 +126,16 @@ class SixSideCalibration:
         for i in range(3):
             d = a[i] - self._ema[i]
             self._ema[i] += d * w
-            d2 = min(d * d, 8.0 * STILL_THR2)
+            d2 = min(d * d, 8.0 * self.still_thr2)
             self._disp[i] = max(self._disp[i] * (1.0 - w), d2)
         events: list[Event] = []
-        if max(self._disp) < STILL_THR2:
+        if max(self._disp) < self.still_thr2:
             if self._still_since is None:
                 self._still_since = t
                 events.append(_event("still"))
-            elif t - self._still_since > STILL_TIME_S:
+            elif t - self._still_since > self.still_time_s:
                 return events + self._judge(t)
-        elif max(self._disp) > MOTION_THR2 and self._still_since is not None:
+        elif max(self._disp) > 4.0 * self.still_thr2 and self._still_since is not None:
             self._still_since = None
             events.append(_event("motion"))
         if t - self._detect_start > DETECT_TIMEOUT_S:

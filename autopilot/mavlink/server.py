@@ -102,7 +102,7 @@ class MavlinkServer:
                                               failures))
         self.mission = ep.add(MissionService(state, commands, self.origin, ep.send, say, state_dir))
         self.commands.handlers.update(self.mission.command_handlers())
-        self.calibration = ep.add(GyroCalibrationService(state, commands, params, say))
+        self.calibration = ep.add(GyroCalibrationService(state, commands, params, say, self.origin))
         self.commands.handlers.update(self.calibration.command_handlers())
         self.handling = HandlingService(handling)
         self.commands.handlers.update(self.handling.command_handlers())

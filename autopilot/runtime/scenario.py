@@ -14,7 +14,7 @@ z = -2.5), angles in degrees, times in seconds of simulated time::
     sleep 5
     land | rtl | disarm [force]
     param MPC_XY_CRUISE 1.5
-    calibrate accel          # or level: the ground calibration, to its end (at most 180 s; the default)
+    calibrate accel          # or level, mag: the ground calibration, to its end (at most 180 s; the default)
     hands auto               # the simulator's hands (SIL): auto (follow the calibration prompts), off,
                              # side back|front|left|right|up|down, place ROLL PITCH, release
 
@@ -33,6 +33,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
+from autopilot.core.geomag import declination_deg
 from autopilot.core.messages import NAN, FlightMode, ManualControl, MissionProgress, VehicleStatus
 from autopilot.core.params import ParamError
 from autopilot.core.topics import T_CALIBRATION, T_MANUAL, T_MISSION_PROGRESS, T_STATUS
@@ -191,14 +192,18 @@ def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], 
 
 
 def _calibrate(loop, step: Step, a, fail, check) -> None:
-    if not a or a[0] not in ("accel", "level") or len(a) > 2:
-        fail(step, "calibrate accel | level [timeout]")
+    if not a or a[0] not in ("accel", "level", "mag") or len(a) > 2:
+        fail(step, "calibrate accel | level | mag [timeout]")
     timeout = float(a[1]) if len(a) == 2 else CALIBRATE_S
     events: list = []
     unsubscribe = loop.bus.subscribe(T_CALIBRATION, events.append)
     try:
         c = loop.commands
-        check(step, c.start_accel_calibration() if a[0] == "accel" else c.start_level_calibration())
+        if a[0] == "mag":
+            origin = getattr(loop, "origin", None)  # the declination there, as the MAVLink edge looks it up
+            check(step, c.start_mag_calibration(NAN if origin is None else declination_deg(origin[0], origin[1])))
+        else:
+            check(step, c.start_accel_calibration() if a[0] == "accel" else c.start_level_calibration())
         ended = lambda: bool(events) and events[-1].kind in ("done", "failed", "cancelled")  # noqa: E731
         if not loop.run_until(ended, timeout):
             c.cancel_calibration()

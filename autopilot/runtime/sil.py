@@ -14,6 +14,7 @@ from collections.abc import Callable
 from autopilot.core.clock import SimClock
 from autopilot.core.commands import Result
 from autopilot.core.failures import OK, T_FAILURE, FailureInjected, describe
+from autopilot.core.geomag import declination_deg
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcement, MotorOutputs, VehicleTruth
 from autopilot.core.params import Params
 from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_CALIBRATION, T_TRUTH, Readings
@@ -162,7 +163,8 @@ class Sil(Loop):
 
 def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     """The product's own ground calibrations, as a person does them before a first flight: the accelerometer on
-    its six sides, then the level horizon, asked through the command interface with the simulated hands turning
+    its six sides, the level horizon, then the magnetometer (six sides turned about the vertical; the declination
+    at the origin from the world magnetic model), asked through the command interface with the simulated hands turning
     the airframe (``Sil.handling`` in auto). Returns what was stored; raises if a calibration fails. The clock
     runs on (a minute or so): the flight that follows starts later, with a warmer board, as a real one would."""
     from autopilot.core.params import BY_NAME
@@ -175,8 +177,10 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
         c = sil.vehicle.commander
         if not sil.run_until(lambda: c.prearm_check().ok, timeout_s=30.0):
             raise RuntimeError(f"ground calibration: the vehicle never became ready ({c.prearm_check().reason})")
+        decl = declination_deg(sil.origin[0], sil.origin[1])
         for name, start in (("accel", sil.commands.start_accel_calibration),
-                            ("level", sil.commands.start_level_calibration)):
+                            ("level", sil.commands.start_level_calibration),
+                            ("mag", lambda: sil.commands.start_mag_calibration(decl))):
             result = start()
             if not result.ok:
                 raise RuntimeError(f"{name} calibration refused: {result.reason}")
@@ -192,5 +196,5 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     finally:
         hands.set_auto(False)
         unsubscribe()
-    names = [n for n in BY_NAME if n.startswith(("CAL_ACC0_", "SENS_BOARD_"))]
+    names = [n for n in BY_NAME if n.startswith(("CAL_ACC0_", "CAL_MAG0_", "SENS_BOARD_")) or n == "ATT_MAG_DECL"]
     return {n: sil.params[n] for n in names}

@@ -73,7 +73,8 @@ class Handling:
         self._active = False  # held, or turning back to rest
         self._now_s = 0.0
         self.auto = False
-        self._auto_next: tuple[float, str] | None = None  # (when, side or "release")
+        self._auto_next: tuple[float, str] | None = None  # (when, side, "release" or "spin")
+        self._spin: tuple[float, float, float] | None = None  # (start s, rate rad/s, duration s) about the vertical
         self._unsubscribe = bus.subscribe(T_CALIBRATION, self._on_calibration)
 
     # --- AirframeHandler ---
@@ -98,6 +99,17 @@ class Handling:
             return Result(False, "release: the turn time must be a number >= 0")
         if self._active:
             self._turn(IDENTITY, turn_s)
+        return OK
+
+    def spin(self, turns: float = 1.0, duration_s: float = 4.0) -> Result:
+        """Turn the held airframe ``turns`` full circles about the vertical over ``duration_s`` (the magnetometer
+        calibration's "rotate around the detected orientation")."""
+        if not (math.isfinite(turns) and math.isfinite(duration_s) and duration_s > 0.0):
+            return Result(False, "spin: turns and a positive duration must be numbers")
+        if self._armed():
+            return Result(False, "spin: the vehicle is armed", temporary=True)
+        self._spin = (self._now_s, 2.0 * math.pi * turns / duration_s, duration_s)
+        self._active = True
         return OK
 
     def set_auto(self, on: bool) -> Result:
@@ -137,6 +149,8 @@ class Handling:
             return
         if event.kind == "pending" and event.sides:
             self._auto_next = (event.timestamp_s + REACTION_S, event.sides[0])
+        elif event.kind == "rotate":
+            self._auto_next = (event.timestamp_s + REACTION_S, "spin")
         elif event.kind == "started" and event.sensor == "level":
             self._auto_next = (event.timestamp_s + 0.0, "release")
         elif event.kind in ("done", "failed", "cancelled"):
@@ -150,6 +164,8 @@ class Handling:
             self._auto_next = None
             if what == "release":
                 self.release()
+            elif what == "spin":
+                self.spin()
             else:
                 self.place_side(what)
         if not self._active:
@@ -159,11 +175,19 @@ class Handling:
             return truth
         turning = self._turn_s > 0.0 and t < self._turn_start_s + self._turn_s
         held = self._current(t)
-        if not turning and held == IDENTITY:
+        spin_rate, q_spin = 0.0, IDENTITY
+        if self._spin is not None:
+            start, rate, duration = self._spin
+            if t >= start + duration:
+                self._spin = None  # a whole number of turns: where it started
+            else:
+                spin_rate = rate
+                q_spin = _exp((0.0, 0.0, rate * (t - start)))  # about the world's down axis
+        if not turning and held == IDENTITY and self._spin is None:
             self._active = False  # back on its legs
             return truth
         q_rest = (truth.qw, truth.qx, truth.qy, truth.qz)
-        q = qmul(q_rest, held)
+        q = qmul(q_spin, qmul(q_rest, held))
         n = math.sqrt(sum(c * c for c in q))
         q = tuple(c / n for c in q)
         # The resting specific force in NED (gravity's reaction, the legs' jitter), seen in the turned body.
@@ -171,6 +195,9 @@ class Handling:
         fx, fy, fz = _rotate(_conj(q), f_ned)
         w_rest = _rotate(_conj(held), (truth.p_rad_s, truth.q_rad_s, truth.r_rad_s))
         rate = self._rate if turning else (0.0, 0.0, 0.0)
+        if spin_rate:
+            sx, sy, sz = _rotate(_conj(q), (0.0, 0.0, spin_rate))
+            rate = (rate[0] + sx, rate[1] + sy, rate[2] + sz)
         roll, pitch, yaw = euler_from_quaternion(q)
         return truth._replace(qw=q[0], qx=q[1], qy=q[2], qz=q[3], roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw,
                               p_rad_s=w_rest[0] + rate[0], q_rad_s=w_rest[1] + rate[1], r_rad_s=w_rest[2] + rate[2],

@@ -419,11 +419,12 @@ def earth_field_ned_ga(strength_ga: float, declination_deg: float,
     return (h * math.cos(d), h * math.sin(d), strength_ga * math.sin(i))
 
 
-# The field at PX4's SITL origin (Zurich, 47.398 N 8.546 E, 488 m), WMM2025 for 2026: 0.482 gauss, declination
-# +3.3 deg, inclination 63.6 deg. The SIL flies at that origin; another origin needs its own figures.
-ORIGIN_DECLINATION_DEG = 3.3
-ORIGIN_INCLINATION_DEG = 63.6
-ORIGIN_FIELD_GA = 0.482
+# The field at PX4's SITL origin (Zurich, 47.398 N 8.546 E, 488 m), the World Magnetic Model 2025 at the end of
+# 2026: 0.484 gauss, declination +3.67 deg, inclination 63.54 deg. The SIL flies at that origin; another origin
+# needs its own figures.
+ORIGIN_DECLINATION_DEG = 3.67
+ORIGIN_INCLINATION_DEG = 63.54
+ORIGIN_FIELD_GA = 0.484
 
 
 MAG_ZURICH = MagConfig()

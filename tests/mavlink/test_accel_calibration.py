@@ -252,6 +252,7 @@ def test_refusals_armed_busy_and_the_hands_while_armed(rig):
 
 @pytest.mark.parametrize("params, why", [
     ((7, 0, 0, 0, 0, 0, 0), "param1 must be"),
+    ((4, math.nan, 0, 0, 0, 0, 0), "spin: turns"),
     ((2, 6, 0, 0, 0, 0, 0), "side must be 0..5"),
     ((2, 1.5, 0, 0, 0, 0, 0), "side must be 0..5"),
     ((1, math.inf, 0, 0, 0, 0, 0), "must be numbers"),

@@ -45,7 +45,10 @@ words (``ground_text``)::
     [cal] <side> side already completed               [cal] calibration done: accel
     [cal] calibration started: 2 level  ...  [cal] progress <n>  ...  [cal] calibration done: level
 
-Refused as the gyro's (armed, busy); the all-zero cancel ends them too ("[cal] calibration cancelled").
+The magnetometer (param2 1) likewise, with PX4's "[cal] Rotate vehicle around the detected orientation" and
+"[cal] Continue rotation for <side> <s> s" on each side; at its end ATT_MAG_DECL is the origin's declination
+(``autopilot.core.geomag``). Refused as the gyro's (armed, busy); the all-zero cancel ends them too ("[cal]
+calibration cancelled").
 
 No clock of its own: the state machine moves only in ``tick(now_s)`` (the loop's time); the command
 handler only decides the answer, so the ACK goes out before the first "[cal]" line, as PX4 sends them.
@@ -59,6 +62,8 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core.commands import VehicleCommands
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.geomag import declination_deg
 from autopilot.core.topics import T_CALIBRATION
 from autopilot.mavlink.services.commands import Answer, Command
 from autopilot.mavlink.services.statustext import CRITICAL, INFO
@@ -86,10 +91,11 @@ _IDLE, _STARTING, _RUNNING = "idle", "starting", "running"
 # What PX4 would calibrate for a request that is not the gyro's: (param index, values, name).
 _OTHERS = (
     (0, (3,), "Temperature"), (4, (3,), "Temperature"), (6, (3,), "Temperature"),
-    (1, (1,), "Magnetometer"), (2, (1,), "Barometer"), (3, (1, 2), "RC"),
+    (2, (1,), "Barometer"), (3, (1, 2), "RC"),
     (4, (4,), "Quick accelerometer"), (5, (1, 2), "Airspeed"), (6, (1,), "ESC"),
 )
-# The ground calibrations the vehicle runs itself (param5): 1 accelerometer six sides, 2 level horizon.
+# The ground calibrations the vehicle runs itself (param5): 1 accelerometer six sides, 2 level horizon; and the
+# magnetometer (param2 1).
 _GROUND = {1: "accel", 2: "level"}
 
 
@@ -99,6 +105,8 @@ def ground_text(event) -> list[tuple[str, int]]:
     line = _ground_line(event)
     if event.kind == "pending":
         return [line, ("[cal] hold vehicle still on a pending side", INFO)]
+    if event.kind == "rotate":
+        return [line, (f"[cal] Continue rotation for {event.side} {event.detail} s", INFO)]
     return [] if line is None else [line]
 
 
@@ -116,6 +124,8 @@ def _ground_line(event) -> tuple[str, int] | None:
         return "[cal] detected motion, hold still...", INFO
     if k == "detected":
         return f"[cal] {side} orientation detected", INFO
+    if k == "rotate":
+        return "[cal] Rotate vehicle around the detected orientation", INFO
     if k == "already":
         return f"[cal] {side} side already completed", INFO
     if k == "measuring":
@@ -144,8 +154,9 @@ class GyroCalibrationService:
     handles: tuple[str, ...] = ()  # commands reach it through the command service's table
 
     def __init__(self, state: VehicleState, commands: VehicleCommands, params,
-                 say: Callable[[str, int], None]) -> None:
+                 say: Callable[[str, int], None], origin: GeoOrigin | None = None) -> None:
         self.state = state
+        self.origin = origin  # where the magnetometer calibration looks the declination up
         self.commands = commands
         self.params = params
         self._say = say
@@ -181,6 +192,8 @@ class GyroCalibrationService:
             return Answer(M.MAV_RESULT_DENIED, f"PREFLIGHT_CALIBRATION: param{i + 1} must be a number")
         cancel = not any(flags)
         ground = _GROUND.get(flags[4]) if flags[0] == 0 and not any(flags[1:4]) and not any(flags[5:]) else None
+        if flags[1] == 1 and not flags[0] and not any(flags[2:]):
+            ground = "mag"
         if ground is not None:
             return self._start_ground(ground)
         if flags[0] != 1 and not cancel:
@@ -210,8 +223,14 @@ class GyroCalibrationService:
         if self.running:
             return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED,
                           f"command denied during calibration: {M.MAV_CMD_PREFLIGHT_CALIBRATION}")
-        result = (self.commands.start_accel_calibration() if sensor == "accel"
-                  else self.commands.start_level_calibration())
+        if sensor == "accel":
+            result = self.commands.start_accel_calibration()
+        elif sensor == "level":
+            result = self.commands.start_level_calibration()
+        else:  # the declination at the origin, from the world magnetic model, as PX4 looks it up at its position
+            o = self.origin
+            result = self.commands.start_mag_calibration(math.nan if o is None else declination_deg(o.lat_deg,
+                                                                                                    o.lon_deg))
         if not result.ok:
             return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED if result.temporary else M.MAV_RESULT_DENIED,
                           result.reason)

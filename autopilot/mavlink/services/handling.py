@@ -11,6 +11,7 @@ flight stack never sees it. Without a simulated world (the Pi) it is UNSUPPORTED
     param1 1: hold it at roll param2, pitch param3 (degrees from resting)
     param1 2: hold it on PX4's calibration side param2 (0 back, 1 front, 2 left, 3 right, 4 up, 5 down)
     param1 3: param2 1 follows the calibration prompts unattended (auto), 0 stops
+    param1 4: turn it param2 full circles about the vertical over param4 seconds (NaN: 4)
 
 A placement is a few degrees off, as a hand's. Refused while armed (TEMPORARILY_REJECTED); a bad parameter is
 DENIED and changes nothing.
@@ -52,8 +53,8 @@ class HandlingService:
             return Answer(M.MAV_RESULT_UNSUPPORTED, "Airframe handling: no simulated world on this vehicle")
         action, a, b, turn_s = cmd.params[:4]
         turn_s = DEFAULT_TURN_S if math.isnan(turn_s) else turn_s
-        if not math.isfinite(action) or action not in (0, 1, 2, 3):
-            return Answer(M.MAV_RESULT_DENIED, "Airframe handling: param1 must be 0, 1, 2 or 3")
+        if not math.isfinite(action) or action not in (0, 1, 2, 3, 4):
+            return Answer(M.MAV_RESULT_DENIED, "Airframe handling: param1 must be 0, 1, 2, 3 or 4")
         if action == 0:
             result = h.release(turn_s)
         elif action == 1:
@@ -63,6 +64,8 @@ class HandlingService:
                 return Answer(M.MAV_RESULT_DENIED,
                               "Airframe handling: side must be 0..5 (back front left right up down)")
             result = h.place_side(SIDE_NAMES[int(a)], turn_s)
+        elif action == 4:
+            result = h.spin(a, 4.0 if math.isnan(cmd.params[3]) else turn_s)
         else:
             if a not in (0, 1):
                 return Answer(M.MAV_RESULT_DENIED, "Airframe handling: auto must be 0 or 1")

@@ -1,9 +1,10 @@
-"""MAVSDK's calibration plugin against the SIL in a subprocess with the datasheet MPU-6050, unattended: the
-simulator's hands follow the vehicle's prompts (``autopilot sil --hands auto``), as a person would follow
-QGroundControl's. ``calibrate_accelerometer()`` then ``calibrate_level_horizon()``: PREFLIGHT_CALIBRATION param5 1
-and 2, PX4's "[cal]" STATUSTEXTs, which MAVSDK turns into progress, instructions and success; the stored CAL_ACC0_*
-leave under 2 mg of zero-g offset per axis, measured against the sensor model's own turn-on errors (the same seed
-draws the same chip) at the board temperature the vehicle reports."""
+"""MAVSDK's calibration plugin against the SIL in a subprocess with the datasheet MPU-6050 and magnetometer,
+unattended: the simulator's hands follow the vehicle's prompts (``autopilot sil --hands auto``), as a person would
+follow QGroundControl's. ``calibrate_accelerometer()``, ``calibrate_level_horizon()``, ``calibrate_magnetometer()``:
+PREFLIGHT_CALIBRATION param5 1 and 2, param2 1, PX4's "[cal]" STATUSTEXTs, which MAVSDK turns into progress,
+instructions and success. The stored CAL_ACC0_* leave under 2 mg of zero-g offset per axis, measured against the
+sensor model's own turn-on errors (the same seed draws the same chip) at the board temperature the vehicle
+reports; CAL_MAG0_* find the airframe's hard iron."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from autopilot.core.frames import GRAVITY_M_S2
-from autopilot.sim.sensors import MPU6050_DATASHEET, ImuModel
+from autopilot.sim.sensors import MAG_DATASHEET, MPU6050_DATASHEET, ImuModel, MagModel
 from tests.processes import free_udp_port, stop
 
 SPEED = 3.0  # times real time: the six sides take about a minute of simulated time
@@ -33,7 +34,7 @@ def sil(tmp_path_factory):
     proc = subprocess.Popen(
         [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
          "--speed", str(SPEED), "--sensors", "datasheet", "--hands", "auto", "--state-dir", str(tmp),
-         "--duration", "400", "--mavlink", f"udpout:127.0.0.1:{port}"],
+         "--duration", "600", "--mavlink", f"udpout:127.0.0.1:{port}"],
         stdout=log, stderr=subprocess.STDOUT,
     )
     loop = asyncio.new_event_loop()
@@ -54,7 +55,7 @@ def sil(tmp_path_factory):
         log.close()
 
 
-def test_accelerometer_then_level_horizon_unattended(sil):
+def test_accelerometer_level_horizon_and_magnetometer_unattended(sil):
     run, system, tmp = sil
     calibration, param, telemetry = CalibrationAsync(system), ParamAsync(system), TelemetryAsync(system)
 
@@ -101,7 +102,16 @@ def test_accelerometer_then_level_horizon_unattended(sil):
     assert level[-1][0] == CalibrationResult.SUCCESS, level[-3:]
     board = [run(param.get_param_float(n), 5.0) for n in ("SENS_BOARD_X_OFF", "SENS_BOARD_Y_OFF")]
     assert 0.01 < max(abs(b) for b in board) < 3.0, board
+    mag = run(steps(calibration.calibrate_magnetometer()), 120.0)
+    assert mag[-1][0] == CalibrationResult.SUCCESS, mag[-3:]
+    mag_progress = [d.progress for _, d in mag[:-1] if d.has_progress]
+    assert mag_progress == sorted(mag_progress) and mag_progress[-1] == pytest.approx(1.0)
+    hard = MagModel(MAG_DATASHEET, seed=0).hard_iron_ga  # the SIL's airframe: seed 0
+    found = [run(param.get_param_float(f"CAL_MAG0_{a}OFF"), 5.0) for a in "XYZ"]
+    assert found == pytest.approx(hard, abs=0.003)
+    assert run(param.get_param_float("ATT_MAG_DECL"), 5.0) == pytest.approx(3.5, abs=0.5)  # Zurich's, ~3.5 deg E
+
     # Stored in the state directory, for the next boot.
     text = (tmp / "params.params").read_text()
-    assert "CAL_ACC0_ZOFF" in text and "SENS_BOARD_X_OFF" in text
+    assert "CAL_ACC0_ZOFF" in text and "SENS_BOARD_X_OFF" in text and "CAL_MAG0_XOFF" in text
     run(ready(), 30.0)  # armable again once it is back on its legs

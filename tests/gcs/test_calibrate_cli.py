@@ -1,13 +1,14 @@
-"""``mavgcs calibrate accel --turn`` and ``mavgcs calibrate level`` over UDP against ``autopilot sil`` with the
-datasheet MPU-6050: the CLI prints PX4's "[cal]" lines, plays the person who turns the vehicle (MAV_CMD_USER_1 on
-each "[cal] pending:"), and the vehicle stores PX4's CAL_ACC0_* and SENS_BOARD_X/Y_OFF."""
+"""``mavgcs calibrate accel --turn``, ``mavgcs calibrate level`` and ``mavgcs calibrate mag --turn`` over UDP
+against ``autopilot sil`` with the datasheet sensors: the CLI prints PX4's "[cal]" lines, plays the person who
+turns the vehicle (MAV_CMD_USER_1 on each "[cal] pending:", a full turn on each "[cal] Continue rotation"), and
+the vehicle stores PX4's CAL_ACC0_*, SENS_BOARD_X/Y_OFF and CAL_MAG0_*."""
 
 from __future__ import annotations
 
 SIDES = ("back", "front", "left", "right", "up", "down")
 
 
-def test_accel_six_sides_then_level_from_the_command_line(start_sil):
+def test_accel_six_sides_level_and_mag_from_the_command_line(start_sil):
     sil = start_sil("4", "mocap", "--sensors", "datasheet")
     standby = 3  # MAV_STATE_STANDBY: the start-up gyro calibration is over (CALIBRATING before)
     sil.monitor.wait_until(lambda: getattr(sil.monitor.latest("HEARTBEAT"), "system_status", None) == standby,
@@ -28,6 +29,13 @@ def test_accel_six_sides_then_level_from_the_command_line(start_sil):
     x = sil.main_json("params", "get", "SENS_BOARD_X_OFF")["value"]
     y = sil.main_json("params", "get", "SENS_BOARD_Y_OFF")["value"]
     assert 0.01 < max(abs(x), abs(y)) < 3.0
+
+    done = sil.mavgcs("calibrate", "mag", "--turn", "--wait", "150", timeout_s=180.0)
+    assert done.returncode == 0, f"{done.stdout}\n{done.stderr}"
+    out = done.stdout.splitlines()
+    assert out[0] == "[cal] calibration started: 2 mag" and out[-2] == "[cal] calibration done: mag"
+    assert sum(line.startswith("[cal] Continue rotation for ") for line in out) == 6
+    assert abs(sil.main_json("params", "get", "CAL_MAG0_ZOFF")["value"]) > 0.01  # seed 0's hard iron: -0.1 gauss
 
     # A second start while one runs is refused in PX4's words, with the CLI's exit code for a refusal.
     # (Without --turn nobody turns the vehicle: the six sides wait for a person, up to PX4's 90 s.)

@@ -1,0 +1,170 @@
+"""The ground calibrations' pure parts: the six-side fit, the side detector's rules, the level horizon, the
+magnetometer's ellipsoid fit, the declination table, and the simulated hands' turned truth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.core.bus import Bus
+from autopilot.core.frames import GRAVITY_M_S2, ned_to_body
+from autopilot.core.geomag import declination_deg
+from autopilot.core.handling import SIDE_ATTITUDES_DEG
+from autopilot.core.messages import VehicleStatus, VehicleTruth
+from autopilot.core.topics import T_STATUS
+from autopilot.estimation.accel_cal import EXPECTED, SIDES, LevelCalibration, SixSideCalibration, fit_six_sides
+from autopilot.estimation.mag_cal import fit_ellipsoid
+from autopilot.sim.handling import Handling
+
+G = GRAVITY_M_S2
+DT = 1.0 / 250.0
+REST = VehicleTruth(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    0.0, 0.0, 0.0, 0.0, 0.0, -G, True)
+
+
+def chip(f, bias=(0.3, -0.2, 0.7), scale=(1.02, 0.99, 0.97)):
+    return tuple(fi * s + b for fi, s, b in zip(f, scale, bias, strict=True))
+
+
+def test_six_side_fit_recovers_offsets_and_scales_and_refuses_sides_that_do_not_straddle_zero():
+    means = {s: chip(EXPECTED[s]) for s in SIDES}
+    offsets, scales = fit_six_sides(means)
+    assert offsets == pytest.approx((0.3, -0.2, 0.7), abs=1e-12)
+    assert scales == pytest.approx((1 / 1.02, 1 / 0.99, 1 / 0.97), abs=1e-12)
+    # Placed 3 degrees off on every side: only the cosine is lost (a fraction of a mg).
+    e = math.radians(3.0)
+    tilted = {}
+    for k, s in enumerate(SIDES):
+        i, j = k // 2, (k // 2 + 1) % 3  # the side's axis, and the one it is tilted towards
+        f = list(EXPECTED[s])
+        f[i] *= math.cos(e)
+        f[j] = G * math.sin(e)
+        tilted[s] = chip(f)
+    off2, _ = fit_six_sides(tilted)
+    assert max(abs(a - b) for a, b in zip(off2, (0.3, -0.2, 0.7), strict=True)) < 0.5e-3 * G
+    means["front"] = means["back"]  # two sides reading the same way: no scale from them
+    assert fit_six_sides(means) is None
+
+
+def feed(cal, f, seconds, t0=0.0, events=None):
+    events = [] if events is None else events
+    n = round(seconds / DT)
+    for k in range(n):
+        events += cal.update(t0 + k * DT, *f)
+    return t0 + n * DT, events
+
+
+def test_six_sides_detects_measures_refuses_a_done_side_and_gives_up_after_five():
+    cal = SixSideCalibration(measure_s=1.0)
+    assert [e[0] for e in cal.start()] == ["started", "pending"]
+    t, ev = feed(cal, chip(EXPECTED["down"]), 3.0)
+    kinds = [e[0] for e in ev]
+    assert kinds[:3] == ["still", "detected", "measuring"] and ev[1][1] == "down"
+    assert kinds[3:7] == ["measured", "progress", "side_done", "pending"]
+    assert cal.means["down"] == pytest.approx(chip(EXPECTED["down"]))
+    # Still on the side just done: "already", five times in a row, then it gives up.
+    t, ev = feed(cal, chip(EXPECTED["down"]), 12.0, t)
+    assert [e[0] for e in ev].count("already") == 5 and ev[-1][0] == "failed" and cal.finished
+    assert "no motion" in ev[-1][4]
+
+
+def test_a_side_that_moves_while_measured_is_measured_again():
+    cal = SixSideCalibration(measure_s=1.0)
+    t, ev = feed(cal, chip(EXPECTED["up"]), 1.5)
+    assert ("detected", "up") in [(e[0], e[1]) for e in ev]
+    rng = np.random.default_rng(0)
+    for k in range(250):  # shaken during the measurement: 0.2 m/s^2 of noise, variance above the limit
+        ev += cal.update(t + k * DT, *(v + 0.2 * rng.standard_normal() for v in chip(EXPECTED["up"])))
+    assert [e[0] for e in ev].count("measuring") == 2 and "up" not in cal.means
+
+
+def test_level_horizon_measures_the_board_tilt_and_refuses_a_tilted_vehicle():
+    roll, pitch = math.radians(1.5), math.radians(-0.8)
+    q = (math.cos(roll / 2) * math.cos(pitch / 2), math.sin(roll / 2) * math.cos(pitch / 2),
+         math.cos(roll / 2) * math.sin(pitch / 2), -math.sin(roll / 2) * math.sin(pitch / 2))
+    f = ned_to_body(q, 0.0, 0.0, -G)
+    cal = LevelCalibration(duration_s=2.0)
+    _, ev = feed(cal, f, 2.5)
+    assert ev[-1][0] == "done" and cal.result == pytest.approx((roll, pitch), abs=1e-9)
+    progress = [e[3] for e in ev if e[0] == "progress"]
+    assert progress == sorted(progress) and progress[-1] == 100
+    tilted = LevelCalibration(duration_s=1.0)
+    _, ev = feed(tilted, ned_to_body((math.cos(0.1), math.sin(0.1), 0.0, 0.0), 0.0, 0.0, -G), 1.5)
+    assert ev[-1][0] == "failed" and tilted.result is None
+
+
+def test_ellipsoid_fit_undoes_hard_and_soft_iron():
+    rng = np.random.default_rng(1)
+    s = np.array([[1.03, 0.02, -0.01], [0.02, 0.97, 0.015], [-0.01, 0.015, 1.01]])
+    h = np.array([0.08, -0.05, 0.12])
+    u = rng.standard_normal((400, 3))
+    u = 0.48 * u / np.linalg.norm(u, axis=1, keepdims=True)
+    raw = u @ s.T + h
+    offsets, w = fit_ellipsoid(raw)
+    assert offsets == pytest.approx(tuple(h), abs=1e-9)
+    xx, yy, zz, xy, xz, yz = w
+    wm = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    radii = np.linalg.norm((raw - h) @ wm.T, axis=1)
+    assert np.ptp(radii) < 1e-9 and radii.mean() == pytest.approx(0.48, rel=0.02)  # a sphere, in gauss
+    assert fit_ellipsoid(raw[:5]) is None
+
+
+def test_declination_table_against_the_world_magnetic_model():
+    # WMM2025 at 2026.0 (pygeomag): Zurich 3.67, San Francisco 12.90, Sydney 12.82 degrees east.
+    assert declination_deg(47.397742, 8.545594) == pytest.approx(3.67, abs=0.5)
+    assert declination_deg(37.77, -122.42) == pytest.approx(12.90, abs=0.5)
+    assert declination_deg(-33.9, 151.2) == pytest.approx(12.82, abs=0.5)
+    assert declination_deg(10.0, 180.0) == pytest.approx(declination_deg(10.0, -180.0))  # the date line wraps
+    with pytest.raises(ValueError):
+        declination_deg(math.nan, 0.0)
+
+
+def _status(armed: bool) -> VehicleStatus:
+    return VehicleStatus(0.0, "HOLD", armed, True, not armed, False, "", "HOLD")
+
+
+def test_the_hands_turn_gravity_into_the_side_asked_for_and_let_go_when_armed():
+    bus = Bus()
+    bus.publish(T_STATUS, _status(False))
+    hands = Handling(bus, seed=0, placement_error_deg=0.0)
+    assert hands.apply(REST) is REST  # not held: the simulator's truth itself
+    for side in SIDE_ATTITUDES_DEG:
+        assert hands.place_side(side, turn_s=1.0).ok
+        held = hands.apply(REST._replace(timestamp_s=hands._now_s + 1.5))
+        expect = EXPECTED[side]
+        f = (held.ax_m_s2, held.ay_m_s2, held.az_m_s2)
+        assert f == pytest.approx(expect, abs=1e-9), side
+        assert math.isclose(math.hypot(held.qw, held.qx, held.qy, held.qz), 1.0)
+        assert (held.p_rad_s, held.q_rad_s, held.r_rad_s) == (0.0, 0.0, 0.0)  # still once placed
+    # Turning: the gyro sees it (a quarter turn in 1 s is 1.57 rad/s).
+    hands.place_side("down", 0.0)
+    hands.apply(REST._replace(timestamp_s=20.0))
+    hands.place(90.0, 0.0, 1.0)
+    mid = hands.apply(REST._replace(timestamp_s=20.5))
+    assert mid.p_rad_s == pytest.approx(math.pi / 2, rel=1e-6)
+    # A spin about the vertical on the left side: the rate is about the body's y axis, the gravity stays put.
+    hands.place_side("left", 0.0)
+    hands.apply(REST._replace(timestamp_s=30.0))
+    assert hands.spin(1.0, 4.0).ok
+    spun = hands.apply(REST._replace(timestamp_s=31.0))
+    assert (spun.ax_m_s2, spun.ay_m_s2, spun.az_m_s2) == pytest.approx(EXPECTED["left"], abs=1e-9)
+    assert abs(spun.q_rad_s) == pytest.approx(math.pi / 2, rel=1e-6)
+    # Placing is refused while armed, and arming lets go.
+    bus.publish(T_STATUS, _status(True))
+    assert not hands.place_side("up").ok and hands.place_side("up").temporary
+    assert hands.apply(REST._replace(timestamp_s=40.0)) == REST._replace(timestamp_s=40.0)
+    assert not hands.held
+
+
+def test_placement_error_is_a_few_degrees():
+    bus = Bus()
+    bus.publish(T_STATUS, _status(False))
+    hands = Handling(bus, seed=2)  # the default: 2 degrees sigma per axis
+    errs = []
+    for k in range(30):
+        hands.place_side("down", 0.0)
+        held = hands.apply(REST._replace(timestamp_s=float(k)))
+        errs.append(math.degrees(math.acos(min(1.0, -held.az_m_s2 / G))))
+    assert 0.5 < sum(errs) / len(errs) < 6.0 and max(errs) < 12.0

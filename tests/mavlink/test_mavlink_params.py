@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import struct
 
 import pytest
@@ -38,7 +39,7 @@ def read_msg(name: str = "", index: int = -1):
 def test_the_whole_list_in_table_order_with_consistent_count_and_index(rig):
     first = param_values(rig.send(M.MAVLink_param_request_list_message(1, 1)))
     assert len(first) == 20  # a burst per tick, not the whole table at once
-    values = first + param_values(rig.step(5))
+    values = first + param_values(rig.step(math.ceil(N / 20) - 1))  # 20 a tick: the rest in as many ticks
     assert len(values) == N
     assert [v.param_index for v in values] == list(range(N))
     assert {v.param_count for v in values} == {N}

@@ -25,6 +25,7 @@ from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
 from autopilot.core.bus import Bus
 from autopilot.core.commands import OK, Result
+from autopilot.core.frames import isa_altitude_m
 from autopilot.core.messages import (
     NAN,
     Announcement,
@@ -70,6 +71,7 @@ from autopilot.core.topics import (
     SensorSource,
 )
 from autopilot.estimation.accel_cal import LevelCalibration, SixSideCalibration
+from autopilot.estimation.baro_cal import BaroCalibration
 from autopilot.estimation.gyro_cal import GyroCalibration
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
@@ -110,6 +112,7 @@ class Vehicle:
         self._accel_offsets = (0.0, 0.0, 0.0)
         self._accel_scales = (1.0, 1.0, 1.0)
         self._board: tuple[float, ...] | None = None  # sensor -> body rotation, row-major; None: none
+        self._baro_offset_pa = 0.0
         self._mag_offsets = (0.0, 0.0, 0.0)
         self._mag_soft: tuple[float, ...] | None = None  # W row-major; None: identity (the sample untouched)
         self._load_sensor_calibration()
@@ -193,6 +196,7 @@ class Vehicle:
         p = self.p
         self._accel_offsets = (p["CAL_ACC0_XOFF"], p["CAL_ACC0_YOFF"], p["CAL_ACC0_ZOFF"])
         self._accel_scales = (p["CAL_ACC0_XSCALE"], p["CAL_ACC0_YSCALE"], p["CAL_ACC0_ZSCALE"])
+        self._baro_offset_pa = p["CAL_BARO0_OFF"]
         self._mag_offsets = (p["CAL_MAG0_XOFF"], p["CAL_MAG0_YOFF"], p["CAL_MAG0_ZOFF"])
         xx, yy, zz = p["CAL_MAG0_XSCALE"], p["CAL_MAG0_YSCALE"], p["CAL_MAG0_ZSCALE"]
         xy, xz, yz = p["CAL_MAG0_XODIAG"], p["CAL_MAG0_YODIAG"], p["CAL_MAG0_ZODIAG"]
@@ -207,7 +211,7 @@ class Vehicle:
             self._board = (cp, sp * sr, sp * cr, 0.0, cr, -sr, -sp, cp * sr, cp * cr)
 
     def _on_param(self, name: str, value: float) -> None:
-        if name.startswith(("CAL_ACC0_", "CAL_MAG0_", "SENS_BOARD_")):
+        if name.startswith(("CAL_ACC0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")):
             self._load_sensor_calibration()
         self.rate_control.set_gains(*self._rate_gains())
         self.attitude_control.set_gains(*self._attitude_gains())
@@ -322,7 +326,7 @@ class Vehicle:
             # offsets on both sensors: everything below sees the airframe's axes.
             (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
             ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
-            if self.ground_cal is not None:
+            if self.ground_cal is not None and not isinstance(self.ground_cal, BaroCalibration):
                 self._ground_calibration_step(imu, ax, ay, az, (gx, gy, gz), r.mag)
             board = self._board
             if board is not None:
@@ -354,9 +358,16 @@ class Vehicle:
         if r.position is not None:
             self.bus.publish(T_POSITION_FIX, r.position)
             est.fuse_position(r.position, now_s)
+        if isinstance(self.ground_cal, BaroCalibration):
+            self._ground_calibration_step(None, 0.0, 0.0, 0.0, None, None, r.baro, r.position, now_s)
         if r.baro is not None:
             self.bus.publish(T_BARO, r.baro)
-            est.fuse_baro(r.baro, now_s)
+            baro = r.baro
+            off = self._baro_offset_pa
+            if off != 0.0:  # the calibration (PX4's CAL_BARO0_OFF: corrected = raw - offset)
+                p = baro.pressure_pa - off
+                baro = baro._replace(pressure_pa=p, alt_m=isa_altitude_m(p))
+            est.fuse_baro(baro, now_s)
         self.local_position = lp = est.output(now_s)
         self.bus.publish(T_LOCAL_POSITION, lp)
         return dt
@@ -387,13 +398,13 @@ class Vehicle:
         return r00 * ax + r01 * ay + r02 * az, r10 * ax + r11 * ay + r12 * az, r20 * ax + r21 * ay + r22 * az
 
     # --- ground calibrations (accelerometer six sides, level horizon), asked through the commands ---
-    def start_ground_calibration(self, sensor: str, declination_deg: float = NAN) -> Result:
+    def start_ground_calibration(self, sensor: str, declination_deg: float = NAN, origin_alt_m: float = NAN) -> Result:
         if self.commander.armed:
             return Result(False, "Calibration denied: vehicle is armed", temporary=True)
         if self.ground_cal is not None or not self.gyro_cal.done:
             return Result(False, "calibration already running", temporary=True)
         kinds = {"accel": SixSideCalibration, "level": LevelCalibration, "mag": MagCalibration}
-        self.ground_cal = kinds[sensor]()
+        self.ground_cal = BaroCalibration(origin_alt_m) if sensor == "baro" else kinds[sensor]()
         self._declination_deg = declination_deg
         self._ground_cal_sensor = sensor
         self._publish_cal_events(self.ground_cal.start())
@@ -405,12 +416,15 @@ class Vehicle:
             self._end_ground_calibration([("cancelled", "", (), -1, "")])
         return OK
 
-    def _ground_calibration_step(self, imu, ax: float, ay: float, az: float, gyro, mag) -> None:
+    def _ground_calibration_step(self, imu, ax: float, ay: float, az: float, gyro, mag, baro=None, fix=None,
+                                 now_s: float = NAN) -> None:
         cal = self.ground_cal
         if self.commander.armed:
             self._end_ground_calibration([("failed", "", (), -1, "vehicle armed")])
             return
-        if isinstance(cal, MagCalibration):
+        if isinstance(cal, BaroCalibration):
+            events = cal.update(now_s, None if baro is None else baro.pressure_pa, fix)
+        elif isinstance(cal, MagCalibration):
             # The raw magnetometer (the fit replaces its calibration), the calibrated accelerometer for the sides.
             events = cal.update(imu.timestamp_s, ax, ay, az, gyro,
                                 None if mag is None else (mag.x_ga, mag.y_ga, mag.z_ga))
@@ -424,7 +438,9 @@ class Vehicle:
             return
         if cal.result is not None:
             try:
-                if isinstance(cal, MagCalibration):
+                if isinstance(cal, BaroCalibration):
+                    self.p.set("CAL_BARO0_OFF", cal.result)
+                elif isinstance(cal, MagCalibration):
                     offsets, w = cal.result
                     if not heading_check(offsets, w):
                         raise ValueError(f"mag calibration: an implausible fit (offsets {offsets}, soft iron {w})")
@@ -446,8 +462,11 @@ class Vehicle:
         self._end_ground_calibration(events)
 
     def _end_ground_calibration(self, events) -> None:
-        self.ground_cal = None
+        cal, self.ground_cal = self.ground_cal, None
         self._publish_cal_events(events)
+        if isinstance(cal, BaroCalibration):  # it never moved: the estimators carry on
+            self._publish_state()
+            return
         # The vehicle was turned over: the attitude forms again from the accelerometer, as at start-up, and the
         # position filter starts afresh from the next fix.
         self.attitude_filter.reset()
@@ -644,6 +663,9 @@ class Commands:
 
     def start_mag_calibration(self, declination_deg: float = NAN) -> Result:
         return self._vehicle.start_ground_calibration("mag", declination_deg)
+
+    def start_baro_calibration(self, origin_alt_m: float) -> Result:
+        return self._vehicle.start_ground_calibration("baro", origin_alt_m=origin_alt_m)
 
     def cancel_calibration(self) -> Result:
         return self._vehicle.cancel_ground_calibration()

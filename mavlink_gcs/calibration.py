@@ -22,7 +22,7 @@ from mavlink_gcs.errors import Refused, UsageError, VehicleTimeout
 
 M = mavutil.mavlink
 SENSORS = {"gyro": (1, 0, 0, 0, 0, 0, 0), "accel": (0, 0, 0, 0, 1, 0, 0), "level": (0, 0, 0, 0, 2, 0, 0),
-           "mag": (0, 1, 0, 0, 0, 0, 0)}
+           "mag": (0, 1, 0, 0, 0, 0, 0), "baro": (0, 0, 1, 0, 0, 0, 0)}
 SIDES = ("back", "front", "left", "right", "up", "down")  # PX4's order: MAV_CMD_USER_1's side numbers
 MAV_CMD_SIM_HANDLE = M.MAV_CMD_USER_1
 

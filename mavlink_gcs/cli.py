@@ -516,8 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("calibrate", cmd_calibrate, "a ground calibration as QGroundControl's sensor page runs it on a PX4: "
                                         "gyro, accel (six sides), level (horizon), mag (six sides, each turned "
-                                        "round); prints PX4's [cal] lines")
-    p.add_argument("sensor", choices=("gyro", "accel", "level", "mag"))
+                                        "round), baro (to the GNSS altitude); prints PX4's [cal] lines")
+    p.add_argument("sensor", choices=("gyro", "accel", "level", "mag", "baro"))
     p.add_argument("--turn", action="store_true",
                    help="simulated vehicle: turn it onto each side the vehicle asks for (MAV_CMD_USER_1)")
     p.add_argument("--wait", type=positive_number, default=180.0, metavar="S",

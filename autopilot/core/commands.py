@@ -113,6 +113,11 @@ class VehicleCommands(Protocol):
         world magnetic model; NaN: unchanged)."""
         ...
 
+    def start_baro_calibration(self, origin_alt_m: float) -> Result:
+        """PX4's barometer calibration: three seconds on the ground, the pressure offset that puts the baro's
+        altitude on the GNSS altitude (local z under ``origin_alt_m``, AMSL) becomes CAL_BARO0_OFF."""
+        ...
+
     def cancel_calibration(self) -> Result:
         """End the running accel or level calibration without a result (the parameters keep their values)."""
         ...

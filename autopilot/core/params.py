@@ -64,6 +64,7 @@ TABLE: tuple[Param, ...] = (
     *(_p(f"CAL_MAG0_{a}SCALE", R, 1.0, 0.5, 1.5, "", f"Magnetometer {a.lower()} scale (soft iron)") for a in "XYZ"),
     *(_p(f"CAL_MAG0_{a}ODIAG", R, 0.0, -0.5, 0.5, "", f"Magnetometer off-diagonal {pair} (soft iron)")
       for a, pair in zip("XYZ", ("xy", "xz", "yz"), strict=True)),
+    _p("CAL_BARO0_OFF", R, 0.0, -5000.0, 5000.0, "Pa", "Barometer pressure offset (baro calibration against GNSS)"),
     _p("SENS_BOARD_X_OFF", R, 0.0, -45.0, 45.0, "deg", "Board roll offset on the airframe (level horizon calibration)"),
     _p("SENS_BOARD_Y_OFF", R, 0.0, -45.0, 45.0, "deg", "Board pitch offset on the airframe (level calibration)"),
     _p("EST_ACC_NOISE", R, 0.35, 0.01, 10.0, "m/s^2/rtHz", "Accelerometer noise density fed to the position filter"),

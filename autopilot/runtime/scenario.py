@@ -14,7 +14,7 @@ z = -2.5), angles in degrees, times in seconds of simulated time::
     sleep 5
     land | rtl | disarm [force]
     param MPC_XY_CRUISE 1.5
-    calibrate accel          # or level, mag: the ground calibration, to its end (at most 180 s; the default)
+    calibrate accel          # or level, mag, baro: the ground calibration, to its end (at most 180 s; the default)
     hands auto               # the simulator's hands (SIL): auto (follow the calibration prompts), off,
                              # side back|front|left|right|up|down, place ROLL PITCH, release
 
@@ -192,16 +192,18 @@ def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], 
 
 
 def _calibrate(loop, step: Step, a, fail, check) -> None:
-    if not a or a[0] not in ("accel", "level", "mag") or len(a) > 2:
-        fail(step, "calibrate accel | level | mag [timeout]")
+    if not a or a[0] not in ("accel", "level", "mag", "baro") or len(a) > 2:
+        fail(step, "calibrate accel | level | mag | baro [timeout]")
     timeout = float(a[1]) if len(a) == 2 else CALIBRATE_S
     events: list = []
     unsubscribe = loop.bus.subscribe(T_CALIBRATION, events.append)
     try:
         c = loop.commands
+        origin = getattr(loop, "origin", None)  # the declination there, its altitude, as the MAVLink edge has them
         if a[0] == "mag":
-            origin = getattr(loop, "origin", None)  # the declination there, as the MAVLink edge looks it up
             check(step, c.start_mag_calibration(NAN if origin is None else declination_deg(origin[0], origin[1])))
+        elif a[0] == "baro":
+            check(step, c.start_baro_calibration(NAN if origin is None else origin[2]))
         else:
             check(step, c.start_accel_calibration() if a[0] == "accel" else c.start_level_calibration())
         ended = lambda: bool(events) and events[-1].kind in ("done", "failed", "cancelled")  # noqa: E731

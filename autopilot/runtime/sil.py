@@ -164,9 +164,10 @@ class Sil(Loop):
 def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     """The product's own ground calibrations, as a person does them before a first flight: the accelerometer on
     its six sides, the level horizon, then the magnetometer (six sides turned about the vertical; the declination
-    at the origin from the world magnetic model), asked through the command interface with the simulated hands turning
-    the airframe (``Sil.handling`` in auto). Returns what was stored; raises if a calibration fails. The clock
-    runs on (a minute or so): the flight that follows starts later, with a warmer board, as a real one would."""
+    at the origin from the world magnetic model) and, with a GNSS, the barometer, asked through the command
+    interface with the simulated hands turning the airframe (``Sil.handling`` in auto). Returns what was stored;
+    raises if a calibration fails. The clock runs on (a minute or two): the flight that follows starts later, with
+    a warmer board, as a real one would."""
     from autopilot.core.params import BY_NAME
 
     events: list = []
@@ -180,7 +181,9 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
         decl = declination_deg(sil.origin[0], sil.origin[1])
         for name, start in (("accel", sil.commands.start_accel_calibration),
                             ("level", sil.commands.start_level_calibration),
-                            ("mag", lambda: sil.commands.start_mag_calibration(decl))):
+                            ("mag", lambda: sil.commands.start_mag_calibration(decl)),
+                            *((("baro", lambda: sil.commands.start_baro_calibration(sil.origin[2])),)
+                              if sil.suite.position.config.num_sats > 0 else ())):
             result = start()
             if not result.ok:
                 raise RuntimeError(f"{name} calibration refused: {result.reason}")
@@ -196,5 +199,6 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     finally:
         hands.set_auto(False)
         unsubscribe()
-    names = [n for n in BY_NAME if n.startswith(("CAL_ACC0_", "CAL_MAG0_", "SENS_BOARD_")) or n == "ATT_MAG_DECL"]
+    names = [n for n in BY_NAME
+             if n.startswith(("CAL_ACC0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")) or n == "ATT_MAG_DECL"]
     return {n: sil.params[n] for n in names}

@@ -56,6 +56,7 @@ _STREAM_POSITION = 4
 # streams, so that adding them changed none of the draws the older grades make.
 _STREAM_IMU_EXTRA = 5
 _STREAM_MAG_EXTRA = 6
+_STREAM_BARO_EXTRA = 8
 
 
 class _Normals:
@@ -504,15 +505,16 @@ class BaroConfig(NamedTuple):
     # vehicle sits just off the ground, fading as exp(-height / ground_effect_height_m).
     ground_effect_m: float = 0.0
     ground_effect_height_m: float = 0.5
+    offset_pa: float = 0.0  # sigma of the absolute pressure error, drawn per seed (the baro calibration's target)
 
     def ideal(self) -> BaroConfig:
-        return self._replace(noise_m=0.0, drift_m_rt_s=0.0, prop_wash_m=0.0, ground_effect_m=0.0)
+        return self._replace(noise_m=0.0, drift_m_rt_s=0.0, prop_wash_m=0.0, ground_effect_m=0.0, offset_pa=0.0)
 
 
 BARO = BaroConfig()
-# A BMP280-class sensor under the rotors: 0.3 m of prop-wash at hover, 0.4 m of ground effect at lift-off, and a
-# drift of 0.3 m in 15 minutes (the board warming).
-BARO_DATASHEET = BaroConfig(noise_m=0.2, drift_m_rt_s=0.01, prop_wash_m=0.3, ground_effect_m=0.4)
+# A BMP280-class sensor under the rotors: absolute accuracy +-1 hPa (8 m), 0.3 m of prop-wash at hover, 0.4 m of
+# ground effect at lift-off, and a drift of 0.3 m in 15 minutes (the board warming).
+BARO_DATASHEET = BaroConfig(noise_m=0.2, drift_m_rt_s=0.01, prop_wash_m=0.3, ground_effect_m=0.4, offset_pa=50.0)
 
 
 class BaroModel(_Periodic):
@@ -535,6 +537,7 @@ class BaroModel(_Periodic):
     def reset(self) -> None:
         self._normals = _Normals(self._seed, _STREAM_BARO, 2)
         self.drift_m = 0.0
+        self.offset_pa = _clamped(self.config.offset_pa, _Normals(self._seed, _STREAM_BARO_EXTRA, 1).draw(1)[0])
         self._next_s = -math.inf
 
     def sample(self, truth: VehicleTruth) -> BaroSample | None:
@@ -550,7 +553,7 @@ class BaroModel(_Periodic):
             thrust_g = max(0.0, -truth.az_m_s2 / GRAVITY_M_S2)  # ~1 in a hover
             height = max(0.0, -truth.z_m)
             wrong += thrust_g * (c.prop_wash_m - c.ground_effect_m * math.exp(-height / c.ground_effect_height_m))
-        p = isa_pressure_pa(wrong)
+        p = isa_pressure_pa(wrong) + self.offset_pa
         self.drift_m += self._walk * n[1]
         temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
         return BaroSample(t, p, isa_altitude_m(p), temp_c)

@@ -171,7 +171,6 @@ def test_a_moving_vehicle_fails_the_calibration_and_keeps_the_previous_one(rig):
 
 
 @pytest.mark.parametrize("params, name", [
-    ((0, 0, 1, 0, 0, 0, 0), "Barometer"),
     ((0, 0, 0, 1, 0, 0, 0), "RC"),
     ((0, 0, 0, 0, 4, 0, 0), "Quick accelerometer"),  # six sides (1) and level (2): test_accel_calibration.py
     ((0, 0, 0, 0, 0, 1, 0), "Airspeed"),

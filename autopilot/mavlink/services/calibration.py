@@ -27,7 +27,7 @@ set" (MAVSDK sends NaN for the ones it leaves out). param1 = 1 starts (ACCEPTED)
 (ACCEPTED; silently when nothing runs, as PX4); while armed: TEMPORARILY_REJECTED (PX4's) with a
 STATUSTEXT; a second start while one runs: TEMPORARILY_REJECTED (PX4's commander while its calibration
 worker is busy), said in the worker's words. Every other calibration is UNSUPPORTED
-with a STATUSTEXT naming it, and nothing changes: magnetometer (param2 1), barometer (param3 1), RC
+with a STATUSTEXT naming it, and nothing changes: RC
 (param4 1, trim 2), quick accelerometer (param5 4), airspeed (param6 1 or 2), ESC (param7 1), temperature
 (param1, 5 or 7 = 3).
 
@@ -45,7 +45,9 @@ words (``ground_text``)::
     [cal] <side> side already completed               [cal] calibration done: accel
     [cal] calibration started: 2 level  ...  [cal] progress <n>  ...  [cal] calibration done: level
 
-The magnetometer (param2 1) likewise, with PX4's "[cal] Rotate vehicle around the detected orientation" and
+The barometer (param3 1): three seconds of pressure and GNSS altitude on the ground, PX4's "[cal] calibration
+started: 2 baro" ... "done: baro" (or "failed: GPS required for baro cal"), CAL_BARO0_OFF. The magnetometer
+(param2 1) likewise, with PX4's "[cal] Rotate vehicle around the detected orientation" and
 "[cal] Continue rotation for <side> <s> s" on each side; at its end ATT_MAG_DECL is the origin's declination
 (``autopilot.core.geomag``). Refused as the gyro's (armed, busy); the all-zero cancel ends them too ("[cal]
 calibration cancelled").
@@ -91,7 +93,7 @@ _IDLE, _STARTING, _RUNNING = "idle", "starting", "running"
 # What PX4 would calibrate for a request that is not the gyro's: (param index, values, name).
 _OTHERS = (
     (0, (3,), "Temperature"), (4, (3,), "Temperature"), (6, (3,), "Temperature"),
-    (2, (1,), "Barometer"), (3, (1, 2), "RC"),
+    (3, (1, 2), "RC"),
     (4, (4,), "Quick accelerometer"), (5, (1, 2), "Airspeed"), (6, (1,), "ESC"),
 )
 # The ground calibrations the vehicle runs itself (param5): 1 accelerometer six sides, 2 level horizon; and the
@@ -194,6 +196,8 @@ class GyroCalibrationService:
         ground = _GROUND.get(flags[4]) if flags[0] == 0 and not any(flags[1:4]) and not any(flags[5:]) else None
         if flags[1] == 1 and not flags[0] and not any(flags[2:]):
             ground = "mag"
+        if flags[2] == 1 and not any(flags[:2]) and not any(flags[3:]):
+            ground = "baro"
         if ground is not None:
             return self._start_ground(ground)
         if flags[0] != 1 and not cancel:
@@ -227,6 +231,8 @@ class GyroCalibrationService:
             result = self.commands.start_accel_calibration()
         elif sensor == "level":
             result = self.commands.start_level_calibration()
+        elif sensor == "baro":  # the GNSS altitude is the local z under the origin's altitude
+            result = self.commands.start_baro_calibration(math.nan if self.origin is None else self.origin.alt_m)
         else:  # the declination at the origin, from the world magnetic model, as PX4 looks it up at its position
             o = self.origin
             result = self.commands.start_mag_calibration(math.nan if o is None else declination_deg(o.lat_deg,

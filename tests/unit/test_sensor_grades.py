@@ -8,7 +8,7 @@ import statistics
 
 import pytest
 
-from autopilot.core.frames import GRAVITY_M_S2, isa_altitude_m
+from autopilot.core.frames import GRAVITY_M_S2, isa_altitude_m, isa_pressure_pa
 from autopilot.core.messages import VehicleTruth
 from autopilot.sim.sensors import (
     BARO_DATASHEET,
@@ -94,7 +94,7 @@ def test_datasheet_mag_has_the_origins_declination_inclination_hard_and_soft_iro
 
 def test_datasheet_baro_reads_prop_wash_in_flight_and_ground_effect_near_the_ground():
     def mean_alt(truth, n=200):
-        b = BaroModel(BARO_DATASHEET._replace(noise_m=0.0, drift_m_rt_s=0.0), 0, origin_alt_m=400.0)
+        b = BaroModel(BARO_DATASHEET._replace(noise_m=0.0, drift_m_rt_s=0.0, offset_pa=0.0), 0, origin_alt_m=400.0)
         return statistics.fmean(isa_altitude_m(b.sample(at(truth, i / 50.0)).pressure_pa) for i in range(n))
 
     parked = mean_alt(REST)
@@ -103,3 +103,11 @@ def test_datasheet_baro_reads_prop_wash_in_flight_and_ground_effect_near_the_gro
     assert parked == pytest.approx(400.0, abs=1e-6)
     assert high - 405.0 == pytest.approx(0.3, abs=0.01)  # prop-wash: reads high
     assert low - 400.05 == pytest.approx(0.3 - 0.4 * math.exp(-0.1), abs=0.01)  # the cushion wins near the ground
+
+
+def test_datasheet_baro_has_an_absolute_error_of_up_to_one_hectopascal():
+    offsets = [BaroModel(BARO_DATASHEET, seed).offset_pa for seed in range(40)]
+    assert max(abs(o) for o in offsets) <= 100.0 and max(abs(o) for o in offsets) > 60.0
+    b = BaroModel(BARO_DATASHEET._replace(noise_m=0.0, drift_m_rt_s=0.0), 6, origin_alt_m=400.0)
+    p = b.sample(REST).pressure_pa
+    assert p - isa_pressure_pa(400.0) == pytest.approx(b.offset_pa, abs=1e-6)

@@ -75,6 +75,9 @@ def register(sub) -> None:
     sim.add_argument("--rate", type=int, default=250, help="steps per second: the autopilot's LOOP_HZ (default 250)")
     sim.add_argument("--timeout-s", type=positive_seconds, default=1.0,
                      help="report the autopilot silent after this long without an answer (default 1)")
+    sim.add_argument("--sensors", choices=("ideal", "legacy", "datasheet"), default="legacy",
+                     help="sensor grade (default legacy; datasheet: the chips as specified, for the autopilot to "
+                          "calibrate)")
     sim.add_argument("--no-gps", action="store_true", help="send no position (a minimal simulator)")
     sim.add_argument("--no-mag", action="store_true", help="send no magnetometer in HIL_SENSOR")
     sim.add_argument("--no-baro", action="store_true", help="send no barometer in HIL_SENSOR")
@@ -115,7 +118,7 @@ def _sim(args) -> int:
     warn = lambda s: print(f"simulator: {s}", file=sys.stderr, flush=True)  # noqa: E731
     sim = HilSimulator(None, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, rate_hz=args.rate,
                        send_gps=not args.no_gps, send_mag=not args.no_mag, send_baro=not args.no_baro,
-                       timeout_s=args.timeout_s, log=warn, record=args.truth_out is not None)
+                       timeout_s=args.timeout_s, log=warn, record=args.truth_out is not None, sensors=args.sensors)
     try:
         if args.udp:
             host, port = args.udp

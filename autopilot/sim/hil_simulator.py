@@ -34,6 +34,7 @@ from autopilot.core.params import atomic_write_text
 from autopilot.hil import protocol as hp
 from autopilot.hil.link import HilStats
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
+from autopilot.sim.sensors import DEFAULT_GRADE
 from autopilot.sim.world import build_world
 
 TRUTH_COLUMNS = ("t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad", "yaw_rad",
@@ -60,15 +61,18 @@ class HilSimulator:
         log: Callable[[str], None] = print,
         wall_clock: Callable[[], float] = time.perf_counter,
         record: bool = False,
+        sensors: str = DEFAULT_GRADE,
     ) -> None:
         """``connection``: a ``HilSocket`` to the autopilot. ``record`` keeps every step's truth for
-        ``write_truth``."""
+        ``write_truth``. ``sensors``: the grade of the sensor models (``SENSOR_GRADES``); the product's own
+        calibrations are the autopilot's to run (no simulated hands here: ``calibrated`` flies as ``datasheet``)."""
         if not timeout_s > 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s!r}")
         self.connection = connection
         self.rate_hz = int(rate_hz)
         self.dt_s = 1.0 / self.rate_hz
-        self.sim, self.suite = build_world(self.rate_hz, seed, position_profile, wind_ned_m_s, physics_hz, origin)
+        self.sim, self.suite = build_world(self.rate_hz, seed, position_profile, wind_ned_m_s, physics_hz, origin,
+                                           sensors=sensors)
         self.geo = GeoOrigin(*origin)
         self.wind = wind_ned_m_s
         self.send_gps, self.send_mag, self.send_baro = send_gps, send_mag, send_baro

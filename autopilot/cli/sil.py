@@ -8,6 +8,7 @@ from pathlib import Path
 from autopilot.cli.common import EXIT_OK, add_gcs_options, ground_station_urls, load_params, speed_arg, vector3_arg
 from autopilot.core.topics import T_STATUS
 from autopilot.runtime.assemble import assemble
+from autopilot.sim.sensors import DEFAULT_GRADE, SENSOR_GRADES
 
 
 def register(sub) -> None:
@@ -19,6 +20,13 @@ def register(sub) -> None:
     sil.add_argument("--profile", choices=("mocap", "gps"), default="gps",
                      help="position sensor: gps (default, with baro and mag, as PX4 SITL) or mocap (the paper's)")
     sil.add_argument("--wind", type=vector3_arg, default=(0.0, 0.0, 0.0), help="steady wind N,E,D m/s")
+    sil.add_argument("--sensors", choices=sorted(SENSOR_GRADES), default=DEFAULT_GRADE,
+                     help="sensor grade: ideal, legacy (the default until 'calibrated' passes the experiments), "
+                          "datasheet (the chips as specified, uncalibrated), calibrated (datasheet after the "
+                          "product's own calibrations)")
+    sil.add_argument("--hands", choices=("off", "auto"), default="off",
+                     help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
+                          "six sides, level), so a ground station's calibration runs unattended (default off)")
     add_gcs_options(sil, "sil")
     sil.set_defaults(func=cmd_sil)
 
@@ -30,7 +38,8 @@ def cmd_sil(args) -> int:
     steps = scenario.load(args.scenario) if args.scenario else None
     params = load_params(args.state_dir, stderr=args.quiet)
     _profile_height_reference(params, args.profile)
-    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind)
+    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors)
+    sil.handling.set_auto(args.hands == "auto")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)
     # A status line every 5 s only when flying free: a scenario prints its own progress.

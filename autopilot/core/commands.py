@@ -106,3 +106,28 @@ class VehicleCommands(Protocol):
         """End the calibration started last without its result: the one before it is put back (if there
         was none, the start-up calibration goes on collecting)."""
         ...
+
+    def start_accel_calibration(self) -> Result:
+        """PX4's six-side accelerometer calibration: the vehicle asks (``CalibrationEvent`` on T_CALIBRATION) to be
+        held still on each side in turn; at the end CAL_ACC0_* hold the offsets and scales, applied from then on.
+        Refused while armed or while another calibration runs."""
+        ...
+
+    def start_level_calibration(self) -> Result:
+        """Level horizon: held level and still, the measured tilt becomes SENS_BOARD_X_OFF / Y_OFF."""
+        ...
+
+    def start_mag_calibration(self, declination_deg: float = NAN) -> Result:
+        """PX4's magnetometer calibration: each side in turn, turned a full circle about the vertical; at the end
+        CAL_MAG0_* hold the hard and soft iron, and ATT_MAG_DECL ``declination_deg`` (the origin's, from the
+        world magnetic model; NaN: unchanged)."""
+        ...
+
+    def start_baro_calibration(self, origin_alt_m: float) -> Result:
+        """PX4's barometer calibration: three seconds on the ground, the pressure offset that puts the baro's
+        altitude on the GNSS altitude (local z under ``origin_alt_m``, AMSL) becomes CAL_BARO0_OFF."""
+        ...
+
+    def cancel_calibration(self) -> Result:
+        """End the running accel or level calibration without a result (the parameters keep their values)."""
+        ...

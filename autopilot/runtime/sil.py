@@ -16,14 +16,16 @@ from collections.abc import Callable
 from autopilot.core.clock import SimClock
 from autopilot.core.commands import Result
 from autopilot.core.failures import OK, T_FAILURE, FailureInjected, describe
+from autopilot.core.geomag import declination_deg
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcement, MotorOutputs, VehicleTruth
 from autopilot.core.params import Params
-from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_TRUTH, Readings
+from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_CALIBRATION, T_TRUTH, Readings
 from autopilot.runtime.loop import Loop
 from autopilot.sim.battery import LipoBattery
 from autopilot.sim.failures import SimFailures
+from autopilot.sim.handling import Handling
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
-from autopilot.sim.sensors import SensorSuite
+from autopilot.sim.sensors import DEFAULT_GRADE, SensorSuite, sensor_grade
 from autopilot.sim.world import build_world
 from autopilot.vehicle import Vehicle
 
@@ -48,13 +50,15 @@ def profile_params(profile: str) -> Params:
 class SimSensors:
     """The vehicle's sensor source in SIL: the sensor models read the simulator's current state."""
 
-    def __init__(self, sim: JSBSimQuad, suite: SensorSuite) -> None:
+    def __init__(self, sim: JSBSimQuad, suite: SensorSuite, handling: Handling | None = None) -> None:
         self.sim = sim
         self.suite = suite
+        self.handling = handling  # the hands that may hold the airframe on a side (ground calibrations)
         self.truth: VehicleTruth = sim.truth()
 
     def read(self, now_s: float) -> Readings:
-        return Readings(*self.suite.sample(self.truth))
+        truth = self.truth if self.handling is None else self.handling.apply(self.truth)
+        return Readings(*self.suite.sample(truth))
 
 
 class SimMotors:
@@ -109,20 +113,28 @@ class Sil(Loop):
         physics_hz: int = 1000,
         origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
         ideal_sensors: bool = False,
+        sensors: str = DEFAULT_GRADE,
     ) -> None:
+        """``sensors``: the sensor grade (``autopilot.sim.sensors.SENSOR_GRADES``: ideal, legacy, datasheet,
+        calibrated); ``ideal_sensors`` is the grade ideal."""
         params = params if params is not None else profile_params(position_profile)
         loop_hz = int(params["LOOP_HZ"])
         self.origin = origin
         self.clock = SimClock()
+        self.sensor_grade = "ideal" if ideal_sensors else sensors
         self.sim, self.suite = build_world(loop_hz, seed, position_profile, wind_ned_m_s, physics_hz, origin,
-                                           ideal_sensors)
+                                           sensors=self.sensor_grade)
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
         super().__init__(Vehicle(params, self.sensors, self.motors), params)
+        # The person who turns the airframe for the ground calibrations (MAVLink MAV_CMD_USER_1, scenarios, tests).
+        self.handling = self.sensors.handling = Handling(self.bus, seed)
         self.battery = LipoBattery()  # drained by the motor commands; published for the MAVLink server
         # Failures of the simulated world, injected on request (MAV_CMD_INJECT_FAILURE, scenarios, tests).
         self.faults = SimFailures(self.suite, seed, origin)
         self.failures = SilFailures(self, self.faults)
+        if sensor_grade(self.sensor_grade).calibrate:
+            self.calibration_report = calibrate_on_the_ground(self)
 
     @property
     def now_s(self) -> float:
@@ -142,7 +154,8 @@ class Sil(Loop):
         self.battery.update(now_s, motors, self.dt_s)
         self.bus.publish(T_BATTERY, faults.battery.apply(self.battery.state()))
         self.sensors.truth = truth = self.sim.step(motors, self.dt_s)
-        self.bus.publish(T_TRUTH, truth)
+        handling = self.handling
+        self.bus.publish(T_TRUTH, truth if not handling.held else handling.apply(truth))
         self.clock.advance(self.dt_s)
 
     def run_paced(
@@ -189,3 +202,46 @@ class Sil(Loop):
                 return None
             fds.extend(more)
         return fds
+
+
+def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
+    """The product's own ground calibrations, as a person does them before a first flight: the accelerometer on
+    its six sides, the level horizon, then the magnetometer (six sides turned about the vertical; the declination
+    at the origin from the world magnetic model) and, with a GNSS, the barometer, asked through the command
+    interface with the simulated hands turning the airframe (``Sil.handling`` in auto). Returns what was stored;
+    raises if a calibration fails. The clock runs on (a minute or two): the flight that follows starts later, with
+    a warmer board, as a real one would."""
+    from autopilot.core.params import BY_NAME
+
+    events: list = []
+    unsubscribe = sil.bus.subscribe(T_CALIBRATION, events.append)
+    hands = sil.handling
+    try:
+        hands.set_auto(True)
+        c = sil.vehicle.commander
+        if not sil.run_until(lambda: c.prearm_check().ok, timeout_s=30.0):
+            raise RuntimeError(f"ground calibration: the vehicle never became ready ({c.prearm_check().reason})")
+        decl = declination_deg(sil.origin[0], sil.origin[1])
+        for name, start in (("accel", sil.commands.start_accel_calibration),
+                            ("level", sil.commands.start_level_calibration),
+                            ("mag", lambda: sil.commands.start_mag_calibration(decl)),
+                            *((("baro", lambda: sil.commands.start_baro_calibration(sil.origin[2])),)
+                              if sil.suite.position.config.num_sats > 0 else ())):
+            result = start()
+            if not result.ok:
+                raise RuntimeError(f"{name} calibration refused: {result.reason}")
+            if not sil.run_until(lambda: events and events[-1].kind in ("done", "failed", "cancelled"), timeout_s):
+                raise RuntimeError(f"{name} calibration did not end in {timeout_s} s")
+            if events[-1].kind != "done":
+                raise RuntimeError(f"{name} calibration {events[-1].kind}: {events[-1].detail}")
+            events.clear()
+            # Back on its legs, and a second's rest, before the next one (the level horizon needs it level).
+            sil.run_until(lambda: not hands.held, timeout_s=10.0)
+            sil.run_for(1.0)
+        sil.run_until(lambda: c.prearm_check().ok, timeout_s=30.0)
+    finally:
+        hands.set_auto(False)
+        unsubscribe()
+    names = [n for n in BY_NAME
+             if n.startswith(("CAL_ACC0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")) or n == "ATT_MAG_DECL"]
+    return {n: sil.params[n] for n in names}

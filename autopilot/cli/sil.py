@@ -8,7 +8,7 @@ from pathlib import Path
 from autopilot.cli.common import EXIT_OK, add_gcs_options, ground_station_urls, load_params, speed_arg, vector3_arg
 from autopilot.core.topics import T_STATUS
 from autopilot.runtime.assemble import assemble
-from autopilot.sim.sensors import DEFAULT_GRADE, SENSOR_GRADES
+from autopilot.sim.sensors import SENSOR_GRADES
 
 
 def register(sub) -> None:
@@ -20,10 +20,11 @@ def register(sub) -> None:
     sil.add_argument("--profile", choices=("mocap", "gps"), default="gps",
                      help="position sensor: gps (default, with baro and mag, as PX4 SITL) or mocap (the paper's)")
     sil.add_argument("--wind", type=vector3_arg, default=(0.0, 0.0, 0.0), help="steady wind N,E,D m/s")
-    sil.add_argument("--sensors", choices=sorted(SENSOR_GRADES), default=DEFAULT_GRADE,
-                     help="sensor grade: ideal, legacy (the default until 'calibrated' passes the experiments), "
-                          "datasheet (the chips as specified, uncalibrated), calibrated (datasheet after the "
-                          "product's own calibrations)")
+    sil.add_argument("--sensors", choices=sorted(SENSOR_GRADES), default="datasheet",
+                     help="sensor grade: datasheet (default: the chips as specified, for the vehicle's own "
+                          "calibrations: mavgcs calibrate accel|level|mag), calibrated (datasheet after those "
+                          "calibrations, run at start), legacy (the model the paper's tables were first made "
+                          "with), ideal")
     sil.add_argument("--hands", choices=("off", "auto"), default="off",
                      help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
                           "six sides, level), so a ground station's calibration runs unattended (default off)")

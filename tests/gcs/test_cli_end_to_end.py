@@ -66,7 +66,8 @@ def vehicle_now_s(vehicle) -> float:
 
 
 def test_cli_flies_the_papers_square_from_a_wpl_file_then_from_a_plan(start_sil, tmp_path, capsys):
-    sil = start_sil(FLY_SPEED)
+    # The paper's accuracy on the datasheet sensors after the vehicle's own ground calibrations (run at start).
+    sil = start_sil(FLY_SPEED, "mocap", "--sensors", "calibrated")
     sil.monitor.set_message_rate("LOCAL_POSITION_NED", 20.0)
     track = Track(sil.monitor)
     figures = {}

@@ -45,7 +45,7 @@ def test_hil_flies_the_square_scenario_as_sil_does():
         hil = _fly(pair)
     finally:
         pair.close()
-    sil = _fly(Sil(seed=0))
+    sil = _fly(Sil(Params(), seed=0))  # the table's parameters on both sides (Sil alone picks mocap's EKF2_HGT_REF)
     n = min(len(hil), len(sil))
     assert abs(len(hil) - len(sil)) <= 1 and n > 5000
     assert np.max(np.abs(hil[:n, 0] - sil[:n, 0])) < 1e-9  # step for step

@@ -332,3 +332,28 @@ def test_gyro_calibration_reports_progress_and_succeeds(flight):
         return True
 
     assert flight.run(gyro_ok(), 10.0)
+
+
+def test_failure_injection_after_enabling_it_through_the_param_plugin(flight):
+    """PX4's failure tests set SYS_FAILURE_EN with the param plugin, then inject: MAVSDK's failure plugin keeps its
+    own copy of SYS_FAILURE_EN, learnt only from a PARAM_VALUE it did not ask for (PX4 announces every change), so
+    without the vehicle's announcement of the set it refuses the injection itself (DISABLED, nothing sent)."""
+    from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureType, FailureUnit
+
+    failure = FailureAsync(flight.system)
+    flight.run(flight.param.set_param_int("SYS_FAILURE_EN", 0), 5.0)
+    time.sleep(0.5)
+    with pytest.raises(FailureError):  # disabled: refused
+        flight.run(failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0), 5.0)
+    flight.run(flight.param.set_param_int("SYS_FAILURE_EN", 1), 5.0)
+    time.sleep(0.5)
+    flight.run(failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0), 5.0)
+
+    async def gps_lost():
+        while (await flight.telemetry.health()).is_global_position_ok:
+            await asyncio.sleep(0.1)
+        return True
+
+    assert flight.run(gps_lost(), 10.0)
+    flight.run(failure.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0), 5.0)
+    flight.run(flight.param.set_param_int("SYS_FAILURE_EN", 0), 5.0)

@@ -127,7 +127,8 @@ def test_request_message_refusals(rig):
     answer = rig.send(long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))  # nothing yet
     assert ack_of(answer, M.MAV_CMD_REQUEST_MESSAGE).result == M.MAV_RESULT_TEMPORARILY_REJECTED
     assert of_type(answer, "GLOBAL_POSITION_INT") == [] and of_type(answer, "STATUSTEXT") == []
-    answer = rig.send(long(M.MAV_CMD_REQUEST_MESSAGE, 397))  # COMPONENT_METADATA: QGC asks
+    # COMPONENT_INFORMATION (395), which QGC asks only if COMPONENT_METADATA (397, served) fails: not sent.
+    answer = rig.send(long(M.MAV_CMD_REQUEST_MESSAGE, 395))
     assert ack_of(answer, M.MAV_CMD_REQUEST_MESSAGE).result == M.MAV_RESULT_DENIED  # PX4's answer to unknown
     assert of_type(answer, "STATUSTEXT") == []  # a probe, not an operator's mistake
     answer = rig.send(long(M.MAV_CMD_REQUEST_MESSAGE, NAN))

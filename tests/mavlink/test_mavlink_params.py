@@ -46,7 +46,9 @@ def test_the_whole_list_in_table_order_with_consistent_count_and_index(rig):
     assert [v.param_id for v in values] == [p.name for p in TABLE]
     for v, p in zip(values, TABLE, strict=True):
         assert v.param_type == (INT32 if p.type == "INT32" else REAL32), p.name
-        assert wire_value(v) == float32(p.default), p.name
+        # The table's defaults, but for the height reference the rig's motion capture brings (vision).
+        expected = 3.0 if p.name == "EKF2_HGT_REF" else float32(p.default)
+        assert wire_value(v) == expected, p.name
 
 
 def test_int32_travels_bytewise_as_px4_and_qgroundcontrol_expect(rig):

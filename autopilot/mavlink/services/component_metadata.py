@@ -40,7 +40,7 @@ _GROUPS = (
     ("TRJ_", "Mission"), ("RTL_", "Return Mode"), ("COM_", "Commander"), ("LNDMC_", "Land Detector"),
     ("FD_", "Failure Detector"), ("BAT_", "Battery Calibration"), ("SDLOG_", "SD Logging"),
     ("SYS_", "System"), ("SIM_", "Simulator"), ("CA_", "Geometry"), ("THR_", "Multicopter Attitude Control"),
-    ("LOOP_", "System"),
+    ("LOOP_", "System"), ("GF_", "Geofence"),
 )
 
 

@@ -13,7 +13,9 @@ Indices are positions in the parameter table, so PARAM_REQUEST_LIST's ``param_co
 tick, as PX4 bursts 20 per iteration on a fast link. Refusals, as the spec asks: an unknown name or index
 answers PARAM_ERROR (DOES_NOT_EXIST, as PX4); a value refused by type or range answers PARAM_VALUE with
 the unchanged value and a STATUSTEXT saying why. Changes made elsewhere (a scenario, another ground
-station) are announced with a PARAM_VALUE too.
+station) are announced with a PARAM_VALUE too, and so is a PARAM_SET's change once more, ``ECHO_AFTER_S``
+after its answer, as PX4 announces every changed parameter: clients that cache values apart from the request
+they made (MAVSDK's failure plugin reads SYS_FAILURE_EN so) learn of it only from an unrequested PARAM_VALUE.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from autopilot.core.params import INT32, MAV_PARAM_TYPE, REAL32, ParamError, Par
 from autopilot.mavlink.services.statustext import WARNING
 
 PER_TICK = 20
+ECHO_AFTER_S = 0.005  # a PARAM_SET's change is announced again this long after its answer (PX4: a few ms)
 _INT32_WIRE = MAV_PARAM_TYPE[INT32]
 _REAL32_WIRE = MAV_PARAM_TYPE[REAL32]
 
@@ -78,6 +81,8 @@ class ParamService:
         self._pending: deque[int] = deque()  # indices still to send for a list request
         self._changed: deque[int] = deque()  # changed elsewhere, to announce
         self._setting = False
+        self._echo: deque[tuple[float, int]] = deque()  # (due, index): PARAM_SET changes, announced again
+        self._now_s = 0.0
         params.subscribe(self._on_change)
 
     # --- encoding ---
@@ -95,6 +100,7 @@ class ParamService:
 
     # --- requests ---
     def handle(self, msg, now_s: float) -> None:
+        self._now_s = now_s
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
             self._pending = deque(range(len(self._names)))  # a new request restarts the list
@@ -155,11 +161,17 @@ class ParamService:
             return False
 
     def _on_change(self, name: str, value: float) -> None:
-        if not self._setting and name in self._index:
+        if name not in self._index:
+            return
+        if self._setting:
+            self._echo.append((self._now_s + ECHO_AFTER_S, self._index[name]))
+        else:
             self._changed.append(self._index[name])
 
     # --- the tick ---
     def tick(self, now_s: float) -> None:
+        while self._echo and self._echo[0][0] <= now_s:
+            self._changed.append(self._echo.popleft()[1])
         while self._changed:
             self._send(self.value_message(self._changed.popleft()))
         for _ in range(min(self.per_tick, len(self._pending))):

@@ -129,6 +129,19 @@ def test_rally_points_upload_reach_the_return_mode_and_download_identical(rig):
     assert same(download(rig, RALLY), items)
 
 
+def test_an_empty_circle_at_0_0_as_mavsdks_geofence_example_sends_is_kept_and_contains_nothing(rig):
+    """MAVSDK's examples/geofence.py sends, beside its polygon, ``Circle(Point(0, 0), 0, INCLUSION)`` "if you don't
+    want to set the circular geofence": PX4 takes it; 5000 km from the origin, radius 0, it can contain nothing."""
+    square = [item(rig, 0, INC, n, e, 4.0) for n, e in ((-10, -10), (10, -10), (10, 10), (-10, 10))]
+    nowhere = M.MAVLink_mission_item_int_message(1, 1, 4, G, CINC, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, FENCE)
+    items = renumber([*square, nowhere])
+    ack, _ = upload(rig, items)
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    (polygon,) = rig.sil.vehicle.commander.geofence.shapes  # the polygon alone is the fence
+    assert isinstance(polygon, Polygon) and polygon.inclusion
+    assert same(download(rig), items)
+
+
 def test_the_vertex_count_is_rounded_to_the_nearest_and_stored_so(rig):
     for count in (2.5, 3.4):
         triangle = renumber([item(rig, 0, INC, n, e, count) for n, e in ((0, 0), (40, 0), (0, 40))])
@@ -147,7 +160,6 @@ BAD = {
                     M.MAV_MISSION_UNSUPPORTED_FRAME, "frame"),
     "mission frame": (lambda r: [item(r, 0, CINC, 0, 0, 10.0, frame=M.MAV_FRAME_MISSION)],
                       M.MAV_MISSION_UNSUPPORTED_FRAME, "frame"),
-    "radius 0": (lambda r: [item(r, 0, CINC, 0, 0, 0.0)], M.MAV_MISSION_INVALID_PARAM1, "radius"),
     "radius -5": (lambda r: [item(r, 0, CEXC, 0, 0, -5.0)], M.MAV_MISSION_INVALID_PARAM1, "radius"),
     "radius NaN": (lambda r: [item(r, 0, CEXC, 0, 0, NAN)], M.MAV_MISSION_INVALID_PARAM1, "radius"),
     **{f"vertex count {c}": (lambda r, c=c: triangle(r, c), M.MAV_MISSION_INVALID_PARAM1, "vertex count")

@@ -22,7 +22,8 @@ As the MAVLink mission protocol (mavlink.io/en/services/mission.html) and PX4's 
   whatever its type, each type stored (and persisted: ``fence.json``, ``rally.json``) on its own. Fence items:
   NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION (param1 the vertex count, rounded to the nearest, >= 3; a
   polygon's vertices in a row with one command and one count), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION (param1
-  the radius, > 0), NAV_FENCE_RETURN_POINT (one; fixed-wing's); rally items: NAV_RALLY_POINT; global frames only.
+  the radius, > 0; 0 an empty circle), NAV_FENCE_RETURN_POINT (one; fixed-wing's); rally items: NAV_RALLY_POINT;
+  global frames only.
   Refusals as PX4's: another type's item MAV_MISSION_UNSUPPORTED, a bad count or radius INVALID_PARAM1, a broken
   polygon MAV_MISSION_INVALID, a local frame UNSUPPORTED_FRAME; a refused upload leaves the stored plan. The
   accepted fence goes to the vehicle as a ``Geofence``, the rally points as ``RallyPoint``s (local NED).
@@ -364,7 +365,8 @@ def _global_frame(w: WireItem, where: str) -> None:
 class FenceBuilder:
     """Fence items one at a time, checked on arrival as PX4 checks them: each polygon's vertices come in a row,
     all with the polygon's command and its vertex count (param1, rounded to the nearest whole number, 3 or more);
-    circles have a radius (param1 > 0); at most one return point (kept, flown by fixed-wing only). ``finish``
+    circles have a radius (param1 > 0; 0 is an empty circle, kept but containing nothing); at most one return point
+    (kept, flown by fixed-wing only). ``finish``
     refuses a polygon left unfinished. Vertex counts are stored rounded, as PX4 stores them."""
 
     def __init__(self, converter: Converter, total: int, max_items: int = MAX_FENCE_ITEMS) -> None:
@@ -388,6 +390,11 @@ class FenceBuilder:
         if self._vertices and w.command != self._command:
             raise Refused(INVALID, f"{where}: the polygon begun has {len(self._vertices)} of its "
                                    f"{self._count} vertices")
+        circle = FENCE_CIRCLE_COMMANDS.get(w.command)
+        if circle is not None and w.param1 == 0.0:
+            # An empty circle, which MAVSDK's geofence plugin sends (at 0, 0) when it is given none: kept for the
+            # download, it contains nothing, wherever it is (PX4 takes it so).
+            return w
         north, east = self.converter._horizontal(w, where, optional=False)
         if inclusion is not None:
             if self._vertices:  # a vertex of the polygon begun: its count again
@@ -404,7 +411,7 @@ class FenceBuilder:
             return w._replace(param1=float(count))
         if circle is not None:
             if not (math.isfinite(w.param1) and w.param1 > 0.0):
-                raise Refused(INVALID_PARAM[1], f"{where}: radius must be > 0 m, got {w.param1:g}")
+                raise Refused(INVALID_PARAM[1], f"{where}: radius must be >= 0 m, got {w.param1:g}")
             self.shapes.append(Circle(north, east, w.param1, circle))
             return w
         if self._return_point:

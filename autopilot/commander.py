@@ -19,6 +19,7 @@ from autopilot.core.messages import NAN, FlightMode, RateSetpoint, VehicleStatus
 from autopilot.modes import (
     Acro,
     AltitudeHold,
+    FollowTarget,
     Hold,
     Land,
     Mission,
@@ -117,6 +118,7 @@ class Commander:
             for m in (
                 Acro(params), Stabilized(params), AltitudeHold(params), PositionControl(params), Hold(params),
                 Offboard(params), Takeoff(params), Land(params), ReturnToLaunch(params), Mission(params),
+                FollowTarget(params),
             )
         }
         self.mode: Mode = self.modes[FlightMode.HOLD]

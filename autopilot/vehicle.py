@@ -34,6 +34,7 @@ from autopilot.core.messages import (
     CalibrationEvent,
     EstimatorStatus,
     FlightMode,
+    FollowTargetFix,
     LocalPosition,
     ManualControl,
     MissionItemReached,
@@ -643,6 +644,19 @@ class Commands:
             return Result(False, f"not a setpoint: {type(setpoint).__name__}")
         self._commander.modes[FlightMode.OFFBOARD].set_setpoint(setpoint, now_s)  # type: ignore[attr-defined]
         self._vehicle._publish_state()  # pre-arm and the rates-only flag may follow the setpoint
+        return OK
+
+    def set_follow_target(self, fix: FollowTargetFix) -> Result:
+        if not isinstance(fix, FollowTargetFix):
+            return Result(False, f"not a follow-target fix: {type(fix).__name__}")
+        values = fix[1:]
+        if not all(math.isfinite(v) or math.isnan(v) for v in values) or not math.isfinite(fix.timestamp_s):
+            return Result(False, "follow-target fix: fields must be finite (NaN: not known)")
+        if math.isnan(fix.x_m) != math.isnan(fix.y_m) or math.isnan(fix.vx_m_s) != math.isnan(fix.vy_m_s):
+            return Result(False, "follow-target fix: give x and y (and vx and vy) together")
+        if all(math.isnan(v) for v in values):
+            return Result(False, "follow-target fix: neither a position nor a velocity")
+        self._commander.modes[FlightMode.FOLLOW_TARGET].set_fix(fix)  # type: ignore[attr-defined]
         return OK
 
     def set_manual(self, manual: ManualControl) -> Result:

@@ -89,6 +89,11 @@ class VehicleCommands(Protocol):
         ``now_s``: keeps the offboard link alive in any mode, flown in OFFBOARD."""
         ...
 
+    def set_follow_target(self, fix: Any) -> Result:
+        """The latest position and/or velocity of the target FOLLOW_TARGET follows (a ``FollowTargetFix``, local
+        NED): smoothed and predicted by the mode's filter in any mode, flown in FOLLOW_TARGET."""
+        ...
+
     def set_manual(self, manual: ManualControl) -> Result:
         """The latest stick input (a transmitter, MANUAL_CONTROL)."""
         ...

@@ -27,6 +27,7 @@ class FlightMode(enum.Enum):
     LAND = "LAND"
     RTL = "RTL"
     MISSION = "MISSION"  # the paper's trajectory mode
+    FOLLOW_TARGET = "FOLLOW_TARGET"  # follow a moving target (PX4 AUTO.FOLLOW_TARGET, MAVSDK's FollowMe)
 
 
 NAN = float("nan")
@@ -232,6 +233,21 @@ class ManualControl(NamedTuple):
     pitch: float
     yaw: float
     throttle: float
+
+
+class FollowTargetFix(NamedTuple):
+    """Where a target to follow is (MAVLink FOLLOW_TARGET, converted to local NED): position and velocity
+    as the sender knows them, NaN where it does not (est_capabilities said the field is not valid). A fix
+    may carry a position only, a velocity only, or both; ``z_m`` may be NaN with a valid horizontal
+    position (a 2D tracker)."""
+
+    timestamp_s: float  # when it was received (the vehicle's clock)
+    x_m: float = NAN
+    y_m: float = NAN
+    z_m: float = NAN
+    vx_m_s: float = NAN
+    vy_m_s: float = NAN
+    vz_m_s: float = NAN
 
 
 # --- commander ---------------------------------------------------------------------------------------

@@ -139,6 +139,16 @@ TABLE: tuple[Param, ...] = (
     _p("MIS_TAKEOFF_ALT", R, 2.5, 0.5, 100.0, "m", "Take-off altitude above home"),
     _p("RTL_RETURN_ALT", R, 5.0, 0.0, 100.0, "m", "Return-to-launch altitude above home"),
     _p("RTL_LAND_DELAY", R, 0.0, 0.0, 300.0, "s", "Hover time over home before landing"),
+    # --- follow target (PX4's FlightTaskAutoFollowTarget parameters, its defaults and ranges) -----------
+    _p("FLW_TGT_HT", R, 8.0, 8.0, 100.0, "m", "Follow target: height above home (FLW_TGT_ALT_M 2: above the target)"),
+    _p("FLW_TGT_DST", R, 8.0, 1.0, 100.0, "m", "Follow target: horizontal distance kept from the target"),
+    _p("FLW_TGT_FA", R, 180.0, -180.0, 180.0, "deg",
+       "Follow target: angle from the target's course, clockwise: 0 in front, 90 right, 180 behind"),
+    _p("FLW_TGT_RS", R, 0.1, 0.0, 1.0, "", "Follow target: smoothing of the target estimate, 0 responsive .. 1 smooth"),
+    _p("FLW_TGT_ALT_M", I, 0, 0, 2, "",
+       "Follow target altitude: 0 constant (FLW_TGT_HT above home), 1 terrain (flown as 0: no terrain data), "
+       "2 3D (FLW_TGT_HT above the target)"),
+    _p("FLW_TGT_MAX_VEL", R, 5.0, 0.0, 20.0, "m/s", "Follow target: largest speed around the target (angle changes)"),
     # --- hardware drivers (MPU-6050, PCA9685) ------------------------------------------------
     # Read when `autopilot run` starts (a driver is configured once, as PX4's are at boot).
     _p("IMU_RATE_HZ", I, 250, 50, 1000, "Hz", "MPU-6050 sample rate and the loop's IMU read rate; LOOP_HZ / whole n"),

@@ -37,6 +37,7 @@ SUB_AUTO_LOITER = 3
 SUB_AUTO_MISSION = 4
 SUB_AUTO_RTL = 5
 SUB_AUTO_LAND = 6
+SUB_AUTO_FOLLOW_TARGET = 8
 
 
 class Px4Mode(NamedTuple):
@@ -63,6 +64,7 @@ TO_PX4: dict[FlightMode, Px4Mode] = {
     FlightMode.LAND: Px4Mode(MAIN_AUTO, SUB_AUTO_LAND),
     FlightMode.RTL: Px4Mode(MAIN_AUTO, SUB_AUTO_RTL),
     FlightMode.MISSION: Px4Mode(MAIN_AUTO, SUB_AUTO_MISSION),
+    FlightMode.FOLLOW_TARGET: Px4Mode(MAIN_AUTO, SUB_AUTO_FOLLOW_TARGET),
 }
 assert set(TO_PX4) == set(FlightMode), "every flight mode needs a PX4 encoding"
 
@@ -99,6 +101,7 @@ _MODE_FLAGS: dict[FlightMode, int] = {
     FlightMode.LAND: _AUTO,
     FlightMode.RTL: _AUTO,
     FlightMode.MISSION: _AUTO,
+    FlightMode.FOLLOW_TARGET: _AUTO,
 }
 
 

@@ -35,6 +35,7 @@ from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.services.calibration import GyroCalibrationService
 from autopilot.mavlink.services.commands import CommandService
 from autopilot.mavlink.services.component_metadata import MSG_ID_COMPONENT_METADATA, ComponentMetadata
+from autopilot.mavlink.services.follow_target import FollowTargetService
 from autopilot.mavlink.services.ftp import FtpService
 from autopilot.mavlink.services.ground_truth import GroundTruth
 from autopilot.mavlink.services.handling import HandlingService
@@ -110,6 +111,7 @@ class MavlinkServer:
         self.handling = HandlingService(handling)
         self.commands.handlers.update(self.handling.command_handlers())
         self.setpoints = ep.add(SetpointService(state, commands, self.origin, say))
+        self.follow_target = ep.add(FollowTargetService(commands, self.origin, say))
         self.modes = ep.add(StandardModes(state, ep.send))
         self.version = AutopilotVersion(ep.handled, ep.system_id)
         # Other services' messages, streamed and requested (REQUEST_MESSAGE) like the telemetry's own.

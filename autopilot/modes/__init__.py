@@ -3,6 +3,7 @@
 from autopilot.core.messages import FlightMode
 from autopilot.modes.auto import Land, Mission, ReturnToLaunch, Takeoff
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput
+from autopilot.modes.follow_target import FollowTarget
 from autopilot.modes.manual import Acro, AltitudeHold, Stabilized
 from autopilot.modes.position import Hold, Offboard, PositionControl
 
@@ -10,6 +11,7 @@ __all__ = [
     "Acro",
     "AltitudeHold",
     "FlightMode",
+    "FollowTarget",
     "Hold",
     "Land",
     "Mission",

@@ -42,6 +42,7 @@ CUSTOM_NAMES: dict[FlightMode, str] = {
     FlightMode.STABILIZED: "Stabilized",
     FlightMode.HOLD: "Hold",
     FlightMode.OFFBOARD: "Offboard",
+    FlightMode.FOLLOW_TARGET: "Follow Target",
 }
 assert set(STANDARD) | set(CUSTOM_NAMES) == set(FlightMode), "every flight mode is listed once"
 

@@ -8,7 +8,7 @@ not heard of for ``timeout_s`` is lost, and the next position starts the estimat
 
 The fusion is an alpha-beta filter with gains set by time constants, so it behaves alike at 1 Hz and at
 50 Hz: ``responsiveness`` (FLW_TGT_RS, 0..1) makes the position time constant 0.2 s (0) to 5.2 s (1), and
-the velocity follows the position residuals with the critically damped beta of that alpha. A measured
+the velocity follows the position residuals with the critically damped beta of an alpha three times slower. A measured
 velocity is blended in with the same weight. Vertical: z is smoothed alike, NaN while no fix gave one.
 
 A pure class: numbers in, numbers out, the caller's clock.
@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 NAN = math.nan
 TARGET_TIMEOUT_S = 3.0  # no fix for this long: the target is lost
+VELOCITY_LAG = 3.0
 MAX_DT_S = 2.0  # a gap longer than this between fixes is not trusted to differentiate positions over
 
 
@@ -88,7 +89,10 @@ class TargetFilter:
         self._predict(now_s)
         self.last_fix_s = now_s
         alpha = 1.0 - math.exp(-dt / self.tau_s) if dt > 0.0 else 0.0
-        beta = alpha * alpha / (2.0 - alpha)
+        # The velocity learnt from positions is slower than the position (VELOCITY_LAG times its time constant):
+        # differencing 1 m noise a second apart would swing it by metres per second otherwise.
+        alpha_v = 1.0 - math.exp(-dt / (VELOCITY_LAG * self.tau_s)) if dt > 0.0 else 0.0
+        beta = alpha_v * alpha_v / (2.0 - alpha_v)
         measured = ((x_m, vx_m_s, has_xy, has_vxy), (y_m, vy_m_s, has_xy, has_vxy),
                     (z_m, vz_m_s, math.isfinite(z_m), math.isfinite(vz_m_s)))
         for i, (p, v, has_p, has_v) in enumerate(measured):

@@ -325,7 +325,7 @@ def test_the_set_mode_message_is_answered_as_do_set_mode(rig):
     answer = rig.send(M.MAVLink_set_mode_message(1, custom, identity.TO_PX4[FlightMode.POSITION].custom_mode))
     assert ack_of(answer, M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_ACCEPTED
     assert c.mode.name is FlightMode.POSITION
-    answer = rig.send(M.MAVLink_set_mode_message(1, custom, identity.Px4Mode(4, 8).custom_mode))  # FOLLOW_TARGET
+    answer = rig.send(M.MAVLink_set_mode_message(1, custom, identity.Px4Mode(4, 9).custom_mode))  # AUTO.PRECLAND
     assert ack_of(answer, M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_UNSUPPORTED
     assert of_type(rig.send(M.MAVLink_set_mode_message(2, custom, 0)), "COMMAND_ACK") == []  # another system's
 

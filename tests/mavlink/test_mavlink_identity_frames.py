@@ -28,6 +28,7 @@ PX4_NUMBERS = {
     FlightMode.LAND: (4, 6),
     FlightMode.RTL: (4, 5),
     FlightMode.MISSION: (4, 4),
+    FlightMode.FOLLOW_TARGET: (4, 8),
 }
 
 
@@ -44,6 +45,7 @@ PYMAVLINK_NAMES = {
     FlightMode.ACRO: "ACRO", FlightMode.STABILIZED: "STABILIZED", FlightMode.ALTITUDE: "ALTCTL",
     FlightMode.POSITION: "POSCTL", FlightMode.OFFBOARD: "OFFBOARD", FlightMode.HOLD: "LOITER",
     FlightMode.TAKEOFF: "TAKEOFF", FlightMode.LAND: "LAND", FlightMode.RTL: "RTL", FlightMode.MISSION: "MISSION",
+    FlightMode.FOLLOW_TARGET: "FOLLOWME",
 }
 
 
@@ -60,7 +62,7 @@ def test_decoding_follows_pxs_commander_for_aliases_and_refuses_unknown_modes():
     assert identity.from_px4(1) is FlightMode.STABILIZED  # MANUAL on a multicopter is stabilised
     assert identity.from_px4(4, 0) is FlightMode.MISSION  # AUTO without a sub-mode: mission
     assert identity.from_px4(3, 1) is FlightMode.POSITION  # POSCTL's sub-mode (orbit) is not a mode of ours
-    for main, sub in ((4, 1), (4, 7), (4, 8), (8, 0), (0, 0), (9, 0)):
+    for main, sub in ((4, 1), (4, 7), (4, 9), (8, 0), (0, 0), (9, 0)):
         assert identity.from_px4(main, sub) is None
 
 
@@ -76,7 +78,8 @@ F = mavlink
         (FlightMode.POSITION, F.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | F.MAV_MODE_FLAG_STABILIZE_ENABLED),
         (FlightMode.OFFBOARD, F.MAV_MODE_FLAG_STABILIZE_ENABLED),
         *[(m, F.MAV_MODE_FLAG_AUTO_ENABLED | F.MAV_MODE_FLAG_STABILIZE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED)
-          for m in (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.LAND, FlightMode.RTL, FlightMode.MISSION)],
+          for m in (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.LAND, FlightMode.RTL, FlightMode.MISSION,
+                    FlightMode.FOLLOW_TARGET)],
     ],
 )
 def test_base_mode_flags_are_pxs_for_each_mode(mode, flags):

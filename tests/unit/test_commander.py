@@ -183,6 +183,7 @@ def test_disarm_on_the_ground_but_not_in_flight_unless_forced():
     [
         (M.POSITION, {"xy_valid": False}, "POSITION: no valid position estimate", True),
         (M.HOLD, {"xy_valid": False}, "HOLD: no valid position estimate", True),
+        (M.FOLLOW_TARGET, {"xy_valid": False}, "FOLLOW_TARGET: no valid position estimate", True),
         (M.ALTITUDE, {"z_valid": False}, "ALTITUDE: no valid altitude estimate", True),
         (M.OFFBOARD, {"z_valid": False}, "OFFBOARD: no valid altitude estimate", True),
         (M.STABILIZED, {}, "STABILIZED: no stick input (MANUAL_CONTROL)", True),

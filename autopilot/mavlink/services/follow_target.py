@@ -34,7 +34,7 @@ def fix_from_message(msg, now_s: float, origin: GeoOrigin) -> tuple[FollowTarget
     if caps & CAP_POS:
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-            why = f"position off the globe ({lat:.7f}, {lon:.7f})"
+            why = "position off the globe"
         else:
             alt = msg.alt if math.isfinite(msg.alt) else origin.alt_m
             x, y, z = origin.to_local(lat, lon, alt)
@@ -49,7 +49,7 @@ def fix_from_message(msg, now_s: float, origin: GeoOrigin) -> tuple[FollowTarget
         if math.isfinite(msg.vel[2]):
             vz = float(msg.vel[2])
     if math.isnan(x) and math.isnan(vx) and math.isnan(vz):
-        return None, why or "no valid position or velocity (est_capabilities)"
+        return None, why or "no valid field (est_capabilities)"
     return FollowTargetFix(now_s, x, y, z, vx, vy, vz), ""
 
 
@@ -74,7 +74,7 @@ class FollowTargetService:
             self.dropped += 1
             if now_s - self._said_s >= SAY_EVERY_S:
                 self._said_s = now_s
-                self._say(f"FOLLOW_TARGET dropped: {why}", WARNING)
+                self._say(f"FOLLOW_TARGET dropped: {why}"[:50], WARNING)  # STATUSTEXT holds 50
 
     def tick(self, now_s: float) -> None:
         pass

@@ -411,6 +411,13 @@ class Commander:
                 # vehicle was when it was declared done (take-off: REACHED_M short; RTL: still moving).
                 self.mode.set_target(*finished.handover)  # type: ignore[attr-defined]
         out = self.mode.run(inputs, dt_s)
+        if self.mode.disarm_requested:
+            self.mode.disarm_requested = False
+            if landed:
+                self._disarm("Disarmed by the mission")
+                return None
+            # As PX4's commander answers a disarm that is not forced in the air: the motors keep running.
+            self.say("Disarming denied: not landed")
         self._descent_demanded = _asks_descent(out, position, self.p["LNDMC_Z_VEL_MAX"])
         return out
 

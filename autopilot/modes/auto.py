@@ -274,6 +274,8 @@ class Mission(Mode):
         pos = inputs.position
         status = self.runner.update(inputs.now_s, (pos.x_m, pos.y_m, pos.z_m), inputs.landed)
         self.reached.extend(status.reached)
+        if status.disarm:
+            self.disarm_requested = True
         sp = status.setpoint
         if math.isfinite(sp.yaw_rad):
             self._yaw_rad = sp.yaw_rad

@@ -53,10 +53,13 @@ class Mode:
         self.done = False  # set when an automatic mode has finished its job
         self.next_mode: FlightMode | None = None  # where the commander goes when done
         self.handover: tuple[float, float, float, float] | None = None  # (x, y, z, yaw) for next_mode
+        # A mission's disarm item asks for it here; the commander disarms on the ground only (never forced).
+        self.disarm_requested = False
 
     def enter(self, inputs: ModeInputs) -> None:
         self.done = False
         self.handover = None
+        self.disarm_requested = False
 
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
         raise NotImplementedError

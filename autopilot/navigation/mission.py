@@ -17,9 +17,18 @@ What each command uses (NaN = "not given"):
 | CHANGE_SPEED     | none                                      | speed_m_s required                      |
 | DELAY            | none: where it is when the item begins    | hold_time_s (the delay)                 |
 | PAYLOAD          | none                                      | none: a camera, gimbal or actuator item |
+| JUMP             | none                                      | jump_seq, repeat_count                  |
+| ARM_DISARM       | none                                      | arm (True: arm, False: disarm)          |
 
 PAYLOAD items are kept so the mission is the one uploaded (and its numbering the ground station's), and are
 passed through in order, each counted reached when the vehicle gets to it: this vehicle carries no payload.
+JUMP is PX4's DO_JUMP: when the mission gets to it, it goes on at ``jump_seq`` if it has jumped fewer than
+``repeat_count`` times since the mission was loaded or restarted from the beginning, else at the next item. A jump
+is never the current item nor reached: the runner resolves it when it moves on (or is told to go to it), as PX4's
+navigator does, so MISSION_CURRENT shows where the vehicle is going, and a jump onto a jump is followed too.
+ARM_DISARM is passed through like PAYLOAD (the vehicle is already armed while it flies a mission); a disarm
+asks the commander to disarm, which it does only on the ground, as PX4's commander refuses a disarm in the air
+that is not forced, and a mission's disarm is never forced here: it must not cut the motors in flight.
 A RETURN_TO_LAUNCH that is the last item completes the mission when the return begins (PX4 reports the mission
 complete then, and MAVSDK waits for it); one with items after it is done once landed.
 """
@@ -45,6 +54,8 @@ class Command(enum.Enum):
     CHANGE_SPEED = "change_speed"
     DELAY = "delay"
     PAYLOAD = "payload"
+    JUMP = "jump"
+    ARM_DISARM = "arm_disarm"
 
 
 class Action(enum.Enum):
@@ -70,10 +81,16 @@ class MissionItem(NamedTuple):
     yaw_rad: float = NAN  # NaN: heading free
     speed_m_s: float = NAN  # CHANGE_SPEED only
     # NaN otherwise; PAYLOAD items keep nothing here (the MAVLink edge keeps their wire form)
+    jump_seq: int = -1  # JUMP only: the item it goes on at
+    repeat_count: int = 0  # JUMP only: how many times it jumps
+    arm: bool = False  # ARM_DISARM only: True arms, False disarms
 
 
 class MissionError(ValueError):
     """A mission that cannot be flown; the message names the offending item."""
+
+
+_UNPLACED_COMMANDS = (Command.DELAY, Command.PAYLOAD, Command.JUMP, Command.ARM_DISARM)
 
 
 def _problems(item: MissionItem) -> list[str]:
@@ -98,10 +115,12 @@ def _problems(item: MissionItem) -> list[str]:
         given = [not math.isnan(v) for v in xyz.values()]
         if any(given) and not all(given):
             out.append("x_m, y_m, z_m must all be given or all be NaN")
-    elif cmd in (Command.DELAY, Command.PAYLOAD) and any(not math.isnan(v) for v in xyz.values()):
+    elif cmd in _UNPLACED_COMMANDS and any(not math.isnan(v) for v in xyz.values()):
         out.append("x_m, y_m, z_m must be NaN (the item has no position)")
     elif cmd is Command.CHANGE_SPEED and not (math.isfinite(item.speed_m_s) and item.speed_m_s > 0.0):
         out.append(f"speed_m_s must be positive and finite, got {item.speed_m_s!r}")
+    if cmd is Command.JUMP and not (isinstance(item.repeat_count, int) and item.repeat_count >= 0):
+        out.append(f"repeat_count must be an integer >= 0, got {item.repeat_count!r}")
     if not (math.isfinite(item.hold_time_s) and item.hold_time_s >= 0.0):
         out.append(f"hold_time_s must be finite and >= 0, got {item.hold_time_s!r}")
     r = item.acceptance_radius_m
@@ -127,6 +146,10 @@ class Mission:
                     f"mission item {index} ({item.command.name}) has seq {item.seq}; seq must be {index}"
                 )
             problems = _problems(item)
+            if item.command is Command.JUMP and not (
+                isinstance(item.jump_seq, int) and 0 <= item.jump_seq < len(self.items)
+            ):
+                problems.append(f"jump_seq {item.jump_seq!r} is not an item of this {len(self.items)}-item mission")
             if problems:
                 raise MissionError(f"mission item {index} ({item.command.name}): " + "; ".join(problems))
 
@@ -148,12 +171,14 @@ class MissionStatus(NamedTuple):
     seq: int  # the item being executed; -1 with no mission
     reached: tuple[int, ...]  # seqs completed during this update, each reported once
     finished: bool
+    disarm: bool = False  # an ARM_DISARM item asked to disarm during this update
 
 
 # Items one trajectory can fly in a row: waypoints, timed loiters and delays, with speed changes and payload
 # items in between (those two act when the vehicle gets to them, between waypoints).
-_PATH_COMMANDS = (Command.WAYPOINT, Command.LOITER_TIME, Command.DELAY, Command.CHANGE_SPEED, Command.PAYLOAD)
-_BETWEEN = (Command.CHANGE_SPEED, Command.PAYLOAD)
+_PATH_COMMANDS = (Command.WAYPOINT, Command.LOITER_TIME, Command.DELAY, Command.CHANGE_SPEED, Command.PAYLOAD,
+                  Command.ARM_DISARM)
+_BETWEEN = (Command.CHANGE_SPEED, Command.PAYLOAD, Command.ARM_DISARM)
 
 _TRAJ, _LAND, _RTL, _DONE = "traj", "land", "rtl", "done"
 
@@ -191,14 +216,17 @@ class MissionRunner:
         self.reset()
 
     def reset(self) -> None:
-        self._index = 0
+        """From the beginning, every jump's count back to 0 (PX4 resets them when a mission restarts)."""
+        self._jumps: dict[int, int] = {}  # JUMP item seq -> jumps made
+        self._disarm = False
         self._begun = False
-        self._finished = False
+        self._index = self._resolve(0)
+        self._finished = self._index >= len(self._mission) > 0
         self._activity = _DONE
         self._action = Action.HOLD
         self._next_index = 0
         self._seqs: list[int] = []  # trajectory waypoint index -> item seq (empty for an approach)
-        self._speed_after: dict[int, list[tuple[int, float]]] = {}
+        self._speed_after: dict[int, list[MissionItem]] = {}
         self._hold: tuple[float, float, float, float] | None = None  # x, y, z, yaw
         self._land_xy = (NAN, NAN)
         self._land_after_traj = False
@@ -220,18 +248,43 @@ class MissionRunner:
     def finished(self) -> bool:
         return self._finished
 
+    def jumps_made(self, seq: int) -> int:
+        """How many times JUMP item ``seq`` has jumped since the mission was loaded or restarted."""
+        return self._jumps.get(seq, 0)
+
     def set_current(self, seq: int) -> None:
-        """Jump to item ``seq``; it starts from wherever the vehicle is at the next update."""
+        """Jump to item ``seq``; it starts from wherever the vehicle is at the next update. A JUMP item is
+        resolved now (counting the jump), as PX4's navigator resolves one set current from outside."""
         if not 0 <= seq < len(self._mission):
             raise ValueError(f"no mission item {seq}: the mission has {len(self._mission)} items")
-        self._index = seq
+        index = self._resolve(seq)
         self._begun = False
+        if index >= len(self._mission):  # an exhausted jump at the end: the mission is done
+            self._last_seq = self._mission[-1].seq
+            self._finished = True
+            return
+        self._index = index
         self._finished = False
+
+    def _resolve(self, index: int) -> int:
+        """The item the mission goes on at when it gets to ``index``: jumps followed and counted."""
+        items = self._mission.items
+        # Each pass either consumes one of a jump's finite repeats or moves past a jump, so this ends.
+        while index < len(items) and items[index].command is Command.JUMP:
+            item = items[index]
+            made = self._jumps.get(item.seq, 0)
+            if made < item.repeat_count:
+                self._jumps[item.seq] = made + 1
+                index = item.jump_seq
+            else:
+                index += 1
+        return index
 
     def update(self, now_s: float, position: Sequence[float], landed: bool) -> MissionStatus:
         """``position`` NED (m); ``landed`` from the land detector. What to fly now."""
         pos = (float(position[0]), float(position[1]), float(position[2]))
         reached: list[int] = []
+        self._disarm = False
         if not len(self._mission):
             self._finished = True
         # Each pass either returns or completes an item and moves to a later one, so this ends.
@@ -240,9 +293,9 @@ class MissionRunner:
                 self._begin(pos, landed, reached)
             result = self._run(now_s, pos, landed, reached)
             if result is not None:
-                return MissionStatus(result[0], result[1], self.current_seq, tuple(reached), False)
+                return MissionStatus(result[0], result[1], self.current_seq, tuple(reached), False, self._disarm)
             self._last_seq = self._mission[self._next_index - 1].seq
-            self._index, self._begun = self._next_index, False
+            self._index, self._begun = self._resolve(self._next_index), False
             if self._index >= len(self._mission):
                 self._finished = True
         return self._finished_status(now_s, pos, reached)
@@ -293,8 +346,8 @@ class MissionRunner:
         while j < len(items) and (items[j].command in _PATH_COMMANDS or items[j].command is Command.LOITER_UNLIM):
             it = items[j]
             j += 1
-            if it.command in _BETWEEN:  # PAYLOAD: a speed of NaN, nothing to change
-                self._speed_after.setdefault(len(wps) - 1, []).append((it.seq, it.speed_m_s))
+            if it.command in _BETWEEN:  # acted on when the waypoint before it is reached
+                self._speed_after.setdefault(len(wps) - 1, []).append(it)
                 continue
             xyz = prev if math.isnan(it.x_m) else (it.x_m, it.y_m, it.z_m)
             hold = math.inf if it.command is Command.LOITER_UNLIM else it.hold_time_s
@@ -312,10 +365,12 @@ class MissionRunner:
             self._activity = _DONE
 
     def _apply_speed(self, after_wp: int, reached: list[int]) -> None:
-        for seq, speed in self._speed_after.pop(after_wp, ()):
-            if not math.isnan(speed):
-                self.trajectory.set_cruise_speed(speed)
-            reached.append(seq)
+        for item in self._speed_after.pop(after_wp, ()):
+            if item.command is Command.CHANGE_SPEED:
+                self.trajectory.set_cruise_speed(item.speed_m_s)
+            elif item.command is Command.ARM_DISARM and not item.arm:
+                self._disarm = True
+            reached.append(item.seq)
 
     def _run(
         self, now_s: float, pos: tuple[float, float, float], landed: bool, reached: list[int]
@@ -362,4 +417,4 @@ class MissionRunner:
             x, y, z, yaw = self._hold
             sp = TrajectorySetpoint(now_s, x, y, z, yaw_rad=yaw)
             self._action = Action.HOLD
-        return MissionStatus(sp, self._action, self._last_seq, tuple(reached), True)
+        return MissionStatus(sp, self._action, self._last_seq, tuple(reached), True, self._disarm)

@@ -13,7 +13,11 @@ As the MAVLink mission protocol (mavlink.io/en/services/mission.html) and PX4's 
   names the fault (frame, command, which parameter, sequence); the mission flown until then stays, since only
   a complete upload whose converted Mission validates replaces it (and is on disk first). Accepted: NAV_WAYPOINT,
   TAKEOFF, LAND, RETURN_TO_LAUNCH, LOITER_TIME, LOITER_UNLIM, DELAY (param1 s; not a time of day), DO_CHANGE_SPEED,
-  and the camera, gimbal and actuator items of ``PAYLOAD_COMMANDS``, flown as no-ops (no payload here).
+  and the camera, gimbal and actuator items of ``PAYLOAD_COMMANDS``, flown as no-ops (no payload here);
+  DO_JUMP (param1 the target item, an integer of the mission, else INVALID_PARAM1; param2 the repeat count, an
+  integer 0..65535, else INVALID_PARAM2; as PX4's, no "forever") and COMPONENT_ARM_DISARM (param1 1 arm, 0
+  disarm, else INVALID_PARAM1; param2 0 or PX4's force 21196, but a mission's disarm is never forced here: it
+  disarms on the ground only), in any frame.
 - **Download** (vehicle -> GCS): MISSION_REQUEST_LIST -> MISSION_COUNT, the GCS pulls items with
   MISSION_REQUEST_INT (answered MISSION_ITEM_INT) or legacy MISSION_REQUEST (answered MISSION_ITEM, as PX4)
   and ends with its MISSION_ACK. Items go back exactly as they came: the wire form is kept beside the
@@ -121,11 +125,13 @@ _COMMANDS = {
     M.MAV_CMD_NAV_LOITER_UNLIM: Command.LOITER_UNLIM,
     M.MAV_CMD_DO_CHANGE_SPEED: Command.CHANGE_SPEED,
     M.MAV_CMD_NAV_DELAY: Command.DELAY,
+    M.MAV_CMD_DO_JUMP: Command.JUMP,
+    M.MAV_CMD_COMPONENT_ARM_DISARM: Command.ARM_DISARM,
 }
 # Camera, gimbal and actuator items, as PX4's mission accepts them (MAVSDK's mission plugin sends the gimbal-manager,
 # image, video and trigger-distance ones for its MissionItem's gimbal and camera fields). This vehicle has no
 # payload: they are stored, downloaded as uploaded and passed through in order as no-ops. Not here: items that
-# would change how the vehicle flies (DO_SET_ROI_*: PX4 yaws a multicopter toward the ROI), DO_JUMP, gripper, winch.
+# would change how the vehicle flies (DO_SET_ROI_*: PX4 yaws a multicopter toward the ROI), gripper, winch.
 PAYLOAD_COMMANDS = (
     M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, M.MAV_CMD_DO_MOUNT_CONTROL,
     M.MAV_CMD_DO_MOUNT_CONFIGURE, M.MAV_CMD_DO_SET_CAM_TRIGG_DIST, M.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
@@ -142,9 +148,14 @@ UNUSED_PARAMS: dict[Command, tuple[int, ...]] = {
     Command.TAKEOFF: (1, 2, 3),  # pitch (fixed-wing), empty, the payload's horizontal navigation
     Command.RETURN_TO_LAUNCH: (1, 2, 3, 4),
     Command.DELAY: (5, 6, 7),
+    Command.JUMP: (3, 4, 5, 6, 7),
+    Command.ARM_DISARM: (3, 4, 5, 6, 7),
 }
+FORCE_MAGIC = 21196.0  # PX4's "force" in COMPONENT_ARM_DISARM's param2
+JUMP_REPEAT_MAX = 65535  # PX4 keeps the repeat count in a uint16
 # Items that take no position may come in any supported frame (MAV_FRAME_MISSION is theirs).
-_UNPLACED = (Command.RETURN_TO_LAUNCH, Command.CHANGE_SPEED, Command.DELAY, Command.PAYLOAD)
+_UNPLACED = (Command.RETURN_TO_LAUNCH, Command.CHANGE_SPEED, Command.DELAY, Command.PAYLOAD, Command.JUMP,
+             Command.ARM_DISARM)
 
 
 def _name(enum: str, value: int) -> str:
@@ -207,12 +218,15 @@ class Refused(Exception):
 
 
 class Converter:
-    """Wire items -> MissionItems in local NED for one origin, one home altitude and a distance limit."""
+    """Wire items -> MissionItems in local NED for one origin, one home altitude and a distance limit;
+    ``total`` the mission's item count, which a DO_JUMP's target must be under (None: not checked here)."""
 
-    def __init__(self, origin: GeoOrigin, home_z_m: float, max_distance_m: float = MAX_DISTANCE_M) -> None:
+    def __init__(self, origin: GeoOrigin, home_z_m: float, max_distance_m: float = MAX_DISTANCE_M,
+                 total: int | None = None) -> None:
         self.origin = origin
         self.home_z_m = home_z_m
         self.max_distance_m = max_distance_m
+        self.total = total
 
     def item(self, seq: int, w: WireItem) -> MissionItem:
         where = f"item {seq}"
@@ -286,6 +300,25 @@ class Converter:
                 if not (math.isnan(value) or -1.0 <= value <= 1.0):
                     raise Refused(INVALID_PARAM[i], f"{where}: actuator {i} must be -1..1 or NaN, got {value:g}")
         return MissionItem(seq, Command.PAYLOAD)
+
+    def _jump(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        target = w.param1
+        if not (math.isfinite(target) and target == int(target) and target >= 0
+                and (self.total is None or target < self.total)):
+            of = "" if self.total is None else f" of the {self.total}-item mission"
+            raise Refused(INVALID_PARAM[1], f"{where}: jump target {target:g} is not an item{of}")
+        repeat = w.param2
+        if not (math.isfinite(repeat) and repeat == int(repeat) and 0 <= repeat <= JUMP_REPEAT_MAX):
+            raise Refused(INVALID_PARAM[2], f"{where}: repeat count {repeat:g} is not an integer "
+                                            f"0..{JUMP_REPEAT_MAX}")
+        return MissionItem(seq, Command.JUMP, jump_seq=int(target), repeat_count=int(repeat))
+
+    def _arm_disarm(self, seq: int, w: WireItem, where: str) -> MissionItem:
+        if w.param1 not in (0.0, 1.0):
+            raise Refused(INVALID_PARAM[1], f"{where}: param1 {w.param1:g} is neither 1 (arm) nor 0 (disarm)")
+        if not (w.param2 in (0.0, FORCE_MAGIC) or math.isnan(w.param2)):
+            raise Refused(INVALID_PARAM[2], f"{where}: param2 {w.param2:g} is neither 0 nor {FORCE_MAGIC:g} (force)")
+        return MissionItem(seq, Command.ARM_DISARM, arm=w.param1 == 1.0)
 
     # --- positions ---
     def _place(self, w: WireItem, where: str) -> tuple[float, float, float]:
@@ -547,11 +580,11 @@ class MissionService:
         lp = self.state.local_position
         return lp.z_m if lp is not None and lp.z_valid else 0.0
 
-    def converter(self) -> Converter:
-        return Converter(self.origin, self._home_z(), self.max_distance_m)
+    def converter(self, total: int | None = None) -> Converter:
+        return Converter(self.origin, self._home_z(), self.max_distance_m, total)
 
     def _convert_all(self, wire) -> Mission:
-        conv = self.converter()
+        conv = self.converter(len(wire))
         mission = Mission(conv.item(seq, w) for seq, w in enumerate(wire))
         self._built_home_z = conv.home_z_m
         return mission
@@ -715,7 +748,7 @@ class MissionService:
             self._last_upload = None
             self._clear_types(src, (mt,), mt)
             return
-        self._transfer = _Transfer(True, src, msg.count, now_s, self.converter(), mt)
+        self._transfer = _Transfer(True, src, msg.count, now_s, self.converter(msg.count), mt)
         self._request_item(self._transfer, now_s)
 
     def _item(self, msg, src, now_s: float) -> None:

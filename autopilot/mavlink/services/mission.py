@@ -238,9 +238,11 @@ class Converter:
             raise Refused(UNSUPPORTED, f"{where}: command {_name('MAV_CMD', w.command)} not supported")
         where = f"{where} ({_name('MAV_CMD', w.command) if command is Command.PAYLOAD else command.name})"
         values = (w.param1, w.param2, w.param3, w.param4, w.x, w.y, w.z)
+        # INT32_MAX is MISSION_ITEM_INT's "unset" x, y; a global frame's arrives here divided by 1e7.
+        unset = (units.INT32_MAX, units.INT32_MAX / _int_scale(w.frame))
         for i in UNUSED_PARAMS.get(command, ()):
             v = values[i - 1]
-            if not (v == 0.0 or math.isnan(v) or (i in (5, 6) and v == units.INT32_MAX)):  # INT32_MAX: "unset"
+            if not (v == 0.0 or math.isnan(v) or (i in (5, 6) and v in unset)):
                 raise Refused(INVALID_PARAM[i], f"{where}: param{i} is not used and must be 0 or NaN, got {v:g}")
         if w.frame == M.MAV_FRAME_MISSION and command not in _UNPLACED:
             raise Refused(UNSUPPORTED_FRAME, f"{where}: needs a position frame, not MAV_FRAME_MISSION")

@@ -16,12 +16,22 @@ what it refuses never reaches a service (counted in ``refused``), and SETUP_SIGN
 with the link it came on, never to a service. Each signed link then has its own encoder (its own link id and
 timestamp), so every message sent is encoded once per signed link, and once unsigned for the links outside
 signing; ``drain_routed()`` says which packet is for which links.
+
+**Forwarding** (PX4's MAVLink router between its instances; mavlink.io/en/guide/routing.html): a message that came
+in on one link and is not addressed to us alone goes out unchanged (its bytes as received: system and component
+id, sequence, signature) on the other links, never back on the one it came on. As the routing spec says: a
+broadcast (no target, or target_system 0) to every other link; one for another system to the links that system
+has been heard on; one for another component of our system (or all of them, target_component 0) to the links
+a component of ours other than this autopilot has been heard on; one for us (this system and component) is not
+forwarded. What signing refused never arrives, so is never forwarded; a signed packet keeps its signature (we
+cannot and must not re-sign another's), and our own packets coming back are never sent on. The links to forward
+to are the ``links`` given (the server's, from its URLs) and any heard from.
 """
 
 from __future__ import annotations
 
 from collections import Counter, deque
-from collections.abc import Hashable
+from collections.abc import Hashable, Iterable
 from typing import TYPE_CHECKING, Protocol
 
 from pymavlink.dialects.v20 import development as mavlink
@@ -58,10 +68,12 @@ class _Outbox:
 
 class Endpoint:
     def __init__(self, system_id: int = SYSTEM_ID, component_id: int = COMPONENT_ID,
-                 raise_errors: bool = False, signing: Signing | None = None) -> None:
+                 raise_errors: bool = False, signing: Signing | None = None, links: Iterable[Hashable] = (),
+                 forward: bool = True) -> None:
         """``raise_errors``: let a service's exception propagate (tests); otherwise it is counted and
         kept in ``errors`` and the loop flies on: one bad message must not stop the vehicle. ``signing``: the
-        vehicle's MAVLink 2 signing (None: none, every link unsigned)."""
+        vehicle's MAVLink 2 signing (None: none, every link unsigned). ``links``: every link there is, for
+        forwarding (links heard from are added); ``forward`` False: route nothing between links."""
         self.system_id = system_id
         self.component_id = component_id
         self.raise_errors = raise_errors
@@ -78,6 +90,10 @@ class Endpoint:
         self.bad = 0  # failed CRC, unknown message id, garbage
         self.refused = 0  # unsigned or wrongly signed while signing is on (and not on PX4's allow-list)
         self.errors: deque[str] = deque(maxlen=20)
+        self.forward = forward
+        self.links: list[Hashable] = list(dict.fromkeys(links))
+        self._heard: dict[tuple[int, int], set[Hashable]] = {}  # (system, component) -> links it was heard on
+        self.forwarded = 0  # packets sent on to other links (one per packet, however many links)
 
     def add(self, service):
         """Register a service for the message types it handles; returns it."""
@@ -96,6 +112,8 @@ class Endpoint:
         that were for us."""
         parser = self._parsers.get(link)
         if parser is None:
+            if link not in self.links:
+                self.links.append(link)
             parser = self._parsers[link] = mavlink.MAVLink(None, srcSystem=self.system_id,
                                                            srcComponent=self.component_id)
             parser.robust_parsing = True
@@ -116,6 +134,8 @@ class Endpoint:
                     self.bad += 1
                 continue
             self.received[name] += 1
+            if self.forward:
+                self._route(msg, link)
             if not self._for_us(msg):
                 self.ignored += 1
                 continue
@@ -127,15 +147,51 @@ class Endpoint:
                 self._call(service.handle, msg, now_s)
         return accepted
 
-    def _for_us(self, msg) -> bool:
+    @staticmethod
+    def _target(msg) -> tuple[int, int] | None:
+        """(target system, target component) of a message that names one (component 0 if it names only a
+        system); None for one without a target (a broadcast)."""
         fields = msg.fieldnames
         if "target_system" in fields:
-            system = msg.target_system
-            component = msg.target_component if "target_component" in fields else 0
-        elif "target" in fields:  # MANUAL_CONTROL names its target system so
-            system, component = msg.target, 0
-        else:
+            return msg.target_system, msg.target_component if "target_component" in fields else 0
+        if "target" in fields:  # MANUAL_CONTROL names its target system so
+            return msg.target, 0
+        return None
+
+    def _route(self, msg, link: Hashable) -> None:
+        """Remember where the sender is, and send the packet on to the other links it is for."""
+        source = (msg.get_srcSystem(), msg.get_srcComponent())
+        me = (self.system_id, self.component_id)
+        if source == me:
+            return  # our own packet come back (a looped link): neither a sender to remember nor one to pass on
+        self._heard.setdefault(source, set()).add(link)
+        target = self._target(msg)
+        if target is None or target[0] == 0:
+            route = [x for x in self.links if x != link]
+        elif target[0] != self.system_id:
+            route = self._heard_on(lambda s, c: s == target[0], link)
+        elif target[1] == self.component_id or (
+                target[1] == mavlink.MAV_COMP_ID_MISSIONPLANNER and msg.get_type().startswith("MISSION_")):
+            return  # ours alone (see _for_us)
+        else:  # another component of our system, or all of them
+            route = self._heard_on(lambda s, c: s == self.system_id and c != self.component_id
+                                   and (target[1] == 0 or c == target[1]), link)
+        if route:
+            self._outbox.packets.append((tuple(route), bytes(msg.get_msgbuf())))
+            self.forwarded += 1
+
+    def _heard_on(self, match, came_on: Hashable) -> list[Hashable]:
+        links: set[Hashable] = set()
+        for (system, component), heard in self._heard.items():
+            if match(system, component):
+                links |= heard
+        return [x for x in self.links if x in links and x != came_on]
+
+    def _for_us(self, msg) -> bool:
+        target = self._target(msg)
+        if target is None:
             return True
+        system, component = target
         if system not in (0, self.system_id):
             return False
         # Older QGroundControl addresses mission traffic to MAV_COMP_ID_MISSIONPLANNER; PX4 answers it.

@@ -94,7 +94,9 @@ class MavlinkServer:
         self.signing = Signing(links, setup_link, unsigned_links, state_dir, unix_time_s, self.say,
                                lambda: state.armed)
         self._log_link = next(iter(links))  # with signing on each link gets its own copy: the .tlog keeps one
-        self.endpoint = ep = Endpoint(raise_errors=raise_errors, signing=self.signing)
+        # Every link forwards to every other, as PX4 SITL's instances (each started with -f, MAV_x_FORWARD 1).
+        self.endpoint = ep = Endpoint(raise_errors=raise_errors, signing=self.signing,
+                                      links=links if urls else ())
         say = self.say
         self.sensors = SensorWatch(bus)
         self.statustext = ep.add(StatusText(bus, ep.send))

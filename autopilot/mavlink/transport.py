@@ -1,7 +1,9 @@
 """The thin I/O layer: MAVLink links opened from pymavlink-style URLs, non-blocking, bytes in and out.
 
 Like PX4 SITL, the vehicle sends to 127.0.0.1:14550 (QGroundControl) and 127.0.0.1:14540 (MAVSDK,
-offboard APIs) by default, so they find it with no configuration. Any pymavlink URL adds a link:
+offboard APIs) by default, so they find it with no configuration, and listens on 127.0.0.1:14280 for a payload
+or companion computer, as PX4 SITL's payload link. Messages are forwarded between the links (``endpoint.py``).
+Any pymavlink URL adds a link:
 ``udpout:HOST:PORT`` (we send first; replies come back to our port), ``udpin:HOST:PORT`` (we listen; we
 answer whoever wrote), ``tcpin:HOST:PORT`` (one client at a time), ``tcp:HOST:PORT``, or a serial device
 ``/dev/ttyAMA0,921600`` (pyserial needed). Every link gets all of the vehicle's traffic.
@@ -18,7 +20,12 @@ from __future__ import annotations
 
 from collections.abc import Collection, Iterable
 
-DEFAULT_URLS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
+# PX4 SITL's instance 0 (px4-rc.mavlink) also listens on 14280 for a payload or companion computer (its "onboard"
+# link, answering to 14030) and on 13030 for a gimbal: a companion's MAVSDK writes to 14280 (PX4's
+# test_mavlink_battery_status.py). We listen there too, on loopback only, answering whoever wrote; no gimbal link
+# (no gimbal here). pymavlink binds with SO_REUSEADDR, so a second vehicle on the machine does not fail to start,
+# but shares the port: give it its own links (--mavlink).
+DEFAULT_URLS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540", "udpin:127.0.0.1:14280")
 READ_SIZE = 4096  # per read, for stream links (TCP, serial); a UDP read is one datagram
 MAX_READS_PER_POLL = 64  # per link: a flood cannot starve the control loop
 _NET_SCHEMES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcpin:", "tcp:")

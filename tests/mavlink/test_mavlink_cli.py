@@ -33,9 +33,10 @@ def opened(monkeypatch):
     return urls
 
 
-def test_an_interactive_run_opens_px4_sitls_two_ports(opened, tmp_path):
+def test_an_interactive_run_opens_px4_sitls_ports(opened, tmp_path):
+    """QGroundControl's and the offboard API's, which we send to, and the payload link PX4 SITL listens on."""
     assert common.main(["sil", "--speed", "max", "--duration", "0.1", "--quiet", "--state-dir", str(tmp_path)]) == 0
-    assert opened == [["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"]]
+    assert opened == [["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540", "udpin:127.0.0.1:14280"]]
 
 
 def test_links_given_replace_the_defaults_and_no_mavlink_opens_none(opened, tmp_path):

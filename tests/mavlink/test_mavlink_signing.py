@@ -154,7 +154,13 @@ def closing():
 
 
 def meet(vehicle: Vehicle, *stations: Station) -> None:
-    """Each station says hello and hears the vehicle's heartbeat (its pymavlink then speaks MAVLink 2)."""
+    """Each station says hello and hears the vehicle's heartbeat (its pymavlink then speaks MAVLink 2). The vehicle
+    forwards each station's hello to the other links, as PX4 forwards heartbeats (MAV_HB_FORW_EN), and a pymavlink
+    hello is MAVLink 1: a station the vehicle sends to first hears the vehicle before any such hello, so that its
+    pymavlink picks MAVLink 2 from the first packet it hears, as it would from PX4."""
+    vehicle.sil.step()
+    for s in stations:
+        s.drain()
     for s in stations:
         s.hello()
     vehicle.pump(stations, lambda: all(any(m.get_type() == "HEARTBEAT" for m in s.seen) for s in stations),
@@ -554,8 +560,8 @@ def test_the_cli_passes_the_setup_link_and_the_unsigned_links_to_the_server(open
     assert cli.main([*base, "--mavlink", "udpin:127.0.0.1:14551", "--mavlink", "/dev/ttyAMA0,57600?signing=off",
                      "--signing-setup-link", "udpin:127.0.0.1:14551"]) == 0
     assert opened == [["udpin:127.0.0.1:14551?signing=setup", "/dev/ttyAMA0,57600?signing=off"]]
-    assert cli.main([*base, "--signing-setup-link", "udpout:127.0.0.1:14540"]) == 0  # one of PX4 SITL's two
-    assert opened[-1] == ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540?signing=setup"]
+    assert cli.main([*base, "--signing-setup-link", "udpout:127.0.0.1:14540"]) == 0  # one of PX4 SITL's links
+    assert opened[-1] == ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540?signing=setup", "udpin:127.0.0.1:14280"]
 
 
 @pytest.mark.parametrize("extra, says", [

@@ -42,7 +42,7 @@ from autopilot.mavlink.services.heartbeat import Heartbeat
 from autopilot.mavlink.services.logs import LogService
 from autopilot.mavlink.services.mission import MissionService
 from autopilot.mavlink.services.params import ParamService
-from autopilot.mavlink.services.sensor_telemetry import SampleTap, SensorTelemetry
+from autopilot.mavlink.services.sensor_telemetry import ExternalBatteries, SampleTap, SensorTelemetry
 from autopilot.mavlink.services.setpoint_telemetry import SetpointTelemetry
 from autopilot.mavlink.services.setpoints import SetpointService
 from autopilot.mavlink.services.standard_modes import CURRENT_MODE_HZ, StandardModes
@@ -94,9 +94,10 @@ class MavlinkServer:
         self.signing = Signing(links, setup_link, unsigned_links, state_dir, unix_time_s, self.say,
                                lambda: state.armed)
         self._log_link = next(iter(links))  # with signing on each link gets its own copy: the .tlog keeps one
-        # Every link forwards to every other, as PX4 SITL's instances (each started with -f, MAV_x_FORWARD 1).
+        # Every link forwards to every other, as PX4 SITL's instances (each started with -f, MAV_x_FORWARD 1). A given
+        # transport has links of its own (the URLs are not opened): those are learnt as they are heard from.
         self.endpoint = ep = Endpoint(raise_errors=raise_errors, signing=self.signing,
-                                      links=links if urls else ())
+                                      links=links if urls and transport is None else ())
         say = self.say
         self.sensors = SensorWatch(bus)
         self.statustext = ep.add(StatusText(bus, ep.send))
@@ -123,7 +124,9 @@ class MavlinkServer:
         truth = self.ground_truth = GroundTruth(bus, self.origin)  # SIL and HIL only: T_TRUTH on the bus
         self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, truth.message,
                                   available=truth.available)
-        self.sensor_telemetry = SensorTelemetry(state, self.origin, SampleTap(bus, self.sensors))
+        self.external_batteries = ep.add(ExternalBatteries(ep.system_id, ep.component_id))
+        self.sensor_telemetry = SensorTelemetry(state, self.origin, SampleTap(bus, self.sensors),
+                                                self.external_batteries)
         self.sensor_telemetry.register(self.telemetry.add_stream)
         for msg_id, build, rate_hz in SetpointTelemetry(state).streams():
             self.telemetry.add_stream(msg_id, build, rate_hz)

@@ -184,3 +184,39 @@ def test_forwarding_off_routes_nothing(rig):
 def test_the_default_links_include_px4_sitls_payload_link_on_loopback():
     assert "udpin:127.0.0.1:14280" in DEFAULT_URLS
     assert all("127.0.0.1:" in url for url in DEFAULT_URLS)
+
+
+def test_a_companions_batteries_are_reported_as_the_autopilots_too_keeping_ids_but_not_a_payloads(rig):
+    """PX4's test_mavlink_batteries_keep_ids_and_instances: BATTERY_STATUS from component 180 becomes one of the
+    autopilot's battery instances, with its id and temperature; a payload battery is not the vehicle's."""
+    rig.companion.mav.battery_status_send(122, M.MAV_BATTERY_FUNCTION_PAYLOAD, M.MAV_BATTERY_TYPE_LIPO, 2600,
+                                          [4000] * 4 + [65535] * 6, -1, -1, -1, 0)
+    battery(rig.companion, 120, 2600)
+    battery(rig.companion, 121, 32767)
+
+    def ours():
+        return {m.id: m for m in rig.seen("gcs", "BATTERY_STATUS", (1, 1))}
+
+    rig.got["gcs"].clear()
+    assert rig.pump(lambda: {0, 120, 121} <= set(ours()), sim_s=5.0)
+    rig.pump(lambda: False, sim_s=2.5)  # another round of the 0.5 Hz stream
+    got = ours()
+    assert set(got) == {0, 120, 121}  # 122, the payload's, only forwarded (component 180), never ours
+    assert (got[120].temperature, got[121].temperature) == (2600, 32767)
+    assert list(got[120].voltages[:5]) == [4000] * 4 + [65535] and got[120].battery_remaining == 80
+    assert {m.id for m in rig.seen("gcs", "BATTERY_STATUS", (1, BATTERY))} == {120, 121, 122}
+
+
+def test_external_batteries_fill_three_slots_others_systems_are_not_ours_and_silent_ones_expire(rig):
+    for battery_id in (130, 131, 132, 133):  # the fourth finds every slot taken
+        battery(rig.companion, battery_id, 2000)
+    other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{rig.payload_port}", source_system=7, source_component=180)
+    try:
+        battery(other, 140, 2000)  # another vehicle's battery is not ours
+        rig.pump(lambda: False, sim_s=0.5)
+    finally:
+        other.close()
+    external = rig.server.external_batteries
+    assert [m.id for m in external.messages()] == [130, 131, 132]
+    rig.sil.run_for(31.0)  # nobody reports them again
+    assert external.messages() == []

@@ -15,7 +15,13 @@ nothing on hardware, and then there is no BATTERY_STATUS and SYS_STATUS reports 
   default (PX4's "Normal" mode does not), only on request or SET_MESSAGE_INTERVAL.
 - BATTERY_STATUS at 0.5 Hz, streamed from the first battery state on (a vehicle that has none has no such
   stream, as PX4 without a battery monitor); no per-cell measurement, so the pack voltage is in cell 0 (the
-  spec's rule).
+  spec's rule). Other components' batteries of our system (a companion's or a smart battery's BATTERY_STATUS,
+  ``ExternalBatteries``) are reported too, in the same stream, as PX4 publishes them as battery_status instances
+  and its BATTERY_STATUS stream sends every instance: each keeps its id and what it said (temperature,
+  voltages...), now from the autopilot; a payload battery (MAV_BATTERY_FUNCTION_PAYLOAD) is not the vehicle's and
+  is left out, as PX4 leaves it out. At most ``MAX_EXTERNAL`` of them (PX4 has four battery slots, one ours); one
+  not heard for ``EXTERNAL_TIMEOUT_S`` is dropped (PX4 sends each report once; we stream the latest, so a battery
+  whose sender went quiet must not be reported forever).
 """
 
 from __future__ import annotations
@@ -41,6 +47,8 @@ GPS_TIMEOUT_S = 1.0  # a receiver silent this long has no fix
 MIN_3D_SATS = 4
 UINT16_MAX = 65535
 INT16_MAX = 32767
+MAX_EXTERNAL = 3
+EXTERNAL_TIMEOUT_S = 30.0
 # PX4's BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR defaults: remaining fractions for the charge state.
 LOW, CRITICAL, EMERGENCY = 0.15, 0.07, 0.05
 
@@ -51,6 +59,42 @@ MAG_BITS = 0b111 << 6
 ABS_PRESSURE_BIT = 1 << 9
 PRESSURE_ALT_BIT = 1 << 11
 TEMPERATURE_BIT = 1 << 12
+
+
+class ExternalBatteries:
+    """The latest BATTERY_STATUS of each battery another component of our system reports (a service: the endpoint
+    gives it every BATTERY_STATUS); ``messages(now_s)`` re-sends them as ours."""
+
+    handles = ("BATTERY_STATUS",)
+
+    def __init__(self, system_id: int, component_id: int) -> None:
+        self.system_id, self.component_id = system_id, component_id
+        self._latest: dict[int, tuple[float, object]] = {}  # battery id -> (heard at, message)
+
+    def handle(self, msg, now_s: float) -> None:
+        if msg.get_srcSystem() != self.system_id or msg.get_srcComponent() == self.component_id:
+            return  # another vehicle's, or our own come back
+        if msg.battery_function == M.MAV_BATTERY_FUNCTION_PAYLOAD:
+            return
+        if msg.id not in self._latest and len(self._latest) >= MAX_EXTERNAL:
+            return  # every slot taken: the ones first heard keep theirs
+        self._latest[msg.id] = (now_s, msg)
+
+    def tick(self, now_s: float) -> None:
+        for battery_id, (heard_s, _) in list(self._latest.items()):
+            if now_s - heard_s > EXTERNAL_TIMEOUT_S:
+                del self._latest[battery_id]
+
+    def messages(self) -> list:
+        """Each battery's last report, as a message of ours (sent with our system and component id)."""
+        out = []
+        for _, m in sorted(self._latest.values(), key=lambda e: e[1].id):
+            ext = [getattr(m, f, d) for f, d in (("time_remaining", 0), ("charge_state", 0),
+                                                 ("voltages_ext", [0, 0, 0, 0]), ("mode", 0), ("fault_bitmask", 0))]
+            out.append(M.MAVLink_battery_status_message(
+                m.id, m.battery_function, m.type, m.temperature, list(m.voltages), m.current_battery,
+                m.current_consumed, m.energy_consumed, m.battery_remaining, *ext))
+        return out
 
 
 class SampleTap:
@@ -97,10 +141,12 @@ def _clamp_u16(value: float) -> int:
 
 
 class SensorTelemetry:
-    def __init__(self, state: VehicleState, origin: GeoOrigin, tap: SampleTap) -> None:
+    def __init__(self, state: VehicleState, origin: GeoOrigin, tap: SampleTap,
+                 external: ExternalBatteries | None = None) -> None:
         self.state = state
         self.origin = origin
         self.tap = tap
+        self.external = external
         self._unsubscribe_battery: Callable[[], None] | None = None
 
     def battery(self) -> BatteryState | None:
@@ -117,7 +163,7 @@ class SensorTelemetry:
             if self._unsubscribe_battery is not None:
                 self._unsubscribe_battery()
                 self._unsubscribe_battery = None
-            add_stream(M.MAVLINK_MSG_ID_BATTERY_STATUS, self.battery_status, BATTERY_STATUS_HZ)
+            add_stream(M.MAVLINK_MSG_ID_BATTERY_STATUS, self.battery_statuses, BATTERY_STATUS_HZ)
 
         if self.battery() is not None:
             add_battery()
@@ -164,6 +210,13 @@ class SensorTelemetry:
             round(imu.timestamp_s * 1e6), imu.accel_x, imu.accel_y, imu.accel_z,
             imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz, mx, my, mz,
             pressure_hpa, math.nan, pressure_alt, imu.temperature_c, tap.take_updated(), 0)
+
+    def battery_statuses(self, now_s: float) -> tuple | None:
+        """The stream's messages: our battery's, then the other components' batteries (``ExternalBatteries``)."""
+        own = self.battery_status(now_s)
+        if own is None:
+            return None
+        return (own, *(self.external.messages() if self.external is not None else ()))
 
     def battery_status(self, now_s: float):
         b = self.battery()

@@ -141,8 +141,13 @@ class Telemetry:
         msg = build(self._now_s) if build is not None else None
         if msg is None:
             return False
-        self._send(msg)
+        self._send_all(msg)
         return True
+
+    def _send_all(self, msg) -> None:
+        """One message, or a builder's tuple of them (one per instance: BATTERY_STATUS per battery)."""
+        for m in msg if isinstance(msg, tuple) else (msg,):
+            self._send(m)
 
     # --- the tick ---
     def handle(self, msg, now_s: float) -> None:
@@ -154,7 +159,7 @@ class Telemetry:
             if stream.due(now_s):
                 msg = self._build[msg_id](now_s)
                 if msg is not None:
-                    self._send(msg)
+                    self._send_all(msg)
         home = self.state.home
         if home is not None and home != self._home_sent:  # a new home is news: tell at once
             self.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)

@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import development as mavlink
 from autopilot.mavlink.server import MavlinkServer
 from autopilot.mavlink.transport import DEFAULT_URLS
 from autopilot.runtime.sil import Sil
+from tests.mavlink.helpers import BytesGcs, of_type
 from tests.processes import free_udp_port
 
 M = mavlink
@@ -220,3 +221,34 @@ def test_external_batteries_fill_three_slots_others_systems_are_not_ours_and_sil
     assert [m.id for m in external.messages()] == [130, 131, 132]
     rig.sil.run_for(31.0)  # nobody reports them again
     assert external.messages() == []
+
+
+def test_with_signing_on_a_refused_packet_is_not_forwarded_a_signed_one_is_unchanged():
+    """Signing on link 0 (the ground station's), link 1 outside it (a companion without the key, ?signing=off)."""
+    from tests.mavlink.test_mavlink_signing import KEY, Core, setup_signing
+
+    core = Core(["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14560?signing=off"])
+    core.sil.step()
+    companion = BytesGcs(system=1, component=BATTERY)
+    core.transport.inbox.append((1, companion.encode(M.MAVLink_heartbeat_message(
+        M.MAV_TYPE_BATTERY, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))))  # link 1 heard: the companion is there
+    core.sil.step()
+    core.sign(KEY)
+    core.send(setup_signing(KEY))
+    assert core.server.signing.active
+    core.out(0), core.out(1)
+    ep = core.server.endpoint
+    forwarded = ep.forwarded
+
+    intruder = BytesGcs(system=254)
+    core.transport.inbox.append((0, intruder.encode(M.MAVLink_command_long_message(
+        1, BATTERY, M.MAV_CMD_REQUEST_MESSAGE, 0, 147.0, 0, 0, 0, 0, 0, 0))))
+    core.sil.step()
+    assert ep.refused == 1 and ep.forwarded == forwarded  # refused on the signed link: nobody gets it
+    assert of_type(companion.decode(core.out(1)), "COMMAND_LONG") == []
+
+    signed = core.send(M.MAVLink_command_long_message(1, BATTERY, M.MAV_CMD_REQUEST_MESSAGE, 0, 147.0, 0, 0, 0,
+                                                      0, 0, 0))
+    assert signed[2] & M.MAVLINK_IFLAG_SIGNED
+    assert signed in core.out(1)  # byte for byte, signature and all, on to the companion
+    assert ep.forwarded == forwarded + 1

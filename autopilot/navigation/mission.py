@@ -260,7 +260,9 @@ class MissionRunner:
         index = self._resolve(seq)
         self._begun = False
         if index >= len(self._mission):  # an exhausted jump at the end: the mission is done
-            self._last_seq = self._mission[-1].seq
+            # The last item it shows is the last one there is to fly, never the jump itself.
+            self._last_seq = next((it.seq for it in reversed(self._mission.items) if it.command is not Command.JUMP),
+                                  -1)
             self._finished = True
             return
         self._index = index

@@ -68,6 +68,14 @@ def test_set_current_onto_a_jump_resolves_it_now_and_counts_it():
     assert runner.current_seq == 4 and runner.jumps_made(3) == 1  # exhausted: the item after it
 
 
+def test_set_current_onto_an_exhausted_last_jump_finishes_showing_the_last_item_not_the_jump():
+    runner = _runner()
+    runner.load(Mission([MissionItem(0, C.TAKEOFF, z_m=ALT), MissionItem(1, C.WAYPOINT, 2.0, 0.0, ALT),
+                         MissionItem(2, C.JUMP, jump_seq=1, repeat_count=0)]))
+    runner.set_current(2)
+    assert runner.finished and runner.current_seq == 1
+
+
 def test_an_exhausted_jump_as_the_last_item_finishes_the_mission():
     runner = _runner()
     runner.load(Mission([MissionItem(0, C.TAKEOFF, z_m=ALT), MissionItem(1, C.WAYPOINT, 2.0, 0.0, ALT),

@@ -67,10 +67,12 @@ from autopilot.core.topics import (
     Readings,
     SensorSource,
 )
+from autopilot.estimation.gyro_bias import GyroBiasObserver
 from autopilot.estimation.gyro_cal import GyroCalibration
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.position import PositionEstimator
+from autopilot.estimation.sensor_checks import SensorChecks
 from autopilot.navigation.mission import Mission
 
 DEG = math.pi / 180.0
@@ -95,6 +97,7 @@ class Vehicle:
         self.attitude_filter = Madgwick(params["ATT_BETA"], bool(params["ATT_USE_MAG"]),
                                         params["ATT_BETA_INIT"], params["ATT_INIT_TIME"],
                                         params["ATT_MAG_DECL"] * DEG)
+        self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
         self.position_estimator = PositionEstimator(**self._position_estimator_config())
         self.rate_control = RateController(*self._rate_gains())
         self.attitude_control = AttitudeController(*self._attitude_gains())
@@ -120,6 +123,10 @@ class Vehicle:
         self._last_imu_arrival_s = NAN
         self._last_tick_s = NAN
         self.commander.health_source = self.health
+        self.sensor_checks = SensorChecks()
+        self._announced_failures: set[str] = set()
+        self._realigned = 0  # attitude realignments this flight
+        self._fix_is_gps = False
         self._mode = self.commander.mode
         self._armed = False
         # The seams: the commander's announcements and the effects of requests go onto the bus at once.
@@ -183,6 +190,7 @@ class Vehicle:
         self.attitude_filter.set_beta(self.p["ATT_BETA"], self.p["ATT_BETA_INIT"], self.p["ATT_INIT_TIME"])
         self.attitude_filter.use_mag = bool(self.p["ATT_USE_MAG"])
         self.attitude_filter.set_declination(self.p["ATT_MAG_DECL"] * DEG)
+        self.gyro_bias.configure(self.p["ATT_W_GYRO_BIAS"], self.p["ATT_BIAS_MAX"])
         self.position_estimator.configure(**self._position_estimator_config())
         self.commander.land_detector.set_config(self.p["LNDMC_Z_VEL_MAX"], self.p["LNDMC_TRIG_TIME"],
                                                 self.p["LNDMC_ROT_MAX"] * DEG)
@@ -284,35 +292,103 @@ class Vehicle:
                 # accelerometer (and the mag) alone and the attitude is right when arming becomes possible.
                 gx = gy = gz = 0.0
             mag = r.mag
+            checks = self.sensor_checks
+            in_air = self.commander.armed and not self.commander.landed
+            checks.imu(imu.timestamp_s, (imu.gyro_x, imu.gyro_y, imu.gyro_z), (imu.accel_x, imu.accel_y, imu.accel_z),
+                       in_air)
             if mag is not None:
                 self.bus.publish(T_MAG, mag)
+                checks.mag(mag.timestamp_s, (mag.x_ga, mag.y_ga, mag.z_ga), self.commander.armed, in_air)
+                if "mag" in checks.failed:
+                    mag = None  # heading from the gyro alone
+            accel_ok = "accel" not in checks.failed
             f = self.attitude_filter
+            obs = self.gyro_bias
+            if f.initialised and cal.done:
+                # The bias learned in flight, on top of the ground calibration's (see estimation/gyro_bias).
+                if not obs.started:
+                    obs.reset(f.magnetic_quaternion)
+                c = self.commander
+                lp = self.local_position
+                # Only where the raw accelerometer averages to gravity: still on the ground, or flying a position
+                # (not a pilot's lean in ACRO or ALTITUDE, which it would read as level).
+                holding = c.mode.requires_position and lp is not None and lp.xy_valid
+                learn = accel_ok and (not c.armed or holding)
+                if not learn:
+                    obs.sync(f.magnetic_quaternion)
+                obs.update(gx, gy, gz, imu.accel_x, imu.accel_y, imu.accel_z, dt,
+                           (mag.x_ga, mag.y_ga, mag.z_ga) if mag is not None and f.use_mag else None, learn)
+                bx, by, bz = obs.correction
+                gx, gy, gz = gx - bx, gy - by, gz - bz
+                off = obs.inconsistent(f.magnetic_quaternion, dt) if learn else 0.0
+                if off:
+                    # The whole attitude: a gyro bias runs the heading off as much as the tilt (60 deg, measured),
+                    # and tilt alone left the vehicle flying off on the wrong heading.
+                    f.realign(obs.attitude)
+                    self.position_estimator.forget_accel_bias_xy()
+                    self._realigned += 1
+                    if self._realigned == 1:  # once a flight: the operator needs the news, not every repeat
+                        self._announce(f"Inflight: attitude {off:.0f} deg off the accelerometer's, realigned")
             ax, ay, az = imu.accel_x, imu.accel_y, imu.accel_z
             lp = self.local_position
             if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
-            if mag is not None and f.use_mag:
+            if not accel_ok and f.initialised:
+                f.propagate(gx, gy, gz, dt)  # the accelerometer is not to be believed: the gyro alone
+            elif mag is not None and f.use_mag:
                 f.update_marg(gx, gy, gz, ax, ay, az, mag.x_ga, mag.y_ga, mag.z_ga, dt)
             else:
                 f.update_imu(gx, gy, gz, ax, ay, az, dt)
             if f.initialised:
                 self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
                 self.bus.publish(T_ATTITUDE, att)
-                self.position_estimator.predict(
-                    imu.timestamp_s, imu.accel_x, imu.accel_y, imu.accel_z, (att.qw, att.qx, att.qy, att.qz), dt
-                )
+                if accel_ok:
+                    self.position_estimator.predict(
+                        imu.timestamp_s, imu.accel_x, imu.accel_y, imu.accel_z, (att.qw, att.qx, att.qy, att.qz), dt
+                    )
         elif r.mag is not None:
             self.bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
         est = self.position_estimator
+        checks = self.sensor_checks
+        in_air = self.commander.armed and not self.commander.landed
         if r.position is not None:
-            self.bus.publish(T_POSITION_FIX, r.position)
-            est.fuse_position(r.position, now_s)
+            fix = r.position
+            self.bus.publish(T_POSITION_FIX, fix)
+            self._fix_is_gps = fix.num_sats > 0
+            checks.fix(now_s, (fix.x_m, fix.y_m, fix.z_m, fix.vx_m_s, fix.vy_m_s, fix.vz_m_s), in_air)
+            if "fix" in checks.failed:
+                est.fail("fix", checks.failed["fix"])
+            est.fuse_position(fix, now_s)
         if r.baro is not None:
             self.bus.publish(T_BARO, r.baro)
+            checks.baro(now_s, r.baro.alt_m, in_air)
+            if "baro" in checks.failed:
+                est.fail("baro", checks.failed["baro"])
             est.fuse_baro(r.baro, now_s)
         self.local_position = lp = est.output(now_s)
+        if "accel" in checks.failed:
+            # Without the accelerometer the filter cannot predict: neither position nor altitude is known.
+            self.local_position = lp = lp._replace(xy_valid=False, z_valid=False)
         self.bus.publish(T_LOCAL_POSITION, lp)
+        self._announce_sensor_failures()
         return dt
+
+    # What each failure leaves the vehicle with, for the operator (after PX4's "Inflight: ..." wording).
+    _CONSEQUENCE = {"gyro": ", no rate sensor left", "accel": ", altitude and position lost",
+                    "mag": ", heading from the gyro", "baro": ", not fused", "fix": ", not fused"}
+
+    def _announce_sensor_failures(self) -> None:
+        """Every sensor declared failed, once, as a STATUSTEXT-bound announcement."""
+        failed = dict(self.sensor_checks.failed)
+        for source, why in self.position_estimator.failures.items():
+            failed.setdefault(source, why)
+        for source, why in failed.items():
+            if source in self._announced_failures:
+                continue
+            self._announced_failures.add(source)
+            name = {"gyro": "gyro", "accel": "accelerometer", "mag": "compass", "baro": "barometer",
+                    "fix": "GPS" if self._fix_is_gps else "vision position"}[source]
+            self._announce(f"Inflight: {name} {why}{self._CONSEQUENCE[source]}")
 
     def health(self) -> Health:
         """What the estimators say of themselves; the commander asks when it checks before arming."""
@@ -335,6 +411,13 @@ class Vehicle:
         air only the horizontal position controller: the altitude and rate integrators hold the trim
         (hover thrust, a CG offset) that the next mode needs as much (resetting them sagged 0.1 m)."""
         c = self.commander
+        if self._armed and not c.armed:
+            # A new flight checks its sensors afresh: what failed in this one is tried again (and re-declared if
+            # it still fails once in the air).
+            self.sensor_checks.reset()
+            self.position_estimator.revive()
+            self._announced_failures.clear()
+            self._realigned = 0
         if c.armed != self._armed or (c.landed and c.mode is not self._mode):
             self.reset_controllers()
         elif c.mode is not self._mode:

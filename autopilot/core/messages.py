@@ -325,6 +325,7 @@ SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO, SEVERITY_DEBUG = 4, 5, 6, 7
 
 # As PX4 logs them: failsafes and failed pre-flight checks are critical (QGroundControl speaks them aloud).
 _SEVERITY_BY_PREFIX = (("Failsafe", SEVERITY_CRITICAL), ("Preflight Fail", SEVERITY_CRITICAL),
+                       ("Inflight", SEVERITY_CRITICAL),
                        ("Battery emergency", SEVERITY_EMERGENCY), ("Battery critical", SEVERITY_CRITICAL),
                        ("Battery low", SEVERITY_WARNING))
 

@@ -227,6 +227,38 @@ class Madgwick:
             self._count_boost(dt)
         return True
 
+    def propagate(self, gx: float, gy: float, gz: float, dt: float) -> bool:
+        """The gyro alone (rad/s, FRD): for when the accelerometer has been declared failed. Heading and tilt
+        then drift with the gyro's remaining bias, slowly (0.1 deg/s for a 0.002 rad/s residual)."""
+        if not (self._aligned and dt > 0.0):
+            self.refused += 1
+            return False
+        w, x, y, z = self._q
+        h = 0.5 * dt
+        w2 = w - h * (x * gx + y * gy + z * gz)
+        x2 = x + h * (w * gx + y * gz - z * gy)
+        y2 = y + h * (w * gy - x * gz + z * gx)
+        z2 = z + h * (w * gz + x * gy - y * gx)
+        n = w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2
+        if not 0.0 < n < _INF:
+            self.refused += 1
+            return False
+        n = 1.0 / sqrt(n)
+        self._q = (w2 * n, x2 * n, y2 * n, z2 * n)
+        return True
+
+    @property
+    def magnetic_quaternion(self) -> tuple[float, float, float, float]:
+        """Body->NED in the filter's own (magnetic) frame, declination not applied."""
+        return self._q
+
+    def realign(self, q: tuple[float, float, float, float]) -> None:
+        """Take ``q`` (body->NED, magnetic frame) as the attitude at once, no start-up boost: an independent
+        reference (``gyro_bias.GyroBiasObserver``) found this filter far off."""
+        w, x, y, z = q
+        r = 1.0 / sqrt(w * w + x * x + y * y + z * z)
+        self._q = (w * r, x * r, y * r, z * r)
+
     def _count_boost(self, dt: float) -> None:
         self._boost_left -= dt
         if self._boost_left < 0.5 * dt:

@@ -29,8 +29,15 @@ The down axis hears two sources: when the (current) baro has moved its covarianc
 time, that fix is weighed with the later covariance, a small approximation.
 
 Validity. ``xy_valid`` and ``z_valid`` say a fix (or, for z, the baro) was accepted within ``timeout_s``.
-The first fix after a lapse is taken whole (its position uncertainty is blown up first), so that a moved
-mocap origin or a GPS that wandered while lost is not gated out forever.
+The first fix after a lapse *without fixes* is taken whole (its position uncertainty is blown up first), so
+that a GPS that wandered while lost is not gated out forever.
+
+Failure. A source whose measurements keep arriving but are all refused by the gate for ``timeout_s`` (PX4's
+innovation test failing for longer than its timeout) disagrees with everything else the filter knows: it is
+declared failed (``failures`` says which and why) and is not fused again until ``revive``. Taking it whole,
+as after a lapse, would move the estimate onto a GPS 100 km off (MAV_CMD_INJECT_FAILURE's GPS WRONG) and the
+vehicle would fly there; refusing it, the horizontal estimate lapses and the commander's failsafe lands.
+``fail(source, why)`` lets a check outside the filter (a stuck sensor) declare the same.
 """
 
 from __future__ import annotations
@@ -194,9 +201,33 @@ class PositionEstimator:
         self._hist: deque[tuple[float, ...]] = deque()
         self._t_xy = self._t_zfix = self._t_baro = -_INF
         self._baro_ready = False
+        self.revive()
         self.refused = 0  # bad samples
         self.rejected = 0  # fix or baro components outside the innovation gate
         self.late = 0  # measurements older than the history
+
+    def revive(self) -> None:
+        """Trust every source again (a new flight): what failed is tried again, a lapsed axis taken whole."""
+        self.failures: dict[str, str] = {}  # source ("fix", "baro") -> why it was declared failed
+        self._t_fix_seen = self._t_baro_seen = -_INF
+        self._fix_rej_since = self._baro_rej_since = _INF
+
+    def fail(self, source: str, why: str) -> None:
+        """Declare ``source`` ("fix" or "baro") failed: not fused until ``revive``."""
+        self.failures.setdefault(source, why)
+
+    def _refused_too_long(self, source: str, accepted: bool, now: float) -> bool:
+        """Track an arriving measurement's fate; True once it has been refused for ``timeout_s`` in a row."""
+        attr = "_fix_rej_since" if source == "fix" else "_baro_rej_since"
+        if accepted:
+            setattr(self, attr, _INF)
+            return False
+        since = min(getattr(self, attr), now)
+        setattr(self, attr, since)
+        if now - since >= self.timeout_s:
+            self.fail(source, f"rejected for {now - since:.1f} s")
+            return True
+        return False
 
     # --- prediction ------------------------------------------------------------------------------
 
@@ -244,6 +275,11 @@ class PositionEstimator:
         if not -_INF < fix.x_m + fix.y_m + fix.z_m + fix.timestamp_s + sh + sv < _INF:
             self.refused += 1
             return False
+        if "fix" in self.failures:
+            return False
+        if now - self._t_fix_seen > self.timeout_s:
+            self._fix_rej_since = _INF  # a lapse: what comes after it is a new start, taken whole
+        self._t_fix_seen = now
         past = self._at(fix.timestamp_s - self.pos_delay_s)
         if past is None:
             return False
@@ -254,11 +290,17 @@ class PositionEstimator:
         has_vel = -_INF < vel[0] + vel[1] + vel[2] < _INF
         fresh_xy = now - self._t_xy <= self.timeout_s
         fresh_z = now - self._t_zfix <= self.timeout_s
+        if not fresh_xy and self._fix_rej_since < _INF:
+            # Stale because its fixes were refused, not because none came: failed, not taken whole.
+            self._refused_too_long("fix", False, now)
+            return False
         dx, dy = self._correct_xy(tm, fix.x_m - px, fix.y_m - py, rh, fresh_xy)
         dz = self._correct(self._z, tm, _H_POS, fix.z_m - pz, rv, fresh_z, True)
         # Validity follows the position alone: accepted velocity must not keep a gated-out position "valid".
         if dx is not None and dy is not None:
             self._t_xy = now
+        if fresh_xy and self._refused_too_long("fix", dx is not None and dy is not None, now):
+            return False
         if dz is not None:
             self._t_zfix = now
         if has_vel:
@@ -271,11 +313,14 @@ class PositionEstimator:
 
     def fuse_baro(self, sample: BaroSample, now: float) -> bool:
         """Fuse a barometric altitude (m above sea level; the offset to local z is learned)."""
-        if not self.use_baro:
+        if not self.use_baro or "baro" in self.failures:
             return False
         if not -_INF < sample.alt_m + sample.timestamp_s < _INF:
             self.refused += 1
             return False
+        if now - self._t_baro_seen > self.timeout_s:
+            self._baro_rej_since = _INF
+        self._t_baro_seen = now
         past = self._at(sample.timestamp_s)
         if past is None:
             return False
@@ -294,6 +339,7 @@ class PositionEstimator:
             return True
         d = self._correct(Z, tm, _H_BARO, sample.alt_m - (Z.o - pz), self._r_baro)
         self._apply(tm, None, None, d)
+        self._refused_too_long("baro", d is not None, now)
         if d is None:
             return False
         self._t_baro = now
@@ -409,6 +455,16 @@ class PositionEstimator:
     def baro_offset(self) -> float:
         """Baro altitude (m) at local z = 0."""
         return self._z.o
+
+    def forget_accel_bias_xy(self) -> None:
+        """The attitude was realigned: the horizontal accelerometer bias learned held the old attitude's error
+        (g times its tilt), so it is unknown again and relearned from the fixes."""
+        for ax in (self._x, self._y):
+            ax.b = 0.0
+            P = ax.P
+            for j in range(len(P)):
+                P[2][j] = P[j][2] = 0.0
+            P[2][2] = _P0[2]
 
     def sigmas(self) -> tuple[float, float, float]:
         """One-sigma position uncertainty (north, east, down) as of the last measurement."""

@@ -281,7 +281,7 @@ def test_validity_follows_the_fixes_and_times_out():
     assert run.t - t_last > 0.5 and not o.xy_valid and not o.z_valid
 
 
-def test_a_jump_is_gated_while_valid_and_taken_after_a_lapse():
+def test_a_jump_is_gated_and_a_source_refused_for_its_timeout_is_declared_failed():
     est = PositionEstimator(timeout_s=0.5)
     run = Run(est, hover((0.0, 0.0, -1.0)), random.Random(10))
     run.fly(2.0, fix_dt=0.01)
@@ -290,13 +290,32 @@ def test_a_jump_is_gated_while_valid_and_taken_after_a_lapse():
     assert est.fuse_position(PositionFix(t, 3.0, 0.0, -1.0), t) is True  # y and z still fit
     assert est.rejected == 1
     assert est.output(t).x_m == pytest.approx(0.0, abs=0.02)
-    # The mocap origin moves by 3 m: gated at first, then the axis lapses, and the next fix resets it.
+    # The fixes move by 3 m and stay there (a moved mocap origin, a GPS gone wrong): gated for the timeout, then the
+    # source is declared failed. Before, the lapse took the next fix whole: a GPS 100 km off was flown to.
     run.traj = hover((3.0, 0.0, -1.0))
     run.fly(1.0, fix_dt=0.01)
     assert est.rejected >= 40  # for the half second until the timeout
+    assert "fix" in est.failures and "rejected" in est.failures["fix"]
+    run.fly(0.5, fix_dt=0.01)
+    o = est.output(run.t)
+    assert not o.xy_valid and o.x_m == pytest.approx(0.0, abs=0.3)  # not moved onto the failed source
+    assert est.fuse_position(PositionFix(run.t, 3.0, 0.0, -1.0), run.t) is False
+    # A new flight trusts it again; after its lapse the next fix is taken whole.
+    est.revive()
     run.fly(0.5, fix_dt=0.01)
     o = est.output(run.t)
     assert o.xy_valid and o.x_m == pytest.approx(3.0, abs=0.02)
+
+
+def test_a_lapse_without_fixes_is_not_a_failure_and_the_next_fix_is_taken_whole():
+    est = PositionEstimator(timeout_s=0.5)
+    run = Run(est, hover((0.0, 0.0, -1.0)), random.Random(10))
+    run.fly(2.0, fix_dt=0.01)
+    run.traj = hover((3.0, 0.0, -1.0))
+    run.fly(1.0)  # no fixes for a second (a GPS lost, wandering meanwhile)
+    run.fly(0.2, fix_dt=0.01)
+    o = est.output(run.t)
+    assert est.failures == {} and o.xy_valid and o.x_m == pytest.approx(3.0, abs=0.02)
 
 
 @pytest.mark.parametrize("accel, q, dt", [

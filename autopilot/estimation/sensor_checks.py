@@ -1,0 +1,148 @@
+"""Sensor consistency checks: a sensor whose readings cannot be a real sensor's is declared failed.
+
+What the estimators' own gates cannot see. An innovation gate (``position.PositionEstimator``) catches a
+measurement that disagrees with the rest; it cannot catch a sensor that repeats one value (MAV_CMD_INJECT_
+FAILURE's STUCK: a frozen GPS is "right" while the vehicle hovers, and the filter then believes it over the
+accelerometer as the vehicle drifts off, 257 m in 20 s), nor an accelerometer, which drives the prediction
+itself and has no measurement to disagree with (GARBAGE climbed the vehicle to 146 m). So, as PX4's sensor
+and EKF2 checks do, each stream is tested on its own:
+
+* stuck: a real sensor's noise never repeats its reading to the last bit; the same values for ``stuck_s``
+  (and at least ``STUCK_MIN_SAMPLES`` samples) are a frozen sensor. Only checked in the air: still on the
+  ground an ideal (noise-free) simulated sensor may repeat itself honestly.
+* accelerometer range: the specific force of a flying quad stays within 0.2-3.5 g (hover 1 g, full thrust
+  about 2.5 g; the MPU-6050's range is 4 g); ``ACCEL_BAD_MIN`` of the last ``WINDOW`` samples outside it is a
+  failed chip. One hard touchdown's spike is a few samples, not ten.
+* magnetometer range: the field's strength is the earth's, within a factor of 2 of the strength measured on
+  the ground before arming; ``MAG_BAD_MIN`` of the last ``WINDOW`` samples outside it is a failed (or newly
+  magnetised) compass.
+
+A declared failure latches until ``reset`` (the vehicle resets at disarming: the next flight's checks
+start over). ``failed`` maps a sensor ("gyro", "accel", "mag", "baro", "fix") to why; ``take_new`` returns
+the failures not yet announced.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from math import sqrt
+
+from autopilot.core.frames import GRAVITY_M_S2
+
+STUCK_S = 0.5
+STUCK_MIN_SAMPLES = 4
+WINDOW = 25
+ACCEL_RANGE_M_S2 = (0.2 * GRAVITY_M_S2, 3.5 * GRAVITY_M_S2)
+ACCEL_BAD_MIN = 10
+MAG_RATIO = 2.0
+MAG_BAD_MIN = 10
+
+
+class _Stuck:
+    """How long one stream's readings have been identical."""
+
+    __slots__ = ("last", "since", "count")
+
+    def __init__(self) -> None:
+        self.last = None
+        self.since = 0.0
+        self.count = 0
+
+    def update(self, t: float, values: tuple) -> bool:
+        if values != self.last:
+            self.last, self.since, self.count = values, t, 1
+            return False
+        self.count += 1
+        return self.count >= STUCK_MIN_SAMPLES and t - self.since >= STUCK_S
+
+
+class _Window:
+    """How many of the last WINDOW samples were bad."""
+
+    __slots__ = ("flags", "bad")
+
+    def __init__(self) -> None:
+        self.flags: deque[bool] = deque(maxlen=WINDOW)
+        self.bad = 0
+
+    def update(self, bad: bool) -> int:
+        f = self.flags
+        if len(f) == WINDOW:
+            self.bad -= f[0]
+        f.append(bad)
+        self.bad += bad
+        return self.bad
+
+
+class SensorChecks:
+    """The checks of every stream the vehicle reads; feed each sample, read ``failed``."""
+
+    SENSORS = ("gyro", "accel", "mag", "baro", "fix")
+
+    def __init__(self) -> None:
+        self.mag_reference = 0.0  # the field's strength before arming (any unit; 0: not known yet)
+        self._mag_sum = 0.0
+        self._mag_n = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget what failed (a new flight); the magnetometer's reference strength is kept."""
+        self.failed: dict[str, str] = {}
+        self._announced: set[str] = set()
+        self._stuck = {name: _Stuck() for name in self.SENSORS}
+        self._accel = _Window()
+        self._mag = _Window()
+
+    def take_new(self) -> list[tuple[str, str]]:
+        """(sensor, why) of the failures declared since the last call."""
+        new = [(s, why) for s, why in self.failed.items() if s not in self._announced]
+        self._announced.update(s for s, _ in new)
+        return new
+
+    def _fail(self, sensor: str, why: str) -> None:
+        self.failed.setdefault(sensor, why)
+
+    def imu(self, t: float, gyro: tuple[float, float, float], accel: tuple[float, float, float],
+            in_air: bool) -> None:
+        if in_air:
+            if "gyro" not in self.failed and self._stuck["gyro"].update(t, gyro):
+                self._fail("gyro", "stuck")
+            if "accel" not in self.failed and self._stuck["accel"].update(t, accel):
+                self._fail("accel", "stuck")
+        if "accel" in self.failed:
+            return
+        ax, ay, az = accel
+        n = sqrt(ax * ax + ay * ay + az * az)
+        lo, hi = ACCEL_RANGE_M_S2
+        # NaN fails both comparisons: out of range, as it should be.
+        if self._accel.update(not lo <= n <= hi) >= ACCEL_BAD_MIN:
+            self._fail("accel", f"out of range ({n / GRAVITY_M_S2:.1f} g)")
+
+    def mag(self, t: float, field: tuple[float, float, float], armed: bool, in_air: bool) -> None:
+        x, y, z = field
+        n = sqrt(x * x + y * y + z * z)
+        if not armed:
+            if n > 0.0 and n < float("inf"):
+                # The reference is the mean strength on the ground, where nothing moves the field.
+                self._mag_sum += n
+                self._mag_n += 1
+                self.mag_reference = self._mag_sum / self._mag_n
+            return
+        if "mag" in self.failed:
+            return
+        if in_air and self._stuck["mag"].update(t, field):
+            self._fail("mag", "stuck")
+            return
+        ref = self.mag_reference
+        if ref > 0.0:
+            bad = not ref / MAG_RATIO <= n <= ref * MAG_RATIO
+            if self._mag.update(bad) >= MAG_BAD_MIN:
+                self._fail("mag", f"field {n / ref:.1f} times the earth's")
+
+    def baro(self, t: float, alt_m: float, in_air: bool) -> None:
+        if in_air and "baro" not in self.failed and self._stuck["baro"].update(t, alt_m):
+            self._fail("baro", "stuck")
+
+    def fix(self, t: float, values: tuple, in_air: bool) -> None:
+        if in_air and "fix" not in self.failed and self._stuck["fix"].update(t, values):
+            self._fail("fix", "stuck")

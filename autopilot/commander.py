@@ -340,6 +340,8 @@ class Commander:
         ``thrust`` is the collective thrust the cascade commanded last tick (the land detector's clue).
         """
         speed = math.hypot(position.vx_m_s, position.vy_m_s)
+        if not math.isfinite(speed):
+            speed = 0.0  # no accelerometer, no motion estimate: stillness is the gyro's (below) and the thrust's
         # Without an altitude estimate the vertical speed is the accelerometer's integral only, which a touchdown's
         # jolt may not reach: the detector then goes by thrust and stillness alone (a blind descent ends so).
         vz = position.vz_m_s if position.z_valid else 0.0

@@ -358,17 +358,21 @@ class Vehicle:
             checks.fix(now_s, (fix.x_m, fix.y_m, fix.z_m, fix.vx_m_s, fix.vy_m_s, fix.vz_m_s), in_air)
             if "fix" in checks.failed:
                 est.fail("fix", checks.failed["fix"])
-            est.fuse_position(fix, now_s)
+            if "accel" not in checks.failed:  # without a prediction there is nothing to fuse a fix into
+                est.fuse_position(fix, now_s)
         if r.baro is not None:
             self.bus.publish(T_BARO, r.baro)
             checks.baro(now_s, r.baro.alt_m, in_air)
             if "baro" in checks.failed:
                 est.fail("baro", checks.failed["baro"])
-            est.fuse_baro(r.baro, now_s)
+            if "accel" not in checks.failed:
+                est.fuse_baro(r.baro, now_s)
         self.local_position = lp = est.output(now_s)
         if "accel" in checks.failed:
-            # Without the accelerometer the filter cannot predict: neither position nor altitude is known.
-            self.local_position = lp = lp._replace(xy_valid=False, z_valid=False)
+            # Without the accelerometer the filter cannot predict: neither position nor altitude is known, and the
+            # motion is not measured at all (NaN; the position stays the last estimate, for a timed descent).
+            self.local_position = lp = lp._replace(vx_m_s=NAN, vy_m_s=NAN, vz_m_s=NAN, ax_m_s2=NAN, ay_m_s2=NAN,
+                                                   az_m_s2=NAN, xy_valid=False, z_valid=False)
         self.bus.publish(T_LOCAL_POSITION, lp)
         self._announce_sensor_failures()
         return dt
@@ -388,13 +392,19 @@ class Vehicle:
             self._announced_failures.add(source)
             name = {"gyro": "gyro", "accel": "accelerometer", "mag": "compass", "baro": "barometer",
                     "fix": "GPS" if self._fix_is_gps else "vision position"}[source]
-            self._announce(f"Inflight: {name} {why}{self._CONSEQUENCE[source]}")
+            when = "Inflight" if self.commander.armed else "Preflight Fail"
+            self._announce(f"{when}: {name} {why}{self._CONSEQUENCE[source]}")
 
     def health(self) -> Health:
         """What the estimators say of themselves; the commander asks when it checks before arming."""
         now_s = self._last_tick_s
         imu_ok = math.isfinite(self._last_imu_arrival_s) and now_s - self._last_imu_arrival_s < 0.1
         attitude_ok = self.gyro_cal.done and self.attitude_filter.initialised
+        failed = self.sensor_checks.failed
+        bad = next((f"{name} {failed[key]}" for key, name in (("gyro", "gyro"), ("accel", "accelerometer"))
+                    if key in failed), "")
+        if imu_ok and bad:
+            return Health(attitude_ok, False, bad)  # a chip declared failed does not fly again until it passes
         return Health(attitude_ok, imu_ok, "no samples" if not imu_ok else self._attitude_reason())
 
     def _attitude_reason(self) -> str:

@@ -10,9 +10,10 @@ and EKF2 checks do, each stream is tested on its own:
 * stuck: a real sensor's noise never repeats its reading to the last bit; the same values for ``stuck_s``
   (and at least ``STUCK_MIN_SAMPLES`` samples) are a frozen sensor. Only checked in the air: still on the
   ground an ideal (noise-free) simulated sensor may repeat itself honestly.
-* accelerometer range: the specific force of a flying quad stays within 0.2-3.5 g (hover 1 g, full thrust
-  about 2.5 g; the MPU-6050's range is 4 g); ``ACCEL_BAD_MIN`` of the last ``WINDOW`` samples outside it is a
-  failed chip. One hard touchdown's spike is a few samples, not ten.
+* accelerometer range: the specific force of a flying quad stays below 3.5 g (hover 1 g, full thrust about
+  2.5 g; the MPU-6050's range is 4 g); ``ACCEL_BAD_MIN`` of the last ``WINDOW`` samples above it (or NaN) is a
+  failed chip. One hard touchdown's spike is a few samples, not ten. There is no lower limit: a quad on idle
+  thrust falls freely and reads 0 g honestly (an offboard setpoint below the ground does that).
 * magnetometer range: the field's strength is the earth's, within a factor of 2 of the strength measured on
   the ground before arming; ``MAG_BAD_MIN`` of the last ``WINDOW`` samples outside it is a failed (or newly
   magnetised) compass.
@@ -32,7 +33,7 @@ from autopilot.core.frames import GRAVITY_M_S2
 STUCK_S = 0.5
 STUCK_MIN_SAMPLES = 4
 WINDOW = 25
-ACCEL_RANGE_M_S2 = (0.2 * GRAVITY_M_S2, 3.5 * GRAVITY_M_S2)
+ACCEL_MAX_M_S2 = 3.5 * GRAVITY_M_S2
 ACCEL_BAD_MIN = 10
 MAG_RATIO = 2.0
 MAG_BAD_MIN = 10
@@ -113,9 +114,8 @@ class SensorChecks:
             return
         ax, ay, az = accel
         n = sqrt(ax * ax + ay * ay + az * az)
-        lo, hi = ACCEL_RANGE_M_S2
-        # NaN fails both comparisons: out of range, as it should be.
-        if self._accel.update(not lo <= n <= hi) >= ACCEL_BAD_MIN:
+        # NaN fails the comparison: out of range, as it should be.
+        if self._accel.update(not n <= ACCEL_MAX_M_S2) >= ACCEL_BAD_MIN:
             self._fail("accel", f"out of range ({n / GRAVITY_M_S2:.1f} g)")
 
     def mag(self, t: float, field: tuple[float, float, float], armed: bool, in_air: bool) -> None:

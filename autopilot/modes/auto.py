@@ -97,7 +97,9 @@ class Land(Mode):
     it no longer accelerates downwards (the ground holds it) for LNDMC_TRIG_TIME; then the thrust goes to idle, so
     the land detector sees a landing and the commander disarms. The acceleration, not the vertical speed, tells
     the ground: the speed is the accelerometer's integral, and a touchdown's short jolt between two samples is
-    lost to it.
+    lost to it. Without an accelerometer (declared failed: the estimate's accelerations are NaN) nothing senses
+    the ground, so the descent is timed: from the last altitude known above home, plus ``BLIND_MARGIN_M``, at
+    BLIND_ACCEL_M_S2 (7 s from 2.5 m, touching down at 1.2-2 m/s), then LNDMC_TRIG_TIME more, then idle.
     """
 
     name = FlightMode.LAND
@@ -108,6 +110,7 @@ class Land(Mode):
     BLIND_MOVING_M_S = 0.5  # the descent has really begun once the vehicle sinks this fast
     BLIND_STOPPED_M_S2 = 0.1  # ...and has ended when it accelerates down less than this (a third of the planned)
     BLIND_FILTER_S = 0.3  # time constant of the low-pass on the vertical acceleration
+    BLIND_MARGIN_M = 5.0  # a timed descent (no accelerometer) plans for this much more height than last known
 
     def __init__(self, params) -> None:
         super().__init__(params)
@@ -116,6 +119,7 @@ class Land(Mode):
         self._sinking = False
         self._still_since_s = NAN
         self._az_m_s2 = 0.0
+        self._timed_end_s = NAN
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
@@ -127,6 +131,7 @@ class Land(Mode):
         self._sinking = False
         self._still_since_s = NAN
         self._az_m_s2 = self.BLIND_ACCEL_M_S2
+        self._timed_end_s = NAN
 
     def set_target(self, x_m: float, y_m: float, z_m: float = NAN, yaw_rad: float = NAN) -> None:
         """Land at (x, y) instead of where the mode began; z is the landing's own business."""
@@ -145,6 +150,8 @@ class Land(Mode):
 
     def _blind(self, inputs: ModeInputs, yaw: float, dt_s: float) -> AttitudeSetpoint:
         pos, now = inputs.position, inputs.now_s
+        if not math.isfinite(pos.az_m_s2):
+            return self._timed(inputs, yaw)
         self._az_m_s2 += (pos.az_m_s2 - self._az_m_s2) * min(1.0, dt_s / self.BLIND_FILTER_S)
         if pos.vz_m_s > self.BLIND_MOVING_M_S:
             self._sinking = True
@@ -154,6 +161,19 @@ class Land(Mode):
         else:
             self._still_since_s = NAN
         down = self._sinking and now - self._still_since_s >= self.p["LNDMC_TRIG_TIME"]
+        thrust = 0.0 if down else self.p["MPC_THR_HOVER"] * (1.0 - self.BLIND_ACCEL_M_S2 / GRAVITY_M_S2)
+        heading = yaw if math.isfinite(yaw) else inputs.attitude.yaw_rad
+        return AttitudeSetpoint(now, 0.0, 0.0, heading, 0.0, thrust)
+
+    def _timed(self, inputs: ModeInputs, yaw: float) -> AttitudeSetpoint:
+        """The descent without an accelerometer: as long as a fall from the last known height would take."""
+        pos, now = inputs.position, inputs.now_s
+        if math.isnan(self._timed_end_s):
+            home_z = inputs.home[2] if inputs.home is not None and math.isfinite(inputs.home[2]) else 0.0
+            height = max(0.0, home_z - pos.z_m) if math.isfinite(pos.z_m) else 10.0
+            fall_s = math.sqrt(2.0 * (height + self.BLIND_MARGIN_M) / self.BLIND_ACCEL_M_S2)
+            self._timed_end_s = now + fall_s + self.p["LNDMC_TRIG_TIME"]
+        down = now >= self._timed_end_s
         thrust = 0.0 if down else self.p["MPC_THR_HOVER"] * (1.0 - self.BLIND_ACCEL_M_S2 / GRAVITY_M_S2)
         heading = yaw if math.isfinite(yaw) else inputs.attitude.yaw_rad
         return AttitudeSetpoint(now, 0.0, 0.0, heading, 0.0, thrust)

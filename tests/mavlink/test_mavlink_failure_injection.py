@@ -195,3 +195,24 @@ def test_a_vehicle_without_a_simulated_world_answers_unsupported():
         assert inject(s, F.UNIT_GYRO, F.OFF)[0] == M.MAV_RESULT_DENIED  # as PX4's receiver: disabled first
     finally:
         s.close()
+
+
+def test_a_stuck_position_sensor_mid_air_is_told_as_statustext_and_the_vehicle_lands(station):
+    # The estimator's consistency checks (issue 10, item 6): a frozen mocap is declared failed, not believed.
+    enable(station)
+    take_off(station, 2.5)
+    x0, y0 = station.sil.truth.x_m, station.sil.truth.y_m
+    result, _ = inject(station, F.UNIT_VIO, F.STUCK, 0)
+    assert result == M.MAV_RESULT_ACCEPTED
+    texts: list[tuple[int, str]] = []
+
+    def told(msgs):
+        texts.extend((m.severity, m.text) for m in msgs if m.get_type() == "STATUSTEXT")
+        return any(t.startswith("Failsafe: position lost") for _, t in texts)
+
+    station.pump(told, 3.0)
+    stuck = [(s, t) for s, t in texts if t.startswith("Inflight: vision position stuck")]
+    assert stuck and stuck[0][0] == M.MAV_SEVERITY_CRITICAL, texts
+    station.pump(lambda msgs: not armed(station), 30.0)
+    assert not armed(station) and station.sil.truth.on_ground
+    assert math.hypot(station.sil.truth.x_m - x0, station.sil.truth.y_m - y0) < 5.0

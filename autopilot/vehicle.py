@@ -126,6 +126,8 @@ class Vehicle:
         self.sensor_checks = SensorChecks()
         self._announced_failures: set[str] = set()
         self._realigned = 0  # attitude realignments this flight
+        self._estimates_seen: set[str] = set()  # "xy", "z": valid at some time in this flight
+        self._estimates_lost: set[str] = set()  # ...and announced lost since
         self._fix_is_gps = False
         self._mode = self.commander.mode
         self._armed = False
@@ -375,7 +377,21 @@ class Vehicle:
                                                    az_m_s2=NAN, xy_valid=False, z_valid=False)
         self.bus.publish(T_LOCAL_POSITION, lp)
         self._announce_sensor_failures()
+        self._announce_estimate_loss(lp)
         return dt
+
+    def _announce_estimate_loss(self, lp: LocalPosition) -> None:
+        """An estimate that lapses in flight is news even where no failsafe acts on it (a landing without GPS goes
+        on landing, level): once a flight each, as PX4's "... estimate invalid"."""
+        lost = self._estimates_lost
+        if not self.commander.armed:
+            return
+        for flag, valid, what in (("xy", lp.xy_valid, "horizontal position"), ("z", lp.z_valid, "height")):
+            if valid:
+                self._estimates_seen.add(flag)
+            elif flag in self._estimates_seen and flag not in lost:
+                lost.add(flag)
+                self._announce(f"Inflight: {what} estimate invalid")
 
     # What each failure leaves the vehicle with, for the operator (after PX4's "Inflight: ..." wording).
     _CONSEQUENCE = {"gyro": ", no rate sensor left", "accel": ", altitude and position lost",
@@ -428,6 +444,8 @@ class Vehicle:
             self.position_estimator.revive()
             self._announced_failures.clear()
             self._realigned = 0
+            self._estimates_seen.clear()
+            self._estimates_lost.clear()
         if c.armed != self._armed or (c.landed and c.mode is not self._mode):
             self.reset_controllers()
         elif c.mode is not self._mode:

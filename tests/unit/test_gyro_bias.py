@@ -1,0 +1,75 @@
+"""The in-flight gyro-bias observer (estimation/gyro_bias.py): a still vehicle whose gyro gained a bias."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.estimation import gyro_bias as gb
+from autopilot.estimation.gyro_bias import GyroBiasObserver
+from autopilot.estimation.madgwick import euler_from_quaternion, quaternion_from_euler
+
+G = 9.80665
+DT = 0.004
+
+
+def body(q, v):
+    """A world (NED) vector seen from the body, for attitude q (body->NED)."""
+    w, x, y, z = q
+    r = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    return tuple(sum(r[i][j] * v[i] for i in range(3)) for j in range(3))
+
+
+def fly_still(obs, q, bias, seconds, mag=True, learn=True):
+    a = body(q, (0.0, 0.0, -G))
+    m = body(q, (0.2, 0.0, 0.45)) if mag else None
+    for _ in range(round(seconds / DT)):
+        obs.update(*bias, *a, DT, m, learn)
+
+
+@pytest.mark.parametrize("bias", [(0.1, 0.0, 0.0), (0.0, -0.1, 0.0), (0.0, 0.0, 0.1), (0.1, 0.1, 0.1)])
+def test_a_constant_bias_is_learned_on_every_axis_and_the_attitude_stays(bias):
+    q = quaternion_from_euler(0.1, -0.05, 0.7)
+    obs = GyroBiasObserver(wn=0.25)
+    obs.reset(q)
+    fly_still(obs, q, bias, 40.0)
+    assert obs.bias == pytest.approx(bias, abs=0.005)
+    assert [math.degrees(a - b) for a, b in zip(euler_from_quaternion(obs.attitude), (0.1, -0.05, 0.7),
+                                                 strict=True)] == pytest.approx([0, 0, 0], abs=1.0)
+    # What is taken off the gyro: the bias beyond the deadband.
+    d = gb.DEADBAND_RAD_S
+    assert obs.correction == pytest.approx([math.copysign(max(0.0, abs(b) - d), b) for b in bias], abs=0.005)
+
+
+def test_without_the_compass_heading_bias_is_not_observable_and_learning_can_be_stopped():
+    q = (1.0, 0.0, 0.0, 0.0)
+    obs = GyroBiasObserver(wn=0.25)
+    obs.reset(q)
+    fly_still(obs, q, (0.0, 0.0, 0.1), 20.0, mag=False)
+    assert obs.bias[2] == pytest.approx(0.0, abs=1e-9)
+    frozen = GyroBiasObserver(wn=0.25)
+    frozen.reset(q)
+    fly_still(frozen, q, (0.1, 0.0, 0.0), 20.0, learn=False)
+    assert frozen.bias == (0.0, 0.0, 0.0)
+
+
+def test_a_filter_far_off_is_found_inconsistent_after_the_trust_time_and_a_near_one_is_not():
+    q = (1.0, 0.0, 0.0, 0.0)
+    obs = GyroBiasObserver(wn=0.25)
+    obs.reset(q)
+    off = quaternion_from_euler(math.radians(15), 0.0, 0.0)
+    near = quaternion_from_euler(math.radians(5), 0.0, 0.0)
+    a = body(q, (0.0, 0.0, -G))
+    found = []
+    for _ in range(round(8.0 / DT)):
+        obs.update(0.0, 0.0, 0.0, *a, DT, None, True)
+        assert obs.inconsistent(near, DT) == 0.0
+    for _ in range(round(1.5 / DT)):
+        obs.update(0.0, 0.0, 0.0, *a, DT, None, True)
+        found.append(obs.inconsistent(off, DT))
+    hits = [i for i, f in enumerate(found) if f]
+    assert hits and hits[0] * DT == pytest.approx(gb.REALIGN_S, abs=2 * DT)
+    assert found[hits[0]] == pytest.approx(15.0, abs=0.5)

@@ -7,9 +7,12 @@ accelerometer as the vehicle drifts off, 257 m in 20 s), nor an accelerometer, w
 itself and has no measurement to disagree with (GARBAGE climbed the vehicle to 146 m). So, as PX4's sensor
 and EKF2 checks do, each stream is tested on its own:
 
-* stuck: a real sensor's noise never repeats its reading to the last bit; the same values for ``stuck_s``
-  (and at least ``STUCK_MIN_SAMPLES`` samples) are a frozen sensor. Only checked in the air: still on the
-  ground an ideal (noise-free) simulated sensor may repeat itself honestly.
+* stuck: a real sensor's noise never repeats its reading to the last bit (the MPU-6050's noise is 2-20 LSB,
+  a mocap's or GPS's centimetres); ``STUCK_MIN_SAMPLES`` samples in a row with the same values, over at least
+  ``STUCK_S``, are a frozen sensor. Soon, because every frozen fix fused drags the estimate: a mocap frozen
+  while the vehicle crossed the square at 2 m/s for 0.5 s left the filter's velocity and bias so wrong that
+  the landing without a position drifted 25 m (measured); 5 samples are 0.05 s of mocap, 0.4 s of GPS. Only
+  checked in the air: still on the ground an ideal (noise-free) simulated sensor may repeat itself honestly.
 * accelerometer range: the specific force of a flying quad stays below 3.5 g (hover 1 g, full thrust about
   2.5 g; the MPU-6050's range is 4 g); ``ACCEL_BAD_MIN`` of the last ``WINDOW`` samples above it (or NaN) is a
   failed chip. One hard touchdown's spike is a few samples, not ten. There is no lower limit: a quad on idle
@@ -30,8 +33,8 @@ from math import sqrt
 
 from autopilot.core.frames import GRAVITY_M_S2
 
-STUCK_S = 0.5
-STUCK_MIN_SAMPLES = 4
+STUCK_S = 0.04
+STUCK_MIN_SAMPLES = 5
 WINDOW = 25
 ACCEL_MAX_M_S2 = 3.5 * GRAVITY_M_S2
 ACCEL_BAD_MIN = 10

@@ -11,7 +11,7 @@ from autopilot.estimation.sensor_checks import SensorChecks
 G = 9.80665
 
 
-def test_a_reading_repeated_for_half_a_second_in_the_air_is_stuck_and_noise_is_not():
+def test_a_reading_repeated_five_times_in_the_air_is_stuck_and_noise_is_not():
     c = SensorChecks()
     rng = random.Random(1)
     for i in range(100):  # 1 s of a noisy 100 Hz fix
@@ -20,7 +20,7 @@ def test_a_reading_repeated_for_half_a_second_in_the_air_is_stuck_and_noise_is_n
     t0 = 1.0
     for i in range(60):
         c.fix(t0 + i * 0.01, (0.1, 0.0, -2.5, 0.0, 0.0, 0.0), in_air=True)
-        if i * 0.01 < sc.STUCK_S - 1e-9:
+        if i + 1 < sc.STUCK_MIN_SAMPLES:
             assert "fix" not in c.failed
     assert c.failed == {"fix": "stuck"}
     assert c.take_new() == [("fix", "stuck")] and c.take_new() == []

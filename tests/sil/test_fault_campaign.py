@@ -3,7 +3,8 @@ at one phase of the paper's square and one seed (rotated, so that together they 
 seeds), flown in lockstep SIL. Left out, to keep this under a minute, are the ones the full campaign shows are
 flown through untouched or are another's twin: the accelerometer's failures in time (one chip with the gyro:
 the gyro's rows fly them), the compass's and the barometer's slow, delayed and intermittent, the battery's
-stuck and wrong readings. the vehicle ends landed or holding or flies on, within the bound
+stuck and wrong readings, the position sensors' delays and a motor's 75 % thrust (all flown on as
+planned). the vehicle ends landed or holding or flies on, within the bound
 (``tools.fault_campaign.BOUND``: 15 m from where the failure began, never 5 m above it, no touchdown faster than
 3 m/s) and the ground station was told (an announcement, which the MAVLink server sends as STATUSTEXT).
 
@@ -38,7 +39,8 @@ UNBOUNDED = {
 # Flown through untouched in the full campaign, or the twin of another row.
 LEFT_OUT = {(F.UNIT_ACCEL, k) for k in (F.OFF, F.SLOW, F.DELAYED, F.INTERMITTENT)} | {
     (u, k) for u in (F.UNIT_MAG, F.UNIT_BARO) for k in (F.SLOW, F.DELAYED, F.INTERMITTENT)} | {
-    (F.UNIT_BATTERY, F.STUCK), (F.UNIT_BATTERY, F.WRONG)}
+    (F.UNIT_BATTERY, F.STUCK), (F.UNIT_BATTERY, F.WRONG), (F.UNIT_VIO, F.DELAYED), (F.UNIT_GPS, F.DELAYED),
+    (F.UNIT_MOTOR, F.WRONG)}
 
 
 def _sample():

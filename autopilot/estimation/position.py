@@ -46,9 +46,16 @@ frozen at its present value (the baro's after a new origin window if the baro wa
 preferred source is back it becomes the reference again the same way.
 
 Validity. ``xy_valid`` and ``z_valid`` say a fix (or, for z, the baro) was accepted within ``timeout_s``.
-The first fix after a lapse is taken whole (its position uncertainty is blown up first), so that a moved
-mocap origin or a GPS that wandered while lost is not gated out forever; with the baro as the reference it is
-the fix's height bias that is blown up, so the altitude does not jump to the fix.
+The first fix after a lapse *without fixes* is taken whole (its position uncertainty is blown up first), so
+that a moved mocap origin or a GPS that wandered while lost is not gated out forever; with the baro as the
+reference it is the fix's height bias that is blown up, so the altitude does not jump to the fix.
+
+Failure. A source whose measurements keep arriving but are all refused by the gate for ``timeout_s`` (PX4's
+innovation test failing for longer than its timeout) disagrees with everything else the filter knows: it is
+declared failed (``failures`` says which and why) and is not fused again until ``revive``. Taking it whole,
+as after a lapse, would move the estimate onto a GPS 100 km off (MAV_CMD_INJECT_FAILURE's GPS WRONG) and the
+vehicle would fly there; refusing it, the horizontal estimate lapses and the commander's failsafe lands.
+``fail(source, why)`` lets a check outside the filter (a stuck sensor) declare the same.
 """
 
 from __future__ import annotations
@@ -255,9 +262,33 @@ class PositionEstimator:
         # origin is set). Looked up at each use, so that a tuning change acts at once.
         self._o_walks = True
         self._g_walks = False
+        self.revive()
         self.refused = 0  # bad samples
         self.rejected = 0  # fix or baro components outside the innovation gate
         self.late = 0  # measurements older than the history
+
+    def revive(self) -> None:
+        """Trust every source again (a new flight): what failed is tried again, a lapsed axis taken whole."""
+        self.failures: dict[str, str] = {}  # source ("fix", "baro") -> why it was declared failed
+        self._t_fix_seen = self._t_baro_seen = -_INF
+        self._fix_rej_since = self._baro_rej_since = _INF
+
+    def fail(self, source: str, why: str) -> None:
+        """Declare ``source`` ("fix" or "baro") failed: not fused until ``revive``."""
+        self.failures.setdefault(source, why)
+
+    def _refused_too_long(self, source: str, accepted: bool, now: float) -> bool:
+        """Track an arriving measurement's fate; True once it has been refused for ``timeout_s`` in a row."""
+        attr = "_fix_rej_since" if source == "fix" else "_baro_rej_since"
+        if accepted:
+            setattr(self, attr, _INF)
+            return False
+        since = min(getattr(self, attr), now)
+        setattr(self, attr, since)
+        if now - since >= self.timeout_s:
+            self.fail(source, f"rejected for {now - since:.1f} s")
+            return True
+        return False
 
     # --- prediction ------------------------------------------------------------------------------
 
@@ -305,6 +336,11 @@ class PositionEstimator:
         if not -_INF < fix.x_m + fix.y_m + fix.z_m + fix.timestamp_s + sh + sv < _INF:
             self.refused += 1
             return False
+        if "fix" in self.failures:
+            return False
+        if now - self._t_fix_seen > self.timeout_s:
+            self._fix_rej_since = _INF  # a lapse: what comes after it is a new start, taken whole
+        self._t_fix_seen = now
         past = self._at(fix.timestamp_s - self.pos_delay_s)
         if past is None:
             return False
@@ -318,6 +354,10 @@ class PositionEstimator:
         self._choose_reference(now)
         fresh_xy = now - self._t_xy <= self.timeout_s
         fresh_z = now - self._t_zfix <= self.timeout_s
+        if not fresh_xy and self._fix_rej_since < _INF:
+            # Stale because its fixes were refused, not because none came: failed, not taken whole.
+            self._refused_too_long("fix", False, now)
+            return False
         dx, dy = self._correct_xy(tm, fix.x_m - px, fix.y_m - py, rh, fresh_xy)
         Z = self._z
         yz = fix.z_m - pz - Z.g
@@ -339,6 +379,8 @@ class PositionEstimator:
         # Validity follows the position alone: accepted velocity must not keep a gated-out position "valid".
         if dx is not None and dy is not None:
             self._t_xy = now
+        if fresh_xy and self._refused_too_long("fix", dx is not None and dy is not None, now):
+            return False
         if dz is not None:
             self._t_zfix = now
         if has_vel:
@@ -351,11 +393,14 @@ class PositionEstimator:
 
     def fuse_baro(self, sample: BaroSample, now: float) -> bool:
         """Fuse a barometric altitude (m above sea level; the offset to local z is learned)."""
-        if not self.use_baro:
+        if not self.use_baro or "baro" in self.failures:
             return False
         if not -_INF < sample.alt_m + sample.timestamp_s < _INF:
             self.refused += 1
             return False
+        if now - self._t_baro_seen > self.timeout_s:
+            self._baro_rej_since = _INF
+        self._t_baro_seen = now
         past = self._at(sample.timestamp_s)
         if past is None:
             return False
@@ -400,6 +445,7 @@ class PositionEstimator:
             return True
         d = self._correct(Z, tm, _H_BARO, sample.alt_m - (Z.o - pz), self._r_baro)
         self._apply(tm, None, None, d)
+        self._refused_too_long("baro", d is not None, now)
         if d is None:
             return False
         self._t_baro = now
@@ -583,6 +629,16 @@ class PositionEstimator:
     def fix_height_bias(self) -> float:
         """What the position fix's z reads too much (m, down); stays 0 while the fix is the reference."""
         return self._z.g
+
+    def forget_accel_bias_xy(self) -> None:
+        """The attitude was realigned: the horizontal accelerometer bias learned held the old attitude's error
+        (g times its tilt), so it is unknown again and relearned from the fixes."""
+        for ax in (self._x, self._y):
+            ax.b = 0.0
+            P = ax.P
+            for j in range(len(P)):
+                P[2][j] = P[j][2] = 0.0
+            P[2][2] = _P0[2]
 
     def sigmas(self) -> tuple[float, float, float]:
         """One-sigma position uncertainty (north, east, down) as of the last measurement."""

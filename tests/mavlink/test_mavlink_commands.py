@@ -107,7 +107,7 @@ def test_set_mode_refusals(rig):
     assert ack_of(answer, M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_DENIED and "no mission" in texts(answer)
     answer = rig.send(set_mode(FlightMode.ACRO))  # no sticks yet: may pass once they come
     assert ack_of(answer, M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    answer = rig.send(long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 8))  # AUTO.FOLLOW_TARGET
+    answer = rig.send(long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 9))  # AUTO.PRECLAND
     assert ack_of(answer, M.MAV_CMD_DO_SET_MODE).result == M.MAV_RESULT_UNSUPPORTED
     assert c.mode.name is FlightMode.HOLD
 

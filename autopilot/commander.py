@@ -376,9 +376,12 @@ class Commander:
 
         ``thrust`` is the collective thrust the cascade commanded last tick (the land detector's clue).
         """
-        speed = math.hypot(position.vx_m_s, position.vy_m_s)
+        # Without a horizontal position the horizontal velocity is the accelerometer's integral alone, which its
+        # bias runs away with (a 50 mg offset: 1 m/s in 2 s): a blind landing would never be judged landed. As with
+        # no accelerometer at all, stillness is then the gyro's (below), the vertical speed's and the thrust's.
+        speed = math.hypot(position.vx_m_s, position.vy_m_s) if position.xy_valid else 0.0
         if not math.isfinite(speed):
-            speed = 0.0  # no accelerometer, no motion estimate: stillness is the gyro's (below) and the thrust's
+            speed = 0.0  # no accelerometer, no motion estimate
         # Without an altitude estimate the vertical speed is the accelerometer's integral only, which a touchdown's
         # jolt may not reach: the detector then goes by thrust and stillness alone (a blind descent ends so).
         vz = position.vz_m_s if position.z_valid else 0.0

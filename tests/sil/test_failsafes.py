@@ -106,3 +106,24 @@ def test_an_offboard_descent_to_the_ground_is_a_landing_and_disarms(seed, how):
     assert sil.now_s - touchdown_s < 2.5  # LNDMC_TRIG_TIME after the touchdown settles
     assert sil.run_until(lambda: not status(sil).armed, sil.params["COM_DISARM_LAND"] + 1.0)
     assert drift_m(sil, x0, y0) < 0.5
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_gps_lost_landing_on_uncalibrated_datasheet_sensors_is_detected_and_disarms(seed):
+    """PX4's test_land_on_gps_lost_during_mission, in lockstep: GPS off in a hover at 5 m, the vehicle lands on the
+    baro. Its horizontal velocity is then the uncalibrated accelerometer's integral (50 mg: 1 m/s in 2 s), which
+    kept the land detector from ever judging it landed (armed on the ground for minutes); now it disarms."""
+    from autopilot.core import failures as F
+    from autopilot.core.params import Params
+    from autopilot.runtime.sil import Sil
+    from tools.experiments import paper
+
+    sil = Sil(Params(), seed=seed, position_profile="gps", sensors="datasheet")
+    paper._hover(sil, 5.0, 2.0)
+    sil.params.set("SYS_FAILURE_EN", 1)
+    assert sil.failures.inject(F.UNIT_GPS, F.OFF, 0).ok
+    assert sil.run_until(lambda: status(sil).mode == M.LAND.value, 3.0)
+    assert sil.run_until(lambda: sil.truth.on_ground, 30.0)
+    touchdown_s = sil.now_s
+    assert sil.run_until(lambda: not status(sil).armed, 10.0), "still armed 10 s after touching down"
+    assert sil.now_s - touchdown_s < 8.0  # the land detector's quiet time and COM_DISARM_LAND

@@ -84,6 +84,7 @@ from autopilot.navigation.geofence import Geofence, RallyPoint
 from autopilot.navigation.mission import Mission
 
 DEG = math.pi / 180.0
+STEADY_ACCEL_M_S2 = 0.5  # estimated |ax|+|ay|+|az| under which the raw accelerometer is gravity to within 3 deg
 
 ZERO_MOTORS = MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -373,13 +374,17 @@ class Vehicle:
                 # (not a pilot's lean in ACRO or ALTITUDE, which it would read as level).
                 holding = c.mode.requires_position and lp is not None and lp.xy_valid
                 learn = accel_ok and (not c.armed or holding)
+                # Judged only while it does not accelerate: the raw accelerometer then reads gravity tilted by a/g
+                # (2 m/s^2 into a goto is 11 deg), which would be taken for an attitude error and realigned to.
+                steady = not c.armed or (holding and abs(lp.ax_m_s2) + abs(lp.ay_m_s2) + abs(lp.az_m_s2)
+                                           < STEADY_ACCEL_M_S2)
                 if not learn:
                     obs.sync(f.magnetic_quaternion)
                 obs.update(gx, gy, gz, ax, ay, az, dt,
                            (mag.x_ga, mag.y_ga, mag.z_ga) if mag is not None and f.use_mag else None, learn)
                 bx, by, bz = obs.correction
                 gx, gy, gz = gx - bx, gy - by, gz - bz
-                off = obs.inconsistent(f.magnetic_quaternion, dt) if learn else 0.0
+                off = obs.inconsistent(f.magnetic_quaternion, dt) if learn and steady else 0.0
                 if off:
                     # The whole attitude: a gyro bias runs the heading off as much as the tilt (60 deg, measured),
                     # and tilt alone left the vehicle flying off on the wrong heading.

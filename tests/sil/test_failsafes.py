@@ -127,3 +127,26 @@ def test_a_gps_lost_landing_on_uncalibrated_datasheet_sensors_is_detected_and_di
     touchdown_s = sil.now_s
     assert sil.run_until(lambda: not status(sil).armed, 10.0), "still armed 10 s after touching down"
     assert sil.now_s - touchdown_s < 8.0  # the land detector's quiet time and COM_DISARM_LAND
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_healthy_vehicle_accelerating_through_gotos_declares_no_failure_and_never_realigns(seed):
+    """The in-flight gyro-bias observer reads the raw accelerometer as gravity: while the vehicle accelerates into or
+    out of a goto (2 m/s^2 is 11 deg of apparent tilt) it must neither learn nor judge the attitude. It did, and
+    realigned a healthy attitude by 11-14 deg mid-flight (GPS profile, seeds 0-3), which then had the GPS refused."""
+    from autopilot.core.params import Params
+    from autopilot.core.topics import T_ANNOUNCEMENT
+    from autopilot.runtime.sil import Sil
+    from tools.experiments import paper
+
+    sil = Sil(Params(), seed=seed, position_profile="gps", sensors="datasheet")
+    said = []
+    sil.bus.subscribe(T_ANNOUNCEMENT, lambda a: said.append(a.text))
+    paper._hover(sil, 5.0, 2.0)
+    for north, east in ((20.0, -10.0), (0.0, 0.0)):
+        assert sil.commands.goto(north, east, -5.0).ok
+        assert sil.run_until(lambda n=north, e=east: math.hypot(sil.truth.x_m - n, sil.truth.y_m - e) < 1.5, 40.0)
+        sil.run_for(3.0)
+    assert sil.commands.land().ok
+    assert sil.run_until(lambda: not status(sil).armed, 40.0)
+    assert [t for t in said if t.startswith(("Inflight", "Failsafe"))] == []

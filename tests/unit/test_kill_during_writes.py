@@ -34,6 +34,8 @@ while True:
 
 
 def check_whole(state: Path) -> tuple[int, int]:
+    if not (state / "params.params").exists():
+        return -1, -1  # killed before its first write finished: the old state is no file, and none is there
     params = Params(state / "params.params")
     assert params.warnings == [], params.warnings
     k = int(params["SDLOG_DIRS_MAX"])

@@ -393,6 +393,7 @@ class Vehicle:
                     self._realigned += 1
                     if self._realigned == 1:  # once a flight: the operator needs the news, not every repeat
                         self._announce(f"Inflight: attitude {off:.0f} deg off the accelerometer's, realigned")
+            fx, fy, fz = ax, ay, az  # the calibrated specific force, airframe axes: what the position filter reads
             lp = self.local_position
             if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
@@ -406,7 +407,6 @@ class Vehicle:
                 self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
                 self.bus.publish(T_ATTITUDE, att)
                 if accel_ok:
-                    fx, fy, fz = self._body_accel(imu)
                     self.position_estimator.predict(imu.timestamp_s, fx, fy, fz, (att.qw, att.qx, att.qy, att.qz),
                                                     dt)
         elif r.mag is not None:
@@ -462,16 +462,6 @@ class Vehicle:
         if (x, y, z) == (mag.x_ga, mag.y_ga, mag.z_ga):
             return mag
         return mag._replace(x_ga=x, y_ga=y, z_ga=z)
-
-    def _body_accel(self, imu) -> tuple[float, float, float]:
-        """The sample's specific force, calibrated and in the airframe's axes (what the estimators read)."""
-        (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
-        ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
-        board = self._board
-        if board is None:
-            return ax, ay, az
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = board
-        return r00 * ax + r01 * ay + r02 * az, r10 * ax + r11 * ay + r12 * az, r20 * ax + r21 * ay + r22 * az
 
     # --- ground calibrations (accelerometer six sides, level horizon), asked through the commands ---
     def start_ground_calibration(self, sensor: str, declination_deg: float = NAN, origin_alt_m: float = NAN) -> Result:

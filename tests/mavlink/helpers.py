@@ -151,6 +151,11 @@ class UdpStation:
         self.seen.extend(got)
         return got
 
+    def heard(self, sim_s: float = 2.0) -> None:
+        """Step until the ground station has heard the vehicle: a udpin station knows no address to send to
+        before its first packet, as QGroundControl answers only a vehicle it has heard."""
+        self.pump(lambda msgs: bool(self.seen), sim_s)
+
     def pump(self, until, sim_s: float = 10.0):
         """Step the vehicle and read the ground station until ``until(new_messages)`` is truthy."""
         deadline = time.monotonic() + WALL_TIMEOUT_S

@@ -65,6 +65,7 @@ def test_the_whole_parameter_list_downloads_consistently(station, capsys):
                 values[m.param_index] = m
         return len(values) == len(TABLE)
 
+    station.heard()
     station.drain()
     start = time.perf_counter()
     station.gcs.mav.param_request_list_send(1, 1)

@@ -336,7 +336,7 @@ def handler(args) -> int:
         print(f"mavgcs watch: waiting up to {args.timeout:g} s for a heartbeat on {args.url} ...", end="",
               file=sys.stderr, flush=True)
     try:
-        vehicle = connect(args.url, args.timeout)
+        vehicle = connect(args.url, args.timeout, target_system=getattr(args, "sysid", None))
     except KeyboardInterrupt:  # given up waiting: as quitting the view, not an error
         return EXIT_OK
     finally:

@@ -1,6 +1,6 @@
 """``mavgcs``: a command-line ground station for PX4-identity vehicles (and this project's autopilot).
 
-    mavgcs [--url URL] [--timeout S] [--json] COMMAND ...
+    mavgcs [--url URL] [--timeout S] [--sysid N] [--json] COMMAND ...
 
     status | telemetry [--count N]            what the vehicle is doing
     params list|get NAME|set NAME VALUE|save FILE|load FILE
@@ -40,8 +40,8 @@ NAN = math.nan
 # --- helpers for every handler (cli_options has what log_commands and attitude_view share) ---------------
 
 def open_vehicle(args):
-    """The vehicle at ``args.url``, waited for ``args.timeout`` seconds."""
-    return connect(args.url, args.timeout)
+    """The vehicle at ``args.url`` (system ``args.sysid``, or the first heard), waited for ``args.timeout`` s."""
+    return connect(args.url, args.timeout, target_system=getattr(args, "sysid", None))
 
 
 def emit(args, result: dict, text: str | None = None) -> None:

@@ -1,5 +1,5 @@
 """What ``cli`` and the command modules it registers (``log_commands``, ``attitude_view``) share: the global
-options (``--url``, ``--timeout``, ``--json``) and the argparse number types.
+options (``--url``, ``--timeout``, ``--sysid``, ``--json``) and the argparse number types.
 
 It imports neither ``cli`` nor a command module, so each of them imports it at the top and the package's
 imports have no cycle.
@@ -32,6 +32,17 @@ def positive_number(text: str) -> float:
     return value
 
 
+def system_id(text: str) -> int:
+    """argparse type: a MAVLink system id of a vehicle, 1..255."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"a system id is a whole number 1..255, got {text!r}")
+    return value
+
+
 def add_global_options(parser: argparse.ArgumentParser, suppress: bool) -> None:
     """The global options, on the main parser (with defaults) and on each command (without, so that a
     value given before the command is not overwritten)."""
@@ -41,5 +52,8 @@ def add_global_options(parser: argparse.ArgumentParser, suppress: bool) -> None:
                              "`autopilot sil` send)")
     parser.add_argument("--timeout", type=positive_number, default=default(DEFAULT_TIMEOUT_S), metavar="S",
                         help=f"seconds to wait for the vehicle and for each answer (default {DEFAULT_TIMEOUT_S:g})")
+    parser.add_argument("--sysid", type=system_id, default=default(None), metavar="N",
+                        help="the vehicle with this MAVLink system id (default: the first vehicle heard); "
+                             "`autopilot sil --instance N` and `autopilot swarm` vehicle N are system N+1")
     parser.add_argument("--json", action="store_true", default=default(False),
                         help="print results as JSON on stdout (one object per result)")

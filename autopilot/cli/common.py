@@ -12,12 +12,44 @@ from pathlib import Path
 from autopilot.core.params import Params
 
 
-def default_state_dir(vehicle: str) -> Path:
+def default_state_dir(vehicle: str, instance: int = 0) -> Path:
     """Where a vehicle keeps its parameters, mission, logs and keys unless told (``--state-dir``): one directory
     per vehicle, ``$XDG_STATE_HOME/pyquad/<vehicle>`` (``~/.local/state/pyquad/<vehicle>``), whatever directory
-    it is started from. ``vehicle``: ``sil``, ``hil`` or ``hardware``."""
+    it is started from. ``vehicle``: ``sil``, ``hil`` or ``hardware``. Instance N > 0 (``--instance``, a swarm's
+    vehicles) has its own, ``<vehicle>-N``: instance 0's is the one a single vehicle always had."""
     base = os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state"
-    return Path(base) / "pyquad" / vehicle
+    return Path(base) / "pyquad" / (vehicle if instance == 0 else f"{vehicle}-{instance}")
+
+
+def instance_arg(text: str) -> int:
+    from autopilot.mavlink.transport import MAX_INSTANCE
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= MAX_INSTANCE:
+        raise argparse.ArgumentTypeError(f"instance must be a whole number 0..{MAX_INSTANCE}, got {text!r}")
+    return value
+
+
+def set_unless_chosen(params: Params, name: str, value: float) -> None:
+    """``name`` = ``value`` in memory (not written to the state file) unless that file chose a value: what follows
+    from how a vehicle is started (its profile, its instance) gives way to what someone set."""
+    path = params.path
+    if path is not None and path.exists() and name in params._parse_file(path):
+        return
+    params.path = None
+    try:
+        params.set(name, value)
+    finally:
+        params.path = path
+
+
+def apply_instance(params: Params, instance: int) -> None:
+    """PX4 SITL's instance N is MAVLink system N+1 (its rcS sets MAV_SYS_ID from the instance); here it is the
+    default, so a MAV_SYS_ID in the instance's own state file still wins."""
+    set_unless_chosen(params, "MAV_SYS_ID", instance + 1)
 
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -64,15 +96,22 @@ def positive_seconds(text: str) -> float:
     return value
 
 
-def add_gcs_options(p: argparse.ArgumentParser, vehicle: str) -> None:
-    """The ground-station link and state options, as ``autopilot sil`` has them."""
-    p.add_argument("--state-dir", type=Path, default=default_state_dir(vehicle),
-                   help=f"parameters, mission, flight logs (default {default_state_dir(vehicle)})")
+def add_gcs_options(p: argparse.ArgumentParser, vehicle: str, instances: bool = False) -> None:
+    """The ground-station link and state options, as ``autopilot sil`` has them; ``instances``: and ``--instance``
+    (PX4 SITL's multi-vehicle numbering: system id, ports and state directory)."""
+    if instances:
+        p.add_argument("--instance", type=instance_arg, default=0, metavar="N",
+                       help="PX4 SITL's instance N: MAVLink system N+1 (MAV_SYS_ID, unless the state file sets it), "
+                            "links to 14550 and 14540+N (14549 from N=10 on, as PX4), payload link 14280+N, state "
+                            f"directory {default_state_dir(vehicle, 1).parent}/{vehicle}-N (0: the default, {vehicle})")
+    p.add_argument("--state-dir", type=Path, default=None,
+                   help=f"parameters, mission, flight logs (default {default_state_dir(vehicle)}"
+                        f"{', or ' + vehicle + '-N for --instance N' if instances else ''})")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     links = p.add_mutually_exclusive_group()
     links.add_argument("--mavlink", action="append", type=mavlink_url, metavar="URL",
                        help="a ground-station MAVLink link (pymavlink URL), repeatable; default udpout:127.0.0.1:14550 "
-                            "and :14540 as PX4 SITL (a --scenario run opens none unless given)")
+                            "and :14540 (+N for --instance N) as PX4 SITL (a --scenario run opens none unless given)")
     links.add_argument("--no-mavlink", action="store_true", help="open no ground-station links")
     p.add_argument("--signing-setup-link", type=mavlink_url, metavar="URL",
                    help="the MAVLink link that takes a signing key (SETUP_SIGNING), one of the links (default: the "
@@ -81,6 +120,8 @@ def add_gcs_options(p: argparse.ArgumentParser, vehicle: str) -> None:
 
     def parse_and_check(args=None, namespace=None):  # a setup link that is no link is a usage error, at once
         ns, rest = parse(args, namespace)
+        if ns.state_dir is None:
+            ns.state_dir = default_state_dir(vehicle, getattr(ns, "instance", 0))
         try:
             ground_station_urls(ns, headless=getattr(ns, "scenario", None) is not None)
         except ValueError as e:
@@ -93,9 +134,10 @@ def add_gcs_options(p: argparse.ArgumentParser, vehicle: str) -> None:
 def ground_station_urls(args, headless: bool) -> tuple[str, ...]:
     """The MAVLink links asked for; by default PX4 SITL's two, unless flying a scenario (headless); the one
     ``--signing-setup-link`` names is marked ``?signing=setup`` (ValueError if it is none of them)."""
-    from autopilot.mavlink.transport import DEFAULT_URLS, mark_signing_setup
+    from autopilot.mavlink.transport import instance_urls, mark_signing_setup
 
-    urls = () if args.no_mavlink else tuple(args.mavlink or (() if headless else DEFAULT_URLS))
+    defaults = instance_urls(getattr(args, "instance", 0))
+    urls = () if args.no_mavlink else tuple(args.mavlink or (() if headless else defaults))
     setup = getattr(args, "signing_setup_link", None)
     return mark_signing_setup(urls, setup) if setup is not None else urls
 

@@ -12,7 +12,9 @@ from autopilot.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
     add_gcs_options,
+    apply_instance,
     ground_station_urls,
+    instance_arg,
     load_params,
     positive_seconds,
     sigterm_as_interrupt,
@@ -62,10 +64,12 @@ def _origin(text: str) -> tuple[float, float, float]:
 def register(sub) -> None:
     sim = sub.add_parser("sim", help="the simulator (JSBSim) on PX4's simulator MAVLink API, for HIL")
     where = sim.add_mutually_exclusive_group()
-    where.add_argument("--tcp", type=_address, metavar="[HOST:]PORT", default=("0.0.0.0", 4560),
-                       help="listen here for the autopilot, as PX4's simulators do (default 0.0.0.0:4560)")
+    where.add_argument("--tcp", type=_address, metavar="[HOST:]PORT", default=None,
+                       help="listen here for the autopilot, as PX4's simulators do (default 0.0.0.0:4560+N)")
     where.add_argument("--udp", type=_host_port, metavar="HOST:PORT",
                        help="send to the autopilot listening at HOST:PORT over UDP instead (autopilot hil --sim udp:)")
+    sim.add_argument("--instance", type=instance_arg, default=0, metavar="N",
+                     help="PX4 SITL's instance N: the simulator port is 4560+N (the autopilot's --instance N)")
     sim.add_argument("--speed", type=speed_arg, default=1.0, help="times real time, or 'max' (default 1)")
     sim.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
@@ -96,7 +100,7 @@ def register(sub) -> None:
                      help="report the simulator silent after this long without a step (default 1)")
     hil.add_argument("--origin", type=_origin, metavar="LAT,LON,ALT",
                      help="the local frame's origin (default: the simulator's first reported position)")
-    add_gcs_options(hil, "hil")
+    add_gcs_options(hil, "hil", instances=True)
     hil.set_defaults(func=cmd_hil)
 
 
@@ -111,7 +115,7 @@ def cmd_hil(args) -> int:
 
 
 def _sim(args) -> int:
-    from autopilot.hil.transport import HilClosed, HilSocket
+    from autopilot.hil.transport import DEFAULT_PORT, HilClosed, HilSocket
     from autopilot.sim.hil_simulator import HilSimulator
 
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
@@ -125,7 +129,7 @@ def _sim(args) -> int:
             sim.connection = HilSocket.udp_to(host, port)
             say(f"simulator: stepping the autopilot at udp:{host}:{port} (autopilot hil --sim udp:0.0.0.0:{port})")
         else:
-            listener = HilSocket.tcp_listen(*args.tcp)
+            listener = HilSocket.tcp_listen(*(args.tcp or ("0.0.0.0", DEFAULT_PORT + args.instance)))
             try:
                 host, port = listener.getsockname()[:2]
                 say(f"simulator: listening on tcp:{host}:{port}; waiting for the autopilot "
@@ -159,6 +163,7 @@ def _hil(args) -> int:
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     scheme, host, port = args.sim
     params = load_params(args.state_dir, stderr=args.quiet)
+    apply_instance(params, args.instance)
     try:
         if scheme == "tcp":
             say(f"HIL: connecting to the simulator at tcp:{host}:{port} (retrying until it listens)")
@@ -177,7 +182,7 @@ def _hil(args) -> int:
         parts = assemble(runner, urls=urls, origin=runner.origin, state_dir=args.state_dir,
                          say=None if args.quiet else say, report_every_s=None if steps is not None else 5.0)
         if urls:
-            say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")
+            say(f"MAVLink (system {int(params['MAV_SYS_ID'])}, PX4 quadrotor): {', '.join(urls)}")
         if steps is not None:
             scenario.run(runner, steps, str(args.scenario), log=say)
             say(f"scenario done at {runner.now_s:.2f} s, mode {runner.bus.latest(T_STATUS).mode}")

@@ -1,7 +1,9 @@
 """``autopilot``: run the flight stack.
 
     autopilot sil [--speed 1|N|max] [--scenario FILE] [--seed N] [--profile mocap|gps] [--wind N,E,D]
-                  [--mavlink URL ... | --no-mavlink]
+                  [--instance N] [--mavlink URL ... | --no-mavlink]
+    autopilot swarm COUNT [--speed 1|N|max] [--spacing-m D] [--profile mocap|gps] [--seed N]
+                                            COUNT simulated vehicles on one clock, instance N = system N+1
     autopilot sim [--tcp [HOST:]PORT | --udp HOST:PORT] [--speed 1|N|max] [--seed N] [--profile mocap|gps]
                   [--wind N,E,D] [--timeout-s S] [--no-gps] [--no-mag] [--no-baro] [--truth-out FILE]
                                             the simulator on PX4's simulator MAVLink API (HIL)
@@ -22,7 +24,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from autopilot.cli import hil, params, run, sil
+from autopilot.cli import hil, params, run, sil, swarm
 from autopilot.cli.common import EXIT_FAILED
 from autopilot.core.params import ParamError
 
@@ -30,7 +32,7 @@ from autopilot.core.params import ParamError
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="autopilot", description="A quadcopter autopilot in Python.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in (sil, params, hil, run):
+    for command in (sil, swarm, params, hil, run):
         command.register(sub)
     return parser
 

@@ -5,7 +5,16 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from autopilot.cli.common import EXIT_OK, add_gcs_options, ground_station_urls, load_params, speed_arg, vector3_arg
+from autopilot.cli.common import (
+    EXIT_OK,
+    add_gcs_options,
+    apply_instance,
+    ground_station_urls,
+    load_params,
+    set_unless_chosen,
+    speed_arg,
+    vector3_arg,
+)
 from autopilot.core.topics import T_STATUS
 from autopilot.runtime.assemble import assemble
 from autopilot.sim.sensors import SENSOR_GRADES
@@ -28,7 +37,7 @@ def register(sub) -> None:
     sil.add_argument("--hands", choices=("off", "auto"), default="off",
                      help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
                           "six sides, level), so a ground station's calibration runs unattended (default off)")
-    add_gcs_options(sil, "sil")
+    add_gcs_options(sil, "sil", instances=True)
     sil.set_defaults(func=cmd_sil)
 
 
@@ -39,6 +48,7 @@ def cmd_sil(args) -> int:
     steps = scenario.load(args.scenario) if args.scenario else None
     params = load_params(args.state_dir, stderr=args.quiet)
     _profile_height_reference(params, args.profile)
+    apply_instance(params, args.instance)
     sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors)
     sil.handling.set_auto(args.hands == "auto")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
@@ -47,7 +57,7 @@ def cmd_sil(args) -> int:
     parts = assemble(sil, urls=urls, origin=sil.origin, state_dir=args.state_dir, say=None if args.quiet else say,
                      report_every_s=None if steps is not None else 5.0)
     if urls:
-        say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")
+        say(f"MAVLink (system {int(params['MAV_SYS_ID'])}, PX4 quadrotor): {', '.join(urls)}")
     try:
         return _fly(sil, args, steps, say)
     finally:
@@ -59,15 +69,8 @@ def _profile_height_reference(params, profile: str) -> None:
     not written to the file: it follows the profile of each run."""
     from autopilot.runtime.sil import PROFILE_HGT_REF
 
-    path = params.path
-    if profile not in PROFILE_HGT_REF or (path is not None and path.exists()
-                                          and "EKF2_HGT_REF" in params._parse_file(path)):
-        return
-    params.path = None
-    try:
-        params.set("EKF2_HGT_REF", PROFILE_HGT_REF[profile])
-    finally:
-        params.path = path
+    if profile in PROFILE_HGT_REF:
+        set_unless_chosen(params, "EKF2_HGT_REF", PROFILE_HGT_REF[profile])
 
 
 def _fly(sil, args, steps, say) -> int:

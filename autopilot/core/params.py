@@ -207,6 +207,9 @@ TABLE: tuple[Param, ...] = (
     _p("GF_MAX_VER_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: height above home allowed; 0 off"),
     # --- failure injection ----------------------------------------------------------------------------
     _p("SYS_FAILURE_EN", I, 0, 0, 1, "", "Failure injection (MAV_CMD_INJECT_FAILURE, SIL only): 0 disabled, 1 enabled"),
+    # --- MAVLink identity ------------------------------------------------------------------------------
+    _p("MAV_SYS_ID", I, 1, 1, 250, "",
+       "MAVLink system id, read at start (a change applies at the next start); SIL --instance N: N+1 unless set"),
     # --- PX4 parameters its integration tests and ground stations set: PX4's names, defaults, ranges, units ------
     _p("EKF2_HGT_REF", I, 0, 0, 3, "",
        "Height reference the estimate converges to: 0 baro, 1 GNSS, 3 vision (2 range refused: none fitted)"),
@@ -381,10 +384,12 @@ class Params:
         self._listeners.append(listener)
 
     # --- files ---
-    def save(self, path: str | os.PathLike, sysid: int = 1, compid: int = 1) -> None:
+    def save(self, path: str | os.PathLike, sysid: int | None = None, compid: int = 1) -> None:
         self._write(Path(path), self._values, sysid, compid)
 
-    def _write(self, path: Path, values: dict[str, float], sysid: int = 1, compid: int = 1) -> None:
+    def _write(self, path: Path, values: dict[str, float], sysid: int | None = None, compid: int = 1) -> None:
+        # QGC's Vehicle-Id column is the vehicle's own system id (a swarm's files say whose they are).
+        sysid = int(values.get("MAV_SYS_ID", 1)) if sysid is None else sysid
         lines = ["# Onboard parameters", "#", "# Vehicle-Id Component-Id Name Value Type"]
         for p in self.table:
             value = values[p.name]

@@ -97,7 +97,10 @@ class MavlinkServer:
         self._log_link = next(iter(links))  # with signing on each link gets its own copy: the .tlog keeps one
         # Every link forwards to every other, as PX4 SITL's instances (each started with -f, MAV_x_FORWARD 1). A given
         # transport has links of its own (the URLs are not opened): those are learnt as they are heard from.
-        self.endpoint = ep = Endpoint(raise_errors=raise_errors, signing=self.signing,
+        # The system id is read once, as PX4 reads MAV_SYS_ID at boot: a ground station must not see a vehicle
+        # change its identity under it (a PARAM_SET of it is stored and applies at the next start).
+        system_id = int(params["MAV_SYS_ID"])
+        self.endpoint = ep = Endpoint(system_id=system_id, raise_errors=raise_errors, signing=self.signing,
                                       links=links if urls and transport is None else ())
         say = self.say
         self.sensors = SensorWatch(bus)

@@ -24,8 +24,30 @@ from collections.abc import Collection, Iterable
 # link, answering to 14030) and on 13030 for a gimbal: a companion's MAVSDK writes to 14280 (PX4's
 # test_mavlink_battery_status.py). We listen there too, on loopback only, answering whoever wrote; no gimbal link
 # (no gimbal here). pymavlink binds with SO_REUSEADDR, so a second vehicle on the machine does not fail to start,
-# but shares the port: give it its own links (--mavlink).
-DEFAULT_URLS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540", "udpin:127.0.0.1:14280")
+# but shares the port: give it its own instance (--instance N: 14280+N) or links (--mavlink).
+GCS_PORT, API_PORT, PAYLOAD_PORT = 14550, 14540, 14280
+MAX_INSTANCE = 249  # system id N+1 must stay a MAVLink system id (1..250; PX4's MAV_SYS_ID range)
+
+
+def api_port(instance: int, base: int = API_PORT) -> int:
+    """The API/offboard link's remote port of SITL instance N (PX4's px4-rc.mavlink): 14540+N up to instance 9;
+    from 10 on PX4 sends them all to 14549, since 14550 would be the ground station's port (an API client there
+    tells the vehicles apart by system id)."""
+    return base + min(instance, 9)
+
+
+def instance_urls(instance: int = 0, gcs_port: int = GCS_PORT, api_base: int = API_PORT,
+                  payload_base: int = PAYLOAD_PORT) -> tuple[str, str, str]:
+    """PX4 SITL instance N's links: the ground station's 14550 (every instance sends there; QGroundControl tells
+    them apart by system id), the API port (``api_port``) and the payload link listening on 14280+N. The ports
+    can be moved (a swarm on free ports, in the tests), the scheme stays."""
+    if not 0 <= instance <= MAX_INSTANCE:
+        raise ValueError(f"instance {instance}: expected 0..{MAX_INSTANCE} (system id N+1 up to 250)")
+    return (f"udpout:127.0.0.1:{gcs_port}", f"udpout:127.0.0.1:{api_port(instance, api_base)}",
+            f"udpin:127.0.0.1:{payload_base + instance}")
+
+
+DEFAULT_URLS = instance_urls(0)
 READ_SIZE = 4096  # per read, for stream links (TCP, serial); a UDP read is one datagram
 MAX_READS_PER_POLL = 64  # per link: a flood cannot starve the control loop
 _NET_SCHEMES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcpin:", "tcp:")

@@ -115,7 +115,7 @@ def cmd_hil(args) -> int:
 
 
 def _sim(args) -> int:
-    from autopilot.hil.transport import DEFAULT_PORT, HilClosed, HilSocket
+    from autopilot.hil.transport import HilClosed, HilSocket
     from autopilot.sim.hil_simulator import HilSimulator
 
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
@@ -129,7 +129,7 @@ def _sim(args) -> int:
             sim.connection = HilSocket.udp_to(host, port)
             say(f"simulator: stepping the autopilot at udp:{host}:{port} (autopilot hil --sim udp:0.0.0.0:{port})")
         else:
-            listener = HilSocket.tcp_listen(*(args.tcp or ("0.0.0.0", DEFAULT_PORT + args.instance)))
+            listener = HilSocket.tcp_listen(*sim_listen_address(args))
             try:
                 host, port = listener.getsockname()[:2]
                 say(f"simulator: listening on tcp:{host}:{port}; waiting for the autopilot "
@@ -151,6 +151,13 @@ def _sim(args) -> int:
         if sim.stats.steps:
             say(f"simulator: {sim.stats.summary()}")
     return EXIT_OK
+
+
+def sim_listen_address(args) -> tuple[str, int]:
+    """Where ``autopilot sim`` listens: ``--tcp``, else PX4's simulator port of instance N, 4560+N."""
+    from autopilot.hil.transport import DEFAULT_PORT
+
+    return args.tcp if args.tcp is not None else ("0.0.0.0", DEFAULT_PORT + args.instance)
 
 
 def _hil(args) -> int:

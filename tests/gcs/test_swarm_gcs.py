@@ -110,8 +110,8 @@ def swarm(tmp_path):
         log.close()
 
 
-def mavgcs(url: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mavlink_gcs.cli", "--url", url, "--timeout", "20", *args],
+def mavgcs(url: str, *args: str, cwd: Path, timeout_s: float = 20.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mavlink_gcs.cli", "--url", url, "--timeout", str(timeout_s), *args],
                           capture_output=True, text=True, timeout=120, cwd=cwd)
 
 
@@ -156,6 +156,8 @@ def test_a_ground_station_tells_three_vehicles_apart_and_flies_them_one_by_one(s
     assert started.returncode == 0, started.stderr
     status = mavgcs(url, "--sysid", "3", "--json", "status", cwd=tmp)
     assert '"system": 3' in status.stdout, status.stdout
+    absent = mavgcs(url, "--sysid", "7", "status", cwd=tmp, timeout_s=2.0)
+    assert absent.returncode == 3 and "no vehicle heartbeat" in absent.stderr, absent.stderr  # no system 7 here
     try:
         api[2].wait("system 3 flying its mission", lambda: api[2].rel_alt_m(3) > 1.5 and api[2].armed(3), 40.0)
         api[0].pump(1.0)

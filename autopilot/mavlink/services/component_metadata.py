@@ -41,7 +41,7 @@ _GROUPS = (
     ("FD_", "Failure Detector"), ("BAT_", "Battery Calibration"), ("SDLOG_", "SD Logging"),
     ("SYS_", "System"), ("SIM_", "Simulator"), ("CA_", "Geometry"), ("THR_", "Multicopter Attitude Control"),
     ("LOOP_", "System"), ("GF_", "Geofence"),
-    ("FLW_", "Follow target"),
+    ("FLW_", "Follow target"), ("MAV_", "MAVLink"),
 )
 
 

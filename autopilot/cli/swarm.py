@@ -75,6 +75,12 @@ def register(sub) -> None:
                    help="vehicle N's API link goes to this port + N (+9 at most, as PX4; default 14540)")
     p.add_argument("--payload-port", type=_port, default=14280,
                    help="vehicle N listens for a payload or companion on this port + N (default 14280)")
+    p.add_argument("--processes", type=_count, default=1,
+                   help="split the vehicles over this many processes, paced to one wall clock (one per core: 2 "
+                        "cores fly twice the vehicles at 1x; default 1)")
+    p.add_argument("--batch-ticks", type=_count, default=5,
+                   help="paced: ticks run back to back per wake-up, the clock lagging the wall by at most that "
+                        "many (default 5: 20 ms at 250 Hz; 1: wake for every tick)")
     p.add_argument("--no-mavlink", action="store_true", help="open no MAVLink links (a CPU benchmark)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     p.set_defaults(func=cmd_swarm)
@@ -87,24 +93,62 @@ def state_dir(root: Path | None, instance: int) -> Path:
 
 
 def cmd_swarm(args) -> int:
+    if args.processes > 1 and math.isinf(args.speed):
+        raise ValueError("--processes shares the wall clock between processes: it needs a paced --speed, not max")
+    processes = min(args.processes, args.count)
+    blocks = _blocks(args.count, processes)
+    if processes == 1:
+        return _run_part(args, blocks[0], None)
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")  # a fresh interpreter each: no JSBSim state crosses a fork
+    sync = (ctx.Barrier(processes), ctx.Value("d", math.nan))
+    children = [ctx.Process(target=_run_part, args=(args, block, sync), name=f"swarm-{block[0]}", daemon=True)
+                for block in blocks[1:]]
+    for child in children:
+        child.start()
+    try:
+        return _run_part(args, blocks[0], sync)
+    finally:
+        for child in children:  # a normal end: they end with us; a Ctrl-C or SIGTERM here: they are told
+            child.join(timeout=2.0)
+            if child.is_alive():
+                child.terminate()  # SIGTERM: its links and logs close as ours did
+            child.join(timeout=10.0)
+
+
+def _blocks(count: int, parts: int) -> list[range]:
+    """Instances 0..count-1 in ``parts`` contiguous blocks, as even as can be."""
+    size, extra = divmod(count, parts)
+    blocks, start = [], 0
+    for k in range(parts):
+        n = size + (1 if k < extra else 0)
+        blocks.append(range(start, start + n))
+        start += n
+    return blocks
+
+
+def _run_part(args, instances: range, sync) -> int:
+    """Fly the swarm's vehicles ``instances`` in this process; with ``sync`` (a barrier and a shared start time)
+    paced to the same wall-clock start as the other processes' vehicles."""
     from autopilot.mavlink.transport import instance_urls
     from autopilot.runtime.sil import PROFILE_HGT_REF
     from autopilot.runtime.swarm import Swarm
 
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
-    dirs = [state_dir(args.state_root, n) for n in range(args.count)]
+    dirs = [state_dir(args.state_root, n) for n in instances]
     tables = []
-    for n, d in enumerate(dirs):
+    for n, d in zip(instances, dirs, strict=True):
         params = load_params(d, stderr=args.quiet)
         if args.profile in PROFILE_HGT_REF:
             set_unless_chosen(params, "EKF2_HGT_REF", PROFILE_HGT_REF[args.profile])
         apply_instance(params, n)
         tables.append(params)
-    swarm = Swarm(args.count, tables, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind,
-                  sensors=args.sensors, spacing_m=args.spacing_m)
+    swarm = Swarm(len(instances), tables, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind,
+                  sensors=args.sensors, spacing_m=args.spacing_m, first_instance=instances.start)
     parts = []
     try:
-        for n, (vehicle, d) in enumerate(zip(swarm.vehicles, dirs, strict=True)):
+        for n, vehicle, d in zip(instances, swarm.vehicles, dirs, strict=True):
             urls = () if args.no_mavlink else instance_urls(n, args.gcs_port, args.api_port, args.payload_port)
             sysid = int(vehicle.params["MAV_SYS_ID"])
             parts.append(assemble(vehicle, urls=urls, origin=vehicle.origin, state_dir=d,
@@ -113,16 +157,35 @@ def cmd_swarm(args) -> int:
             if urls:
                 say(f"vehicle {n}: MAVLink system {sysid}, {', '.join(urls)}; state {d}")
         with sigterm_as_interrupt():
-            _fly(swarm, args, say)
+            start_wall_s = _start_together(sync, first=instances.start == 0)
+            _fly(swarm, args, say, start_wall_s, leader=instances.start == 0)
+    except KeyboardInterrupt:
+        pass
     finally:
         for part in parts:
             part.close()
     return EXIT_OK
 
 
-def _fly(swarm, args, say) -> None:
+def _start_together(sync, first: bool) -> float | None:
+    """The wall-clock instant every process's simulated time 0 is due (None: one process, now)."""
+    if sync is None:
+        return None
+    import time
+
+    barrier, start = sync
+    barrier.wait(timeout=120.0)  # every process has built its vehicles
+    if first:
+        start.value = time.monotonic() + 0.05  # CLOCK_MONOTONIC: one clock for every process on the machine
+    barrier.wait(timeout=120.0)
+    return start.value
+
+
+def _fly(swarm, args, say, start_wall_s: float | None = None, leader: bool = True) -> None:
     speed = "max" if math.isinf(args.speed) else args.speed
-    say(f"{len(swarm)} simulated quadrotors on one clock at {speed} x real time; Ctrl-C stops")
+    if leader:
+        say(f"{args.count} simulated quadrotors on one clock at {speed} x real time"
+            f"{f' in {args.processes} processes' if args.processes > 1 else ''}; Ctrl-C stops")
     next_report = [0.0]
 
     def report() -> bool:  # every 5 s of simulated time, between ticks
@@ -139,7 +202,8 @@ def _fly(swarm, args, say) -> None:
                 swarm.step()
                 report()
         else:
-            swarm.run_paced(args.duration, args.speed, stop=report)
+            swarm.run_paced(args.duration, args.speed, stop=report, batch_ticks=args.batch_ticks,
+                            start_wall_s=start_wall_s)
     except KeyboardInterrupt:
         pass
     if not args.quiet:

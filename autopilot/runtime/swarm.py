@@ -106,18 +106,34 @@ class Swarm(LockstepLoop):
         stop: Callable[[], bool] = lambda: False,
         wall_clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        batch_ticks: int = 1,
+        start_wall_s: float | None = None,
     ) -> None:
         """Step every vehicle in time with the wall clock at ``speed`` times real time, as ``Sil.run_paced`` does
         for one: between ticks one ``select`` over every vehicle's links; what a packet wakes is the vehicles it
         came for (their ``idle`` callbacks: the MAVLink server answers within about a millisecond). A vehicle
-        whose links have no descriptors is polled every ``IDLE_POLL_S``. A tick that comes late (the CPU is
-        short) is not skipped: the swarm falls behind real time, and ``real_time_factor`` says by how much."""
-        start_wall, start_sim = wall_clock(), self.now_s
+        whose links have no descriptors is polled every ``IDLE_POLL_S``.
+
+        ``batch_ticks`` B > 1 runs the ticks in bursts: once caught up with the wall clock the loop sleeps until
+        B ticks are due and runs them back to back, so the loop wakes 1/B as often (each wake-up costs about as
+        much as a vehicle's tick); the simulated clock then lags the wall clock by at most B ticks, and packets
+        still wake the vehicles at once. A tick that comes late (the CPU is short) is never skipped: the swarm
+        falls behind real time, and ``real_time_factor`` says by how much. ``start_wall_s``: the wall-clock
+        instant (``wall_clock``'s) at which the current simulated time was due, so several processes' swarms
+        pace to one clock (default: now)."""
+        if batch_ticks < 1:
+            raise ValueError(f"batch_ticks must be 1 or more, got {batch_ticks}")
+        start_wall = wall_clock() if start_wall_s is None else start_wall_s
+        first_wall, start_sim = max(wall_clock(), start_wall), self.now_s
+        lag_s = (batch_ticks - 1) * self.dt_s / speed
         last_wake = -math.inf
         try:
             while not stop() and (seconds is None or self.now_s - start_sim < seconds):
                 self.step()
-                while (ahead := (self.now_s - start_sim) / speed - (wall_clock() - start_wall)) > 0:
+                due_s = (self.now_s - start_sim) / speed  # when the next tick is due, from start_wall
+                if batch_ticks > 1 and due_s <= wall_clock() - start_wall:
+                    continue  # in a burst (or late): the next tick is due already
+                while (ahead := due_s + lag_s - (wall_clock() - start_wall)) > 0:
                     fd_owner, polled = self._wake_map()
                     for vehicle in polled:  # no descriptors: polled, as Sil polls such links
                         for poll in vehicle.idle:
@@ -137,7 +153,7 @@ class Swarm(LockstepLoop):
                         for poll in vehicle.idle:
                             poll(vehicle.now_s)
         finally:
-            self.wall_s += wall_clock() - start_wall
+            self.wall_s += wall_clock() - first_wall
             self.paced_sim_s += self.now_s - start_sim
 
     def real_time_factor(self) -> float:
@@ -168,4 +184,6 @@ class Swarm(LockstepLoop):
         flying = sum(1 for s in statuses if s is not None and not s.landed)
         rtf = self.real_time_factor()
         pace = "" if math.isnan(rtf) else f", {rtf:.2f} x real time"
-        return f"[{now_s:7.1f}s] {len(self.vehicles)} vehicles: {armed} armed, {flying} flying{pace}"
+        first, last = self.instances[0], self.instances[-1]
+        which = f"vehicle {first}" if first == last else f"vehicles {first}-{last}"
+        return f"[{now_s:7.1f}s] {which}: {armed} armed, {flying} flying{pace}"

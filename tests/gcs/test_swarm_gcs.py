@@ -165,3 +165,30 @@ def test_a_ground_station_tells_three_vehicles_apart_and_flies_them_one_by_one(s
     finally:
         for listener in api:
             listener.close()
+
+
+def test_a_swarm_in_two_processes_is_one_swarm_on_one_clock(tmp_path):
+    gcs_port = free_ports(1)[0]
+    api_base, payload_base = consecutive_free_ports(4), consecutive_free_ports(4)
+    log_path = tmp_path / "swarm.log"
+    gcs = Listener(gcs_port)
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "autopilot", "swarm", "4", "--processes", "2", "--profile", "mocap",
+             "--sensors", "legacy", "--duration", "3000", "--state-root", str(tmp_path / "state"),
+             "--gcs-port", str(gcs_port), "--api-port", str(api_base), "--payload-port", str(payload_base)],
+            stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+        try:
+            gcs.wait("systems 1..4", lambda: {(s, "ATTITUDE") for s in (1, 2, 3, 4)} <= set(gcs.latest), 60.0)
+            gcs.pump(2.0)
+            # One clock: the vehicles of both processes report the same time since boot (ATTITUDE streams at
+            # 50 Hz, so the latest of each is within a few of its periods and a batch of the others').
+            boot_s = [gcs.latest[(s, "ATTITUDE")].time_boot_ms * 1e-3 for s in (1, 2, 3, 4)]
+            assert max(boot_s) - min(boot_s) < 0.15, boot_s
+            assert gcs.systems() == {1, 2, 3, 4}
+        finally:
+            gcs.close()
+            stop(proc)
+    text = log_path.read_text()
+    assert "4 simulated quadrotors on one clock at 1.0 x real time in 2 processes" in text, text[-2000:]
+    assert "vehicles 0-1" in text and "vehicles 2-3" in text, text[-2000:]

@@ -78,3 +78,63 @@ def test_a_swarm_refuses_what_it_cannot_fly():
         Swarm(2, [profile_params("mocap"), fast])
     with pytest.raises(ValueError, match="spacing"):
         Swarm(2, spacing_m=float("nan"))
+
+
+class _Link:
+    """An idle callback over a real UDP socket on 127.0.0.1, counting its calls and the datagrams it takes."""
+
+    def __init__(self) -> None:
+        import socket
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.calls = 0
+        self.taken: list[bytes] = []
+
+    def poll(self, now_s: float) -> None:
+        self.calls += 1
+        try:
+            while True:
+                self.taken.append(self.sock.recv(100))
+        except BlockingIOError:
+            pass
+
+
+@pytest.mark.parametrize("batch", [1, 5])
+def test_paced_a_packet_wakes_only_its_vehicle_and_bursts_wake_the_loop_less(batch):
+    import socket
+    import threading
+
+    swarm = Swarm(2, seed=0, position_profile="mocap")
+    links = [_Link(), _Link()]
+    for v, link in zip(swarm.vehicles, links, strict=True):
+        v.idle.append(link.poll)
+        v.wake_fds.append(lambda lk=link: [lk.sock.fileno()])
+    waits = 0
+    wake_map = swarm._wake_map
+
+    def counted():
+        nonlocal waits
+        waits += 1
+        return wake_map()
+
+    swarm._wake_map = counted
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    timer = threading.Timer(0.15, lambda: sender.sendto(b"ping", links[1].sock.getsockname()))
+    try:
+        timer.start()
+        swarm.run_paced(0.4, batch_ticks=batch)
+        timer.join(timeout=5)
+    finally:
+        sender.close()
+        for link in links:
+            link.sock.close()
+    assert swarm.ticks >= 100  # 0.4 s at 250 Hz
+    assert links[1].taken == [b"ping"] and 1 <= links[1].calls <= 3
+    assert links[0].calls == 0  # vehicle 0's link was never readable: never polled
+    assert 0.8 < swarm.real_time_factor() < 1.02
+    if batch == 1:
+        assert waits >= 50  # a wait before most ticks (a loaded machine makes some late: no wait)
+    else:
+        assert waits <= 100 / 5 + 6  # one per burst of five, and the packet's

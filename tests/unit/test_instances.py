@@ -72,3 +72,21 @@ def test_the_params_file_names_its_vehicle(tmp_path):
     p.set("MAV_SYS_ID", 3)
     lines = [ln for ln in (tmp_path / "params.params").read_text().splitlines() if not ln.startswith("#")]
     assert all(ln.split("\t")[0] == "3" for ln in lines)
+
+
+def test_swarm_options_and_refusals(capsys):
+    from autopilot.cli.main import main
+    from autopilot.cli.swarm import _blocks
+
+    args = build_parser().parse_args(["swarm", "20"])
+    assert (args.count, args.spacing_m, args.processes, args.batch_ticks, args.gcs_port, args.api_port) == \
+        (20, 3.0, 1, 5, 14550, 14540)
+    for bad in (["swarm", "0"], ["swarm", "3", "--spacing-m", "-1"], ["swarm", "251"]):
+        with pytest.raises(SystemExit) as e:
+            build_parser().parse_args(bad)
+        assert e.value.code == 2
+    capsys.readouterr()
+    assert main(["swarm", "2", "--processes", "2", "--speed", "max", "--no-mavlink"]) == 1
+    assert "--processes shares the wall clock" in capsys.readouterr().err
+    assert _blocks(20, 2) == [range(0, 10), range(10, 20)]
+    assert _blocks(5, 2) == [range(0, 3), range(3, 5)]

@@ -47,6 +47,12 @@ def measure(count: int, seconds: float, speed: float, state_root: Path, batch: i
         barrier.wait(timeout=300)
         start = shared.value
     try:
+        if speed == 0:  # lockstep, unpaced: what 1x would need, in CPU seconds per simulated second
+            swarm.run_for(1.0)
+            cpu0, sim0 = _cpu(), swarm.now_s
+            swarm.run_for(seconds)
+            cpu, sim = _cpu() - cpu0, swarm.now_s - sim0
+            return {"count": count, "cpu_s": cpu, "wall_s": sim, "sim_s": sim, "loop_hz": swarm.vehicles[0].loop_hz}
         swarm.run_paced(1.0, speed, batch_ticks=batch, start_wall_s=start)  # start-up out of the figure
         cpu0, wall0, sim0 = _cpu(), time.monotonic(), swarm.now_s
         swarm.run_paced(seconds, speed, batch_ticks=batch, start_wall_s=None if start is None else start + 1.0 / speed)
@@ -100,7 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.swarm_bench", description=__doc__.splitlines()[0])
     parser.add_argument("--counts", default="1,5,10,20")
     parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--speed", type=float, default=1.0)
+    parser.add_argument("--speed", type=float, default=1.0,
+                        help="times real time; 0: lockstep unpaced, the CPU share printed is then what 1x needs "
+                             "(CPU seconds per simulated second) and sim/wall is 1 by definition")
     parser.add_argument("--batch", type=int, default=5, help="ticks run back to back per wake-up (Swarm.run_paced)")
     parser.add_argument("--processes", type=int, default=1, help="split the vehicles over this many processes")
     args = parser.parse_args(argv)

@@ -192,3 +192,36 @@ def test_a_swarm_in_two_processes_is_one_swarm_on_one_clock(tmp_path):
     text = log_path.read_text()
     assert "4 simulated quadrotors on one clock at 1.0 x real time in 2 processes" in text, text[-2000:]
     assert "vehicles 0-1" in text and "vehicles 2-3" in text, text[-2000:]
+
+
+def test_twenty_vehicles_answer_mavlink_at_once(tmp_path):
+    """The issue's goal on the wire: ``autopilot swarm 20 --processes 2``; one ground station hears 20 systems and
+    each answers a parameter read of its own MAV_SYS_ID (PX4's bytewise INT32 in PARAM_VALUE)."""
+    import struct
+
+    gcs_port = free_ports(1)[0]
+    api_base, payload_base = consecutive_free_ports(10), consecutive_free_ports(20)
+    gcs = Listener(gcs_port)
+    with open(tmp_path / "swarm.log", "w") as log:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "autopilot", "swarm", "20", "--processes", "2", "--profile", "mocap",
+             "--sensors", "legacy", "--duration", "3000", "--state-root", str(tmp_path / "state"),
+             "--gcs-port", str(gcs_port), "--api-port", str(api_base), "--payload-port", str(payload_base)],
+            stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+        try:
+            gcs.wait("20 systems", lambda: len(gcs.systems()) >= 20, 120.0)
+            assert gcs.systems() == set(range(1, 21))
+            answers: dict[int, int] = {}
+            end = time.monotonic() + 30.0
+            while len(answers) < 20 and time.monotonic() < end:
+                for system in set(range(1, 21)) - set(answers):
+                    gcs.conn.mav.param_request_read_send(system, 1, b"MAV_SYS_ID", -1)
+                resend = time.monotonic() + 1.0
+                while time.monotonic() < resend:
+                    m = gcs.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.1)
+                    if m is not None and m.param_id == "MAV_SYS_ID":
+                        answers[m.get_srcSystem()] = struct.unpack("<i", struct.pack("<f", m.param_value))[0]
+            assert answers == {s: s for s in range(1, 21)}
+        finally:
+            gcs.close()
+            stop(proc)

@@ -69,7 +69,8 @@ def register(sub) -> None:
     where.add_argument("--udp", type=_host_port, metavar="HOST:PORT",
                        help="send to the autopilot listening at HOST:PORT over UDP instead (autopilot hil --sim udp:)")
     sim.add_argument("--instance", type=instance_arg, default=0, metavar="N",
-                     help="PX4 SITL's instance N: the simulator port is 4560+N (the autopilot's --instance N)")
+                     help="PX4 SITL's instance N: the simulator port is 4560+N and its system id N+1 (the "
+                          "autopilot's --instance N)")
     sim.add_argument("--speed", type=speed_arg, default=1.0, help="times real time, or 'max' (default 1)")
     sim.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
@@ -126,7 +127,7 @@ def _sim(args) -> int:
     try:
         if args.udp:
             host, port = args.udp
-            sim.connection = HilSocket.udp_to(host, port)
+            sim.connection = HilSocket.udp_to(host, port, system=args.instance + 1)
             say(f"simulator: stepping the autopilot at udp:{host}:{port} (autopilot hil --sim udp:0.0.0.0:{port})")
         else:
             listener = HilSocket.tcp_listen(*sim_listen_address(args))
@@ -134,7 +135,7 @@ def _sim(args) -> int:
                 host, port = listener.getsockname()[:2]
                 say(f"simulator: listening on tcp:{host}:{port}; waiting for the autopilot "
                     f"(autopilot hil --sim tcp:THIS_HOST:{port})")
-                sim.connection = HilSocket.tcp_accept(listener)
+                sim.connection = HilSocket.tcp_accept(listener, system=args.instance + 1)
             finally:
                 listener.close()
             say(f"simulator: the autopilot connected from {sim.connection.peer[0]}:{sim.connection.peer[1]}")
@@ -174,9 +175,9 @@ def _hil(args) -> int:
     try:
         if scheme == "tcp":
             say(f"HIL: connecting to the simulator at tcp:{host}:{port} (retrying until it listens)")
-            conn = HilSocket.tcp_connect(host, port)
+            conn = HilSocket.tcp_connect(host, port, system=int(params["MAV_SYS_ID"]))
         else:
-            conn = HilSocket.udp_bind(host, port)
+            conn = HilSocket.udp_bind(host, port, system=int(params["MAV_SYS_ID"]))
             say(f"HIL: waiting for the simulator on udp:{host}:{conn.local_address[1]}")
     except KeyboardInterrupt:
         return EXIT_OK

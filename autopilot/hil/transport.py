@@ -82,20 +82,22 @@ class HilSocket:
         return listener
 
     @classmethod
-    def tcp_accept(cls, listener: socket.socket, timeout_s: float | None = None) -> HilSocket | None:
-        """The next autopilot to connect, or None after ``timeout_s`` (None: wait for ever)."""
+    def tcp_accept(cls, listener: socket.socket, timeout_s: float | None = None,
+                   system: int = SIM_SYSTEM) -> HilSocket | None:
+        """The next autopilot to connect, or None after ``timeout_s`` (None: wait for ever). ``system``: the
+        simulator's MAVLink system id (PX4's multi-vehicle Gazebo gives instance N's model N+1)."""
         ready, _, _ = select.select([listener], [], [], timeout_s)
         if not ready:
             return None
         sock, peer = listener.accept()
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        return cls(sock, True, peer, SIM_SYSTEM, SIM_COMPONENT)
+        return cls(sock, True, peer, system, SIM_COMPONENT)
 
     @classmethod
     def tcp_connect(cls, host: str, port: int, timeout_s: float | None = None, retry_s: float = 0.05,
-                    wall_clock=time.monotonic, sleep=time.sleep) -> HilSocket:
+                    wall_clock=time.monotonic, sleep=time.sleep, system: int = AUTOPILOT_SYSTEM) -> HilSocket:
         """The autopilot's end: connect, retrying while the simulator is not up yet (as PX4 does);
-        TimeoutError after ``timeout_s`` (None: for ever)."""
+        TimeoutError after ``timeout_s`` (None: for ever). ``system``: the autopilot's MAV_SYS_ID."""
         deadline = None if timeout_s is None else wall_clock() + timeout_s
         while True:
             sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -112,10 +114,10 @@ class HilSocket:
             except OSError:
                 sock.close()
                 raise
-            return cls(sock, True, (host, port), AUTOPILOT_SYSTEM, AUTOPILOT_COMPONENT)
+            return cls(sock, True, (host, port), system, AUTOPILOT_COMPONENT)
 
     @classmethod
-    def udp_bind(cls, host: str, port: int) -> HilSocket:
+    def udp_bind(cls, host: str, port: int, system: int = AUTOPILOT_SYSTEM) -> HilSocket:
         """The autopilot's end over UDP: listen; replies go to whoever sent last."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -123,10 +125,10 @@ class HilSocket:
         except OSError:
             sock.close()
             raise
-        return cls(sock, False, None, AUTOPILOT_SYSTEM, AUTOPILOT_COMPONENT)
+        return cls(sock, False, None, system, AUTOPILOT_COMPONENT)
 
     @classmethod
-    def udp_to(cls, host: str, port: int) -> HilSocket:
+    def udp_to(cls, host: str, port: int, system: int = SIM_SYSTEM) -> HilSocket:
         """The simulator's end over UDP: send to the autopilot's port (from an ephemeral one)."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -134,7 +136,7 @@ class HilSocket:
         except OSError:
             sock.close()
             raise
-        return cls(sock, False, (host, port), SIM_SYSTEM, SIM_COMPONENT, fixed_peer=True)
+        return cls(sock, False, (host, port), system, SIM_COMPONENT, fixed_peer=True)
 
     @property
     def local_address(self) -> tuple[str, int]:

@@ -90,3 +90,23 @@ def test_swarm_options_and_refusals(capsys):
     assert "--processes shares the wall clock" in capsys.readouterr().err
     assert _blocks(20, 2) == [range(0, 10), range(10, 20)]
     assert _blocks(5, 2) == [range(0, 3), range(3, 5)]
+
+
+def test_the_hil_link_of_instance_n_speaks_as_system_n_plus_1():
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from autopilot.hil.transport import HilSocket
+
+    autopilot = HilSocket.udp_bind("127.0.0.1", 0, system=3)
+    sim = HilSocket.udp_to("127.0.0.1", autopilot.local_address[1], system=3)
+    try:
+        beat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3)
+        sim.send(beat)
+        heard = autopilot.receive(timeout_s=2.0)
+        assert [(m.get_type(), m.get_srcSystem(), m.get_srcComponent()) for m in heard] == [("HEARTBEAT", 3, 200)]
+        autopilot.send(beat)  # to whoever wrote: the simulator
+        back = sim.receive(timeout_s=2.0)
+        assert [(m.get_srcSystem(), m.get_srcComponent()) for m in back] == [(3, 1)]
+    finally:
+        autopilot.close()
+        sim.close()

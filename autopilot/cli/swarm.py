@@ -102,13 +102,13 @@ def cmd_swarm(args) -> int:
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")  # a fresh interpreter each: no JSBSim state crosses a fork
-    sync = (ctx.Barrier(processes), ctx.Value("d", math.nan))
-    children = [ctx.Process(target=_run_part, args=(args, block, sync), name=f"swarm-{block[0]}", daemon=True)
-                for block in blocks[1:]]
+    sync = (ctx.Barrier(processes), ctx.Value("d", math.nan), ctx.Array("q", processes, lock=False))
+    children = [ctx.Process(target=_run_part, args=(args, block, sync, k), name=f"swarm-{block[0]}", daemon=True)
+                for k, block in enumerate(blocks[1:], start=1)]
     for child in children:
         child.start()
     try:
-        return _run_part(args, blocks[0], sync)
+        return _run_part(args, blocks[0], sync, 0)
     finally:
         for child in children:  # a normal end: they end with us; a Ctrl-C or SIGTERM here: they are told
             child.join(timeout=2.0)
@@ -128,12 +128,12 @@ def _blocks(count: int, parts: int) -> list[range]:
     return blocks
 
 
-def _run_part(args, instances: range, sync) -> int:
-    """Fly the swarm's vehicles ``instances`` in this process; with ``sync`` (a barrier and a shared start time)
-    paced to the same wall-clock start as the other processes' vehicles."""
+def _run_part(args, instances: range, sync, index: int = 0) -> int:
+    """Fly the swarm's vehicles ``instances`` in this process; with ``sync`` (a barrier, a shared start time, the
+    processes' tick counts) on one clock with the other processes' vehicles (process ``index``)."""
     from autopilot.mavlink.transport import instance_urls
     from autopilot.runtime.sil import PROFILE_HGT_REF
-    from autopilot.runtime.swarm import Swarm
+    from autopilot.runtime.swarm import Swarm, TickGate
 
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     dirs = [state_dir(args.state_root, n) for n in instances]
@@ -158,7 +158,12 @@ def _run_part(args, instances: range, sync) -> int:
                 say(f"vehicle {n}: MAVLink system {sysid}, {', '.join(urls)}; state {d}")
         with sigterm_as_interrupt():
             start_wall_s = _start_together(sync, first=instances.start == 0)
-            _fly(swarm, args, say, start_wall_s, leader=instances.start == 0)
+            gate = None if sync is None else TickGate(sync[2], index, args.batch_ticks)
+            try:
+                _fly(swarm, args, say, start_wall_s, leader=instances.start == 0, keep_up=gate)
+            finally:
+                if gate is not None:
+                    gate.done()
     except KeyboardInterrupt:
         pass
     finally:
@@ -173,7 +178,7 @@ def _start_together(sync, first: bool) -> float | None:
         return None
     import time
 
-    barrier, start = sync
+    barrier, start, _ = sync
     barrier.wait(timeout=120.0)  # every process has built its vehicles
     if first:
         start.value = time.monotonic() + 0.05  # CLOCK_MONOTONIC: one clock for every process on the machine
@@ -181,7 +186,7 @@ def _start_together(sync, first: bool) -> float | None:
     return start.value
 
 
-def _fly(swarm, args, say, start_wall_s: float | None = None, leader: bool = True) -> None:
+def _fly(swarm, args, say, start_wall_s: float | None = None, leader: bool = True, keep_up=None) -> None:
     speed = "max" if math.isinf(args.speed) else args.speed
     if leader:
         say(f"{args.count} simulated quadrotors on one clock at {speed} x real time"
@@ -203,7 +208,7 @@ def _fly(swarm, args, say, start_wall_s: float | None = None, leader: bool = Tru
                 report()
         else:
             swarm.run_paced(args.duration, args.speed, stop=report, batch_ticks=args.batch_ticks,
-                            start_wall_s=start_wall_s)
+                            start_wall_s=start_wall_s, keep_up=keep_up)
     except KeyboardInterrupt:
         pass
     if not args.quiet:

@@ -108,6 +108,7 @@ class Swarm(LockstepLoop):
         sleep: Callable[[float], None] = time.sleep,
         batch_ticks: int = 1,
         start_wall_s: float | None = None,
+        keep_up: Callable[[int], None] | None = None,
     ) -> None:
         """Step every vehicle in time with the wall clock at ``speed`` times real time, as ``Sil.run_paced`` does
         for one: between ticks one ``select`` over every vehicle's links; what a packet wakes is the vehicles it
@@ -120,7 +121,9 @@ class Swarm(LockstepLoop):
         still wake the vehicles at once. A tick that comes late (the CPU is short) is never skipped: the swarm
         falls behind real time, and ``real_time_factor`` says by how much. ``start_wall_s``: the wall-clock
         instant (``wall_clock``'s) at which the current simulated time was due, so several processes' swarms
-        pace to one clock (default: now)."""
+        pace to one clock (default: now). ``keep_up(ticks)``, called after every tick with the ticks run so far,
+        may hold this loop back for other processes' swarms (``TickGate``), so that all keep one simulated clock
+        even when the CPU is short and each would fall behind real time by its own amount."""
         if batch_ticks < 1:
             raise ValueError(f"batch_ticks must be 1 or more, got {batch_ticks}")
         start_wall = wall_clock() if start_wall_s is None else start_wall_s
@@ -130,6 +133,8 @@ class Swarm(LockstepLoop):
         try:
             while not stop() and (seconds is None or self.now_s - start_sim < seconds):
                 self.step()
+                if keep_up is not None:
+                    keep_up(self.ticks)
                 due_s = (self.now_s - start_sim) / speed  # when the next tick is due, from start_wall
                 if batch_ticks > 1 and due_s <= wall_clock() - start_wall:
                     continue  # in a burst (or late): the next tick is due already
@@ -187,3 +192,30 @@ class Swarm(LockstepLoop):
         first, last = self.instances[0], self.instances[-1]
         which = f"vehicle {first}" if first == last else f"vehicles {first}-{last}"
         return f"[{now_s:7.1f}s] {which}: {armed} armed, {flying} flying{pace}"
+
+
+class TickGate:
+    """Several processes' swarms on one simulated clock: each publishes its tick count in shared memory
+    (``counts``, one slot per process, e.g. a ``multiprocessing.Array('q', P)``) and waits while any other is more
+    than ``slack_ticks`` behind it. Pacing alone keeps them together only while every process keeps real time; the
+    gate also holds when the CPU is short. A process silent for ``give_up_s`` (ended, or killed) is not waited for."""
+
+    def __init__(self, counts, index: int, slack_ticks: int, sleep: Callable[[float], None] = time.sleep,
+                 wall_clock: Callable[[], float] = time.monotonic, give_up_s: float = 5.0) -> None:
+        self.counts, self.index, self.slack = counts, index, slack_ticks
+        self._sleep, self._wall, self.give_up_s = sleep, wall_clock, give_up_s
+        self.held_s = 0.0  # wall time spent waiting for the others
+
+    def __call__(self, ticks: int) -> None:
+        counts = self.counts
+        counts[self.index] = ticks
+        if min(counts) >= ticks - self.slack:
+            return
+        start = self._wall()
+        while min(counts) < ticks - self.slack and self._wall() - start < self.give_up_s:
+            self._sleep(0.0005)
+        self.held_s += self._wall() - start
+
+    def done(self) -> None:
+        """This process has stopped: no one waits for it any more."""
+        self.counts[self.index] = 2**62

@@ -138,3 +138,32 @@ def test_paced_a_packet_wakes_only_its_vehicle_and_bursts_wake_the_loop_less(bat
         assert waits >= 50  # a wait before most ticks (a loaded machine makes some late: no wait)
     else:
         assert waits <= 100 / 5 + 6  # one per burst of five, and the packet's
+
+
+def test_the_tick_gate_holds_a_process_that_runs_ahead_of_another():
+    from autopilot.runtime.swarm import TickGate
+
+    clock = [0.0]
+    counts = [0, 3]
+    catch_up = []
+
+    def sleep(s: float) -> None:  # the other process ticks on while we wait
+        clock[0] += s
+        counts[1] += 1
+        catch_up.append(counts[1])
+
+    gate = TickGate(counts, 0, slack_ticks=5, sleep=sleep, wall_clock=lambda: clock[0])
+    gate(8)  # 3 >= 8 - 5: no wait
+    assert catch_up == [] and counts[0] == 8
+    gate(12)  # waits until the other has 7
+    assert counts[1] == 7 and gate.held_s > 0
+    gate.done()
+    other = TickGate(counts, 1, slack_ticks=5, sleep=sleep, wall_clock=lambda: clock[0])
+    before = clock[0]
+    other(100)  # process 0 has ended: nobody to wait for
+    assert clock[0] == before
+    stuck = TickGate([0, 0], 0, slack_ticks=5, sleep=lambda s: clock.__setitem__(0, clock[0] + s),
+                     wall_clock=lambda: clock[0], give_up_s=5.0)
+    start = clock[0]
+    stuck(50)  # the other never ticks (killed): given up after 5 s
+    assert 5.0 <= clock[0] - start < 5.01

@@ -12,7 +12,9 @@ from autopilot.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
     add_gcs_options,
+    apply_instance,
     ground_station_urls,
+    instance_arg,
     load_params,
     positive_seconds,
     sigterm_as_interrupt,
@@ -62,10 +64,13 @@ def _origin(text: str) -> tuple[float, float, float]:
 def register(sub) -> None:
     sim = sub.add_parser("sim", help="the simulator (JSBSim) on PX4's simulator MAVLink API, for HIL")
     where = sim.add_mutually_exclusive_group()
-    where.add_argument("--tcp", type=_address, metavar="[HOST:]PORT", default=("0.0.0.0", 4560),
-                       help="listen here for the autopilot, as PX4's simulators do (default 0.0.0.0:4560)")
+    where.add_argument("--tcp", type=_address, metavar="[HOST:]PORT", default=None,
+                       help="listen here for the autopilot, as PX4's simulators do (default 0.0.0.0:4560+N)")
     where.add_argument("--udp", type=_host_port, metavar="HOST:PORT",
                        help="send to the autopilot listening at HOST:PORT over UDP instead (autopilot hil --sim udp:)")
+    sim.add_argument("--instance", type=instance_arg, default=0, metavar="N",
+                     help="PX4 SITL's instance N: the simulator port is 4560+N and its system id N+1 (the "
+                          "autopilot's --instance N)")
     sim.add_argument("--speed", type=speed_arg, default=1.0, help="times real time, or 'max' (default 1)")
     sim.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
@@ -96,7 +101,7 @@ def register(sub) -> None:
                      help="report the simulator silent after this long without a step (default 1)")
     hil.add_argument("--origin", type=_origin, metavar="LAT,LON,ALT",
                      help="the local frame's origin (default: the simulator's first reported position)")
-    add_gcs_options(hil, "hil")
+    add_gcs_options(hil, "hil", instances=True)
     hil.set_defaults(func=cmd_hil)
 
 
@@ -122,15 +127,15 @@ def _sim(args) -> int:
     try:
         if args.udp:
             host, port = args.udp
-            sim.connection = HilSocket.udp_to(host, port)
+            sim.connection = HilSocket.udp_to(host, port, system=args.instance + 1)
             say(f"simulator: stepping the autopilot at udp:{host}:{port} (autopilot hil --sim udp:0.0.0.0:{port})")
         else:
-            listener = HilSocket.tcp_listen(*args.tcp)
+            listener = HilSocket.tcp_listen(*sim_listen_address(args))
             try:
                 host, port = listener.getsockname()[:2]
                 say(f"simulator: listening on tcp:{host}:{port}; waiting for the autopilot "
                     f"(autopilot hil --sim tcp:THIS_HOST:{port})")
-                sim.connection = HilSocket.tcp_accept(listener)
+                sim.connection = HilSocket.tcp_accept(listener, system=args.instance + 1)
             finally:
                 listener.close()
             say(f"simulator: the autopilot connected from {sim.connection.peer[0]}:{sim.connection.peer[1]}")
@@ -149,6 +154,13 @@ def _sim(args) -> int:
     return EXIT_OK
 
 
+def sim_listen_address(args) -> tuple[str, int]:
+    """Where ``autopilot sim`` listens: ``--tcp``, else PX4's simulator port of instance N, 4560+N."""
+    from autopilot.hil.transport import DEFAULT_PORT
+
+    return args.tcp if args.tcp is not None else ("0.0.0.0", DEFAULT_PORT + args.instance)
+
+
 def _hil(args) -> int:
     from autopilot.hil.link import HilError
     from autopilot.hil.transport import HilClosed, HilSocket
@@ -159,12 +171,13 @@ def _hil(args) -> int:
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     scheme, host, port = args.sim
     params = load_params(args.state_dir, stderr=args.quiet)
+    apply_instance(params, args.instance)
     try:
         if scheme == "tcp":
             say(f"HIL: connecting to the simulator at tcp:{host}:{port} (retrying until it listens)")
-            conn = HilSocket.tcp_connect(host, port)
+            conn = HilSocket.tcp_connect(host, port, system=int(params["MAV_SYS_ID"]))
         else:
-            conn = HilSocket.udp_bind(host, port)
+            conn = HilSocket.udp_bind(host, port, system=int(params["MAV_SYS_ID"]))
             say(f"HIL: waiting for the simulator on udp:{host}:{conn.local_address[1]}")
     except KeyboardInterrupt:
         return EXIT_OK
@@ -177,7 +190,7 @@ def _hil(args) -> int:
         parts = assemble(runner, urls=urls, origin=runner.origin, state_dir=args.state_dir,
                          say=None if args.quiet else say, report_every_s=None if steps is not None else 5.0)
         if urls:
-            say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")
+            say(f"MAVLink (system {int(params['MAV_SYS_ID'])}, PX4 quadrotor): {', '.join(urls)}")
         if steps is not None:
             scenario.run(runner, steps, str(args.scenario), log=say)
             say(f"scenario done at {runner.now_s:.2f} s, mode {runner.bus.latest(T_STATUS).mode}")

@@ -15,12 +15,12 @@ changed (status, estimator status, mission progress, announcements).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from autopilot.commander import Commander, Health
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.attitude import AttitudeController
 from autopilot.control.mixer import NO_SATURATION, Mixer
-from autopilot.control.pid import PidGains
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
 from autopilot.core.bus import Bus
@@ -46,6 +46,8 @@ from autopilot.core.messages import (
     VehicleStatus,
     severity_of,
 )
+from autopilot.core.slots import Factory, PluginError
+from autopilot.core.slots import check as check_slot
 from autopilot.core.topics import (
     T_ANNOUNCEMENT,
     T_ATTITUDE,
@@ -88,13 +90,27 @@ STEADY_ACCEL_M_S2 = 0.5  # estimated |ax|+|ay|+|az| under which the raw accelero
 
 ZERO_MOTORS = MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0)
 
+# What fills each plug-in slot when nobody chose (the classes the DEFAULTS names register in pyproject.toml).
+BUILTINS: dict[str, Factory] = {
+    "attitude_estimator": Madgwick.from_params,
+    "position_estimator": PositionEstimator.from_params,
+    "rate_controller": RateController.from_params,
+    "attitude_controller": AttitudeController.from_params,
+    "position_controller": PositionController.from_params,
+    "mixer": Mixer.from_params,
+}
+
 
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
 class Vehicle:
-    def __init__(self, params, source: SensorSource, sink: MotorSink, bus: Bus | None = None) -> None:
+    def __init__(self, params, source: SensorSource, sink: MotorSink, bus: Bus | None = None,
+                 plugins: Mapping[str, Factory] | None = None) -> None:
+        """``plugins``: slot -> factory (``autopilot.core.slots``; the runtime resolves names into these) for the
+        slots that fly something other than the built-in; each object is checked against its slot's Protocol
+        here (PluginError, one line)."""
         self.p = params
         self.source = source
         self.sink = sink
@@ -103,16 +119,27 @@ class Vehicle:
 
         self.loop_hz = int(params["LOOP_HZ"])
         self.gyro_cal = GyroCalibration(params["CAL_GYRO_TIME"], params["CAL_GYRO_MAXDEV"])
-        self.attitude_filter = Madgwick(params["ATT_BETA"], bool(params["ATT_USE_MAG"]),
-                                        params["ATT_BETA_INIT"], params["ATT_INIT_TIME"],
-                                        params["ATT_MAG_DECL"] * DEG)
+        # The plug-in slots: built once here, then called through the same attributes whatever fills them (no
+        # indirection per tick).
+        factories = {**BUILTINS, **(plugins or {})}
+
+        def build(slot: str):
+            try:
+                obj = factories[slot](params)
+            except PluginError:
+                raise
+            except Exception as e:  # a plug-in's constructor that fails: one line, which and why
+                raise PluginError(f"plug-in {slot}: construction failed: {type(e).__name__}: {e}") from e
+            return check_slot(slot, obj, getattr(factories[slot], "__qualname__", ""))
+
+        self.attitude_filter = build("attitude_estimator")
         self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
-        self.position_estimator = PositionEstimator(**self._position_estimator_config())
-        self.rate_control = RateController(*self._rate_gains())
-        self.attitude_control = AttitudeController(*self._attitude_gains())
-        self.position_control = PositionController(*self._position_gains())
+        self.position_estimator = build("position_estimator")
+        self.rate_control = build("rate_controller")
+        self.attitude_control = build("attitude_controller")
+        self.position_control = build("position_controller")
         self.altitude_control = AltitudeController(*self._altitude_gains())
-        self.mixer = Mixer(params["THR_MDL_FAC"])
+        self.mixer = build("mixer")
         # The accelerometer's calibration (CAL_ACC0_*) and the board's offsets (SENS_BOARD_X/Y_OFF), applied to
         # every IMU sample before anything reads it; a ground calibration asked for, while it runs.
         self._accel_offsets = (0.0, 0.0, 0.0)
@@ -174,37 +201,10 @@ class Vehicle:
         self.bus.publish(T_MANUAL, manual)
 
     # --- parameters -> controllers: the one place units are converted ---
-    def _rate_gains(self):
-        p = self.p
-        return (
-            PidGains(p["MC_ROLLRATE_P"], p["MC_ROLLRATE_I"], p["MC_ROLLRATE_D"], p["MC_RR_INT_LIM"]),
-            PidGains(p["MC_PITCHRATE_P"], p["MC_PITCHRATE_I"], p["MC_PITCHRATE_D"], p["MC_PR_INT_LIM"]),
-            PidGains(p["MC_YAWRATE_P"], p["MC_YAWRATE_I"], p["MC_YAWRATE_D"], p["MC_YR_INT_LIM"]),
-            p["IMU_DGYRO_CUTOFF"],
-        )
-
-    def _attitude_gains(self):
-        p = self.p
-        return (p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"],
-                p["MC_ROLLRATE_MAX"] * DEG, p["MC_PITCHRATE_MAX"] * DEG, p["MC_YAWRATE_MAX"] * DEG,
-                p["MC_YAW_WEIGHT"], p["MPC_YAWRAUTO_ACC"] * DEG)
-
-    def _position_gains(self):
-        p = self.p
-        return (p["POS_XY_P"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG,
-                p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
-
     def _altitude_gains(self):
         p = self.p
         return (p["POS_Z_P"], p["POS_Z_I"], p["POS_Z_D"], p["POS_Z_I_LIM"],
                 p["MPC_THR_HOVER"], p["MPC_THR_MIN"], p["MPC_THR_MAX"])
-
-    def _position_estimator_config(self) -> dict:
-        p = self.p
-        return dict(acc_noise=p["EST_ACC_NOISE"], acc_bias_noise=p["EST_ACC_BIAS_NS"], pos_noise=p["EST_POS_NOISE"],
-                    baro_noise=p["EST_BARO_NOISE"], pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]),
-                    hgt_ref=int(p["EKF2_HGT_REF"]), gnss_bias_noise=p["EST_GNSS_HB_NS"],
-                    vision_bias_noise=p["EST_EV_HB_NS"])
 
     def _load_sensor_calibration(self) -> None:
         p = self.p
@@ -227,16 +227,15 @@ class Vehicle:
     def _on_param(self, name: str, value: float) -> None:
         if name.startswith(("CAL_ACC0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")):
             self._load_sensor_calibration()
-        self.rate_control.set_gains(*self._rate_gains())
-        self.attitude_control.set_gains(*self._attitude_gains())
-        self.position_control.set_gains(*self._position_gains())
+        p = self.p
+        self.rate_control.params_updated(p)
+        self.attitude_control.params_updated(p)
+        self.position_control.params_updated(p)
         self.altitude_control.set_gains(*self._altitude_gains())
-        self.mixer.configure(self.p["THR_MDL_FAC"])
-        self.attitude_filter.set_beta(self.p["ATT_BETA"], self.p["ATT_BETA_INIT"], self.p["ATT_INIT_TIME"])
-        self.attitude_filter.use_mag = bool(self.p["ATT_USE_MAG"])
-        self.attitude_filter.set_declination(self.p["ATT_MAG_DECL"] * DEG)
-        self.gyro_bias.configure(self.p["ATT_W_GYRO_BIAS"], self.p["ATT_BIAS_MAX"])
-        self.position_estimator.configure(**self._position_estimator_config())
+        self.mixer.params_updated(p)
+        self.attitude_filter.params_updated(p)
+        self.gyro_bias.configure(p["ATT_W_GYRO_BIAS"], p["ATT_BIAS_MAX"])
+        self.position_estimator.params_updated(p)
         self.commander.land_detector.set_config(self.p["LNDMC_Z_VEL_MAX"], self.p["LNDMC_TRIG_TIME"],
                                                 self.p["LNDMC_ROT_MAX"] * DEG)
 

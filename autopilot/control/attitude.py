@@ -55,6 +55,16 @@ def wrap_pi(angle: float) -> float:
     return math.remainder(angle, TWO_PI)
 
 
+DEG = math.pi / 180.0
+
+
+def gains_from_params(p):
+    """MC_ROLL/PITCH/YAW_P, MC_*RATE_MAX (deg/s -> rad/s), MC_YAW_WEIGHT, MPC_YAWRAUTO_ACC (deg/s^2 -> rad/s^2)."""
+    return (p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"],
+            p["MC_ROLLRATE_MAX"] * DEG, p["MC_PITCHRATE_MAX"] * DEG, p["MC_YAWRATE_MAX"] * DEG,
+            p["MC_YAW_WEIGHT"], p["MPC_YAWRAUTO_ACC"] * DEG)
+
+
 class AttitudeController:
     def __init__(
         self,
@@ -77,6 +87,14 @@ class AttitudeController:
         self.set_gains(roll_p, pitch_p, yaw_p, roll_rate_max, pitch_rate_max, yaw_rate_max, yaw_weight, yaw_acc,
                        yaw_weight_tilt_rad, yaw_rate_lead_rad_s)
         self.reset()
+
+    @classmethod
+    def from_params(cls, params) -> AttitudeController:
+        """The plug-in factory (slot attitude_controller, name euler): gains from the parameter table."""
+        return cls(*gains_from_params(params))
+
+    def params_updated(self, params) -> None:
+        self.set_gains(*gains_from_params(params))
 
     def set_gains(
         self,

@@ -82,6 +82,14 @@ class Mixer:
         self.configure(thr_mdl_fac)
         self.reset()
 
+    @classmethod
+    def from_params(cls, params) -> Mixer:
+        """The plug-in factory (slot mixer, name quad_x): THR_MDL_FAC from the parameter table."""
+        return cls(params["THR_MDL_FAC"])
+
+    def params_updated(self, params) -> None:
+        self.configure(params["THR_MDL_FAC"])
+
     def configure(self, thr_mdl_fac: float) -> None:
         if not 0.0 <= thr_mdl_fac <= 1.0:
             raise ValueError(f"thr_mdl_fac must be in [0, 1], got {thr_mdl_fac!r}")

@@ -35,6 +35,15 @@ from autopilot.core.messages import LocalPosition, TrajectorySetpoint
 NAN = math.nan
 
 
+DEG = math.pi / 180.0
+
+
+def gains_from_params(p):
+    """POS_XY_P/I/D/I_LIM, MPC_TILTMAX_AIR (deg -> rad), MPC_THR_MAX, MPC_THR_XY_MARG: the constructor's."""
+    return (p["POS_XY_P"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG,
+            p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
+
+
 class PositionController:
     def __init__(
         self,
@@ -53,6 +62,14 @@ class PositionController:
         self.east = PID(kp, ki, kd, i_limit)
         self.set_gains(kp, ki, kd, i_limit, tilt_max_rad, thrust_max, thrust_xy_margin)
         self.reset()
+
+    @classmethod
+    def from_params(cls, params) -> PositionController:
+        """The plug-in factory (slot position_controller, name pid): gains from the parameter table."""
+        return cls(*gains_from_params(params))
+
+    def params_updated(self, params) -> None:
+        self.set_gains(*gains_from_params(params))
 
     def set_gains(
         self,

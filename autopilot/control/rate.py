@@ -12,6 +12,16 @@ from autopilot.control.pid import PID, PidGains
 from autopilot.core.messages import RateSetpoint, TorqueSetpoint
 
 
+def gains_from_params(p):
+    """MC_*RATE_P/I/D, the integral limits and the D low-pass: the constructor's arguments."""
+    return (
+        PidGains(p["MC_ROLLRATE_P"], p["MC_ROLLRATE_I"], p["MC_ROLLRATE_D"], p["MC_RR_INT_LIM"]),
+        PidGains(p["MC_PITCHRATE_P"], p["MC_PITCHRATE_I"], p["MC_PITCHRATE_D"], p["MC_PR_INT_LIM"]),
+        PidGains(p["MC_YAWRATE_P"], p["MC_YAWRATE_I"], p["MC_YAWRATE_D"], p["MC_YR_INT_LIM"]),
+        p["IMU_DGYRO_CUTOFF"],
+    )
+
+
 class RateController:
     def __init__(
         self,
@@ -26,6 +36,14 @@ class RateController:
         self.pitch = PID(*pitch, -lim, lim, d_cutoff_hz)
         self.yaw = PID(*yaw, -lim, lim, d_cutoff_hz)
         self._saturation = NO_SATURATION
+
+    @classmethod
+    def from_params(cls, params) -> RateController:
+        """The plug-in factory (slot rate_controller): gains from the parameter table."""
+        return cls(*gains_from_params(params))
+
+    def params_updated(self, params) -> None:
+        self.set_gains(*gains_from_params(params))
 
     def set_gains(
         self,

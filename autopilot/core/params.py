@@ -54,6 +54,15 @@ TABLE: tuple[Param, ...] = (
        "In-flight gyro-bias learning: natural frequency of its PI loop on the raw accel and mag (0: off)"),
     _p("ATT_BIAS_MAX", R, 0.2, 0.0, 1.0, "rad/s", "Largest gyro bias learned in flight, per axis"),
     _p("ATT_MAG_DECL", R, 0.0, -180.0, 180.0, "deg", "Magnetic declination, east positive (PX4 EKF2_MAG_DECL)"),
+    # The second attitude estimators (plug-ins mahony and vqf; autopilot/core/slots.py).
+    _p("ATT_MAHONY_KP", R, 0.2, 0.0, 10.0, "rad/s",
+       "Mahony filter: accelerometer correction gain, 1/time constant (as PX4's ATT_W_ACC)"),
+    _p("ATT_MAHONY_KI", R, 0.1, 0.0, 5.0, "1/s",
+       "Mahony filter: gyro-bias integral gain on its correction (as PX4's ATT_W_GYRO_BIAS; 0: no integral)"),
+    _p("ATT_MAHONY_KMAG", R, 0.1, 0.0, 10.0, "rad/s",
+       "Mahony filter: heading correction gain per rad of magnetometer heading error (as PX4's ATT_W_MAG)"),
+    _p("ATT_VQF_TAU_ACC", R, 3.0, 0.05, 30.0, "s", "VQF filter: accelerometer (inclination) correction time constant"),
+    _p("ATT_VQF_TAU_MAG", R, 9.0, 0.05, 60.0, "s", "VQF filter: magnetometer (heading) correction time constant"),
     _p("CAL_GYRO_TIME", R, 1.0, 0.0, 10.0, "s", "Gyro-bias calibration at start-up (vehicle must be still)"),
     _p("CAL_GYRO_MAXDEV", R, 0.05, 0.001, 1.0, "rad/s", "Gyro spread above which start-up calibration refuses"),
     # Accelerometer calibration (PX4's): corrected = (raw - offset) * scale, per axis, before anything else reads it.

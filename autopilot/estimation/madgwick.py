@@ -11,6 +11,9 @@ needs no sign change: the field itself points north and (in the northern hemisph
 Madgwick's paper, the reference is the measured field rotated into the world and flattened onto the
 north axis, ``b = (|h_xy|, 0, h_z)``, which holds in NED as written for any z-vertical frame.
 
+Start-up, north and the outputs are ``quaternion_filter.QuaternionFilter``'s, shared with Mahony and VQF;
+this module is the correction step and its gain.
+
 Start-up. A filter started at identity spends seconds (at the usual gain) swinging to the true tilt,
 so the first ``init_time`` seconds of samples are averaged instead (the vehicle is still then -- the
 gyro calibration needs that too) and the attitude is set from the mean: roll and pitch from the
@@ -36,43 +39,19 @@ tools/bench/bench_madgwick.py.
 
 from __future__ import annotations
 
-from math import atan2, cos, sin, sqrt
+from math import sqrt
 
-from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
-from autopilot.core.messages import AttitudeEstimate
+from autopilot.core.frames import euler_from_quaternion, quaternion_from_euler
+from autopilot.estimation.quaternion_filter import DEG, QuaternionFilter, _about_down, attitude_from_vectors
+
+# Older imports name these here.
+__all__ = ["Madgwick", "QuaternionFilter", "_about_down", "attitude_from_vectors", "euler_from_quaternion",
+           "quaternion_from_euler"]
 
 _INF = float("inf")
 
 
-def _about_down(angle: float) -> tuple[float, float, float, float]:
-    """Rotation by ``angle`` about the world's down axis (a heading change, clockwise from above)."""
-    return (cos(0.5 * angle), 0.0, 0.0, sin(0.5 * angle))
-
-
-def attitude_from_vectors(
-    ax: float, ay: float, az: float, mag: tuple[float, float, float] | None = None
-) -> tuple[float, float, float, float]:
-    """Attitude of a still vehicle from its accelerometer (FRD, any unit) and optionally magnetometer.
-
-    Level, the accelerometer reads (0, 0, -g); rolled right by phi it reads (0, -g sin phi, -g cos phi),
-    hence the minus signs. Yaw comes from the field with roll and pitch undone (tilt compensation) and is
-    measured from magnetic north; without a magnetometer it is 0.
-    """
-    roll = atan2(-ay, -az)
-    pitch = atan2(ax, sqrt(ay * ay + az * az))
-    yaw = 0.0
-    if mag is not None:
-        mx, my, mz = mag
-        cr, sr = cos(roll), sin(roll)
-        cp, sp = cos(pitch), sin(pitch)
-        # Field in the level (yaw-only) frame: rotate the body reading by roll, then pitch.
-        hx = cp * mx + sp * (sr * my + cr * mz)
-        hy = cr * my - sr * mz
-        yaw = atan2(-hy, hx)
-    return quaternion_from_euler(roll, pitch, yaw)
-
-
-class Madgwick:
+class Madgwick(QuaternionFilter):
     """Madgwick filter. ``beta`` (rad/s) is the slew rate of the correction: it turns the attitude toward
     what the accelerometer (and magnetometer) say at 2*beta rad/s, whatever the size of the error."""
 
@@ -85,6 +64,18 @@ class Madgwick:
         self.refused = 0
         self.reset()
 
+    @classmethod
+    def from_params(cls, params) -> Madgwick:
+        """The plug-in factory (slot attitude_estimator, name madgwick): ATT_BETA, ATT_BETA_INIT, ATT_INIT_TIME,
+        ATT_USE_MAG, ATT_MAG_DECL from the parameter table."""
+        return cls(params["ATT_BETA"], bool(params["ATT_USE_MAG"]), params["ATT_BETA_INIT"], params["ATT_INIT_TIME"],
+                   params["ATT_MAG_DECL"] * DEG)
+
+    def params_updated(self, params) -> None:
+        self.set_beta(params["ATT_BETA"], params["ATT_BETA_INIT"], params["ATT_INIT_TIME"])
+        self.use_mag = bool(params["ATT_USE_MAG"])
+        self.set_declination(params["ATT_MAG_DECL"] * DEG)
+
     def set_beta(self, beta: float, beta_init: float | None = None, init_time: float | None = None) -> None:
         """Change the gains; takes effect on the next update (an ongoing high-gain period keeps going)."""
         self.beta = float(beta)
@@ -94,41 +85,12 @@ class Madgwick:
         boosting = self._boost_left > 0.0 and self.beta_init is not None
         self._gain = self.beta_init if boosting else self.beta
 
-    def set_declination(self, declination: float) -> None:
-        """Magnetic declination, rad, east positive: true yaw = magnetic yaw + declination."""
-        self.declination = float(declination)
-        self._decl = None if self.declination == 0.0 else _about_down(self.declination)
-
-    def reset(self, q: tuple[float, float, float, float] | None = None) -> None:
-        """Forget the attitude. With ``q`` None, the next ``init_time`` seconds of samples set it (the
-        vehicle must be still); with ``q`` given, filtering restarts from it at once, at the higher gain
-        ``beta_init`` for ``init_time`` seconds when ``beta_init`` is set."""
-        self._sum = [0.0, 0.0, 0.0]
-        self._mag_sum = [0.0, 0.0, 0.0]
-        self._n_mag = 0
-        self._init_left = self.init_time
-        if q is None:
-            self._q = (1.0, 0.0, 0.0, 0.0)
-            self._aligned = False
-            self._boost_left = 0.0
-        else:
-            if self._decl is not None:
-                q = qmul(_about_down(-self.declination), q)
-            w, x, y, z = q
-            r = 1.0 / sqrt(w * w + x * x + y * y + z * z)
-            self._q = (w * r, x * r, y * r, z * r)
-            self._aligned = True
-            self._boost_left = self.init_time if self.beta_init is not None else 0.0
+    def _on_reset(self, given: bool) -> None:
+        # Restarted from a given attitude: the higher gain for init_time seconds pulls a poor guess in quickly.
+        self._boost_left = self.init_time if given and self.beta_init is not None else 0.0
         self._gain = self.beta_init if self._boost_left > 0.0 else self.beta
 
     # --- the filter ------------------------------------------------------------------------------
-
-    def update(self, gx: float, gy: float, gz: float, ax: float, ay: float, az: float, dt: float,
-               mag: tuple[float, float, float] | None = None) -> bool:
-        """One step; MARG when ``use_mag`` and a magnetometer sample is given, IMU otherwise."""
-        if mag is not None and self.use_mag:
-            return self.update_marg(gx, gy, gz, ax, ay, az, mag[0], mag[1], mag[2], dt)
-        return self.update_imu(gx, gy, gz, ax, ay, az, dt)
 
     def update_imu(self, gx: float, gy: float, gz: float, ax: float, ay: float, az: float, dt: float) -> bool:
         """Gyro (rad/s, FRD) and accelerometer specific force (any unit, FRD) over ``dt`` seconds."""
@@ -227,101 +189,9 @@ class Madgwick:
             self._count_boost(dt)
         return True
 
-    def propagate(self, gx: float, gy: float, gz: float, dt: float) -> bool:
-        """The gyro alone (rad/s, FRD): for when the accelerometer has been declared failed. Heading and tilt
-        then drift with the gyro's remaining bias, slowly (0.1 deg/s for a 0.002 rad/s residual)."""
-        if not (self._aligned and dt > 0.0):
-            self.refused += 1
-            return False
-        w, x, y, z = self._q
-        h = 0.5 * dt
-        w2 = w - h * (x * gx + y * gy + z * gz)
-        x2 = x + h * (w * gx + y * gz - z * gy)
-        y2 = y + h * (w * gy - x * gz + z * gx)
-        z2 = z + h * (w * gz + x * gy - y * gx)
-        n = w2 * w2 + x2 * x2 + y2 * y2 + z2 * z2
-        if not 0.0 < n < _INF:
-            self.refused += 1
-            return False
-        n = 1.0 / sqrt(n)
-        self._q = (w2 * n, x2 * n, y2 * n, z2 * n)
-        return True
-
-    @property
-    def magnetic_quaternion(self) -> tuple[float, float, float, float]:
-        """Body->NED in the filter's own (magnetic) frame, declination not applied."""
-        return self._q
-
-    def realign(self, q: tuple[float, float, float, float]) -> None:
-        """Take ``q`` (body->NED, magnetic frame) as the attitude at once, no start-up boost: an independent
-        reference (``gyro_bias.GyroBiasObserver``) found this filter far off."""
-        w, x, y, z = q
-        r = 1.0 / sqrt(w * w + x * x + y * y + z * z)
-        self._q = (w * r, x * r, y * r, z * r)
-
     def _count_boost(self, dt: float) -> None:
         self._boost_left -= dt
         if self._boost_left < 0.5 * dt:
             self._boost_left = 0.0
             self._gain = self.beta
 
-    def _average(self, ax, ay, az, mag, dt) -> bool:
-        """Start-up: the attitude is the one the mean of the samples so far implies."""
-        s = self._sum
-        s[0] += ax
-        s[1] += ay
-        s[2] += az
-        if mag is not None:
-            m = self._mag_sum
-            m[0] += mag[0]
-            m[1] += mag[1]
-            m[2] += mag[2]
-            self._n_mag += 1
-        use = self._mag_sum if self._n_mag else None
-        # Sums, not means: both functions only look at directions.
-        self._q = attitude_from_vectors(s[0], s[1], s[2], use)
-        self._init_left -= dt
-        # Half a step of slack, so that rounding in the sum of dt does not cost one more sample.
-        if self._init_left < 0.5 * dt:
-            self._aligned = True
-        return True
-
-    # --- outputs ---------------------------------------------------------------------------------
-
-    def set_yaw(self, yaw: float) -> None:
-        """Turn the estimate to this heading (rad, true), keeping roll and pitch: an external heading
-        (motion capture) or an operator's alignment. The magnetometer, if used, then pulls it back."""
-        self._q = qmul(_about_down(yaw - self.euler()[2]), self._q)
-
-    @property
-    def quaternion(self) -> tuple[float, float, float, float]:
-        """Body->NED, (w, x, y, z)."""
-        return self._q if self._decl is None else qmul(self._decl, self._q)
-
-    @property
-    def initialised(self) -> bool:
-        """False while the start-up samples are still being averaged."""
-        return self._aligned
-
-    def euler(self) -> tuple[float, float, float]:
-        """(roll, pitch, yaw) in radians."""
-        return euler_from_quaternion(self.quaternion)
-
-    @property
-    def roll(self) -> float:
-        return self.euler()[0]
-
-    @property
-    def pitch(self) -> float:
-        return self.euler()[1]
-
-    @property
-    def yaw(self) -> float:
-        return self.euler()[2]
-
-    def estimate(self, timestamp_s: float, p: float, q: float, r: float) -> AttitudeEstimate:
-        """The topic message; ``p, q, r`` are the bias-corrected body rates the caller fed in."""
-        att = self.quaternion
-        roll, pitch, yaw = euler_from_quaternion(att)
-        w, x, y, z = att
-        return AttitudeEstimate(timestamp_s, w, x, y, z, roll, pitch, yaw, p, q, r)

@@ -185,6 +185,14 @@ class _Axis:
             P[3][3] += var
 
 
+def config_from_params(p) -> dict:
+    """The constructor's (and ``configure``'s) keyword arguments from the parameter table."""
+    return dict(acc_noise=p["EST_ACC_NOISE"], acc_bias_noise=p["EST_ACC_BIAS_NS"], pos_noise=p["EST_POS_NOISE"],
+                baro_noise=p["EST_BARO_NOISE"], pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]),
+                hgt_ref=int(p["EKF2_HGT_REF"]), gnss_bias_noise=p["EST_GNSS_HB_NS"],
+                vision_bias_noise=p["EST_EV_HB_NS"])
+
+
 class PositionEstimator:
     """Per-axis Kalman filter on position, velocity and accelerometer bias, with delayed fixes."""
 
@@ -206,6 +214,14 @@ class PositionEstimator:
         self.configure(acc_noise, acc_bias_noise, pos_noise, baro_noise, pos_delay_s, use_baro, vel_noise,
                        baro_drift, timeout_s, history_s, gate, hgt_ref, gnss_bias_noise, vision_bias_noise)
         self.reset()
+
+    @classmethod
+    def from_params(cls, params) -> PositionEstimator:
+        """The plug-in factory (slot position_estimator, name kalman): EST_*, EKF2_HGT_REF from the table."""
+        return cls(**config_from_params(params))
+
+    def params_updated(self, params) -> None:
+        self.configure(**config_from_params(params))
 
     def configure(self, acc_noise: float, acc_bias_noise: float, pos_noise: float, baro_noise: float,
                   pos_delay_s: float, use_baro: bool, vel_noise: float | None = None, baro_drift: float | None = None,

@@ -21,6 +21,7 @@ from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcemen
 from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.flightlog.logger import FlightLogger
 from autopilot.mavlink.services.version import pack_version
+from autopilot.runtime.plugins import describe as describe_plugins
 
 
 class Assembly:
@@ -66,6 +67,9 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
     if say is not None:
         reporter = Reporter(loop, say, report_every_s)
         loop.services.append(reporter)
+    told = describe_plugins(getattr(loop, "plugins", None))
+    if told is not None:  # what flies is not the default set: the console, STATUSTEXT and the flight log say so
+        announce(loop, told)
     for warning in loop.params.warnings:  # a bad state file: the vehicle boots, and everyone hears why
         announce(loop, f"Parameters: {warning}", SEVERITY_WARNING)
     return Assembly(server, flight_log, reporter)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import errno
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from autopilot.core.clock import Scheduler, WallClock
 from autopilot.core.messages import SEVERITY_WARNING
@@ -20,6 +20,8 @@ from autopilot.drivers.mpu6050 import Mpu6050
 from autopilot.drivers.pca9685 import Pca9685
 from autopilot.runtime.assemble import announce
 from autopilot.runtime.loop import Loop
+from autopilot.runtime.plugins import chosen as chosen_plugins
+from autopilot.runtime.plugins import resolve as resolve_plugins
 from autopilot.vehicle import Vehicle
 
 STATUS_EVERY_S = 5.0
@@ -34,9 +36,12 @@ class HardwareRun(Loop):
     before anything else can fail."""
 
     def __init__(self, params, bus, mpu_address: int = 0x68, pca_address: int = 0x40, clock=None,
-                 sleep: Callable[[float], None] = time.sleep, timer: Callable[[], float] = time.perf_counter) -> None:
-        """``clock`` paces the loop (default WallClock); ``timer`` measures each tick's compute time."""
+                 sleep: Callable[[float], None] = time.sleep, timer: Callable[[], float] = time.perf_counter,
+                 plugins: Mapping[str, str] | None = None) -> None:
+        """``clock`` paces the loop (default WallClock); ``timer`` measures each tick's compute time; ``plugins``:
+        slot -> plug-in name, as ``Sil``'s (resolved before any chip is touched)."""
         p = params
+        factories = resolve_plugins(plugins)
         loop_hz, imu_hz = int(p["LOOP_HZ"]), int(p["IMU_RATE_HZ"])  # whole multiples: a rule of the parameters
         try:
             self.pca = Pca9685(bus, pca_address, p["PWM_MAIN_RATE"], sleep=sleep)
@@ -51,7 +56,8 @@ class HardwareRun(Loop):
             except OSError as e:
                 raise HardwareError(f"MPU-6050 at 0x{mpu_address:02x}: {why(e)}") from e
             self.sensors = HardwareSensors(self.mpu, loop_hz, imu_hz)
-            super().__init__(Vehicle(p, self.sensors, self.motors), p, timer)
+            super().__init__(Vehicle(p, self.sensors, self.motors, plugins=factories), p, timer)
+            self.plugins = chosen_plugins(plugins)
             c = self.vehicle.commander
             self.motors.armed = self.sensors.in_flight = lambda: c.armed
             self.sensors.say = lambda text: announce(self, text, SEVERITY_WARNING)

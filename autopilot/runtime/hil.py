@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, VehicleTruth
 from autopilot.core.params import Params
@@ -26,6 +26,8 @@ from autopilot.hil import protocol as hp
 from autopilot.hil.link import NEW_STEP, REPEAT, HilError, HilLink, percentile
 from autopilot.runtime.assemble import announce
 from autopilot.runtime.loop import Loop
+from autopilot.runtime.plugins import chosen as chosen_plugins
+from autopilot.runtime.plugins import resolve as resolve_plugins
 from autopilot.sim.battery import LipoBattery
 from autopilot.sim.sensors import DerivedSensors
 from autopilot.vehicle import Vehicle
@@ -41,12 +43,15 @@ class HilRunner(Loop):
 
     def __init__(self, connection, params: Params | None = None, seed: int = 0,
                  origin: tuple[float, float, float] | None = None, timeout_s: float = 1.0,
-                 wall_clock: Callable[[], float] = time.perf_counter) -> None:
-        """``connection``: a ``HilSocket`` (anything with ``send(*msgs)`` and ``receive(timeout_s)``)."""
+                 wall_clock: Callable[[], float] = time.perf_counter, plugins: Mapping[str, str] | None = None) -> None:
+        """``connection``: a ``HilSocket`` (anything with ``send(*msgs)`` and ``receive(timeout_s)``); ``plugins``:
+        slot -> plug-in name, as ``Sil``'s."""
         params = params or Params()
+        factories = resolve_plugins(plugins)
         self.connection = connection
         self.link = HilLink(params, seed, origin, derive=DerivedSensors)
-        super().__init__(Vehicle(params, self.link, self.link), params, timer=wall_clock)
+        super().__init__(Vehicle(params, self.link, self.link, plugins=factories), params, timer=wall_clock)
+        self.plugins = chosen_plugins(plugins)
         self.battery = LipoBattery()
         self.timeout_s = timeout_s
         self._wall = wall_clock

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import select
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from autopilot.core.clock import SimClock
 from autopilot.core.commands import Result
@@ -21,6 +21,8 @@ from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcemen
 from autopilot.core.params import Params
 from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_CALIBRATION, T_TRUTH, Readings
 from autopilot.runtime.loop import Loop
+from autopilot.runtime.plugins import chosen as chosen_plugins
+from autopilot.runtime.plugins import resolve as resolve_plugins
 from autopilot.sim.battery import LipoBattery
 from autopilot.sim.failures import SimFailures
 from autopilot.sim.handling import Handling
@@ -114,9 +116,13 @@ class Sil(Loop):
         origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
         ideal_sensors: bool = False,
         sensors: str = DEFAULT_GRADE,
+        plugins: Mapping[str, str] | None = None,
     ) -> None:
         """``sensors``: the sensor grade (``autopilot.sim.sensors.SENSOR_GRADES``: ideal, legacy, datasheet,
-        calibrated); ``ideal_sensors`` is the grade ideal."""
+        calibrated); ``ideal_sensors`` is the grade ideal. ``plugins``: slot -> plug-in name
+        (``autopilot.runtime.plugins``), e.g. ``{"attitude_estimator": "mahony"}``; PluginError if one cannot
+        fly."""
+        factories = resolve_plugins(plugins)  # before the simulator is built: a bad name costs nothing
         params = params if params is not None else profile_params(position_profile)
         loop_hz = int(params["LOOP_HZ"])
         self.origin = origin
@@ -126,7 +132,8 @@ class Sil(Loop):
                                            sensors=self.sensor_grade)
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
-        super().__init__(Vehicle(params, self.sensors, self.motors), params)
+        super().__init__(Vehicle(params, self.sensors, self.motors, plugins=factories), params)
+        self.plugins = chosen_plugins(plugins)
         # The person who turns the airframe for the ground calibrations (MAVLink MAV_CMD_USER_1, scenarios, tests).
         self.handling = self.sensors.handling = Handling(self.bus, seed)
         self.battery = LipoBattery()  # drained by the motor commands; published for the MAVLink server

@@ -128,3 +128,23 @@ def load_params(state_dir: Path, stderr: bool = True) -> Params:
         for warning in params.warnings:
             print(f"autopilot: {warning}", file=sys.stderr)
     return params
+
+
+def add_plugin_options(p: argparse.ArgumentParser) -> None:
+    """``--plugin SLOT=NAME`` (repeatable) and ``--plugins FILE.toml``: the algorithms the vehicle flies
+    (``autopilot.runtime.plugins``)."""
+    from autopilot.core.slots import SLOTS
+
+    p.add_argument("--plugin", action="append", metavar="SLOT=NAME",
+                   help=f"fly plug-in NAME in SLOT ({', '.join(SLOTS)}), repeatable; e.g. attitude_estimator=mahony")
+    p.add_argument("--plugins", type=Path, action="append", metavar="FILE",
+                   help="a TOML file whose [plugins] table names slot = \"name\" (a --plugin wins over it)")
+
+
+def plugin_selection(args) -> dict[str, str]:
+    """The slots and names asked for, each loaded once to check it (PluginError, one line, if one cannot fly)."""
+    from autopilot.runtime.plugins import resolve, selection_from_args
+
+    selection = selection_from_args(getattr(args, "plugin", None), getattr(args, "plugins", None))
+    resolve(selection)
+    return selection

@@ -12,8 +12,10 @@ from autopilot.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
     add_gcs_options,
+    add_plugin_options,
     ground_station_urls,
     load_params,
+    plugin_selection,
     positive_seconds,
     sigterm_as_interrupt,
     speed_arg,
@@ -97,6 +99,7 @@ def register(sub) -> None:
     hil.add_argument("--origin", type=_origin, metavar="LAT,LON,ALT",
                      help="the local frame's origin (default: the simulator's first reported position)")
     add_gcs_options(hil, "hil")
+    add_plugin_options(hil)
     hil.set_defaults(func=cmd_hil)
 
 
@@ -155,6 +158,7 @@ def _hil(args) -> int:
     from autopilot.runtime import scenario
     from autopilot.runtime.hil import HilRunner
 
+    plugins = plugin_selection(args)  # refused before the simulator is even dialled
     steps = scenario.load(args.scenario) if args.scenario else None
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     scheme, host, port = args.sim
@@ -168,7 +172,7 @@ def _hil(args) -> int:
             say(f"HIL: waiting for the simulator on udp:{host}:{conn.local_address[1]}")
     except KeyboardInterrupt:
         return EXIT_OK
-    runner = HilRunner(conn, params, seed=args.seed, origin=args.origin, timeout_s=args.timeout_s)
+    runner = HilRunner(conn, params, seed=args.seed, origin=args.origin, timeout_s=args.timeout_s, plugins=plugins)
     parts = None
     try:
         lat, lon, alt = runner.wait_for_origin()

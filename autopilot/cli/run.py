@@ -25,8 +25,17 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from autopilot.cli.common import default_state_dir, load_params, mavlink_url, positive_seconds, sigterm_as_interrupt
+from autopilot.cli.common import (
+    add_plugin_options,
+    default_state_dir,
+    load_params,
+    mavlink_url,
+    plugin_selection,
+    positive_seconds,
+    sigterm_as_interrupt,
+)
 from autopilot.core.params import ParamError
+from autopilot.core.slots import PluginError
 from autopilot.drivers.mpu6050 import Mpu6050Error
 from autopilot.drivers.pca9685 import Pca9685Error
 from autopilot.runtime.assemble import assemble
@@ -62,6 +71,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                      help=f"parameters, mission, flight logs (default {default_state_dir('hardware')})")
     run.add_argument("--duration", type=positive_seconds, help="stop after this many seconds (default: until Ctrl-C)")
     run.add_argument("--quiet", action="store_true", help="print only errors")
+    add_plugin_options(run)
     run.set_defaults(func=cmd_run)
     return run
 
@@ -83,6 +93,11 @@ def cmd_run(args, open_bus: Callable[[int], object] | None = None, clock=None,
         return EXIT_USAGE
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     try:
+        plugins = plugin_selection(args)  # before the I2C bus is opened: a bad plug-in touches no chip
+    except PluginError as e:
+        print(f"autopilot run: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    try:
         params = load_params(args.state_dir, stderr=args.quiet)
     except (ParamError, OSError) as e:
         print(f"autopilot run: {e}", file=sys.stderr)
@@ -101,7 +116,7 @@ def cmd_run(args, open_bus: Callable[[int], object] | None = None, clock=None,
     urls = () if args.no_mavlink else tuple(args.mavlink)
     try:
         with sigterm_as_interrupt():
-            run = HardwareRun(params, bus, args.mpu_address, args.pca_address, clock, sleep)
+            run = HardwareRun(params, bus, args.mpu_address, args.pca_address, clock, sleep, plugins=plugins)
             parts = assemble(run, urls=urls, origin=NO_ORIGIN, state_dir=args.state_dir,
                              say=None if args.quiet else say, report_every_s=STATUS_EVERY_S)
             m = run.mpu

@@ -5,7 +5,16 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from autopilot.cli.common import EXIT_OK, add_gcs_options, ground_station_urls, load_params, speed_arg, vector3_arg
+from autopilot.cli.common import (
+    EXIT_OK,
+    add_gcs_options,
+    add_plugin_options,
+    ground_station_urls,
+    load_params,
+    plugin_selection,
+    speed_arg,
+    vector3_arg,
+)
 from autopilot.core.topics import T_STATUS
 from autopilot.runtime.assemble import assemble
 from autopilot.sim.sensors import SENSOR_GRADES
@@ -29,6 +38,7 @@ def register(sub) -> None:
                      help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
                           "six sides, level), so a ground station's calibration runs unattended (default off)")
     add_gcs_options(sil, "sil")
+    add_plugin_options(sil)
     sil.set_defaults(func=cmd_sil)
 
 
@@ -36,10 +46,12 @@ def cmd_sil(args) -> int:
     from autopilot.runtime import scenario
     from autopilot.runtime.sil import Sil
 
+    plugins = plugin_selection(args)  # a plug-in that cannot fly is refused before anything starts
     steps = scenario.load(args.scenario) if args.scenario else None
     params = load_params(args.state_dir, stderr=args.quiet)
     _profile_height_reference(params, args.profile)
-    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors)
+    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors,
+              plugins=plugins)
     sil.handling.set_auto(args.hands == "auto")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)

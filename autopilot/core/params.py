@@ -63,6 +63,8 @@ TABLE: tuple[Param, ...] = (
        "Mahony filter: heading correction gain per rad of magnetometer heading error (as PX4's ATT_W_MAG)"),
     _p("ATT_VQF_TAU_ACC", R, 3.0, 0.05, 30.0, "s", "VQF filter: accelerometer (inclination) correction time constant"),
     _p("ATT_VQF_TAU_MAG", R, 9.0, 0.05, 60.0, "s", "VQF filter: magnetometer (heading) correction time constant"),
+    _p("ATT_VQF_BIAS", I, 0, 0, 1, "",
+       "VQF filter: 1 its own gyro-bias estimation (rest and motion); 0 off, the vehicle's observer does it"),
     _p("CAL_GYRO_TIME", R, 1.0, 0.0, 10.0, "s", "Gyro-bias calibration at start-up (vehicle must be still)"),
     _p("CAL_GYRO_MAXDEV", R, 0.05, 0.001, 1.0, "rad/s", "Gyro spread above which start-up calibration refuses"),
     # Accelerometer calibration (PX4's): corrected = (raw - offset) * scale, per axis, before anything else reads it.

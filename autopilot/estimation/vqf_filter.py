@@ -19,6 +19,11 @@ corrections zero); ``realign`` and ``reset(q)`` do the same. VQF integrates with
 IMU_RATE_HZ): a sample whose dt differs (a lost one) gets its gyro scaled by dt / Ts, so the rotation integrated
 is the one turned; only the filters' time constants see the nominal rate.
 
+Gyro bias. VQF's own bias estimation (at rest and in motion) is off unless ATT_VQF_BIAS is 1: the gyro it is
+given has the ground calibration's and the in-flight observer's bias removed already, and the two estimators
+fight. Measured (roll-angle step, 10 deg held 10 s, mocap, seeds 0 and 1): steady-state error 1.82 and 3.57 deg
+with VQF's bias estimation on, 0.17 and 0.74 deg with it off.
+
 Cost: ~1.1 us per update in VQF's core plus the numpy arrays the binding takes (~1 us more); the plain-float rule
 of the hot loop is broken here on purpose, for a library we do not own.
 """
@@ -68,12 +73,13 @@ class VqfFilter(QuaternionFilter):
     VQF's correction time constants."""
 
     def __init__(self, ts_s: float = 0.004, tau_acc_s: float = 3.0, tau_mag_s: float = 9.0, use_mag: bool = False,
-                 init_time: float = 0.0, declination: float = 0.0) -> None:
+                 init_time: float = 0.0, declination: float = 0.0, own_bias: bool = False) -> None:
         self._np, vqf = _module()
         if not (ts_s > 0.0 and tau_acc_s > 0.0 and tau_mag_s > 0.0):
             raise ValueError(f"VQF: sample time and time constants must be > 0: {ts_s!r}, {tau_acc_s!r}, {tau_mag_s!r}")
         self.ts_s = float(ts_s)
-        self._vqf = vqf.VQF(self.ts_s, tauAcc=float(tau_acc_s), tauMag=float(tau_mag_s))
+        self._vqf = vqf.VQF(self.ts_s, tauAcc=float(tau_acc_s), tauMag=float(tau_mag_s),
+                            motionBiasEstEnabled=bool(own_bias), restBiasEstEnabled=bool(own_bias))
         self._marg = False  # a magnetometer sample has been fused since the attitude was set: the 9D output
         super().__init__(use_mag, init_time, declination)
 
@@ -81,12 +87,16 @@ class VqfFilter(QuaternionFilter):
     def from_params(cls, params) -> VqfFilter:
         """The plug-in factory (slot attitude_estimator, name vqf)."""
         return cls(1.0 / params["IMU_RATE_HZ"], params["ATT_VQF_TAU_ACC"], params["ATT_VQF_TAU_MAG"],
-                   bool(params["ATT_USE_MAG"]), params["ATT_INIT_TIME"], params["ATT_MAG_DECL"] * DEG)
+                   bool(params["ATT_USE_MAG"]), params["ATT_INIT_TIME"], params["ATT_MAG_DECL"] * DEG,
+                   bool(params["ATT_VQF_BIAS"]))
 
     def params_updated(self, params) -> None:
         v = self._vqf
         v.setTauAcc(float(params["ATT_VQF_TAU_ACC"]))
         v.setTauMag(float(params["ATT_VQF_TAU_MAG"]))
+        own = bool(params["ATT_VQF_BIAS"])
+        v.setMotionBiasEstEnabled(own)
+        v.setRestBiasEstEnabled(own)
         self.use_mag = bool(params["ATT_USE_MAG"])
         self.init_time = max(0.0, float(params["ATT_INIT_TIME"]))
         self.set_declination(params["ATT_MAG_DECL"] * DEG)

@@ -3,6 +3,10 @@
 Writes one PNG per experiment and ``results.json`` / ``results.md``: the default table (Madgwick in the
 loop, mocap position, no wind) against the paper's figures and our thresholds, then the same
 experiments with the GPS profile and with a 3 m/s steady wind.
+
+With ``--attitude-estimator madgwick,mahony,vqf`` (or ``--attitude-controller euler,quat``, or any slot with
+``--compare SLOT=A,B``) it instead flies those plug-ins side by side on the same seeds (``--seeds``) and writes
+``comparison.md`` / ``comparison.json`` (``tools.experiments.compare``); the default run is unchanged.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.sim.sensors import DEFAULT_GRADE, SENSOR_GRADES
-from tools.experiments import paper
+from tools.experiments import compare, paper
 from tools.experiments.report import ResultRow, TimePanel, TrackPanel, plot_experiment, write_results
 
 WIND_NED = (0.0, 3.0, 0.0)  # 3 m/s blowing toward the east
@@ -101,12 +105,57 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"sensor grade (default {DEFAULT_GRADE})")
     parser.add_argument("--only", choices=("mocap", "all"), default="all",
                         help="mocap: the default table alone (no GPS and wind variants)")
+    parser.add_argument("--attitude-estimator", metavar="A,B,...",
+                        help="compare these attitude-estimator plug-ins (e.g. madgwick,mahony,vqf) instead")
+    parser.add_argument("--attitude-controller", metavar="A,B,...",
+                        help="compare these attitude-controller plug-ins (e.g. euler,quat) instead")
+    parser.add_argument("--compare", metavar="SLOT=A,B,...", help="compare these plug-ins of any slot instead")
+    parser.add_argument("--seeds", default="0,1,2", help="the seeds a comparison flies (default 0,1,2)")
+    parser.add_argument("--experiments", default=",".join(compare.DEFAULT_EXPERIMENTS),
+                        help=f"the experiments a comparison flies (default {','.join(compare.DEFAULT_EXPERIMENTS)}; "
+                             f"any of {','.join(paper.EXPERIMENTS)})")
+    parser.add_argument("--profile", choices=("mocap", "gps"), default="mocap", help="a comparison's position profile")
     args = parser.parse_args(argv)
+    asked = [(slot, text) for slot, text in (("attitude_estimator", args.attitude_estimator),
+                                             ("attitude_controller", args.attitude_controller)) if text]
+    if args.compare:
+        slot, _, text = args.compare.partition("=")
+        asked.append((slot.strip(), text))
+    if asked:
+        return _compare(parser, args, asked)
     rows = run(args.out, args.seed, sensors=args.sensors, variants=1 if args.only == "mocap" else 3)
     failed = [r.experiment for r in rows if not r.passed]
     if failed:
         print(f"experiments: above the 'must' threshold: {', '.join(failed)}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _compare(parser, args, asked) -> int:
+    from autopilot.core.slots import SLOTS, PluginError
+    from autopilot.runtime.plugins import load
+
+    try:
+        seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
+    except ValueError:
+        parser.error(f"--seeds wants whole numbers separated by commas, got {args.seeds!r}")
+    experiments = [x.strip() for x in args.experiments.split(",") if x.strip()]
+    unknown = [x for x in experiments if x not in paper.EXPERIMENTS]
+    if unknown or not seeds:
+        parser.error(f"unknown experiment {unknown[0]!r}" if unknown else "no seeds")
+    for slot, text in asked:
+        names = [x.strip() for x in text.split(",") if x.strip()]
+        if slot not in SLOTS or not names:
+            parser.error(f"no plug-in slot {slot!r} (slots: {', '.join(SLOTS)})" if slot not in SLOTS
+                         else f"{slot}: no plug-in names")
+        try:
+            for name in names:
+                load(slot, name)  # a bad name is refused before anything flies
+        except PluginError as e:
+            print(f"experiments: {e}", file=sys.stderr)
+            return 2
+        out = args.out if len(asked) == 1 else args.out / slot
+        compare.compare(out, slot, names, seeds, experiments, args.profile, args.sensors)
     return 0
 
 

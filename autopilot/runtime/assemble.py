@@ -81,6 +81,9 @@ def flight_logger(loop, root: Path, unix_time_s: Callable[[], float] | None = ti
     bus = loop.bus
     info = {"ver_hw": type(loop.vehicle.source).__name__,
             "ver_sw_release": (pack_version(autopilot.__version__), "uint32_t")}
+    plugins = getattr(loop, "plugins", None)
+    if plugins:  # every slot's name as flown, so a log says which algorithms made it (the log starts at arming)
+        info["sys_plugins"] = ",".join(f"{slot}={name}" for slot, name in plugins.items())
     kwargs.setdefault("say", lambda text, severity: announce(loop, text, severity))
     return FlightLogger(bus, loop.params, root, unix_time_s, info=info, **kwargs)
 

@@ -67,9 +67,10 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
     if say is not None:
         reporter = Reporter(loop, say, report_every_s)
         loop.services.append(reporter)
-    told = describe_plugins(getattr(loop, "plugins", None))
-    if told is not None:  # what flies is not the default set: the console, STATUSTEXT and the flight log say so
-        announce(loop, told)
+    # What flies where it is not the default set: the console and STATUSTEXT say so (the flight log's INFO names
+    # all six, see flight_logger).
+    for line in describe_plugins(getattr(loop, "plugins", None)):
+        announce(loop, line)
     for warning in loop.params.warnings:  # a bad state file: the vehicle boots, and everyone hears why
         announce(loop, f"Parameters: {warning}", SEVERITY_WARNING)
     return Assembly(server, flight_log, reporter)

@@ -63,13 +63,11 @@ def chosen(selection: Mapping[str, str] | None) -> dict[str, str]:
     return {**DEFAULTS, **dict(selection or {})}
 
 
-def describe(selection: Mapping[str, str] | None) -> str | None:
-    """The boot line for a selection that differs from the defaults (None: the defaults)."""
+def describe(selection: Mapping[str, str] | None) -> list[str]:
+    """The boot lines for a selection, one per slot not flying its default (none for the defaults): short, so that
+    each fits one STATUSTEXT (50 characters) whole."""
     names = chosen(selection)
-    different = {s: n for s, n in names.items() if n != DEFAULTS[s]}
-    if not different:
-        return None
-    return "Plug-ins: " + ", ".join(f"{s}={n}" for s, n in different.items()) + " (the others built-in)"
+    return [f"Plug-in {slot}: {name}" for slot, name in names.items() if name != DEFAULTS[slot]]
 
 
 def parse_assignment(text: str) -> tuple[str, str]:

@@ -69,7 +69,7 @@ def test_the_example_installs_flies_and_compares_with_the_built_in(tmp_path):
              "--speed", "max", "--no-mavlink", "--profile", "mocap", "--sensors", "legacy", "--state-dir",
              str(tmp_path / "state")], tmp_path, target)
     assert r.returncode == 0, r.stderr
-    assert "Plug-ins: attitude_controller=simple (the others built-in)" in r.stdout
+    assert "] Plug-in attitude_controller: simple" in r.stdout
     m = re.search(r"scenario done at [\d.]+ s: position N (-?[\d.]+) E (-?[\d.]+) D (-?[\d.]+) m", r.stdout)
     assert m, r.stdout[-2000:]
     n, e, d = map(float, m.groups())

@@ -9,6 +9,7 @@ import re
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -104,8 +105,8 @@ def test_plugins_fly_the_square_and_are_told_at_boot_and_logged(tmp_path):
     r = autopilot(sil_args(tmp_path, "--plugins", str(f), "--plugin", "attitude_estimator=vqf"), tmp_path,
                   timeout_s=300.0)
     assert r.returncode == 0, r.stderr
-    told = "Plug-ins: attitude_estimator=vqf, attitude_controller=quat (the others built-in)"
-    assert told in r.stdout.splitlines()[0]
+    first = r.stdout.splitlines()[:2]
+    assert first[0].endswith("] Plug-in attitude_estimator: vqf") and first[1].endswith("attitude_controller: quat")
     m = re.search(r"scenario done at [\d.]+ s: position N (-?[\d.]+) E (-?[\d.]+) D (-?[\d.]+) m", r.stdout)
     assert m, r.stdout[-2000:]
     n, e, d = map(float, m.groups())
@@ -117,4 +118,30 @@ def test_plugins_fly_the_square_and_are_told_at_boot_and_logged(tmp_path):
                                    "attitude_controller=quat,position_controller=pid,mixer=quad_x")
     # The default set says nothing about plug-ins.
     r = autopilot(sil_args(tmp_path / "x"), tmp_path, timeout_s=300.0)
-    assert r.returncode == 0 and "Plug-ins" not in r.stdout
+    assert r.returncode == 0 and "Plug-in" not in r.stdout
+
+
+def test_the_choice_reaches_a_ground_station_as_statustext(tmp_path):
+    """A pymavlink peer listening where ``--mavlink`` sends: the boot line arrives whole in one STATUSTEXT."""
+    from pymavlink import mavutil
+
+    from tests.processes import free_udp_port, stop
+
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    env = dict(os.environ, XDG_STATE_HOME=str(tmp_path / "xdg"),
+               PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-m", "autopilot", "sil", "--mavlink", f"udpout:127.0.0.1:{port}",
+                             "--state-dir", str(tmp_path / "state"), "--duration", "20", "--quiet",
+                             "--plugin", "attitude_controller=quat"], env=env, cwd=tmp_path)
+    try:
+        texts = []
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and "Plug-in attitude_controller: quat" not in texts:
+            msg = gcs.recv_match(type="STATUSTEXT", blocking=True, timeout=1.0)
+            if msg is not None:
+                texts.append(msg.text)
+        assert "Plug-in attitude_controller: quat" in texts, texts
+    finally:
+        stop(proc)
+        gcs.close()

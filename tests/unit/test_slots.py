@@ -55,9 +55,8 @@ def test_plugins_file_and_the_command_line_override(tmp_path):
     assert plugins.read_file(f) == {"attitude_estimator": "mahony", "attitude_controller": "quat"}
     chosen = plugins.selection_from_args(["attitude_estimator=vqf"], [f])
     assert chosen == {"attitude_estimator": "vqf", "attitude_controller": "quat"}
-    assert plugins.describe(chosen) == ("Plug-ins: attitude_estimator=vqf, attitude_controller=quat "
-                                        "(the others built-in)")
-    assert plugins.describe({}) is None and plugins.describe({"mixer": "quad_x"}) is None
+    assert plugins.describe(chosen) == ["Plug-in attitude_estimator: vqf", "Plug-in attitude_controller: quat"]
+    assert plugins.describe({}) == [] and plugins.describe({"mixer": "quad_x"}) == []
     bad = tmp_path / "bad.toml"
     bad.write_text('[plugins]\nestimator = "mahony"\n')
     with pytest.raises(PluginError, match="no slot 'estimator'"):

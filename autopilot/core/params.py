@@ -133,6 +133,8 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_TILTMAX_AIR", R, 30.0, 1.0, 80.0, "deg", "Largest tilt the position controller commands"),
     _p("MPC_THR_XY_MARG", R, 0.3, 0.0, 0.5, "", "Thrust kept for horizontal control when vertical takes MPC_THR_MAX"),
     _p("MPC_YAWRAUTO_ACC", R, 60.0, 5.0, 1800.0, "deg/s^2", "Yaw deceleration a heading step is planned to stop with"),
+    _p("MPC_YAWRAUTO_MAX", R, 45.0, 5.0, 360.0, "deg/s",
+       "Quaternion attitude loop (plug-in quat): the heading setpoint's largest rate of change, as PX4's auto modes"),
     _p("MPC_ACC_HOR", R, 1.0, 0.2, 15.0, "m/s^2", "Deceleration the trajectory plans for before a stop or a turn"),
     _p("MPC_XY_CRUISE", R, 2.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
     _p("MPC_XY_VEL_MAX", R, 12.0, 0.5, 20.0, "m/s",

@@ -78,3 +78,30 @@ def test_a_plugins_parameter_reaches_it_in_flight():
     sil.params.set("ATT_MAHONY_KP", 0.5)
     assert f.kp == 0.5
     assert sil.plugins["attitude_estimator"] == "mahony" and sil.plugins["attitude_controller"] == "euler"
+
+
+@pytest.mark.parametrize("name", ["euler", "quat"])
+def test_a_goto_with_a_heading_flip_keeps_height_with_either_attitude_controller(name):
+    """4 m north with the heading turned 180 deg at once: the tilt is built about the present heading and the heading
+    setpoint slewed (quat: at MPC_YAWRAUTO_MAX, 45 deg/s; euler: its braking curve), so neither sinks. Measured:
+    height within 0.02 m, tilt 34-36 deg, on the target to 0.1 m, heading within 5 deg after 3.3-3.5 s (euler)
+    and 4.2-4.3 s (quat). Before the quaternion loop built its attitude that way it flew 40 m past the target;
+    before it slewed the heading it sank 1.9-2.3 m."""
+    for seed in range(2):
+        sil = paper._new_sil(seed, "mocap", (0.0, 0.0, 0.0), plugins={"attitude_controller": name})
+        paper._hover(sil)
+        c = sil.vehicle.commander
+        x0, y0, z0 = sil.truth.x_m, sil.truth.y_m, sil.truth.z_m
+        assert c.goto(x0 + 4.0, y0, z0, math.pi).ok
+        t0, tilt, sink, turned = sil.now_s, 0.0, 0.0, math.nan
+        while sil.now_s - t0 < 12.0:
+            sil.step()
+            t = sil.truth
+            tilt = max(tilt, math.degrees(math.acos(min(1.0, math.cos(t.roll_rad) * math.cos(t.pitch_rad)))))
+            sink = max(sink, abs(t.z_m - z0))
+            if math.isnan(turned) and abs(math.remainder(t.yaw_rad - math.pi, 2 * math.pi)) < math.radians(5):
+                turned = sil.now_s - t0
+        t = sil.truth
+        assert sink < 0.15 and tilt < 45.0, (name, seed, sink, tilt)
+        assert math.hypot(t.x_m - x0 - 4.0, t.y_m - y0) < 0.3, (name, seed)
+        assert turned < 6.0, (name, seed, turned)

@@ -178,19 +178,37 @@ def test_quat_small_errors_give_the_gains_times_the_errors():
 
 
 def test_quat_a_heading_error_about_the_thrust_axis_asks_no_tilt_rates():
-    """Tilted 20 deg, the setpoint the same thrust axis turned 1 rad about it: only r, where the Euler loop's
-    separate angle errors would also ask roll and pitch rates."""
+    """Tilted 20 deg, the setpoint the same tilt (about the present heading, as the cascade gives it) with the
+    heading 1 rad off: only r (a turn about the thrust axis), where the Euler loop turns about the vertical and so
+    also asks a pitch rate."""
     from autopilot.control.attitude import AttitudeController
-    from autopilot.core.frames import qmul
+    from autopilot.control.attitude_quat import _thrust_axis, desired_attitude
 
     q_est = quaternion_from_euler(20 * DEG, 0.0, 0.0)
-    q_sp = qmul(q_est, (math.cos(0.5), 0.0, 0.0, math.sin(0.5)))
-    sp = AttitudeSetpoint(0.0, *euler_from_quaternion(q_sp), math.nan, 0.5)
+    q_sp = desired_attitude(20 * DEG, 0.0, 0.0, 1.0)
+    assert _thrust_axis(q_sp) == pytest.approx(_thrust_axis(q_est), abs=1e-12)  # the tilt kept, turned about it
+    theta = angle_between(q_est, q_sp)
+    sp = AttitudeSetpoint(0.0, 20 * DEG, 0.0, 1.0, math.nan, 0.5)
     out = controller().update(sp, estimate(20 * DEG, 0.0, 0.0))
     assert abs(out.roll_rad_s) < 1e-9 and abs(out.pitch_rad_s) < 1e-9
-    assert out.yaw_rad_s == pytest.approx(2.8 / 0.4 * 2 * math.sin(0.4 * 0.5), rel=1e-9)
+    assert out.yaw_rad_s == pytest.approx(2.8 / 0.4 * 2 * math.sin(0.4 * theta / 2), rel=1e-9)
     euler = AttitudeController(6.5, 6.5, 2.8, 220 * DEG, 220 * DEG, 200 * DEG, 0.4).update(sp, estimate(20 * DEG, 0, 0))
-    assert math.hypot(euler.roll_rad_s, euler.pitch_rad_s) > 0.1
+    assert abs(euler.pitch_rad_s) > 0.1
+
+
+def test_quat_the_heading_setpoint_is_slewed_at_mpc_yawrauto_max():
+    """A 180 deg heading step (a goto's): the setpoint turns at MPC_YAWRAUTO_MAX from the present heading, so the
+    yaw rate asked is the slewed error's, not the whole step's."""
+    slew = 45 * DEG
+    c = QuaternionAttitudeController(6.5, 6.5, 2.8, 220 * DEG, 220 * DEG, 200 * DEG, 0.4, slew)
+    sp = AttitudeSetpoint(0.0, 0.0, 0.0, math.pi, math.nan, 0.5)
+    first = c.update(sp, estimate(0.0, 0.0, 0.0)._replace(timestamp_s=10.0))
+    assert abs(first.yaw_rad_s) < 1e-12  # the setpoint starts at the present heading
+    out = c.update(sp, estimate(0.0, 0.0, 0.0)._replace(timestamp_s=10.1))  # 0.1 s later, not turned yet
+    assert out.yaw_rad_s == pytest.approx(2.8 / 0.4 * 2 * math.sin(0.4 * slew * 0.1 / 2), rel=1e-9)
+    c.reset()
+    stepped = QuaternionAttitudeController(6.5, 6.5, 2.8, 220 * DEG, 220 * DEG, 200 * DEG, 0.4)
+    assert stepped.update(sp, estimate(0.0, 0.0, 0.0)).yaw_rad_s == pytest.approx(200 * DEG)  # unslewed: limited
 
 
 def test_quat_yaw_rate_feed_forward_turns_about_the_vertical():

@@ -12,10 +12,12 @@ from autopilot.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
     add_gcs_options,
+    add_plugin_options,
     apply_instance,
     ground_station_urls,
     instance_arg,
     load_params,
+    plugin_selection,
     positive_seconds,
     sigterm_as_interrupt,
     speed_arg,
@@ -102,6 +104,7 @@ def register(sub) -> None:
     hil.add_argument("--origin", type=_origin, metavar="LAT,LON,ALT",
                      help="the local frame's origin (default: the simulator's first reported position)")
     add_gcs_options(hil, "hil", instances=True)
+    add_plugin_options(hil)
     hil.set_defaults(func=cmd_hil)
 
 
@@ -167,6 +170,7 @@ def _hil(args) -> int:
     from autopilot.runtime import scenario
     from autopilot.runtime.hil import HilRunner
 
+    plugins = plugin_selection(args)  # refused before the simulator is even dialled
     steps = scenario.load(args.scenario) if args.scenario else None
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     scheme, host, port = args.sim
@@ -181,7 +185,7 @@ def _hil(args) -> int:
             say(f"HIL: waiting for the simulator on udp:{host}:{conn.local_address[1]}")
     except KeyboardInterrupt:
         return EXIT_OK
-    runner = HilRunner(conn, params, seed=args.seed, origin=args.origin, timeout_s=args.timeout_s)
+    runner = HilRunner(conn, params, seed=args.seed, origin=args.origin, timeout_s=args.timeout_s, plugins=plugins)
     parts = None
     try:
         lat, lon, alt = runner.wait_for_origin()

@@ -21,6 +21,7 @@ from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcemen
 from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.flightlog.logger import FlightLogger
 from autopilot.mavlink.services.version import pack_version
+from autopilot.runtime.plugins import describe as describe_plugins
 
 
 class Assembly:
@@ -66,6 +67,10 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
     if say is not None:
         reporter = Reporter(loop, say, report_every_s)
         loop.services.append(reporter)
+    # What flies where it is not the default set: the console and STATUSTEXT say so (the flight log's INFO names
+    # all six, see flight_logger).
+    for line in describe_plugins(getattr(loop, "plugins", None)):
+        announce(loop, line)
     for warning in loop.params.warnings:  # a bad state file: the vehicle boots, and everyone hears why
         announce(loop, f"Parameters: {warning}", SEVERITY_WARNING)
     return Assembly(server, flight_log, reporter)
@@ -77,6 +82,9 @@ def flight_logger(loop, root: Path, unix_time_s: Callable[[], float] | None = ti
     bus = loop.bus
     info = {"ver_hw": type(loop.vehicle.source).__name__,
             "ver_sw_release": (pack_version(autopilot.__version__), "uint32_t")}
+    plugins = getattr(loop, "plugins", None)
+    if plugins:  # every slot's name as flown, so a log says which algorithms made it (the log starts at arming)
+        info["sys_plugins"] = ",".join(f"{slot}={name}" for slot, name in plugins.items())
     kwargs.setdefault("say", lambda text, severity: announce(loop, text, severity))
     return FlightLogger(bus, loop.params, root, unix_time_s, info=info, **kwargs)
 

@@ -155,7 +155,8 @@ class Vehicle:
         # The seams: the commander's announcements and the effects of requests go onto the bus at once.
         self.commander.announce = self._announce
         # The battery monitor (the simulated pack in SIL and HIL) publishes; the battery failsafe listens.
-        self.bus.subscribe(T_BATTERY, lambda battery: self.commander.set_battery(battery.remaining))
+        self.bus.subscribe(T_BATTERY, self._on_battery)  # a bound method, not a lambda: a copied vehicle
+        # (the gym environment's snapshot) must feed its own commander, and a method is copied with it
         self.commander.on_change = self._publish_state
         self.commands = Commands(self)
         self._status: VehicleStatus | None = None
@@ -168,6 +169,9 @@ class Vehicle:
         self._publish_state(0.0, periodic=True)
 
     # --- inputs from the edges ---
+    def _on_battery(self, battery) -> None:
+        self.commander.set_battery(battery.remaining)
+
     def set_manual(self, manual: ManualControl) -> None:
         self.manual = manual
         self.commander.set_manual(manual)

@@ -31,14 +31,24 @@ class Bus:
         unsubscribe during a publish without making the others miss that message.
         """
         self._subscribers[topic] = [*self._subscribers.get(topic, ()), callback]
-
-        def unsubscribe() -> None:
-            callbacks = list(self._subscribers.get(topic, ()))
-            if callback in callbacks:
-                callbacks.remove(callback)
-                self._subscribers[topic] = callbacks
-
-        return unsubscribe
+        return _Unsubscribe(self, topic, callback)
 
     def topics(self) -> list[str]:
         return sorted(self._latest)
+
+
+class _Unsubscribe:
+    """What ``Bus.subscribe`` returns: an object rather than a closure, so that a bus and its subscribers can be
+    copied whole (the gym environment's snapshot, ``pickle``) and the copy's unsubscribe acts on the copy."""
+
+    __slots__ = ("_bus", "_topic", "_callback")
+
+    def __init__(self, bus: Bus, topic: str, callback: Callback) -> None:
+        self._bus, self._topic, self._callback = bus, topic, callback
+
+    def __call__(self) -> None:
+        subscribers = self._bus._subscribers
+        callbacks = list(subscribers.get(self._topic, ()))
+        if self._callback in callbacks:
+            callbacks.remove(self._callback)
+            subscribers[self._topic] = callbacks

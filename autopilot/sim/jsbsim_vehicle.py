@@ -242,6 +242,61 @@ class JSBSimQuad:
             ),
         )
 
+    # --- restarting from a saved state (the gym environment's resets) ------------------------------
+
+    def save_state(self) -> tuple:
+        """What ``restore_state`` needs to put the vehicle back here: the truth, the rotors' speeds and commands,
+        the wind, the step count. A plain tuple (floats), so it can be kept beside a copied flight stack."""
+        wind = tuple(n.get_double_value() * FT for n in self._wind)
+        return (self.truth(), self.rotor_speeds_rad_s, tuple(n.get_double_value() for n in self._cmd), wind,
+                self._steps)
+
+    def restore_state(self, state: tuple) -> VehicleTruth:
+        """Put the vehicle in ``state`` (from ``save_state``) through JSBSim's own ResetToInitialConditions,
+        without loading the model again (a few hundred microseconds instead of tens of milliseconds). The same
+        state gives the same flight afterwards, bit for bit: JSBSim's integrator history restarts with it."""
+        truth, speeds, cmds, wind, steps = state
+        fdm = self._fdm
+        # JSBSim's initial-condition setters convert through the ICs already there (frames, geodesy), so the same
+        # values set over different earlier ICs differ in the last bits; set again until they read back the same
+        # (two passes in practice), and the ICs no longer remember what came before.
+        names = ("ic/lat-geod-rad", "ic/long-gc-rad", "ic/h-agl-ft", "ic/phi-rad", "ic/theta-rad", "ic/psi-true-rad",
+                 "ic/vn-fps", "ic/ve-fps", "ic/vd-fps", "ic/p-rad_sec", "ic/q-rad_sec", "ic/r-rad_sec", "ic/u-fps",
+                 "ic/v-fps", "ic/w-fps")
+        before = None
+        for _ in range(5):
+            fdm["ic/lat-geod-rad"] = self._lat0 + truth.x_m / self._m_per_rad_lat
+            fdm["ic/long-gc-rad"] = self._lon0 + truth.y_m / self._m_per_rad_lon
+            fdm["ic/h-agl-ft"] = (self._alt0 - truth.z_m) / FT - fdm["ic/terrain-elevation-ft"]
+            fdm["ic/phi-rad"] = truth.roll_rad
+            fdm["ic/theta-rad"] = truth.pitch_rad
+            fdm["ic/psi-true-rad"] = truth.yaw_rad % (2.0 * math.pi)
+            fdm["ic/vn-fps"] = truth.vx_m_s / FT
+            fdm["ic/ve-fps"] = truth.vy_m_s / FT
+            fdm["ic/vd-fps"] = truth.vz_m_s / FT
+            fdm["ic/p-rad_sec"] = truth.p_rad_s
+            fdm["ic/q-rad_sec"] = truth.q_rad_s
+            fdm["ic/r-rad_sec"] = truth.r_rad_s
+            after = tuple(fdm[n] for n in names)
+            if after == before:
+                break
+            before = after
+        # As in __init__: the rotors' lag states before the reset, so the first derivatives already hold their
+        # thrust; the wind after it (the reset puts the initial condition's back), then one run with dt = 0.
+        for cmd, speed, u, w in zip(self._cmd, self._speed, cmds, speeds, strict=True):
+            cmd.set_double_value(u)
+            speed.set_double_value(w)
+        fdm.reset_to_initial_conditions(0)
+        for cmd, speed, u, w in zip(self._cmd, self._speed, cmds, speeds, strict=True):
+            cmd.set_double_value(u)
+            speed.set_double_value(w)
+        self.set_wind(*wind)
+        fdm.suspend_integration()
+        fdm.run()
+        fdm.resume_integration()
+        self._steps = steps
+        return self.truth()
+
     # --- environment and readouts ------------------------------------------------------------------
 
     def set_wind(self, north_m_s: float, east_m_s: float, down_m_s: float) -> None:

@@ -64,8 +64,9 @@ class _Normals:
 
     __slots__ = ("_rng", "_width", "_rows", "_i")
 
-    def __init__(self, seed: int, stream: int, width: int) -> None:
-        self._rng = np.random.default_rng([seed, stream])
+    def __init__(self, seed: int, stream: int, width: int, episode: int | None = None) -> None:
+        # ``episode``: another stream of the same sensor (SensorSuite.reseed_noise); None, the seed's own.
+        self._rng = np.random.default_rng([seed, stream] if episode is None else [seed, stream, 1 + episode])
         self._width = width
         self._rows: list[list[float]] = []
         self._i = _BLOCK_ROWS
@@ -796,6 +797,16 @@ class SensorSuite:
         self.mag.reset()
         self.baro.reset()
         self.position.reset()
+
+    def reseed_noise(self, episode: int) -> None:
+        """Restart every sensor's sample-to-sample noise on its own stream number ``episode`` of this seed, keeping
+        the turn-on errors (biases, scale factors, offsets) and every other state: the same airframe flown again
+        with fresh noise (the gym environment's episodes; the flight stack's calibrations stay right)."""
+        if not isinstance(episode, int) or episode < 0:
+            raise ValueError(f"episode must be a non-negative int, got {episode!r}")
+        for model, stream in ((self.imu, _STREAM_IMU), (self.mag, _STREAM_MAG), (self.baro, _STREAM_BARO),
+                              (self.position, _STREAM_POSITION)):
+            model._normals = _Normals(self.seed, stream, model._normals._width, episode)
 
     def sample(self, truth: VehicleTruth) -> SensorReadings:
         readings = SensorReadings(

@@ -1,0 +1,303 @@
+"""A Gymnasium environment around the lockstep SIL: the policy flies the rate controller, sees the estimator.
+
+The action goes in where an offboard ground station's body-rate setpoint goes (MAVLink SET_ATTITUDE_TARGET with
+body rates): ``VehicleCommands.set_offboard_setpoint(RateSetpoint)`` in OFFBOARD. The cascade, the estimators
+and the commander are the product's own, untouched; the policy replaces the position and attitude loops only.
+
+- Action: ``Box(-1, 1, (4,))``: roll, pitch and yaw rate as fractions of ``max_rate_rad_s`` (body FRD), and the
+  collective thrust mapped from -1..1 to the rate controller's 0..1.
+- Observation: ``Box((13,))`` float32, all from the estimator as the vehicle publishes it on the bus, never the
+  simulator's truth: position minus target (local NED, m), velocity (NED, m/s), attitude quaternion (w, x, y, z,
+  body to NED), body rates (FRD, rad/s). ``OBS_NAMES`` names them.
+- Reward: ``reward_fn(obs, action, info) -> float``, the caller's; ``hover_reward`` by default. ``info`` has the
+  truth (``info["truth"]``, a ``VehicleTruth``), which a reward may judge by; the policy's input never does.
+- Episodes: ``terminated`` when the vehicle touches the ground, disarms, leaves OFFBOARD (a failsafe) or its
+  estimate is ``max_distance_m`` from the target; ``truncated`` after ``episode_s`` of simulated time.
+
+Resets are a copy, not a rebuild: the environment flies the vehicle once (ground, gyro calibration, take-off,
+hover at the hover point, OFFBOARD), then keeps that moment, the whole flight stack and sensor models pickled
+(the JSBSim executive left out) beside JSBSim's state. ``reset()`` unpickles the flight stack (~2 ms), puts JSBSim
+back through its ResetToInitialConditions (``JSBSimQuad.restore_state``), restarts the sensors' noise on a stream
+drawn from the seed (``SensorSuite.reseed_noise``: the turn-on errors, which the calibrations know, stay) and
+draws the target. The same seed gives the same episode, bit for bit.
+
+Registered as ``pyquad/Hover-v0`` (a target within about a metre of the hover point, 10 s) and
+``pyquad/Waypoint-v0`` (a target up to 4 m away, 15 s) by importing this module, or ``autopilot`` after
+gymnasium; ``gymnasium.make("autopilot.runtime.gym_env:pyquad/Hover-v0")`` works from a bare shell.
+"""
+
+from __future__ import annotations
+
+import gc
+import io
+import math
+import pickle
+import types
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+import autopilot
+from autopilot.core.frames import GRAVITY_M_S2
+from autopilot.core.messages import FlightMode, RateSetpoint, VehicleTruth
+from autopilot.core.params import Params
+from autopilot.core.topics import T_ATTITUDE, T_LOCAL_POSITION, T_STATUS
+from autopilot.runtime.sil import Sil, profile_params
+from autopilot.sim.jsbsim_vehicle import JSBSimQuad
+
+OBS_NAMES = ("ex_m", "ey_m", "ez_m", "vx_m_s", "vy_m_s", "vz_m_s", "qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s",
+             "r_rad_s")
+# Bounds of the observation space: the episode ends long before the position error reaches them (max_distance_m);
+# the rest are well beyond what the airframe reaches. Observations are clipped to them.
+_OBS_HIGH = np.array([50.0] * 3 + [30.0] * 3 + [1.0] * 4 + [20.0] * 3, dtype=np.float32)
+
+RewardFn = Callable[[np.ndarray, np.ndarray, dict], float]
+
+
+def hover_reward(obs: np.ndarray, action: np.ndarray, info: dict) -> float:
+    """1 per step at the target at rest, less half the true distance to it (m), a twentieth of the true speed
+    (m/s) and a fiftieth of the true body rate (rad/s); an episode that ends early loses the steps it would have
+    earned, which is the penalty for a crash."""
+    t: VehicleTruth = info["truth"]
+    tx, ty, tz = info["target_ned_m"]
+    distance = math.sqrt((t.x_m - tx) ** 2 + (t.y_m - ty) ** 2 + (t.z_m - tz) ** 2)
+    speed = math.sqrt(t.vx_m_s**2 + t.vy_m_s**2 + t.vz_m_s**2)
+    rate = math.sqrt(t.p_rad_s**2 + t.q_rad_s**2 + t.r_rad_s**2)
+    return 1.0 - 0.5 * distance - 0.05 * speed - 0.02 * rate
+
+
+class _SnapshotPickler(pickle.Pickler):
+    """Pickles the flight stack and the sensor models, leaving out the JSBSim vehicle (kept as it is, its state
+    saved apart) and plain functions (module-level, stateless: shared). A closure would keep a reference into the
+    original stack, so it is refused here rather than silently shared."""
+
+    def __init__(self, file, sim: JSBSimQuad, functions: list) -> None:
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self._sim, self._functions = sim, functions
+
+    def persistent_id(self, obj):
+        if obj is self._sim:
+            return "sim"
+        if isinstance(obj, types.FunctionType):
+            if obj.__closure__:
+                raise TypeError(f"the flight stack holds a closure ({obj.__qualname__}): it cannot be copied whole")
+            self._functions.append(obj)
+            return len(self._functions) - 1
+        return None
+
+
+class _SnapshotUnpickler(pickle.Unpickler):
+    def __init__(self, file, sim: JSBSimQuad, functions: list) -> None:
+        super().__init__(file)
+        self._sim, self._functions = sim, functions
+
+    def persistent_load(self, pid):
+        return self._sim if pid == "sim" else self._functions[pid]
+
+
+class PyquadEnv(gym.Env):
+    """The vehicle in lockstep SIL, flown through its rate controller (see the module's docstring)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        reward_fn: RewardFn | None = None,
+        target_offset_m: tuple[float, float, float] = (1.0, 1.0, 0.5),
+        hover_alt_m: float = 2.0,
+        episode_s: float = 10.0,
+        action_hz: int = 50,
+        max_rate_rad_s: float = 3.0,
+        max_distance_m: float = 8.0,
+        world_seed: int = 0,
+        position_profile: str = "mocap",
+        sensors: str = "legacy",
+        params: Params | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        """``target_offset_m``: each episode's target is the hover point (``hover_alt_m`` above the take-off point)
+        plus a uniform draw within +-these (north, east, down). ``world_seed``: the airframe's sensors (turn-on
+        errors) and the warm-up flight; the episodes' seeds draw their targets and sensor noise. ``params``: the
+        vehicle's parameters (default: the table's, for ``position_profile``)."""
+        if render_mode is not None:
+            raise ValueError(f"no render modes (got {render_mode!r}): the flight log and the truth in info show it")
+        params = params if params is not None else profile_params(position_profile)
+        loop_hz = int(params["LOOP_HZ"])
+        if action_hz <= 0 or loop_hz % action_hz:
+            raise ValueError(f"action_hz {action_hz} must divide LOOP_HZ {loop_hz}")
+        if not (hover_alt_m > 0.5 and episode_s > 0.0 and max_rate_rad_s > 0.0 and max_distance_m > 0.0):
+            raise ValueError("hover_alt_m > 0.5 m, episode_s, max_rate_rad_s and max_distance_m > 0 are needed")
+        self.render_mode = render_mode
+        self.reward_fn: RewardFn = reward_fn or hover_reward
+        self.target_offset_m = tuple(float(v) for v in target_offset_m)
+        self.hover_point_ned_m = (0.0, 0.0, -float(hover_alt_m))
+        self.episode_s = float(episode_s)
+        self.ticks_per_step = loop_hz // action_hz
+        self.max_rate_rad_s = float(max_rate_rad_s)
+        self.max_distance_m = float(max_distance_m)
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.observation_space = spaces.Box(-_OBS_HIGH, _OBS_HIGH, dtype=np.float32)
+
+        self.sil = Sil(params, seed=world_seed, position_profile=position_profile, sensors=sensors)
+        self._sim = self.sil.sim
+        self._warm_up()
+        # The collective the vehicle hovered with when the snapshot was taken: a policy's feed-forward.
+        self.hover_thrust = float(self.sil.vehicle.torque_sp.thrust)
+        self._functions: list = []
+        buf = io.BytesIO()
+        _SnapshotPickler(buf, self._sim, self._functions).dump(self.sil)
+        self._snapshot = buf.getvalue()
+        self._sim_state = self._sim.save_state()
+        self._target = self.hover_point_ned_m
+        self._start_s = self.sil.now_s
+        self._ended = True  # until the first reset
+
+    # --- the one flight every episode starts from ---
+
+    def _warm_up(self) -> None:
+        sil = self.sil
+        c = sil.commands
+        bus = sil.bus
+        if not sil.run_until(lambda: bus.latest(T_STATUS).prearm_ok, timeout_s=60.0):
+            raise RuntimeError(f"gym warm-up: never ready to arm ({bus.latest(T_STATUS).prearm_reason})")
+        for result in (c.takeoff(-self.hover_point_ned_m[2]), c.arm()):
+            if not result.ok:
+                raise RuntimeError(f"gym warm-up: {result.reason}")
+        # Take-off, then hold the hover point until the vehicle is still over it.
+        sil.run_for(3.0)
+        x, y, z = self.hover_point_ned_m
+        if not (result := c.goto(x, y, z, 0.0)).ok:
+            raise RuntimeError(f"gym warm-up: {result.reason}")
+
+        def still() -> bool:
+            p, a = bus.latest(T_LOCAL_POSITION), bus.latest(T_ATTITUDE)
+            return (math.dist((p.x_m, p.y_m, p.z_m), self.hover_point_ned_m) < 0.05
+                    and math.sqrt(p.vx_m_s**2 + p.vy_m_s**2 + p.vz_m_s**2) < 0.05
+                    and math.sqrt(a.rollspeed_rad_s**2 + a.pitchspeed_rad_s**2 + a.yawspeed_rad_s**2) < 0.05)
+
+        if not sil.run_until(still, timeout_s=30.0):
+            raise RuntimeError("gym warm-up: the vehicle did not settle at the hover point")
+        # Into OFFBOARD on a rate setpoint holding the collective the position loops found.
+        thrust = self.sil.vehicle.torque_sp.thrust
+        c.set_offboard_setpoint(RateSetpoint(sil.now_s, 0.0, 0.0, 0.0, thrust), sil.now_s)
+        if not (result := c.set_mode(FlightMode.OFFBOARD)).ok:
+            raise RuntimeError(f"gym warm-up: OFFBOARD refused: {result.reason}")
+        sil.step()
+
+    # --- gymnasium ---
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """``options``: ``{"target_ned_m": (x, y, z)}`` flies to that target instead of a drawn one."""
+        super().reset(seed=seed)
+        rng = self.np_random
+        episode = int(rng.integers(0, 2**31 - 1))
+        offset = tuple(float(rng.uniform(-h, h)) if h > 0.0 else 0.0 for h in self.target_offset_m)
+        sim = self._sim
+        # Thousands of small objects at once: the cyclic collector would run several times inside the load (and
+        # did, doubling it at random); one collection afterwards would cost the same, so none.
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            self.sil = _SnapshotUnpickler(io.BytesIO(self._snapshot), sim, self._functions).load()
+        finally:
+            if enabled:
+                gc.enable()
+        self.sil.sensors.truth = sim.restore_state(self._sim_state)
+        self.sil.suite.reseed_noise(episode)
+        if options and "target_ned_m" in options:
+            self._target = tuple(float(v) for v in options["target_ned_m"])
+        else:
+            self._target = tuple(h + o for h, o in zip(self.hover_point_ned_m, offset, strict=True))
+        self._start_s = self.sil.now_s
+        self._ended = False
+        obs = self._observation()
+        return obs, self._info(obs, "")
+
+    def step(self, action):
+        if self._ended:
+            raise RuntimeError("step() after the episode ended: call reset()")
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        sil = self.sil
+        k = self.max_rate_rad_s
+        sp = RateSetpoint(sil.now_s, float(a[0]) * k, float(a[1]) * k, float(a[2]) * k, 0.5 * (float(a[3]) + 1.0))
+        result = sil.commands.set_offboard_setpoint(sp, sil.now_s)
+        if not result.ok:
+            raise RuntimeError(f"rate setpoint refused: {result.reason}")
+        reason = ""
+        for _ in range(self.ticks_per_step):
+            sil.step()
+            reason = self._ended_why()
+            if reason:
+                break
+        obs = self._observation()
+        info = self._info(obs, reason)
+        reward = float(self.reward_fn(obs, a.astype(np.float32), info))
+        terminated = bool(reason)
+        truncated = not terminated and sil.now_s - self._start_s >= self.episode_s - 0.5 * sil.dt_s
+        self._ended = terminated or truncated
+        return obs, reward, terminated, truncated, info
+
+    # --- what the policy sees, what the episode's judge sees ---
+
+    def _observation(self) -> np.ndarray:
+        bus = self.sil.bus
+        att, pos = bus.latest(T_ATTITUDE), bus.latest(T_LOCAL_POSITION)
+        tx, ty, tz = self._target
+        obs = np.array((pos.x_m - tx, pos.y_m - ty, pos.z_m - tz, pos.vx_m_s, pos.vy_m_s, pos.vz_m_s,
+                        att.qw, att.qx, att.qy, att.qz, att.rollspeed_rad_s, att.pitchspeed_rad_s,
+                        att.yawspeed_rad_s), dtype=np.float32)
+        return np.clip(obs, -_OBS_HIGH, _OBS_HIGH)
+
+    def _ended_why(self) -> str:
+        sil = self.sil
+        if sil.truth.on_ground:
+            return "touched the ground"
+        status = sil.bus.latest(T_STATUS)
+        if not status.armed:
+            return "disarmed"
+        if status.mode != FlightMode.OFFBOARD.name:
+            return f"left OFFBOARD for {status.mode}"
+        pos = sil.bus.latest(T_LOCAL_POSITION)
+        if math.dist((pos.x_m, pos.y_m, pos.z_m), self._target) > self.max_distance_m:
+            return f"more than {self.max_distance_m:g} m from the target"
+        return ""
+
+    def _info(self, obs: np.ndarray, reason: str) -> dict:
+        return {"truth": self.sil.truth, "target_ned_m": self._target, "time_s": self.sil.now_s - self._start_s,
+                "reason": reason}
+
+
+class PdHoverPolicy:
+    """A baseline: a PD position loop on the observation, its tilt and collective turned into the action (rates
+    toward the tilt, thrust from the hover collective and the tilt). What a learned policy should beat."""
+
+    def __init__(self, hover_thrust: float, max_rate_rad_s: float, max_tilt_rad: float = 0.35) -> None:
+        self.hover_thrust, self.max_rate_rad_s, self.max_tilt_rad = hover_thrust, max_rate_rad_s, max_tilt_rad
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        ex, ey, ez, vx, vy, vz, qw, qx, qy, qz, _, _, _ = (float(v) for v in obs)
+        roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        ax, ay = -1.0 * ex - 1.6 * vx, -1.0 * ey - 1.6 * vy  # the acceleration asked, NED
+        c, s = math.cos(yaw), math.sin(yaw)
+        forward, right = c * ax + s * ay, -s * ax + c * ay
+        lim = self.max_tilt_rad
+        pitch_sp = max(-lim, min(lim, -forward / GRAVITY_M_S2))  # nose down to go forward
+        roll_sp = max(-lim, min(lim, right / GRAVITY_M_S2))
+        rates = (6.0 * (roll_sp - roll), 6.0 * (pitch_sp - pitch), -2.0 * yaw)
+        tilt = max(0.5, math.cos(roll) * math.cos(pitch))
+        thrust = self.hover_thrust * (1.0 + (1.5 * ez + 1.2 * vz) / GRAVITY_M_S2) / tilt  # z down: below, more
+        k = self.max_rate_rad_s
+        return np.array([*(max(-1.0, min(1.0, w / k)) for w in rates), 2.0 * min(1.0, max(0.0, thrust)) - 1.0],
+                        dtype=np.float32)
+
+
+def make_env(**kwargs) -> PyquadEnv:
+    """The registered entry point (kept a function so the registry's kwargs name the task's defaults)."""
+    return PyquadEnv(**kwargs)
+
+
+autopilot.register_gym_envs()

@@ -1,0 +1,159 @@
+"""The Gymnasium environment (autopilot.runtime.gym_env): gymnasium's own checker, the registered tasks, what the
+policy sees (the estimator, never the truth), seeded episodes bit-identical, and a PD policy that hovers.
+
+One environment is built per module (its warm-up flight: ~2 s of wall time); resets are what the tests exercise.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import autopilot
+from autopilot.core.topics import T_ATTITUDE, T_LOCAL_POSITION, T_STATUS
+from autopilot.runtime.gym_env import OBS_NAMES, PdHoverPolicy, PyquadEnv, hover_reward
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gym.make("pyquad/Hover-v0")
+    yield e.unwrapped
+    e.close()
+
+
+def fly(env: PyquadEnv, seed: int, policy=None, steps: int | None = None):
+    """One episode: (observations, rewards, truths, the last step's terminated, truncated, info)."""
+    policy = policy or PdHoverPolicy(env.hover_thrust, env.max_rate_rad_s)
+    obs, info = env.reset(seed=seed)
+    observations, rewards, truths = [obs], [], [info["truth"]]
+    terminated = truncated = False
+    n = 0
+    while not (terminated or truncated) and (steps is None or n < steps):
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        observations.append(obs)
+        rewards.append(reward)
+        truths.append(info["truth"])
+        n += 1
+    return observations, rewards, truths, terminated, truncated, info
+
+
+def test_gymnasium_check_env_passes_without_warnings(env):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_both_tasks_are_registered_with_their_defaults():
+    for env_id in ("pyquad/Hover-v0", "pyquad/Waypoint-v0"):
+        spec = gym.spec(env_id)
+        assert spec.entry_point == "autopilot.runtime.gym_env:make_env"
+        assert spec.kwargs == autopilot.GYM_ENVS[env_id]
+    assert gym.spec("pyquad/Waypoint-v0").kwargs["target_offset_m"] == (4.0, 4.0, 1.0)
+
+
+def test_the_policy_sees_the_estimator_and_the_truth_is_only_in_info(env):
+    obs, info = env.reset(seed=4)
+    for _ in range(10):
+        obs, _, terminated, _, info = env.step(np.array([0.1, -0.1, 0.05, 2 * env.hover_thrust - 1], np.float32))
+        assert not terminated
+    bus = env.sil.bus
+    att, pos = bus.latest(T_ATTITUDE), bus.latest(T_LOCAL_POSITION)
+    tx, ty, tz = info["target_ned_m"]
+    estimate = np.array((pos.x_m - tx, pos.y_m - ty, pos.z_m - tz, pos.vx_m_s, pos.vy_m_s, pos.vz_m_s, att.qw,
+                         att.qx, att.qy, att.qz, att.rollspeed_rad_s, att.pitchspeed_rad_s, att.yawspeed_rad_s),
+                        dtype=np.float32)
+    assert len(OBS_NAMES) == obs.shape[0] == 13
+    np.testing.assert_array_equal(obs, estimate)
+    t = info["truth"]
+    truth = np.array((t.x_m - tx, t.y_m - ty, t.z_m - tz, t.vx_m_s, t.vy_m_s, t.vz_m_s, t.qw, t.qx, t.qy, t.qz,
+                      t.p_rad_s, t.q_rad_s, t.r_rad_s), dtype=np.float32)
+    # Close (the estimator works) but not the same numbers (it is not the truth): noise, biases, delays.
+    assert np.max(np.abs(obs[:3] - truth[:3])) < 0.1
+    assert np.count_nonzero(obs != truth) >= 10
+    # The action reached the rate controller through OFFBOARD.
+    assert bus.latest(T_STATUS).mode == "OFFBOARD"
+    assert env.sil.vehicle.rate_sp.roll_rad_s == pytest.approx(0.1 * env.max_rate_rad_s, rel=1e-6)
+
+
+def test_a_seed_gives_the_same_episode_bit_for_bit_also_in_a_fresh_environment(env):
+    first = fly(env, seed=11, steps=150)
+    other = fly(env, seed=12, steps=150)
+    again = fly(env, seed=11, steps=150)
+    assert again[2] == first[2]  # every truth, every field, exactly
+    assert all(np.array_equal(a, b) for a, b in zip(again[0], first[0], strict=True))
+    assert again[1] == first[1]
+    assert other[2][-1] != first[2][-1]  # another seed: another target and other noise
+    fresh = PyquadEnv(**autopilot.GYM_ENVS["pyquad/Hover-v0"])
+    assert fly(fresh, seed=11, steps=150)[2] == first[2]
+
+
+def test_reset_is_a_copy_not_a_rebuild_and_takes_milliseconds(env):
+    times = []
+    for seed in range(30):
+        start = time.perf_counter()
+        env.reset(seed=seed)
+        times.append(time.perf_counter() - start)
+    # Reported, not asserted (the machine is shared): the median, in ms.
+    print(f"\nreset: median {1e3 * statistics.median(times):.2f} ms, max {1e3 * max(times):.2f} ms over 30")
+    env.reset(seed=0)
+    env.step(np.zeros(4, np.float32))
+    sil = env.sil
+    old_remaining = sil.vehicle.commander.battery_remaining
+    env.reset(seed=0)
+    assert env.sil is not sil and env.sil.sim is sil.sim  # a new flight stack, the same JSBSim executive
+    assert env.sil.vehicle.commander is not sil.vehicle.commander
+    # The copy's subscribers are the copy's: the battery it publishes reaches its own commander, not the old one.
+    for _ in range(25):
+        env.step(np.zeros(4, np.float32))
+    new = env.sil.vehicle.commander.battery_remaining
+    assert new == env.sil.battery.state().remaining and new < old_remaining
+    assert sil.vehicle.commander.battery_remaining == old_remaining
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_pd_policy_on_the_estimator_hovers_at_the_drawn_target(env, seed):
+    observations, rewards, truths, terminated, truncated, info = fly(env, seed)
+    assert not terminated and truncated, info["reason"]
+    assert info["time_s"] == pytest.approx(10.0, abs=1e-6)
+    target = info["target_ned_m"]
+    errors = [math.dist((t.x_m, t.y_m, t.z_m), target) for t in truths]
+    assert errors[0] > 0.3  # it started away from the target (drawn within +-1, +-1, +-0.5 m)
+    assert max(errors[-100:]) < 0.15  # the last 2 s (100 steps at 50 Hz) within 15 cm, by the truth
+    assert sum(rewards) > 400  # of at most 500
+    assert all(abs(t.roll_rad) < 0.4 and abs(t.pitch_rad) < 0.4 for t in truths)
+
+
+def test_a_user_reward_is_called_with_obs_action_and_the_truth(env):
+    seen = []
+
+    def reward(obs, action, info):
+        seen.append((obs.shape, action.dtype, type(info["truth"]).__name__))
+        return -1.5
+
+    custom = env.reward_fn
+    env.reward_fn = reward
+    try:
+        env.reset(seed=3)
+        _, r, _, _, info = env.step(np.zeros(4, np.float32))
+    finally:
+        env.reward_fn = custom
+    assert r == -1.5
+    assert seen == [((13,), np.float32, "VehicleTruth")]
+    assert hover_reward(np.zeros(13), np.zeros(4), info) < 1.0  # not at the target: less than the best
+
+
+def test_cutting_the_thrust_ends_the_episode_on_the_ground(env):
+    _, rewards, truths, terminated, truncated, info = fly(env, seed=5, policy=lambda obs: np.array([0, 0, 0, -1.0]))
+    assert terminated and not truncated
+    assert info["reason"] == "touched the ground"
+    assert info["time_s"] < 2.0  # 2 m of free fall and a bounce, not the episode's 10 s
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(4, np.float32))

@@ -157,3 +157,20 @@ def test_cutting_the_thrust_ends_the_episode_on_the_ground(env):
     assert info["time_s"] < 2.0  # 2 m of free fall and a bounce, not the episode's 10 s
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(4, np.float32))
+
+
+def test_the_waypoint_task_reaches_a_target_metres_away():
+    env = gym.make("autopilot.runtime.gym_env:pyquad/Waypoint-v0")  # the module:id form, from a bare shell
+    u = env.unwrapped
+    obs, info = env.reset(seed=1)
+    policy = PdHoverPolicy(u.hover_thrust, u.max_rate_rad_s)
+    errors = []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        t = info["truth"]
+        errors.append(math.dist((t.x_m, t.y_m, t.z_m), info["target_ned_m"]))
+    env.close()
+    assert truncated and not terminated, info["reason"]
+    assert errors[0] > 2.0 and len(errors) == 750  # 15 s at 50 Hz, started metres away
+    assert max(errors[-100:]) < 0.15

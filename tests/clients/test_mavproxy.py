@@ -240,3 +240,27 @@ def test_mavproxy_loads_a_qgc_wpl_file_arms_and_flies_the_square_in_mission_mode
     with capsys.disabled():  # wall-clock, at --speed 2
         print(f"\n  MAVProxy: uploaded {uploaded - start:.1f} s after start, "
               f"mission flown in {flown - in_mission:.1f} s")
+
+
+def test_mavproxy_takeoff_3_climbs_to_the_minimum_take_off_altitude_as_px4(sil, tmp_path):
+    """MAVProxy's ``takeoff 3`` sends COMMAND_LONG NAV_TAKEOFF with param7 3, which PX4 reads as 3 m AMSL: far below
+    home, so PX4's navigator raises it to MIS_TAKEOFF_ALT (2.5 m) and says so; we do the same."""
+    gcs_port, monitor, log_path = sil
+    mp = MavProxy(gcs_port, tmp_path)
+    try:
+        def why() -> str:
+            return f"MAVProxy said:\n{mp.output()}\nSIL log:\n{log_path.read_text()[-2000:]}"
+
+        assert mp.expect("Detected vehicle 1:1", 20.0), why()
+        for _ in range(20):  # TEMPORARILY_REJECTED until the gyro calibration and the GPS estimate are ready
+            mp.send("arm throttle")
+            if _until(lambda: monitor.armed, 1.5):
+                break
+        assert monitor.armed, why()
+        mp.send("takeoff 3")
+        assert mp.expect(r"Using minimum takeoff altitude: 2\.50 m", 10.0), why()
+        assert _until(lambda: monitor.position is not None and monitor.local()[2] > 2.2, 20.0), why()
+        _until(lambda: False, 3.0)  # hold a moment
+        assert monitor.local()[2] == pytest.approx(2.5, abs=0.3), why()
+    finally:
+        mp.close()

@@ -123,7 +123,7 @@ def test_takeoff_to_an_amsl_altitude_then_land(rig):
     rig.ready()
     c = rig.sil.vehicle.commander
     # As PX4 (and QGroundControl's order): take-off is accepted before arming; arming starts the climb.
-    answer = rig.send(long(M.MAV_CMD_NAV_TAKEOFF, *[NAN] * 6, rig.sil.origin[2] + 2.0))
+    answer = rig.send(long(M.MAV_CMD_NAV_TAKEOFF, *[NAN] * 6, rig.sil.origin[2] + 3.0))
     assert ack_of(answer, M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_ACCEPTED
     assert c.mode.name is FlightMode.TAKEOFF and not c.armed
     rig.sil.run_for(1.0)
@@ -131,7 +131,7 @@ def test_takeoff_to_an_amsl_altitude_then_land(rig):
     assert c.arm().ok
     assert rig.sil.run_until(lambda: c.mode.name is FlightMode.HOLD, timeout_s=15)
     rig.sil.run_for(3.0)
-    assert -rig.sil.truth.z_m == pytest.approx(2.0, abs=0.25)
+    assert -rig.sil.truth.z_m == pytest.approx(3.0, abs=0.25)
     answer = rig.send(long(M.MAV_CMD_NAV_LAND))
     assert ack_of(answer, M.MAV_CMD_NAV_LAND).result == M.MAV_RESULT_ACCEPTED and c.mode.name is FlightMode.LAND
     assert rig.sil.run_until(lambda: c.landed, timeout_s=15)
@@ -142,9 +142,9 @@ def test_takeoff_by_command_int_in_a_relative_frame(rig):
     c = rig.sil.vehicle.commander
     assert c.arm().ok
     cmd = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_CMD_NAV_TAKEOFF, 0, 0,
-                                        NAN, NAN, NAN, NAN, 0, 0, 1.5)
+                                        NAN, NAN, NAN, NAN, 0, 0, 3.5)
     assert ack_of(rig.send(cmd), M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_ACCEPTED
-    assert c.modes[FlightMode.TAKEOFF].altitude_m == pytest.approx(1.5)
+    assert c.modes[FlightMode.TAKEOFF].altitude_m == pytest.approx(3.5)
 
 
 def test_takeoff_without_an_altitude_climbs_to_mis_takeoff_alt(rig):

@@ -8,7 +8,9 @@ vehicle's reason as a STATUSTEXT. Handlers are a table keyed by MAV_CMD: a new c
 As PX4 reads them: ARM_DISARM param1 1 arms, 0 disarms, param2 21196 forces; DO_SET_MODE param1 is
 base_mode, param2/3 PX4's main and sub mode (without the custom-mode flag, base_mode's flags pick the
 mode), and the SET_MODE message is the same request, answered with DO_SET_MODE's COMMAND_ACK as PX4
-does; NAV_TAKEOFF's param7 is the altitude AMSL (COMMAND_INT: z in its frame; NaN: MIS_TAKEOFF_ALT);
+does; NAV_TAKEOFF's param7 is the altitude AMSL (COMMAND_INT: z in its frame, LOCAL_NED's down from the local
+origin, x/y there 1e4 m; NaN: MIS_TAKEOFF_ALT), raised to MIS_TAKEOFF_ALT above home when lower, as PX4's
+navigator does ("Using minimum takeoff altitude": MAVProxy's "takeoff 3" is 3 m AMSL);
 NAV_LAND lands where the vehicle is; NAV_RETURN_TO_LAUNCH returns (on the ground it is ACCEPTED and does
 nothing, as PX4's return, which does not take off). A NAV_WAYPOINT is a mission item, DENIED as a command.
 DO_SET_HOME puts home at the vehicle (param1 1) or at param5/6/7 (lat, lon, AMSL; QGroundControl's "Set Home
@@ -81,6 +83,8 @@ UNUSED_PARAMS: dict[int, tuple[int, ...]] = {
 
 _GLOBAL_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
 _GLOBAL_RELATIVE = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_ENU, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_NED,
+                 M.MAV_FRAME_BODY_OFFSET_NED, M.MAV_FRAME_BODY_FRD, M.MAV_FRAME_LOCAL_FRD, M.MAV_FRAME_LOCAL_FLU)
 
 
 class Command(NamedTuple):
@@ -97,8 +101,10 @@ class Command(NamedTuple):
     def from_message(cls, msg) -> Command:
         source = (msg.get_srcSystem(), msg.get_srcComponent())
         if msg.get_type() == "COMMAND_INT":
-            x = math.nan if msg.x == INT32_MAX else msg.x * 1e-7
-            y = math.nan if msg.y == INT32_MAX else msg.y * 1e-7
+            # x/y: 1e7 degrees in a global frame, 1e4 metres in a local one (the spec's COMMAND_INT fields).
+            scale = 1e-4 if msg.frame in _LOCAL_FRAMES else 1e-7
+            x = math.nan if msg.x == INT32_MAX else msg.x * scale
+            y = math.nan if msg.y == INT32_MAX else msg.y * scale
             params = (msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z)
             return cls(msg.command, params, msg.frame, source)
         if msg.get_type() == "SET_MODE":
@@ -229,16 +235,28 @@ class CommandService:
 
     def takeoff(self, cmd: Command) -> Answer:
         altitude = cmd.params[6]
-        if math.isfinite(altitude):
-            home_z = self._home_z()
-            if home_z is None:
-                return Answer(TEMPORARILY_REJECTED, "Takeoff: no position estimate to climb from")
-            if cmd.frame in _GLOBAL_RELATIVE:
-                above_home = altitude
-            else:  # AMSL, as PX4 reads COMMAND_LONG
-                above_home = altitude - (self.origin.alt_m - home_z)
+        minimum = float(self.params["MIS_TAKEOFF_ALT"])
+        if not math.isfinite(altitude):
+            self._say(f"Using minimum takeoff altitude: {minimum:.2f} m", INFO)  # as PX4's navigator says it
+            return _answer(self.commands.takeoff(math.nan))  # MIS_TAKEOFF_ALT
+        home_z = self._home_z()
+        if home_z is None:
+            return Answer(TEMPORARILY_REJECTED, "Takeoff: no position estimate to climb from")
+        if cmd.frame in _GLOBAL_RELATIVE:
+            above_home = altitude
+        elif cmd.frame == M.MAV_FRAME_LOCAL_NED:
+            above_home = home_z - altitude  # z down, from the local origin
+        elif cmd.frame is None or cmd.frame in _GLOBAL_AMSL:  # AMSL, as PX4 reads COMMAND_LONG
+            above_home = altitude - (self.origin.alt_m - home_z)
         else:
-            above_home = math.nan  # MIS_TAKEOFF_ALT
+            return Answer(DENIED, f"Takeoff: frame {cmd.frame} not supported (GLOBAL, GLOBAL_RELATIVE_ALT, "
+                                  "LOCAL_NED)")
+        # PX4's navigator: a take-off lower than MIS_TAKEOFF_ALT above home climbs to MIS_TAKEOFF_ALT (MAVProxy's
+        # "takeoff 3" is 3 m AMSL in a COMMAND_LONG), and it complains when the difference is more than 10 cm.
+        if above_home < minimum:
+            if above_home < minimum - 0.1:
+                self._say(f"Using minimum takeoff altitude: {minimum:.2f} m", CRITICAL)
+            above_home = minimum
         return _answer(self.commands.takeoff(above_home))
 
     def land(self, cmd: Command) -> Answer:

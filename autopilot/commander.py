@@ -132,6 +132,7 @@ class Commander:
         self.landed = True
         self.home: tuple[float, float, float] | None = None
         self._home_is_set = False  # by set_home: arming then keeps it, as PX4 keeps a manual home
+        self.home_yaw_rad = NAN  # the heading when home was set, as PX4's home.yaw
         self.health_source: Callable[[], Health] = Health  # the vehicle's estimators report here
         self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"],
                                           math.radians(params["LNDMC_ROT_MAX"]))
@@ -173,7 +174,7 @@ class Commander:
         rates_only = mode.name is FlightMode.OFFBOARD and isinstance(getattr(mode, "setpoint", None), RateSetpoint)
         return VehicleStatus(now_s, mode.name.value, self.armed, self.landed, alt_hold, check.ok, check.reason,
                              self.intended.value, home_x, home_y, home_z, bool(mode.requires_position),
-                             bool(mode.requires_altitude), rates_only)
+                             bool(mode.requires_altitude), rates_only, self.home_yaw_rad)
 
     def set_battery(self, remaining: float) -> None:
         """The battery's charge, 0..1 (the vehicle passes on what the battery monitor publishes)."""
@@ -220,6 +221,7 @@ class Commander:
             pos = self._inputs.position
             if not self._home_is_set:
                 self.home = (pos.x_m, pos.y_m, pos.z_m)
+                self.home_yaw_rad = self._inputs.attitude.yaw_rad
             self._inputs = self._inputs._replace(home=self.home)
             self.mode.enter(self._inputs)
         self.say("Armed")
@@ -267,6 +269,8 @@ class Commander:
             return Result(False, "home must be a finite position")
         self.home = (x_m, y_m, z_m)
         self._home_is_set = True
+        # PX4 keeps the heading the vehicle had when home was set by hand too.
+        self.home_yaw_rad = self._inputs.attitude.yaw_rad if self._inputs is not None else NAN
         if self._inputs is not None:
             self._inputs = self._inputs._replace(home=self.home)
         self.say(f"Home set to N {x_m:.1f} E {y_m:.1f} D {z_m:.1f} m")

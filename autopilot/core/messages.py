@@ -275,6 +275,7 @@ class VehicleStatus(NamedTuple):
     requires_position: bool = False  # the mode flown needs a horizontal position (its position loop runs)
     requires_altitude: bool = False  # the mode flown needs an altitude estimate (its altitude loop runs)
     rates_only: bool = False  # offboard flying body-rate setpoints: no attitude loop runs
+    home_yaw_rad: float = NAN  # the heading when home was set (PX4's home yaw: HOME_POSITION's q); NaN: none
 
 
 class EstimatorStatus(NamedTuple):

@@ -71,6 +71,11 @@ class VehicleState:
         return self.status.landed
 
     @property
+    def home_yaw_rad(self) -> float:
+        """The heading when home was set (rad), NaN if none."""
+        return self.status.home_yaw_rad
+
+    @property
     def home(self) -> tuple[float, float, float] | None:
         """Home in local NED, None until it is set."""
         s = self.status

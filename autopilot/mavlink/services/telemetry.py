@@ -257,8 +257,13 @@ class Telemetry:
         self._home_sent = self.state.home
         x, y, z = home
         lat, lon, alt = self.origin.to_global_int(x, y, z)
-        return M.MAVLink_home_position_message(lat, lon, alt, x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                               _us(now_s))
+        # q: the heading at home (PX4 sends its home yaw there, level), the approach vector zero as PX4's. Before
+        # arming, the home it would be: here, heading as now.
+        state = self.state
+        attitude = state.attitude
+        yaw = state.home_yaw_rad if state.home is not None else (attitude.yaw_rad if attitude else math.nan)
+        q = [1.0, 0.0, 0.0, 0.0] if math.isnan(yaw) else [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
+        return M.MAVLink_home_position_message(lat, lon, alt, x, y, z, q, 0.0, 0.0, 0.0, _us(now_s))
 
     def vfr_hud(self, now_s: float):
         state = self.state

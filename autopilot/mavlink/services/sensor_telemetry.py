@@ -9,6 +9,8 @@ nothing on hardware, and then there is no BATTERY_STATUS and SYS_STATUS reports 
   flying on vision (motion capture) sends none; with the mocap profile we send none either, rather than a
   NO_GPS message that would make a ground station warn about a receiver the vehicle does not have.
   eph/epv are PX4's older convention, the accuracy in cm (we have no DOP); h_acc/v_acc carry it in mm.
+- SCALED_IMU (PX4's: mG, mrad/s, mGauss, the gyro bias-corrected) and RAW_IMU (the samples as they came, no bias
+  removed, the same units, as ArduPilot sends it: PX4 has none) on request only, like HIGHRES_IMU on a GCS link.
 - HIGHRES_IMU is PX4's bias-corrected IMU (sensor_combined minus the estimator's biases): the gyro less the
   start-up calibration's bias; the accelerometer as measured (our accel bias lives in the position filter,
   in NED). ``fields_updated`` flags what arrived since the last HIGHRES_IMU. Not streamed on a GCS link by
@@ -32,7 +34,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core import units
-from autopilot.core.frames import GeoOrigin
+from autopilot.core.frames import GRAVITY_M_S2, GeoOrigin
 from autopilot.core.messages import BatteryState
 from autopilot.core.topics import T_BARO, T_BATTERY, T_IMU, T_MAG, T_POSITION_FIX
 from autopilot.mavlink.health import SensorWatch
@@ -42,6 +44,7 @@ M = mavlink
 GPS_RAW_INT_HZ = 1.0
 BATTERY_STATUS_HZ = 0.5
 HIGHRES_IMU_HZ = 0.0  # PX4 onboard/config links: 50 Hz; GCS link: on request
+SCALED_IMU_HZ = RAW_IMU_HZ = 0.0  # on request (SET_MESSAGE_INTERVAL, REQUEST_MESSAGE), as PX4's GCS link
 
 GPS_TIMEOUT_S = 1.0  # a receiver silent this long has no fix
 MIN_3D_SATS = 4
@@ -136,6 +139,10 @@ class SampleTap:
         return bits
 
 
+def _int16(value: float) -> int:
+    return min(max(round(value), -INT16_MAX - 1), INT16_MAX)
+
+
 def _clamp_u16(value: float) -> int:
     return min(max(round(value), 0), UINT16_MAX - 1)
 
@@ -158,6 +165,8 @@ class SensorTelemetry:
         BATTERY_STATUS once a battery state is on the bus (now, or when the first is published)."""
         add_stream(M.MAVLINK_MSG_ID_GPS_RAW_INT, self.gps_raw_int, GPS_RAW_INT_HZ)
         add_stream(M.MAVLINK_MSG_ID_HIGHRES_IMU, self.highres_imu, HIGHRES_IMU_HZ)
+        add_stream(M.MAVLINK_MSG_ID_SCALED_IMU, self.scaled_imu, SCALED_IMU_HZ)
+        add_stream(M.MAVLINK_MSG_ID_RAW_IMU, self.raw_imu, RAW_IMU_HZ)
 
         def add_battery(_state=None) -> None:
             if self._unsubscribe_battery is not None:
@@ -210,6 +219,43 @@ class SensorTelemetry:
             round(imu.timestamp_s * 1e6), imu.accel_x, imu.accel_y, imu.accel_z,
             imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz, mx, my, mz,
             pressure_hpa, math.nan, pressure_alt, imu.temperature_c, tap.take_updated(), 0)
+
+    def _imu_fields(self, bias_corrected: bool) -> tuple[int, ...] | None:
+        """(accel mG x3, gyro mrad/s x3, mag mGauss x3, temperature cdegC) for SCALED_IMU and RAW_IMU; int16."""
+        imu = self.tap.imu
+        if imu is None:
+            return None
+        if bias_corrected:
+            est = self.state.estimator
+            bx, by, bz = est.gyro_bias_x_rad_s, est.gyro_bias_y_rad_s, est.gyro_bias_z_rad_s
+        else:
+            bx = by = bz = 0.0
+        mag = self.tap.mag
+        mx, my, mz = (mag.x_ga, mag.y_ga, mag.z_ga) if mag is not None else (0.0, 0.0, 0.0)
+        mg = 1000.0 / GRAVITY_M_S2
+        t = imu.temperature_c
+        # The spec's temperature: 0 means "none", so a sensor at 0.00 C says 1 (0.01 C), as PX4 does.
+        temperature = 0 if math.isnan(t) else (_int16(100.0 * t) or 1)
+        return (_int16(imu.accel_x * mg), _int16(imu.accel_y * mg), _int16(imu.accel_z * mg),
+                _int16(1000.0 * (imu.gyro_x - bx)), _int16(1000.0 * (imu.gyro_y - by)),
+                _int16(1000.0 * (imu.gyro_z - bz)),
+                _int16(1000.0 * mx), _int16(1000.0 * my), _int16(1000.0 * mz), temperature)
+
+    def scaled_imu(self, now_s: float):
+        """PX4's SCALED_IMU: the IMU in mG and mrad/s (the gyro less the calibration's bias, as HIGHRES_IMU), the
+        magnetometer in mGauss, in body FRD."""
+        fields = self._imu_fields(bias_corrected=True)
+        if fields is None:
+            return None
+        return M.MAVLink_scaled_imu_message(round(self.tap.imu.timestamp_s * 1000.0) & 0xFFFFFFFF, *fields)
+
+    def raw_imu(self, now_s: float):
+        """RAW_IMU: the samples as the sensors gave them (no bias removed), in SCALED_IMU's units (mG, mrad/s,
+        mGauss) as ArduPilot sends it: PX4 has no RAW_IMU stream; tools that plot it (MAVProxy's graphs) get one."""
+        fields = self._imu_fields(bias_corrected=False)
+        if fields is None:
+            return None
+        return M.MAVLink_raw_imu_message(round(self.tap.imu.timestamp_s * 1e6), *fields[:9], 0, fields[9])
 
     def battery_statuses(self, now_s: float) -> tuple | None:
         """The stream's messages: our battery's, then the other components' batteries (``ExternalBatteries``)."""

@@ -7,18 +7,23 @@
   request; ids in later requests refer to it (0 = the oldest log, see ``autopilot.flightlog.store``).
 - LOG_REQUEST_DATA (id, ofs, count) -> LOG_DATA of 90 bytes each from ``ofs``, ``count`` bytes or to the end
   of the file (count 0xFFFFFFFF is "all", as QGroundControl asks); the last one may be shorter. A request
-  at or past the end gets one LOG_DATA with count 0, so the requester knows. A new request replaces the
-  one under way: that is how a ground station re-requests the chunks it missed (QGroundControl asks for
-  each gap it finds). An id that is not in the list is ignored and changes nothing, as PX4 and
-  ArduPilot do (the protocol has no refusal message).
+  at or past the end gets one LOG_DATA with count 0, so the requester knows. A new request is added to the
+  ones still to send: that is how a ground station re-requests the chunks it missed (QGroundControl asks for
+  each gap it finds, MAVProxy for up to 20 at once), and the ranges are sent in ascending order, each byte
+  once however often it was asked for. (PX4 keeps only the latest request; with MAVProxy that served one gap
+  per 0.7 s of its silence timer: a 1 MB download took 857 re-requests.) Another log's request replaces them.
+  An id that is not in the list is ignored and changes nothing, as PX4 and ArduPilot do (the protocol has no
+  refusal message).
 - LOG_REQUEST_END stops sending; LOG_ERASE deletes every log except the one being written.
 
-Sending is rate-limited: at most ``per_tick`` messages per call of ``tick`` (PX4 limits itself by the free
-space in the link's buffer), so a download never takes more than a slice of the control loop.
+Sending is rate-limited: at most ``per_tick`` messages per tick of loop time (PX4 limits itself by the free
+space in the link's buffer), none from the idle polls between ticks, so a download never takes more than a
+slice of the control loop and leaves evenly spread.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
@@ -51,6 +56,9 @@ class LogService:
         self._file_id = -1
         self._ofs = 0
         self._end = 0  # the byte after the last to send; == _ofs when idle
+        # Ranges [start, end) of the file asked for and not sent yet, beyond the one under way: sorted, disjoint.
+        self._pending: list[tuple[int, int]] = []
+        self._last_tick_s = math.nan
 
     def _list(self) -> list[LogFile]:
         return self.store.entries() if self.store is not None else []
@@ -95,10 +103,17 @@ class LogService:
             size = entry.size
         if ofs >= size:
             self._send(M.MAVLink_log_data_message(log_id, ofs, 0, bytes(DATA_LEN)))
-            self._ofs = self._end = ofs
+            if self._ofs >= self._end and not self._pending:
+                self._ofs = self._end = ofs
             return
-        self._ofs = ofs
-        self._end = size if count == TO_END else min(size, ofs + count)
+        end = size if count == TO_END else min(size, ofs + count)
+        # Added to what is still to send, not instead of it: MAVProxy asks for up to 20 gaps at once, and serving
+        # only the last (as a replacement would) left it 0.7 s of silence per gap (1 MB: 857 re-requests, 45 s).
+        ranges = [*self._pending, (ofs, end)]
+        if self._ofs < self._end:
+            ranges.append((self._ofs, self._end))
+        self._pending = _merged(ranges)
+        self._next_range()
 
     def _erase(self) -> None:
         self._entries.clear()
@@ -112,29 +127,55 @@ class LogService:
             self._file.close()
         self._file, self._file_id = None, -1
         self._ofs = self._end = 0
+        self._pending = []
+
+    def _next_range(self) -> None:
+        """The lowest pending range becomes the one under way (ascending order: what a client's gap search wants)."""
+        if self._pending:
+            self._ofs, self._end = self._pending.pop(0)
 
     # --- the tick ---
     def tick(self, now_s: float) -> None:
+        # One budget per tick of loop time: the idle polls between ticks (a paced loop wakes on every packet
+        # that arrives) send nothing, so LOG_DATA leaves evenly, per_tick a tick, not in a burst per wake-up.
+        if now_s == self._last_tick_s:
+            return
+        self._last_tick_s = now_s
         budget = self.per_tick
         n = len(self._listed) if self._listed else 0
         while budget and self._entries:
             e = self._entries.popleft()
             self._send(M.MAVLink_log_entry_message(e.id, n, n - 1, e.time_utc, e.size))
             budget -= 1
-        if not budget or self._file is None or self._ofs >= self._end:
-            return
-        try:
-            self._file.seek(self._ofs)
-            data = self._file.read(min(budget * DATA_LEN, self._end - self._ofs))
-        except (OSError, ValueError):
-            self._close()
-            return
-        if not data:  # shorter than it was (rewritten meanwhile): end there
-            self._send(M.MAVLink_log_data_message(self._file_id, self._ofs, 0, bytes(DATA_LEN)))
-            self._end = self._ofs
-            return
-        for i in range(0, len(data), DATA_LEN):
-            chunk = data[i:i + DATA_LEN]
-            self._send(M.MAVLink_log_data_message(self._file_id, self._ofs + i, len(chunk),
-                                                  chunk.ljust(DATA_LEN, b"\0")))
-        self._ofs += len(data)
+        while budget and self._file is not None:
+            if self._ofs >= self._end:
+                if not self._pending:
+                    return
+                self._next_range()  # several short ranges (gaps) share a tick's budget
+            try:
+                self._file.seek(self._ofs)
+                data = self._file.read(min(budget * DATA_LEN, self._end - self._ofs))
+            except (OSError, ValueError):
+                self._close()
+                return
+            if not data:  # shorter than it was (rewritten meanwhile): end there
+                self._send(M.MAVLink_log_data_message(self._file_id, self._ofs, 0, bytes(DATA_LEN)))
+                self._end = self._ofs
+                self._pending = []
+                return
+            for i in range(0, len(data), DATA_LEN):
+                chunk = data[i:i + DATA_LEN]
+                self._send(M.MAVLink_log_data_message(self._file_id, self._ofs + i, len(chunk),
+                                                      chunk.ljust(DATA_LEN, b"\0")))
+                budget -= 1
+            self._ofs += len(data)
+
+def _merged(ranges: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Sorted, disjoint: overlapping or touching ranges joined."""
+    out: list[tuple[int, int]] = []
+    for start, end in sorted(r for r in ranges if r[0] < r[1]):
+        if out and start <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], end))
+        else:
+            out.append((start, end))
+    return out

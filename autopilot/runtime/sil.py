@@ -103,6 +103,14 @@ class Sil(Loop):
     """The SIL backend: one tick is the vehicle's, then JSBSim integrates its motor commands over the tick."""
 
     IDLE_POLL_S = 0.0005
+    # A paced run with nothing arriving wakes once per PACE_BATCH_S of wall time and runs the ticks then due back
+    # to back (4 at LOOP_HZ 250), instead of waking for every tick: each wake-up finds the caches cold and the CPU
+    # clocked down, so a lone tick cost ~4x a lockstep one, and the hover cost a quarter of a core. Physics is
+    # lockstep, so the vehicle cannot tell; simulated time lags the wall clock by at most this (half on average),
+    # and a packet still wakes the loop at once. 16 ms: the bulk of the saving is had by 4 ticks a wake (more
+    # buys little, measured), and a ground station's 50 Hz streams stay within a frame of their times. The
+    # hardware scheduler (real IMU timing) and HIL (the simulator drives the steps) never batch.
+    PACE_BATCH_S = 0.016
 
     def __init__(
         self,
@@ -165,27 +173,38 @@ class Sil(Loop):
         stop: Callable[[], bool] = lambda: False,
         wall_clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        batch_s: float | None = None,
     ) -> None:
         """Step in time with the wall clock at ``speed`` times real time (for a ground station watching).
 
-        Between ticks it sleeps on the links' sockets (``select``) until the next tick is due or a packet arrives,
-        and then runs the ``idle`` callbacks (the MAVLink links), so a ground station's request is answered within
-        about a millisecond, not at the next tick, and an idle vehicle costs only its ticks. A link without a
-        descriptor is polled every ``IDLE_POLL_S`` instead.
+        Between ticks it sleeps on the links' sockets (``select``) until ticks are due or a packet arrives, and
+        then runs the ``idle`` callbacks (the MAVLink links), so a ground station's request is answered within
+        about a millisecond, not at the next tick. With nothing arriving it sleeps until ``batch_s`` of wall time
+        (default ``PACE_BATCH_S``; 0: every tick on its own) are due and runs those ticks back to back; after a
+        packet the ticks already due run at once and the next one on time. A link without a descriptor is polled
+        every ``IDLE_POLL_S`` instead.
         """
+        batch_s = self.PACE_BATCH_S if batch_s is None else batch_s
+        tick_wall_s = self.dt_s / speed
+        # How late the first tick of a batch may run: then the batch's last tick is due.
+        slack_s = max(0.0, batch_s - tick_wall_s)
         start_wall, start_sim = wall_clock(), self.now_s
         last_wake = -math.inf
         while not stop() and (seconds is None or self.now_s - start_sim < seconds):
             self.step()
-            while (ahead := (self.now_s - start_sim) / speed - (wall_clock() - start_wall)) > 0:
+            due = start_wall + (self.now_s - start_sim) / speed  # the next tick's wall time
+            if due <= wall_clock():
+                continue  # late already (the rest of a batch, or an overrun): no waiting
+            wake = due + slack_s
+            while (wait := wake - wall_clock()) > 0:
                 fds = self._wake_fds() if self.wake_fds else None  # idle callbacks with no descriptors: poll
                 if fds is None or not self.idle:
                     for poll in self.idle:
                         poll(self.now_s)
-                    sleep(min(ahead, self.IDLE_POLL_S) if self.idle else ahead)
+                    sleep(min(wait, self.IDLE_POLL_S) if self.idle else wait)
                     continue
-                if not select.select(fds, (), (), ahead)[0]:
-                    continue  # the tick is due
+                if not select.select(fds, (), (), wait)[0]:
+                    continue  # the batch is due
                 # A socket can stay readable with nothing to take (a TCP peer gone): wake no more often than the
                 # old polling did.
                 if (gap := wall_clock() - last_wake) < self.IDLE_POLL_S:
@@ -193,6 +212,8 @@ class Sil(Loop):
                 last_wake = wall_clock()
                 for poll in self.idle:
                     poll(self.now_s)
+                # Awake anyway: what the request changed reaches the vehicle with the next tick, on time.
+                wake = due
 
     def _wake_fds(self) -> list[int] | None:
         fds: list[int] = []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 
 from autopilot.runtime.sil import Sil
 
@@ -66,4 +67,85 @@ def test_a_link_without_a_descriptor_is_polled_as_before():
         _paced(link, 0.1, fds=lambda: None)
         assert link.calls >= 25  # at least once a tick
     finally:
+        link.sock.close()
+
+
+def _tick_walls(link: _Link, seconds: float, batch_s: float | None = None) -> tuple[Sil, list[float], float]:
+    """A paced run with nothing arriving; the wall time of every tick (from the run's start) and the run's length."""
+    sil = Sil(seed=0)
+    sil.idle.append(link.poll)
+    sil.wake_fds.append(lambda: [link.sock.fileno()])
+    walls: list[float] = []
+    step = sil.step
+
+    def timed_step():
+        walls.append(time.monotonic())
+        return step()
+
+    sil.step = timed_step
+    t0 = time.monotonic()
+    sil.run_paced(seconds=seconds, speed=1.0, batch_s=batch_s)
+    return sil, [w - t0 for w in walls], time.monotonic() - t0
+
+
+def _wakes(walls: list[float]) -> int:
+    """Bursts of ticks: a new one wherever the loop slept (a gap of more than 1.5 ms between two ticks)."""
+    return 1 + sum(b - a > 0.0015 for a, b in zip(walls, walls[1:], strict=False))
+
+
+def test_with_nothing_arriving_the_due_ticks_run_in_batches_and_keep_to_the_wall_clock():
+    link = _Link()
+    try:
+        sil, walls, elapsed = _tick_walls(link, 1.0)
+        ticks = len(walls)
+        assert ticks == 250
+        per_wake = Sil.PACE_BATCH_S * sil.loop_hz  # 4 ticks a wake-up at 250 Hz
+        assert _wakes(walls) <= 1.5 * ticks / per_wake  # not one per tick (250)
+        # Simulated time keeps to the wall clock: each tick runs no earlier than its time and at most a batch late
+        # (a median, as the machine is shared), and the run lasts as long as it simulates.
+        lateness = sorted(w - k * sil.dt_s for k, w in enumerate(walls))
+        assert lateness[0] > -0.001
+        assert lateness[len(lateness) // 2] < Sil.PACE_BATCH_S
+        assert abs(elapsed - 1.0) < Sil.PACE_BATCH_S + 0.02
+        assert link.calls == 0
+    finally:
+        link.sock.close()
+
+
+def test_a_batch_of_zero_wakes_for_every_tick():
+    link = _Link()
+    try:
+        _sil, walls, _elapsed = _tick_walls(link, 0.4, batch_s=0.0)
+        assert _wakes(walls) >= 0.8 * len(walls)
+    finally:
+        link.sock.close()
+
+
+def test_a_packet_wakes_a_batching_loop_at_once():
+    """Sent 5 ms into a 16 ms batch wait, the packet is taken within a couple of milliseconds, not at the batch."""
+    link = _Link()
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken_at: list[float] = []
+    poll = link.poll
+
+    def timed_poll(now_s: float) -> None:
+        poll(now_s)
+        taken_at.append(time.monotonic())
+
+    link.poll = timed_poll
+    try:
+        sent_at: list[float] = []
+
+        def send() -> None:
+            sent_at.append(time.monotonic())
+            sender.sendto(b"ping", link.sock.getsockname())
+
+        timer = threading.Timer(0.105, send)
+        timer.start()
+        _paced(link, 0.3)
+        timer.join(timeout=5)
+        assert link.taken == [b"ping"]
+        assert taken_at[0] - sent_at[0] < 0.005  # the batch would have held it up to 16 ms
+    finally:
+        sender.close()
         link.sock.close()

@@ -1,0 +1,119 @@
+"""``autopilot sil`` at real time, as a ground station sees it, while the paced loop runs its due ticks in batches
+(``Sil.PACE_BATCH_S``): requests are still answered within about a millisecond, the telemetry keeps its rates and
+the vehicle's clock keeps to the wall clock. The vehicle runs in a process of its own (a thread would share the GIL
+with the ground station and time the test, not the vehicle); pymavlink is the ground station, over 127.0.0.1."""
+
+from __future__ import annotations
+
+import random
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import development as M
+
+from autopilot.runtime.sil import Sil
+from tests.processes import free_udp_port, stop
+
+REPO = Path(__file__).resolve().parents[2]
+REQUESTS = 30
+
+
+def _p95(values: list[float]) -> float:
+    s = sorted(values)
+    return s[round(0.95 * (len(s) - 1))]
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    """A vehicle at 1x on its own UDP port, and a pymavlink ground station that has heard it."""
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    proc = subprocess.Popen([sys.executable, "-m", "autopilot", "sil", "--speed", "1", "--quiet", "--state-dir",
+                             str(tmp_path_factory.mktemp("state")), "--mavlink", f"udpout:127.0.0.1:{port}"],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        assert gcs.wait_heartbeat(timeout=30.0) is not None, "the vehicle never sent a HEARTBEAT"
+        yield gcs
+    finally:
+        gcs.close()
+        stop(proc)
+
+
+def _round_trips(gcs, send, answers, rng: random.Random) -> list[float]:
+    """Wall seconds from each request to its answer, the requests sent at random phases of the batches."""
+    times = []
+    for _ in range(REQUESTS):
+        time.sleep(rng.uniform(0.002, 0.03))
+        while gcs.recv_match(blocking=False) is not None:  # what was queued before the request
+            pass
+        start = time.perf_counter()
+        send()
+        end = start + 1.0
+        while (left := end - time.perf_counter()) > 0:
+            m = gcs.recv_match(blocking=True, timeout=left)
+            if m is not None and answers(m):
+                times.append(time.perf_counter() - start)
+                break
+    return times
+
+
+def test_param_request_read_is_answered_within_a_millisecond_or_so(vehicle):
+    gcs = vehicle
+    times = _round_trips(gcs, lambda: gcs.mav.param_request_read_send(1, 1, b"MPC_XY_CRUISE", -1),
+                         lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "MPC_XY_CRUISE",
+                         random.Random(1))
+    assert len(times) == REQUESTS
+    median_ms, p95_ms = statistics.median(times) * 1e3, _p95(times) * 1e3
+    print(f"\n  PARAM_REQUEST_READ -> PARAM_VALUE, paced 1x: median {median_ms:.2f} ms, p95 {p95_ms:.2f} ms")
+    # Held to the batch, the answers would wait up to 16 ms (8 ms median).
+    assert median_ms < 3.0
+    assert p95_ms < 10.0
+
+
+def test_command_long_is_acknowledged_within_a_millisecond_or_so(vehicle):
+    gcs = vehicle
+    command = M.MAV_CMD_REQUEST_MESSAGE
+
+    def send() -> None:
+        gcs.mav.command_long_send(1, 1, command, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+
+    times = _round_trips(gcs, send, lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
+                         random.Random(2))
+    assert len(times) == REQUESTS
+    median_ms, p95_ms = statistics.median(times) * 1e3, _p95(times) * 1e3
+    print(f"\n  COMMAND_LONG -> COMMAND_ACK, paced 1x: median {median_ms:.2f} ms, p95 {p95_ms:.2f} ms")
+    assert median_ms < 3.0
+    assert p95_ms < 10.0
+
+
+def test_telemetry_keeps_its_rates_and_the_vehicle_clock_keeps_to_the_wall(vehicle):
+    gcs = vehicle
+    window_s = 5.0
+    while gcs.recv_match(blocking=False) is not None:
+        pass
+    counts = {"HEARTBEAT": 0, "ATTITUDE": 0}
+    first = last = None  # (wall s, ATTITUDE time_boot_ms)
+    start = time.monotonic()
+    next_beat = start
+    while (now := time.monotonic()) - start < window_s:
+        if now >= next_beat:  # as a ground station does, so the vehicle keeps its link
+            gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            next_beat += 1.0
+        m = gcs.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.1)
+        if m is None or m.get_srcSystem() != 1:
+            continue
+        counts[m.get_type()] += 1
+        if m.get_type() == "ATTITUDE":
+            last = (time.monotonic(), m.time_boot_ms)
+            first = first or last
+    print(f"\n  paced 1x over {window_s:.0f} s: {counts}, batch {Sil.PACE_BATCH_S * 1e3:.0f} ms")
+    assert 4 <= counts["HEARTBEAT"] <= 6  # 1 Hz
+    assert 15.0 * window_s * 0.9 <= counts["ATTITUDE"] <= 15.0 * window_s * 1.1  # PX4's 15 Hz
+    # The vehicle's clock ran as fast as the wall's over the window, to within a batch and the scheduling noise.
+    wall_s, boot_s = last[0] - first[0], (last[1] - first[1]) / 1e3
+    assert abs(boot_s - wall_s) < Sil.PACE_BATCH_S + 0.03

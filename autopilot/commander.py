@@ -340,13 +340,20 @@ class Commander:
             return Result(False, "Preflight Fail: vehicle outside geofence", temporary=True)
         return OK
 
-    @_request
     def gcs_link(self, now_s: float, last_seen_s: float) -> None:
         """The ground-station link failsafe, fed by the MAVLink side every tick with when a GCS was last
         heard (NaN: never; a vehicle flown without a GCS has no link to lose). A loss longer than
         COM_DL_LOSS_T is announced; while armed it switches once per loss as NAV_DLL_ACT says (as PX4,
         the mode stays when the link comes back, and a pilot may choose another meanwhile)."""
         lost = now_s - last_seen_s > self.p["COM_DL_LOSS_T"]  # False for NaN
+        # Nearly every tick nothing changes: then it is no request, and the vehicle republishes nothing (that
+        # was a status built every tick, a tenth of the MAVLink side's cost).
+        if lost == self._gcs_lost and (not lost or not self.armed or self._gcs_loss_acted or self._inputs is None):
+            return
+        self._gcs_link_changed(now_s, lost)
+
+    @_request
+    def _gcs_link_changed(self, now_s: float, lost: bool) -> None:
         if not lost:
             if self._gcs_lost:
                 self.say("Data link regained")

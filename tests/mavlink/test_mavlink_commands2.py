@@ -430,6 +430,9 @@ def test_command_ack_latency_at_real_time_pacing(capsys):
     sil = Sil(seed=0)
     server = MavlinkServer(sil.bus, sil.commands, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"])
     sil.services.append(server.poll)
+    # As assemble() wires it: the link is read while the loop waits, which wakes for its packets.
+    sil.idle.append(server.poll)
+    sil.wake_fds.append(server.transport.fds)
     commands = {
         "REQUEST_MESSAGE(AUTOPILOT_VERSION)": (M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
         "DO_SET_MODE(HOLD)": (M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3),

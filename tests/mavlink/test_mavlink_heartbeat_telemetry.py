@@ -47,9 +47,11 @@ def test_heartbeat_goes_out_at_1_hz(rig):
 @pytest.mark.parametrize("mode", list(FlightMode))
 def test_heartbeat_reports_whatever_mode_the_commander_flies(rig, mode):
     c = rig.sil.vehicle.commander
-    rig.run(1.0)
-    c.mode = c.modes[mode]  # as a failsafe or a finished auto mode would move it
-    hb = last(rig.run(1.0), "HEARTBEAT")
+    rig.run(0.9)
+    # As a failsafe or a finished auto mode would move it: inside a tick, which ends by publishing the status (set
+    # from outside between ticks, the change is on the bus at the end of the next tick).
+    c.mode = c.modes[mode]
+    hb = last(rig.run(1.1), "HEARTBEAT")
     assert identity.custom_mode_parts(hb.custom_mode) == identity.TO_PX4[mode]
     assert hb.base_mode == identity.base_mode(mode, armed=False)
 

@@ -25,6 +25,7 @@ def _rig():
     server = MavlinkServer(sil.bus, sil.commands, sil.params, sil.origin, urls=[f"udpout:127.0.0.1:{port}"])
     sil.services.append(server.poll)
     sil.idle.append(server.poll)
+    sil.wake_fds.append(server.transport.fds)  # as assemble() wires it: a packet wakes the waiting loop
     return gcs, sil, server
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 # Tick times are sums of floats, and so are due times: allow them to miss each other by this much.
-_TOLERANCE_S = 1e-6
+TOLERANCE_S = 1e-6
 
 
 class Periodic:
@@ -23,11 +23,16 @@ class Periodic:
         self.period_s = period_s
         self._next_s = -math.inf  # a new rate starts now
 
+    @property
+    def next_s(self) -> float:
+        """When it is next due (-inf: at the next call; inf: never)."""
+        return self._next_s if 0.0 < self.period_s < math.inf else math.inf
+
     def due(self, now_s: float) -> bool:
         period = self.period_s
-        if not 0.0 < period < math.inf or now_s < self._next_s - _TOLERANCE_S:
+        if not 0.0 < period < math.inf or now_s < self._next_s - TOLERANCE_S:
             return False
         self._next_s += period
-        if self._next_s <= now_s + _TOLERANCE_S:
+        if self._next_s <= now_s + TOLERANCE_S:
             self._next_s = now_s + period
         return True

@@ -26,7 +26,7 @@ from autopilot.core.messages import FlightMode
 from autopilot.core.motor_order import to_px4_quad_x
 from autopilot.core.topics import T_MOTORS, T_TORQUE_SP
 from autopilot.mavlink.health import SensorWatch, sensor_bits
-from autopilot.mavlink.services.periodic import Periodic
+from autopilot.mavlink.services.periodic import TOLERANCE_S, Periodic
 from autopilot.mavlink.state import VehicleState
 
 M = mavlink
@@ -86,6 +86,9 @@ class Telemetry:
         rates = {**DEFAULT_RATES_HZ, **(rates_hz or {})}
         self.default_period_s = {i: (1.0 / rates[i] if rates[i] > 0 else 0.0) for i in self._build}
         self.streams = {i: Periodic(self.default_period_s[i]) for i in self._build}
+        # The earliest time any stream is due: most ticks none is, and then the streams are not asked one by one.
+        # Back to -inf (ask them all) whenever a stream is added or its rate changes.
+        self._next_due_s = -math.inf
         # SYS_STATUS's (voltage mV, current cA, remaining %); the server points it at a battery if there is one.
         self.battery_fields: Callable[[], tuple[int, int, int]] = lambda: (UINT16_MAX, -1, -1)
         # SYS_STATUS's battery bit: None without a battery, else whether it is healthy.
@@ -103,6 +106,7 @@ class Telemetry:
         self._build[msg_id] = build
         self.default_period_s[msg_id] = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.streams[msg_id] = Periodic(self.default_period_s[msg_id])
+        self._next_due_s = -math.inf
         if available is not None:
             self._available[msg_id] = available
 
@@ -120,6 +124,7 @@ class Telemetry:
         stream = self.streams.get(msg_id)
         if stream is None or not self.offers(msg_id) or not math.isfinite(interval_us):
             return False
+        self._next_due_s = -math.inf
         if interval_us < 0:
             stream.set_period(0.0)
         elif interval_us == 0:
@@ -155,11 +160,15 @@ class Telemetry:
 
     def tick(self, now_s: float) -> None:
         self._now_s = now_s
-        for msg_id, stream in self.streams.items():
-            if stream.due(now_s):
-                msg = self._build[msg_id](now_s)
-                if msg is not None:
-                    self._send_all(msg)
+        if now_s >= self._next_due_s - TOLERANCE_S:
+            next_due = math.inf
+            for msg_id, stream in self.streams.items():
+                if stream.due(now_s):
+                    msg = self._build[msg_id](now_s)
+                    if msg is not None:
+                        self._send_all(msg)
+                next_due = min(next_due, stream.next_s)
+            self._next_due_s = next_due
         home = self.state.home
         if home is not None and home != self._home_sent:  # a new home is news: tell at once
             self.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)

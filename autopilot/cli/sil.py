@@ -33,6 +33,17 @@ def register(sub) -> None:
 
 
 def cmd_sil(args) -> int:
+    sil, parts, steps, say = build(args)
+    try:
+        return _fly(sil, args, steps, say)
+    finally:
+        parts.close()
+
+
+def build(args):
+    """What ``autopilot sil`` flies, from its parsed arguments: ``(sil, parts, steps, say)`` (the ``Sil``, its
+    ``assemble`` surroundings to close, the scenario's steps or None, the console). ``tools.bench`` builds its SIL
+    row with this, so it measures the SIL as the command runs it."""
     from autopilot.runtime import scenario
     from autopilot.runtime.sil import Sil
 
@@ -48,10 +59,7 @@ def cmd_sil(args) -> int:
                      report_every_s=None if steps is not None else 5.0)
     if urls:
         say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}")
-    try:
-        return _fly(sil, args, steps, say)
-    finally:
-        parts.close()
+    return sil, parts, steps, say
 
 
 def _profile_height_reference(params, profile: str) -> None:

@@ -1,11 +1,13 @@
-"""The benchmark table: ``python -m tools.bench [--quick] [--repeats N]``.
+"""The benchmark table: ``python -m tools.bench [--quick] [--repeats N] [--sections 1,3,9] [--json FILE]``.
 
 Nine measurements, each repeated; the table gives the median over the repeats and the best repeat:
 
 1. one control step of the flight stack (``Vehicle.step`` without the simulator's sensor models) while
    hovering in SIL, all ticks and those where the position controller is due (target median <= 20 us);
 2. the Madgwick filter against imufusion and ahrs (``tools.bench.bench_madgwick``);
-3. SIL speed: the shipped square scenario flown lockstep as ``--speed max`` does, next to JSBSim alone;
+3. SIL speed: the shipped square scenario flown as ``autopilot sil --speed max --scenario`` flies it (the
+   command's own construction and defaults, flight log on), next to JSBSim alone measured in the same run, and
+   the ratio of the two;
 4. the split of a SIL tick: JSBSim, sensor models, ``Vehicle.step``, the rest.
 5. one frame of ``mavgcs watch`` (``tools.bench.bench_view``), 80x24 and 200x60.
 6. the hardware drivers per sample on the register models, the loop rate left on a Pi 3 (``bench_drivers``).
@@ -15,29 +17,40 @@ Nine measurements, each repeated; the table gives the median over the repeats an
 9. a vehicle at real time: ``autopilot sil`` hovering after a take-off from a ground station, process CPU
    (``bench_hover_cpu``).
 
-The table is Markdown, on stdout; progress goes to stderr. Nothing here asserts a speed: the figures
-are for reading (tests never time anything).
+The table is Markdown, on stdout; progress goes to stderr. ``--json FILE`` also writes it as JSON (``to_json``:
+every row with its figures and unit, the headline figures under ``summary``, the command, the machine, the
+commit). ``--sections`` runs only some of the measurements. Nothing here asserts a speed: the figures are for
+reading (tests never time anything).
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
+import math
+import os
 import platform
 import statistics
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 from tools.bench import bench_drivers, bench_hil, bench_hover_cpu, bench_logs, bench_madgwick, bench_sil, bench_view
 
 US = 1e-3  # microseconds per nanosecond
+SECTIONS = tuple(str(i) for i in range(1, 10))
+JSON_SCHEMA = "pyquad-bench/1"
+ROOT = Path(__file__).resolve().parents[2]
 
 
 class Row:
     def __init__(self, section: str, name: str, median: float, best: float, unit: str, note: str = "",
-                 digits: int = 2) -> None:
+                 digits: int = 2, key: str = "") -> None:
         self.section, self.name, self.median, self.best, self.unit, self.note = section, name, median, best, unit, note
         self.digits = digits
+        self.key = key  # a headline figure's name in the JSON's summary ("" for the others)
 
     def cells(self) -> list[str]:
         f = f"{{:.{self.digits}f}}"
@@ -68,7 +81,7 @@ def control_step_rows(runs: list[bench_sil.HoverRun], timer_ns: float) -> list[R
     fused_share = 100.0 * sum(due_ticks) / max(1, len(due_ticks))
     return [
         Row("1", "Vehicle.step, every tick (hover, HOLD)", *stat(lambda due, fused: True), "us/call",
-            "target <= 20 us"),
+            "target <= 20 us", key="vehicle_step_median_us"),
         Row("1", f"Vehicle.step, position controller due (1 tick in {divider})", *stat(lambda due, fused: due),
             "us/call", f"{fused_share:.0f} % of these ticks also fuse a position fix / baro sample"),
         Row("1", "Vehicle.step, IMU (+mag) only, no position controller",
@@ -102,10 +115,13 @@ def speed_rows(runs: list[bench_sil.SpeedRun], laps: int) -> list[Row]:
     ratio = _over_runs([r.sil_rtf / r.jsbsim_rtf for r in runs], higher_is_better=True)
     what = f"square.txt, square flown {laps}x at the default cruise, {r0.sim_s:.1f} s simulated, {r0.ticks} ticks"
     return [
-        Row("3", f"SIL lockstep (--speed max): {what}", *sil, "x real time", "scenario.run, Sil built beforehand", 1),
-        Row("3", "JSBSimQuad.step alone, hover commands held, same ticks", *jsb, "x real time",
-            "4 physics steps (1 kHz) per 4 ms tick", 1),
-        Row("3", "SIL speed / JSBSim-alone speed", *ratio, "", "share of the SIL's time that is physics", 3),
+        Row("3", f"SIL as `autopilot sil --speed max --scenario` runs it: {what}", *sil, "x real time",
+            "the CLI's build and defaults (GPS, datasheet sensors), flight log on; CPU time; construction not timed", 1,
+            key="sil_rtf"),
+        Row("3", "JSBSimQuad.step alone, hover commands held, same ticks, same run", *jsb, "x real time",
+            "4 physics steps (1 kHz) per 4 ms tick", 1, key="jsbsim_rtf"),
+        Row("3", "SIL speed / JSBSim-alone speed", *ratio, "",
+            "share of the SIL's time that is physics; must >= 0.35, goal >= 0.5", 3, key="sil_over_jsbsim"),
     ]
 
 
@@ -127,6 +143,62 @@ def split_rows(runs: list[bench_sil.HoverRun]) -> list[Row]:
     return rows
 
 
+def _number(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None  # JSON has no NaN
+
+
+def _commit() -> str | None:
+    """The checked-out commit, with ``-dirty`` if the work tree has changes; None outside a git checkout."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("-dirty" if dirty else "")
+
+
+def machine_info() -> dict:
+    cpu_model = None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu_model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "python": platform.python_version(),
+        "implementation": platform.python_implementation(),
+        "system": platform.system(),
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu_model": cpu_model or platform.processor() or None,
+        "cpu_count": os.cpu_count(),
+        # Other work on the machine skews every figure: what the load was when the run ended.
+        "load_average_1m": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+    }
+
+
+def to_json(rows: list[Row], *, argv: list[str], repeats: int, quick: bool, duration_s: float) -> dict:
+    """The table as a JSON document: schema ``pyquad-bench/1``."""
+    return {
+        "schema": JSON_SCHEMA,
+        "command": " ".join(["python", "-m", "tools.bench", *argv]),
+        "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "commit": _commit(),
+        "machine": machine_info(),
+        "repeats": repeats,
+        "quick": quick,
+        "duration_s": round(duration_s, 1),
+        "rows": [{"section": r.section, "name": r.name, "median": _number(r.median), "best": _number(r.best),
+                  "unit": r.unit, "note": r.note, "key": r.key or None} for r in rows],
+        "summary": {r.key: {"median": _number(r.median), "best": _number(r.best), "unit": r.unit}
+                    for r in rows if r.key},
+    }
+
+
 def markdown(rows: list[Row]) -> str:
     header = ["#", "measurement", "median", "best run", "unit", "note"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---", "---", "--:", "--:", "---", "---"]) + "|"]
@@ -134,12 +206,23 @@ def markdown(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
+def _sections(text: str) -> set[str]:
+    chosen = {part.strip() for part in text.split(",") if part.strip()}
+    if not chosen or not chosen <= set(SECTIONS):
+        raise argparse.ArgumentTypeError(f"sections are numbers 1 to 9, comma-separated, not {text!r}")
+    return chosen
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer and shorter repeats (~15 s)")
     parser.add_argument("--repeats", type=int, help="repeats of every measurement (default 7, quick 3)")
+    parser.add_argument("--sections", type=_sections, default=set(SECTIONS),
+                        help="which measurements, e.g. 1,3,9 (default all)")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="also write the table as JSON to FILE")
     args = parser.parse_args(argv)
-    quick = args.quick
+    quick, want = args.quick, args.sections
     repeats = args.repeats or (3 if quick else 7)
     if repeats < 1:
         parser.error("--repeats must be at least 1")
@@ -151,29 +234,47 @@ def main(argv: list[str] | None = None) -> int:
         print(text, file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    progress(f"1, 4: hover in SIL, {repeats} x {hover_ticks} ticks ...")
-    hover = bench_sil.hover_costs(repeats, hover_ticks)
-    timer = bench_sil.timer_pair_ns()
-    progress(f"2: Madgwick, {repeats} passes ...")
-    madgwick = bench_madgwick.run(repeats=repeats, n_samples=1000 if quick else bench_madgwick.N_SAMPLES)
-    progress(f"3: square flight x{laps} and JSBSim alone, {flight_repeats} repeats ...")
-    speed = bench_sil.square_flight(flight_repeats, laps)
-
-    rows = control_step_rows(hover, timer) + madgwick_rows(madgwick) + speed_rows(speed, laps) + split_rows(hover)
-    rows += [Row("5", *row, digits=0) for row in bench_view.run(repeats)]  # mavgcs watch: one frame
-    rows += [Row("6", *row) for row in bench_drivers.rows(repeats)]  # hardware drivers, the Pi 3 estimate
-    rows += [Row("7", *row) for row in bench_hil.rows(repeats, quick)]  # HIL: round trip, lockstep rate
-    rows += [Row("8", *row) for row in bench_logs.rows(repeats, quick)]  # flight log: cost, size, download
-    progress("hover CPU at 1x (autopilot sil + a pymavlink ground station)")
-    shares = [100.0 * bench_hover_cpu.hover_cpu(8.0 if quick else 20.0) for _ in range(min(repeats, 3))]
-    rows.append(Row("9", "autopilot sil at 1x, hovering, one GCS link: process CPU", *_over_runs(shares), "% of a core",
-                    "paced loop sleeps on its sockets between ticks; goal <= 5 %", 1))
+    rows: list[Row] = []
+    hover = None
+    if want & {"1", "4"}:
+        progress(f"1, 4: hover in SIL, {repeats} x {hover_ticks} ticks ...")
+        hover = bench_sil.hover_costs(repeats, hover_ticks)
+    if "1" in want:
+        rows += control_step_rows(hover, bench_sil.timer_pair_ns())
+    if "2" in want:
+        progress(f"2: Madgwick, {repeats} passes ...")
+        rows += madgwick_rows(bench_madgwick.run(repeats=repeats,
+                                                 n_samples=1000 if quick else bench_madgwick.N_SAMPLES))
+    if "3" in want:
+        progress(f"3: square flight x{laps} as the CLI flies it, and JSBSim alone, {flight_repeats} repeats ...")
+        rows += speed_rows(bench_sil.square_flight(flight_repeats, laps), laps)
+    if "4" in want:
+        rows += split_rows(hover)
+    if "5" in want:
+        rows += [Row("5", *row, digits=0) for row in bench_view.run(repeats)]  # mavgcs watch: one frame
+    if "6" in want:
+        rows += [Row("6", *row) for row in bench_drivers.rows(repeats)]  # hardware drivers, the Pi 3 estimate
+    if "7" in want:
+        rows += [Row("7", *row) for row in bench_hil.rows(repeats, quick)]  # HIL: round trip, lockstep rate
+    if "8" in want:
+        rows += [Row("8", *row) for row in bench_logs.rows(repeats, quick)]  # flight log: cost, size, download
+    if "9" in want:
+        progress("9: hover CPU at 1x (autopilot sil + a pymavlink ground station)")
+        shares = [100.0 * bench_hover_cpu.hover_cpu(8.0 if quick else 20.0) for _ in range(min(repeats, 3))]
+        rows.append(Row("9", "autopilot sil at 1x, hovering, one GCS link: process CPU", *_over_runs(shares),
+                        "% of a core", "paced loop batches its due ticks between packets; must <= 10 %, goal <= 5 %",
+                        1, key="hover_cpu_percent"))
+    duration_s = time.perf_counter() - t0
     today = datetime.date.today().isoformat()
     cpu = platform.processor() or platform.machine()
     print(f"Benchmarks {today}, Python {platform.python_version()}, {cpu}, {platform.system()}; "
           f"median of {repeats} repeats ({flight_repeats} for the flights){', --quick' if quick else ''}; "
-          f"the whole run took {time.perf_counter() - t0:.0f} s.\n")
+          f"the whole run took {duration_s:.0f} s.\n")
     print(markdown(rows))
+    if args.json is not None:
+        doc = to_json(rows, argv=argv, repeats=repeats, quick=quick, duration_s=duration_s)
+        args.json.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+        progress(f"JSON: {args.json}")
     return 0
 
 

@@ -10,9 +10,13 @@ commander, cascade, mixer, bus) and not the simulator's sensor models. A timer p
 its own figure is reported, nothing is subtracted.
 
 ``square_flight``: the shipped ``tools/scenarios/square.txt`` with its square repeated ``laps`` times
-(at the default cruise speed), run through ``scenario.run`` exactly as ``autopilot sil --speed max
---quiet --scenario`` does (flight log on), uninstrumented; then ``JSBSimQuad.step`` alone, hover commands
-held, for the same number of ticks. Both as real-time factors (simulated s / wall s).
+(at the default cruise speed), flown as ``autopilot sil --speed max --quiet --scenario FILE`` flies it: the
+vehicle built by the command's own ``autopilot.cli.sil.build`` from its parsed arguments (its defaults: GPS
+profile, datasheet sensors, seed 0; the flight log on in a fresh state directory; no links, as a scenario
+opens none), then ``scenario.run`` uninstrumented; then ``JSBSimQuad.step`` alone, hover commands held, for
+the same number of ticks. Both as real-time factors (simulated s / process CPU s: what a quiet machine's wall
+clock shows, and other work on a shared one does not count), each flight timed from the scenario's first step
+to its last (building the vehicle, JSBSim's model load included, is not).
 
     python -m tools.bench          (the table; this module only measures)
 """
@@ -25,15 +29,18 @@ import time
 from pathlib import Path
 from typing import NamedTuple
 
+from autopilot.cli import sil as cli_sil
+from autopilot.cli.main import build_parser
 from autopilot.core.messages import MotorOutputs
 from autopilot.runtime import scenario
-from autopilot.runtime.assemble import assemble
 from autopilot.runtime.sil import Sil
 from autopilot.sim.jsbsim_vehicle import JSBSimQuad
 
 SQUARE = Path(__file__).resolve().parents[1] / "scenarios" / "square.txt"
 
 _ns = time.perf_counter_ns
+# The speeds are of CPU time (the process's, single-threaded), so other work on a shared machine does not count.
+_cpu = time.process_time
 
 
 class HoverRun(NamedTuple):
@@ -152,34 +159,36 @@ def square_steps(laps: int) -> list[scenario.Step]:
 
 class SpeedRun(NamedTuple):
     sim_s: float
-    sil_wall_s: float
-    jsbsim_wall_s: float
+    sil_cpu_s: float
+    jsbsim_cpu_s: float
     ticks: int
 
     @property
     def sil_rtf(self) -> float:
-        return self.sim_s / self.sil_wall_s
+        return self.sim_s / self.sil_cpu_s
 
     @property
     def jsbsim_rtf(self) -> float:
-        return self.sim_s / self.jsbsim_wall_s
+        return self.sim_s / self.jsbsim_cpu_s
 
 
 def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
-    """Fly the square ``repeats`` times, each followed by JSBSim alone for the same ticks (interleaved,
-    so a slow spell of the machine hits both)."""
+    """Fly the square ``repeats`` times as the CLI does, each followed by JSBSim alone for the same ticks
+    (interleaved, so a slow spell of the machine hits both)."""
     steps = square_steps(laps)
     runs = []
     for _ in range(repeats):
-        sil = Sil()
-        # As `autopilot sil --speed max --quiet --scenario` runs it: the flight log on (a scenario opens no links).
         with tempfile.TemporaryDirectory() as state:
-            parts = assemble(sil, urls=(), origin=sil.origin, state_dir=Path(state), say=None)
-            t_sim0, tick0 = sil.now_s, sil.ticks
-            t0 = time.perf_counter()
-            scenario.run(sil, steps, str(SQUARE))
-            sil_wall = time.perf_counter() - t0
-            parts.close()
+            args = build_parser().parse_args(["sil", "--speed", "max", "--quiet", "--scenario", str(SQUARE),
+                                              "--state-dir", state])
+            sil, parts, _one_lap, say = cli_sil.build(args)
+            try:
+                t_sim0, tick0 = sil.now_s, sil.ticks
+                t0 = _cpu()
+                scenario.run(sil, steps, str(SQUARE), log=say)
+                sil_cpu = _cpu() - t0
+            finally:
+                parts.close()
         ticks, sim_s = sil.ticks - tick0, sil.now_s - t_sim0
         if sil.vehicle.commander.armed:
             raise RuntimeError("the square flight did not end disarmed")
@@ -187,8 +196,8 @@ def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
         h = JSBSimQuad.HOVER_COMMAND
         quad = JSBSimQuad(physics_hz=sil.sim.physics_hz, start_height_m=2.5, start_motor_command=h)
         motors, dt, quad_step = MotorOutputs(0.0, h, h, h, h), sil.dt_s, quad.step
-        t0 = time.perf_counter()
+        t0 = _cpu()
         for _ in range(ticks):
             quad_step(motors, dt)
-        runs.append(SpeedRun(sim_s, sil_wall, time.perf_counter() - t0, ticks))
+        runs.append(SpeedRun(sim_s, sil_cpu, _cpu() - t0, ticks))
     return runs

@@ -18,7 +18,8 @@ timeout), but only their raw bytes are used: decoding is the endpoint's job.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Iterable
+import select
+from collections.abc import Callable, Collection, Iterable
 
 # PX4 SITL's instance 0 (px4-rc.mavlink) also listens on 14280 for a payload or companion computer (its "onboard"
 # link, answering to 14030) and on 13030 for a gimbal: a companion's MAVSDK writes to 14280 (PX4's
@@ -109,8 +110,19 @@ class Link:
         serial = not base.startswith(_NET_SCHEMES)
         self.conn = mavutil.mavlink_connection(base, source_system=1, source_component=1, autoreconnect=serial)
         self.bytes_in = self.bytes_out = 0
+        # A UDP socket keeps its descriptor: asking it whether anything is waiting costs a quarter of a read that
+        # finds nothing (pymavlink's recv raises and catches EAGAIN), and the links are read every tick.
+        self._waiting: Callable[[int], list] | None = None
+        fd = getattr(self.conn, "fd", None)
+        if base.startswith(("udpin:", "udpout:", "udp:", "udpbcast:")) and isinstance(fd, int):
+            poller = select.poll()
+            poller.register(fd, select.POLLIN)  # errors (an ICMP refusal) are reported too: read, which clears them
+            self._waiting = poller.poll
 
     def read(self) -> bytes:
+        waiting = self._waiting
+        if waiting is not None and not waiting(0):
+            return b""
         data = self.conn.recv(READ_SIZE)
         if not data:
             return b""  # pymavlink answers "" (a str) when nothing is waiting

@@ -1,11 +1,18 @@
 """``autopilot sil`` at real time, as a ground station sees it, while the paced loop runs its due ticks in batches
 (``Sil.PACE_BATCH_S``): requests are still answered within about a millisecond, the telemetry keeps its rates and
 the vehicle's clock keeps to the wall clock. The vehicle runs in a process of its own (a thread would share the GIL
-with the ground station and time the test, not the vehicle); pymavlink is the ground station, over 127.0.0.1."""
+with the ground station and time the test, not the vehicle); pymavlink is the ground station, over 127.0.0.1.
+
+On a shared machine any process answers late when the scheduler is busy, so each round trip is timed beside one to
+a process that does nothing but echo datagrams (the machine's own wake-up latency, measured at the same moments),
+and the vehicle is held to that plus a millisecond or two: held to its batch, it would answer ~8 ms later. A vehicle
+that the machine kept waiting for a CPU for more than a tenth of a measurement (``/proc/PID/schedstat``: a dozen
+busy processes on two cores) cannot keep real time whatever its loop does: that measurement is skipped, saying so."""
 
 from __future__ import annotations
 
 import random
+import socket
 import statistics
 import subprocess
 import sys
@@ -21,6 +28,12 @@ from tests.processes import free_udp_port, stop
 
 REPO = Path(__file__).resolve().parents[2]
 REQUESTS = 30
+ECHO = ("import socket, sys\n"
+        "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
+        "s.bind(('127.0.0.1', int(sys.argv[1])))\n"
+        "while True:\n"
+        "    data, peer = s.recvfrom(2048)\n"
+        "    s.sendto(data, peer)\n")
 
 
 def _p95(values: list[float]) -> float:
@@ -38,19 +51,77 @@ def vehicle(tmp_path_factory):
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         assert gcs.wait_heartbeat(timeout=30.0) is not None, "the vehicle never sent a HEARTBEAT"
-        yield gcs
+        yield gcs, proc.pid
     finally:
         gcs.close()
         stop(proc)
 
 
-def _round_trips(gcs, send, answers, rng: random.Random) -> list[float]:
-    """Wall seconds from each request to its answer, the requests sent at random phases of the batches."""
-    times = []
+def _runqueue_s(pid: int) -> float:
+    """How long the process has waited, runnable, for a CPU (the kernel's schedstat), seconds."""
+    return int(Path(f"/proc/{pid}/schedstat").read_text().split()[1]) / 1e9
+
+
+class _CpuWatch:
+    """Skips the measurement if the machine kept the vehicle waiting for a CPU for more than a tenth of it."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+
+    def __enter__(self):
+        self.wall0, self.wait0 = time.monotonic(), _runqueue_s(self.pid)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        wall, waited = time.monotonic() - self.wall0, _runqueue_s(self.pid) - self.wait0
+        if exc[0] is None and waited > 0.1 * wall:
+            pytest.skip(f"the machine kept the vehicle waiting for a CPU {waited * 1e3:.0f} ms of {wall:.1f} s: "
+                        "too busy to judge its timing")
+
+
+@pytest.fixture(scope="module")
+def echo():
+    """A socket connected to a process that sends every datagram straight back."""
+    port = free_udp_port()
+    proc = subprocess.Popen([sys.executable, "-c", ECHO, str(port)], stdout=subprocess.DEVNULL)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.connect(("127.0.0.1", port))
+    sock.settimeout(0.2)
+    try:
+        deadline = time.monotonic() + 20.0
+        while True:  # until it is up (before it binds, the datagram is refused)
+            assert time.monotonic() < deadline, "the echo process never answered"
+            try:
+                sock.send(b"up?")
+                sock.recv(16)
+                break
+            except TimeoutError:
+                continue
+            except ConnectionRefusedError:
+                time.sleep(0.05)
+        sock.settimeout(1.0)
+        yield sock
+    finally:
+        sock.close()
+        stop(proc)
+
+
+def _echo_s(sock) -> float:
+    start = time.perf_counter()
+    sock.send(b"ping")
+    assert sock.recv(16) == b"ping"
+    return time.perf_counter() - start
+
+
+def _round_trips(gcs, echo, send, answers, rng: random.Random) -> tuple[list[float], list[float]]:
+    """Wall seconds from each request to its answer, the requests sent at random phases of the batches; and the
+    echo's round trip just before each."""
+    times, echoes = [], []
     for _ in range(REQUESTS):
         time.sleep(rng.uniform(0.002, 0.03))
         while gcs.recv_match(blocking=False) is not None:  # what was queued before the request
             pass
+        echoes.append(_echo_s(echo))
         start = time.perf_counter()
         send()
         end = start + 1.0
@@ -59,58 +130,64 @@ def _round_trips(gcs, send, answers, rng: random.Random) -> list[float]:
             if m is not None and answers(m):
                 times.append(time.perf_counter() - start)
                 break
-    return times
+    return times, echoes
 
 
-def test_param_request_read_is_answered_within_a_millisecond_or_so(vehicle):
-    gcs = vehicle
-    times = _round_trips(gcs, lambda: gcs.mav.param_request_read_send(1, 1, b"MPC_XY_CRUISE", -1),
-                         lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "MPC_XY_CRUISE",
-                         random.Random(1))
+def _judge(what: str, times: list[float], echoes: list[float]) -> None:
     assert len(times) == REQUESTS
     median_ms, p95_ms = statistics.median(times) * 1e3, _p95(times) * 1e3
-    print(f"\n  PARAM_REQUEST_READ -> PARAM_VALUE, paced 1x: median {median_ms:.2f} ms, p95 {p95_ms:.2f} ms")
-    # Held to the batch, the answers would wait up to 16 ms (8 ms median).
-    assert median_ms < 3.0
-    assert p95_ms < 10.0
+    echo_median_ms, echo_p95_ms = statistics.median(echoes) * 1e3, _p95(echoes) * 1e3
+    print(f"\n  {what}, paced 1x: median {median_ms:.2f} ms, p95 {p95_ms:.2f} ms "
+          f"(a bare echo process: median {echo_median_ms:.2f} ms, p95 {echo_p95_ms:.2f} ms)")
+    # Held to the batch, the answers would wait up to 16 ms more (8 ms median).
+    assert median_ms < echo_median_ms + 2.5
+    assert p95_ms < echo_p95_ms + 10.0
 
 
-def test_command_long_is_acknowledged_within_a_millisecond_or_so(vehicle):
-    gcs = vehicle
+def test_param_request_read_is_answered_within_a_millisecond_or_so(vehicle, echo):
+    gcs, pid = vehicle
+    with _CpuWatch(pid):
+        times, echoes = _round_trips(gcs, echo, lambda: gcs.mav.param_request_read_send(1, 1, b"MPC_XY_CRUISE", -1),
+                                     lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "MPC_XY_CRUISE",
+                                     random.Random(1))
+    _judge("PARAM_REQUEST_READ -> PARAM_VALUE", times, echoes)
+
+
+def test_command_long_is_acknowledged_within_a_millisecond_or_so(vehicle, echo):
+    gcs, pid = vehicle
     command = M.MAV_CMD_REQUEST_MESSAGE
 
     def send() -> None:
         gcs.mav.command_long_send(1, 1, command, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
 
-    times = _round_trips(gcs, send, lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
-                         random.Random(2))
-    assert len(times) == REQUESTS
-    median_ms, p95_ms = statistics.median(times) * 1e3, _p95(times) * 1e3
-    print(f"\n  COMMAND_LONG -> COMMAND_ACK, paced 1x: median {median_ms:.2f} ms, p95 {p95_ms:.2f} ms")
-    assert median_ms < 3.0
-    assert p95_ms < 10.0
+    with _CpuWatch(pid):
+        times, echoes = _round_trips(gcs, echo, send,
+                                     lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
+                                     random.Random(2))
+    _judge("COMMAND_LONG -> COMMAND_ACK", times, echoes)
 
 
 def test_telemetry_keeps_its_rates_and_the_vehicle_clock_keeps_to_the_wall(vehicle):
-    gcs = vehicle
+    gcs, pid = vehicle
     window_s = 5.0
     while gcs.recv_match(blocking=False) is not None:
         pass
     counts = {"HEARTBEAT": 0, "ATTITUDE": 0}
     first = last = None  # (wall s, ATTITUDE time_boot_ms)
-    start = time.monotonic()
-    next_beat = start
-    while (now := time.monotonic()) - start < window_s:
-        if now >= next_beat:  # as a ground station does, so the vehicle keeps its link
-            gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            next_beat += 1.0
-        m = gcs.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.1)
-        if m is None or m.get_srcSystem() != 1:
-            continue
-        counts[m.get_type()] += 1
-        if m.get_type() == "ATTITUDE":
-            last = (time.monotonic(), m.time_boot_ms)
-            first = first or last
+    with _CpuWatch(pid):
+        start = time.monotonic()
+        next_beat = start
+        while (now := time.monotonic()) - start < window_s:
+            if now >= next_beat:  # as a ground station does, so the vehicle keeps its link
+                gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                next_beat += 1.0
+            m = gcs.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.1)
+            if m is None or m.get_srcSystem() != 1:
+                continue
+            counts[m.get_type()] += 1
+            if m.get_type() == "ATTITUDE":
+                last = (time.monotonic(), m.time_boot_ms)
+                first = first or last
     print(f"\n  paced 1x over {window_s:.0f} s: {counts}, batch {Sil.PACE_BATCH_S * 1e3:.0f} ms")
     assert 4 <= counts["HEARTBEAT"] <= 6  # 1 Hz
     assert 15.0 * window_s * 0.9 <= counts["ATTITUDE"] <= 15.0 * window_s * 1.1  # PX4's 15 Hz

@@ -24,7 +24,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as M
 
 from autopilot.runtime.sil import Sil
-from tests.processes import free_udp_port, stop
+from tests.processes import SkipIfStarved, free_udp_port, stop
 
 REPO = Path(__file__).resolve().parents[2]
 REQUESTS = 30
@@ -55,28 +55,6 @@ def vehicle(tmp_path_factory):
     finally:
         gcs.close()
         stop(proc)
-
-
-def _runqueue_s(pid: int) -> float:
-    """How long the process has waited, runnable, for a CPU (the kernel's schedstat), seconds."""
-    return int(Path(f"/proc/{pid}/schedstat").read_text().split()[1]) / 1e9
-
-
-class _CpuWatch:
-    """Skips the measurement if the machine kept the vehicle waiting for a CPU for more than a tenth of it."""
-
-    def __init__(self, pid: int) -> None:
-        self.pid = pid
-
-    def __enter__(self):
-        self.wall0, self.wait0 = time.monotonic(), _runqueue_s(self.pid)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        wall, waited = time.monotonic() - self.wall0, _runqueue_s(self.pid) - self.wait0
-        if exc[0] is None and waited > 0.1 * wall:
-            pytest.skip(f"the machine kept the vehicle waiting for a CPU {waited * 1e3:.0f} ms of {wall:.1f} s: "
-                        "too busy to judge its timing")
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +124,7 @@ def _judge(what: str, times: list[float], echoes: list[float]) -> None:
 
 def test_param_request_read_is_answered_within_a_millisecond_or_so(vehicle, echo):
     gcs, pid = vehicle
-    with _CpuWatch(pid):
+    with SkipIfStarved(pid):
         times, echoes = _round_trips(gcs, echo, lambda: gcs.mav.param_request_read_send(1, 1, b"MPC_XY_CRUISE", -1),
                                      lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "MPC_XY_CRUISE",
                                      random.Random(1))
@@ -160,7 +138,7 @@ def test_command_long_is_acknowledged_within_a_millisecond_or_so(vehicle, echo):
     def send() -> None:
         gcs.mav.command_long_send(1, 1, command, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
 
-    with _CpuWatch(pid):
+    with SkipIfStarved(pid):
         times, echoes = _round_trips(gcs, echo, send,
                                      lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
                                      random.Random(2))
@@ -174,7 +152,7 @@ def test_telemetry_keeps_its_rates_and_the_vehicle_clock_keeps_to_the_wall(vehic
         pass
     counts = {"HEARTBEAT": 0, "ATTITUDE": 0}
     first = last = None  # (wall s, ATTITUDE time_boot_ms)
-    with _CpuWatch(pid):
+    with SkipIfStarved(pid):
         start = time.monotonic()
         next_beat = start
         while (now := time.monotonic()) - start < window_s:

@@ -7,6 +7,7 @@ import threading
 import time
 
 from autopilot.runtime.sil import Sil
+from tests.processes import SkipIfStarved
 
 
 class _Link:
@@ -64,8 +65,9 @@ def test_a_packet_arriving_between_ticks_is_taken_before_the_next_tick():
 def test_a_link_without_a_descriptor_is_polled_as_before():
     link = _Link()
     try:
-        _paced(link, 0.1, fds=lambda: None)
-        assert link.calls >= 25  # at least once a tick
+        with SkipIfStarved():
+            _paced(link, 0.1, fds=lambda: None)
+        assert link.calls >= 25  # every IDLE_POLL_S while waiting: more than once a tick's time
     finally:
         link.sock.close()
 
@@ -83,9 +85,11 @@ def _tick_walls(link: _Link, seconds: float, batch_s: float | None = None) -> tu
         return step()
 
     sil.step = timed_step
-    t0 = time.monotonic()
-    sil.run_paced(seconds=seconds, speed=1.0, batch_s=batch_s)
-    return sil, [w - t0 for w in walls], time.monotonic() - t0
+    with SkipIfStarved():  # a loop kept from the CPU falls behind and runs back to back, batching or not
+        t0 = time.monotonic()
+        sil.run_paced(seconds=seconds, speed=1.0, batch_s=batch_s)
+        elapsed = time.monotonic() - t0
+    return sil, [w - t0 for w in walls], elapsed
 
 
 def _wakes(walls: list[float]) -> int:
@@ -142,7 +146,8 @@ def test_a_packet_wakes_a_batching_loop_at_once():
 
         timer = threading.Timer(0.105, send)
         timer.start()
-        _paced(link, 0.3)
+        with SkipIfStarved():
+            _paced(link, 0.3)
         timer.join(timeout=5)
         assert link.taken == [b"ping"]
         assert taken_at[0] - sent_at[0] < 0.005  # the batch would have held it up to 16 ms

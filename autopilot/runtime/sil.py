@@ -105,11 +105,12 @@ class Sil(Loop):
     IDLE_POLL_S = 0.0005
     # A paced run with nothing arriving wakes once per PACE_BATCH_S of wall time and runs the ticks then due back
     # to back (4 at LOOP_HZ 250), instead of waking for every tick: each wake-up finds the caches cold and the CPU
-    # clocked down, so a lone tick cost ~4x a lockstep one, and the hover cost a quarter of a core. Physics is
-    # lockstep, so the vehicle cannot tell; simulated time lags the wall clock by at most this (half on average),
-    # and a packet still wakes the loop at once. 16 ms: the bulk of the saving is had by 4 ticks a wake (more
-    # buys little, measured), and a ground station's 50 Hz streams stay within a frame of their times. The
-    # hardware scheduler (real IMU timing) and HIL (the simulator drives the steps) never batch.
+    # clocked down, so a lone tick cost ~4x a lockstep one, and the hover a fifth of a core. Physics is lockstep,
+    # so the vehicle cannot tell; simulated time lags the wall clock by at most this (half on average), and a
+    # packet still wakes the loop at once. Longer batches save more (measured, in-process hover with a link: 0 ms
+    # 18 %, 8 ms 16 %, 16 ms 11 %, 32 ms 7 % of a core, on a busy machine) but the telemetry a ground station sees
+    # then lags and arrives in bursts of that length: 16 ms keeps both within one 60 Hz display frame. The hardware
+    # scheduler (real IMU timing) and HIL (the simulator drives the steps) never batch.
     PACE_BATCH_S = 0.016
 
     def __init__(

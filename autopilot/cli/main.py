@@ -10,6 +10,9 @@
     autopilot run [--bus N] [--mavlink URL ... | --no-mavlink]
                                             fly the Pi's hardware (MPU-6050, PCA9685; autopilot/cli/run.py)
     autopilot params [--state-dir DIR]      print the parameter table
+    autopilot campaign run SPEC --out DIR [--workers N] [--ray [ADDRESS]]
+    autopilot campaign replay SPEC --run K [--out DIR]
+                                            many SIL runs from a TOML spec, one row each (cli/campaign.py)
 
 Every command is a module of ``autopilot.cli`` with ``register(subparsers)``, and a subparser whose
 ``func(args)`` returns the exit code; the options they share are in ``autopilot.cli.common``.
@@ -22,7 +25,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from autopilot.cli import hil, params, run, sil
+from autopilot.cli import campaign, hil, params, run, sil
 from autopilot.cli.common import EXIT_FAILED
 from autopilot.core.params import ParamError
 
@@ -30,7 +33,7 @@ from autopilot.core.params import ParamError
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="autopilot", description="A quadcopter autopilot in Python.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in (sil, params, hil, run):
+    for command in (sil, params, hil, run, campaign):
         command.register(sub)
     return parser
 

@@ -1,0 +1,111 @@
+"""``autopilot campaign``: fly a campaign of lockstep SIL runs from a TOML spec, and refly one of its runs.
+
+    autopilot campaign run SPEC --out DIR [--workers N] [--ray [ADDRESS]]
+    autopilot campaign replay SPEC --run K [--out DIR]
+
+``run`` flies every run of SPEC (``autopilot.runtime.campaign_spec``) that DIR's journal does not have yet, on a
+process pool of N workers (default: every core) or on Ray (``--ray``: a local Ray; ``--ray ADDRESS``: that
+cluster), then writes DIR/runs.parquet, runs.csv, report.md and the plots. Killed, it resumes where it stopped
+when run again with the same SPEC and DIR. ``replay`` flies run K again with its flight log in
+DIR/replay-K/log and, when DIR holds the campaign, says whether its row is the same (exit 1 if not).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from autopilot.cli.common import EXIT_FAILED, EXIT_OK
+
+LOCAL_RAY = "local"
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of workers >= 1, got {text!r}")
+    return n
+
+
+def _run_index(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected a run index >= 0, got {text!r}")
+    return n
+
+
+def register(sub) -> None:
+    campaign = sub.add_parser("campaign", help="fly a campaign of SIL runs from a TOML spec (and replay one)")
+    what = campaign.add_subparsers(dest="campaign_command", required=True)
+    run = what.add_parser("run", help="fly the spec's runs; resumes a killed campaign in the same --out")
+    run.add_argument("spec", type=Path, help="the campaign's TOML file (examples/campaign_beta.toml)")
+    run.add_argument("--out", type=Path, required=True, help="the campaign's folder: journal, rows, report")
+    run.add_argument("--workers", type=_workers, help="worker processes (default: every core); local Ray's CPUs")
+    run.add_argument("--ray", nargs="?", const=LOCAL_RAY, metavar="ADDRESS",
+                     help="run on Ray: a local Ray, or the cluster at ADDRESS (auto, ray://HOST:10001)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)
+    replay = what.add_parser("replay", help="fly one run of the spec again, with its flight log")
+    replay.add_argument("spec", type=Path)
+    replay.add_argument("--run", type=_run_index, required=True, metavar="K", help="the run's index (the row's run)")
+    replay.add_argument("--out", type=Path, default=Path("."),
+                        help="where the flight log goes (DIR/replay-K/log); the campaign's folder to compare rows")
+    replay.set_defaults(func=cmd_replay)
+
+
+def cmd_run(args) -> int:
+    import io
+
+    from autopilot.runtime.campaign import SIL_KEYWORDS, run_campaign
+    from autopilot.runtime.campaign_spec import load_spec
+
+    spec = load_spec(args.spec, SIL_KEYWORDS)
+    executor = "ray" if args.ray is not None else "pool"
+    address = None if args.ray in (None, LOCAL_RAY) else args.ray
+    try:
+        rows = run_campaign(spec, args.out, args.workers, executor, address,
+                            progress=io.StringIO() if args.quiet else sys.stderr)
+    except KeyboardInterrupt:
+        print(f"autopilot campaign: interrupted; the finished runs are in {args.out}; the same command resumes",
+              file=sys.stderr)
+        return EXIT_FAILED
+    done = sum(r["outcome"] == "completed" for r in rows)
+    print(f"{len(rows)} runs ({done} completed) -> {args.out / 'report.md'}")
+    return EXIT_OK
+
+
+def cmd_replay(args) -> int:
+    from autopilot.runtime.campaign import JOURNAL, SIL_KEYWORDS, Journal, replay, same_row
+    from autopilot.runtime.campaign_spec import METRICS, load_spec
+
+    spec = load_spec(args.spec, SIL_KEYWORDS)
+    row, log_dir = replay(spec, args.run, args.out)
+    print(f"run {args.run}: " + ", ".join(f"{k} {v}" for k, v in spec.runs[args.run].inputs))
+    for column, _ in METRICS:
+        if column != "error":
+            print(f"  {column}: {row[column]!r}")
+    if row["error"]:
+        print("  error: " + row["error"].strip().splitlines()[-1])
+    logs = sorted(str(p) for p in log_dir.rglob("*.ulg")) if log_dir.exists() else []
+    print(f"flight log: {logs[-1]}" if logs else f"flight log: none in {log_dir} (the run never armed)")
+    if not (args.out / JOURNAL).exists():
+        return EXIT_OK
+    journal = Journal(args.out, spec)
+    journal.close()
+    old = journal.rows.get(args.run)
+    if old is None:
+        print(f"the campaign in {args.out} has not flown run {args.run} yet")
+        return EXIT_OK
+    diff = same_row(old, row)
+    if diff:
+        print(f"NOT the campaign's row: {', '.join(diff)} differ", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"the campaign's row, every column but wall_time_s identical ({args.out / JOURNAL})")
+    return EXIT_OK

@@ -40,10 +40,13 @@ ALLOWED = {
     "__main__": {"cli"},
 }
 ROOTS = ("autopilot", "mavlink_gcs")
-# Inside the runtime, the parts that face the world (the scenario runner, the surroundings assemble() builds) use
-# the bus and the command interface like MAVLink does: never the vehicle's insides.
+# Inside the runtime, the parts that face the world (the scenario runner, the surroundings assemble() builds, the
+# campaigns) use the bus and the command interface like MAVLink does: never the vehicle's insides.
 FRONT_ENDS = {"autopilot.runtime.scenario": {"vehicle", "commander", "modes"},
-              "autopilot.runtime.assemble": {"vehicle", "commander", "modes"}}
+              "autopilot.runtime.assemble": {"vehicle", "commander", "modes"},
+              "autopilot.runtime.campaign": {"vehicle", "commander", "modes"},
+              "autopilot.runtime.campaign_spec": {"vehicle", "commander", "modes"},
+              "autopilot.runtime.campaign_report": {"vehicle", "commander", "modes"}}
 
 
 def modules(root: Path) -> dict[str, Path]:

@@ -107,5 +107,6 @@ def cmd_replay(args) -> int:
     if diff:
         print(f"NOT the campaign's row: {', '.join(diff)} differ", file=sys.stderr)
         return EXIT_FAILED
-    print(f"the campaign's row, every column but wall_time_s identical ({args.out / JOURNAL})")
+    print(f"the campaign's row, every column but the machine's wall_time_s and cpu_time_s identical "
+          f"({args.out / JOURNAL})")
     return EXIT_OK

@@ -7,7 +7,8 @@ Ray, one row per run, journaled so that a killed campaign resumes where it stopp
 Each run builds its own ``Sil`` from its inputs (``campaign_spec.sil_keywords``, the one mapping), flies the
 scenario with the scenario runner, and measures what the bus shows while it flies (``Meter``): a run is a pure
 function of its inputs, so the same row comes out of a pool worker, a Ray worker on another machine, or
-``replay`` (all but ``wall_time_s``). A run that raises is a row with outcome ``crashed`` and the traceback.
+``replay`` (all but the machine's ``wall_time_s`` and ``cpu_time_s``). A run that raises is a row with outcome
+``crashed`` and the traceback.
 
 The journal (``DIR/journal.jsonl``) is append-only: a header line (the spec's digest, so another spec's journal is
 never resumed), then one JSON row per finished run, each written, flushed and fsynced before the next is taken.
@@ -41,7 +42,7 @@ from autopilot.core.topics import (
     T_TRUTH,
 )
 from autopilot.runtime import scenario
-from autopilot.runtime.campaign_spec import METRICS, Run, Spec, SpecError, sil_keywords
+from autopilot.runtime.campaign_spec import MACHINE_COLUMNS, METRICS, Run, Spec, SpecError, sil_keywords
 from autopilot.runtime.sil import Sil, profile_params
 
 SIL_KEYWORDS = tuple(inspect.signature(Sil).parameters)
@@ -186,7 +187,7 @@ def _fly(run: Run, log_dir: Path | None = None) -> dict:
 
 def fly_row(run: Run, log_dir: Path | None = None) -> dict:
     """One run's row; never raises: an exception is the outcome ``crashed`` with its traceback."""
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     try:
         result = _fly(run, log_dir)
     except Exception:
@@ -195,6 +196,7 @@ def fly_row(run: Run, log_dir: Path | None = None) -> dict:
     for column, kind in _METRIC_TYPES.items():
         row[column] = result.get(column, _EMPTY[kind])
     row["wall_time_s"] = time.perf_counter() - start
+    row["cpu_time_s"] = time.process_time() - cpu_start
     return row
 
 
@@ -275,7 +277,7 @@ def pool_map(runs: list[Run], workers: int, mp_context: str = "spawn") -> Iterat
 def fly_row_failed(run: Run, why: str) -> dict:
     row = {"run": run.index, **run.values}
     row.update({c: _EMPTY[k] for c, k in _METRIC_TYPES.items()})
-    row.update(outcome="crashed", error=why, wall_time_s=math.nan)
+    row.update(outcome="crashed", error=why, wall_time_s=math.nan, cpu_time_s=math.nan)
     return row
 
 
@@ -390,10 +392,10 @@ def replay(spec: Spec, index: int, out_dir: Path) -> tuple[dict, Path]:
 
 
 def same_row(a: dict, b: dict) -> list[str]:
-    """The columns in which two rows of the same run differ, wall time aside (NaN equals NaN)."""
+    """The columns in which two rows of the same run differ, the machine's times aside (NaN equals NaN)."""
     diff = []
     for key in a.keys() | b.keys():
-        if key == "wall_time_s":
+        if key in MACHINE_COLUMNS:
             continue
         x, y = a.get(key), b.get(key)
         both_nan = isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y)

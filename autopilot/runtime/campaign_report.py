@@ -22,7 +22,7 @@ from autopilot.runtime.campaign_spec import Spec, factor_value
 SHOWN = (("track_xy_rms_m", "m", 1.0), ("track_xy_max_m", "m", 1.0), ("track_z_max_m", "m", 1.0),
          ("pos_est_err_max_m", "m", 1.0), ("att_est_err_rms_rad", "deg", 180.0 / math.pi),
          ("att_est_err_max_rad", "deg", 180.0 / math.pi), ("max_tilt_rad", "deg", 180.0 / math.pi),
-         ("sim_time_s", "s", 1.0), ("wall_time_s", "s", 1.0))
+         ("sim_time_s", "s", 1.0), ("wall_time_s", "s", 1.0), ("cpu_time_s", "s", 1.0))
 WORST_BY = "track_xy_max_m"
 WORST_COUNT = 5
 
@@ -138,7 +138,7 @@ def write_report(spec: Spec, rows: list[dict], out_dir: Path, parquet_written: b
     lines += _table(["metric", "runs", "median", "p95", "max"], body)
     if varied:
         lines += ["", "## Medians per factor value (completed runs)", ""]
-        shown = SHOWN[:-1]
+        shown = SHOWN[:-2]
         body = []
         for c in varied:
             for value in _values(rows, c):
@@ -189,7 +189,7 @@ def _plots(spec: Spec, rows: list[dict], varied: list[str], worst: list[dict], o
         atomic_write_bytes(out_dir / name, buffer.getvalue())
         out.append(out_dir / name)
 
-    shown = SHOWN[:-1]
+    shown = SHOWN[:-2]
     fig, axes = plt.subplots(2, 4, figsize=(14, 6))
     for ax, (name, unit, k) in zip(axes.flat, shown, strict=False):
         if varied:  # one histogram per value of the first varied factor, overlaid

@@ -110,8 +110,10 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("vehicle_crashed", "bool"),  # a touchdown faster than 3 m/s, or on its side on the ground
     ("sim_time_s", "float"),  # simulated time at the end of the scenario (or of the failure)
     ("truth_sha256", "string"),  # the simulator's truth hashed tick by tick (as tools/trajectory_hash): the flight
-    ("wall_time_s", "float"),  # the run's wall time, building the simulator included: the only input-free column
+    ("wall_time_s", "float"),  # the run's wall time, building the simulator included
+    ("cpu_time_s", "float"),  # the worker's CPU time for the run: the cost, whatever else the machine is doing
 )
+MACHINE_COLUMNS = ("wall_time_s", "cpu_time_s")  # facts about the machine, not the flight: not compared
 OUTCOMES = ("completed", "failed", "crashed")
 
 

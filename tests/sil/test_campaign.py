@@ -102,7 +102,7 @@ def test_a_run_of_the_example_is_the_flight_of_the_trajectory_hash_and_its_repla
     # The CLI's replay compares with the campaign's row and says so.
     r = _autopilot("campaign", "replay", str(EXAMPLE), "--run", "3", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert "the campaign's row, every column but wall_time_s identical" in r.stdout
+    assert "the campaign's row, every column but the machine's wall_time_s and cpu_time_s identical" in r.stdout
     assert "flight log: " in r.stdout and (out / "replay-3" / "log").is_dir()
 
 

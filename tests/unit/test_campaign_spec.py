@@ -43,7 +43,8 @@ def test_a_grid_flies_every_combination_the_last_factor_fastest():
     assert s.varied == ("seed", "profile", "params.ATT_BETA")
     assert s.runs[0].scenario_text == HOP  # the scenario travels with the run
     names = [c for c, _ in s.columns()]
-    assert names[:2] == ["run", "scenario"] and "params.ATT_BETA" in names and names[-1] == "wall_time_s"
+    assert names[:2] == ["run", "scenario"] and "params.ATT_BETA" in names
+    assert names[-2:] == ["wall_time_s", "cpu_time_s"]
 
 
 def test_a_seed_range_and_a_list_of_winds():

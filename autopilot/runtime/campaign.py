@@ -348,11 +348,19 @@ def _duration(seconds: float) -> str:
     return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
+def default_workers() -> int:
+    """Every core this process may run on (a container's or a taskset's, not the machine's)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
 def run_campaign(spec: Spec, out_dir: Path, workers: int | None = None, executor: str = "pool",
                  ray_address: str | None = None, progress=None, mp_context: str = "spawn") -> list[dict]:
     """Fly the runs the journal in ``out_dir`` does not have yet, then write the outputs; returns every row, by
     run index. ``executor``: "pool" (a process pool of ``workers``, default every core) or "ray"."""
-    workers = workers or os.cpu_count() or 1
+    workers = workers or default_workers()
     journal = Journal(out_dir, spec)
     try:
         todo = [r for r in spec.runs if r.index not in journal.rows]

@@ -295,10 +295,15 @@ def ray_map(runs: list[Run], workers: int | None, address: str | None) -> Iterat
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(fly_row)
-        pending = [remote.remote(run) for run in runs]
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+        flying = {remote.remote(run): run for run in runs}
+        while flying:
+            (done,), _ = ray.wait(list(flying), num_returns=1)
+            run = flying.pop(done)
+            try:
+                row = ray.get(done)
+            except ray.exceptions.RayError as e:  # the task's worker or node died (after Ray's own retries)
+                row = fly_row_failed(run, f"the Ray task failed: {type(e).__name__}: {e}")
+            yield row
     finally:
         ray.shutdown()
 

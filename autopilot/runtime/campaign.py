@@ -248,6 +248,19 @@ class Journal:
 # --- executors -----------------------------------------------------------------------------------------------
 
 
+def _exit_with_parent(parent_pid: int, every_s: float = 1.0) -> None:
+    """A pool worker's initializer: end the worker when the campaign's process is gone (a kill -9 leaves the
+    workers of a process pool waiting for work forever otherwise)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def pool_map(runs: list[Run], workers: int, mp_context: str = "spawn") -> Iterator[dict]:
     """Rows as runs finish, at most ``workers`` runs in flight (so a kill loses at most that many). A worker that
     dies (a segfault, the OOM killer) makes crashed rows of the runs in flight and a new pool flies the rest."""
@@ -257,7 +270,8 @@ def pool_map(runs: list[Run], workers: int, mp_context: str = "spawn") -> Iterat
 
     todo = list(reversed(runs))
     while todo:
-        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(mp_context)) as pool:
+        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(mp_context),
+                                    initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
             flying: dict = {}
             try:
                 while todo or flying:

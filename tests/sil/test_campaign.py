@@ -121,6 +121,14 @@ def _hop_spec(tmp_path: Path, seeds: int) -> Path:
     return spec
 
 
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 def test_a_campaign_killed_with_sigkill_resumes_where_it_stopped(tmp_path):
     spec_file, out = _hop_spec(tmp_path, 4), tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "autopilot", "campaign", "run", str(spec_file), "--out", str(out),
@@ -137,8 +145,13 @@ def test_a_campaign_killed_with_sigkill_resumes_where_it_stopped(tmp_path):
                 seen += line
         os.kill(proc.pid, signal.SIGKILL)
         assert proc.wait(timeout=10) == -signal.SIGKILL
+        # Its pool's worker notices and ends too (it would otherwise wait for work forever).
+        deadline = time.monotonic() + 30.0
+        while _group_alive(proc.pid):
+            assert time.monotonic() < deadline, "the pool's worker outlived the killed campaign by 30 s"
+            time.sleep(0.2)
     finally:
-        with contextlib.suppress(ProcessLookupError):  # the pool's worker, orphaned by the kill
+        with contextlib.suppress(ProcessLookupError):  # whatever is left if an assertion failed
             os.killpg(proc.pid, signal.SIGKILL)
         proc.stderr.close()
     before = _journal(out)

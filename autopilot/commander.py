@@ -79,6 +79,8 @@ BATTERY_LEVELS = (("BAT_EMERGEN_THR", "emergency"), ("BAT_CRIT_THR", "critical")
 _NO_HOME = (NAN, NAN, NAN)
 # GF_ACTION, PX4's numbering: what a geofence breach does (None: no mode change; "terminate": motors cut).
 GEOFENCE_ACTIONS = (None, None, FlightMode.HOLD, FlightMode.RTL, "terminate", FlightMode.LAND)
+# COM_ACT_FAIL_ACT, PX4's numbering: what a motor failure in the air does (None: announced only).
+MOTOR_FAILURE_ACTIONS = (None, FlightMode.HOLD, FlightMode.LAND, FlightMode.RTL, "terminate")
 
 
 def _request(method):
@@ -517,6 +519,28 @@ class Commander:
             what = "roll" if roll_out else "pitch"
             self._disarm(f"Failsafe: attitude failure ({what} {math.degrees(abs(getattr(attitude, what + '_rad'))):.0f}"
                          f" deg), motors cut")
+
+    def motor_failure(self, motor: int, where: str) -> None:
+        """A motor judged failed in the air (the vehicle's detector: PX4 motor number ``motor``, 1..4, at ``where``):
+        announced, then COM_ACT_FAIL_ACT as PX4's actuator-failure failsafe (Hold, Land, Return, or Terminate). The
+        vehicle has already given up yaw, so what follows is flown level while turning; a Return that cannot fly
+        lands. Once per flight: a pilot may choose another mode afterwards."""
+        if not self.armed or self._inputs is None:
+            return
+        action = MOTOR_FAILURE_ACTIONS[int(self.p["COM_ACT_FAIL_ACT"])]
+        what = f"Failsafe: motor {motor} failure ({where}), yaw control given up"
+        if action == "terminate":
+            self._disarm(f"{what}, terminating: motors cut")
+            return
+        if action is None:
+            self.say(what)
+            return
+        wanted = action
+        if self.landed or wanted is not FlightMode.LAND and not self._can_enter(self.modes[wanted], self._inputs).ok:
+            wanted = FlightMode.LAND
+        self.say(f"{what}, {wanted.value}")
+        if self.mode.name is not wanted:
+            self._switch(self.modes[wanted], intended=False)
 
     def _failsafe(self, why: str, fallback: FlightMode) -> None:
         self.say(why)

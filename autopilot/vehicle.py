@@ -20,6 +20,7 @@ from autopilot.commander import Commander, Health
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.attitude import AttitudeController
 from autopilot.control.mixer import NO_SATURATION, Mixer
+from autopilot.control.motor_failure import MotorFailureDetector
 from autopilot.control.pid import PidGains
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
@@ -46,6 +47,7 @@ from autopilot.core.messages import (
     VehicleStatus,
     severity_of,
 )
+from autopilot.core.motor_order import PX4_QUAD_X
 from autopilot.core.topics import (
     T_ANNOUNCEMENT,
     T_ATTITUDE,
@@ -108,6 +110,8 @@ class Vehicle:
                                         params["ATT_MAG_DECL"] * DEG)
         self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
         self.position_estimator = PositionEstimator(**self._position_estimator_config())
+        self.motor_failure = MotorFailureDetector(params["FD_MOT_TRIM"], params["FD_MOT_TTRI"])
+        self._motor_check = bool(params["FD_ACT_EN"])
         self.rate_control = RateController(*self._rate_gains())
         self.attitude_control = AttitudeController(*self._attitude_gains())
         self.position_control = PositionController(*self._position_gains())
@@ -191,7 +195,10 @@ class Vehicle:
 
     def _position_gains(self):
         p = self.p
-        return (p["POS_XY_P"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG,
+        tilt = p["MPC_TILTMAX_AIR"]
+        if self.motor_failure.failed >= 0:
+            tilt = min(tilt, p["FD_MOT_TILT"])  # three rotors: what the tilt takes from the thrust is missed more
+        return (p["POS_XY_P"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], tilt * DEG,
                 p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
 
     def _altitude_gains(self):
@@ -232,6 +239,8 @@ class Vehicle:
         self.position_control.set_gains(*self._position_gains())
         self.altitude_control.set_gains(*self._altitude_gains())
         self.mixer.configure(self.p["THR_MDL_FAC"])
+        self.motor_failure.configure(self.p["FD_MOT_TRIM"], self.p["FD_MOT_TTRI"])
+        self._motor_check = bool(self.p["FD_ACT_EN"])
         self.attitude_filter.set_beta(self.p["ATT_BETA"], self.p["ATT_BETA_INIT"], self.p["ATT_INIT_TIME"])
         self.attitude_filter.use_mag = bool(self.p["ATT_USE_MAG"])
         self.attitude_filter.set_declination(self.p["ATT_MAG_DECL"] * DEG)
@@ -615,6 +624,10 @@ class Vehicle:
             self._realigned = 0
             self._estimates_seen.clear()
             self._estimates_lost.clear()
+            if self.motor_failure.failed >= 0:  # a new flight trusts its motors again (and flies its yaw)
+                self.motor_failure.reset()
+                self.mixer.yaw_enabled = True
+                self.position_control.set_gains(*self._position_gains())
         if c.armed != self._armed or (c.landed and c.mode is not self._mode):
             self.reset_controllers()
         elif c.mode is not self._mode:
@@ -654,6 +667,10 @@ class Vehicle:
             elif rate_sp is not None and math.isnan(rate_sp.thrust):
                 rate_sp = rate_sp._replace(thrust=thrust)
         if rate_sp is None:
+            if not self.mixer.yaw_enabled:
+                # Yaw given up after a motor failure: the heading is let go, and the turn flown is fed to the angle
+                # loop, whose exact map then holds roll and pitch while the vehicle turns under them.
+                att_sp = att_sp._replace(yaw_rad=NAN, yaw_rate_rad_s=att.yawspeed_rad_s)
             self.attitude_sp = att_sp
             bus.publish(T_ATTITUDE_SP, att_sp)
             rate_sp = self.attitude_control.update(att_sp, att)
@@ -664,9 +681,26 @@ class Vehicle:
         )
         bus.publish(T_TORQUE_SP, torque)
         self._thrust = torque.thrust
+        if self.mixer.yaw_enabled and self._motor_check:
+            self._check_motors(now_s, pos)
         motors, self._saturation = self.mixer.mix(torque)
         self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
         return motors
+
+    def _check_motors(self, now_s: float, pos: LocalPosition) -> None:
+        """The motor failure detector (FD_ACT_EN), on the rate loop's trim; a failure gives up yaw at once (the
+        mixer and the angle loop), limits the tilt to FD_MOT_TILT, and tells the commander (COM_ACT_FAIL_ACT)."""
+        c, rc = self.commander, self.rate_control
+        home = c.home
+        height = home[2] - pos.z_m if home is not None and pos.z_valid else NAN
+        failed = self.motor_failure.update(now_s, rc.roll.i_term, rc.pitch.i_term, c.armed and not c.landed, height)
+        if failed < 0:
+            return
+        self.mixer.yaw_enabled = False
+        rc.yaw.reset()
+        self.position_control.set_gains(*self._position_gains())  # the failure's tilt limit
+        px4 = next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + failed])
+        c.motor_failure(px4 + 1, PX4_QUAD_X[px4][0])
 
     def _altitude(self, traj: TrajectorySetpoint, att: AttitudeEstimate, pos: LocalPosition, dt: float) -> float:
         if not (math.isfinite(traj.z_m) or math.isfinite(traj.vz_m_s)):

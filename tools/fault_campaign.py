@@ -91,6 +91,8 @@ class Row:
     max_alt_m: float = 0.0
     touchdown_m_s: float = math.nan  # the fastest ground contact after the failure (NaN: none)
     failsafe_s: float = math.nan  # from the failure to the first failsafe or failure announcement
+    disarmed_s: float = math.nan  # from the failure to the disarm (NaN: still armed at the end)
+    max_tilt_deg: float = 0.0  # the largest tilt after the failure (truth)
     told: list[str] = field(default_factory=list)
     injected: bool = False
     within_bound: bool = False
@@ -142,6 +144,11 @@ class _Watch:
         t, r = self.sil.truth, self.row
         r.max_horizontal_m = max(r.max_horizontal_m, math.hypot(t.x_m - self.x0, t.y_m - self.y0))
         r.max_alt_m = max(r.max_alt_m, -t.z_m)
+        if not t.on_ground:
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(t.roll_rad) * math.cos(t.pitch_rad)))))
+            r.max_tilt_deg = max(r.max_tilt_deg, tilt)
+        if math.isnan(r.disarmed_s) and not self.sil.vehicle.commander.armed:
+            r.disarmed_s = now_s - self.t0
         p = self.prev
         if t.on_ground and p is not None and not p.on_ground:
             v = math.sqrt(p.vx_m_s ** 2 + p.vy_m_s ** 2 + p.vz_m_s ** 2)
@@ -287,16 +294,18 @@ def _fly(args) -> Row:
 
 def table(rows: list[Row]) -> str:
     head = ("| failure | phase | seed | outcome | max horiz (m) | fail alt (m) | max alt (m) | touchdown (m/s) "
-            "| to failsafe (s) | bound | told (STATUSTEXT) |")
-    lines = [head, "|" + "---|" * 11]
+            "| to failsafe (s) | max tilt (deg) | to disarmed (s) | bound | told (STATUSTEXT) |")
+    lines = [head, "|" + "---|" * 13]
     for r in rows:
         fs = "" if math.isnan(r.failsafe_s) else f"{r.failsafe_s:.2f}"
         td = "" if math.isnan(r.touchdown_m_s) else f"{r.touchdown_m_s:.1f}"
+        down = "" if math.isnan(r.disarmed_s) else f"{r.disarmed_s:.1f}"
         pos = "" if r.profile == "mocap" else f" ({r.profile})"
         bound = "ok" if r.within_bound else f"**NO**: {r.why}"
         told = "; ".join(r.told).replace("|", "/")
         lines.append(f"| {r.label}{pos} | {r.phase} | {r.seed} | {r.outcome} | {r.max_horizontal_m:.1f} | "
-                     f"{r.failure_alt_m:.1f} | {r.max_alt_m:.1f} | {td} | {fs} | {bound} | {told} |")
+                     f"{r.failure_alt_m:.1f} | {r.max_alt_m:.1f} | {td} | {fs} | {r.max_tilt_deg:.0f} | {down} "
+                     f"| {bound} | {told} |")
     return "\n".join(lines)
 
 

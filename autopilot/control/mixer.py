@@ -79,6 +79,7 @@ def command_from_thrust(thrust: float, thr_mdl_fac: float) -> float:
 class Mixer:
     def __init__(self, thr_mdl_fac: float = 1.0) -> None:
         self.rejected = 0
+        self.yaw_enabled = True  # False after a motor failure: yaw is given up (see ``mix``); the vehicle sets it
         self.configure(thr_mdl_fac)
         self.reset()
 
@@ -92,6 +93,11 @@ class Mixer:
 
     def mix(self, t: TorqueSetpoint) -> tuple[MotorOutputs, MixerSaturation]:
         roll, pitch, yaw, thrust = t.roll, t.pitch, t.yaw, t.thrust
+        if not self.yaw_enabled:
+            # A motor has failed: three good rotors can hold thrust, roll and pitch but not yaw as well (Mueller
+            # and D'Andrea's relaxed hover: the vehicle turns, and stays level). Asking yaw too would take the
+            # headroom the failed motor's neighbours need for the attitude, as it did before (a fly-away).
+            yaw = 0.0
         if not math.isfinite(roll + pitch + yaw + thrust):
             self.rejected += 1
             return self._last

@@ -79,6 +79,13 @@ BATTERY_LEVELS = (("BAT_EMERGEN_THR", "emergency"), ("BAT_CRIT_THR", "critical")
 _NO_HOME = (NAN, NAN, NAN)
 # GF_ACTION, PX4's numbering: what a geofence breach does (None: no mode change; "terminate": motors cut).
 GEOFENCE_ACTIONS = (None, None, FlightMode.HOLD, FlightMode.RTL, "terminate", FlightMode.LAND)
+# NAV_RCL_ACT, PX4's numbering (its 5 Terminate and 6 Lockdown are not offered): a stick loss outside the stick modes.
+RC_LOSS_ACTIONS = (None, FlightMode.HOLD, FlightMode.RTL, FlightMode.LAND)
+# COM_RCL_EXCEPT bits: modes where a stick loss is only announced (bit 1: PX4's Hold, here every automatic mode).
+_RC_LOSS_EXCEPTIONS = ((0, (FlightMode.MISSION,)),
+                       (1, (FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.LAND, FlightMode.RTL,
+                            FlightMode.FOLLOW_TARGET)),
+                       (2, (FlightMode.OFFBOARD,)))
 # COM_ACT_FAIL_ACT, PX4's numbering: what a motor failure in the air does (None: announced only).
 MOTOR_FAILURE_ACTIONS = (None, FlightMode.HOLD, FlightMode.LAND, FlightMode.RTL, "terminate")
 
@@ -156,6 +163,8 @@ class Commander:
         self._battery_level = ""  # the worst level announced so far ("" none); a failsafe acts once per level
         self.geofence: Geofence = NO_FENCE  # the uploaded fence (local NED), checked with GF_MAX_* in flight
         self._fence_breached = False  # outside the fence now (announced, acted on once until back inside)
+        self._sticks_seen = False  # stick input was fresh at some time in this flight (PX4: "RC was available")
+        self._rc_lost = False  # ...and is lost now (announced; acted on once per loss)
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -217,6 +226,7 @@ class Commander:
         self.armed = True
         self._took_off = False
         self._fence_breached = False  # a new flight: the first breach acts
+        self._sticks_seen = self._rc_lost = False  # and its own stick input
         self._armed_since_s = self._inputs.now_s if self._inputs else 0.0
         if self._inputs is not None:
             pos = self._inputs.position
@@ -405,6 +415,7 @@ class Commander:
         self._attitude_failure(now_s, attitude)
         if not self.armed:
             return None
+        self._rc_loss_failsafe(inputs)  # first: a stick mode's own fallback (in _failsafes) is not acted on twice
         self._failsafes(inputs)
         if not (len(self.geofence) or self.p["GF_MAX_HOR_DIST"] > 0.0 or self.p["GF_MAX_VER_DIST"] > 0.0):
             self._fence_breached = False  # no fence any more: the next one's first breach acts
@@ -519,6 +530,35 @@ class Commander:
             what = "roll" if roll_out else "pitch"
             self._disarm(f"Failsafe: attitude failure ({what} {math.degrees(abs(getattr(attitude, what + '_rad'))):.0f}"
                          f" deg), motors cut")
+
+    def _rc_loss_failsafe(self, inputs: ModeInputs) -> None:
+        """PX4's RC loss failsafe in the modes that fly on without sticks (Position and Altitude hold, the automatic
+        ones; Acro and Stabilized hand down in ``_failsafes``): once stick input was
+        there in this flight, its loss (older than the manual timeout) is announced and, unless COM_RCL_EXCEPT
+        excepts the mode, NAV_RCL_ACT acts once per loss; a Return that cannot fly lands. Regained, it is
+        announced and the mode stays (as PX4; a pilot may choose another)."""
+        fresh = self.manual_fresh(inputs)
+        if fresh:
+            if self._rc_lost:
+                self.say("Manual control regained")
+            self._sticks_seen, self._rc_lost = True, False
+            return
+        if not self._sticks_seen or self._rc_lost or self.landed:
+            return
+        self._rc_lost = True
+        m = self.mode.name
+        if self.mode.requires_manual:
+            return  # the modes flown on the sticks alone fall back in ``_failsafes`` (they say why)
+        exceptions = int(self.p["COM_RCL_EXCEPT"])
+        wanted = RC_LOSS_ACTIONS[int(self.p["NAV_RCL_ACT"])]
+        if wanted is None or any(exceptions >> bit & 1 and m in modes for bit, modes in _RC_LOSS_EXCEPTIONS):
+            self.say(f"Manual control lost, {m.value} continues")
+            return
+        if wanted is not FlightMode.LAND and not self._can_enter(self.modes[wanted], inputs).ok:
+            wanted = FlightMode.LAND
+        self.say(f"Failsafe: manual control lost, {wanted.value}")
+        if m is not wanted:
+            self._switch(self.modes[wanted], intended=False)
 
     def motor_failure(self, motor: int, where: str) -> None:
         """A motor judged failed in the air (the vehicle's detector: PX4 motor number ``motor``, 1..4, at ``where``):

@@ -62,6 +62,11 @@ class FailureInjector(Protocol):
         """This world models ``kind`` failures of ``unit`` (a unit it does not have is not supported)."""
         ...
 
+    def signal_lost(self, unit: int) -> bool:
+        """UNIT_RC_SIGNAL or UNIT_MAVLINK_SIGNAL failed OFF: the link delivers nothing (the MAVLink server drops
+        what arrives: the stick messages, or every message but the injection that restores the link)."""
+        ...
+
     def inject(self, unit: int, kind: int, instance: int) -> Result:
         """Break ``instance`` of ``unit`` as ``kind`` says (0: every instance; kind OK restores it), from now on.
         Refused (changing nothing) when injection is disabled (SYS_FAILURE_EN 0), the pair is not supported or

@@ -222,8 +222,11 @@ TABLE: tuple[Param, ...] = (
     _p("SENS_BAR_AUTOCAL", I, 1, 0, 1, "",
        "Accepted as PX4's; no effect: the height filter itself learns the baro's offset (see EKF2_HGT_REF)"),
     _p("COM_RCL_EXCEPT", I, 0, 0, 31, "",
-       "Stick-loss exceptions (bits: Mission, Auto, Offboard, External, Altitude cruise). No effect here: stick "
-       "loss fails safe only in stick modes"),
+       "Stick-loss exceptions (bits: 0 Mission, 1 Hold and the other automatic modes, 2 Offboard; 3 External, "
+       "4 Altitude cruise have no mode here): there a lost stick input is announced and the mode flies on"),
+    _p("NAV_RCL_ACT", I, 2, 0, 3, "",
+       "Stick input lost (after it was there this flight) in a mode that flies on without sticks (Position, "
+       "Altitude, automatic): 0 Disabled, 1 Hold, 2 Return, 3 Land (PX4's 5 Terminate, 6 Lockdown not offered)"),
     _p("RTL_TYPE", I, 0, 0, 6, "",
        "Return to: 0, 3 and 6 the closest of home and rally points (6: reach by battery is not estimated), "
        "1 and 5 the closest rally point (else home), 2 and 4 home (no mission landing or mission path here)"),

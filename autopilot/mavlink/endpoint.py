@@ -31,7 +31,7 @@ to are the ``links`` given (the server's, from its URLs) and any heard from.
 from __future__ import annotations
 
 from collections import Counter, deque
-from collections.abc import Hashable, Iterable
+from collections.abc import Callable, Hashable, Iterable
 from typing import TYPE_CHECKING, Protocol
 
 from pymavlink.dialects.v20 import development as mavlink
@@ -94,6 +94,10 @@ class Endpoint:
         self.links: list[Hashable] = list(dict.fromkeys(links))
         self._heard: dict[tuple[int, int], set[Hashable]] = {}  # (system, component) -> links it was heard on
         self.forwarded = 0  # packets sent on to other links (one per packet, however many links)
+        # A link that does not deliver (injected failures in SIL): messages it refuses are dropped before anything
+        # sees them, as if they never arrived; None: every message is delivered.
+        self.accept: Callable[[mavlink.MAVLink_message], bool] | None = None
+        self.dropped = 0
 
     def add(self, service):
         """Register a service for the message types it handles; returns it."""
@@ -132,6 +136,9 @@ class Endpoint:
                     self.refused += 1
                 else:
                     self.bad += 1
+                continue
+            if self.accept is not None and not self.accept(msg):
+                self.dropped += 1
                 continue
             self.received[name] += 1
             if self.forward:

@@ -15,6 +15,7 @@ MAVLink 2 signing (``signing.py``) is the endpoint's, for the links of ``urls``:
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -24,7 +25,7 @@ from pymavlink.dialects.v20 import development as mavlink
 import autopilot
 from autopilot.core.bus import Bus
 from autopilot.core.commands import VehicleCommands
-from autopilot.core.failures import FailureInjector
+from autopilot.core.failures import UNIT_MAVLINK_SIGNAL, UNIT_RC_SIGNAL, FailureInjector
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.handling import AirframeHandler
 from autopilot.core.messages import SEVERITY_INFO, Announcement
@@ -56,6 +57,21 @@ from autopilot.mavlink.state import VehicleState
 from autopilot.mavlink.transport import DEFAULT_URLS, Transport, signing_links, split_url
 
 PROTOCOL_VERSION_ID = 300  # not in pymavlink's dialects; services/version.py defines it
+
+
+_STICK_MESSAGES = frozenset(("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"))
+
+
+def _delivered(failures: FailureInjector, msg) -> bool:
+    """Whether the link delivers ``msg`` while failures are injected, as PX4's SITL: with the MAVLink signal off
+    nothing arrives but MAV_CMD_INJECT_FAILURE for the MAVLink signal itself (the one way a ground station can end
+    the test); with the RC signal off no stick input arrives. The vehicle goes on sending: the ground station
+    sees what the vehicle makes of the silence (its failsafe's STATUSTEXT)."""
+    name = msg.get_type()
+    if failures.signal_lost(UNIT_MAVLINK_SIGNAL):
+        return name in ("COMMAND_LONG", "COMMAND_INT") and msg.command == mavlink.MAV_CMD_INJECT_FAILURE \
+            and int(msg.param1) == UNIT_MAVLINK_SIGNAL
+    return not (name in _STICK_MESSAGES and failures.signal_lost(UNIT_RC_SIGNAL))
 
 
 class MavlinkServer:
@@ -99,6 +115,8 @@ class MavlinkServer:
         # transport has links of its own (the URLs are not opened): those are learnt as they are heard from.
         self.endpoint = ep = Endpoint(raise_errors=raise_errors, signing=self.signing,
                                       links=links if urls and transport is None else ())
+        if failures is not None and hasattr(failures, "signal_lost"):
+            ep.accept = functools.partial(_delivered, failures)  # injected link failures (RC, MAVLink signal)
         say = self.say
         self.sensors = SensorWatch(bus)
         self.statustext = ep.add(StatusText(bus, ep.send))

@@ -86,6 +86,9 @@ class SilFailures:
     def supports(self, unit: int, kind: int) -> bool:
         return self.world.supports(unit, kind)
 
+    def signal_lost(self, unit: int) -> bool:
+        return self.world.signal_lost(unit)
+
     def inject(self, unit: int, kind: int, instance: int) -> Result:
         loop = self._loop
         if not int(loop.params["SYS_FAILURE_EN"]):

@@ -55,8 +55,10 @@ from autopilot.core.failures import (
     UNIT_GPS,
     UNIT_GYRO,
     UNIT_MAG,
+    UNIT_MAVLINK_SIGNAL,
     UNIT_MOTOR,
     UNIT_NAMES,
+    UNIT_RC_SIGNAL,
     UNIT_VIO,
     WRONG,
 )
@@ -75,6 +77,9 @@ _SENSOR_KINDS = frozenset((OK, OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERM
 _POSITION_KINDS = _SENSOR_KINDS - {GARBAGE}
 _BATTERY_KINDS = frozenset((OK, OFF, STUCK, WRONG))
 _MOTOR_KINDS = frozenset((OK, OFF, STUCK, WRONG, SLOW))
+# The links: as PX4's simulator, a signal is there or it is not (the link stops delivering).
+_SIGNAL_KINDS = frozenset((OK, OFF))
+SIGNAL_UNITS = (UNIT_RC_SIGNAL, UNIT_MAVLINK_SIGNAL)
 MOTOR_COUNT = len(PX4_QUAD_X)
 
 
@@ -326,6 +331,13 @@ class SimFailures:
         suite.faults = self.sensors
         self.motors = MotorFaults(config)
         self.battery = BatteryFaults(config)
+        # The links that stopped delivering (UNIT_RC_SIGNAL: the stick input, MANUAL_CONTROL and
+        # RC_CHANNELS_OVERRIDE; UNIT_MAVLINK_SIGNAL: everything the ground stations send). The MAVLink server asks
+        # ``signal_lost`` for each message it receives: the radio link is the world's, not the flight stack's.
+        self.signals_lost: set[int] = set()
+
+    def signal_lost(self, unit: int) -> bool:
+        return unit in self.signals_lost
 
     @property
     def position_unit(self) -> int:
@@ -337,6 +349,8 @@ class SimFailures:
             return _MOTOR_KINDS
         if unit == UNIT_BATTERY:
             return _BATTERY_KINDS
+        if unit in SIGNAL_UNITS:
+            return _SIGNAL_KINDS
         return self.sensors.kinds(unit)
 
     def supports(self, unit: int, kind: int) -> bool:
@@ -354,7 +368,12 @@ class SimFailures:
             return RESULT_OK
         if instance not in (0, 1):
             return Result(False, f"Failure injection: no {name} {instance} (the vehicle has one)")
-        if unit == UNIT_BATTERY:
+        if unit in SIGNAL_UNITS:
+            if kind == OFF:
+                self.signals_lost.add(unit)
+            else:
+                self.signals_lost.discard(unit)
+        elif unit == UNIT_BATTERY:
             self.battery.set(kind)
         else:
             self.sensors.set(unit, kind)

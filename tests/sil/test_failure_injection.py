@@ -120,8 +120,9 @@ def test_what_is_modelled_and_what_is_not():
     assert not any(f.supports(F.UNIT_GPS, k) for k in every)  # this world flies motion capture, not GPS
     assert [k for k in every if f.supports(F.UNIT_MOTOR, k)] == [F.OFF, F.STUCK, F.WRONG, F.SLOW, F.OK]
     assert [k for k in every if f.supports(F.UNIT_BATTERY, k)] == [F.OFF, F.STUCK, F.WRONG, F.OK]
-    for unit in (F.UNIT_OPTICAL_FLOW, F.UNIT_DISTANCE_SENSOR, F.UNIT_AIRSPEED, F.UNIT_SERVO, F.UNIT_AVOIDANCE,
-                 F.UNIT_RC_SIGNAL, F.UNIT_MAVLINK_SIGNAL, 42):
+    for unit in (F.UNIT_RC_SIGNAL, F.UNIT_MAVLINK_SIGNAL):  # the links: there or not (PX4's SITL: off and ok)
+        assert [k for k in every if f.supports(unit, k)] == [F.OFF, F.OK]
+    for unit in (F.UNIT_OPTICAL_FLOW, F.UNIT_DISTANCE_SENSOR, F.UNIT_AIRSPEED, F.UNIT_SERVO, F.UNIT_AVOIDANCE, 42):
         assert not any(f.supports(unit, k) for k in every)
     assert not f.supports(F.UNIT_GYRO, 8)  # not a FAILURE_TYPE
     gps = Sil(seed=0, position_profile="gps").failures

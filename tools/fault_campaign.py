@@ -22,6 +22,11 @@ The bound, from the physics of this vehicle (``BOUND``):
   at ~2 m/s^2). A landing without position then descends blind, level by the attitude filter alone: a 1 degree
   attitude error is 0.17 m/s^2 sideways, 0.5 a t^2 = 2-4 m over the 5-7 s of a blind descent from 2.5-7.5 m.
   That is 5-7 m; 15 m leaves room for wind and an estimate that was already off when it was declared failed.
+  A motor stuck or slow is judged failed by the motor failure detector within 1-4 s of the trim it leaves (the rate
+  loop's integrals, FD_MOT_TRIM), while the other three still hold the attitude (1-2 m of drift); yaw is then given
+  up and it lands at MPC_LAND_SPEED holding its position, tilt within FD_MOT_TILT: the same 15 m holds. A motor off
+  cannot be bounded by any controller on this quad (two rotors left, 12 N against 14.7 N of weight): the
+  attitude-failure detector cuts it and it falls where it was (tests/sil/test_fault_campaign.py, UNBOUNDED).
 * vertical: never above the failure altitude + 5 m (a wrong altitude reading caught within 1.5 s at the 3 m/s climb
   limit is 4.5 m).
 * touchdown: no ground contact faster than 3 m/s (a drop from 0.46 m, what a small quad's legs take; a normal
@@ -309,11 +314,42 @@ def table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
+_LETTER = {"landed": "L", "flew on": "F", "holding": "H", "crashed": "C", "fly-away": "A"}
+
+
+def summary(rows: list[Row]) -> str:
+    """Per failure and phase over the seeds: the outcomes' letters, the largest horizontal distance from where the
+    failure began, the most above the failure altitude, the fastest touchdown, **NO** where a seed broke the bound;
+    then when the ground station was first told and what."""
+    lines = ["| failure | " + " | ".join(PHASES) + " | failsafe/told after (s) | what the GCS heard first |",
+             "|" + "---|" * (len(PHASES) + 3)]
+    labels = list(dict.fromkeys((r.label, r.profile) for r in rows))
+    for label, profile in labels:
+        mine = [r for r in rows if (r.label, r.profile) == (label, profile)]
+        cells = []
+        for phase in PHASES:
+            rs = sorted((r for r in mine if r.phase == phase), key=lambda r: r.seed)
+            if not rs:
+                cells.append("")
+                continue
+            td = [r.touchdown_m_s for r in rs if math.isfinite(r.touchdown_m_s)]
+            cell = (f"{''.join(_LETTER[r.outcome] for r in rs)} {max(r.max_horizontal_m for r in rs):.1f}m "
+                    f"+{max(r.max_alt_m - r.failure_alt_m for r in rs):.1f}m" + (f" {max(td):.1f}m/s" if td else ""))
+            cells.append(cell + ("" if all(r.within_bound for r in rs) else " **NO**"))
+        fs = [r.failsafe_s for r in mine if math.isfinite(r.failsafe_s)]
+        told = next((r.told[0] for r in mine if r.told), "-").replace("|", "/")
+        pos = "" if profile == "mocap" else f" ({profile})"
+        when = f"{min(fs):.2f}-{max(fs):.2f}" if fs else "-"
+        lines.append(f"| {label}{pos} | " + " | ".join(cells) + f" | {when} | {told[:70]} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.fault_campaign", description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0:3", help="first:last+1 (0:3 = seeds 0, 1, 2)")
     parser.add_argument("--phases", default=",".join(PHASES))
     parser.add_argument("--units", default="", help="comma-separated unit names (gyro,accel,...); empty: all")
+    parser.add_argument("--kinds", default="", help="comma-separated failure kinds (off,stuck,...); empty: all")
     parser.add_argument("--out", type=Path, help="also write the rows as JSON here (and the table beside, .md)")
     parser.add_argument("--jobs", type=int, default=1, help="flights in parallel (processes)")
     args = parser.parse_args(argv)
@@ -321,22 +357,30 @@ def main(argv: list[str] | None = None) -> int:
     seeds = range(int(a), int(b)) if b else (int(a),)
     names = {v: k for k, v in F.UNIT_NAMES.items()}
     units = {names[u] for u in args.units.split(",")} if args.units else None
-    todo = list(cases(seeds, tuple(args.phases.split(",")), units))
+    kind_names = {v: k for k, v in F.KIND_NAMES.items()}
+    kinds = {kind_names[k] for k in args.kinds.split(",")} if args.kinds else None
+    todo = [c for c in cases(seeds, tuple(args.phases.split(",")), units) if kinds is None or c[3] in kinds]
+    rows = []
+    # Each row printed as it is flown (in order), so a long campaign shows its progress and a cut one its part.
     if args.jobs > 1:
         from multiprocessing import Pool
 
         with Pool(args.jobs) as pool:
-            rows = pool.map(_fly, todo, chunksize=1)
+            for row in pool.imap(_fly, todo, chunksize=1):
+                rows.append(row)
+                print(table([row]).splitlines()[-1], flush=True)
     else:
-        rows = [_fly(t) for t in todo]
+        for t in todo:
+            rows.append(_fly(t))
+            print(table(rows[-1:]).splitlines()[-1], flush=True)
     text = table(rows)
     held = sum(r.within_bound for r in rows)
-    summary = (f"\n{held} of {len(rows)} flights within the bound (horizontal {BOUND.horizontal_m:g} m, altitude "
+    held_line = (f"\n{held} of {len(rows)} flights within the bound (horizontal {BOUND.horizontal_m:g} m, altitude "
                f"failure + {BOUND.above_failure_m:g} m, touchdown {BOUND.touchdown_m_s:g} m/s, told)")
-    print(text + summary)
+    print(held_line)
     if args.out:
         args.out.write_text(json.dumps([asdict(r) for r in rows], indent=1))
-        args.out.with_suffix(".md").write_text(text + summary + "\n")
+        args.out.with_suffix(".md").write_text(summary(rows) + "\n\n" + text + "\n" + held_line + "\n")
     return 0 if held == len(rows) else 1
 
 

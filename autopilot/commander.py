@@ -560,15 +560,17 @@ class Commander:
         if m is not wanted:
             self._switch(self.modes[wanted], intended=False)
 
-    def motor_failure(self, motor: int, where: str) -> None:
-        """A motor judged failed in the air (the vehicle's detector: PX4 motor number ``motor``, 1..4, at ``where``):
-        announced, then COM_ACT_FAIL_ACT as PX4's actuator-failure failsafe (Hold, Land, Return, or Terminate). The
-        vehicle has already given up yaw, so what follows is flown level while turning; a Return that cannot fly
-        lands. Once per flight: a pilot may choose another mode afterwards."""
+    def motor_failure(self, motor: int, other: int) -> None:
+        """A motor judged failed in the air by the vehicle's detector, which knows the diagonal pair for sure but not
+        which of the two (PX4 motor numbers 1..4): ``motor`` gives too little thrust, or ``other``, the opposite one
+        of the same spin, is stuck giving too much. Announced, then COM_ACT_FAIL_ACT as PX4's actuator-failure
+        failsafe (Hold, Land, Return, or Terminate). The vehicle has already given up yaw, so what follows is flown
+        level while turning; a Return that cannot fly lands. Once per flight: a pilot may choose another mode
+        afterwards."""
         if not self.armed or self._inputs is None:
             return
         action = MOTOR_FAILURE_ACTIONS[int(self.p["COM_ACT_FAIL_ACT"])]
-        what = f"Failsafe: motor {motor} failure ({where}), yaw control given up"
+        what = f"Failsafe: motor {motor} weak or {other} stuck, yaw control given up"
         if action == "terminate":
             self._disarm(f"{what}, terminating: motors cut")
             return

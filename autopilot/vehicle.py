@@ -699,8 +699,10 @@ class Vehicle:
         self.mixer.yaw_enabled = False
         rc.yaw.reset()
         self.position_control.set_gains(*self._position_gains())  # the failure's tilt limit
-        px4 = next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + failed])
-        c.motor_failure(px4 + 1, PX4_QUAD_X[px4][0])
+        # The paper's order goes round the frame, so the diagonal opposite is two places on.
+        weak, stuck = (next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + m]) + 1
+                       for m in (failed, (failed + 2) % 4))
+        c.motor_failure(weak, stuck)
 
     def _altitude(self, traj: TrajectorySetpoint, att: AttitudeEstimate, pos: LocalPosition, dt: float) -> float:
         if not (math.isfinite(traj.z_m) or math.isfinite(traj.vz_m_s)):

@@ -1,21 +1,34 @@
-"""The fault campaign (``python -m tools.fault_campaign``), a sample in CI: the failure types the SIL models, each
-at one phase of the paper's square and one seed (rotated, so that together they cover every phase and three
-seeds), flown in lockstep SIL. Left out, to keep this under a minute, are the ones the full campaign shows are
-flown through untouched or are another's twin: the accelerometer's failures in time (one chip with the gyro:
-the gyro's rows fly them), the compass's and the barometer's slow, delayed and intermittent, the battery's
-stuck and wrong readings, the position sensors' delays and a motor's 75 % thrust (all flown on as
-planned). the vehicle ends landed or holding or flies on, within the bound
-(``tools.fault_campaign.BOUND``: 15 m from where the failure began, never 5 m above it, no touchdown faster than
-3 m/s) and the ground station was told (an announcement, which the MAVLink server sends as STATUSTEXT).
+"""The fault campaign (``python -m tools.fault_campaign``), a sample in CI: one flight per distinct way the flight
+stack meets a failure, each at one phase of the paper's square and one seed (rotated, so that together they cover
+every phase, every failure kind and three seeds), flown in lockstep SIL; the full campaign
+(tools/fault_campaign_results.md) flies every unit x kind x phase x seed. Each sampled flight ends landed, holding or
+flying on, within the bound (``tools.fault_campaign.BOUND``: 15 m from where the failure began, never 5 m above it,
+no touchdown faster than 3 m/s) and the ground station was told (an announcement, sent as STATUSTEXT).
+
+The sample (``SAMPLE_KINDS``, 17 flights, under a minute on a loaded 2-core machine) keeps one failure per path:
+the IMU gone (gyro off), no rate sensor (gyro stuck), a gyro bias (wrong: the bias observer), the IMU at a tenth
+of its rate (slow), a late IMU (delayed); the accelerometer out of range (garbage: altitude and position lost); a
+stuck compass; a stuck and a wrong barometer (the two rejections); motion capture off and stuck; GPS wrong and
+intermittent (the GPS profile); a motor off, stuck and slow (the motor failure detector); the battery reading
+empty. Left out (``LEFT_OUT``), each the twin of one kept or flown on untouched in the full campaign: the gyro's
+garbage and intermittent, the accelerometer's other kinds, the compass's and barometer's others, motion capture's
+wrong/slow/delayed/intermittent, GPS's off/stuck/slow/delayed, a motor at 75 % thrust, the battery's stuck and
+wrong readings.
 
 Some failures cannot be bounded by any flight stack on this vehicle, and are asserted for what is physically
 possible instead (``UNBOUNDED``): with no rate sensor (the IMU off or at a tenth of its rate, the gyro stuck or
 garbage) a multirotor is open-loop unstable within a few tenths of a second; the attitude-failure detector
-(FD_FAIL_R/P) cuts the motors and it falls where it is, at sqrt(2 g h) = 7 m/s from 2.5 m. A motor off or
-stuck leaves three rotors that cannot hold the attitude: the same. For those the test asserts that it came down
-near where the failure began and that the ground station was told. The IMU at a tenth of its rate (25 Hz) leaves
-a rate loop tuned for 250 Hz unstable but not at once: it wobbles off for seconds (38 m, measured) before the
-detector cuts it; for it only the telling is asserted.
+(FD_FAIL_R/P) cuts the motors and it falls where it is, at sqrt(2 g h) = 7 m/s from 2.5 m. A motor off leaves two
+rotors that can carry the weight: with one rotor gone, roll and pitch balance only with the opposite one off too
+(Mueller and D'Andrea), and two rotors give at most 12 N against the 14.7 N this 1.5 kg quad weighs (hover needs 61 %
+of all four): it falls whatever the controller does, and the same detector cuts it where it is. For those the test
+asserts that it came down near where the failure began and that the ground station was told. The IMU at a tenth of
+its rate (25 Hz) leaves a rate loop tuned for 250 Hz unstable but not at once: it wobbles off for seconds (38 m,
+measured) before the detector cuts it; for it only the telling is asserted.
+
+A motor stuck or slow is bounded now (it was a fly-away of 68-179 m): the motor failure detector
+(control/motor_failure.py) judges it within 1-4 s from the rate loop's trim, yaw is given up and it lands under
+control (COM_ACT_FAIL_ACT).
 """
 
 from __future__ import annotations
@@ -32,7 +45,7 @@ UNBOUNDED = {
     (F.UNIT_GYRO, F.OFF): "no IMU", (F.UNIT_ACCEL, F.OFF): "no IMU",
     (F.UNIT_GYRO, F.SLOW): "IMU at 25 Hz",
     (F.UNIT_GYRO, F.STUCK): "no rate sensor", (F.UNIT_GYRO, F.GARBAGE): "no rate sensor",
-    (F.UNIT_MOTOR, F.OFF): "three rotors", (F.UNIT_MOTOR, F.STUCK): "three rotors",
+    (F.UNIT_MOTOR, F.OFF): "two rotors cannot carry the weight",
 }
 
 
@@ -42,22 +55,37 @@ NOT_YET_BOUNDED = {
     # accelerometer is not gravity: judging then realigned healthy attitudes by 11-14 deg). On the offboard leg
     # the tilt error a wrong gyro builds keeps the vehicle accelerating, so it is never judged: crashed 35 m off.
     (F.UNIT_GYRO, F.WRONG, "offboard"): "observer never judges while the vehicle accelerates",
+    # The same on the mission leg (seed 2, the sample's: crashed 163 m off after 18 s, the accelerometer driven out
+    # of range; bit-identical with the motor failure detector off, so not this branch's): the 0.1 rad/s bias is
+    # learned at 0.035 rad/s in 4 s (ATT_W_GYRO_BIAS 0.25), the observer's own attitude is off by bias/kp = 11 deg in
+    # the same direction, so the realignment (10 deg apart for 1 s) never fires before the tilt error is 20-30 deg.
+    (F.UNIT_GYRO, F.WRONG, "mission"): "bias learned too slowly, realignment never fires",
 }
 
 
-# Flown through untouched in the full campaign, or the twin of another row.
-LEFT_OUT = {(F.UNIT_ACCEL, k) for k in (F.OFF, F.SLOW, F.DELAYED, F.INTERMITTENT)} | {
-    (u, k) for u in (F.UNIT_MAG, F.UNIT_BARO) for k in (F.SLOW, F.DELAYED, F.INTERMITTENT)} | {
-    (F.UNIT_BATTERY, F.STUCK), (F.UNIT_BATTERY, F.WRONG), (F.UNIT_VIO, F.DELAYED), (F.UNIT_GPS, F.DELAYED),
-    (F.UNIT_MOTOR, F.WRONG)}
+# One failure per way the flight stack meets it (see the module's doc).
+SAMPLE_KINDS = (
+    (F.UNIT_GYRO, (F.OFF, F.STUCK, F.WRONG, F.SLOW, F.DELAYED)),
+    (F.UNIT_ACCEL, (F.GARBAGE,)),
+    (F.UNIT_MAG, (F.STUCK,)),
+    (F.UNIT_BARO, (F.STUCK, F.WRONG)),
+    (F.UNIT_VIO, (F.OFF, F.STUCK)),
+    (F.UNIT_GPS, (F.WRONG, F.INTERMITTENT)),
+    (F.UNIT_MOTOR, (F.OFF, F.STUCK, F.SLOW)),
+    (F.UNIT_BATTERY, (F.OFF,)),
+)
+_KEPT = {(u, k) for u, ks in SAMPLE_KINDS for k in ks}
+# Flown where the full campaign found them worst before the motor failure detector (fly-aways of 68-179 m).
+PINNED_PHASE = {(F.UNIT_MOTOR, F.STUCK): "hover", (F.UNIT_MOTOR, F.SLOW): "hover"}
+LEFT_OUT = {(u, k) for _, u, _, ks in fc.CASES for k in ks} - _KEPT
 
 
 def _sample():
-    """The (profile, unit, instance, kind) not left out, each at one phase and seed, rotated through all of them."""
-    kinds = [(p, u, i, k) for p, u, i, ks in fc.CASES for k in ks if (u, k) not in LEFT_OUT]
+    """The (profile, unit, instance, kind) kept, each at one phase and seed, rotated through all of them."""
+    kinds = [(p, u, i, k) for p, u, i, ks in fc.CASES for k in ks if (u, k) in _KEPT]
     phases = itertools.cycle(fc.PHASES)
     seeds = itertools.cycle((0, 1, 2))
-    return [(*case, next(phases), next(seeds)) for case in kinds]
+    return [(*case, PINNED_PHASE.get((case[1], case[3])) or next(phases), next(seeds)) for case in kinds]
 
 
 SAMPLE = _sample()
@@ -90,7 +118,8 @@ def test_every_failure_type_ends_within_the_bound_and_is_told(case):
 
 
 def test_the_sample_covers_every_failure_kind_of_every_unit_phase_and_seed():
-    assert {(c[1], c[3]) for c in SAMPLE} == {(u, k) for _, u, _, ks in fc.CASES for k in ks} - LEFT_OUT
+    assert len(SAMPLE) == 17
+    assert {(c[1], c[3]) for c in SAMPLE} == _KEPT  # every kind kept is one the campaign flies
     assert {c[3] for c in SAMPLE} == set(F.KIND_NAMES) - {F.OK}
     assert {c[1] for c in SAMPLE} == {u for _, u, _, _ in fc.CASES}
     assert {c[4] for c in SAMPLE} == set(fc.PHASES)

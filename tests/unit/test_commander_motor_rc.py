@@ -15,9 +15,9 @@ M = FlightMode
 def test_a_motor_failure_is_announced_and_com_act_fail_act_follows(action, mode):
     rig = Rig(COM_ACT_FAIL_ACT=action)
     rig.fly_to_hold()
-    rig.c.motor_failure(1, "front-right")
+    rig.c.motor_failure(1, 2)
     assert rig.c.mode.name is mode
-    assert f"Failsafe: motor 1 failure (front-right), yaw control given up, {mode.value}" in rig.c.messages
+    assert f"Failsafe: motor 1 weak or 2 stuck, yaw control given up, {mode.value}" in rig.c.messages
     assert rig.c.armed
     assert rig.c.intended is M.HOLD  # a failsafe, not the operator's choice
 
@@ -25,14 +25,14 @@ def test_a_motor_failure_is_announced_and_com_act_fail_act_follows(action, mode)
 def test_a_motor_failure_warns_only_with_action_0_and_terminates_with_4():
     rig = Rig(COM_ACT_FAIL_ACT=0)
     rig.fly_to_hold()
-    rig.c.motor_failure(3, "front-left")
+    rig.c.motor_failure(3, 4)
     assert rig.c.mode.name is M.HOLD and rig.c.armed
-    assert "Failsafe: motor 3 failure (front-left), yaw control given up" in rig.c.messages
+    assert "Failsafe: motor 3 weak or 4 stuck, yaw control given up" in rig.c.messages
     rig = Rig(COM_ACT_FAIL_ACT=4)
     rig.fly_to_hold()
-    rig.c.motor_failure(2, "rear-left")
+    rig.c.motor_failure(2, 1)
     assert not rig.c.armed
-    assert "Failsafe: motor 2 failure (rear-left), yaw control given up, terminating: motors cut" in rig.c.messages
+    assert "Failsafe: motor 2 weak or 1 stuck, yaw control given up, terminating: motors cut" in rig.c.messages
 
 
 def test_a_return_that_cannot_fly_lands():
@@ -40,7 +40,7 @@ def test_a_return_that_cannot_fly_lands():
     rig.fly_to_hold()
     rig.xy_valid = False
     rig.tick()  # the position loss itself lands (failsafe); the motor failure then keeps LAND
-    rig.c.motor_failure(1, "front-right")
+    rig.c.motor_failure(1, 2)
     assert rig.c.mode.name is M.LAND
 
 

@@ -611,7 +611,8 @@ def test_a_blind_descent_cuts_the_thrust_once_it_stops_sinking():
 @pytest.mark.parametrize(("navl", "sticks", "expected"), [
     (0, True, M.ALTITUDE), (1, True, M.LAND), (0, False, M.LAND)])
 def test_position_lost_in_position_mode_follows_com_posctl_navl(navl, sticks, expected):
-    rig = Rig(COM_POSCTL_NAVL=navl)
+    # NAV_RCL_ACT 0: the sticks' own loss does nothing here (else, as PX4, it would Return: test_commander_motor_rc).
+    rig = Rig(COM_POSCTL_NAVL=navl, NAV_RCL_ACT=0)
     rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)
     rig.fly_to_hold()
     assert rig.c.set_mode(M.POSITION).ok

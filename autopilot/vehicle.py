@@ -21,6 +21,7 @@ from autopilot.commander import Commander, Health
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.attitude import AttitudeController
 from autopilot.control.mixer import NO_SATURATION, Mixer
+from autopilot.control.motor_failure import MotorFailureDetector
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
 from autopilot.core.bus import Bus
@@ -46,6 +47,7 @@ from autopilot.core.messages import (
     VehicleStatus,
     severity_of,
 )
+from autopilot.core.motor_order import PX4_QUAD_X
 from autopilot.core.slots import Factory, PluginError
 from autopilot.core.slots import check as check_slot
 from autopilot.core.topics import (
@@ -101,6 +103,20 @@ BUILTINS: dict[str, Factory] = {
 }
 
 
+class _Overlay:
+    """A parameter table with a few values replaced, for one reader (``Vehicle._position_params``)."""
+
+    def __init__(self, params, values: dict) -> None:
+        self._params = params
+        self._values = values
+
+    def __getitem__(self, name: str):
+        return self._values[name] if name in self._values else self._params[name]
+
+    def __getattr__(self, name: str):
+        return getattr(self._params, name)
+
+
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -135,11 +151,14 @@ class Vehicle:
         self.attitude_filter = build("attitude_estimator")
         self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
         self.position_estimator = build("position_estimator")
+        self.motor_failure = MotorFailureDetector(params["FD_MOT_TRIM"], params["FD_MOT_TTRI"])
         self.rate_control = build("rate_controller")
         self.attitude_control = build("attitude_controller")
         self.position_control = build("position_controller")
+        self._yaw_given_up = False  # after a motor failure (the mixer and the angle loop let the heading go)
         self.altitude_control = AltitudeController(*self._altitude_gains())
         self.mixer = build("mixer")
+        self._motor_check = self._motor_check_possible(params)
         # The accelerometer's calibration (CAL_ACC0_*) and the board's offsets (SENS_BOARD_X/Y_OFF), applied to
         # every IMU sample before anything reads it; a ground calibration asked for, while it runs.
         self._accel_offsets = (0.0, 0.0, 0.0)
@@ -205,6 +224,19 @@ class Vehicle:
         self.bus.publish(T_MANUAL, manual)
 
     # --- parameters -> controllers: the one place units are converted ---
+    def _motor_check_possible(self, p) -> bool:
+        """FD_ACT_EN, where it can act: the detector reads the built-in rate loop's trim and the built-in mixer
+        gives up yaw; a plug-in rate controller or mixer flies without it."""
+        return bool(p["FD_ACT_EN"]) and isinstance(self.rate_control, RateController) and isinstance(self.mixer, Mixer)
+
+    def _position_params(self):
+        """The table as the position controller reads it: after a motor failure, MPC_TILTMAX_AIR no more than
+        FD_MOT_TILT (three rotors: what the tilt takes from the thrust is missed more)."""
+        p = self.p
+        if self.motor_failure.failed < 0 or p["FD_MOT_TILT"] >= p["MPC_TILTMAX_AIR"]:
+            return p
+        return _Overlay(p, {"MPC_TILTMAX_AIR": p["FD_MOT_TILT"]})
+
     def _altitude_gains(self):
         p = self.p
         return (p["POS_Z_P"], p["POS_Z_I"], p["POS_Z_D"], p["POS_Z_I_LIM"],
@@ -234,9 +266,11 @@ class Vehicle:
         p = self.p
         self.rate_control.params_updated(p)
         self.attitude_control.params_updated(p)
-        self.position_control.params_updated(p)
+        self.position_control.params_updated(self._position_params())
         self.altitude_control.set_gains(*self._altitude_gains())
         self.mixer.params_updated(p)
+        self.motor_failure.configure(p["FD_MOT_TRIM"], p["FD_MOT_TTRI"])
+        self._motor_check = self._motor_check_possible(p)
         self.attitude_filter.params_updated(p)
         self.gyro_bias.configure(p["ATT_W_GYRO_BIAS"], p["ATT_BIAS_MAX"])
         self.position_estimator.params_updated(p)
@@ -618,6 +652,11 @@ class Vehicle:
             self._realigned = 0
             self._estimates_seen.clear()
             self._estimates_lost.clear()
+            if self.motor_failure.failed >= 0:  # a new flight trusts its motors again (and flies its yaw)
+                self.motor_failure.reset()
+                self._yaw_given_up = False
+                self.mixer.yaw_enabled = True
+                self.position_control.params_updated(self._position_params())
         if c.armed != self._armed or (c.landed and c.mode is not self._mode):
             self.reset_controllers()
         elif c.mode is not self._mode:
@@ -657,6 +696,10 @@ class Vehicle:
             elif rate_sp is not None and math.isnan(rate_sp.thrust):
                 rate_sp = rate_sp._replace(thrust=thrust)
         if rate_sp is None:
+            if self._yaw_given_up:
+                # Yaw given up after a motor failure: the heading is let go, and the turn flown is fed to the angle
+                # loop, whose exact map then holds roll and pitch while the vehicle turns under them.
+                att_sp = att_sp._replace(yaw_rad=NAN, yaw_rate_rad_s=att.yawspeed_rad_s)
             self.attitude_sp = att_sp
             bus.publish(T_ATTITUDE_SP, att_sp)
             rate_sp = self.attitude_control.update(att_sp, att)
@@ -667,9 +710,29 @@ class Vehicle:
         )
         bus.publish(T_TORQUE_SP, torque)
         self._thrust = torque.thrust
+        if self._motor_check and not self._yaw_given_up:
+            self._check_motors(now_s, pos)
         motors, self._saturation = self.mixer.mix(torque)
         self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
         return motors
+
+    def _check_motors(self, now_s: float, pos: LocalPosition) -> None:
+        """The motor failure detector (FD_ACT_EN), on the rate loop's trim; a failure gives up yaw at once (the
+        mixer and the angle loop), limits the tilt to FD_MOT_TILT, and tells the commander (COM_ACT_FAIL_ACT)."""
+        c, rc = self.commander, self.rate_control
+        home = c.home
+        height = home[2] - pos.z_m if home is not None and pos.z_valid else NAN
+        failed = self.motor_failure.update(now_s, rc.roll.i_term, rc.pitch.i_term, c.armed and not c.landed, height)
+        if failed < 0:
+            return
+        self._yaw_given_up = True
+        self.mixer.yaw_enabled = False
+        rc.yaw.reset()
+        self.position_control.params_updated(self._position_params())  # the failure's tilt limit
+        # The paper's order goes round the frame, so the diagonal opposite is two places on.
+        weak, stuck = (next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + m]) + 1
+                       for m in (failed, (failed + 2) % 4))
+        c.motor_failure(weak, stuck)
 
     def _altitude(self, traj: TrajectorySetpoint, att: AttitudeEstimate, pos: LocalPosition, dt: float) -> float:
         if not (math.isfinite(traj.z_m) or math.isfinite(traj.vz_m_s)):

@@ -206,6 +206,15 @@ TABLE: tuple[Param, ...] = (
     _p("FD_FAIL_P", R, 60.0, 0.0, 180.0, "deg", "...or pitch beyond this (0 off) for FD_FAIL_P_TTRI: motors cut"),
     _p("FD_FAIL_R_TTRI", R, 0.3, 0.02, 5.0, "s", "Roll beyond FD_FAIL_R this long is an attitude failure"),
     _p("FD_FAIL_P_TTRI", R, 0.3, 0.02, 5.0, "s", "Pitch beyond FD_FAIL_P this long is an attitude failure"),
+    _p("FD_ACT_EN", I, 1, 0, 1, "",
+       "Motor failure detection: 1 on (the rate loop's roll/pitch trim beyond FD_MOT_TRIM for FD_MOT_TTRI), 0 off"),
+    _p("FD_MOT_TRIM", R, 0.12, 0.05, 0.3, "",
+       "Motor failure: the roll/pitch torque (mixer units) the rate integrals hold beyond this (healthy: < 0.09)..."),
+    _p("FD_MOT_TTRI", R, 0.3, 0.02, 5.0, "s", "...for this long, in the air, is a failed motor"),
+    _p("FD_MOT_TILT", R, 15.0, 5.0, 45.0, "deg", "Tilt limit of the descent after a motor failure"),
+    _p("COM_ACT_FAIL_ACT", I, 2, 0, 4, "",
+       "Motor failure in the air: 0 Warning only, 1 Hold, 2 Land, 3 Return, 4 Terminate (motors cut); yaw is "
+       "given up in every case (PX4's default is 0)"),
     _p("COM_POSCTL_NAVL", I, 0, 0, 1, "",
        "Position lost in a stick mode: 0 Altitude mode while the sticks are live, else Land; 1 Land"),
     _p("COM_LOW_BAT_ACT", I, 0, 0, 3, "",
@@ -229,8 +238,11 @@ TABLE: tuple[Param, ...] = (
     _p("SENS_BAR_AUTOCAL", I, 1, 0, 1, "",
        "Accepted as PX4's; no effect: the height filter itself learns the baro's offset (see EKF2_HGT_REF)"),
     _p("COM_RCL_EXCEPT", I, 0, 0, 31, "",
-       "Stick-loss exceptions (bits: Mission, Auto, Offboard, External, Altitude cruise). No effect here: stick "
-       "loss fails safe only in stick modes"),
+       "Stick-loss exceptions (bits: 0 Mission, 1 Hold and the other automatic modes, 2 Offboard; 3 External, "
+       "4 Altitude cruise have no mode here): there a lost stick input is announced and the mode flies on"),
+    _p("NAV_RCL_ACT", I, 2, 0, 3, "",
+       "Stick input lost (after it was there this flight) in a mode that flies on without sticks (Position, "
+       "Altitude, automatic): 0 Disabled, 1 Hold, 2 Return, 3 Land (PX4's 5 Terminate, 6 Lockdown not offered)"),
     _p("RTL_TYPE", I, 0, 0, 6, "",
        "Return to: 0, 3 and 6 the closest of home and rally points (6: reach by battery is not estimated), "
        "1 and 5 the closest rally point (else home), 2 and 4 home (no mission landing or mission path here)"),

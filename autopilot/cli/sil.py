@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
 from autopilot.cli.common import EXIT_OK, add_gcs_options, ground_station_urls, load_params, speed_arg, vector3_arg
 from autopilot.core.topics import T_STATUS
 from autopilot.runtime.assemble import assemble
+from autopilot.sim.airframe import NOMINAL, Airframe
 from autopilot.sim.sensors import SENSOR_GRADES
+
+
+def airframe_arg(text: str) -> Airframe:
+    try:
+        return Airframe.parse(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def register(sub) -> None:
@@ -25,6 +34,13 @@ def register(sub) -> None:
                           "calibrations: mavgcs calibrate accel|level|mag), calibrated (datasheet after those "
                           "calibrations, run at start), legacy (the model the paper's tables were first made "
                           "with), ideal")
+    sil.add_argument("--airframe", type=airframe_arg, default=NOMINAL, metavar="NAME=VALUE,...",
+                     help="fly an imperfect airframe the flight stack is not told about, e.g. "
+                          "mass=1.7,cg_x_m=0.02,motor2_thrust=0.95 (mass, ixx/iyy/izz kg m^2, cg_x_m/cg_y_m/cg_z_m "
+                          "FRD from the rotors' centre, motorN_thrust / motorN_tau per-motor scales, N 1-4 "
+                          "front-left clockwise; default the paper's 1.5 kg quadrotor)")
+    sil.add_argument("--gusts", type=float, default=0.0, metavar="X",
+                     help="Dryden gusts on top of --wind at X times the standard's intensity (default 0: steady)")
     sil.add_argument("--hands", choices=("off", "auto"), default="off",
                      help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
                           "six sides, level), so a ground station's calibration runs unattended (default off)")
@@ -39,7 +55,8 @@ def cmd_sil(args) -> int:
     steps = scenario.load(args.scenario) if args.scenario else None
     params = load_params(args.state_dir, stderr=args.quiet)
     _profile_height_reference(params, args.profile)
-    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors)
+    sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors,
+              airframe=args.airframe, gusts=args.gusts)
     sil.handling.set_auto(args.hands == "auto")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)

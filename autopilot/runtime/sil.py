@@ -21,11 +21,13 @@ from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcemen
 from autopilot.core.params import Params
 from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_CALIBRATION, T_TRUTH, Readings
 from autopilot.runtime.loop import Loop
+from autopilot.sim.airframe import NOMINAL, Airframe
 from autopilot.sim.battery import LipoBattery
 from autopilot.sim.failures import SimFailures
 from autopilot.sim.handling import Handling
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
 from autopilot.sim.sensors import DEFAULT_GRADE, SensorSuite, sensor_grade
+from autopilot.sim.wind import GustyWind
 from autopilot.sim.world import build_world
 from autopilot.vehicle import Vehicle
 
@@ -114,16 +116,22 @@ class Sil(Loop):
         origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
         ideal_sensors: bool = False,
         sensors: str = DEFAULT_GRADE,
+        airframe: Airframe = NOMINAL,
+        gusts: float = 0.0,
     ) -> None:
         """``sensors``: the sensor grade (``autopilot.sim.sensors.SENSOR_GRADES``: ideal, legacy, datasheet,
-        calibrated); ``ideal_sensors`` is the grade ideal."""
+        calibrated); ``ideal_sensors`` is the grade ideal. ``airframe``: the vehicle JSBSim flies
+        (``autopilot.sim.airframe``; the flight stack keeps its nominal tuning). ``gusts``: Dryden turbulence on
+        top of ``wind_ned_m_s`` at this multiple of the standard's intensity for that wind (0: steady wind)."""
         params = params if params is not None else profile_params(position_profile)
         loop_hz = int(params["LOOP_HZ"])
         self.origin = origin
         self.clock = SimClock()
         self.sensor_grade = "ideal" if ideal_sensors else sensors
         self.sim, self.suite = build_world(loop_hz, seed, position_profile, wind_ned_m_s, physics_hz, origin,
-                                           sensors=self.sensor_grade)
+                                           sensors=self.sensor_grade, airframe=airframe)
+        self.airframe = airframe
+        self.wind = GustyWind(wind_ned_m_s, seed, intensity=gusts) if gusts > 0.0 else None
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
         super().__init__(Vehicle(params, self.sensors, self.motors), params)
@@ -153,6 +161,8 @@ class Sil(Loop):
         motors = faults.motors.apply(motors)  # what the failed motors make of the vehicle's commands
         self.battery.update(now_s, motors, self.dt_s)
         self.bus.publish(T_BATTERY, faults.battery.apply(self.battery.state()))
+        if self.wind is not None:
+            self.sim.set_wind(*self.wind.step(self.dt_s))
         self.sensors.truth = truth = self.sim.step(motors, self.dt_s)
         handling = self.handling
         self.bus.publish(T_TRUTH, truth if not handling.held else handling.apply(truth))

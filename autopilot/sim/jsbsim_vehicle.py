@@ -7,7 +7,7 @@ number of physics steps and converts its state to our frames and SI units (Vehic
 Local frame: NED metres from ``origin``, flat earth (equirectangular from latitude and longitude with
 the WGS-84 radii at the origin; z from the geodetic altitude, so the ground is flat). ``origin``'s altitude
 is that of the CG resting on the ground: parked, the vehicle reads z = 0, and the ground itself is at
-z = +REST_HEIGHT_M.
+z = +REST_HEIGHT_M (``rest_height_m`` for another airframe).
 
 Speed: step() is the SIL's inner loop. Property nodes are looked up once; step() and truth() use plain
 floats and math, no numpy and no string property lookups.
@@ -16,16 +16,21 @@ floats and math, no numpy and no string property lookups.
 from __future__ import annotations
 
 import math
+import re
+import tempfile
+from pathlib import Path
 
 import jsbsim
 
 from autopilot.core.frames import GRAVITY_M_S2, GeoOrigin
 from autopilot.core.messages import MotorOutputs, VehicleTruth
+from autopilot.sim.airframe import NOMINAL, Airframe
 from jsbsim_models import MODEL_DIR
 
 FT = 0.3048  # metres per foot
 LBF = 4.4482216152605  # newtons per pound-force
 SLUG = 14.593902937  # kilograms per slug
+SLUG_FT2 = SLUG * FT * FT  # kg m^2 per slug ft^2
 
 PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m: PX4 SITL's default home
 
@@ -42,7 +47,9 @@ class JSBSimQuad:
     counter-clockwise, so speeding FR and RL yaws nose-right (+r).
 
     The class constants repeat the XML's figures for the integrator (mixer scaling, hover feed-forward);
-    tests check that they agree with the loaded model.
+    tests check that they agree with the loaded model. They are the nominal airframe's: ``airframe`` (see
+    ``autopilot.sim.airframe``) flies another mass, inertia, CG or per-motor thrust and lag, which the instance's
+    ``airframe`` and ``rest_height_m`` describe.
     """
 
     MASS_KG = 1.5
@@ -78,6 +85,7 @@ class JSBSimQuad:
         start_yaw_rad: float = 0.0,
         start_height_m: float = 0.0,
         start_motor_command: float = 0.0,
+        airframe: Airframe = NOMINAL,
     ) -> None:
         """``origin`` is (lat deg, lon deg, alt m) of the local frame. The vehicle starts at rest, level,
         at ``start_xy_m`` (north, east), heading ``start_yaw_rad``, ``start_height_m`` above its resting
@@ -92,6 +100,11 @@ class JSBSimQuad:
         self._lat0, self._lon0, self._alt0 = geo.lat_rad, geo.lon_rad, geo.alt_m
         self._m_per_rad_lat, self._m_per_rad_lon = geo.m_per_rad_lat, geo.m_per_rad_lon
         self._steps = 0
+        self.airframe = airframe
+        # The CG above the ground at rest: the feet are LEG_DEPTH_M below the rotors' centre, the legs compressed
+        # by this airframe's weight.
+        self.rest_height_m = (self.LEG_DEPTH_M - airframe.cg_z_m
+                              - airframe.mass_kg * self.GRAVITY / (4.0 * self.LEG_SPRING_N_M))
 
         # debug_lvl (process-wide in JSBSim) 0 before the executive exists silences its banner;
         # set_debug_level the rest.
@@ -99,21 +112,34 @@ class JSBSimQuad:
         fdm = jsbsim.FGFDMExec(str(MODEL_DIR))
         fdm.set_debug_level(0)
         # root_dir puts JSBSim's engine and systems paths in our folder too: nothing outside it is read.
-        fdm.set_aircraft_path(str(MODEL_DIR / "aircraft"))
-        if not fdm.load_model("quadrotor"):
+        if airframe.is_nominal:
+            fdm.set_aircraft_path(str(MODEL_DIR / "aircraft"))
+            loaded = fdm.load_model("quadrotor")
+        else:
+            # Another airframe: the model with its entities replaced, in a folder of its own (JSBSim reads the
+            # file once, here).
+            with tempfile.TemporaryDirectory(prefix="pyquad-airframe-") as tmp:
+                folder = Path(tmp) / "aircraft" / "quadrotor"
+                folder.mkdir(parents=True)
+                (folder / "quadrotor.xml").write_text(airframe_model_xml(airframe), encoding="utf-8")
+                fdm.set_aircraft_path(str(Path(tmp) / "aircraft"))
+                loaded = fdm.load_model("quadrotor")
+        if not loaded:
             raise RuntimeError(f"JSBSim could not load the quadrotor model from {MODEL_DIR}")
         dt = 1.0 / self.physics_hz
         fdm.set_dt(dt)
         # The motor lag's step factor 1 - exp(-dt/tau) is constant for a run: computed once here, from the
-        # XML's time constants, rather than by JSBSim at every physics step.
-        for edge in ("up", "down"):
-            fdm[f"rotors/lag-factor-{edge}"] = 1.0 - math.exp(-dt / fdm[f"rotors/time-constant-{edge}-sec"])
+        # XML's time constants (times the airframe's per-motor scale), rather than by JSBSim at every physics step.
+        for rotor, scale in zip(_ROTORS, airframe.tau, strict=True):
+            for edge in ("up", "down"):
+                tau = fdm[f"rotors/time-constant-{edge}-sec"] * scale
+                fdm[f"rotors/{rotor}/lag-factor-{edge}"] = 1.0 - math.exp(-dt / tau)
 
         x0, y0 = start_xy_m
         fdm["ic/lat-geod-rad"] = self._lat0 + x0 / self._m_per_rad_lat
         fdm["ic/long-gc-rad"] = self._lon0 + y0 / self._m_per_rad_lon
-        fdm["ic/terrain-elevation-ft"] = (self._alt0 - self.REST_HEIGHT_M) / FT
-        fdm["ic/h-agl-ft"] = (self.REST_HEIGHT_M + start_height_m) / FT
+        fdm["ic/terrain-elevation-ft"] = (self._alt0 - self.rest_height_m) / FT
+        fdm["ic/h-agl-ft"] = (self.rest_height_m + start_height_m) / FT
         fdm["ic/psi-true-rad"] = start_yaw_rad % (2.0 * math.pi)
         self._fdm = fdm
         pm = fdm.get_property_manager()
@@ -267,3 +293,27 @@ class JSBSimQuad:
     def get_property(self, name: str) -> float:
         """Any JSBSim property by name (slow: for tests and diagnostics, not the loop)."""
         return self._fdm[name]
+
+
+_MODEL_XML = MODEL_DIR / "aircraft" / "quadrotor" / "quadrotor.xml"
+
+
+def airframe_model_xml(airframe: Airframe) -> str:
+    """The quadrotor model's XML with ``airframe``'s figures in its entities (MASS_KG, inertia, CG, K_<rotor>)."""
+    text = _MODEL_XML.read_text(encoding="utf-8")
+    values = {
+        "MASS_KG": airframe.mass_kg,
+        "IXX_SLUG_FT2": airframe.ixx_kg_m2 / SLUG_FT2,
+        "IYY_SLUG_FT2": airframe.iyy_kg_m2 / SLUG_FT2,
+        "IZZ_SLUG_FT2": airframe.izz_kg_m2 / SLUG_FT2,
+        # JSBSim's structural frame is x aft, y right, z up; the airframe's offset is body FRD.
+        "CG_X_M": -airframe.cg_x_m,
+        "CG_Y_M": airframe.cg_y_m,
+        "CG_Z_M": -airframe.cg_z_m,
+        **{f"K_{r.upper()}": JSBSimQuad.MOTOR_CONSTANT * k for r, k in zip(_ROTORS, airframe.thrust, strict=True)},
+    }
+    for name, value in values.items():
+        text, n = re.subn(rf'<!ENTITY {name} "[^"]*">', f'<!ENTITY {name} "{value!r}">', text)
+        if n != 1:
+            raise RuntimeError(f"the quadrotor model has no entity {name} to set")
+    return text

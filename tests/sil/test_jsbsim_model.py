@@ -263,7 +263,8 @@ def test_xml_lag_factors_are_those_of_its_time_constants_at_1_khz():
     assert fdm.load_model("quadrotor")
     for edge in ("up", "down"):
         tau = fdm[f"rotors/time-constant-{edge}-sec"]
-        assert fdm[f"rotors/lag-factor-{edge}"] == pytest.approx(1.0 - math.exp(-0.001 / tau), rel=1e-12)
+        for rotor in ("fl", "fr", "rr", "rl"):  # one per rotor since an airframe may have a slower motor
+            assert fdm[f"rotors/{rotor}/lag-factor-{edge}"] == pytest.approx(1.0 - math.exp(-0.001 / tau), rel=1e-12)
 
 
 def test_thrust_readout_is_k_w_squared_of_the_four_rotors():

@@ -26,7 +26,7 @@
   torque yaws the body CCW, i.e. negative N in FRD.
 
   Inputs:  rotors/{fl,fr,rr,rl}/cmd-norm        0..1, fraction of the maximum rotor speed
-           rotors/lag-factor-{up,down}          1 - exp(-dt/tau) of the motor lag; the values here are for
+           rotors/{fl,fr,rr,rl}/lag-factor-{up,down}  1 - exp(-dt/tau) of the motor lag; the values here are for
                                                 dt = 1 ms, and the wrapper recomputes them for its dt
   Outputs: rotors/{fl,fr,rr,rl}/speed-rad_sec   rotor speed after the motor lag
            forces/fbz-external-lbs              minus the four rotors' thrust, k w^2 each (JSBSim's sum of
@@ -47,6 +47,20 @@
   <!ENTITY ROTOR_DRAG "8.06428e-05">     <!-- N per (m/s) per (rad/s) -->
   <!ENTITY CDA_SIDE "0.05">              <!-- m^2 -->
   <!ENTITY CDA_TOP "0.095">              <!-- m^2 -->
+  <!-- The airframe (autopilot/sim/airframe.py): the nominal figures here; JSBSimQuad writes a copy with these
+       entities replaced to fly a heavier, unbalanced or unevenly motored vehicle. Per rotor, the paper's order:
+       its motor constant (thrust per (rad/s)^2, its reaction torque scales with it). -->
+  <!ENTITY MASS_KG "1.5">
+  <!ENTITY IXX_SLUG_FT2 "0.03384887">
+  <!ENTITY IYY_SLUG_FT2 "0.03384887">
+  <!ENTITY IZZ_SLUG_FT2 "0.07205982">
+  <!ENTITY CG_X_M "0">                   <!-- structural: x aft, y right, z up, from the rotors' centre -->
+  <!ENTITY CG_Y_M "0">
+  <!ENTITY CG_Z_M "0">
+  <!ENTITY K_FL "8.54858e-06">
+  <!ENTITY K_FR "8.54858e-06">
+  <!ENTITY K_RR "8.54858e-06">
+  <!ENTITY K_RL "8.54858e-06">
 ]>
 <fdm_config name="quadrotor" version="2.0" release="BETA">
 
@@ -82,17 +96,17 @@
   <mass_balance>
     <!-- The paper's Ixx = Iyy = 0.0458929 and Izz = 0.0977 kg m^2, given in slug ft^2 (1 slug ft^2 =
          1.3558179 kg m^2) because JSBSim's own KG*M2 factor is 1e-4 off. -->
-    <ixx unit="SLUG*FT2">0.03384887</ixx>
-    <iyy unit="SLUG*FT2">0.03384887</iyy>
-    <izz unit="SLUG*FT2">0.07205982</izz>
+    <ixx unit="SLUG*FT2">&IXX_SLUG_FT2;</ixx>
+    <iyy unit="SLUG*FT2">&IYY_SLUG_FT2;</iyy>
+    <izz unit="SLUG*FT2">&IZZ_SLUG_FT2;</izz>
     <ixy unit="SLUG*FT2">0</ixy>
     <ixz unit="SLUG*FT2">0</ixz>
     <iyz unit="SLUG*FT2">0</iyz>
-    <emptywt unit="KG">1.5</emptywt>
+    <emptywt unit="KG">&MASS_KG;</emptywt>
     <location name="CG" unit="M">
-      <x>0</x>
-      <y>0</y>
-      <z>0</z>
+      <x>&CG_X_M;</x>
+      <y>&CG_Y_M;</y>
+      <z>&CG_Z_M;</z>
     </location>
   </mass_balance>
 
@@ -170,9 +184,16 @@
     <!-- Motor lag: the exact discrete first-order step w += (w_ref - w)(1 - exp(-dt/tau)), with
          rotors_simulator's faster time constant when speeding up and the slower one when slowing down
          (its FirstOrderFilter). dt is fixed for a run, so 1 - exp(-dt/tau) is a constant: these are its
-         values for dt = 1 ms; JSBSimQuad sets them from the time constants above for its own dt. -->
-    <property value="0.07688365361336424">rotors/lag-factor-up</property>
-    <property value="0.03921056084767682">rotors/lag-factor-down</property>
+         values for dt = 1 ms; JSBSimQuad sets them from the time constants above for its own dt, per rotor (an
+         airframe may have one slower motor). -->
+    <property value="0.07688365361336424">rotors/fl/lag-factor-up</property>
+    <property value="0.03921056084767682">rotors/fl/lag-factor-down</property>
+    <property value="0.07688365361336424">rotors/fr/lag-factor-up</property>
+    <property value="0.03921056084767682">rotors/fr/lag-factor-down</property>
+    <property value="0.07688365361336424">rotors/rr/lag-factor-up</property>
+    <property value="0.03921056084767682">rotors/rr/lag-factor-down</property>
+    <property value="0.07688365361336424">rotors/rl/lag-factor-up</property>
+    <property value="0.03921056084767682">rotors/rl/lag-factor-down</property>
 
     <property value="0">rotors/fl/cmd-norm</property>
     <property value="0">rotors/fr/cmd-norm</property>
@@ -208,8 +229,8 @@
                   <property>rotors/fl/ref-rad_sec</property>
                   <property>rotors/fl/speed-rad_sec</property>
                 </gt>
-                <property>rotors/lag-factor-up</property>
-                <property>rotors/lag-factor-down</property>
+                <property>rotors/fl/lag-factor-up</property>
+                <property>rotors/fl/lag-factor-down</property>
               </ifthen>
             </product>
           </sum>
@@ -239,8 +260,8 @@
                   <property>rotors/fr/ref-rad_sec</property>
                   <property>rotors/fr/speed-rad_sec</property>
                 </gt>
-                <property>rotors/lag-factor-up</property>
-                <property>rotors/lag-factor-down</property>
+                <property>rotors/fr/lag-factor-up</property>
+                <property>rotors/fr/lag-factor-down</property>
               </ifthen>
             </product>
           </sum>
@@ -270,8 +291,8 @@
                   <property>rotors/rr/ref-rad_sec</property>
                   <property>rotors/rr/speed-rad_sec</property>
                 </gt>
-                <property>rotors/lag-factor-up</property>
-                <property>rotors/lag-factor-down</property>
+                <property>rotors/rr/lag-factor-up</property>
+                <property>rotors/rr/lag-factor-down</property>
               </ifthen>
             </product>
           </sum>
@@ -301,8 +322,8 @@
                   <property>rotors/rl/ref-rad_sec</property>
                   <property>rotors/rl/speed-rad_sec</property>
                 </gt>
-                <property>rotors/lag-factor-up</property>
-                <property>rotors/lag-factor-down</property>
+                <property>rotors/rl/lag-factor-up</property>
+                <property>rotors/rl/lag-factor-down</property>
               </ifthen>
             </product>
           </sum>
@@ -321,7 +342,7 @@
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
           <product>
-            <value>&MOTOR_CONSTANT;</value>
+            <value>&K_FL;</value>
             <property>rotors/fl/speed-rad_sec</property>
             <property>rotors/fl/speed-rad_sec</property>
           </product>
@@ -343,7 +364,7 @@
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
           <product>
-            <value>&MOTOR_CONSTANT;</value>
+            <value>&K_FR;</value>
             <property>rotors/fr/speed-rad_sec</property>
             <property>rotors/fr/speed-rad_sec</property>
           </product>
@@ -365,7 +386,7 @@
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
           <product>
-            <value>&MOTOR_CONSTANT;</value>
+            <value>&K_RR;</value>
             <property>rotors/rr/speed-rad_sec</property>
             <property>rotors/rr/speed-rad_sec</property>
           </product>
@@ -387,7 +408,7 @@
         <product>
           <value>0.2248089</value> <!-- N to lbf -->
           <product>
-            <value>&MOTOR_CONSTANT;</value>
+            <value>&K_RL;</value>
             <property>rotors/rl/speed-rad_sec</property>
             <property>rotors/rl/speed-rad_sec</property>
           </product>
@@ -413,22 +434,22 @@
           <value>&MOMENT_CONSTANT;</value>
           <sum>
             <product>
-              <value>&MOTOR_CONSTANT;</value>
+              <value>&K_FL;</value>
               <property>-rotors/fl/speed-rad_sec</property>
               <property>rotors/fl/speed-rad_sec</property>
             </product>
             <product>
-              <value>&MOTOR_CONSTANT;</value>
+              <value>&K_FR;</value>
               <property>rotors/fr/speed-rad_sec</property>
               <property>rotors/fr/speed-rad_sec</property>
             </product>
             <product>
-              <value>&MOTOR_CONSTANT;</value>
+              <value>&K_RR;</value>
               <property>-rotors/rr/speed-rad_sec</property>
               <property>rotors/rr/speed-rad_sec</property>
             </product>
             <product>
-              <value>&MOTOR_CONSTANT;</value>
+              <value>&K_RL;</value>
               <property>rotors/rl/speed-rad_sec</property>
               <property>rotors/rl/speed-rad_sec</property>
             </product>

@@ -217,8 +217,8 @@ class Sil(Loop):
 def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     """The product's own ground calibrations, as a person does them before a first flight: the accelerometer on
     its six sides, the level horizon, then the magnetometer (six sides turned about the vertical; the declination
-    at the origin from the world magnetic model) and, with a GNSS, the barometer, asked through the command
-    interface with the simulated hands turning the airframe (``Sil.handling`` in auto). Returns what was stored;
+    at the origin from the world magnetic model), with a GNSS the barometer, and the gyro last, asked through the
+    command interface with the simulated hands turning the airframe (``Sil.handling`` in auto). Returns what was stored;
     raises if a calibration fails. The clock runs on (a minute or two): the flight that follows starts later, with
     a warmer board, as a real one would."""
     from autopilot.core.params import BY_NAME
@@ -248,6 +248,14 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
             # Back on its legs, and a second's rest, before the next one (the level horizon needs it level).
             sil.run_until(lambda: not hands.held, timeout_s=10.0)
             sil.run_for(1.0)
+        # Last the gyro, still on its legs, as QGroundControl's sensor page offers it: the start-up bias is a minute
+        # or two old by now and the board has warmed, which moves the MPU-6050's zero-rate output (0.08 deg/s per
+        # C): seed 1 flew the rate step 0.39 deg/s off with its power-on bias.
+        result = sil.commands.start_gyro_calibration(sil.params["CAL_GYRO_TIME"], sil.params["CAL_GYRO_MAXDEV"])
+        if not result.ok:
+            raise RuntimeError(f"gyro calibration refused: {result.reason}")
+        if not sil.run_until(lambda: sil.vehicle.gyro_cal.done, timeout_s=30.0):
+            raise RuntimeError(f"gyro calibration did not end in 30 s ({sil.vehicle.gyro_cal.refusal})")
         sil.run_until(lambda: c.prearm_check().ok, timeout_s=30.0)
     finally:
         hands.set_auto(False)

@@ -3,12 +3,17 @@
 Writes one PNG per experiment and ``results.json`` / ``results.md``: the default table (Madgwick in the
 loop, mocap position, no wind) against the paper's figures and our thresholds, then the same
 experiments with the GPS profile and with a 3 m/s steady wind.
+
+``--seeds 0:50`` flies every experiment on every seed instead, with the calibrated sensors, on a process pool
+(``--workers``), and writes the distributions (``tools/experiments/seeds.py``); ``--robustness`` adds airframe,
+gust and ATT_BETA variations.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -101,11 +106,60 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"sensor grade (default {DEFAULT_GRADE})")
     parser.add_argument("--only", choices=("mocap", "all"), default="all",
                         help="mocap: the default table alone (no GPS and wind variants)")
+    parser.add_argument("--seeds", type=_seeds_arg, metavar="A:B",
+                        help="accuracy as a distribution: every experiment on seeds A..B-1 (or N,N,...), calibrated "
+                             "sensors; results.json holds median / p95 / worst per experiment")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for --seeds")
+    parser.add_argument("--robustness", action="store_true",
+                        help="with --seeds: airframe, gust and ATT_BETA variations on --robustness-seeds")
+    parser.add_argument("--robustness-seeds", type=_seeds_arg, metavar="A:B",
+                        help="seeds of the robustness table (default: the first 8 of --seeds)")
+    parser.add_argument("--experiments", help="with --seeds: a comma-separated subset (default all five)")
+    parser.add_argument("--configs", default="mocap,mocap_plain,gps",
+                        help="with --seeds: which of mocap, mocap_plain, gps (default all three)")
     args = parser.parse_args(argv)
+    if args.seeds is not None:
+        return _distribution(args, argv)
     rows = run(args.out, args.seed, sensors=args.sensors, variants=1 if args.only == "mocap" else 3)
     failed = [r.experiment for r in rows if not r.passed]
     if failed:
         print(f"experiments: above the 'must' threshold: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _seeds_arg(text: str) -> list[int]:
+    from tools.experiments.seeds import parse_seeds
+
+    try:
+        return parse_seeds(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _distribution(args, argv) -> int:
+    from tools.experiments import seeds
+
+    by_name = {c.name: c for c in seeds.MAIN}
+    try:
+        configs = tuple(by_name[n] for n in args.configs.split(","))
+        experiments = None if not args.experiments else tuple(args.experiments.split(","))
+        if experiments and (bad := [e for e in experiments if e not in paper.EXPERIMENTS]):
+            raise KeyError(bad[0])
+    except KeyError as e:
+        print(f"python -m tools.experiments: unknown name {e.args[0]!r}", file=sys.stderr)
+        return 2
+    command = "python -m tools.experiments " + " ".join(argv if argv is not None else sys.argv[1:])
+    results = seeds.run(args.out, args.seeds, workers=max(1, args.workers), robustness=args.robustness,
+                        robustness_seeds=args.robustness_seeds, configs=configs,
+                        experiments=experiments, command=command)
+    print(f"wrote {args.out / 'results.json'}, {args.out / 'results.md'}, {args.out / 'runs.csv'}")
+    for name, s in results["experiments"].items():
+        print(f"{name:18} median {s['median']:.3g} p95 {s['p95']:.3g} worst {s['worst']:.3g} (seed {s['worst_seed']})"
+              f"  paper {s['paper']:g} must {s['must']:g} goal {s['goal']:g}")
+    missed = [n for n, s in results["experiments"].items() if s["p95_meets_must"] is False]
+    if missed:
+        print(f"experiments: p95 above the 'must' threshold: {', '.join(missed)}", file=sys.stderr)
         return 1
     return 0
 

@@ -8,6 +8,7 @@ series and the figures of merit. The seed's coordinates are (x, y) with altitude
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,6 +16,7 @@ import numpy as np
 from autopilot.core.messages import FlightMode, ManualControl
 from autopilot.runtime.scenario import waypoints_mission
 from autopilot.runtime.sil import Sil, profile_params
+from autopilot.sim.airframe import NOMINAL, Airframe
 from autopilot.sim.sensors import DEFAULT_GRADE
 from tools.experiments import metrics
 
@@ -35,6 +37,19 @@ TARGETS = {
 
 def enu_to_ned(x_east: float, y_north: float, up: float = 0.0) -> tuple[float, float, float]:
     return (y_north, x_east, -up)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What else a flight is flown with: the airframe JSBSim flies (the flight stack is not told), gusts on the
+    wind (``Sil``'s ``gusts``), parameters changed from the table (e.g. ATT_ACC_COMP, ATT_BETA), and ``sil``: a
+    vehicle already built (and, for the calibrated grade, already through its ground calibrations) to fly on
+    instead of a new one; ``params`` are then set on it as a ground station would, before the flight."""
+
+    airframe: Airframe = NOMINAL
+    gusts: float = 0.0
+    params: Mapping[str, float] = field(default_factory=dict)
+    sil: Sil | None = None
 
 
 @dataclass
@@ -64,11 +79,22 @@ class Recorder:
         return a[:, 0], {name: a[:, i + 1] for i, name in enumerate(self.probes)}
 
 
-def _new_sil(seed: int, profile: str, wind: tuple[float, float, float], sensors: str = DEFAULT_GRADE) -> Sil:
+def _new_sil(seed: int, profile: str, wind: tuple[float, float, float], sensors: str = DEFAULT_GRADE,
+             setup: Setup | None = None) -> Sil:
     # Explicitly the profile's height reference: vision (EKF2_HGT_REF=3) for motion capture, whose 2 cm beat the
     # baro's drift (with the baro as reference the altitude experiment's error was 0.059 m, not 0.008 m); the
     # table's default, the baro, for GPS.
-    return Sil(profile_params(profile), seed=seed, position_profile=profile, wind_ned_m_s=wind, sensors=sensors)
+    setup = setup or Setup()
+    if setup.sil is not None:
+        sil = setup.sil
+        for name, value in setup.params.items():
+            sil.params.set(name, value)
+        return sil
+    params = profile_params(profile)
+    for name, value in setup.params.items():
+        params.set(name, value)
+    return Sil(params, seed=seed, position_profile=profile, wind_ned_m_s=wind, sensors=sensors,
+               airframe=setup.airframe, gusts=setup.gusts)
 
 
 def _hover(sil: Sil, alt_m: float = HOVER_ALT_M, settle_s: float = 5.0) -> None:
@@ -138,13 +164,13 @@ def _roll_stick_step(name: str, sil: Sil, mode: FlightMode, stick: float, hold_s
     return flight
 
 
-def run_roll_rate_step(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE,
+def run_roll_rate_step(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE, setup=None,
         rate_dps=5.0, hold_s=7.0) -> Flight:
     """Figure 6: rate stabilisation (acro, altitude hold on), a roll-rate step held ``hold_s``.
 
     The rate is small because a held roll rate keeps rolling: 5 deg/s for 7 s ends at 35 deg of bank.
     """
-    sil = _new_sil(seed, profile, wind, sensors)
+    sil = _new_sil(seed, profile, wind, sensors, setup)
     v = sil.vehicle
     probes = {
         "setpoint": lambda: v.rate_sp.roll_rad_s * DEG,
@@ -155,10 +181,10 @@ def run_roll_rate_step(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DE
     return _roll_stick_step("roll_rate_step", sil, FlightMode.ACRO, stick, hold_s, probes, 0.2, altitude_hold=True)
 
 
-def run_roll_angle_step(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE,
+def run_roll_angle_step(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE, setup=None,
         angle_deg=10.0, hold_s=10.0) -> Flight:
     """Figure 7: angle stabilisation (altitude mode), a roll-angle step held ``hold_s``."""
-    sil = _new_sil(seed, profile, wind, sensors)
+    sil = _new_sil(seed, profile, wind, sensors, setup)
     v = sil.vehicle
     probes = {
         "setpoint": lambda: v.attitude_sp.roll_rad * DEG,
@@ -182,10 +208,10 @@ def _position_probes(sil: Sil, target) -> dict:
     }
 
 
-def run_position_hold(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE,
+def run_position_hold(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE, setup=None,
         hold_s=20.0) -> Flight:
     """Figure 8: position hold, from (0, 0) to (2, 2) (seed coordinates) at 2.5 m."""
-    sil = _new_sil(seed, profile, wind, sensors)
+    sil = _new_sil(seed, profile, wind, sensors, setup)
     c = sil.vehicle.commander
     _hover(sil)
     hold = c.modes[FlightMode.HOLD]
@@ -207,10 +233,10 @@ def run_position_hold(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEF
     return flight
 
 
-def run_square_trajectory(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE,
+def run_square_trajectory(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE, setup=None,
         hold_s=8.0) -> Flight:
     """Figure 9: fly through the paper's square from (0, 0), the seed's trajectory algorithm."""
-    sil = _new_sil(seed, profile, wind, sensors)
+    sil = _new_sil(seed, profile, wind, sensors, setup)
     c = sil.vehicle.commander
     _hover(sil)
     points = [enu_to_ned(x, y, HOVER_ALT_M) for x, y in SQUARE_ENU]
@@ -250,10 +276,10 @@ def run_square_trajectory(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors
     return flight
 
 
-def run_altitude_hold(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE,
+def run_altitude_hold(seed=0, profile="mocap", wind=(0.0, 0.0, 0.0), sensors=DEFAULT_GRADE, setup=None,
         step_m=1.0, hold_s=15.0) -> Flight:
     """Figure 10: altitude hold (altitude mode), a 1 m step of the held altitude."""
-    sil = _new_sil(seed, profile, wind, sensors)
+    sil = _new_sil(seed, profile, wind, sensors, setup)
     v, c = sil.vehicle, sil.vehicle.commander
     _hover(sil)
     _StickHold(sil)(sil.now_s)

@@ -530,7 +530,12 @@ class Vehicle:
     def _end_ground_calibration(self, events) -> None:
         cal, self.ground_cal = self.ground_cal, None
         self._publish_cal_events(events)
-        if isinstance(cal, BaroCalibration):  # it never moved: the estimators carry on
+        if isinstance(cal, BaroCalibration):
+            # It never moved, so the attitude carries on; but the height does not: the new offset moves every baro
+            # altitude by its change (17 Pa, 1.4 m on seed 0), and with the baro as the height reference the local z
+            # of a vehicle on the ground read +1.4 m from then on, the altitude hold's target with it. So the
+            # position filter starts afresh, its z = 0 formed again from the calibrated baro, as at start-up.
+            self.position_estimator.reset()
             self._publish_state()
             return
         # The vehicle was turned over: the attitude forms again from the accelerometer, as at start-up, and the

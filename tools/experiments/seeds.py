@@ -298,7 +298,8 @@ def _markdown(results: dict) -> str:
 
     cols = ("experiment", "unit", "median", "p95", "worst", "worst_seed", "paper", "must", "goal", "failed",
             "p95_meets_must", "p95_meets_goal")
-    parts = [f"# Accuracy over seeds {results['seeds_text']} ({results['grade']} sensors)\n",
+    parts = [f"# Accuracy over seeds {results['seeds_text']} ({results['grade']} sensors"
+             f"{'' if results['complete'] else '; run not finished'})\n",
              f"`{results['command']}`, code version {results['code_version']}\n"]
     for section in ("configs", "robustness"):
         for name, table in results.get(section, {}).items():
@@ -318,28 +319,43 @@ def run(out: Path, seeds: list[int], workers: int = 2, robustness: bool = False,
     if robustness:
         plan += [("robustness", c, rob_seeds) for c in ROBUSTNESS]
     started = time.perf_counter()
-    tasks = plan_tasks(plan, experiments)
+    # Seed by seed, so that a run stopped early has whole seeds: the results are written after every task.
+    tasks = sorted(plan_tasks(plan, experiments), key=lambda t: t.seed)
     total = sum(len(t.flights) for t in tasks)
     rows: list[dict] = []
+    meta = {"grade": GRADE, "code_version": version, "command": command,
+            "calibration": "once per seed and world, each flight in a fork of the calibrated process",
+            "percentile": "numpy linear interpolation over the seeds; a failed run counts as +inf"}
+    results: dict = {}
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        for task_rows in pool.map(fly_task, tasks, chunksize=1):
+        for i, task_rows in enumerate(pool.map(fly_task, tasks, chunksize=1), 1):
             rows += task_rows
             for row in task_rows:
                 if row["failed"]:
                     say(f"{row['config']} {row['experiment']} seed {row['seed']}: {row['failed']}")
             say(f"[{len(rows)}/{total}] seed {task_rows[0]['seed']} done ({time.perf_counter() - started:.0f} s)")
-    results: dict = {"grade": GRADE, "seeds": seeds, "seeds_text": _seeds_text(seeds), "code_version": version,
-                     "command": command, "wall_s": round(time.perf_counter() - started),
-                     "calibration": "once per seed and world, each flight in a fork of the calibrated process",
-                     "percentile": "numpy linear interpolation over the seeds; a failed run counts as +inf"}
-    for section, cfg, ss in plan:
+            meta["wall_s"] = round(time.perf_counter() - started)
+            results = write_report(out, plan, rows, experiments, meta, complete=i == len(tasks),
+                                   plots=i == len(tasks) or i % 10 == 0)
+    return results
+
+
+def write_report(out: Path, plan, rows: list[dict], experiments: tuple[str, ...], meta: dict, complete: bool,
+                 plots: bool) -> dict:
+    """results.json / results.md / runs.csv (and the plots) over the runs so far; each table says its seeds."""
+    main_seeds = sorted({r["seed"] for r in rows if r["config"] == plan[0][1].name})
+    results: dict = {**meta, "complete": complete, "seeds": main_seeds,
+                     "seeds_text": _seeds_text(main_seeds)}
+    for section, cfg, _ in plan:
         mine = [r for r in rows if r["config"] == cfg.name]
+        done = sorted({r["seed"] for r in mine})
         table = {e: summarise(mine, e, limits_for(cfg, e)) for e in experiments}
-        results.setdefault(section, {})[cfg.name] = {"label": cfg.label, "profile": cfg.profile, "seeds": ss,
-                                                      "seeds_text": _seeds_text(ss), "experiments": table}
-        plot_distributions(out / f"distribution_{cfg.name}.png", cfg, mine, table)
+        results.setdefault(section, {})[cfg.name] = {"label": cfg.label, "profile": cfg.profile, "seeds": done,
+                                                      "seeds_text": _seeds_text(done), "experiments": table}
+        if plots and mine:
+            plot_distributions(out / f"distribution_{cfg.name}.png", cfg, mine, table)
     # The issue's table at the top level: per experiment for the default configuration (mocap, compensated).
-    results["experiments"] = results["configs"][configs[0].name]["experiments"]
+    results["experiments"] = results["configs"][plan[0][1].name]["experiments"]
     _write(out / "results.json", json.dumps(_json_safe(results), indent=2) + "\n")
     _write(out / "results.md", _markdown(results))
     fields = ["config", "experiment", "seed", "error", "failed", "overshoot_pct", "rise_time_s", "settling_time_s",
@@ -348,12 +364,14 @@ def run(out: Path, seeds: list[int], workers: int = 2, robustness: bool = False,
     with tmp.open("w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fields, extrasaction="ignore")
         w.writeheader()
-        w.writerows(rows)
+        w.writerows(sorted(rows, key=lambda r: (r["config"], r["experiment"], r["seed"])))
     os.replace(tmp, out / "runs.csv")
     return results
 
 
 def _seeds_text(seeds: list[int]) -> str:
+    if not seeds:
+        return "none"
     if seeds == list(range(seeds[0], seeds[-1] + 1)):
         return f"{seeds[0]}-{seeds[-1]}"
     return ",".join(map(str, seeds))

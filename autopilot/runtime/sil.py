@@ -23,11 +23,13 @@ from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_CALIBRATION, T_TR
 from autopilot.runtime.loop import Loop
 from autopilot.runtime.plugins import chosen as chosen_plugins
 from autopilot.runtime.plugins import resolve as resolve_plugins
+from autopilot.sim.airframe import NOMINAL, Airframe
 from autopilot.sim.battery import LipoBattery
 from autopilot.sim.failures import SimFailures
 from autopilot.sim.handling import Handling
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN, JSBSimQuad
 from autopilot.sim.sensors import DEFAULT_GRADE, SensorSuite, sensor_grade
+from autopilot.sim.wind import GustyWind
 from autopilot.sim.world import build_world
 from autopilot.vehicle import Vehicle
 
@@ -129,11 +131,15 @@ class Sil(Loop):
         ideal_sensors: bool = False,
         sensors: str = DEFAULT_GRADE,
         plugins: Mapping[str, str] | None = None,
+        airframe: Airframe = NOMINAL,
+        gusts: float = 0.0,
     ) -> None:
         """``sensors``: the sensor grade (``autopilot.sim.sensors.SENSOR_GRADES``: ideal, legacy, datasheet,
         calibrated); ``ideal_sensors`` is the grade ideal. ``plugins``: slot -> plug-in name
         (``autopilot.runtime.plugins``), e.g. ``{"attitude_estimator": "mahony"}``; PluginError if one cannot
-        fly."""
+        fly. ``airframe``: the vehicle JSBSim flies (``autopilot.sim.airframe``; the flight stack keeps its nominal
+        tuning). ``gusts``: Dryden turbulence on top of ``wind_ned_m_s`` at this multiple of the standard's
+        intensity for that wind (0: steady wind)."""
         factories = resolve_plugins(plugins)  # before the simulator is built: a bad name costs nothing
         params = params if params is not None else profile_params(position_profile)
         loop_hz = int(params["LOOP_HZ"])
@@ -141,7 +147,9 @@ class Sil(Loop):
         self.clock = SimClock()
         self.sensor_grade = "ideal" if ideal_sensors else sensors
         self.sim, self.suite = build_world(loop_hz, seed, position_profile, wind_ned_m_s, physics_hz, origin,
-                                           sensors=self.sensor_grade)
+                                           sensors=self.sensor_grade, airframe=airframe)
+        self.airframe = airframe
+        self.wind = GustyWind(wind_ned_m_s, seed, intensity=gusts) if gusts > 0.0 else None
         self.sensors = SimSensors(self.sim, self.suite)
         self.motors = SimMotors()
         super().__init__(Vehicle(params, self.sensors, self.motors, plugins=factories), params)
@@ -172,6 +180,8 @@ class Sil(Loop):
         motors = faults.motors.apply(motors)  # what the failed motors make of the vehicle's commands
         self.battery.update(now_s, motors, self.dt_s)
         self.bus.publish(T_BATTERY, faults.battery.apply(self.battery.state()))
+        if self.wind is not None:
+            self.sim.set_wind(*self.wind.step(self.dt_s))
         self.sensors.truth = truth = self.sim.step(motors, self.dt_s)
         handling = self.handling
         self.bus.publish(T_TRUTH, truth if not handling.held else handling.apply(truth))
@@ -239,8 +249,8 @@ class Sil(Loop):
 def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     """The product's own ground calibrations, as a person does them before a first flight: the accelerometer on
     its six sides, the level horizon, then the magnetometer (six sides turned about the vertical; the declination
-    at the origin from the world magnetic model) and, with a GNSS, the barometer, asked through the command
-    interface with the simulated hands turning the airframe (``Sil.handling`` in auto). Returns what was stored;
+    at the origin from the world magnetic model), with a GNSS the barometer, and the gyro last, asked through the
+    command interface with the simulated hands turning the airframe (``Sil.handling`` in auto). Returns what was stored;
     raises if a calibration fails. The clock runs on (a minute or two): the flight that follows starts later, with
     a warmer board, as a real one would."""
     from autopilot.core.params import BY_NAME
@@ -270,6 +280,14 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
             # Back on its legs, and a second's rest, before the next one (the level horizon needs it level).
             sil.run_until(lambda: not hands.held, timeout_s=10.0)
             sil.run_for(1.0)
+        # Last the gyro, still on its legs, as QGroundControl's sensor page offers it: the start-up bias is a minute
+        # or two old by now and the board has warmed, which moves the MPU-6050's zero-rate output (0.08 deg/s per
+        # C): seed 1 flew the rate step 0.39 deg/s off with its power-on bias.
+        result = sil.commands.start_gyro_calibration(sil.params["CAL_GYRO_TIME"], sil.params["CAL_GYRO_MAXDEV"])
+        if not result.ok:
+            raise RuntimeError(f"gyro calibration refused: {result.reason}")
+        if not sil.run_until(lambda: sil.vehicle.gyro_cal.done, timeout_s=30.0):
+            raise RuntimeError(f"gyro calibration did not end in 30 s ({sil.vehicle.gyro_cal.refusal})")
         sil.run_until(lambda: c.prearm_check().ok, timeout_s=30.0)
     finally:
         hands.set_auto(False)

@@ -26,7 +26,7 @@ def test_the_square_with_each_plugin(slot, name):
     if name == "vqf":
         pytest.importorskip("vqf")
     for seed in range(3):
-        f = paper.run_square_trajectory(seed=seed, plugins={slot: name})
+        f = paper.run_square_trajectory(seed=seed, setup=paper.Setup(plugins={slot: name}))
         fig = f.figures
         assert fig["all_points_passed"] == 1.0, (name, seed)
         assert fig["max_cross_track_m"] < 0.25, (name, seed, fig)
@@ -39,7 +39,7 @@ def test_the_roll_angle_step_with_each_plugin(slot, name):
     if name == "vqf":
         pytest.importorskip("vqf")
     for seed in range(3):
-        f = paper.run_roll_angle_step(seed=seed, plugins={slot: name})
+        f = paper.run_roll_angle_step(seed=seed, setup=paper.Setup(plugins={slot: name}))
         fig = f.figures
         assert 0.0 <= fig["steady_state_error"] < STEP_BOUND_DEG[name], (name, seed, fig)
         assert fig["rise_time_s"] < 0.3 and fig["overshoot_pct"] < 40.0, (name, seed, fig)
@@ -61,7 +61,7 @@ def test_acc_comp_corrects_the_accelerometer_for_every_attitude_estimator(name, 
             return p
 
         monkeypatch.setattr(paper, "profile_params", params)
-        f = paper.run_roll_angle_step(seed=0, plugins={"attitude_estimator": name})
+        f = paper.run_roll_angle_step(seed=0, setup=paper.Setup(plugins={"attitude_estimator": name}))
         monkeypatch.setattr(paper, "profile_params", base)
         errors[comp] = compare.estimate_error(f)
     assert errors[1] < 0.6 and errors[0] > 2.5 and errors[0] > 4 * errors[1], (name, errors)
@@ -88,7 +88,7 @@ def test_a_goto_with_a_heading_flip_keeps_height_with_either_attitude_controller
     and 4.2-4.3 s (quat). Before the quaternion loop built its attitude that way it flew 40 m past the target;
     before it slewed the heading it sank 1.9-2.3 m."""
     for seed in range(2):
-        sil = paper._new_sil(seed, "mocap", (0.0, 0.0, 0.0), plugins={"attitude_controller": name})
+        sil = paper._new_sil(seed, "mocap", (0.0, 0.0, 0.0), setup=paper.Setup(plugins={"attitude_controller": name}))
         paper._hover(sil)
         c = sil.vehicle.commander
         x0, y0, z0 = sil.truth.x_m, sil.truth.y_m, sil.truth.z_m

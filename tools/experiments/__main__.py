@@ -7,12 +7,17 @@ experiments with the GPS profile and with a 3 m/s steady wind.
 With ``--attitude-estimator madgwick,mahony,vqf`` (or ``--attitude-controller euler,quat``, or any slot with
 ``--compare SLOT=A,B``) it instead flies those plug-ins side by side on the same seeds (``--seeds``) and writes
 ``comparison.md`` / ``comparison.json`` (``tools.experiments.compare``); the default run is unchanged.
+
+``--seeds 0:50`` flies every experiment on every seed instead, with the calibrated sensors, on a process pool
+(``--workers``), and writes the distributions (``tools/experiments/seeds.py``); ``--robustness`` adds airframe,
+gust and ATT_BETA variations.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -110,10 +115,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--attitude-controller", metavar="A,B,...",
                         help="compare these attitude-controller plug-ins (e.g. euler,quat) instead")
     parser.add_argument("--compare", metavar="SLOT=A,B,...", help="compare these plug-ins of any slot instead")
-    parser.add_argument("--seeds", default="0,1,2", help="the seeds a comparison flies (default 0,1,2)")
-    parser.add_argument("--experiments", default=",".join(compare.DEFAULT_EXPERIMENTS),
-                        help=f"the experiments a comparison flies (default {','.join(compare.DEFAULT_EXPERIMENTS)}; "
-                             f"any of {','.join(paper.EXPERIMENTS)})")
+    parser.add_argument("--seeds", type=_seeds_arg, metavar="A:B",
+                        help="accuracy as a distribution: every experiment on seeds A..B-1 (or N,N,...), calibrated "
+                             "sensors; results.json holds median / p95 / worst per experiment. With a comparison: "
+                             "the seeds it flies (default 0,1,2)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for --seeds")
+    parser.add_argument("--robustness", action="store_true",
+                        help="with --seeds: airframe, gust and ATT_BETA variations on --robustness-seeds")
+    parser.add_argument("--robustness-seeds", type=_seeds_arg, metavar="A:B",
+                        help="seeds of the robustness table (default: the first 8 of --seeds)")
+    parser.add_argument("--experiments",
+                        help="a comma-separated subset of " + ",".join(paper.EXPERIMENTS) + " (default: all five; "
+                             f"a comparison: {','.join(compare.DEFAULT_EXPERIMENTS)})")
+    parser.add_argument("--configs", default="mocap,mocap_plain,gps",
+                        help="with --seeds: which of mocap, mocap_plain, gps (default all three)")
     parser.add_argument("--profile", choices=("mocap", "gps"), default="mocap", help="a comparison's position profile")
     args = parser.parse_args(argv)
     asked = [(slot, text) for slot, text in (("attitude_estimator", args.attitude_estimator),
@@ -123,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         asked.append((slot.strip(), text))
     if asked:
         return _compare(parser, args, asked)
+    if args.seeds is not None:
+        return _distribution(args, argv)
     rows = run(args.out, args.seed, sensors=args.sensors, variants=1 if args.only == "mocap" else 3)
     failed = [r.experiment for r in rows if not r.passed]
     if failed:
@@ -135,11 +152,9 @@ def _compare(parser, args, asked) -> int:
     from autopilot.core.slots import SLOTS, PluginError
     from autopilot.runtime.plugins import load
 
-    try:
-        seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
-    except ValueError:
-        parser.error(f"--seeds wants whole numbers separated by commas, got {args.seeds!r}")
-    experiments = [x.strip() for x in args.experiments.split(",") if x.strip()]
+    seeds = args.seeds if args.seeds is not None else [0, 1, 2]
+    experiments = [x.strip() for x in (args.experiments or ",".join(compare.DEFAULT_EXPERIMENTS)).split(",")
+                   if x.strip()]
     unknown = [x for x in experiments if x not in paper.EXPERIMENTS]
     if unknown or not seeds:
         parser.error(f"unknown experiment {unknown[0]!r}" if unknown else "no seeds")
@@ -156,6 +171,42 @@ def _compare(parser, args, asked) -> int:
             return 2
         out = args.out if len(asked) == 1 else args.out / slot
         compare.compare(out, slot, names, seeds, experiments, args.profile, args.sensors)
+    return 0
+
+
+def _seeds_arg(text: str) -> list[int]:
+    from tools.experiments.seeds import parse_seeds
+
+    try:
+        return parse_seeds(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _distribution(args, argv) -> int:
+    from tools.experiments import seeds
+
+    by_name = {c.name: c for c in seeds.MAIN}
+    try:
+        configs = tuple(by_name[n] for n in args.configs.split(","))
+        experiments = None if not args.experiments else tuple(args.experiments.split(","))
+        if experiments and (bad := [e for e in experiments if e not in paper.EXPERIMENTS]):
+            raise KeyError(bad[0])
+    except KeyError as e:
+        print(f"python -m tools.experiments: unknown name {e.args[0]!r}", file=sys.stderr)
+        return 2
+    command = "python -m tools.experiments " + " ".join(argv if argv is not None else sys.argv[1:])
+    results = seeds.run(args.out, args.seeds, workers=max(1, args.workers), robustness=args.robustness,
+                        robustness_seeds=args.robustness_seeds, configs=configs,
+                        experiments=experiments, command=command)
+    print(f"wrote {args.out / 'results.json'}, {args.out / 'results.md'}, {args.out / 'runs.csv'}")
+    for name, s in results["experiments"].items():
+        print(f"{name:18} median {s['median']:.3g} p95 {s['p95']:.3g} worst {s['worst']:.3g} (seed {s['worst_seed']})"
+              f"  paper {s['paper']:g} must {s['must']:g} goal {s['goal']:g}")
+    missed = [n for n, s in results["experiments"].items() if s["p95_meets_must"] is False]
+    if missed:
+        print(f"experiments: p95 above the 'must' threshold: {', '.join(missed)}", file=sys.stderr)
+        return 1
     return 0
 
 

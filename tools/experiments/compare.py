@@ -54,7 +54,7 @@ def compare(out: Path, slot: str, names: Sequence[str], seeds: Sequence[int],
             for seed in seeds:
                 start = time.perf_counter()
                 flight = paper.EXPERIMENTS[name](seed=seed, profile=profile, sensors=sensors,
-                                                 plugins={slot: plugin})
+                                                 setup=paper.Setup(plugins={slot: plugin}))
                 e = float(flight.figures["steady_state_error"])
                 ee = estimate_error(flight)
                 errors.append(e)

@@ -42,7 +42,7 @@ from autopilot.core.topics import (
     T_TRUTH,
 )
 from autopilot.runtime import scenario
-from autopilot.runtime.campaign_spec import MACHINE_COLUMNS, METRICS, Run, Spec, SpecError, sil_keywords
+from autopilot.runtime.campaign_spec import MACHINE_COLUMNS, METRICS, Run, Spec, SpecError, airframe_of, sil_keywords
 from autopilot.runtime.sil import Sil, profile_params
 
 SIL_KEYWORDS = tuple(inspect.signature(Sil).parameters)
@@ -159,6 +159,8 @@ class Meter:
 def build_sil(run: Run) -> Sil:
     """The run's simulator, from its inputs through ``sil_keywords`` (the one mapping)."""
     kwargs, values = sil_keywords(run.values)
+    if "airframe" in kwargs:
+        kwargs["airframe"] = airframe_of(kwargs["airframe"])
     params = profile_params(kwargs["position_profile"])
     if values:
         params.set_many(values)

@@ -9,7 +9,8 @@ A spec sets each factor to one value or a list of values; a grid flies every com
     sensors = "legacy"             # sensor grade: ideal, legacy, datasheet, calibrated
     wind = [0.0, 0.0, 0.0]         # steady wind N, E, D in m/s; a list of such triples varies it
     params.ATT_BETA = [0.015, 0.05]            # any parameter of the table, checked with the table's rules
-    airframe.mass_scale = [0.9, 1.0, 1.1]      # Sil(airframe={...}): the airframe's variation
+    airframe.mass = [1.3, 1.5, 1.7]            # the airframe JSBSim flies (autopilot.sim.airframe: mass, cg_x_m,
+                                               # motor2_thrust, ...); the flight stack is not told
     plugin.attitude_estimator = ["madgwick", "mahony"]   # Sil(plugins={...}): the plug-in in a slot
 
     [campaign]                     # last: in TOML every key after a [table] line belongs to that table
@@ -35,8 +36,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from autopilot.core.params import ParamError, Params
+from autopilot.core.slots import PluginError
+from autopilot.runtime.plugins import load as load_plugin
 from autopilot.runtime.scenario import ScenarioError
 from autopilot.runtime.scenario import parse as parse_scenario
+from autopilot.sim.airframe import Airframe
 
 try:
     import tomllib
@@ -347,13 +351,31 @@ def _factors(data: dict, where: _Where) -> dict[str, list | _Uniform]:
             else:
                 values = [_number(key, v, where) for v in values]
             out[key] = _nonempty(key, values, where)
-    for key in out:
-        if key.startswith("params."):
+    for key, values in out.items():
+        family, _, rest = key.partition(".")
+        if family == "params":
             try:
-                Params().spec(key[len("params."):])
+                Params().spec(rest)
             except ParamError as e:
                 raise where.error(key, str(e)) from None
+        elif family == "airframe":
+            for v in (values.lo, values.hi) if isinstance(values, _Uniform) else values:
+                try:
+                    Airframe.parse(f"{rest}={v!r}")
+                except ValueError as e:
+                    raise where.error(key, str(e)) from None
+        elif family == "plugin":
+            for name in values:
+                try:
+                    load_plugin(rest, name)  # a name that cannot fly is refused before any run
+                except PluginError as e:
+                    raise where.error(key, str(e)) from None
     return out
+
+
+def airframe_of(values: Mapping[str, float]) -> Airframe:
+    """A run's ``airframe.NAME`` values as the airframe JSBSim flies (``Airframe.parse``'s names)."""
+    return Airframe.parse(",".join(f"{name}={v!r}" for name, v in values.items()))
 
 
 def _input_columns(factors: Mapping[str, object]) -> list[str]:

@@ -24,7 +24,7 @@ from autopilot.runtime.campaign_spec import SpecError, load_spec
 from tools.trajectory_hash import SQUARE, fingerprint
 
 REPO = Path(__file__).resolve().parents[2]
-EXAMPLE = REPO / "examples" / "campaign_beta.toml"
+EXAMPLE = REPO / "examples" / "campaign.toml"
 HOP = Path(__file__).resolve().parent / "campaign_hop.txt"
 
 
@@ -39,7 +39,8 @@ def _journal(out: Path) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def example(tmp_path_factory):
-    """The shipped example (two ATT_BETA x four seeds of the paper's square) flown by the CLI on a 2-worker pool."""
+    """The shipped example (two attitude estimators x four seeds of the paper's square) flown by the CLI on a 2-worker
+    pool."""
     out = tmp_path_factory.mktemp("example")
     r = _autopilot("campaign", "run", str(EXAMPLE), "--out", str(out), "--workers", "2")
     assert r.returncode == 0, r.stderr
@@ -61,9 +62,12 @@ def test_the_example_flies_its_eight_squares_on_the_pool_and_writes_rows_report_
         assert row["pos_est_err_max_m"] < 0.2  # motion capture
         assert row["att_est_err_max_rad"] < math.radians(10.0)
         assert not row["vehicle_crashed"] and row["failsafes"] == 0 and 0.0 < row["touchdown_max_m_s"] < 1.5
-    # The larger Madgwick gain follows the accelerometer more during the square's accelerations: a worse attitude.
-    by_beta = {b: [row["att_est_err_rms_rad"] for row in rows if row["params.ATT_BETA"] == b] for b in (0.015, 0.05)}
-    assert max(by_beta[0.015]) < min(by_beta[0.05])
+    # Each seed flew twice, once per estimator, and the plug-in really flew: the two flights of a seed differ.
+    by_seed = {}
+    for row in rows:
+        by_seed.setdefault(row["seed"], {})[row["plugin.attitude_estimator"]] = row["truth_sha256"]
+    assert sorted(by_seed) == [0, 1, 2, 3]
+    assert all(set(f) == {"madgwick", "mahony"} and f["madgwick"] != f["mahony"] for f in by_seed.values())
     # The progress bar: runs, rate and ETA on stderr, one line per run when stderr is no terminal.
     progress = [line for line in r.stderr.splitlines() if "/8 runs" in line]
     assert progress[-1].startswith("[" + "#" * 30 + "] 8/8 runs") and "runs/s" in progress[-1] and "ETA" in progress[-1]
@@ -78,7 +82,7 @@ def test_the_example_flies_its_eight_squares_on_the_pool_and_writes_rows_report_
     assert float(csv_lines[1].split(",")[column]) == by_run[0]["track_xy_rms_m"]  # repr: the same float
     report = (out / "report.md").read_text()
     assert "8 runs: 8 completed, 0 failed, 0 crashed" in report
-    assert "| params.ATT_BETA | 0.05 | 4 | 100.0 % |" in report
+    assert "| plugin.attitude_estimator | mahony | 4 | 100.0 % |" in report
     assert "## Worst runs by track_xy_max_m" in report
     for png in ("metrics.png", "success_by_factor.png", "worst_runs.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({png})" in report
@@ -87,7 +91,7 @@ def test_the_example_flies_its_eight_squares_on_the_pool_and_writes_rows_report_
 def test_a_run_of_the_example_is_the_flight_of_the_trajectory_hash_and_its_replay_is_the_same_row(example, tmp_path):
     out, _ = example
     spec = load_spec(EXAMPLE, SIL_KEYWORDS)
-    row0 = next(row for row in _journal(out) if row["run"] == 0)  # seed 0, ATT_BETA 0.015 (the default), mocap, legacy
+    row0 = next(row for row in _journal(out) if row["run"] == 0)  # seed 0, madgwick (the default), mocap, legacy
     assert row0["truth_sha256"].startswith(fingerprint(0, "mocap", SQUARE)[1])
     # The CLI's replay flies it again, compares with the campaign's row and says so.
     r = _autopilot("campaign", "replay", str(EXAMPLE), "--run", "0", "--out", str(out))
@@ -212,12 +216,26 @@ def test_a_scenario_that_fails_is_a_failed_row_with_its_line(tmp_path):
     assert row["sim_time_s"] == pytest.approx(3.0, abs=0.1)  # the failure's time: 1 s to arm, 2 s of waiting
 
 
-def test_a_bad_spec_or_an_airframe_key_is_one_line_and_a_non_zero_exit(tmp_path):
+def test_a_bad_spec_an_airframe_name_or_a_plug_in_is_one_line_and_a_non_zero_exit(tmp_path):
     spec = tmp_path / "s.toml"
     spec.write_text(f'scenario = "{HOP}"\nseed = [0, 1]\nairframe.mass_scale = [0.9, 1.1]\n')
     r = _autopilot("campaign", "run", str(spec), "--out", str(tmp_path / "out"), timeout=60.0)
     assert r.returncode == 1 and r.stdout == ""
-    assert r.stderr == (f"autopilot: {spec}:3: airframe.mass_scale: needs airframe variation (Sil(..., airframe=...)), "
-                        "which this build does not have yet\n")
-    r = _autopilot("campaign", "run", str(EXAMPLE.parent / "campaign.toml"), "--out", str(tmp_path / "o"), timeout=60)
-    assert r.returncode == 1 and "plugin.attitude_estimator: needs plug-in slots" in r.stderr
+    assert r.stderr.startswith(f"autopilot: {spec}:3: airframe.mass_scale: airframe: unknown name 'mass_scale'")
+    assert len(r.stderr.splitlines()) == 1
+    spec.write_text(f'scenario = "{HOP}"\nplugin.attitude_estimator = ["madgwick", "kalmann"]\n')
+    r = _autopilot("campaign", "run", str(spec), "--out", str(tmp_path / "o"), timeout=60)
+    assert r.returncode == 1 and len(r.stderr.splitlines()) == 1
+    assert r.stderr.startswith(f"autopilot: {spec}:2: plugin.attitude_estimator: ") and "kalmann" in r.stderr
+    assert not (tmp_path / "out").exists() and not (tmp_path / "o").exists()  # nothing flown, nothing written
+
+
+def test_an_airframe_factor_flies_the_heavier_vehicle(tmp_path):
+    spec = tmp_path / "a.toml"
+    spec.write_text(f'scenario = "{HOP}"\nairframe.mass = [1.5, 1.8]\n')
+    rows = run_campaign(load_spec(spec, SIL_KEYWORDS), tmp_path / "out", workers=1, progress=io.StringIO(),
+                        mp_context="fork")
+    assert [row["airframe.mass"] for row in rows] == [1.5, 1.8]
+    assert {row["outcome"] for row in rows} == {"completed"}
+    # The same seed and scenario on another airframe is another flight (the controller is not told of it).
+    assert rows[0]["truth_sha256"] != rows[1]["truth_sha256"]

@@ -68,11 +68,11 @@ def test_a_random_sample_is_the_same_for_the_same_sample_seed_and_stays_in_its_r
 
 def test_the_inputs_map_onto_sil_through_one_function():
     inputs = {"scenario": "hop.txt", "seed": 3, "profile": "gps", "sensors": "datasheet", "wind_n_m_s": 1.0,
-              "wind_e_m_s": 2.0, "wind_d_m_s": 0.0, "params.ATT_BETA": 0.05, "airframe.mass_scale": 1.1,
+              "wind_e_m_s": 2.0, "wind_d_m_s": 0.0, "params.ATT_BETA": 0.05, "airframe.mass": 1.7,
               "plugin.attitude_estimator": "mahony"}
     kwargs, params = sil_keywords(inputs)
     assert kwargs == {"seed": 3, "position_profile": "gps", "sensors": "datasheet", "wind_ned_m_s": (1.0, 2.0, 0.0),
-                      "airframe": {"mass_scale": 1.1}, "plugins": {"attitude_estimator": "mahony"}}
+                      "airframe": {"mass": 1.7}, "plugins": {"attitude_estimator": "mahony"}}
     assert params == {"ATT_BETA": 0.05}
 
 
@@ -80,10 +80,24 @@ def test_airframes_and_plug_ins_are_refused_until_sil_takes_them_and_accepted_wh
     text = 'scenario = "hop.txt"\nseed = 0\nplugin.attitude_estimator = ["madgwick", "mahony"]\n'
     assert error(text) == ("c.toml:3: plugin.attitude_estimator: needs plug-in slots (Sil(..., plugins=...)), "
                            "which this build does not have yet")
-    assert "c.toml:2: airframe.mass_scale: needs airframe variation" in error(
-        'scenario = "hop.txt"\nairframe.mass_scale = [0.9, 1.1]\n')
+    assert "c.toml:2: airframe.mass: needs airframe variation" in error(
+        'scenario = "hop.txt"\nairframe.mass = [1.4, 1.6]\n')
     s = spec(text, (*SIL, "plugins"))
     assert [r.values["plugin.attitude_estimator"] for r in s.runs] == ["madgwick", "mahony"]
+
+
+def test_airframe_names_and_plug_in_names_are_checked_before_any_run():
+    full = (*SIL, "plugins", "airframe")
+    assert error('scenario = "hop.txt"\nairframe.mass = [1.5, -1.0]\n', full).startswith(
+        "c.toml:2: airframe.mass: airframe mass_kg must be a positive number")
+    assert error('scenario = "hop.txt"\nairframe.motor5_thrust = 0.9\n', full).startswith(
+        "c.toml:2: airframe.motor5_thrust: airframe: unknown name 'motor5_thrust'")
+    assert error('scenario = "hop.txt"\nplugin.attitude_estimator = "nope"\n', full).startswith(
+        "c.toml:2: plugin.attitude_estimator: ")
+    assert error('scenario = "hop.txt"\nplugin.no_such_slot = "x"\n', full).startswith(
+        "c.toml:2: plugin.no_such_slot: no plug-in slot 'no_such_slot'")
+    s = spec('scenario = "hop.txt"\nairframe.mass = [1.5, 1.8]\nairframe.motor2_thrust = 0.95\n', full)
+    assert [r.values["airframe.mass"] for r in s.runs] == [1.5, 1.8]
 
 
 @pytest.mark.parametrize("text, expected", [

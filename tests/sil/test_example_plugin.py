@@ -91,4 +91,26 @@ def test_the_example_installs_flies_and_compares_with_the_built_in(tmp_path):
     assert rows[("roll_angle_step", "euler")]["worst_error"] < 0.35
     md = (out / "comparison.md").read_text()
     assert "| roll_angle_step | simple |" in md and "| roll_angle_step | euler |" in md
+
+    # The fourth: the campaign, as the README's spec flies it, on two of its 500 seeds (same file, seed line cut).
+    spec = (EXAMPLE / "campaign.toml").read_text()
+    assert "seed = { start = 0, count = 500 }" in spec and 'plugin.attitude_controller = ["euler", "simple"]' in spec
+    small = EXAMPLE / f".test-campaign-{os.getpid()}.toml"  # beside the original: its scenario path is relative
+    small.write_text(spec.replace("seed = { start = 0, count = 500 }", "seed = [0, 1]"))
+    try:
+        r = run(["-m", "autopilot", "campaign", "run", str(small), "--out", str(tmp_path / "campaign"),
+                 "--workers", "2"], tmp_path, target, timeout_s=600.0)
+    finally:
+        small.unlink()
+    assert r.returncode == 0, r.stderr
+    runs = [json.loads(line) for line in (tmp_path / "campaign" / "journal.jsonl").read_text().splitlines()[1:]]
+    assert sorted((row["seed"], row["plugin.attitude_controller"]) for row in runs) == [
+        (0, "euler"), (0, "simple"), (1, "euler"), (1, "simple")]
+    for row in runs:
+        assert row["outcome"] == "completed" and row["targets_reached"] == 5 and row["track_xy_max_m"] < 2.0
+    # The campaign's cross-track includes the square's corners (0.8 m with the built-in controller): the example's
+    # law flies the same track, seed for seed, within 0.2 m of it.
+    track = {(row["seed"], row["plugin.attitude_controller"]): row["track_xy_max_m"] for row in runs}
+    assert all(abs(track[(seed, "simple")] - track[(seed, "euler")]) < 0.2 for seed in (0, 1)), track
+    assert "| plugin.attitude_controller | simple | 2 | 100.0 % |" in (tmp_path / "campaign" / "report.md").read_text()
     assert "simple" not in installed_here()  # the test environment never had it

@@ -108,9 +108,13 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_MAN_TILT_MAX", R, 35.0, 0.0, 90.0, "deg", "Stabilized/altitude modes: tilt at full stick"),
     _p("MPC_MAN_Y_MAX", R, 150.0, 0.0, 400.0, "deg/s", "Manual modes: yaw rate at full stick"),
     # --- position control: the paper's PIDs on position -------------------------------------------
-    _p("POS_XY_P", R, 0.25, 0.0, 5.0, "rad/m", "Horizontal position P: tilt per metre of error"),
+    # PX4's MPC_XY_P: horizontal speed asked per metre of position error. Our loop turns position error straight into
+    # tilt (the paper's PID) with POS_XY_D as its velocity gain, so the tilt per metre is MPC_XY_P * POS_XY_D: the
+    # same loop as PX4's position-then-velocity cascade, and the paper's 0.25 rad/m at the defaults.
+    _p("MPC_XY_P", R, 0.25 / 0.45, 0.0, 2.0, "1/s",
+       "Horizontal position P: speed asked per metre of error (tilt per metre: MPC_XY_P * POS_XY_D)"),
     _p("POS_XY_I", R, 0.05, 0.0, 5.0, "rad/(m s)", "Horizontal position I"),
-    _p("POS_XY_D", R, 0.45, 0.0, 5.0, "rad/(m/s)", "Horizontal position D (on velocity)"),
+    _p("POS_XY_D", R, 0.45, 0.0, 5.0, "rad/(m/s)", "Horizontal velocity gain: tilt per m/s of speed error"),
     _p("POS_XY_I_LIM", R, 0.1, 0.0, 1.0, "rad", "Horizontal position integrator limit (tilt)"),
     _p("POS_Z_P", R, 0.25, 0.0, 5.0, "1/m", "Altitude P: thrust fraction per metre of error"),
     _p("POS_Z_I", R, 0.08, 0.0, 5.0, "1/(m s)", "Altitude I"),

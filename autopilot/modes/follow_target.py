@@ -124,10 +124,10 @@ class FollowTarget(Mode):
 
     def _carrot(self, x_sp: float, y_sp: float, x: float, y: float) -> tuple[float, float]:
         """The position setpoint no farther from the vehicle than the position loop turns into MPC_XY_VEL_MAX
-        (its speed per metre of error is POS_XY_P / POS_XY_D): a far station is flown to at that speed, not
+        (its speed per metre of error is MPC_XY_P): a far station is flown to at that speed, not
         at whatever the error would ask."""
         p = self.p
-        reach = p["MPC_XY_VEL_MAX"] * p["POS_XY_D"] / p["POS_XY_P"] if p["POS_XY_P"] > 0.0 else math.inf
+        reach = p["MPC_XY_VEL_MAX"] / p["MPC_XY_P"] if p["MPC_XY_P"] > 0.0 else math.inf
         ex, ey = x_sp - x, y_sp - y
         error = math.hypot(ex, ey)
         if error <= reach:

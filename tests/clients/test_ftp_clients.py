@@ -133,8 +133,8 @@ def test_px4s_param_ftp_download_equals_the_param_plugins_list(station):
 
 
 def test_px4s_param_ftp_upload_takes_effect(station):
-    """PX4's test_parameters_upload_via_ftp (with one of our parameters: MPC_XY_P is not in our table)."""
-    name = "MPC_XY_CRUISE"
+    """PX4's test_parameters_upload_via_ftp, on its parameter (MPC_XY_P, PX4's name and unit: 1/s)."""
+    name = "MPC_XY_P"
     original = station.run(station.param.get_param_float(name), 10.0)
     local = station.tmp / "param.pck"
     local.write_bytes(pack_file([(name, "f", original + 1.0)]))

@@ -125,8 +125,8 @@ def test_listener_hears_each_change_once_and_not_repeats():
     p.subscribe(lambda n, v: heard.append((n, v)))
     p.set("MPC_XY_CRUISE", 3.0)
     p.set("MPC_XY_CRUISE", 3.0)  # no change: nothing to announce
-    p.set_many({"MPC_XY_CRUISE": 3.0, "POS_XY_P": 0.5, "LOOP_HZ": 500})
-    assert heard == [("MPC_XY_CRUISE", 3.0), ("POS_XY_P", 0.5), ("LOOP_HZ", 500)]
+    p.set_many({"MPC_XY_CRUISE": 3.0, "MPC_XY_P": 0.5, "LOOP_HZ": 500})
+    assert heard == [("MPC_XY_CRUISE", 3.0), ("MPC_XY_P", 0.5), ("LOOP_HZ", 500)]
 
 
 def test_every_listener_hears_and_sees_the_new_value():
@@ -141,8 +141,8 @@ def test_every_listener_hears_and_sees_the_new_value():
 def test_a_listener_sees_all_values_of_a_set_many_already_applied():
     p = Params()
     seen = []
-    p.subscribe(lambda n, v: seen.append((p["POS_XY_P"], p["POS_XY_D"])))
-    p.set_many({"POS_XY_P": 1.0, "POS_XY_D": 2.0})
+    p.subscribe(lambda n, v: seen.append((p["MPC_XY_P"], p["POS_XY_D"])))
+    p.set_many({"MPC_XY_P": 1.0, "POS_XY_D": 2.0})
     assert seen == [(1.0, 2.0), (1.0, 2.0)]
 
 
@@ -180,15 +180,15 @@ def test_changes_persist_and_a_new_store_reads_them_back(tmp_path):
 
 def test_load_imports_and_announces(tmp_path):
     src = Params()
-    src.set_many({"POS_XY_P": 0.75, "MIS_TAKEOFF_ALT": 4.0})
+    src.set_many({"MPC_XY_P": 0.75, "MIS_TAKEOFF_ALT": 4.0})
     file = tmp_path / "tuned.params"
     src.save(file)
     dst = Params()
     heard = []
     dst.subscribe(lambda n, v: heard.append((n, v)))
     dst.load(file)
-    assert dst["POS_XY_P"] == 0.75 and dst["MIS_TAKEOFF_ALT"] == 4.0
-    assert sorted(heard) == [("MIS_TAKEOFF_ALT", 4.0), ("POS_XY_P", 0.75)]
+    assert dst["MPC_XY_P"] == 0.75 and dst["MIS_TAKEOFF_ALT"] == 4.0
+    assert sorted(heard) == [("MIS_TAKEOFF_ALT", 4.0), ("MPC_XY_P", 0.75)]
 
 
 def test_load_ignores_other_firmwares_names_comments_and_spaces(tmp_path):
@@ -219,7 +219,7 @@ def test_load_ignores_other_firmwares_names_comments_and_spaces(tmp_path):
 def test_malformed_file_names_the_line_and_changes_nothing(tmp_path, bad_line, words):
     state = tmp_path / "params.params"
     p = Params(state)
-    p.set("POS_XY_P", 0.5)
+    p.set("MPC_XY_P", 0.5)
     saved = state.read_text()
     heard = []
     p.subscribe(lambda n, v: heard.append(n))
@@ -231,7 +231,7 @@ def test_malformed_file_names_the_line_and_changes_nothing(tmp_path, bad_line, w
     assert f"{file}:3:" in message
     assert words in message
     assert p["POS_Z_P"] == BY_NAME["POS_Z_P"].default  # line 2 was fine, but nothing is applied
-    assert p["POS_XY_P"] == 0.5
+    assert p["MPC_XY_P"] == 0.5
     assert heard == []
     assert state.read_text() == saved
 
@@ -250,10 +250,10 @@ def test_a_bad_state_file_boots_on_the_defaults_for_what_is_bad_and_says_so(tmp_
     assert p.warnings[1].startswith(f"{state}:3: expected 5 fields")
     assert p.warnings[2].startswith(f"{state}:4: MPC_THR_MAX 0.5 not loaded: the set needs MPC_THR_MIN <= ")
     assert state.read_text().count("MPC_THR_MAX") == 1  # the file is not rewritten until a change is accepted
-    p.set("POS_XY_P", 0.3)  # the first accepted change writes a whole, consistent file
+    p.set("MPC_XY_P", 0.3)  # the first accepted change writes a whole, consistent file
     again = Params(state)
     assert again.warnings == [] and again["MPC_THR_MAX"] == BY_NAME["MPC_THR_MAX"].default
-    assert again["POS_XY_P"] == 0.3 and again["MPC_XY_CRUISE"] == 3.5
+    assert again["MPC_XY_P"] == 0.3 and again["MPC_XY_CRUISE"] == 3.5
 
 
 def test_an_unreadable_state_file_boots_on_every_default(tmp_path):
@@ -279,7 +279,7 @@ def test_an_unreadable_state_file_boots_on_every_default(tmp_path):
 def test_a_set_that_breaks_a_rule_is_refused_and_changes_nothing(tmp_path, changes, words):
     state = tmp_path / "params.params"
     p = Params(state)
-    p.set("POS_XY_P", 0.5)
+    p.set("MPC_XY_P", 0.5)
     saved = state.read_text()
     heard = []
     p.subscribe(lambda n, v: heard.append(n))
@@ -322,7 +322,7 @@ def test_crash_during_save_keeps_the_old_file_and_leaves_no_temp(tmp_path, monke
 def test_crash_while_writing_the_temp_file_keeps_the_old_file(tmp_path, monkeypatch):
     state = tmp_path / "params.params"
     p = Params(state)
-    p.set("POS_XY_P", 0.5)
+    p.set("MPC_XY_P", 0.5)
     before = state.read_bytes()
 
     def fsync_dies(fd):
@@ -369,3 +369,13 @@ def test_a_change_the_disk_refuses_changes_nothing_in_memory(tmp_path, monkeypat
     assert store["MC_ROLL_P"] == old
     assert heard == []
     assert list(tmp_path.iterdir()) == []  # neither a new file nor a temp file left behind
+
+
+def test_mpc_xy_p_is_px4s_speed_per_metre_and_keeps_the_papers_tilt_gain():
+    """PX4's MPC_XY_P (m/s of speed asked per m of error) times our velocity gain POS_XY_D (rad per m/s) is the tilt
+    per metre the paper's position PID uses: 0.25 rad/m at the defaults, exactly (flights unchanged)."""
+    p = Params()
+    spec = p.spec("MPC_XY_P")
+    assert spec.unit == "1/s" and (spec.min, spec.max) == (0.0, 2.0)
+    assert p["MPC_XY_P"] * p["POS_XY_D"] == 0.25
+    assert "POS_XY_P" not in p.names()

@@ -135,8 +135,8 @@ def test_a_refused_command_names_line_and_the_commanders_reason():
 def test_steps_before_the_failure_took_effect_and_none_after():
     sil = FakeSil()
     with pytest.raises(ScenarioError):
-        _run("param POS_XY_P 0.5\nmode WARP\nparam POS_XY_D 1.0\n", sil)
-    assert sil.params["POS_XY_P"] == 0.5
+        _run("param MPC_XY_P 0.5\nmode WARP\nparam POS_XY_D 1.0\n", sil)
+    assert sil.params["MPC_XY_P"] == 0.5
     assert sil.params["POS_XY_D"] == Params()["POS_XY_D"]
 
 

@@ -192,8 +192,8 @@ class Vehicle:
     def _position_gains(self):
         p = self.p
         # MPC_XY_P is PX4's (m/s per m); the controller wants tilt per metre, through the velocity gain POS_XY_D.
-        return (p["MPC_XY_P"] * p["POS_XY_D"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG,
-                p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
+        return (p["MPC_XY_P"] * p["POS_XY_D"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"],
+                p["MPC_TILTMAX_AIR"] * DEG, p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
 
     def _altitude_gains(self):
         p = self.p

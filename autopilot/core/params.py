@@ -39,6 +39,7 @@ def _p(name, typ, default, lo, hi, unit, doc) -> Param:
 
 
 R, I = REAL32, INT32
+N_OUTPUTS = 8  # PWM outputs MAIN 1..8, as PX4's SITL: 1..4 the motors, 5..8 spare (PWM_MAIN_FUNCn)
 
 TABLE: tuple[Param, ...] = (
     # --- loop -------------------------------------------------------------------------------------
@@ -230,6 +231,10 @@ TABLE: tuple[Param, ...] = (
     *(_p(f"PWM_MAIN_FUNC{i}", I, 100 + i, 0, 2070, "",
          f"Output {i}'s function (PX4 output function: 0 off, 101..112 Motor 1..12, 201.. servos); quad-X: {100 + i}")
       for i in range(1, 5)),
+    # The spare outputs: reported in ACTUATOR_OUTPUT_STATUS as PX4 reports them; 301..306 follow DO_SET_ACTUATOR.
+    *(_p(f"PWM_MAIN_FUNC{i}", I, 0, 0, 2070, "",
+         f"Output {i}'s function: 0 off, 101..104 Motor 1..4, 301..306 Peripheral via Actuator Set 1..6 "
+         "(DO_SET_ACTUATOR)") for i in range(5, N_OUTPUTS + 1)),
 )
 
 
@@ -273,7 +278,7 @@ RULES: tuple[Rule, ...] = (
          "needs PCA_CH_MOT1..4 on four different channels"),
     *(Rule((f"PWM_MAIN_FUNC{i}",), lambda v, n=f"PWM_MAIN_FUNC{i}": v[n] in OUTPUT_FUNCTIONS,
            f"needs PWM_MAIN_FUNC{i} to be one of PX4's output functions (0, 1, 2, 101..112, 201..215, ...)")
-      for i in range(1, 5)),
+      for i in range(1, N_OUTPUTS + 1)),
 )
 
 BY_NAME: dict[str, Param] = {p.name: p for p in TABLE}

@@ -32,6 +32,7 @@ from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.flightlog.logger import FlightLogger
 from autopilot.mavlink.endpoint import Endpoint
 from autopilot.mavlink.health import SensorWatch
+from autopilot.mavlink.services.actuators import Actuators
 from autopilot.mavlink.services.calibration import GyroCalibrationService
 from autopilot.mavlink.services.commands import CommandService
 from autopilot.mavlink.services.component_metadata import MSG_ID_COMPONENT_METADATA, ComponentMetadata
@@ -109,6 +110,11 @@ class MavlinkServer:
                                               failures))
         self.mission = ep.add(MissionService(state, commands, self.origin, ep.send, say, state_dir))
         self.commands.handlers.update(self.mission.command_handlers())
+        self.actuators = ep.add(Actuators(state, params))
+        self.commands.handlers.update(self.actuators.command_handlers())
+        self.mission.on_set_actuator = self.actuators.set  # a mission's DO_SET_ACTUATOR, when it is reached
+        # On request (MAVSDK's set_rate_actuator_output_status), as PX4 streams it on a ground-station link.
+        self.telemetry.add_stream(mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, self.actuators.output_status)
         self.calibration = ep.add(GyroCalibrationService(state, commands, params, say, self.origin))
         self.commands.handlers.update(self.calibration.command_handlers())
         self.handling = HandlingService(handling)

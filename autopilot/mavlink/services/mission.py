@@ -191,7 +191,10 @@ class WireItem(NamedTuple):
     @classmethod
     def from_message(cls, msg) -> WireItem:
         x, y = float(msg.x), float(msg.y)
-        if msg.get_type() == "MISSION_ITEM_INT":
+        if msg.get_type() == "MISSION_ITEM_INT" and msg.command == M.MAV_CMD_DO_SET_ACTUATOR:
+            # PX4: actuators 5 and 6 (-1..1) travel x 1e7 in the int fields, INT32_MAX "not set" (NaN)
+            x, y = (math.nan if v == units.INT32_MAX else v / units.E7 for v in (msg.x, msg.y))
+        elif msg.get_type() == "MISSION_ITEM_INT":
             scale = _int_scale(msg.frame)
             x, y = x / scale, y / scale
         return cls(msg.frame, msg.command, msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z,
@@ -200,6 +203,9 @@ class WireItem(NamedTuple):
     def message(self, seq: int, target: tuple[int, int], as_int: bool, current: bool, mission_type: int = MISSION):
         head = (*target, seq, self.frame, self.command, int(current), self.autocontinue,
                 self.param1, self.param2, self.param3, self.param4)
+        if as_int and self.command == M.MAV_CMD_DO_SET_ACTUATOR:
+            x, y = (units.INT32_MAX if math.isnan(v) else units.int_field(v, units.E7) for v in (self.x, self.y))
+            return M.MAVLink_mission_item_int_message(*head, x, y, self.z, mission_type)
         if as_int:
             scale = _int_scale(self.frame)
             return M.MAVLink_mission_item_int_message(*head, units.int_field(self.x, scale),
@@ -557,6 +563,8 @@ class MissionService:
         self._started = False
         self._current_sent: tuple[int, int, int, int] | None = None
         self._reached: deque[int] = deque()  # items reached, for MISSION_ITEM_REACHED at the next tick
+        # Actuator values (six, NaN unchanged) a reached DO_SET_ACTUATOR item sets; the server points it at outputs.
+        self.on_set_actuator: Callable[[tuple[float, ...]], object] | None = None
         self._unsubscribe = state.bus.subscribe(T_MISSION_ITEM_REACHED, self._on_reached)
         if self.path is not None and self.path.exists():
             self._load_file()
@@ -580,6 +588,10 @@ class MissionService:
 
     def _on_reached(self, reached: MissionItemReached) -> None:
         self._reached.append(reached.seq)
+        item = self.wire[reached.seq] if 0 <= reached.seq < len(self.wire) else None
+        if item is not None and item.command == M.MAV_CMD_DO_SET_ACTUATOR and self.on_set_actuator is not None:
+            # PX4's navigator sets the outputs when the mission gets to the item (values checked at upload)
+            self.on_set_actuator((item.param1, item.param2, item.param3, item.param4, item.x, item.y))
 
     def _home_z(self) -> float:
         """Home's local z; before arming sets it, where the vehicle is now (0 before any estimate)."""

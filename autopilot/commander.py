@@ -33,7 +33,7 @@ from autopilot.modes import (
     Takeoff,
 )
 from autopilot.modes.land_detector import LandDetector
-from autopilot.navigation.geofence import NO_FENCE, Geofence, RallyPoint, distance_breach
+from autopilot.navigation.geofence import NO_FENCE, Breach, Geofence, RallyPoint, contingency_breach, distance_breach
 
 MANUAL_TIMEOUT_S = 1.0  # stick input older than this is lost (PX4 COM_RC_LOSS_T's default)
 IMU_TIMEOUT_S = 0.1
@@ -154,6 +154,9 @@ class Commander:
         self._battery_level = ""  # the worst level announced so far ("" none); a failsafe acts once per level
         self.geofence: Geofence = NO_FENCE  # the uploaded fence (local NED), checked with GF_MAX_* in flight
         self._fence_breached = False  # outside the fence now (announced, acted on once until back inside)
+        self._cont_breached = False  # in the contingency margin now (GF_CONT_ACTION acted once until out of it)
+        # COM_FAIL_ACT_T: a geofence Return or Land held back, (action, due at s, why); None: nothing pending.
+        self._delayed_action: tuple[FlightMode, float, str] | None = None
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -214,7 +217,8 @@ class Commander:
                 return check
         self.armed = True
         self._took_off = False
-        self._fence_breached = False  # a new flight: the first breach acts
+        self._fence_breached = self._cont_breached = False  # a new flight: the first breach acts
+        self._delayed_action = None
         self._armed_since_s = self._inputs.now_s if self._inputs else 0.0
         if self._inputs is not None:
             pos = self._inputs.position
@@ -255,8 +259,12 @@ class Commander:
             return Result(False, "goto target must be finite (NaN keeps the current value)")
         if not self.armed or self.landed:
             return Result(False, "goto needs the vehicle in the air")
+        refusal = self._goto_fence_refusal(x_m, y_m, z_m)
+        if refusal is not None:
+            return refusal
         result = self.set_mode(FlightMode.HOLD)
         if result.ok:
+            self._delayed_action = None  # the operator chose where to go: a held-back failsafe gives way
             self.modes[FlightMode.HOLD].set_target(x_m, y_m, z_m, yaw_rad)  # type: ignore[attr-defined]
         return result
 
@@ -404,6 +412,7 @@ class Commander:
         if not self.armed:
             return None
         self._failsafes(inputs)
+        self._delayed_failsafe(inputs)
         if not (len(self.geofence) or self.p["GF_MAX_HOR_DIST"] > 0.0 or self.p["GF_MAX_VER_DIST"] > 0.0):
             self._fence_breached = False  # no fence any more: the next one's first breach acts
         elif not landed:
@@ -552,11 +561,16 @@ class Commander:
         breach = self.geofence_breach(inputs)
         if breach is None:
             self._fence_breached = False
+            self._contingency_failsafe(inputs)
             return
         if self._fence_breached:
             return
-        self._fence_breached = True
-        action = int(self.p["GF_ACTION"])
+        self._fence_breached = self._cont_breached = True  # outside the fence is in the margin too: one action
+        self._fence_act(breach, int(self.p["GF_ACTION"]), inputs)
+
+    def _fence_act(self, breach: Breach, action: int, inputs: ModeInputs) -> None:
+        """GF_ACTION's or GF_CONT_ACTION's value, acted on now (Hold, Terminate) or after COM_FAIL_ACT_T of Hold
+        (Return, Land: PX4's failsafe delay, in which a pilot may switch to another mode and so cancel it)."""
         if action == 0:
             return
         wanted = GEOFENCE_ACTIONS[action]
@@ -574,8 +588,73 @@ class Commander:
             # PX4's failsafe, the more severe action in force stays.
             self.say(f"{breach.describe()}, {self.mode.name.value}")
             return
+        delay = self.p["COM_FAIL_ACT_T"]
+        hold = self.modes[FlightMode.HOLD]
+        if wanted is not FlightMode.HOLD and delay > 0.0 and self._can_enter(hold, inputs).ok:
+            self.say(f"{breach.describe()}, {FlightMode.HOLD.value} for {delay:g} s, then {wanted.value}")
+            self._switch(hold, intended=False)
+            self._delayed_action = (wanted, inputs.now_s + delay, breach.describe())
+            return
         self.say(f"{breach.describe()}, {wanted.value}")
         self._switch(self.modes[wanted], intended=False)  # Hold re-entered holds here, not at a goto's target
+
+    def _contingency_failsafe(self, inputs: ModeInputs) -> None:
+        """PX4's contingency geofence: inside the emergency fence but within GF_CONT_H_MARGIN of it (or of
+        GF_MAX_HOR_DIST), GF_CONT_ACTION acts once; out of the margin again, the next entry acts again. The Return it
+        may start flies back out through the margin without acting again."""
+        pos = inputs.position
+        if not pos.xy_valid:
+            return
+        home = self.home if self.home is not None else (pos.x_m, pos.y_m, pos.z_m)
+        breach = contingency_breach(self.geofence, (pos.x_m, pos.y_m, pos.z_m), home, self.p["GF_MAX_HOR_DIST"],
+                                    self.p["GF_CONT_H_MARGIN"])
+        if breach is None:
+            self._cont_breached = False
+            return
+        if self._cont_breached:
+            return
+        self._cont_breached = True
+        self._fence_act(breach, int(self.p["GF_CONT_ACTION"]), inputs)
+
+    def _delayed_failsafe(self, inputs: ModeInputs) -> None:
+        """COM_FAIL_ACT_T's Hold ends: the held-back action starts, unless a pilot chose another mode meanwhile."""
+        if self._delayed_action is None:
+            return
+        wanted, due_s, why = self._delayed_action
+        if self.mode.name is not FlightMode.HOLD:
+            self._delayed_action = None  # the pilot took over (another mode; a goto cancels it too)
+            return
+        if inputs.now_s < due_s:
+            return
+        self._delayed_action = None
+        if wanted is not FlightMode.LAND and not self._can_enter(self.modes[wanted], inputs).ok:
+            wanted = FlightMode.LAND
+        self.say(f"{why}, {wanted.value}")
+        self._switch(self.modes[wanted], intended=False)
+
+    def _goto_fence_refusal(self, x_m: float, y_m: float, z_m: float) -> Result | None:
+        """As PX4's navigator refuses a reposition: a target outside the geofence (GF_ACTION not None), or in the
+        contingency margin (GF_CONT_ACTION not None), is refused and the vehicle keeps what it was doing. A target
+        inside is flown to from anywhere, which is how a vehicle outside is brought back."""
+        i = self._inputs
+        if i is None:
+            return None
+        pos = i.position
+        # NaN keeps the current coordinate, as goto does.
+        x = pos.x_m if math.isnan(x_m) else x_m
+        y = pos.y_m if math.isnan(y_m) else y_m
+        z = pos.z_m if math.isnan(z_m) else z_m
+        home = self.home if self.home is not None else (pos.x_m, pos.y_m, pos.z_m)
+        p = self.p
+        if int(p["GF_ACTION"]) != 0:
+            breach = self.geofence.breach(x, y) if len(self.geofence) else None
+            breach = breach or distance_breach((x, y, z), home, p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"])
+            if breach is not None:
+                return Result(False, f"Reposition is outside geofence ({breach.describe()})")
+        if int(p["GF_CONT_ACTION"]) != 0 and contingency_breach(self.geofence, (x, y, z), home,
+                                                                  p["GF_MAX_HOR_DIST"], p["GF_CONT_H_MARGIN"]):
+            return Result(False, "Reposition is inside the contingency geofence margin (GF_CONT_H_MARGIN)")
+        return None
 
     def _offboard_fallback(self, inputs: ModeInputs) -> FlightMode:
         """COM_OBL_RC_ACT if it can fly now (the stick modes only with live sticks, as PX4's "when RC is

@@ -210,6 +210,12 @@ TABLE: tuple[Param, ...] = (
        "Geofence breach: 0 None, 1 Warning, 2 Hold, 3 Return, 4 Terminate (motors cut), 5 Land"),
     _p("GF_MAX_HOR_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: horizontal distance from home allowed; 0 off"),
     _p("GF_MAX_VER_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: height above home allowed; 0 off"),
+    _p("GF_CONT_H_MARGIN", R, 0.0, 0.0, 10000.0, "m",
+       "Contingency geofence: this far inside the fence and GF_MAX_HOR_DIST, GF_CONT_ACTION acts; 0 off"),
+    _p("GF_CONT_ACTION", I, 2, 0, 5, "",
+       "Contingency geofence entered: 0 None, 1 Warning, 2 Hold, 3 Return, 5 Land (4 Terminate not offered)"),
+    _p("COM_FAIL_ACT_T", R, 5.0, 0.0, 25.0, "s",
+       "Geofence Return or Land: hold this long first (a pilot may take over); 0 act at once"),
     # --- failure injection ----------------------------------------------------------------------------
     _p("SYS_FAILURE_EN", I, 0, 0, 1, "", "Failure injection (MAV_CMD_INJECT_FAILURE, SIL only): 0 disabled, 1 enabled"),
     # --- PX4 parameters its integration tests and ground stations set: PX4's names, defaults, ranges, units ------
@@ -265,6 +271,8 @@ RULES: tuple[Rule, ...] = (
     Rule(("BAT_EMERGEN_THR", "BAT_CRIT_THR", "BAT_LOW_THR"),
          lambda v: v["BAT_EMERGEN_THR"] < v["BAT_CRIT_THR"] < v["BAT_LOW_THR"],
          "needs BAT_EMERGEN_THR < BAT_CRIT_THR < BAT_LOW_THR"),
+    Rule(("GF_CONT_ACTION",), lambda v: v["GF_CONT_ACTION"] != 4,
+         "needs GF_CONT_ACTION 0, 1, 2, 3 or 5: the contingency geofence does not terminate (GF_ACTION may)"),
     Rule(("EKF2_HGT_REF",), lambda v: v["EKF2_HGT_REF"] != 2,
          "needs EKF2_HGT_REF 0 (baro), 1 (GNSS) or 3 (vision): this vehicle has no rangefinder"),
     Rule(("LOOP_HZ", "POS_LOOP_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"]),

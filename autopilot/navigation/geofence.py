@@ -2,7 +2,8 @@
 
 As PX4's geofence (``src/modules/navigator/geofence.cpp``): the vehicle is inside the fence when it is inside at
 least one inclusion shape (if there is any) and outside every exclusion shape. Beside the shapes, PX4's two
-distance limits from home: ``GF_MAX_HOR_DIST`` horizontally and ``GF_MAX_VER_DIST`` above home (0 = off).
+distance limits from home: ``GF_MAX_HOR_DIST`` horizontally and ``GF_MAX_VER_DIST`` above home (0 = off). Inside
+that emergency geofence, PX4's contingency geofence: the same limits moved in by ``GF_CONT_H_MARGIN``.
 
 Everything is in local NED metres (x north, y east, z down); the MAVLink edge converts the uploaded latitudes
 and longitudes with the vehicle's ``GeoOrigin`` before building a ``Geofence``. Pure: no clock, no I/O.
@@ -65,7 +66,7 @@ Shape = Polygon | Circle
 class Breach(NamedTuple):
     """Why the vehicle is outside the fence, and how far past the boundary (m, > 0)."""
 
-    kind: str  # "inclusion", "exclusion", "horizontal", "vertical"
+    kind: str  # "inclusion", "exclusion", "horizontal", "vertical"; "contingency": in GF_CONT_H_MARGIN
     distance_m: float
 
     def describe(self) -> str:
@@ -77,6 +78,8 @@ class Breach(NamedTuple):
             return f"Geofence exceeded max vertical distance by {d:.1f} m"
         if self.kind == "exclusion":
             return f"Geofence exceeded: {d:.1f} m inside an exclusion zone"
+        if self.kind == "contingency":
+            return f"Contingency geofence: {d:.1f} m into the margin (GF_CONT_H_MARGIN)"
         return f"Geofence exceeded: {d:.1f} m outside the inclusion zone"
 
 
@@ -166,6 +169,26 @@ def distance_breach(position: Sequence[float], home: Sequence[float], max_hor_m:
         height = home[2] - position[2]
         if height > max_ver_m:
             return Breach("vertical", height - max_ver_m)
+    return None
+
+
+def contingency_breach(fence: Geofence, position: Sequence[float], home: Sequence[float], max_hor_m: float,
+                       margin_m: float) -> Breach | None:
+    """PX4's contingency geofence (``GF_CONT_H_MARGIN``, m; 0 = off): the emergency geofence moved in by the margin,
+    its shapes and its ``GF_MAX_HOR_DIST`` circle around home alike (horizontal only, as PX4's). The breach says how
+    far into the margin the vehicle is. A vehicle outside the emergency fence is in it too; the caller checks that
+    first. A margin wider than the room inside the limit is breached everywhere, as PX4's (not switched off)."""
+    if margin_m <= 0.0:
+        return None
+    x_m, y_m = position[0], position[1]
+    if len(fence):
+        clearance = fence.clearance_m(x_m, y_m)
+        if clearance < margin_m:
+            return Breach("contingency", margin_m - clearance)
+    if max_hor_m > 0.0:
+        beyond = math.hypot(x_m - home[0], y_m - home[1]) - (max_hor_m - margin_m)
+        if beyond > 0.0:
+            return Breach("contingency", beyond)
     return None
 
 

@@ -311,6 +311,7 @@ def test_autopilot_version_claims_fence_and_rally(rig):
 def test_a_fence_uploaded_in_flight_that_leaves_the_vehicle_outside_returns_it_and_says_so(rig):
     sil, c = rig.sil, rig.sil.vehicle.commander
     sil.params.set("GF_ACTION", 3)
+    sil.params.set("COM_FAIL_ACT_T", 0.0)  # return at the breach, without COM_FAIL_ACT_T's Hold first
     assert c.arm().ok and c.takeoff(2.5).ok
     assert sil.run_until(lambda: c.mode.name is FlightMode.HOLD and not c.landed, 20.0)
     rig.take()

@@ -56,6 +56,7 @@ class Track:
 def test_flying_out_of_an_inclusion_polygon_returns_and_lands_at_home(seed):
     sil = hovering(seed)
     sil.params.set("GF_ACTION", 3)
+    sil.params.set("COM_FAIL_ACT_T", 0.0)  # act at the breach, as PX4's tests (the delay: below)
     hx, hy, _ = home(sil)
     fence = Geofence([square(15.0, hx, hy)])  # the edge 15 m north of home
     assert sil.commands.set_geofence(fence).ok
@@ -100,6 +101,7 @@ def test_max_horizontal_distance_with_hold_stops_near_the_limit(seed):
 def test_an_exclusion_circle_on_the_path_lands_the_vehicle_at_its_edge(seed):
     sil = hovering(seed)
     sil.params.set("GF_ACTION", 5)
+    sil.params.set("COM_FAIL_ACT_T", 0.0)  # act at the breach, as PX4's tests (the delay: below)
     hx, hy, hz = home(sil)
     zone = Circle(hx + 12.0, hy, 8.0, inclusion=False)  # its edge 4 m ahead of home
     fence = Geofence([zone])
@@ -163,6 +165,7 @@ def test_arming_outside_the_fence_is_refused_unless_gf_action_is_none():
 def test_no_fence_check_without_a_position_estimate():
     sil = hovering(0)
     sil.params.set("GF_ACTION", 3)
+    sil.params.set("COM_FAIL_ACT_T", 0.0)  # act at the breach, as PX4's tests (the delay: below)
     hx, hy, _ = home(sil)
     sil.suite.position.sample = lambda truth: None  # mocap gone: the position failsafe lands it
     assert sil.run_until(lambda: not sil.vehicle.local_position.xy_valid, 2.0)
@@ -185,6 +188,7 @@ def test_the_breach_and_its_action_are_in_the_flight_log(tmp_path):
     c = sil.vehicle.commander
     assert sil.run_until(lambda: c.prearm_check().ok, 10.0)
     sil.params.set("GF_ACTION", 3)
+    sil.params.set("COM_FAIL_ACT_T", 0.0)  # act at the breach, as PX4's tests (the delay: below)
     sil.params.set("GF_MAX_VER_DIST", 4.0)
     assert c.arm().ok and c.takeoff(6.0).ok  # the climb itself goes through the ceiling
     assert sil.run_until(lambda: status(sil).mode == M.RTL.value, 20.0)
@@ -208,6 +212,7 @@ def test_a_breach_while_landing_keeps_landing_and_a_warning_only_warns():
     assert sil.commands.set_geofence(Geofence()).ok
     sil.run_for(0.1)  # back "inside": the next breach is news again
     sil.params.set("GF_ACTION", 3)
+    sil.params.set("COM_FAIL_ACT_T", 0.0)  # act at the breach, as PX4's tests (the delay: below)
     assert sil.commands.land().ok
     assert sil.commands.set_geofence(Geofence([Circle(hx + 100.0, hy, 5.0)])).ok
     sil.run_for(1.0)

@@ -114,3 +114,20 @@ def test_the_closest_safe_point_is_home_or_a_rally_point():
     # RTL_TYPE 1: a rally point even when home is nearer; home only without any.
     assert closest_safe_point(5.0, 0.0, home, rally, include_home=False) == (30.0, 0.0)
     assert closest_safe_point(5.0, 0.0, home, (), include_home=False) == (0.0, 0.0)
+
+
+def test_the_contingency_geofence_is_the_fence_and_gf_max_hor_dist_moved_in_by_the_margin():
+    from autopilot.navigation.geofence import contingency_breach
+
+    fence = Geofence([Polygon(((-100.0, -100.0), (100.0, -100.0), (100.0, 100.0), (-100.0, 100.0)))])
+    home = (0.0, 0.0, 0.0)
+    assert contingency_breach(fence, (85.0, 0.0, 0.0), home, 0.0, 0.0) is None  # margin 0: off
+    assert contingency_breach(fence, (75.0, 0.0, 0.0), home, 0.0, 20.0) is None  # 25 m from the fence
+    inside = contingency_breach(fence, (85.0, 0.0, 0.0), home, 0.0, 20.0)
+    assert inside.kind == "contingency" and inside.distance_m == pytest.approx(5.0)
+    assert contingency_breach(fence, (110.0, 0.0, 0.0), home, 0.0, 20.0).distance_m == pytest.approx(30.0)
+    # GF_MAX_HOR_DIST 50 with a 20 m margin: beyond 30 m of home, also without shapes
+    assert contingency_breach(Geofence(), (29.0, 0.0, -50.0), home, 50.0, 20.0) is None
+    assert contingency_breach(Geofence(), (0.0, 32.0, 0.0), home, 50.0, 20.0).distance_m == pytest.approx(2.0)
+    # a margin wider than the limit: breached everywhere, as PX4's (not switched off)
+    assert contingency_breach(Geofence(), (0.0, 0.0, 0.0), home, 50.0, 60.0) is not None

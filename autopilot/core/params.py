@@ -229,6 +229,8 @@ TABLE: tuple[Param, ...] = (
     _p("RTL_TYPE", I, 0, 0, 6, "",
        "Return to: 0, 3 and 6 the closest of home and rally points (6: reach by battery is not estimated), "
        "1 and 5 the closest rally point (else home), 2 and 4 home (no mission landing or mission path here)"),
+    _p("RTL_APPR_FORCE", I, 0, 0, 1, "",
+       "Return: 1 would land only through a rally point's approach; refused here (no approaches), 0 as PX4's default"),
     _p("MC_AIRMODE", I, 0, 0, 2, "",
        "Mixer air-mode: 0 off, 1 roll/pitch, 2 roll/pitch/yaw (thrust raised to keep control)"),
     _p("CA_FAILURE_MODE", I, 0, 0, 1, "",
@@ -273,6 +275,8 @@ RULES: tuple[Rule, ...] = (
          "needs BAT_EMERGEN_THR < BAT_CRIT_THR < BAT_LOW_THR"),
     Rule(("GF_CONT_ACTION",), lambda v: v["GF_CONT_ACTION"] != 4,
          "needs GF_CONT_ACTION 0, 1, 2, 3 or 5: the contingency geofence does not terminate (GF_ACTION may)"),
+    Rule(("RTL_APPR_FORCE",), lambda v: v["RTL_APPR_FORCE"] == 0,
+         "needs RTL_APPR_FORCE 0: this vehicle flies no landing approaches, a forced one could never be flown"),
     Rule(("EKF2_HGT_REF",), lambda v: v["EKF2_HGT_REF"] != 2,
          "needs EKF2_HGT_REF 0 (baro), 1 (GNSS) or 3 (vision): this vehicle has no rangefinder"),
     Rule(("LOOP_HZ", "POS_LOOP_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"]),

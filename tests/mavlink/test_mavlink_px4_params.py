@@ -15,7 +15,8 @@ M = mavlink
 # EKF2_HGT_REF is left out: PX4's default is 1 (GNSS); ours is 0 (baro, issue 11), and a motion-capture vehicle
 # (this rig) flies with 3 (vision), see test_the_height_reference_is_the_profiles below.
 PX4_DEFAULTS = {"COM_RCL_EXCEPT": 0, "RTL_TYPE": 0, "SENS_BAR_AUTOCAL": 1, "MC_AIRMODE": 0,
-                "CA_FAILURE_MODE": 0, "SIM_GPS_USED": 10,
+                "CA_FAILURE_MODE": 0, "SIM_GPS_USED": 10, "RTL_APPR_FORCE": 0, "GF_CONT_ACTION": 2,
+                "PWM_MAIN_FUNC5": 0, "PWM_MAIN_FUNC8": 0,
                 # PX4's table says 0 (disabled); its quad-X airframes, as this vehicle, set Motor 1..4
                 "PWM_MAIN_FUNC1": 101, "PWM_MAIN_FUNC2": 102, "PWM_MAIN_FUNC3": 103, "PWM_MAIN_FUNC4": 104}
 
@@ -47,6 +48,8 @@ def test_px4s_values_are_accepted(rig, name, value):
     ("COM_RCL_EXCEPT", 32, "outside 0..31"), ("RTL_TYPE", -1, "outside 0..6"),
     ("MC_AIRMODE", 3, "outside 0..2"), ("SIM_GPS_USED", 51, "outside 0..50"),
     ("PWM_MAIN_FUNC3", 150, "one of PX4's output functions"), ("PWM_MAIN_FUNC1", 3000, "outside 0..2070"),
+    ("PWM_MAIN_FUNC7", 307, "one of PX4's output functions"), ("RTL_APPR_FORCE", 1, "no landing approaches"),
+    ("GF_CONT_ACTION", 4, "does not terminate"),
 ])
 def test_values_px4_would_not_take_are_refused(rig, name, value, words):
     before = rig.sil.params[name]

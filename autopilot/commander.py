@@ -305,6 +305,7 @@ class Commander:
     def set_geofence(self, fence: Geofence) -> Result:
         """The fence checked from the next tick on (an empty one: only GF_MAX_HOR_DIST / GF_MAX_VER_DIST)."""
         self.geofence = fence
+        self.modes[FlightMode.RTL].geofence = fence  # type: ignore[attr-defined]  # its return goes round it
         return OK
 
     @_request

@@ -7,7 +7,7 @@ import math
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, hold_point
-from autopilot.navigation.geofence import RallyPoint, closest_safe_point
+from autopilot.navigation.geofence import NO_FENCE, Geofence, RallyPoint, avoiding_path, closest_safe_point
 from autopilot.navigation.mission import Action, MissionRunner
 from autopilot.navigation.mission import Mission as MissionModel
 from autopilot.navigation.trajectory import Trajectory
@@ -188,7 +188,8 @@ class ReturnToLaunch(Mode):
     of home, the rally points and a mission landing, which this vehicle does not plan (so as 0); 6 the closest
     safe point the battery can still reach, where the reach is not estimated here (so as 0); 2 and 4 (a
     mission landing or the reverse mission path, without rally points) fly home. The climb is to RTL_RETURN_ALT
-    above home wherever it lands.
+    above home wherever it lands. The way there keeps inside the geofence (``avoiding_path``): around an exclusion
+    in the way, along inside an inclusion's corners.
     """
 
     name = FlightMode.RTL
@@ -208,6 +209,8 @@ class ReturnToLaunch(Mode):
         self.arrived_s = NAN
         self.rally_points: tuple[RallyPoint, ...] = ()
         self.destination = (NAN, NAN)  # north, east where this return lands
+        self.geofence: Geofence = NO_FENCE  # the return goes round it (PX4's RTL geofence avoidance)
+        self.path: list[tuple[float, float]] = []  # the corners flown, ending at the destination
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
@@ -230,8 +233,10 @@ class ReturnToLaunch(Mode):
             if vz == 0.0 and abs(pos.z_m - self.return_z_m) < 0.3:
                 self.phase = "return"
                 self.trajectory = trajectory_from_params(self.p)
-                hx, hy = self.destination
-                self.trajectory.start([(hx, hy, self.return_z_m)], (pos.x_m, pos.y_m, pos.z_m))
+                # At the return altitude, round the fence's exclusions and inside its inclusions, as PX4's return
+                # avoids the fence; a straight leg when it is clear (or the vehicle outside: it is coming back).
+                self.path = avoiding_path(self.geofence, (pos.x_m, pos.y_m), self.destination)
+                self.trajectory.start([(x, y, self.return_z_m) for x, y in self.path], (pos.x_m, pos.y_m, pos.z_m))
             return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, *self.xy, z, 0.0, 0.0, vz, self.yaw_rad,
                                                             az_m_s2=az))
         sp = self.trajectory.update((pos.x_m, pos.y_m, pos.z_m), inputs.now_s)

@@ -211,3 +211,140 @@ def closest_safe_point(x_m: float, y_m: float, home: Sequence[float], rally: Ite
         if d < best_d:
             best, best_d = (p.x_m, p.y_m), d
     return best
+
+
+# --- a return path around the fence (PX4's RTL geofence avoidance: a visibility graph and Dijkstra) -------------
+
+PATH_NODE_CLEARANCE_M = 8.0  # corners of the path this far from the fence...
+PATH_SEGMENT_CLEARANCE_M = 4.0  # ...and every leg at least this far: room for the tracking error and the corner cut
+_CIRCLE_SIDES = 12  # a circle is avoided as the regular polygon around it
+
+
+def _segment_segment_distance(a, b, c, d) -> float:
+    """Distance between segments ab and cd (0 when they cross)."""
+    def orient(p, q, r) -> float:
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+    d1, d2, d3, d4 = orient(c, d, a), orient(c, d, b), orient(a, b, c), orient(a, b, d)
+    if ((d1 > 0.0) != (d2 > 0.0)) and ((d3 > 0.0) != (d4 > 0.0)) and d1 * d2 != 0.0 and d3 * d4 != 0.0:
+        return 0.0
+    return min(_segment_distance(*a, *c, *d), _segment_distance(*b, *c, *d), _segment_distance(*c, *a, *b),
+               _segment_distance(*d, *a, *b))
+
+
+def _edges(vertices):
+    a = vertices[-1]
+    for b in vertices:
+        yield a, b
+        a = b
+
+
+def segment_clearance_m(fence: Geofence, a: tuple[float, float], b: tuple[float, float]) -> float:
+    """How far the leg a -> b stays from the fence's boundary (m); negative when it leaves the fence somewhere (an end
+    outside it, or crossing into an exclusion or out of every inclusion). inf without shapes."""
+    if fence.breach(*a) is not None or fence.breach(*b) is not None:
+        return -1.0
+    best = math.inf
+    for shape in fence.exclusions:
+        if isinstance(shape, Circle):
+            d = _segment_distance(shape.x_m, shape.y_m, *a, *b) - shape.radius_m
+        else:
+            d = min(_segment_segment_distance(a, b, p, q) for p, q in _edges(shape.vertices))
+        if d <= 0.0:
+            return -1.0
+        best = min(best, d)
+    if fence.inclusions:
+        # inside one inclusion all along: both ends in it and no edge of it crossed
+        room = -1.0
+        for shape in fence.inclusions:
+            if not (shape.contains(*a) and shape.contains(*b)):
+                continue
+            if isinstance(shape, Circle):
+                far = max(math.hypot(p[0] - shape.x_m, p[1] - shape.y_m) for p in (a, b))  # a disc is convex
+                d = shape.radius_m - far
+            else:
+                d = min(_segment_segment_distance(a, b, p, q) for p, q in _edges(shape.vertices))
+            room = max(room, d)
+        if room <= 0.0:
+            return -1.0
+        best = min(best, room)
+    return best
+
+
+def _corner_nodes(fence: Geofence, clearance_m: float) -> list[tuple[float, float]]:
+    """Candidate corners of a path: each polygon vertex moved off the boundary into the free side (out of an
+    exclusion, into an inclusion) along its bisector, and the corners of the polygon around each exclusion circle;
+    only those that are themselves at least most of the clearance inside the fence."""
+    nodes = []
+    for shape in fence.shapes:
+        if isinstance(shape, Circle):
+            if shape.inclusion:
+                continue  # a convex disc needs no corner: a straight leg between two points in it stays in it
+            r = (shape.radius_m + clearance_m) / math.cos(math.pi / _CIRCLE_SIDES)
+            nodes += [(shape.x_m + r * math.cos(2 * math.pi * k / _CIRCLE_SIDES),
+                       shape.y_m + r * math.sin(2 * math.pi * k / _CIRCLE_SIDES)) for k in range(_CIRCLE_SIDES)]
+            continue
+        v = shape.vertices
+        area2 = sum(p[0] * q[1] - q[0] * p[1] for p, q in _edges(v))  # > 0: counter-clockwise in (x, y)
+        # the free side: outside an exclusion, inside an inclusion; (dy, -dx) is the right-hand normal
+        side = 1.0 if (area2 > 0.0) != shape.inclusion else -1.0
+        n = len(v)
+        for i in range(n):
+            p, c, q = v[i - 1], v[i], v[(i + 1) % n]
+            normals = []
+            for s, e in ((p, c), (c, q)):
+                dx, dy = e[0] - s[0], e[1] - s[1]
+                length = math.hypot(dx, dy) or 1.0
+                normals.append((side * dy / length, -side * dx / length))
+            bx, by = normals[0][0] + normals[1][0], normals[0][1] + normals[1][1]
+            norm = math.hypot(bx, by)
+            if norm < 1e-9:
+                continue
+            bx, by = bx / norm, by / norm
+            along = max(0.3, bx * normals[0][0] + by * normals[0][1])  # a sharp corner goes farther out
+            nodes.append((c[0] + clearance_m / along * bx, c[1] + clearance_m / along * by))
+    return [n for n in nodes if fence.clearance_m(*n) >= 0.9 * clearance_m]
+
+
+def avoiding_path(fence: Geofence, start: tuple[float, float], goal: tuple[float, float],
+                  node_clearance_m: float = PATH_NODE_CLEARANCE_M,
+                  segment_clearance_m_: float = PATH_SEGMENT_CLEARANCE_M) -> list[tuple[float, float]]:
+    """The corners of the shortest path from ``start`` to ``goal`` that keeps inside the fence (PX4's RTL avoidance:
+    the legs of a visibility graph over the fence's corners, then Dijkstra), ending at ``goal``; just ``[goal]`` when
+    the straight leg is clear, when the vehicle or the goal is outside the fence (the way back in crosses it
+    anyway), and when no path keeps clear (the straight leg then, as PX4 falls back to the direct return)."""
+    if not len(fence) or fence.breach(*start) is not None or fence.breach(*goal) is not None:
+        return [goal]
+    if segment_clearance_m(fence, start, goal) >= segment_clearance_m_:
+        return [goal]
+    nodes = [start, goal, *_corner_nodes(fence, node_clearance_m)]
+    n = len(nodes)
+    dist = [math.inf] * n
+    prev = [-1] * n
+    done = [False] * n
+    dist[0] = 0.0
+    # near start and goal a leg may pass closer (they can be near the fence themselves)
+    for _ in range(n):
+        u = min((i for i in range(n) if not done[i]), key=lambda i: dist[i], default=-1)
+        if u < 0 or dist[u] == math.inf:
+            break
+        if u == 1:
+            break
+        done[u] = True
+        for w in range(n):
+            if done[w] or w == u:
+                continue
+            length = math.hypot(nodes[w][0] - nodes[u][0], nodes[w][1] - nodes[u][1])
+            if dist[u] + length >= dist[w]:
+                continue
+            need = segment_clearance_m_ if u not in (0, 1) and w not in (0, 1) else 0.5 * segment_clearance_m_
+            if segment_clearance_m(fence, nodes[u], nodes[w]) >= need:
+                dist[w], prev[w] = dist[u] + length, u
+    if prev[1] < 0:
+        return [goal]
+    path = []
+    i = 1
+    while i != 0:
+        path.append(nodes[i])
+        i = prev[i]
+    return path[::-1]

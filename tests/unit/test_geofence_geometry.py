@@ -131,3 +131,41 @@ def test_the_contingency_geofence_is_the_fence_and_gf_max_hor_dist_moved_in_by_t
     assert contingency_breach(Geofence(), (0.0, 32.0, 0.0), home, 50.0, 20.0).distance_m == pytest.approx(2.0)
     # a margin wider than the limit: breached everywhere, as PX4's (not switched off)
     assert contingency_breach(Geofence(), (0.0, 0.0, 0.0), home, 50.0, 60.0) is not None
+
+
+def _path_length(start, path):
+    length, here = 0.0, start
+    for p in path:
+        length += math.hypot(p[0] - here[0], p[1] - here[1])
+        here = p
+    return length
+
+
+def test_a_return_path_goes_around_an_exclusion_and_keeps_its_clearance():
+    from autopilot.navigation.geofence import PATH_SEGMENT_CLEARANCE_M, avoiding_path, segment_clearance_m
+
+    wall = Polygon(((-10.0, -60.0), (10.0, -60.0), (10.0, 60.0), (-10.0, 60.0)), inclusion=False)
+    fence = Geofence([Polygon(((-200.0, -200.0), (200.0, -200.0), (200.0, 200.0), (-200.0, 200.0))), wall])
+    start, goal = (80.0, 0.0), (-80.0, 0.0)
+    assert segment_clearance_m(fence, start, goal) < 0.0  # the straight way crosses the wall
+    path = avoiding_path(fence, start, goal)
+    assert path[-1] == goal and len(path) == 3  # round one end of the wall: two corners
+    here = start
+    for p in path:
+        assert segment_clearance_m(fence, here, p) >= 0.5 * PATH_SEGMENT_CLEARANCE_M
+        here = p
+    # about the shortest way round: via (10+8, 68) and (-18, 68), not far beyond it
+    best = 2 * math.hypot(80.0 - 18.0, 68.0) + 36.0
+    assert best - 1.0 < _path_length(start, path) < best + 5.0
+
+
+def test_a_return_path_is_straight_when_clear_or_when_starting_outside():
+    from autopilot.navigation.geofence import avoiding_path
+
+    zone = Circle(0.0, 50.0, 20.0, inclusion=False)
+    fence = Geofence([zone])
+    assert avoiding_path(fence, (50.0, 0.0), (-50.0, 0.0)) == [(-50.0, 0.0)]  # passes 50 m from it
+    around = avoiding_path(fence, (0.0, 100.0), (0.0, 0.0))
+    assert len(around) >= 2 and all(math.hypot(p[0], p[1] - 50.0) > 20.0 for p in around)
+    assert avoiding_path(fence, (0.0, 50.0), (0.0, 0.0)) == [(0.0, 0.0)]  # inside it: the recovery flies straight
+    assert avoiding_path(Geofence(), (0.0, 100.0), (0.0, 0.0)) == [(0.0, 0.0)]

@@ -13,7 +13,7 @@ import math
 import pytest
 
 from autopilot.core.messages import FlightMode
-from autopilot.navigation.geofence import Geofence
+from autopilot.navigation.geofence import Geofence, Polygon
 from tests.sil.test_flight_modes import hovering, report
 from tests.sil.test_geofence import SPEED_M_S, Track, fly_at, home, square, status
 
@@ -155,3 +155,28 @@ def test_a_goto_recovery_from_outside_is_flown_and_a_second_breach_holds_again()
     assert len([s for s in sil.said if s.startswith("Geofence exceeded")]) == 2
     assert 0.0 < past.worst < OVERSHOOT_M  # the second hold is where it crossed, not at the goto's target
     assert fence.clearance_m(sil.truth.x_m, sil.truth.y_m) < 0.0
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_a_return_goes_round_an_exclusion_in_its_way_and_lands_at_home(seed):
+    """PX4's test_return_direct_with_geofence_obstruction: the straight way home crosses an exclusion zone; the
+    return flies round it (its corners kept clear), never in it on the truth, and lands at home."""
+    sil = hovering(seed)
+    sil.params.set("GF_ACTION", 1)  # a breach only warns: it must not hide a return that flew through
+    hx, hy, _ = home(sil)
+    z = sil.vehicle.local_position.z_m
+    assert sil.commands.goto(hx + 50.0, hy + 5.0, z).ok
+    assert sil.run_until(lambda: math.hypot(sil.truth.x_m - hx - 50.0, sil.truth.y_m - hy - 5.0) < 1.0, 40.0)
+    wall = Polygon(((hx + 20.0, hy - 20.0), (hx + 30.0, hy - 20.0), (hx + 30.0, hy + 30.0), (hx + 20.0, hy + 30.0)),
+                   inclusion=False)
+    fence = Geofence([wall])
+    assert sil.commands.set_geofence(fence).ok
+    deepest = Track(sil, lambda t: -fence.clearance_m(t.x_m, t.y_m))  # < 0 while clear of it
+    assert sil.commands.set_mode(M.RTL).ok
+    assert sil.run_until(lambda: not status(sil).armed, 120.0)
+    rtl = sil.vehicle.commander.modes[M.RTL]
+    report("return round a fence", seed=seed, corners=len(rtl.path) - 1, closest_to_zone_m=-deepest.worst)
+    assert len(rtl.path) >= 2  # it did not fly straight
+    assert -deepest.worst > 2.0  # never in the zone, with room to spare
+    assert not any(s.startswith("Geofence exceeded") for s in sil.said)
+    assert math.hypot(sil.truth.x_m - hx, sil.truth.y_m - hy) < 1.0 and sil.truth.on_ground

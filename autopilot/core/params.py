@@ -111,8 +111,9 @@ TABLE: tuple[Param, ...] = (
     # --- position control: the paper's PIDs on position -------------------------------------------
     # PX4's MPC_XY_P: horizontal speed asked per metre of position error. Our loop turns position error straight into
     # tilt (the paper's PID) with POS_XY_D as its velocity gain, so the tilt per metre is MPC_XY_P * POS_XY_D: the
-    # same loop as PX4's position-then-velocity cascade, and the paper's 0.25 rad/m at the defaults.
-    _p("MPC_XY_P", R, 0.25 / 0.45, 0.0, 2.0, "1/s",
+    # same loop as PX4's position-then-velocity cascade, and the paper's 0.25 rad/m at the defaults (to 1e-7: 0.25 / 0.45
+    # in the 7 digits a float32 carries, so a ground station's round trip of the table changes nothing).
+    _p("MPC_XY_P", R, 0.5555556, 0.0, 2.0, "1/s",
        "Horizontal position P: speed asked per metre of error (tilt per metre: MPC_XY_P * POS_XY_D)"),
     _p("POS_XY_I", R, 0.05, 0.0, 5.0, "rad/(m s)", "Horizontal position I"),
     _p("POS_XY_D", R, 0.45, 0.0, 5.0, "rad/(m/s)", "Horizontal velocity gain: tilt per m/s of speed error"),
@@ -128,7 +129,8 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_THR_XY_MARG", R, 0.3, 0.0, 0.5, "", "Thrust kept for horizontal control when vertical takes MPC_THR_MAX"),
     _p("MPC_YAWRAUTO_ACC", R, 60.0, 5.0, 1800.0, "deg/s^2", "Yaw deceleration a heading step is planned to stop with"),
     _p("MPC_ACC_HOR", R, 1.0, 0.2, 15.0, "m/s^2", "Deceleration the trajectory plans for before a stop or a turn"),
-    _p("MPC_XY_CRUISE", R, 2.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
+    # PX4's default; the paper's experiments fly their square at 2 m/s and say so (tools/scenarios/square.txt, paper.py)
+    _p("MPC_XY_CRUISE", R, 5.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
     _p("MPC_XY_VEL_MAX", R, 12.0, 0.5, 20.0, "m/s",
        "Horizontal speed limit in every mode: caps the cruise, the sticks and offboard velocities"),
     _p("MPC_Z_VEL_MAX_UP", R, 3.0, 0.1, 8.0, "m/s", "Climb rate at full stick, and the climb limit"),

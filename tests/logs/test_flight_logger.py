@@ -167,7 +167,7 @@ def test_parameters_changes_messages_and_mission_are_in_the_log(tmp_path):
     c.disarm(force=True)
     sil.run_for(0.1)
     log = reader.read(logger.logs_written[0])
-    assert log.params["MPC_XY_CRUISE"] == pytest.approx(2.0)
+    assert log.params["MPC_XY_CRUISE"] == pytest.approx(5.0)
     assert [(name, round(v, 3)) for _t, name, v in log.param_changes] == [("MPC_XY_CRUISE", 3.0)]
     # Ours, and the commander's: its announcements reach the log by the bus, with or without a MAVLink link.
     assert [m.text for m in log.messages] == ["Takeoff detected", "Disarmed"]

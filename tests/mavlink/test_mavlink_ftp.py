@@ -343,7 +343,7 @@ def test_param_pck_with_defaults_and_a_window(tree):
     params.set("MPC_XY_CRUISE", 3.0)
     decoded = MAVFTP.ftp_param_decode(read_file(c, "@PARAM/param.pck?withdefaults=1"))
     defaults = {n.decode(): v for n, v, _ in decoded.defaults}
-    assert defaults["MPC_XY_CRUISE"] == pytest.approx(2.0) and len(defaults) == len(params.table)
+    assert defaults["MPC_XY_CRUISE"] == pytest.approx(5.0) and len(defaults) == len(params.table)
     data = read_file(c, "@PARAM/param.pck?start=5&count=3")
     assert struct.unpack_from("<HHH", data) == (0x671B, 3, len(params.table))
     assert [n.decode() for n, _, _ in MAVFTP.ftp_param_decode(data).params] == params.names()[5:8]

@@ -106,7 +106,7 @@ def test_pause_is_a_reposition_with_every_coordinate_nan_and_holds_where_it_is()
                                                      M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, NAN, NAN, NAN, NAN))
     assert ack_of(answer, M.MAV_CMD_DO_REPOSITION).result == M.MAV_RESULT_ACCEPTED
     assert c.mode.name is FlightMode.HOLD
-    rig.sil.run_for(3.0)  # braking
+    rig.sil.run_for(5.0)  # braking (from up to 5 m/s, PX4's cruise)
     here = rig.sil.truth
     rig.sil.run_for(4.0)
     there = rig.sil.truth

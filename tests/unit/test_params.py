@@ -373,9 +373,9 @@ def test_a_change_the_disk_refuses_changes_nothing_in_memory(tmp_path, monkeypat
 
 def test_mpc_xy_p_is_px4s_speed_per_metre_and_keeps_the_papers_tilt_gain():
     """PX4's MPC_XY_P (m/s of speed asked per m of error) times our velocity gain POS_XY_D (rad per m/s) is the tilt
-    per metre the paper's position PID uses: 0.25 rad/m at the defaults, exactly (flights unchanged)."""
+    per metre the paper's position PID uses: 0.25 rad/m at the defaults, to the 7 digits a float32 parameter keeps."""
     p = Params()
     spec = p.spec("MPC_XY_P")
     assert spec.unit == "1/s" and (spec.min, spec.max) == (0.0, 2.0)
-    assert p["MPC_XY_P"] * p["POS_XY_D"] == 0.25
+    assert p["MPC_XY_P"] * p["POS_XY_D"] == pytest.approx(0.25, rel=1e-7)
     assert "POS_XY_P" not in p.names()

@@ -55,7 +55,8 @@ def test_load_of_a_missing_file_says_so(tmp_path):
 def test_the_shipped_square_scenario_parses():
     steps = scenario.load(SQUARE)
     verbs = [s.verb for s in steps]
-    assert verbs[:3] == ["wait", "arm", "takeoff"] and "mission" in verbs and verbs[-1] == "wait"
+    assert verbs[:4] == ["param", "wait", "arm", "takeoff"] and "mission" in verbs and verbs[-1] == "wait"
+    assert steps[0].args == ("MPC_XY_CRUISE", "2.0")  # the paper's square speed, whatever the table's default
     mission = next(s for s in steps if s.verb == "mission")
     assert len(mission.args) == 5
 

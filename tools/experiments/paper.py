@@ -64,11 +64,16 @@ class Recorder:
         return a[:, 0], {name: a[:, i + 1] for i, name in enumerate(self.probes)}
 
 
+PAPER_CRUISE_M_S = 2.0  # the speed the paper's square was flown at (the table's default until PX4's 5 m/s)
+
+
 def _new_sil(seed: int, profile: str, wind: tuple[float, float, float], sensors: str = DEFAULT_GRADE) -> Sil:
     # Explicitly the profile's height reference: vision (EKF2_HGT_REF=3) for motion capture, whose 2 cm beat the
     # baro's drift (with the baro as reference the altitude experiment's error was 0.059 m, not 0.008 m); the
     # table's default, the baro, for GPS.
-    return Sil(profile_params(profile), seed=seed, position_profile=profile, wind_ned_m_s=wind, sensors=sensors)
+    params = profile_params(profile)
+    params.set("MPC_XY_CRUISE", PAPER_CRUISE_M_S)  # the paper's square speed, not PX4's 5 m/s default
+    return Sil(params, seed=seed, position_profile=profile, wind_ned_m_s=wind, sensors=sensors)
 
 
 def _hover(sil: Sil, alt_m: float = HOVER_ALT_M, settle_s: float = 5.0) -> None:

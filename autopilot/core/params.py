@@ -111,8 +111,8 @@ TABLE: tuple[Param, ...] = (
     # --- position control: the paper's PIDs on position -------------------------------------------
     # PX4's MPC_XY_P: horizontal speed asked per metre of position error. Our loop turns position error straight into
     # tilt (the paper's PID) with POS_XY_D as its velocity gain, so the tilt per metre is MPC_XY_P * POS_XY_D: the
-    # same loop as PX4's position-then-velocity cascade, and the paper's 0.25 rad/m at the defaults (to 1e-7: 0.25 / 0.45
-    # in the 7 digits a float32 carries, so a ground station's round trip of the table changes nothing).
+    # same loop as PX4's position-then-velocity cascade, and the paper's 0.25 rad/m at the defaults (to 1e-7:
+    # 0.25 / 0.45 in the 7 digits a float32 carries, so a ground station's round trip of the table changes nothing).
     _p("MPC_XY_P", R, 0.5555556, 0.0, 2.0, "1/s",
        "Horizontal position P: speed asked per metre of error (tilt per metre: MPC_XY_P * POS_XY_D)"),
     _p("POS_XY_I", R, 0.05, 0.0, 5.0, "rad/(m s)", "Horizontal position I"),

@@ -39,8 +39,10 @@ DEG = math.pi / 180.0
 
 
 def gains_from_params(p):
-    """POS_XY_P/I/D/I_LIM, MPC_TILTMAX_AIR (deg -> rad), MPC_THR_MAX, MPC_THR_XY_MARG: the constructor's."""
-    return (p["POS_XY_P"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG,
+    """MPC_XY_P, POS_XY_I/D/I_LIM, MPC_TILTMAX_AIR (deg -> rad), MPC_THR_MAX, MPC_THR_XY_MARG: the constructor's.
+    MPC_XY_P is PX4's (m/s asked per m of error); the controller wants tilt per metre, through the velocity gain
+    POS_XY_D."""
+    return (p["MPC_XY_P"] * p["POS_XY_D"], p["POS_XY_I"], p["POS_XY_D"], p["POS_XY_I_LIM"], p["MPC_TILTMAX_AIR"] * DEG,
             p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
 
 

@@ -39,6 +39,7 @@ def _p(name, typ, default, lo, hi, unit, doc) -> Param:
 
 
 R, I = REAL32, INT32
+N_OUTPUTS = 8  # PWM outputs MAIN 1..8, as PX4's SITL: 1..4 the motors, 5..8 spare (PWM_MAIN_FUNCn)
 
 TABLE: tuple[Param, ...] = (
     # --- loop -------------------------------------------------------------------------------------
@@ -119,9 +120,14 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_MAN_TILT_MAX", R, 35.0, 0.0, 90.0, "deg", "Stabilized/altitude modes: tilt at full stick"),
     _p("MPC_MAN_Y_MAX", R, 150.0, 0.0, 400.0, "deg/s", "Manual modes: yaw rate at full stick"),
     # --- position control: the paper's PIDs on position -------------------------------------------
-    _p("POS_XY_P", R, 0.25, 0.0, 5.0, "rad/m", "Horizontal position P: tilt per metre of error"),
+    # PX4's MPC_XY_P: horizontal speed asked per metre of position error. Our loop turns position error straight into
+    # tilt (the paper's PID) with POS_XY_D as its velocity gain, so the tilt per metre is MPC_XY_P * POS_XY_D: the
+    # same loop as PX4's position-then-velocity cascade, and the paper's 0.25 rad/m at the defaults (to 1e-7:
+    # 0.25 / 0.45 in the 7 digits a float32 carries, so a ground station's round trip of the table changes nothing).
+    _p("MPC_XY_P", R, 0.5555556, 0.0, 2.0, "1/s",
+       "Horizontal position P: speed asked per metre of error (tilt per metre: MPC_XY_P * POS_XY_D)"),
     _p("POS_XY_I", R, 0.05, 0.0, 5.0, "rad/(m s)", "Horizontal position I"),
-    _p("POS_XY_D", R, 0.45, 0.0, 5.0, "rad/(m/s)", "Horizontal position D (on velocity)"),
+    _p("POS_XY_D", R, 0.45, 0.0, 5.0, "rad/(m/s)", "Horizontal velocity gain: tilt per m/s of speed error"),
     _p("POS_XY_I_LIM", R, 0.1, 0.0, 1.0, "rad", "Horizontal position integrator limit (tilt)"),
     _p("POS_Z_P", R, 0.25, 0.0, 5.0, "1/m", "Altitude P: thrust fraction per metre of error"),
     _p("POS_Z_I", R, 0.08, 0.0, 5.0, "1/(m s)", "Altitude I"),
@@ -136,7 +142,8 @@ TABLE: tuple[Param, ...] = (
     _p("MPC_YAWRAUTO_MAX", R, 45.0, 5.0, 360.0, "deg/s",
        "Quaternion attitude loop (plug-in quat): the heading setpoint's largest rate of change, as PX4's auto modes"),
     _p("MPC_ACC_HOR", R, 1.0, 0.2, 15.0, "m/s^2", "Deceleration the trajectory plans for before a stop or a turn"),
-    _p("MPC_XY_CRUISE", R, 2.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
+    # PX4's default; the paper's experiments fly their square at 2 m/s and say so (tools/scenarios/square.txt, paper.py)
+    _p("MPC_XY_CRUISE", R, 5.0, 0.1, 20.0, "m/s", "Mission and goto cruise speed (velocity feed-forward)"),
     _p("MPC_XY_VEL_MAX", R, 12.0, 0.5, 20.0, "m/s",
        "Horizontal speed limit in every mode: caps the cruise, the sticks and offboard velocities"),
     _p("MPC_Z_VEL_MAX_UP", R, 3.0, 0.1, 8.0, "m/s", "Climb rate at full stick, and the climb limit"),
@@ -227,6 +234,12 @@ TABLE: tuple[Param, ...] = (
        "Geofence breach: 0 None, 1 Warning, 2 Hold, 3 Return, 4 Terminate (motors cut), 5 Land"),
     _p("GF_MAX_HOR_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: horizontal distance from home allowed; 0 off"),
     _p("GF_MAX_VER_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: height above home allowed; 0 off"),
+    _p("GF_CONT_H_MARGIN", R, 0.0, 0.0, 10000.0, "m",
+       "Contingency geofence: this far inside the fence and GF_MAX_HOR_DIST, GF_CONT_ACTION acts; 0 off"),
+    _p("GF_CONT_ACTION", I, 2, 0, 5, "",
+       "Contingency geofence entered: 0 None, 1 Warning, 2 Hold, 3 Return, 5 Land (4 Terminate not offered)"),
+    _p("COM_FAIL_ACT_T", R, 5.0, 0.0, 25.0, "s",
+       "Geofence Return or Land: hold this long first (a pilot may take over); 0 act at once"),
     # --- failure injection ----------------------------------------------------------------------------
     _p("SYS_FAILURE_EN", I, 0, 0, 1, "", "Failure injection (MAV_CMD_INJECT_FAILURE, SIL only): 0 disabled, 1 enabled"),
     # --- MAVLink identity ------------------------------------------------------------------------------
@@ -246,6 +259,8 @@ TABLE: tuple[Param, ...] = (
     _p("RTL_TYPE", I, 0, 0, 6, "",
        "Return to: 0, 3 and 6 the closest of home and rally points (6: reach by battery is not estimated), "
        "1 and 5 the closest rally point (else home), 2 and 4 home (no mission landing or mission path here)"),
+    _p("RTL_APPR_FORCE", I, 0, 0, 1, "",
+       "Return: 1 would land only through a rally point's approach; refused here (no approaches), 0 as PX4's default"),
     _p("MC_AIRMODE", I, 0, 0, 2, "",
        "Mixer air-mode: 0 off, 1 roll/pitch, 2 roll/pitch/yaw (thrust raised to keep control)"),
     _p("CA_FAILURE_MODE", I, 0, 0, 1, "",
@@ -254,6 +269,10 @@ TABLE: tuple[Param, ...] = (
     *(_p(f"PWM_MAIN_FUNC{i}", I, 100 + i, 0, 2070, "",
          f"Output {i}'s function (PX4 output function: 0 off, 101..112 Motor 1..12, 201.. servos); quad-X: {100 + i}")
       for i in range(1, 5)),
+    # The spare outputs: reported in ACTUATOR_OUTPUT_STATUS as PX4 reports them; 301..306 follow DO_SET_ACTUATOR.
+    *(_p(f"PWM_MAIN_FUNC{i}", I, 0, 0, 2070, "",
+         f"Output {i}'s function: 0 off, 101..104 Motor 1..4, 301..306 Peripheral via Actuator Set 1..6 "
+         "(DO_SET_ACTUATOR)") for i in range(5, N_OUTPUTS + 1)),
 )
 
 
@@ -284,6 +303,10 @@ RULES: tuple[Rule, ...] = (
     Rule(("BAT_EMERGEN_THR", "BAT_CRIT_THR", "BAT_LOW_THR"),
          lambda v: v["BAT_EMERGEN_THR"] < v["BAT_CRIT_THR"] < v["BAT_LOW_THR"],
          "needs BAT_EMERGEN_THR < BAT_CRIT_THR < BAT_LOW_THR"),
+    Rule(("GF_CONT_ACTION",), lambda v: v["GF_CONT_ACTION"] != 4,
+         "needs GF_CONT_ACTION 0, 1, 2, 3 or 5: the contingency geofence does not terminate (GF_ACTION may)"),
+    Rule(("RTL_APPR_FORCE",), lambda v: v["RTL_APPR_FORCE"] == 0,
+         "needs RTL_APPR_FORCE 0: this vehicle flies no landing approaches, a forced one could never be flown"),
     Rule(("EKF2_HGT_REF",), lambda v: v["EKF2_HGT_REF"] != 2,
          "needs EKF2_HGT_REF 0 (baro), 1 (GNSS) or 3 (vision): this vehicle has no rangefinder"),
     Rule(("LOOP_HZ", "POS_LOOP_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"]),
@@ -297,7 +320,7 @@ RULES: tuple[Rule, ...] = (
          "needs PCA_CH_MOT1..4 on four different channels"),
     *(Rule((f"PWM_MAIN_FUNC{i}",), lambda v, n=f"PWM_MAIN_FUNC{i}": v[n] in OUTPUT_FUNCTIONS,
            f"needs PWM_MAIN_FUNC{i} to be one of PX4's output functions (0, 1, 2, 101..112, 201..215, ...)")
-      for i in range(1, 5)),
+      for i in range(1, N_OUTPUTS + 1)),
 )
 
 BY_NAME: dict[str, Param] = {p.name: p for p in TABLE}

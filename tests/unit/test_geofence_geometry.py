@@ -114,3 +114,58 @@ def test_the_closest_safe_point_is_home_or_a_rally_point():
     # RTL_TYPE 1: a rally point even when home is nearer; home only without any.
     assert closest_safe_point(5.0, 0.0, home, rally, include_home=False) == (30.0, 0.0)
     assert closest_safe_point(5.0, 0.0, home, (), include_home=False) == (0.0, 0.0)
+
+
+def test_the_contingency_geofence_is_the_fence_and_gf_max_hor_dist_moved_in_by_the_margin():
+    from autopilot.navigation.geofence import contingency_breach
+
+    fence = Geofence([Polygon(((-100.0, -100.0), (100.0, -100.0), (100.0, 100.0), (-100.0, 100.0)))])
+    home = (0.0, 0.0, 0.0)
+    assert contingency_breach(fence, (85.0, 0.0, 0.0), home, 0.0, 0.0) is None  # margin 0: off
+    assert contingency_breach(fence, (75.0, 0.0, 0.0), home, 0.0, 20.0) is None  # 25 m from the fence
+    inside = contingency_breach(fence, (85.0, 0.0, 0.0), home, 0.0, 20.0)
+    assert inside.kind == "contingency" and inside.distance_m == pytest.approx(5.0)
+    assert contingency_breach(fence, (110.0, 0.0, 0.0), home, 0.0, 20.0).distance_m == pytest.approx(30.0)
+    # GF_MAX_HOR_DIST 50 with a 20 m margin: beyond 30 m of home, also without shapes
+    assert contingency_breach(Geofence(), (29.0, 0.0, -50.0), home, 50.0, 20.0) is None
+    assert contingency_breach(Geofence(), (0.0, 32.0, 0.0), home, 50.0, 20.0).distance_m == pytest.approx(2.0)
+    # a margin wider than the limit: breached everywhere, as PX4's (not switched off)
+    assert contingency_breach(Geofence(), (0.0, 0.0, 0.0), home, 50.0, 60.0) is not None
+
+
+def _path_length(start, path):
+    length, here = 0.0, start
+    for p in path:
+        length += math.hypot(p[0] - here[0], p[1] - here[1])
+        here = p
+    return length
+
+
+def test_a_return_path_goes_around_an_exclusion_and_keeps_its_clearance():
+    from autopilot.navigation.geofence import PATH_SEGMENT_CLEARANCE_M, avoiding_path, segment_clearance_m
+
+    wall = Polygon(((-10.0, -60.0), (10.0, -60.0), (10.0, 60.0), (-10.0, 60.0)), inclusion=False)
+    fence = Geofence([Polygon(((-200.0, -200.0), (200.0, -200.0), (200.0, 200.0), (-200.0, 200.0))), wall])
+    start, goal = (80.0, 0.0), (-80.0, 0.0)
+    assert segment_clearance_m(fence, start, goal) < 0.0  # the straight way crosses the wall
+    path = avoiding_path(fence, start, goal)
+    assert path[-1] == goal and len(path) == 3  # round one end of the wall: two corners
+    here = start
+    for p in path:
+        assert segment_clearance_m(fence, here, p) >= 0.5 * PATH_SEGMENT_CLEARANCE_M
+        here = p
+    # about the shortest way round: via (10+8, 68) and (-18, 68), not far beyond it
+    best = 2 * math.hypot(80.0 - 18.0, 68.0) + 36.0
+    assert best - 1.0 < _path_length(start, path) < best + 5.0
+
+
+def test_a_return_path_is_straight_when_clear_or_when_starting_outside():
+    from autopilot.navigation.geofence import avoiding_path
+
+    zone = Circle(0.0, 50.0, 20.0, inclusion=False)
+    fence = Geofence([zone])
+    assert avoiding_path(fence, (50.0, 0.0), (-50.0, 0.0)) == [(-50.0, 0.0)]  # passes 50 m from it
+    around = avoiding_path(fence, (0.0, 100.0), (0.0, 0.0))
+    assert len(around) >= 2 and all(math.hypot(p[0], p[1] - 50.0) > 20.0 for p in around)
+    assert avoiding_path(fence, (0.0, 50.0), (0.0, 0.0)) == [(0.0, 0.0)]  # inside it: the recovery flies straight
+    assert avoiding_path(Geofence(), (0.0, 100.0), (0.0, 0.0)) == [(0.0, 0.0)]

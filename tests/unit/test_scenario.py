@@ -55,7 +55,8 @@ def test_load_of_a_missing_file_says_so(tmp_path):
 def test_the_shipped_square_scenario_parses():
     steps = scenario.load(SQUARE)
     verbs = [s.verb for s in steps]
-    assert verbs[:3] == ["wait", "arm", "takeoff"] and "mission" in verbs and verbs[-1] == "wait"
+    assert verbs[:4] == ["param", "wait", "arm", "takeoff"] and "mission" in verbs and verbs[-1] == "wait"
+    assert steps[0].args == ("MPC_XY_CRUISE", "2.0")  # the paper's square speed, whatever the table's default
     mission = next(s for s in steps if s.verb == "mission")
     assert len(mission.args) == 5
 
@@ -135,8 +136,8 @@ def test_a_refused_command_names_line_and_the_commanders_reason():
 def test_steps_before_the_failure_took_effect_and_none_after():
     sil = FakeSil()
     with pytest.raises(ScenarioError):
-        _run("param POS_XY_P 0.5\nmode WARP\nparam POS_XY_D 1.0\n", sil)
-    assert sil.params["POS_XY_P"] == 0.5
+        _run("param MPC_XY_P 0.5\nmode WARP\nparam POS_XY_D 1.0\n", sil)
+    assert sil.params["MPC_XY_P"] == 0.5
     assert sil.params["POS_XY_D"] == Params()["POS_XY_D"]
 
 

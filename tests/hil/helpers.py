@@ -262,9 +262,11 @@ def fly_square(station: Station, phase_s: float = 60.0) -> dict:
     assert station.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
                            50_000) == M.MAV_RESULT_ACCEPTED
     # At --speed max the 10 s pre-flight auto-disarm is under a wall second: a slow ground station must not miss it.
-    station.mav.mav.param_set_send(1, 1, b"COM_DISARM_PRFLT", 60.0, M.MAV_PARAM_TYPE_REAL32)
-    station.until(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "COM_DISARM_PRFLT" and m.param_value == 60,
-                  10.0, "COM_DISARM_PRFLT set")
+    # And the paper's square at the paper's 2 m/s (the table's default is PX4's 5 m/s), as tools/scenarios/square.txt.
+    for name, value in (("COM_DISARM_PRFLT", 60.0), ("MPC_XY_CRUISE", 2.0)):
+        station.mav.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+        station.until(lambda m, name=name, value=value: m.get_type() == "PARAM_VALUE" and m.param_id == name
+                      and m.param_value == value, 10.0, f"{name} set")
     end = time.monotonic() + phase_s
     while True:  # the gyro calibration takes a simulated second: until then the arm is TEMPORARILY_REJECTED
         result = station.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)

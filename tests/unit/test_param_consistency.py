@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from autopilot.core.params import TABLE, ParamError, Params
+from autopilot.core.params import RULES, TABLE, ParamError, Params
 from autopilot.runtime.sil import Sil
 
 HARDWARE_ONLY = {"IMU_RATE_HZ", "IMU_MPU_DLPF", "IMU_GYRO_FS", "IMU_ACCEL_FS", "SENS_BOARD_ROT", "PWM_MAIN_RATE",
@@ -48,8 +48,15 @@ def test_a_random_set_that_keeps_the_rules_boots_and_ticks(tmp_path, seed):
         for spec in TABLE:
             if spec.name in HARDWARE_ONLY or spec.name in ("LOOP_HZ", "POS_LOOP_HZ"):
                 continue
-            v = rng.uniform(spec.min, spec.max)
-            values[spec.name] = round(v) if spec.type == "INT32" else v
+            # A rule on this parameter alone is a set of values inside its range (e.g. RTL_APPR_FORCE 1, an output
+            # function between PX4's groups): drawn again until it holds, so that the draw tests the rules between
+            # parameters, not the odds of landing on an allowed value of each.
+            own = [r for r in RULES if r.names == (spec.name,)]
+            for _ in range(100):
+                v = rng.uniform(spec.min, spec.max)
+                values[spec.name] = round(v) if spec.type == "INT32" else v
+                if all(r.holds({spec.name: values[spec.name]}) for r in own):
+                    break
         p = Params()
         if p.broken_rule({**dict(p.items()), **values}) is None:
             break

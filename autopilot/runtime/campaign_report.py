@@ -11,11 +11,9 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
 
-from autopilot.core.params import atomic_write_text
+from autopilot.core.params import atomic_write_bytes, atomic_write_text
 from autopilot.runtime.campaign_spec import Spec, factor_value
 
 # The metrics the report looks at, with the unit they are shown in (angles in degrees, for people).
@@ -25,21 +23,6 @@ SHOWN = (("track_xy_rms_m", "m", 1.0), ("track_xy_max_m", "m", 1.0), ("track_z_m
          ("sim_time_s", "s", 1.0), ("wall_time_s", "s", 1.0), ("cpu_time_s", "s", 1.0))
 WORST_BY = "track_xy_max_m"
 WORST_COUNT = 5
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """``atomic_write_text`` for bytes: a reader sees the old file or the new one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_csv(spec: Spec, rows: list[dict], path: Path) -> Path:

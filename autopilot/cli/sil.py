@@ -52,9 +52,11 @@ def register(sub) -> None:
                           "front-left clockwise; default the paper's 1.5 kg quadrotor)")
     sil.add_argument("--gusts", type=float, default=0.0, metavar="X",
                      help="Dryden gusts on top of --wind at X times the standard's intensity (default 0: steady)")
-    sil.add_argument("--hands", choices=("off", "auto"), default="off",
+    sil.add_argument("--hands", choices=("off", "auto"), default=None,
                      help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
-                          "six sides, level), so a ground station's calibration runs unattended (default off)")
+                          "six sides, level, compass), so a ground station's calibration runs unattended, as PX4 "
+                          "SITL's does (default auto; off with --scenario, whose 'hands' steps say); a ground "
+                          "station that turns it itself (MAV_CMD_USER_1, mavgcs calibrate --turn) takes over")
     add_gcs_options(sil, "sil", instances=True)
     add_plugin_options(sil)
     sil.set_defaults(func=cmd_sil)
@@ -82,7 +84,10 @@ def build(args):
     apply_instance(params, args.instance)
     sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors,
               plugins=plugins, airframe=args.airframe, gusts=args.gusts)
-    sil.handling.set_auto(args.hands == "auto")
+    # Unattended by default, as PX4 SITL's calibrations pass with nobody turning the vehicle (MAVSDK's calibrate_*,
+    # QGroundControl's sensor page); a scenario is a script that handles the airframe in its own steps.
+    hands = args.hands if args.hands is not None else ("off" if steps is not None else "auto")
+    sil.handling.set_auto(hands == "auto")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)
     # A status line every 5 s only when flying free: a scenario prints its own progress.

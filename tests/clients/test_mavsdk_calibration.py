@@ -1,10 +1,11 @@
 """MAVSDK's calibration plugin against the SIL in a subprocess with the datasheet MPU-6050 and magnetometer,
-unattended: the simulator's hands follow the vehicle's prompts (``autopilot sil --hands auto``), as a person would
-follow QGroundControl's. ``calibrate_accelerometer()``, ``calibrate_level_horizon()``, ``calibrate_magnetometer()``:
-PREFLIGHT_CALIBRATION param5 1 and 2, param2 1, PX4's "[cal]" STATUSTEXTs, which MAVSDK turns into progress,
-instructions and success. The stored CAL_ACC0_* leave under 2 mg of zero-g offset per axis, measured against the
-sensor model's own turn-on errors (the same seed draws the same chip) at the board temperature the vehicle
-reports; CAL_MAG0_* find the airframe's hard iron."""
+unattended, as the README starts it (``autopilot sil``, whose simulated hands follow the vehicle's prompts by
+default, as PX4 SITL's calibrations pass with nobody turning it); the gyro first, as MAVSDK-Python's
+``calibration.py``: ``calibrate_gyro()``, ``calibrate_accelerometer()``, ``calibrate_level_horizon()``,
+``calibrate_magnetometer()``: PREFLIGHT_CALIBRATION param1 1, param5 1 and 2, param2 1, PX4's "[cal]" STATUSTEXTs,
+which MAVSDK turns into progress, instructions and success. The stored CAL_ACC0_* leave under 2 mg of zero-g
+offset per axis, measured against the sensor model's own turn-on errors (the same seed draws the same chip) at the
+board temperature the vehicle reports; CAL_MAG0_* find the airframe's hard iron."""
 
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def sil(tmp_path_factory):
     log = open(tmp / "sil.log", "w")  # noqa: SIM115 (closed below)
     proc = subprocess.Popen(
         [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
-         "--speed", str(SPEED), "--sensors", "datasheet", "--hands", "auto", "--state-dir", str(tmp),
+         "--speed", str(SPEED), "--sensors", "datasheet", "--state-dir", str(tmp),
          "--duration", "600", "--mavlink", f"udpout:127.0.0.1:{port}"],
         stdout=log, stderr=subprocess.STDOUT,
     )
@@ -68,6 +69,8 @@ def test_accelerometer_level_horizon_and_magnetometer_unattended(sil):
     async def steps(generator):
         return [(result, data) async for result, data in generator]
 
+    gyro = run(steps(calibration.calibrate_gyro()), 60.0)
+    assert gyro[-1][0] == CalibrationResult.SUCCESS, gyro[-3:]
     accel = run(steps(calibration.calibrate_accelerometer()), 120.0)
     assert accel[-1][0] == CalibrationResult.SUCCESS, accel[-3:]
     assert all(result == CalibrationResult.NEXT for result, _ in accel[:-1])

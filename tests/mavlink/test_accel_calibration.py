@@ -270,3 +270,18 @@ def test_without_a_simulated_world_the_hands_are_unsupported():
     r.server.handling.handler = None  # as on the Pi: no simulated world behind the server
     sent = r.send(command(USER_1, 2, 0, 0, 1.0, 0, 0, 0))
     assert ack(sent, USER_1) == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_a_ground_station_that_turns_it_takes_over_from_the_unattended_hands(rig):
+    """``autopilot sil`` follows the prompts unattended by default; a ground station placing the vehicle itself
+    (``mavgcs calibrate --turn``) is the person then, and the hands stop following, or two would turn it."""
+    hands = rig.sil.handling
+    assert ack(rig.send(command(USER_1, 3, 1, 0, 0, 0, 0, 0)), USER_1) == M.MAV_RESULT_ACCEPTED
+    assert hands.auto
+    assert ack(rig.send(command(CAL, *ACCEL))) == M.MAV_RESULT_ACCEPTED
+    assert ack(rig.send(command(USER_1, 2, SIDE_NAMES.index("up"), 0, 1.0, 0, 0, 0)), USER_1) == M.MAV_RESULT_ACCEPTED
+    assert not hands.auto
+    said = rig.run(15.0)  # "up" measured; then nobody turns it to the next side
+    assert "[cal] up side done, rotate to a different side" in cal_lines(said)
+    assert not any(line.endswith("orientation detected") and "up" not in line for line in cal_lines(said))
+    assert ack(rig.send(command(CAL, *CANCEL))) == M.MAV_RESULT_ACCEPTED

@@ -13,6 +13,8 @@ flight stack never sees it. Without a simulated world (the Pi) it is UNSUPPORTED
     param1 3: param2 1 follows the calibration prompts unattended (auto), 0 stops
     param1 4: turn it param2 full circles about the vertical over param4 seconds (NaN: 4)
 
+A ground station that places or spins it plays the person itself: the unattended hands (``autopilot sil``'s default)
+stop following the prompts, as two people turning one airframe would fight (param1 3, param2 1 brings them back).
 A placement is a few degrees off, as a hand's. Refused while armed (TEMPORARILY_REJECTED); a bad parameter is
 DENIED and changes nothing.
 """
@@ -71,6 +73,8 @@ class HandlingService:
                 return Answer(M.MAV_RESULT_DENIED, "Airframe handling: auto must be 0 or 1")
             result = h.set_auto(a == 1)
         if result.ok:
+            if action != 3:
+                h.set_auto(False)  # this ground station turns it now, not the unattended hands as well
             return Answer(M.MAV_RESULT_ACCEPTED)
         return Answer(M.MAV_RESULT_TEMPORARILY_REJECTED if result.temporary else M.MAV_RESULT_DENIED,
                       f"Airframe handling: {result.reason}")

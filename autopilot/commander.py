@@ -27,6 +27,7 @@ from autopilot.modes import (
     ModeInputs,
     ModeOutput,
     Offboard,
+    Orbit,
     PositionControl,
     ReturnToLaunch,
     Stabilized,
@@ -61,6 +62,9 @@ ENTRY_RULES = (
            temporary=False),
     _needs(lambda c, m, i: m.name is not FlightMode.MISSION or c.modes[FlightMode.MISSION].has_mission(),
            "no mission uploaded", temporary=False),
+    # An orbit circles in the air: there is nothing to circle with on the ground (take off first).
+    _needs(lambda c, m, i: m.name is not FlightMode.ORBIT or (c.armed and not c.landed),
+           "orbit needs the vehicle in the air"),
     # As PX4: setpoints must already be streaming (COM_OF_LOSS_T), so the mode never starts on nothing.
     _needs(lambda c, m, i: m.name is not FlightMode.OFFBOARD or c.offboard_fresh(i.now_s),
            "no offboard setpoints (stream them first)"),
@@ -127,7 +131,7 @@ class Commander:
             for m in (
                 Acro(params), Stabilized(params), AltitudeHold(params), PositionControl(params), Hold(params),
                 Offboard(params), Takeoff(params), Land(params), ReturnToLaunch(params), Mission(params),
-                FollowTarget(params),
+                FollowTarget(params), Orbit(params),
             )
         }
         self.mode: Mode = self.modes[FlightMode.HOLD]
@@ -280,6 +284,32 @@ class Commander:
         if result.ok:
             self._delayed_action = None  # the operator chose where to go: a held-back failsafe gives way
             self.modes[FlightMode.HOLD].set_target(x_m, y_m, z_m, yaw_rad)  # type: ignore[attr-defined]
+        return result
+
+    @_request
+    def orbit(self, radius_m: float = NAN, velocity_m_s: float = NAN, yaw_behaviour: float = NAN,
+              x_m: float = NAN, y_m: float = NAN, z_m: float = NAN) -> Result:
+        """Circle a centre (PX4's DO_ORBIT): switches to ORBIT, or changes the orbit flown; NaN keeps a value (see
+        ``autopilot.modes.orbit``)."""
+        values = (radius_m, velocity_m_s, yaw_behaviour, x_m, y_m, z_m)
+        if not all(math.isfinite(v) or math.isnan(v) for v in values):
+            return Result(False, "orbit parameters must be finite (NaN keeps the current value)")
+        if math.isnan(x_m) != math.isnan(y_m):
+            return Result(False, "orbit centre: give x and y together")
+        if radius_m == 0.0:
+            return Result(False, "orbit radius must not be 0 (its sign is the direction)")
+        if not self.armed or self.landed:
+            return Result(False, "orbit needs the vehicle in the air", temporary=True)
+        orbit = self.modes[FlightMode.ORBIT]
+        fresh = self.mode is not orbit
+        if math.isfinite(x_m):
+            refusal = self._goto_fence_refusal(x_m, y_m, z_m)
+            if refusal is not None:
+                return refusal
+        result = self.set_mode(FlightMode.ORBIT)
+        if result.ok:
+            self._delayed_action = None  # the operator chose what to fly: a held-back failsafe gives way
+            orbit.configure(radius_m, velocity_m_s, yaw_behaviour, x_m, y_m, z_m, fresh=fresh)  # type: ignore[attr-defined]
         return result
 
     @_request

@@ -66,6 +66,7 @@ from autopilot.core.topics import (
     T_MISSION_PLAN,
     T_MISSION_PROGRESS,
     T_MOTORS,
+    T_ORBIT,
     T_POSITION_FIX,
     T_RATE_SP,
     T_STATUS,
@@ -209,6 +210,7 @@ class Vehicle:
         self._estimator: EstimatorStatus | None = None
         self._progress: MissionProgress | None = None
         self._status_key = self._estimator_key = self._progress_key = None  # what each was last built from
+        self._orbit_key: tuple | None = None
         self._reached: tuple[list[int] | None, int] = (None, 0)  # the mission mode's list, and how many published
         # So the bus has the start state before the first tick: status, estimators, the (empty) mission.
         self.bus.publish(T_MISSION_PLAN, self.commander.modes[FlightMode.MISSION].runner.mission)  # type: ignore[attr-defined]
@@ -351,6 +353,13 @@ class Vehicle:
         for seq in reached[published:]:
             bus.publish(T_MISSION_ITEM_REACHED, MissionItemReached(t, seq))
         self._reached = (reached, len(reached))
+        if mode.name is FlightMode.ORBIT:  # what ORBIT_EXECUTION_STATUS reports, when it changes
+            orbit = mode.status(t)  # type: ignore[attr-defined]
+            if orbit[1:] != self._orbit_key:
+                self._orbit_key = orbit[1:]
+                bus.publish(T_ORBIT, orbit)
+        else:
+            self._orbit_key = None
 
     def _estimate(self, now_s: float, r: Readings) -> float:
         """Run the estimators on what arrived; return the control dt (s) from IMU sample times."""
@@ -775,6 +784,10 @@ class Commands:
 
     def goto(self, x_m: float, y_m: float, z_m: float, yaw_rad: float = NAN) -> Result:
         return self._commander.goto(x_m, y_m, z_m, yaw_rad)
+
+    def orbit(self, radius_m: float = NAN, velocity_m_s: float = NAN, yaw_behaviour: float = NAN,
+              x_m: float = NAN, y_m: float = NAN, z_m: float = NAN) -> Result:
+        return self._commander.orbit(radius_m, velocity_m_s, yaw_behaviour, x_m, y_m, z_m)
 
     def set_home(self, x_m: float, y_m: float, z_m: float) -> Result:
         return self._commander.set_home(x_m, y_m, z_m)

@@ -53,6 +53,12 @@ class VehicleCommands(Protocol):
         """Reposition: fly to and hold a point in local NED (HOLD); NaN keeps that coordinate."""
         ...
 
+    def orbit(self, radius_m: float = NAN, velocity_m_s: float = NAN, yaw_behaviour: float = NAN,
+              x_m: float = NAN, y_m: float = NAN, z_m: float = NAN) -> Result:
+        """Circle a centre (ORBIT, PX4's DO_ORBIT): signed radius (> 0 clockwise), speed, ORBIT_YAW_BEHAVIOUR,
+        centre and altitude in local NED; NaN keeps a value (no centre on entering: the vehicle on the circle)."""
+        ...
+
     def set_home(self, x_m: float, y_m: float, z_m: float) -> Result:
         """Home in local NED: RTL returns there, and arming no longer moves it."""
         ...

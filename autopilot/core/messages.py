@@ -28,6 +28,7 @@ class FlightMode(enum.Enum):
     RTL = "RTL"
     MISSION = "MISSION"  # the paper's trajectory mode
     FOLLOW_TARGET = "FOLLOW_TARGET"  # follow a moving target (PX4 AUTO.FOLLOW_TARGET, MAVSDK's FollowMe)
+    ORBIT = "ORBIT"  # circle a point (PX4 Orbit: POSCTL sub-mode ORBIT, MAV_CMD_DO_ORBIT)
 
 
 NAN = float("nan")
@@ -248,6 +249,18 @@ class FollowTargetFix(NamedTuple):
     vx_m_s: float = NAN
     vy_m_s: float = NAN
     vz_m_s: float = NAN
+
+
+class OrbitStatus(NamedTuple):
+    """The orbit flown (PX4's orbit_status, MAVLink ORBIT_EXECUTION_STATUS): the signed radius (m, > 0 clockwise
+    seen from above), the centre and altitude (local NED, m), the heading behaviour (ORBIT_YAW_BEHAVIOUR)."""
+
+    timestamp_s: float
+    radius_m: float
+    x_m: float
+    y_m: float
+    z_m: float
+    yaw_behaviour: int
 
 
 # --- commander ---------------------------------------------------------------------------------------

@@ -172,6 +172,11 @@ TABLE: tuple[Param, ...] = (
        "Follow target altitude: 0 constant (FLW_TGT_HT above home), 1 terrain (flown as 0: no terrain data), "
        "2 3D (FLW_TGT_HT above the target)"),
     _p("FLW_TGT_MAX_VEL", R, 5.0, 0.0, 20.0, "m/s", "Follow target: largest speed around the target (angle changes)"),
+    # --- orbit (PX4's FlightTaskOrbit parameters, its defaults and ranges) ------------------------------
+    _p("MC_ORBIT_RAD_MAX", R, 1000.0, 1.0, 10000.0, "m", "Orbit: largest radius (a larger one is flown at this)"),
+    _p("MC_ORBIT_YAW_MOD", I, 0, 0, 4, "",
+       "Orbit heading when DO_ORBIT leaves it to the vehicle: 0 front to the centre, 1 hold the initial heading, "
+       "2 uncontrolled, 3 front tangent to the circle, 4 yaw stick (flown as 1: hold)"),
     # --- hardware drivers (MPU-6050, PCA9685) ------------------------------------------------
     # Read when `autopilot run` starts (a driver is configured once, as PX4's are at boot).
     _p("IMU_RATE_HZ", I, 250, 50, 1000, "Hz", "MPU-6050 sample rate and the loop's IMU read rate; LOOP_HZ / whole n"),

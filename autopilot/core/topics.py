@@ -32,6 +32,7 @@ T_ANNOUNCEMENT = "announcement"  # Announcement: every line for the operator, wh
 T_ESTIMATOR_STATUS = "estimator_status"  # EstimatorStatus: gyro calibration, attitude filter
 T_CALIBRATION = "calibration_event"  # CalibrationEvent: each step of an accel or level calibration as it happens
 T_MISSION_PROGRESS = "mission_progress"  # MissionProgress: current item, count, finished
+T_ORBIT = "orbit_status"  # OrbitStatus: the orbit flown, while in ORBIT
 T_MISSION_ITEM_REACHED = "mission_item_reached"  # MissionItemReached: one per item reached
 # The mission the mission mode flies, as set: an ``autopilot.navigation.mission.Mission`` (immutable, its items
 # in local NED), published each time it is set. Not a timestamped message: the flight log writes its items.

@@ -39,6 +39,9 @@ SUB_AUTO_RTL = 5
 SUB_AUTO_LAND = 6
 SUB_AUTO_FOLLOW_TARGET = 8
 
+# PX4_CUSTOM_SUB_MODE_POSCTL
+SUB_POSCTL_ORBIT = 1
+
 
 class Px4Mode(NamedTuple):
     main: int
@@ -65,23 +68,26 @@ TO_PX4: dict[FlightMode, Px4Mode] = {
     FlightMode.RTL: Px4Mode(MAIN_AUTO, SUB_AUTO_RTL),
     FlightMode.MISSION: Px4Mode(MAIN_AUTO, SUB_AUTO_MISSION),
     FlightMode.FOLLOW_TARGET: Px4Mode(MAIN_AUTO, SUB_AUTO_FOLLOW_TARGET),
+    FlightMode.ORBIT: Px4Mode(MAIN_POSCTL, SUB_POSCTL_ORBIT),  # as PX4 reports its Orbit mode
 }
 assert set(TO_PX4) == set(FlightMode), "every flight mode needs a PX4 encoding"
 
 _AUTO_SUBS = {px4.sub: mode for mode, px4 in TO_PX4.items() if px4.main == MAIN_AUTO}
-_MAIN_ONLY = {px4.main: mode for mode, px4 in TO_PX4.items() if px4.main != MAIN_AUTO}
+_MAIN_ONLY = {px4.main: mode for mode, px4 in TO_PX4.items() if px4.main != MAIN_AUTO and px4.sub == 0}
 
 
 def from_px4(main: int, sub: int = 0) -> FlightMode | None:
     """The flight mode a PX4 (main, sub) pair asks for; None for one we do not fly.
 
-    As PX4's commander reads DO_SET_MODE / SET_MODE: the POSCTL sub-mode is ignored, AUTO without a
+    As PX4's commander reads DO_SET_MODE / SET_MODE: the POSCTL sub-mode is ignored but for ORBIT, AUTO without a
     sub-mode means mission, and MANUAL on a multicopter is angle-stabilised flight, our STABILIZED.
     """
     if main == MAIN_AUTO:
         return FlightMode.MISSION if sub == 0 else _AUTO_SUBS.get(sub)
     if main == MAIN_MANUAL:
         return FlightMode.STABILIZED
+    if main == MAIN_POSCTL and sub == SUB_POSCTL_ORBIT:
+        return FlightMode.ORBIT
     return _MAIN_ONLY.get(main)
 
 
@@ -102,6 +108,7 @@ _MODE_FLAGS: dict[FlightMode, int] = {
     FlightMode.RTL: _AUTO,
     FlightMode.MISSION: _AUTO,
     FlightMode.FOLLOW_TARGET: _AUTO,
+    FlightMode.ORBIT: _AUTO,
 }
 
 

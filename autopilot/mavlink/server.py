@@ -157,7 +157,7 @@ class MavlinkServer:
         self.sensor_telemetry = SensorTelemetry(state, self.origin, SampleTap(bus, self.sensors),
                                                 self.external_batteries)
         self.sensor_telemetry.register(self.telemetry.add_stream)
-        for msg_id, build, rate_hz in SetpointTelemetry(state).streams():
+        for msg_id, build, rate_hz in SetpointTelemetry(state, self.origin).streams():
             self.telemetry.add_stream(msg_id, build, rate_hz)
         self.telemetry.battery_fields = self.sensor_telemetry.sys_status_battery
         self.telemetry.battery_healthy = self.sensor_telemetry.battery_healthy

@@ -5,6 +5,7 @@ from autopilot.modes.auto import Land, Mission, ReturnToLaunch, Takeoff
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput
 from autopilot.modes.follow_target import FollowTarget
 from autopilot.modes.manual import Acro, AltitudeHold, Stabilized
+from autopilot.modes.orbit import Orbit
 from autopilot.modes.position import Hold, Offboard, PositionControl
 
 __all__ = [
@@ -19,6 +20,7 @@ __all__ = [
     "ModeInputs",
     "ModeOutput",
     "Offboard",
+    "Orbit",
     "PositionControl",
     "ReturnToLaunch",
     "Stabilized",

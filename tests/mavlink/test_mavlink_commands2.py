@@ -306,7 +306,7 @@ def test_standard_safe_recovery_is_the_return(rig):
 
 
 @pytest.mark.parametrize(("standard", "result"), [
-    (M.MAV_STANDARD_MODE_ORBIT, M.MAV_RESULT_FAILED),  # the spec: an unsupported mode FAILS
+    (M.MAV_STANDARD_MODE_ORBIT, M.MAV_RESULT_TEMPORARILY_REJECTED),  # flown, but in the air only
     (M.MAV_STANDARD_MODE_CRUISE, M.MAV_RESULT_FAILED),
     (M.MAV_STANDARD_MODE_NON_STANDARD, M.MAV_RESULT_FAILED),
     (M.MAV_STANDARD_MODE_MISSION, M.MAV_RESULT_DENIED),  # supported, but nothing uploaded

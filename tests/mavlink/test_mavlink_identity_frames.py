@@ -29,6 +29,7 @@ PX4_NUMBERS = {
     FlightMode.RTL: (4, 5),
     FlightMode.MISSION: (4, 4),
     FlightMode.FOLLOW_TARGET: (4, 8),
+    FlightMode.ORBIT: (3, 1),  # POSCTL, sub-mode ORBIT: PX4's Orbit
 }
 
 
@@ -46,6 +47,7 @@ PYMAVLINK_NAMES = {
     FlightMode.POSITION: "POSCTL", FlightMode.OFFBOARD: "OFFBOARD", FlightMode.HOLD: "LOITER",
     FlightMode.TAKEOFF: "TAKEOFF", FlightMode.LAND: "LAND", FlightMode.RTL: "RTL", FlightMode.MISSION: "MISSION",
     FlightMode.FOLLOW_TARGET: "FOLLOWME",
+    FlightMode.ORBIT: "POSCTL",  # pymavlink's table has no orbit: it reads PX4's Orbit as POSCTL too
 }
 
 
@@ -55,13 +57,15 @@ def test_pymavlinks_independent_px4_table_names_every_mode_as_we_mean_it(mode):
     px4 = identity.TO_PX4[mode]
     assert mavutil.interpret_px4_mode(identity.base_mode(mode, False), px4.custom_mode) == PYMAVLINK_NAMES[mode]
     flags, main, sub = mavutil.px4_map[PYMAVLINK_NAMES[mode]]  # what `set_mode(name)` sends
-    assert identity.from_px4(main, sub) is mode
+    # Orbit has no name there: MAVProxy cannot ask for it by name (DO_ORBIT starts it), with PX4 neither.
+    assert identity.from_px4(main, sub) is (FlightMode.POSITION if mode is FlightMode.ORBIT else mode)
 
 
 def test_decoding_follows_pxs_commander_for_aliases_and_refuses_unknown_modes():
     assert identity.from_px4(1) is FlightMode.STABILIZED  # MANUAL on a multicopter is stabilised
     assert identity.from_px4(4, 0) is FlightMode.MISSION  # AUTO without a sub-mode: mission
-    assert identity.from_px4(3, 1) is FlightMode.POSITION  # POSCTL's sub-mode (orbit) is not a mode of ours
+    assert identity.from_px4(3, 1) is FlightMode.ORBIT  # POSCTL's sub-mode ORBIT: PX4's Orbit
+    assert identity.from_px4(3, 2) is FlightMode.POSITION  # another POSCTL sub-mode (PX4's slow) is position
     for main, sub in ((4, 1), (4, 7), (4, 9), (8, 0), (0, 0), (9, 0)):
         assert identity.from_px4(main, sub) is None
 

@@ -158,6 +158,7 @@ class CommandService:
             M.MAV_CMD_NAV_WAYPOINT: lambda cmd: Answer(
                 DENIED, "NAV_WAYPOINT is a mission item; to fly to a point use DO_REPOSITION"),
             M.MAV_CMD_DO_REPOSITION: self.reposition,
+            M.MAV_CMD_DO_ORBIT: self.orbit,
             M.MAV_CMD_DO_SET_HOME: self.set_home,
             M.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,
             M.MAV_CMD_INJECT_FAILURE: self.inject_failure,
@@ -293,6 +294,37 @@ class CommandService:
             else:
                 z = self.origin.alt_m - alt
         return _answer(self.commands.goto(x, y, z, yaw if math.isfinite(yaw) else math.nan))
+
+    def orbit(self, cmd: Command) -> Answer:
+        """DO_ORBIT, as PX4 takes it: param1 radius (m, > 0 clockwise, < 0 counter-clockwise), param2 tangential
+        speed (m/s, its sign unused), param3 ORBIT_YAW_BEHAVIOUR, param4 orbits (PX4 ignores it: endless),
+        param5/6/7 the centre (lat, lon; alt AMSL for COMMAND_LONG, COMMAND_INT's in its frame); NaN keeps a
+        value (no centre on entering: the vehicle is on the circle). Radius and speed beyond the limits are flown
+        at the limits (``autopilot.modes.orbit``); a radius of 0 or a bad centre is DENIED."""
+        radius, speed, yaw_behaviour, _, lat, lon, alt = cmd.params
+        if cmd.frame is not None and cmd.frame not in _GLOBAL_AMSL + _GLOBAL_RELATIVE:
+            return Answer(DENIED, f"Orbit: frame {cmd.frame} not supported (GLOBAL, GLOBAL_RELATIVE_ALT)")
+        if math.isfinite(yaw_behaviour) and yaw_behaviour not in (0, 1, 2, 3, 4):
+            return Answer(DENIED, f"Orbit: yaw behaviour {yaw_behaviour:g} is not one of ORBIT_YAW_BEHAVIOUR 0..4")
+        home_now = self.state.home
+        x = y = z = math.nan
+        if math.isfinite(lat) and math.isfinite(lon):
+            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                return Answer(DENIED, f"Orbit: ({lat:g}, {lon:g}) is not a latitude and longitude")
+            x, y, _ = self.origin.to_local(lat, lon, self.origin.alt_m)
+            home = home_now or (0.0, 0.0, 0.0)
+            if math.hypot(x - home[0], y - home[1]) > REPOSITION_MAX_M:
+                return Answer(DENIED, f"Orbit: centre more than {REPOSITION_MAX_M / 1000:g} km from home")
+        elif math.isfinite(lat) or math.isfinite(lon):
+            return Answer(DENIED, "Orbit: give the centre's latitude and longitude together (or neither)")
+        if math.isfinite(alt):
+            if cmd.frame in _GLOBAL_RELATIVE:
+                if home_now is None:
+                    return Answer(TEMPORARILY_REJECTED, "Orbit: no home yet for a relative altitude")
+                z = home_now[2] - alt
+            else:
+                z = self.origin.alt_m - alt
+        return _answer(self.commands.orbit(radius, abs(speed), yaw_behaviour, x, y, z))
 
     def set_home(self, cmd: Command) -> Answer:
         use_current, lat, lon, alt = cmd.params[0], cmd.params[4], cmd.params[5], cmd.params[6]

@@ -1,7 +1,8 @@
 """What the vehicle is asked to do, as PX4 streams it: ATTITUDE_TARGET (the attitude and rate setpoints
 the cascade flies, with thrust) and POSITION_TARGET_LOCAL_NED (the trajectory setpoint), so a ground
-station or a log viewer can draw setpoint against estimate. Registered on ``Telemetry`` with
-``add_stream``; nothing to say while disarmed (no setpoint is flown)."""
+station or a log viewer can draw setpoint against estimate; while orbiting, ORBIT_EXECUTION_STATUS (the signed
+radius, the centre in MAV_FRAME_GLOBAL, its altitude AMSL), from which QGroundControl draws the circle.
+Registered on ``Telemetry`` with ``add_stream``; nothing to say while disarmed (no setpoint is flown)."""
 
 from __future__ import annotations
 
@@ -9,12 +10,15 @@ import math
 
 from pymavlink.dialects.v20 import development as mavlink
 
-from autopilot.core.topics import T_ATTITUDE_SP, T_RATE_SP, T_TRAJECTORY_SP
+from autopilot.core.frames import GeoOrigin
+from autopilot.core.messages import FlightMode
+from autopilot.core.topics import T_ATTITUDE_SP, T_ORBIT, T_RATE_SP, T_TRAJECTORY_SP
 from autopilot.mavlink.state import VehicleState
 
 M = mavlink
 ATTITUDE_TARGET_HZ = 2.0  # PX4's "Normal" link rates
 POSITION_TARGET_HZ = 1.5
+ORBIT_STATUS_HZ = 2.0
 
 # POSITION_TARGET_TYPEMASK bits for what a NaN setpoint field leaves free.
 _IGNORE_POSITION = (M.POSITION_TARGET_TYPEMASK_X_IGNORE, M.POSITION_TARGET_TYPEMASK_Y_IGNORE,
@@ -43,13 +47,25 @@ def _or_zero(value: float) -> float:
 
 
 class SetpointTelemetry:
-    def __init__(self, state: VehicleState) -> None:
+    def __init__(self, state: VehicleState, origin: GeoOrigin | None = None) -> None:
         self.state = state
+        self.origin = origin
 
     def streams(self):
         """(message id, build(now_s), default rate Hz) for ``Telemetry.add_stream``."""
         return [(M.MAVLINK_MSG_ID_ATTITUDE_TARGET, self.attitude_target, ATTITUDE_TARGET_HZ),
-                (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, self.position_target_local_ned, POSITION_TARGET_HZ)]
+                (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, self.position_target_local_ned, POSITION_TARGET_HZ),
+                (M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS, self.orbit_execution_status, ORBIT_STATUS_HZ)]
+
+    def orbit_execution_status(self, now_s: float):
+        orbit = self.state.bus.latest(T_ORBIT)
+        if orbit is None or self.origin is None or self.state.mode is not FlightMode.ORBIT:
+            return None
+        if not all(math.isfinite(v) for v in orbit[1:5]):
+            return None  # no circle yet
+        lat, lon, alt = self.origin.to_global(orbit.x_m, orbit.y_m, orbit.z_m)
+        return M.MAVLink_orbit_execution_status_message(int(now_s * 1e6), orbit.radius_m, M.MAV_FRAME_GLOBAL,
+                                                        round(lat * 1e7), round(lon * 1e7), alt)
 
     def attitude_target(self, now_s: float):
         state, bus = self.state, self.state.bus

@@ -33,6 +33,7 @@ STANDARD: dict[FlightMode, int] = {
     FlightMode.MISSION: M.MAV_STANDARD_MODE_MISSION,
     FlightMode.LAND: M.MAV_STANDARD_MODE_LAND,
     FlightMode.TAKEOFF: M.MAV_STANDARD_MODE_TAKEOFF,
+    FlightMode.ORBIT: M.MAV_STANDARD_MODE_ORBIT,
 }
 _FROM_STANDARD = {standard: mode for mode, standard in STANDARD.items()}
 

@@ -298,7 +298,7 @@ class CommandService:
     def orbit(self, cmd: Command) -> Answer:
         """DO_ORBIT, as PX4 takes it: param1 radius (m, > 0 clockwise, < 0 counter-clockwise), param2 tangential
         speed (m/s, its sign unused), param3 ORBIT_YAW_BEHAVIOUR, param4 orbits (PX4 ignores it: endless),
-        param5/6/7 the centre (lat, lon; alt AMSL for COMMAND_LONG, COMMAND_INT's in its frame); NaN keeps a
+        param5/6/7 the centre (lat, lon, alt AMSL: in COMMAND_INT's relative frames too, as PX4); NaN keeps a
         value (no centre on entering: the vehicle is on the circle). Radius and speed beyond the limits are flown
         at the limits (``autopilot.modes.orbit``); a radius of 0 or a bad centre is DENIED."""
         radius, speed, yaw_behaviour, _, lat, lon, alt = cmd.params
@@ -318,12 +318,9 @@ class CommandService:
         elif math.isfinite(lat) or math.isfinite(lon):
             return Answer(DENIED, "Orbit: give the centre's latitude and longitude together (or neither)")
         if math.isfinite(alt):
-            if cmd.frame in _GLOBAL_RELATIVE:
-                if home_now is None:
-                    return Answer(TEMPORARILY_REJECTED, "Orbit: no home yet for a relative altitude")
-                z = home_now[2] - alt
-            else:
-                z = self.origin.alt_m - alt
+            # AMSL whatever the frame says, as PX4's FlightTaskOrbit reads param7: MAVSDK's do_orbit sends its
+            # absolute altitude in a COMMAND_INT left in MAVSDK's default frame, GLOBAL_RELATIVE_ALT.
+            z = self.origin.alt_m - alt
         return _answer(self.commands.orbit(radius, abs(speed), yaw_behaviour, x, y, z))
 
     def set_home(self, cmd: Command) -> Answer:

@@ -2,16 +2,24 @@
 ``logfile_download.py`` does against a vehicle that logs from boot (``SDLOG_MODE`` 2): LOG_ENTRY announces the size
 at the listing, MAVSDK asks for that many bytes in chunks of 512 x 90 (the last one short) and completes when it
 has them all; the vehicle keeps writing meanwhile. PX4 serves the size it announced; so do we, and the file MAVSDK
-writes is the first ``size_bytes`` of the log on disk, byte for byte. Every await has a wall-clock timeout."""
+writes is the first ``size_bytes`` of the log on disk, byte for byte; also through a relay that loses LOG_DATA (every
+ninth, and the last), which MAVSDK asks for again. Every await has a wall-clock timeout."""
 
 from __future__ import annotations
 
+import asyncio
+import socket
+import subprocess
+import sys
+import threading
 import time
 
 import pytest
-from mavsdk.asyncio.plugins.log_files import LogFilesResult
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.log_files import LogFilesAsync, LogFilesResult
 
 from tests.clients.test_mavsdk import Flight
+from tests.processes import free_udp_port, stop
 
 CHUNK_BYTES = 512 * 90  # MAVSDK's chunk: 512 LOG_DATA of 90 bytes
 
@@ -53,3 +61,106 @@ def test_the_log_being_written_downloads_to_100_percent_byte_identical(flight, t
     written = on_disk[0].read_bytes()
     assert len(written) > size  # still being written: it grew during the download
     assert target.read_bytes() == written[:size]
+
+
+class LossyRelay:
+    """A UDP relay between the vehicle and MAVSDK that loses LOG_DATA, as a loaded machine's socket buffers do: every
+    ``every``-th one, and the file's last one (at ``last_ofs``) the first time it passes, so the download ends on a
+    re-request. Everything else passes both ways."""
+
+    LOG_DATA = 120
+
+    def __init__(self, client_port: int, every: int = 9) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.1)
+        self.port = self.sock.getsockname()[1]
+        self.client = ("127.0.0.1", client_port)
+        self.every, self.last_ofs = every, -1
+        self.vehicle = None
+        self.passed = self.dropped = self.last_dropped = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _lose(self, data: bytes) -> bool:
+        # MAVLink 2: 0xFD, len, flags x2, seq, sys, comp, msgid (3 bytes LE), then LOG_DATA's ofs (uint32) first.
+        if len(data) < 14 or data[0] != 0xFD or int.from_bytes(data[7:10], "little") != self.LOG_DATA:
+            return False
+        ofs = int.from_bytes(data[10:14], "little")
+        if ofs == self.last_ofs and not self.last_dropped:
+            self.last_dropped = 1
+            return True
+        self.passed += 1
+        return self.passed % self.every == 0
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except TimeoutError:
+                continue
+            if addr == self.client:
+                if self.vehicle is not None:
+                    self.sock.sendto(data, self.vehicle)
+                continue
+            self.vehicle = addr
+            if self._lose(data):
+                self.dropped += 1
+            else:
+                self.sock.sendto(data, self.client)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self.sock.close()
+
+
+def test_a_lossy_link_still_downloads_to_100_percent_byte_identical(tmp_path):
+    """Every ninth LOG_DATA lost, and the last one: MAVSDK re-requests the gaps (the first one after the chunk's
+    last bin, or on its timeout), the vehicle serves them, and the download still completes byte for byte."""
+    (tmp_path / "params.params").write_text("1\t1\tSDLOG_MODE\t2\t6\n")
+    client_port = free_udp_port()
+    relay = LossyRelay(client_port)
+    log = open(tmp_path / "sil.log", "w")  # noqa: SIM115 (closed below)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
+         "--speed", "2", "--profile", "gps", "--state-dir", str(tmp_path), "--duration", "300",
+         "--mavlink", f"udpout:127.0.0.1:{relay.port}"], stdout=log, stderr=subprocess.STDOUT)
+    loop = asyncio.new_event_loop()
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+
+    def run(coro, timeout_s):
+        return loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
+
+    try:
+        run(sdk.add_any_connection(f"udpin://127.0.0.1:{client_port}"), 5.0)
+        system = run(sdk.first_autopilot(timeout_s=10.0), 15.0)
+        assert system is not None, "no autopilot heard"
+        log_files = LogFilesAsync(system)
+        deadline = time.monotonic() + 30.0
+        on_disk: list = []
+        while time.monotonic() < deadline:
+            on_disk = sorted((tmp_path / "log").rglob("*.ulg"))
+            if on_disk and on_disk[0].stat().st_size > 2 * CHUNK_BYTES:
+                break
+            time.sleep(0.5)
+        entries = run(log_files.get_entries(), 20.0)
+        size = entries[0].size_bytes
+        relay.last_ofs = (size - 1) // 90 * 90
+        target = tmp_path / "lossy.ulg"
+
+        async def download():
+            return [(r, p.progress) async for r, p in log_files.download_log_file(entries[0], str(target))]
+
+        seen = run(download(), 120.0)
+        assert seen[-1] == (LogFilesResult.SUCCESS, pytest.approx(1.0))
+        assert relay.dropped >= size // 90 // 10 and relay.last_dropped  # the loss happened, the last one too
+        # Not longer either: the lost last bin, asked for again as 90 bytes, is served to the size announced.
+        assert target.read_bytes() == on_disk[0].read_bytes()[:size]
+    finally:
+        sdk.destroy()
+        loop.close()
+        stop(proc)
+        relay.close()
+        log.close()

@@ -6,7 +6,8 @@
   LOG_ENTRY with id 0 and num_logs 0, as the message's definition asks. The list is taken once per
   request; ids in later requests refer to it (0 = the oldest log, see ``autopilot.flightlog.store``).
 - LOG_REQUEST_DATA (id, ofs, count) -> LOG_DATA of 90 bytes each from ``ofs``, ``count`` bytes or to the end
-  of the file (count 0xFFFFFFFF is "all", as QGroundControl asks); the last one may be shorter. A request
+  of the file as LOG_ENTRY announced it (count 0xFFFFFFFF is "all", as QGroundControl asks; a log still being
+  written is served to the size listed, as PX4 does); the last one may be shorter. A request
   at or past the end gets one LOG_DATA with count 0, so the requester knows. A new request is added to the
   ones still to send: that is how a ground station re-requests the chunks it missed (QGroundControl asks for
   each gap it finds, MAVProxy for up to 20 at once), and the ranges are sent in ascending order, each byte
@@ -97,10 +98,11 @@ class LogService:
             except OSError:
                 return  # erased meanwhile: as good as a bad id
             self._file_id = log_id
-        try:
-            size = entry.path.stat().st_size  # the live size: the log being written grows
-        except OSError:
-            size = entry.size
+        # The size LOG_ENTRY announced, as PX4 serves it, not the live one: a log still being written grows, and
+        # MAVSDK re-asks for a lost last bin as a whole 90 bytes, writes whatever count comes back and checks
+        # nothing past the announced size (served live, its file came out longer than the log it listed). A new
+        # LOG_REQUEST_LIST announces the size reached since.
+        size = entry.size
         if ofs >= size:
             self._send(M.MAVLink_log_data_message(log_id, ofs, 0, bytes(DATA_LEN)))
             if self._ofs >= self._end and not self._pending:

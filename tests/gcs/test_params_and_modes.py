@@ -80,7 +80,7 @@ def test_encode_refuses_what_does_not_fit_the_type():
 def test_mode_numbers_match_the_vehicles_identity_both_ways():
     expected_names = {"ACRO": "Acro", "STABILIZED": "Stabilized", "ALTITUDE": "Altitude", "POSITION": "Position",
                       "OFFBOARD": "Offboard", "HOLD": "Hold", "TAKEOFF": "Takeoff", "LAND": "Land", "RTL": "Return",
-                      "MISSION": "Mission", "FOLLOW_TARGET": "Follow Me"}
+                      "MISSION": "Mission", "FOLLOW_TARGET": "Follow Me", "ORBIT": "Orbit"}
     for flight_mode, px4 in identity.TO_PX4.items():
         name = modes.name_of(px4.custom_mode)
         assert name == expected_names[flight_mode.name]

@@ -58,8 +58,11 @@ def test_the_log_being_written_downloads_to_100_percent_byte_identical(flight, t
     seen = flight.run(download(), 60.0)
     assert seen[-1] == (LogFilesResult.SUCCESS, pytest.approx(1.0))
     assert [p for _, p in seen] == sorted(p for _, p in seen)
+    deadline = time.monotonic() + 10.0
+    while on_disk[0].stat().st_size <= size and time.monotonic() < deadline:
+        time.sleep(0.2)
     written = on_disk[0].read_bytes()
-    assert len(written) > size  # still being written: it grew during the download
+    assert len(written) > size  # the log listed was still being written: it grew past what was announced
     assert target.read_bytes() == written[:size]
 
 

@@ -92,6 +92,15 @@ TABLE: tuple[Param, ...] = (
        "GNSS height bias random walk when the baro is the height reference (PX4's gps_hgt_bias_nsd)"),
     _p("EST_EV_HB_NS", R, 0.005, 0.0, 10.0, "m/rts",
        "Vision (mocap) height bias random walk when the baro is the height reference"),
+    _p("EKF2_GPS_P_GATE", R, 5.0, 1.0, 10.0, "SD",
+       "Gate of a position fix (GNSS or vision) and of the baro: innovation in sigmas of its variance"),
+    _p("EKF2_GPS_V_GATE", R, 5.0, 1.0, 10.0, "SD", "Gate of a fix's velocity: innovation in sigmas of its variance"),
+    # PX4's EKF2 resets onto the GNSS after its fixes have been refused for reset_timeout_max (7 s, not a parameter);
+    # our filter has no heading state, so its dead reckoning errs faster than EKF2's and it resets sooner.
+    _p("EST_FIX_RESET_S", R, 1.0, 0.2, 10.0, "s",
+       "Position fixes refused this long: position and velocity reset onto them (dead reckoning meanwhile)"),
+    _p("EST_FIX_RESET_M", R, 20.0, 1.0, 1000.0, "m",
+       "Largest horizontal disagreement a reset accepts; a fix further off is declared failed, not flown to"),
     # --- rate control (PX4 names and units) ---------------------------------------------------------
     _p("MC_ROLLRATE_P", R, 0.15, 0.0, 2.0, "", "Roll rate P: torque per rad/s of error"),
     _p("MC_ROLLRATE_I", R, 0.2, 0.0, 5.0, "", "Roll rate I"),

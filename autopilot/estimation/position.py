@@ -190,7 +190,8 @@ def config_from_params(p) -> dict:
     return dict(acc_noise=p["EST_ACC_NOISE"], acc_bias_noise=p["EST_ACC_BIAS_NS"], pos_noise=p["EST_POS_NOISE"],
                 baro_noise=p["EST_BARO_NOISE"], pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]),
                 hgt_ref=int(p["EKF2_HGT_REF"]), gnss_bias_noise=p["EST_GNSS_HB_NS"],
-                vision_bias_noise=p["EST_EV_HB_NS"])
+                vision_bias_noise=p["EST_EV_HB_NS"], gate=p["EKF2_GPS_P_GATE"], vel_gate=p["EKF2_GPS_V_GATE"],
+                reset_s=p["EST_FIX_RESET_S"], reset_m=p["EST_FIX_RESET_M"])
 
 
 class PositionEstimator:
@@ -200,7 +201,7 @@ class PositionEstimator:
                  baro_noise: float = 0.5, pos_delay_s: float = 0.0, use_baro: bool = True, vel_noise: float = 0.3,
                  baro_drift: float = 0.02, timeout_s: float = 0.5, history_s: float = 0.5, gate: float = 5.0,
                  hgt_ref: int = HGT_BARO, gnss_bias_noise: float = 0.13, vision_bias_noise: float = 0.005,
-                 origin_s: float = 0.5) -> None:
+                 origin_s: float = 0.5, vel_gate: float = 5.0, reset_s: float = 1.0, reset_m: float = 20.0) -> None:
         """Noises are one-sigma: ``acc_noise`` EST_ACC_NOISE, ``acc_bias_noise`` EST_ACC_BIAS_NS,
         ``pos_noise`` EST_POS_NOISE (m; 0: trust each fix's own h_acc/v_acc), ``baro_noise`` EST_BARO_NOISE
         (m), ``pos_delay_s`` EST_POS_DELAY (s, added to what the fix's timestamp says), ``use_baro``
@@ -209,10 +210,13 @@ class PositionEstimator:
         ``pos_delay_s`` + 0.25 s is kept); ``gate`` is the innovation gate in
         sigmas; ``hgt_ref`` EKF2_HGT_REF (0 baro, 1 GNSS, 3 vision); ``gnss_bias_noise`` EST_GNSS_HB_NS and
         ``vision_bias_noise`` EST_EV_HB_NS (m/sqrt(s)), the fix height bias's random walk when the baro is the
-        reference; ``origin_s`` the baro averaging window of a new baro reference."""
+        reference; ``origin_s`` the baro averaging window of a new baro reference; ``gate`` EKF2_GPS_P_GATE (fix
+        positions and the baro) and ``vel_gate`` EKF2_GPS_V_GATE (fix velocities), in sigmas of the innovation;
+        ``reset_s`` EST_FIX_RESET_S and ``reset_m`` EST_FIX_RESET_M, the reset onto refused fixes."""
         self.origin_s = float(origin_s)
         self.configure(acc_noise, acc_bias_noise, pos_noise, baro_noise, pos_delay_s, use_baro, vel_noise,
-                       baro_drift, timeout_s, history_s, gate, hgt_ref, gnss_bias_noise, vision_bias_noise)
+                       baro_drift, timeout_s, history_s, gate, hgt_ref, gnss_bias_noise, vision_bias_noise,
+                       vel_gate, reset_s, reset_m)
         self.reset()
 
     @classmethod
@@ -227,7 +231,8 @@ class PositionEstimator:
                   pos_delay_s: float, use_baro: bool, vel_noise: float | None = None, baro_drift: float | None = None,
                   timeout_s: float | None = None, history_s: float | None = None, gate: float | None = None,
                   hgt_ref: int | None = None, gnss_bias_noise: float | None = None,
-                  vision_bias_noise: float | None = None) -> None:
+                  vision_bias_noise: float | None = None, vel_gate: float | None = None,
+                  reset_s: float | None = None, reset_m: float | None = None) -> None:
         """Change the tuning, keeping the state. The arguments without a parameter in the table keep
         their current values when left out."""
         self._qa = acc_noise * acc_noise
@@ -246,6 +251,12 @@ class PositionEstimator:
             self.history_s = float(history_s)
         if gate is not None:
             self.gate = float(gate)
+        if vel_gate is not None:
+            self.vel_gate = float(vel_gate)
+        if reset_s is not None:
+            self.reset_s = float(reset_s)
+        if reset_m is not None:
+            self.reset_m = float(reset_m)
         if hgt_ref is not None:
             if int(hgt_ref) not in (HGT_BARO, HGT_GNSS, HGT_VISION):
                 raise ValueError(f"hgt_ref must be 0 (baro), 1 (GNSS) or 3 (vision), got {hgt_ref!r}")
@@ -281,6 +292,7 @@ class PositionEstimator:
         self.revive()
         self.refused = 0  # bad samples
         self.rejected = 0  # fix or baro components outside the innovation gate
+        self.resets = 0  # horizontal resets onto fixes refused for reset_s
         self.late = 0  # measurements older than the history
 
     def revive(self) -> None:
@@ -370,11 +382,21 @@ class PositionEstimator:
         self._choose_reference(now)
         fresh_xy = now - self._t_xy <= self.timeout_s
         fresh_z = now - self._t_zfix <= self.timeout_s
-        if not fresh_xy and self._fix_rej_since < _INF:
-            # Stale because its fixes were refused, not because none came: failed, not taken whole.
-            self._refused_too_long("fix", False, now)
+        # Fixes arriving but refused: the estimate dead-reckons (and stays valid) for reset_s, then resets onto them.
+        refusing = self._fix_rej_since < _INF
+        yx, yy = fix.x_m - px, fix.y_m - py
+        reset = refusing and now - self._fix_rej_since >= self.reset_s
+        if reset and yx * yx + yy * yy > self.reset_m * self.reset_m:
+            # Further off than a dead reckoning of reset_s can have erred (PX4's GPS WRONG is 100 km): the source
+            # is wrong, not the estimate. Taking it would have the vehicle fly after it.
+            self.fail("fix", f"rejected for {now - self._fix_rej_since:.1f} s, {sqrt(yx * yx + yy * yy):.0f} m off")
             return False
-        dx, dy = self._correct_xy(tm, fix.x_m - px, fix.y_m - py, rh, fresh_xy)
+        if reset:
+            dx, dy = self._reset_xy(tm, yx, yy, fix.vx_m_s - vx if has_vel else None,
+                                    fix.vy_m_s - vy if has_vel else None, rh)
+            self.resets += 1
+        else:
+            dx, dy = self._correct_xy(tm, yx, yy, rh, fresh_xy or refusing)
         Z = self._z
         yz = fix.z_m - pz - Z.g
         if self.reference == REF_BARO and not self._z_known:
@@ -395,15 +417,20 @@ class PositionEstimator:
         # Validity follows the position alone: accepted velocity must not keep a gated-out position "valid".
         if dx is not None and dy is not None:
             self._t_xy = now
-        if fresh_xy and self._refused_too_long("fix", dx is not None and dy is not None, now):
-            return False
+        if dx is not None and dy is not None:
+            self._fix_rej_since = _INF
+        else:
+            self._fix_rej_since = min(self._fix_rej_since, now)
         if dz is not None:
             self._t_zfix = now
         if has_vel:
-            # Sequential updates at one time: the second sees the state after the first.
-            dx = self._add(dx, self._correct(self._x, tm, _H_VEL, vel[0] - vx - _v(dx), self._r_vel))
-            dy = self._add(dy, self._correct(self._y, tm, _H_VEL, vel[1] - vy - _v(dy), self._r_vel))
-            dz = self._add(dz, self._correct(self._z, tm, _H_VEL, vel[2] - vz - _v(dz), self._r_vel))
+            # Sequential updates at one time: the second sees the state after the first (after a reset, the
+            # horizontal velocities are the fix's already).
+            g = self.vel_gate
+            if not reset:
+                dx = self._add(dx, self._correct(self._x, tm, _H_VEL, vel[0] - vx - _v(dx), self._r_vel, gate=g))
+                dy = self._add(dy, self._correct(self._y, tm, _H_VEL, vel[1] - vy - _v(dy), self._r_vel, gate=g))
+            dz = self._add(dz, self._correct(self._z, tm, _H_VEL, vel[2] - vz - _v(dz), self._r_vel, gate=g))
         self._apply(tm, dx, dy, dz)
         return dx is not None or dy is not None or dz is not None
 
@@ -546,11 +573,12 @@ class PositionEstimator:
         return (tm, *(u + f * (w - u) for u, w in zip(a[1:], b[1:], strict=True)))
 
     def _correct(self, ax: _Axis, tm: float, hrow: tuple[tuple[int, float], ...], y: float, r: float,
-                 fresh: bool = True, with_offset: bool = False) -> list[float] | None:
-        """Kalman update of one axis at time tm; a stale axis first forgets its position, ungated."""
+                 fresh: bool = True, with_offset: bool = False, gate: float | None = None) -> list[float] | None:
+        """Kalman update of one axis at time tm (``gate`` sigmas, default the position gate); a stale axis first
+        forgets its position, ungated."""
         ax.propagate(tm, self._qa, self._qb, *self._offset_noise())
         if fresh:
-            d = ax.update(hrow, y, r, self.gate)
+            d = ax.update(hrow, y, r, self.gate if gate is None else gate)
             if d is None:
                 self.rejected += 1
             return d
@@ -581,6 +609,24 @@ class PositionEstimator:
         Y.P = [list(row) for row in P]
         Y.t_cov = X.t_cov
         return [ki * yx for ki in k], [ki * yy for ki in k]
+
+    def _reset_xy(self, tm: float, yx: float, yy: float, yvx: float | None, yvy: float | None,
+                  r: float) -> tuple[list[float], list[float]]:
+        """PX4's resetHorizontalPositionToGnss and resetVelocityToGnss: at time tm the horizontal position (and,
+        where the fix has it, the velocity) becomes the fix's, as uncertain as the fix; the accelerometer bias keeps
+        its estimate. Returns the corrections for ``_apply``."""
+        out = []
+        for ax, yp, yv in ((self._x, yx, yvx), (self._y, yy, yvy)):
+            ax.propagate(tm, self._qa, self._qb, *self._offset_noise())
+            P = ax.P
+            for k in ((0, 1) if yv is not None else (0,)):
+                for j in range(len(P)):
+                    P[k][j] = P[j][k] = 0.0
+            P[0][0] = r
+            if yv is not None:
+                P[1][1] = self._r_vel
+            out.append([yp, 0.0 if yv is None else yv, 0.0])
+        return out[0], out[1]
 
     @staticmethod
     def _add(a: list[float] | None, b: list[float] | None) -> list[float] | None:
@@ -627,9 +673,16 @@ class PositionEstimator:
             X.p + X.v * tau, Y.p + Y.v * tau, Z.p + Z.v * tau,
             X.v, Y.v, Z.v,
             *self._acc,
-            now - self._t_xy <= self.timeout_s,
+            now - self._t_xy <= self.timeout_s or self._dead_reckoning(now),
             now - self._t_zfix <= self.timeout_s or baro_fresh,
         )
+
+    def _dead_reckoning(self, now: float) -> bool:
+        """Fixes keep arriving, refused for less than reset_s: the estimate is carried by the accelerometer until
+        they are taken by a reset (PX4's dead reckoning, valid up to EKF2_NOAID_TOUT)."""
+        since = self._fix_rej_since
+        return (since < _INF and "fix" not in self.failures and now - self._t_fix_seen <= self.timeout_s
+                and now - since < self.reset_s + self.timeout_s)
 
     @property
     def accel_bias(self) -> tuple[float, float, float]:

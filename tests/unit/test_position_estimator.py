@@ -375,30 +375,69 @@ def test_validity_follows_the_fixes_and_times_out():
     assert run.t - t_last > 0.5 and not o.xy_valid and not o.z_valid
 
 
-def test_a_jump_is_gated_and_a_source_refused_for_its_timeout_is_declared_failed():
-    est = PositionEstimator(timeout_s=0.5)
+def test_a_glitch_is_gated_and_fixes_that_stay_moved_are_reset_onto_after_est_fix_reset_s():
+    est = PositionEstimator(timeout_s=0.5, reset_s=1.0, reset_m=20.0)
     run = Run(est, hover((0.0, 0.0, -1.0)), random.Random(10))
     run.fly(2.0, fix_dt=0.01)
     t = run.t
-    # A glitch 3 m away: refused by the gate, estimate unmoved.
+    # A glitch 3 m away: refused by the gate, estimate unmoved; the next good fix is taken again.
     assert est.fuse_position(PositionFix(t, 3.0, 0.0, -1.0), t) is True  # y and z still fit
     assert est.rejected == 1
     assert est.output(t).x_m == pytest.approx(0.0, abs=0.02)
-    # The fixes move by 3 m and stay there (a moved mocap origin, a GPS gone wrong): gated for the timeout, then the
-    # source is declared failed. Before, the lapse took the next fix whole: a GPS 100 km off was flown to.
+    run.fly(0.1, fix_dt=0.01)
+    assert est.rejected == 1 and est.resets == 0
+    # The fixes move by 3 m and stay there (a moved mocap origin, a GPS that jumped): refused while the estimate
+    # dead-reckons, still valid (PX4's EKF2 does the same up to its reset timeout) ...
     run.traj = hover((3.0, 0.0, -1.0))
+    run.fly(0.9, fix_dt=0.01)
+    o = est.output(run.t)
+    assert est.rejected >= 80 and est.resets == 0
+    assert o.xy_valid and o.x_m == pytest.approx(0.0, abs=0.1)
+    # ... then, refused for reset_s, the estimate is reset onto them (before: declared failed for the flight).
+    run.fly(0.2, fix_dt=0.01)
+    o = est.output(run.t)
+    assert est.resets == 1 and est.failures == {}
+    assert o.xy_valid and o.x_m == pytest.approx(3.0, abs=0.05)
+    rejected = est.rejected
     run.fly(1.0, fix_dt=0.01)
-    assert est.rejected >= 40  # for the half second until the timeout
-    assert "fix" in est.failures and "rejected" in est.failures["fix"]
+    assert est.rejected == rejected and est.resets == 1  # and fused normally from then on
+
+
+def test_fixes_further_off_than_est_fix_reset_m_are_declared_failed_not_reset_onto():
+    est = PositionEstimator(timeout_s=0.5, reset_s=1.0, reset_m=20.0)
+    run = Run(est, hover((0.0, 0.0, -1.0)), random.Random(10))
+    run.fly(2.0, fix_dt=0.01)
+    # 100 m off (PX4's GPS WRONG is 100 km): refused for reset_s, then failed; the estimate is not moved onto it.
+    run.traj = hover((100.0, 0.0, -1.0))
+    run.fly(0.9, fix_dt=0.01)
+    assert est.failures == {} and est.output(run.t).xy_valid
+    run.fly(0.2, fix_dt=0.01)
+    assert "fix" in est.failures and "rejected" in est.failures["fix"] and "100 m off" in est.failures["fix"]
     run.fly(0.5, fix_dt=0.01)
     o = est.output(run.t)
+    assert est.resets == 0
     assert not o.xy_valid and o.x_m == pytest.approx(0.0, abs=0.3)  # not moved onto the failed source
-    assert est.fuse_position(PositionFix(run.t, 3.0, 0.0, -1.0), run.t) is False
+    assert est.fuse_position(PositionFix(run.t, 100.0, 0.0, -1.0), run.t) is False
     # A new flight trusts it again; after its lapse the next fix is taken whole.
     est.revive()
     run.fly(0.5, fix_dt=0.01)
     o = est.output(run.t)
-    assert o.xy_valid and o.x_m == pytest.approx(3.0, abs=0.02)
+    assert o.xy_valid and o.x_m == pytest.approx(100.0, abs=0.02)
+
+
+def test_velocity_has_its_own_gate():
+    """EKF2_GPS_V_GATE: a velocity 1 m/s off is refused by a 1-sigma velocity gate and taken by a 10-sigma one,
+    whatever the position gate."""
+    fates = []
+    for vel_gate in (1.0, 10.0):
+        est = PositionEstimator(timeout_s=0.5, gate=10.0, vel_gate=vel_gate, vel_noise=0.1)
+        run = Run(est, hover((0.0, 0.0, -1.0)), random.Random(10))
+        run.fly(2.0, fix_dt=0.1, sigma=0.5, vel_sigma=0.01)
+        before = est.rejected
+        t = run.t
+        est.fuse_position(PositionFix(t, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.5, 0.5), t)
+        fates.append(est.rejected - before)
+    assert fates == [1, 0]
 
 
 def test_a_lapse_without_fixes_is_not_a_failure_and_the_next_fix_is_taken_whole():

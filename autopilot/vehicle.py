@@ -77,6 +77,7 @@ from autopilot.core.topics import (
 )
 from autopilot.estimation.accel_cal import LevelCalibration, SixSideCalibration
 from autopilot.estimation.baro_cal import BaroCalibration
+from autopilot.estimation.gnss_heading import GnssHeading
 from autopilot.estimation.gyro_bias import GyroBiasObserver
 from autopilot.estimation.gyro_cal import GyroCalibration
 from autopilot.estimation.linear_accel import remove_acceleration
@@ -151,6 +152,8 @@ class Vehicle:
         self.attitude_filter = build("attitude_estimator")
         self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
         self.position_estimator = build("position_estimator")
+        self.gnss_heading = GnssHeading()  # the heading error the GNSS velocity sees in flight (EST_GNSS_YAW_RST)
+        self._heading_resets = 0
         self.motor_failure = MotorFailureDetector(params["FD_MOT_TRIM"], params["FD_MOT_TTRI"])
         self.rate_control = build("rate_controller")
         self.attitude_control = build("attitude_controller")
@@ -444,8 +447,11 @@ class Vehicle:
                 self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
                 self.bus.publish(T_ATTITUDE, att)
                 if accel_ok:
-                    self.position_estimator.predict(imu.timestamp_s, fx, fy, fz, (att.qw, att.qx, att.qy, att.qz),
-                                                    dt)
+                    q = (att.qw, att.qx, att.qy, att.qz)
+                    self.position_estimator.predict(imu.timestamp_s, fx, fy, fz, q, dt)
+                    if self._fix_is_gps and self.commander.armed and not self.commander.landed:
+                        bn, be, _ = getattr(self.position_estimator, "accel_bias", (0.0, 0.0, 0.0))
+                        self.gnss_heading.imu_body(imu.timestamp_s, fx, fy, fz, q, dt, bn, be)
         elif r.mag is not None:
             self.bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
         est = self.position_estimator
@@ -460,6 +466,8 @@ class Vehicle:
                 est.fail("fix", checks.failed["fix"])
             if "accel" not in checks.failed:  # without a prediction there is nothing to fuse a fix into
                 est.fuse_position(fix, now_s)
+                if self._fix_is_gps and in_air:
+                    self._check_heading(fix)
         if isinstance(self.ground_cal, BaroCalibration):
             self._ground_calibration_step(None, 0.0, 0.0, 0.0, None, None, r.baro, r.position, now_s)
         if r.baro is not None:
@@ -484,6 +492,25 @@ class Vehicle:
         self._announce_sensor_failures()
         self._announce_estimate_loss(lp)
         return dt
+
+    def _check_heading(self, fix) -> None:
+        """PX4's yaw reset from the GNSS velocity: a heading the velocity finds EST_GNSS_YAW_RST off is turned
+        onto it (see estimation/gnss_heading). The accelerometer bias the position filter learned held the old
+        heading's error, so it is relearned; the position filter and the rest carry on. The compass stays in use
+        (PX4's EKF2 stops fusing it after a GSF yaw reset): without it the gyro's warm-up drift ran the heading 61 deg
+        off between two turns that could show it, against 41 deg with it (datasheet sensors, PX4's geofence return)."""
+        h = self.gnss_heading
+        h.fix(fix.timestamp_s - self.p["EST_POS_DELAY"], fix.vx_m_s, fix.vy_m_s)
+        limit = self.p["EST_GNSS_YAW_RST"]
+        e = h.error()
+        f = self.attitude_filter
+        if e is None or limit <= 0.0 or abs(e) < math.radians(limit) or not hasattr(f, "set_yaw"):
+            return
+        f.set_yaw(f.yaw - e)
+        h.reset()
+        self.position_estimator.forget_accel_bias_xy()
+        self._heading_resets += 1
+        self._announce(f"Inflight: heading {math.degrees(e):.0f} deg off the GPS velocity's, reset")
 
     def _calibrated_mag(self, mag):
         """The magnetometer's calibration (PX4's W (raw - offset)) and the board's offsets (an on-board chip)."""
@@ -653,6 +680,7 @@ class Vehicle:
             # it still fails once in the air).
             self.sensor_checks.reset()
             self.position_estimator.revive()
+            self.gnss_heading.reset()
             self._announced_failures.clear()
             self._realigned = 0
             self._estimates_seen.clear()

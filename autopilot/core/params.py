@@ -101,6 +101,8 @@ TABLE: tuple[Param, ...] = (
        "Position fixes refused this long: position and velocity reset onto them (dead reckoning meanwhile)"),
     _p("EST_FIX_RESET_M", R, 20.0, 1.0, 1000.0, "m",
        "Largest horizontal disagreement a reset accepts; a fix further off is declared failed, not flown to"),
+    _p("EST_GNSS_YAW_RST", R, 10.0, 0.0, 90.0, "deg",
+       "Heading reset when the GNSS velocity finds the heading this far off in flight (0: never; PX4's EKF-GSF)"),
     # --- rate control (PX4 names and units) ---------------------------------------------------------
     _p("MC_ROLLRATE_P", R, 0.15, 0.0, 2.0, "", "Roll rate P: torque per rad/s of error"),
     _p("MC_ROLLRATE_I", R, 0.2, 0.0, 5.0, "", "Roll rate I"),

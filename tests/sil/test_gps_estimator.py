@@ -118,3 +118,39 @@ def test_a_gps_jump_is_refused_then_reset_onto_and_back_without_a_failsafe():
     assert math.hypot(lp().x_m - sil.truth.x_m, lp().y_m - sil.truth.y_m) < 1.5
     assert est.failures == {} and lp().xy_valid
     assert sil.bus.latest(T_STATUS).mode == FlightMode.HOLD.value
+
+
+def _yaw_error_deg(sil: Sil) -> float:
+    return math.degrees(math.remainder(sil.vehicle.attitude.yaw_rad - sil.truth.yaw_rad, 2.0 * math.pi))
+
+
+@pytest.mark.parametrize("reset_deg", [10.0, 0.0])
+def test_a_heading_40_deg_off_is_found_by_the_gps_velocity_and_reset(reset_deg):
+    """The heading turned 40 deg off in a hover (what the datasheet gyro's warm-up drift did over 3 minutes of
+    mission); no compass, so nothing else corrects it. Flying the legs, the GPS velocity shows it at the first
+    accelerations and EST_GNSS_YAW_RST turns it back; with the reset off it stays off (50 deg at the end)."""
+    from autopilot.core.topics import T_ANNOUNCEMENT
+
+    p = Params()
+    p.set("ATT_USE_MAG", 0)
+    p.set("EST_GNSS_YAW_RST", reset_deg)
+    sil = Sil(p, seed=0, position_profile="gps")
+    said = []
+    sil.bus.subscribe(T_ANNOUNCEMENT, lambda a: said.append(a.text))
+    paper._hover(sil, ALT_M, 2.0)
+    f = sil.vehicle.attitude_filter
+    f.set_yaw(f.yaw + math.radians(40.0))
+    sil.run_for(0.5)
+    assert _yaw_error_deg(sil) == pytest.approx(40.0, abs=2.0)
+    watch = Watch(sil)
+    for n, e in LEGS[:2]:
+        assert sil.commands.goto(n, e, -ALT_M).ok
+        assert sil.run_until(lambda n=n, e=e: math.hypot(sil.truth.x_m - n, sil.truth.y_m - e) < 1.0, 40.0)
+        sil.run_for(2.0)
+    resets = [t for t in said if t.startswith("Inflight: heading")]
+    if reset_deg:
+        assert resets and "deg off the GPS velocity's, reset" in resets[0]
+        assert abs(_yaw_error_deg(sil)) < 6.0
+        assert watch.max_refused_s < 0.5 and sil.vehicle.position_estimator.failures == {}
+    else:
+        assert resets == [] and abs(_yaw_error_deg(sil)) > 30.0  # 50 deg: nothing brings it back

@@ -149,4 +149,6 @@ def test_a_healthy_vehicle_accelerating_through_gotos_declares_no_failure_and_ne
         sil.run_for(3.0)
     assert sil.commands.land().ok
     assert sil.run_until(lambda: not status(sil).armed, 40.0)
-    assert [t for t in said if t.startswith(("Inflight", "Failsafe"))] == []
+    # The uncalibrated compass leaves the heading ~12 deg off: the GNSS velocity may rightly reset it (EST_GNSS_YAW_RST;
+    # the heading estimator's, not a failure), which says "Inflight: heading N deg off the GPS velocity's, reset".
+    assert [t for t in said if t.startswith(("Inflight", "Failsafe")) and not t.startswith("Inflight: heading")] == []

@@ -50,11 +50,18 @@ The first fix after a lapse *without fixes* is taken whole (its position uncerta
 that a moved mocap origin or a GPS that wandered while lost is not gated out forever; with the baro as the
 reference it is the fix's height bias that is blown up, so the altitude does not jump to the fix.
 
-Failure. A source whose measurements keep arriving but are all refused by the gate for ``timeout_s`` (PX4's
-innovation test failing for longer than its timeout) disagrees with everything else the filter knows: it is
-declared failed (``failures`` says which and why) and is not fused again until ``revive``. Taking it whole,
-as after a lapse, would move the estimate onto a GPS 100 km off (MAV_CMD_INJECT_FAILURE's GPS WRONG) and the
-vehicle would fly there; refusing it, the horizontal estimate lapses and the commander's failsafe lands.
+Refusal, reset and failure (PX4's EKF2). Fix positions are gated at ``gate`` (EKF2_GPS_P_GATE) and their
+velocities at ``vel_gate`` (EKF2_GPS_V_GATE), in sigmas of the innovation's variance. Fixes that keep arriving
+but are refused are dead-reckoned through, the horizontal estimate still valid, for ``reset_s`` (EST_FIX_RESET_S);
+then the horizontal position and velocity are reset onto the fix (EKF2's resetHorizontalPositionToGnss and
+resetVelocityToGnss after its reset timeout), since the GNSS is the only absolute reference there is. Before,
+such a source was declared failed for the flight: with a heading off and the accelerometer turned the wrong way
+at a turn, the GPS was lost for good and the vehicle landed 460 m from home on dead reckoning. A fix further off
+than ``reset_m`` (EST_FIX_RESET_M) when the reset is due is not a drift a dead reckoning of ``reset_s`` can have
+made: it is declared failed (``failures`` says which and why) and not fused again until ``revive`` -- taking it
+would move the estimate onto a GPS 100 km off (MAV_CMD_INJECT_FAILURE's GPS WRONG) and the vehicle would fly
+there; refusing it, the horizontal estimate lapses and the commander's failsafe lands. A baro refused for
+``timeout_s`` is declared failed.
 ``fail(source, why)`` lets a check outside the filter (a stuck sensor) declare the same.
 """
 

@@ -11,6 +11,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Protocol
+
+
+class Clock(Protocol):
+    """What the flight stack is handed as its clock: ``SimClock`` or ``WallClock`` (or a test's own)."""
+
+    def now(self) -> float: ...
+
+    def sleep_until(self, t_s: float) -> None: ...
 
 
 class SimClock:
@@ -97,7 +106,7 @@ class Scheduler:
     """A fixed-rate loop: ``run_tick(fn)`` waits for the next period on the clock, calls ``fn(tick, now)``
     and records how long it took with ``timer`` (a CPU timer, by default ``time.perf_counter``)."""
 
-    def __init__(self, clock, loop_hz: float, timer: Callable[[], float] = time.perf_counter) -> None:
+    def __init__(self, clock: Clock, loop_hz: float, timer: Callable[[], float] = time.perf_counter) -> None:
         if not (math.isfinite(loop_hz) and loop_hz > 0):
             raise ValueError(f"loop rate must be positive, got {loop_hz!r}")
         self.clock = clock

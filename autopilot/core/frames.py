@@ -30,12 +30,14 @@ _INT32_MAX = 2**31 - 1
 
 def isa_pressure_pa(alt_m: float) -> float:
     """ISA static pressure at an altitude above mean sea level."""
-    return ISA_P0_PA * (1.0 - ISA_LAPSE_K_M * alt_m / ISA_T0_K) ** _ISA_EXP
+    p_pa: float = ISA_P0_PA * (1.0 - ISA_LAPSE_K_M * alt_m / ISA_T0_K) ** _ISA_EXP  # float ** float: Any to mypy
+    return p_pa
 
 
 def isa_altitude_m(pressure_pa: float) -> float:
     """The altitude above mean sea level at which the ISA has this pressure (inverse of the above)."""
-    return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / _ISA_EXP))
+    alt_m: float = ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / _ISA_EXP))
+    return alt_m
 
 
 # --- rotations -----------------------------------------------------------------------------------

@@ -323,7 +323,8 @@ class MissionProgress(NamedTuple):
 
     timestamp_s: float
     current_seq: int  # the item flown or to be flown next; -1 before any
-    count: int  # items in the mission
+    # A field named as tuple's count() method (mypy: incompatible with the base class); callers read the field.
+    count: int  # type: ignore[assignment]  # items in the mission
     finished: bool  # the last item is done
 
 

@@ -21,6 +21,8 @@ The spins are the mixer's (``autopilot.control.mixer``: FL and RR clockwise), wh
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from autopilot.core.messages import MotorOutputs
 
 # PX4 quad-X index -> (position, spin seen from above, MotorOutputs field).
@@ -37,7 +39,7 @@ def to_px4_quad_x(m: MotorOutputs) -> tuple[float, float, float, float]:
     return m.m_fr, m.m_rl, m.m_fl, m.m_rr
 
 
-def from_px4_quad_x(outputs, timestamp_s: float) -> MotorOutputs:
+def from_px4_quad_x(outputs: Sequence[float], timestamp_s: float) -> MotorOutputs:
     """PX4 quad-X outputs 0..3 (any sequence of at least four) as our MotorOutputs at ``timestamp_s``."""
     if len(outputs) < 4:
         raise ValueError(f"expected four PX4 quad-X outputs, got {len(outputs)}")

@@ -34,7 +34,7 @@ class Param(NamedTuple):
     doc: str
 
 
-def _p(name, typ, default, lo, hi, unit, doc) -> Param:
+def _p(name: str, typ: str, default: float, lo: float, hi: float, unit: str, doc: str) -> Param:
     return Param(name, typ, default, lo, hi, unit, doc)
 
 
@@ -297,6 +297,11 @@ def _whole_multiple(a: float, b: float) -> bool:
     return b > 0 and a >= b and a % b == 0
 
 
+def _is_output_function(name: str) -> Callable[[Mapping[str, float]], bool]:
+    # A function per output (not a lambda with a default argument, whose type mypy cannot infer).
+    return lambda v: v[name] in OUTPUT_FUNCTIONS
+
+
 RULES: tuple[Rule, ...] = (
     Rule(("MPC_THR_MIN", "MPC_THR_HOVER", "MPC_THR_MAX"),
          lambda v: v["MPC_THR_MIN"] <= v["MPC_THR_HOVER"] <= v["MPC_THR_MAX"],
@@ -319,7 +324,7 @@ RULES: tuple[Rule, ...] = (
     Rule(("PCA_CH_MOT1", "PCA_CH_MOT2", "PCA_CH_MOT3", "PCA_CH_MOT4"),
          lambda v: len({v[f"PCA_CH_MOT{i}"] for i in range(1, 5)}) == 4,
          "needs PCA_CH_MOT1..4 on four different channels"),
-    *(Rule((f"PWM_MAIN_FUNC{i}",), lambda v, n=f"PWM_MAIN_FUNC{i}": v[n] in OUTPUT_FUNCTIONS,
+    *(Rule((f"PWM_MAIN_FUNC{i}",), _is_output_function(f"PWM_MAIN_FUNC{i}"),
            f"needs PWM_MAIN_FUNC{i} to be one of PX4's output functions (0, 1, 2, 101..112, 201..215, ...)")
       for i in range(1, N_OUTPUTS + 1)),
 )
@@ -339,7 +344,7 @@ Listener = Callable[[str, float], None]
 class Params:
     """The live parameter values. ``set`` validates; listeners hear every change; ``path`` persists."""
 
-    def __init__(self, path: str | os.PathLike | None = None, table: Iterable[Param] = TABLE,
+    def __init__(self, path: str | os.PathLike[str] | None = None, table: Iterable[Param] = TABLE,
                  rules: Iterable[Rule] = RULES) -> None:
         """``path``: the state file, read at boot and written on every change. A bad value in it (unreadable line,
         out of range, breaking a rule) is skipped with a line in ``warnings``: the vehicle boots, on the default."""
@@ -377,7 +382,7 @@ class Params:
         return [(p.name, self._values[p.name]) for p in self.table]
 
     # --- changing ---
-    def validate(self, name: str, value: float) -> float:
+    def validate(self, name: str, value: float | str) -> float:
         """The value as it would be stored, or ParamError saying why not."""
         p = self.spec(name)
         try:
@@ -433,7 +438,7 @@ class Params:
         self._listeners.append(listener)
 
     # --- files ---
-    def save(self, path: str | os.PathLike, sysid: int | None = None, compid: int = 1) -> None:
+    def save(self, path: str | os.PathLike[str], sysid: int | None = None, compid: int = 1) -> None:
         self._write(Path(path), self._values, sysid, compid)
 
     def _write(self, path: Path, values: dict[str, float], sysid: int | None = None, compid: int = 1) -> None:
@@ -446,7 +451,7 @@ class Params:
             lines.append(f"{sysid}\t{compid}\t{p.name}\t{text}\t{MAV_PARAM_TYPE[p.type]}")
         atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
-    def load(self, path: str | os.PathLike) -> None:
+    def load(self, path: str | os.PathLike[str]) -> None:
         """Import a QGroundControl .params file: every line checked first, then all applied at once."""
         self.set_many(self._parse_file(Path(path)))
 

@@ -69,7 +69,8 @@ def euler_from_quaternion(q: tuple[float, float, float, float]) -> tuple[float, 
     )
 
 
-def qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, ...]:
+def qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+         ) -> tuple[float, float, float, float]:
     """The Hamilton product a (x) b."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b

@@ -41,9 +41,13 @@ yaw than in roll and pitch (this one: about a seventeenth) and yaw does not keep
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.control.pid import clamp
 from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 TWO_PI = 2.0 * math.pi
 YAW_WEIGHT_TILT_RAD = math.radians(10.0)  # roll/pitch error at which the heading weight is half-way down
@@ -58,7 +62,7 @@ def wrap_pi(angle: float) -> float:
 DEG = math.pi / 180.0
 
 
-def gains_from_params(p):
+def gains_from_params(p: Params) -> tuple[float, float, float, float, float, float, float, float]:
     """MC_ROLL/PITCH/YAW_P, MC_*RATE_MAX (deg/s -> rad/s), MC_YAW_WEIGHT, MPC_YAWRAUTO_ACC (deg/s^2 -> rad/s^2)."""
     return (p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"],
             p["MC_ROLLRATE_MAX"] * DEG, p["MC_PITCHRATE_MAX"] * DEG, p["MC_YAWRATE_MAX"] * DEG,
@@ -89,11 +93,11 @@ class AttitudeController:
         self.reset()
 
     @classmethod
-    def from_params(cls, params) -> AttitudeController:
+    def from_params(cls, params: Params) -> AttitudeController:
         """The plug-in factory (slot attitude_controller, name euler): gains from the parameter table."""
         return cls(*gains_from_params(params))
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.set_gains(*gains_from_params(params))
 
     def set_gains(

@@ -31,34 +31,39 @@ sank 1.9-2.3 m out of a 2.5 m hover (seeds 0, 1), where the Euler loop held its 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.control.attitude import wrap_pi
 from autopilot.control.pid import clamp
 from autopilot.core.frames import quaternion_from_euler
 from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint
 
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
+    from autopilot.core.slots import Quaternion
+
 DEG = math.pi / 180.0
 _EPS = 1e-5
 
 
-def _mul(a, b):
+def _mul(a: Quaternion, b: Quaternion) -> Quaternion:
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
-def _conj(q):
+def _conj(q: Quaternion) -> Quaternion:
     return (q[0], -q[1], -q[2], -q[3])
 
 
-def _thrust_axis(q) -> tuple[float, float, float]:
+def _thrust_axis(q: Quaternion) -> tuple[float, float, float]:
     """The body z axis in the world: R(q)'s third column."""
     w, x, y, z = q
     return 2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)
 
 
-def rotation_between(u, v) -> tuple[float, float, float, float]:
+def rotation_between(u: tuple[float, float, float], v: tuple[float, float, float]) -> tuple[float, float, float, float]:
     """The shortest rotation taking unit vector ``u`` onto ``v``; for opposite vectors, 180 deg about an axis
     perpendicular to ``u`` (the one along u's smallest component, as PX4's Quaternion(src, dst))."""
     ux, uy, uz = u
@@ -112,11 +117,11 @@ class QuaternionAttitudeController:
         self.reset()
 
     @classmethod
-    def from_params(cls, params) -> QuaternionAttitudeController:
+    def from_params(cls, params: Params) -> QuaternionAttitudeController:
         """The plug-in factory (slot attitude_controller, name quat)."""
         return cls(*gains_from_params(params))
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.set_gains(*gains_from_params(params))
 
     def set_gains(self, roll_p: float, pitch_p: float, yaw_p: float, roll_rate_max: float, pitch_rate_max: float,
@@ -199,7 +204,7 @@ class QuaternionAttitudeController:
         return RateSetpoint(att.timestamp_s, p, qq, r, sp.thrust)
 
 
-def gains_from_params(p):
+def gains_from_params(p: Params) -> tuple[float, float, float, float, float, float, float, float]:
     """MC_ROLL/PITCH/YAW_P, MC_*RATE_MAX (deg/s -> rad/s), MC_YAW_WEIGHT, MPC_YAWRAUTO_MAX (deg/s -> rad/s)."""
     return (p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"], p["MC_ROLLRATE_MAX"] * DEG, p["MC_PITCHRATE_MAX"] * DEG,
             p["MC_YAWRATE_MAX"] * DEG, p["MC_YAW_WEIGHT"], p["MPC_YAWRAUTO_MAX"] * DEG)

@@ -31,10 +31,13 @@ whose thrust is quadratic in speed, fac=0 a motor whose thrust is linear in comm
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from autopilot.control.pid import clamp
 from autopilot.core.messages import MotorOutputs, TorqueSetpoint
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 
 class MixerSaturation(NamedTuple):
@@ -84,11 +87,11 @@ class Mixer:
         self.reset()
 
     @classmethod
-    def from_params(cls, params) -> Mixer:
+    def from_params(cls, params: Params) -> Mixer:
         """The plug-in factory (slot mixer, name quad_x): THR_MDL_FAC from the parameter table."""
         return cls(params["THR_MDL_FAC"])
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.configure(params["THR_MDL_FAC"])
 
     def configure(self, thr_mdl_fac: float) -> None:

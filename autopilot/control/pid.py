@@ -111,15 +111,15 @@ class PID:
         setpoint_rate: float = 0.0,
         feedforward: float = 0.0,
     ) -> float:
-        rate_known = measurement_rate is not None
         # NaN and inf survive addition, so one isfinite on the sum refuses any bad input (and sums that
         # overflow, which are no better) for the cost of a single call.
-        total = setpoint + measurement + dt + setpoint_rate + feedforward + (measurement_rate if rate_known else 0.0)
+        total = (setpoint + measurement + dt + setpoint_rate + feedforward
+                 + (0.0 if measurement_rate is None else measurement_rate))
         if not (dt > 0.0 and math.isfinite(total)):
             self.rejected += 1
             return self.output
 
-        if rate_known:
+        if measurement_rate is not None:  # tested here, not through a stored bool: mypy narrows only on the test
             d_measurement = measurement_rate
         elif self._prev_measurement is None:
             d_measurement = self._d_filtered  # nothing to differentiate yet: no spike after reset

@@ -28,9 +28,13 @@ The PIDs do not integrate past whichever limit cut the demand.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.control.pid import PID
 from autopilot.core.messages import LocalPosition, TrajectorySetpoint
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 NAN = math.nan
 
@@ -38,7 +42,7 @@ NAN = math.nan
 DEG = math.pi / 180.0
 
 
-def gains_from_params(p):
+def gains_from_params(p: Params) -> tuple[float, float, float, float, float, float, float]:
     """MPC_XY_P, POS_XY_I/D/I_LIM, MPC_TILTMAX_AIR (deg -> rad), MPC_THR_MAX, MPC_THR_XY_MARG: the constructor's.
     MPC_XY_P is PX4's (m/s asked per m of error); the controller wants tilt per metre, through the velocity gain
     POS_XY_D."""
@@ -66,11 +70,11 @@ class PositionController:
         self.reset()
 
     @classmethod
-    def from_params(cls, params) -> PositionController:
+    def from_params(cls, params: Params) -> PositionController:
         """The plug-in factory (slot position_controller, name pid): gains from the parameter table."""
         return cls(*gains_from_params(params))
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.set_gains(*gains_from_params(params))
 
     def set_gains(

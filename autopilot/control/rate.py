@@ -7,12 +7,17 @@ differentiates the gyro (no kick on setpoint steps) through the IMU_DGYRO_CUTOFF
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from autopilot.control.mixer import NO_SATURATION, MixerSaturation
 from autopilot.control.pid import PID, PidGains
 from autopilot.core.messages import RateSetpoint, TorqueSetpoint
 
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
-def gains_from_params(p):
+
+def gains_from_params(p: Params) -> tuple[PidGains, PidGains, PidGains, float]:
     """MC_*RATE_P/I/D, the integral limits and the D low-pass: the constructor's arguments."""
     return (
         PidGains(p["MC_ROLLRATE_P"], p["MC_ROLLRATE_I"], p["MC_ROLLRATE_D"], p["MC_RR_INT_LIM"]),
@@ -38,11 +43,11 @@ class RateController:
         self._saturation = NO_SATURATION
 
     @classmethod
-    def from_params(cls, params) -> RateController:
+    def from_params(cls, params: Params) -> RateController:
         """The plug-in factory (slot rate_controller): gains from the parameter table."""
         return cls(*gains_from_params(params))
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.set_gains(*gains_from_params(params))
 
     def set_gains(

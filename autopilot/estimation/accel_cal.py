@@ -45,7 +45,9 @@ MAX_FAILURES = 5  # sides not recognised or already done, in a row
 DETECT_TIMEOUT_S = 90.0  # no rest this long: the calibration gives up (PX4's 90 s)
 MAX_LEVEL_TILT_DEG = 10.0
 
-Event = tuple  # (kind, side, sides, progress, detail)
+# A fit: (offsets, scales) for the accelerometer, (offsets, correction matrix terms) for the magnetometer.
+Fit = tuple[tuple[float, ...], tuple[float, ...]]
+Event = tuple[str, str, tuple[str, ...], int, str]  # (kind, side, sides, progress, detail)
 
 
 def _event(kind: str, side: str = "", sides: tuple[str, ...] = (), progress: int = -1, detail: str = "") -> Event:
@@ -56,7 +58,7 @@ def _event(kind: str, side: str = "", sides: tuple[str, ...] = (), progress: int
 PAIRS = (("back", "front"), ("left", "right"), ("up", "down"))
 
 
-def fit_six_sides(means: dict[str, tuple[float, float, float]]):
+def fit_six_sides(means: dict[str, tuple[float, float, float]]) -> Fit | None:
     """The calibration from the six side means: ((x, y, z offsets m/s^2), (x, y, z scales)), or None when the sides
     do not determine it (an axis whose two sides do not straddle zero). Per axis, as PX4's
     calculate_calibration_values: the offset is the mean of its two sides' readings, the scale 2 g over their
@@ -80,7 +82,7 @@ class SixSideCalibration:
     def __init__(self, measure_s: float = 3.0) -> None:
         self.measure_s = measure_s
         self.means: dict[str, tuple[float, float, float]] = {}
-        self.result = None  # (offsets, scales) once done
+        self.result: Fit | None = None  # (offsets, scales) once done
         self.finished = False
         self._failures = 0
         self._detect_reset(None)
@@ -120,6 +122,7 @@ class SixSideCalibration:
             self._ema = list(a)
             self._t_prev = t
             return []
+        assert self._t_prev is not None  # set with the first average, above
         dt = t - self._t_prev
         self._t_prev = t
         w = min(1.0, max(0.0, dt / EMA_S))
@@ -145,6 +148,7 @@ class SixSideCalibration:
 
     def _judge(self, t: float) -> list[Event]:
         ema = self._ema
+        assert ema is not None  # judged only after detection has averaged
         side = next((s for s in SIDES if all(abs(ema[i] - EXPECTED[s][i]) < SIDE_ERR_M_S2 for i in range(3))), None)
         if side is None or side in self.means:
             self._failures += 1
@@ -236,6 +240,7 @@ class LevelCalibration:
         for i in range(3):
             self._sum[i] += a[i]
             self._sq[i] += a[i] * a[i]
+        assert self._t0 is not None  # _reset(t) above
         elapsed = t - self._t0
         events: list[Event] = []
         step = min(90, 10 * int(10.0 * elapsed / self.duration_s))

@@ -10,8 +10,13 @@ Pure: samples and fixes come in with their timestamps.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.core.frames import isa_pressure_pa
+
+if TYPE_CHECKING:
+    from autopilot.core.messages import PositionFix
+    from autopilot.estimation.accel_cal import Event
 
 DURATION_S = 3.0
 MAX_V_ACC_M = 100.0  # PX4's epv < 100
@@ -27,10 +32,10 @@ class BaroCalibration:
         self._p = self._np = 0.0
         self._alt = self._nalt = 0.0
 
-    def start(self) -> list:
+    def start(self) -> list[Event]:
         return [("started", "", (), -1, "")]
 
-    def update(self, t: float, baro=None, fix=None) -> list:
+    def update(self, t: float, baro: float | None = None, fix: PositionFix | None = None) -> list[Event]:
         """``baro``: a BaroSample's raw pressure (Pa) or None; ``fix``: a PositionFix or None."""
         if self.finished:
             return []

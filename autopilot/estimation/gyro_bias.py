@@ -94,7 +94,7 @@ class GyroBiasObserver:
         self._settle = SETTLE_S
 
     @property
-    def correction(self) -> tuple[float, float, float]:
+    def correction(self) -> tuple[float, ...]:
         """The bias to take off the gyro (rad/s, FRD): the learned bias beyond the deadband."""
         d = DEADBAND_RAD_S
         return tuple(v - d if v > d else v + d if v < -d else 0.0 for v in self.bias)

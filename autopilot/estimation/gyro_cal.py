@@ -19,6 +19,8 @@ from math import sqrt
 _INF = float("inf")
 # Fewer samples than this make the spread test meaningless, whatever the window's length.
 MIN_SAMPLES = 10
+# What ``recalibrate`` hands back for ``restore``: (bias, std) in rad/s.
+GyroCalResult = tuple[tuple[float, float, float], tuple[float, float, float] | None]
 
 
 class GyroCalibration:
@@ -42,7 +44,7 @@ class GyroCalibration:
         self.refusal = ""
         self._restart()
 
-    def recalibrate(self):
+    def recalibrate(self) -> GyroCalResult | None:
         """Start a new window, but keep correcting with the current bias until it closes. Returns the result
         it replaces ((bias, std), or None if there was none), for ``restore``."""
         previous = (self.bias, self.std) if self.done else None
@@ -51,7 +53,7 @@ class GyroCalibration:
             self.bias = previous[0]
         return previous
 
-    def restore(self, result) -> None:
+    def restore(self, result: GyroCalResult) -> None:
         """Put back a result ``recalibrate`` returned: a failed or cancelled re-calibration keeps the old one."""
         self.bias, self.std = result
         self.done = True
@@ -93,7 +95,7 @@ class GyroCalibration:
         if max(std) > self.max_dev:
             self._fail(f"vehicle moving: gyro std {max(std):.3f} rad/s (limit {self.max_dev:.3f})")
             return False
-        self.std = std
+        self.std = (std[0], std[1], std[2])
         self.bias = (mean[0], mean[1], mean[2])
         self.done = True
         self.refusal = ""

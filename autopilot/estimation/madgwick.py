@@ -40,9 +40,13 @@ tools/bench/bench_madgwick.py.
 from __future__ import annotations
 
 from math import sqrt
+from typing import TYPE_CHECKING
 
 from autopilot.core.frames import euler_from_quaternion, quaternion_from_euler
 from autopilot.estimation.quaternion_filter import DEG, QuaternionFilter, _about_down, attitude_from_vectors
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 # Older imports name these here.
 __all__ = ["Madgwick", "QuaternionFilter", "_about_down", "attitude_from_vectors", "euler_from_quaternion",
@@ -65,13 +69,13 @@ class Madgwick(QuaternionFilter):
         self.reset()
 
     @classmethod
-    def from_params(cls, params) -> Madgwick:
+    def from_params(cls, params: Params) -> Madgwick:
         """The plug-in factory (slot attitude_estimator, name madgwick): ATT_BETA, ATT_BETA_INIT, ATT_INIT_TIME,
         ATT_USE_MAG, ATT_MAG_DECL from the parameter table."""
         return cls(params["ATT_BETA"], bool(params["ATT_USE_MAG"]), params["ATT_BETA_INIT"], params["ATT_INIT_TIME"],
                    params["ATT_MAG_DECL"] * DEG)
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.set_beta(params["ATT_BETA"], params["ATT_BETA_INIT"], params["ATT_INIT_TIME"])
         self.use_mag = bool(params["ATT_USE_MAG"])
         self.set_declination(params["ATT_MAG_DECL"] * DEG)
@@ -82,13 +86,13 @@ class Madgwick(QuaternionFilter):
         self.beta_init = None if beta_init is None else float(beta_init)
         if init_time is not None:
             self.init_time = max(0.0, float(init_time))
-        boosting = self._boost_left > 0.0 and self.beta_init is not None
-        self._gain = self.beta_init if boosting else self.beta
+        # (one condition, not a stored bool: mypy narrows beta_init only on the test itself)
+        self._gain = self.beta_init if self._boost_left > 0.0 and self.beta_init is not None else self.beta
 
     def _on_reset(self, given: bool) -> None:
         # Restarted from a given attitude: the higher gain for init_time seconds pulls a poor guess in quickly.
         self._boost_left = self.init_time if given and self.beta_init is not None else 0.0
-        self._gain = self.beta_init if self._boost_left > 0.0 else self.beta
+        self._gain = self.beta_init if self._boost_left > 0.0 and self.beta_init is not None else self.beta
 
     # --- the filter ------------------------------------------------------------------------------
 

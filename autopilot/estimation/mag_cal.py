@@ -15,16 +15,21 @@ Pure but for numpy in the one-off fit (never in the loop).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from autopilot.estimation.accel_cal import STILL_THR2, SixSideCalibration, _event
+from autopilot.estimation.accel_cal import STILL_THR2, Event, SixSideCalibration, _event
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 GYRO_TURN_RAD = 0.5  # PX4's: a turn this far on any axis starts the side's sampling
 MIN_SAMPLES = 30  # per side
 
 
-def fit_ellipsoid(points) -> tuple[tuple[float, float, float], tuple[float, ...]] | None:
+def fit_ellipsoid(points: Sequence[tuple[float, float, float]]
+                  ) -> tuple[tuple[float, float, float], tuple[float, ...]] | None:
     """((x, y, z offset), (xx, yy, zz, xy, xz, yz) of the symmetric correction W)), or None if the points do not
     span an ellipsoid."""
     p = np.asarray(points, dtype=float)
@@ -58,13 +63,15 @@ class MagCalibration(SixSideCalibration):
 
     still_thr2 = 9.0 * STILL_THR2
     still_time_s = 0.5
+    _turned: list[float]  # set when a side is recognised (_judge), mypy's declaration
 
     def __init__(self, side_s: float = 4.0) -> None:
         super().__init__()
         self.side_s = side_s
         self.samples: list[tuple[float, float, float]] = []
 
-    def update(self, t: float, ax: float, ay: float, az: float, gyro=None, mag=None) -> list:
+    def update(self, t: float, ax: float, ay: float, az: float, gyro: tuple[float, float, float] | None = None,
+               mag: tuple[float, float, float] | None = None) -> list[Event]:
         if self.finished:
             return []
         if self._phase == "detect":
@@ -102,7 +109,7 @@ class MagCalibration(SixSideCalibration):
         self._detect_reset(t)
         return events + [_event("pending", sides=self.pending())]
 
-    def _judge(self, t: float) -> list:
+    def _judge(self, t: float) -> list[Event]:
         events = super()._judge(t)
         if self._phase == "measure":  # recognised: instead of measuring still, ask for a turn
             self._phase = "turn"
@@ -113,7 +120,7 @@ class MagCalibration(SixSideCalibration):
         return events
 
 
-def heading_check(offsets, corr) -> bool:
+def heading_check(offsets: Sequence[float], corr: Sequence[float]) -> bool:
     """A sanity bound on a fit before it is stored: offsets within 1 gauss, the correction within 50 %."""
     xx, yy, zz, xy, xz, yz = corr
     return (all(abs(o) < 1.0 for o in offsets) and all(0.5 < s < 1.5 for s in (xx, yy, zz))

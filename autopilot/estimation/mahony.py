@@ -25,8 +25,12 @@ Start-up (averaging for ATT_INIT_TIME), north (ATT_MAG_DECL) and outputs are ``Q
 from __future__ import annotations
 
 from math import atan2, sqrt
+from typing import TYPE_CHECKING
 
 from autopilot.estimation.quaternion_filter import DEG, QuaternionFilter
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 _INF = float("inf")
 SPIN_RATE_MAX_RAD_S = 0.175  # above this body rate the bias is not learned (PX4's attitude_estimator_q)
@@ -43,12 +47,12 @@ class Mahony(QuaternionFilter):
         super().__init__(use_mag, init_time, declination)
 
     @classmethod
-    def from_params(cls, params) -> Mahony:
+    def from_params(cls, params: Params) -> Mahony:
         """The plug-in factory (slot attitude_estimator, name mahony)."""
         return cls(params["ATT_MAHONY_KP"], params["ATT_MAHONY_KI"], params["ATT_MAHONY_KMAG"], params["ATT_BIAS_MAX"],
                    bool(params["ATT_USE_MAG"]), params["ATT_INIT_TIME"], params["ATT_MAG_DECL"] * DEG)
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.set_gains(params["ATT_MAHONY_KP"], params["ATT_MAHONY_KI"], params["ATT_MAHONY_KMAG"],
                        params["ATT_BIAS_MAX"])
         self.use_mag = bool(params["ATT_USE_MAG"])

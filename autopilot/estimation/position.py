@@ -63,9 +63,13 @@ from __future__ import annotations
 from bisect import bisect_right
 from collections import deque
 from math import sqrt
+from typing import TYPE_CHECKING, TypedDict
 
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import BaroSample, LocalPosition, PositionFix
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 G = GRAVITY_M_S2
 _INF = float("inf")
@@ -185,12 +189,27 @@ class _Axis:
             P[3][3] += var
 
 
-def config_from_params(p) -> dict:
+class EstimatorConfig(TypedDict):
+    """``config_from_params``'s keyword arguments (a TypedDict, so that ``**`` of it is checked)."""
+
+    acc_noise: float
+    acc_bias_noise: float
+    pos_noise: float
+    baro_noise: float
+    pos_delay_s: float
+    use_baro: bool
+    hgt_ref: int
+    gnss_bias_noise: float
+    vision_bias_noise: float
+
+
+def config_from_params(p: Params) -> EstimatorConfig:
     """The constructor's (and ``configure``'s) keyword arguments from the parameter table."""
-    return dict(acc_noise=p["EST_ACC_NOISE"], acc_bias_noise=p["EST_ACC_BIAS_NS"], pos_noise=p["EST_POS_NOISE"],
-                baro_noise=p["EST_BARO_NOISE"], pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]),
-                hgt_ref=int(p["EKF2_HGT_REF"]), gnss_bias_noise=p["EST_GNSS_HB_NS"],
-                vision_bias_noise=p["EST_EV_HB_NS"])
+    return EstimatorConfig(acc_noise=p["EST_ACC_NOISE"], acc_bias_noise=p["EST_ACC_BIAS_NS"],
+                           pos_noise=p["EST_POS_NOISE"], baro_noise=p["EST_BARO_NOISE"],
+                           pos_delay_s=p["EST_POS_DELAY"], use_baro=bool(p["EST_USE_BARO"]),
+                           hgt_ref=int(p["EKF2_HGT_REF"]), gnss_bias_noise=p["EST_GNSS_HB_NS"],
+                           vision_bias_noise=p["EST_EV_HB_NS"])
 
 
 class PositionEstimator:
@@ -216,11 +235,11 @@ class PositionEstimator:
         self.reset()
 
     @classmethod
-    def from_params(cls, params) -> PositionEstimator:
+    def from_params(cls, params: Params) -> PositionEstimator:
         """The plug-in factory (slot position_estimator, name kalman): EST_*, EKF2_HGT_REF from the table."""
         return cls(**config_from_params(params))
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         self.configure(**config_from_params(params))
 
     def configure(self, acc_noise: float, acc_bias_noise: float, pos_noise: float, baro_noise: float,
@@ -262,7 +281,7 @@ class PositionEstimator:
         """Back to knowing nothing: no position, no fixes, no history."""
         self._x, self._y, self._z = _Axis(3), _Axis(3), _Axis(5)
         self._acc = (0.0, 0.0, 0.0)
-        self._t = None
+        self._t: float | None = None
         # (t, px, py, pz, vx, vy, vz) after each predict, oldest first.
         self._hist: deque[tuple[float, ...]] = deque()
         self._t_xy = self._t_zfix = self._t_baro = -_INF
@@ -557,7 +576,8 @@ class PositionEstimator:
         ax.inflate_position(max(1e4, 100.0 * y * y), with_offset and self._baro_ready)
         return ax.update(hrow, y, r, _INF)
 
-    def _correct_xy(self, tm: float, yx: float, yy: float, r: float, fresh: bool):
+    def _correct_xy(self, tm: float, yx: float, yy: float, r: float, fresh: bool
+                    ) -> tuple[list[float] | None, list[float] | None]:
         """Both horizontal axes. North and east share their model, noises and fix times, so their
         covariances are equal unless a gate once refused one of them: then one gain serves both (this
         runs at the fix rate, and halving it is a third of the estimator's cost)."""
@@ -593,6 +613,7 @@ class PositionEstimator:
     def _apply(self, tm: float, dx: list[float] | None, dy: list[float] | None, dz: list[float] | None) -> None:
         """Carry corrections found at time tm to the present state and to the history after tm."""
         t_now = self._t
+        assert t_now is not None  # corrections come after a predict: a fix finds no history before one
         for ax, d in ((self._x, dx), (self._y, dy), (self._z, dz)):
             if d is not None:
                 tau = t_now - tm

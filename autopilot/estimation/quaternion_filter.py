@@ -21,9 +21,13 @@ frame, unit norm), its start-up state in ``self._aligned``, and counts refused s
 from __future__ import annotations
 
 from math import atan2, cos, pi, sin, sqrt
+from typing import TYPE_CHECKING
 
 from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
 from autopilot.core.messages import AttitudeEstimate
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 _INF = float("inf")
 DEG = pi / 180.0
@@ -35,7 +39,7 @@ def _about_down(angle: float) -> tuple[float, float, float, float]:
 
 
 def attitude_from_vectors(
-    ax: float, ay: float, az: float, mag: tuple[float, float, float] | None = None
+    ax: float, ay: float, az: float, mag: Sequence[float] | None = None
 ) -> tuple[float, float, float, float]:
     """Attitude of a still vehicle from its accelerometer (FRD, any unit) and optionally magnetometer.
 
@@ -141,7 +145,7 @@ class QuaternionFilter:
         r = 1.0 / sqrt(w * w + x * x + y * y + z * z)
         self._q = (w * r, x * r, y * r, z * r)
 
-    def _average(self, ax, ay, az, mag, dt) -> bool:
+    def _average(self, ax: float, ay: float, az: float, mag: tuple[float, float, float] | None, dt: float) -> bool:
         """Start-up: the attitude is the one the mean of the samples so far implies."""
         s = self._sum
         s[0] += ax

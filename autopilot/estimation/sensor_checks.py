@@ -48,11 +48,11 @@ class _Stuck:
     __slots__ = ("last", "since", "count")
 
     def __init__(self) -> None:
-        self.last = None
+        self.last: tuple[float, ...] | float | None = None
         self.since = 0.0
         self.count = 0
 
-    def update(self, t: float, values: tuple) -> bool:
+    def update(self, t: float, values: tuple[float, ...] | float) -> bool:
         if values != self.last:
             self.last, self.since, self.count = values, t, 1
             return False
@@ -146,6 +146,6 @@ class SensorChecks:
         if in_air and "baro" not in self.failed and self._stuck["baro"].update(t, alt_m):
             self._fail("baro", "stuck")
 
-    def fix(self, t: float, values: tuple, in_air: bool) -> None:
+    def fix(self, t: float, values: tuple[float, ...], in_air: bool) -> None:
         if in_air and "fix" not in self.failed and self._stuck["fix"].update(t, values):
             self._fail("fix", "stuck")

@@ -31,34 +31,40 @@ of the hot loop is broken here on purpose, for a library we do not own.
 from __future__ import annotations
 
 from math import sqrt
+from typing import TYPE_CHECKING, Any
 
-from autopilot.core.slots import PluginError
+from autopilot.core.slots import PluginError, Quaternion
 from autopilot.estimation.quaternion_filter import DEG, QuaternionFilter
+
+if TYPE_CHECKING:
+    from types import ModuleType
+
+    from autopilot.core.params import Params
 
 _INF = float("inf")
 _S = sqrt(0.5)
 Q_EN = (0.0, _S, _S, 0.0)  # NED -> ENU
 
 
-def _mul(a, b):
+def _mul(a: Quaternion, b: Quaternion) -> Quaternion:
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
-def to_vqf(q):
+def to_vqf(q: Quaternion) -> Quaternion:
     """Ours (body -> NED) -> VQF's (body -> ENU)."""
     return _mul(Q_EN, q)
 
 
-def from_vqf(q):
+def from_vqf(q: Quaternion) -> Quaternion:
     """VQF's (body -> ENU) -> ours (body -> NED): Q_EN's conjugate times it."""
     w, x, y, z = Q_EN
     return _mul((w, -x, -y, -z), q)
 
 
-def _module():
+def _module() -> tuple[ModuleType, ModuleType]:
     try:
         import numpy
         import vqf
@@ -84,13 +90,13 @@ class VqfFilter(QuaternionFilter):
         super().__init__(use_mag, init_time, declination)
 
     @classmethod
-    def from_params(cls, params) -> VqfFilter:
+    def from_params(cls, params: Params) -> VqfFilter:
         """The plug-in factory (slot attitude_estimator, name vqf)."""
         return cls(1.0 / params["IMU_RATE_HZ"], params["ATT_VQF_TAU_ACC"], params["ATT_VQF_TAU_MAG"],
                    bool(params["ATT_USE_MAG"]), params["ATT_INIT_TIME"], params["ATT_MAG_DECL"] * DEG,
                    bool(params["ATT_VQF_BIAS"]))
 
-    def params_updated(self, params) -> None:
+    def params_updated(self, params: Params) -> None:
         v = self._vqf
         v.setTauAcc(float(params["ATT_VQF_TAU_ACC"]))
         v.setTauMag(float(params["ATT_VQF_TAU_MAG"]))
@@ -109,7 +115,7 @@ class VqfFilter(QuaternionFilter):
         if given:
             self._seed(self._q)
 
-    def _seed(self, q) -> None:
+    def _seed(self, q: Quaternion) -> None:
         """VQF's state set to attitude ``q`` (ours, magnetic frame): all of it in the strapdown quaternion."""
         state = self._vqf.state
         state["gyrQuat"] = self._np.array(to_vqf(q))
@@ -117,7 +123,7 @@ class VqfFilter(QuaternionFilter):
         state["delta"] = 0.0
         self._vqf.state = state
 
-    def realign(self, q) -> None:
+    def realign(self, q: Quaternion) -> None:
         w, x, y, z = q
         r = 1.0 / sqrt(w * w + x * x + y * y + z * z)
         self._q = (w * r, x * r, y * r, z * r)
@@ -135,7 +141,7 @@ class VqfFilter(QuaternionFilter):
         self._q = (w * n, x * n, y * n, z * n)
         return True
 
-    def _gyro(self, gx: float, gy: float, gz: float, dt: float):
+    def _gyro(self, gx: float, gy: float, gz: float, dt: float) -> Any:  # a numpy array (numpy: imported lazily)
         k = dt / self.ts_s
         return self._np.array((gx * k, gy * k, gz * k))
 

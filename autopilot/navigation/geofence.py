@@ -13,8 +13,10 @@ A breach says how far past the boundary the vehicle is (``Breach.distance_m``), 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
+
+Point = tuple[float, float]  # (north, east), m
 
 
 class Polygon(NamedTuple):
@@ -220,9 +222,9 @@ PATH_SEGMENT_CLEARANCE_M = 4.0  # ...and every leg at least this far: room for t
 _CIRCLE_SIDES = 12  # a circle is avoided as the regular polygon around it
 
 
-def _segment_segment_distance(a, b, c, d) -> float:
+def _segment_segment_distance(a: Point, b: Point, c: Point, d: Point) -> float:
     """Distance between segments ab and cd (0 when they cross)."""
-    def orient(p, q, r) -> float:
+    def orient(p: Point, q: Point, r: Point) -> float:
         return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
 
     d1, d2, d3, d4 = orient(c, d, a), orient(c, d, b), orient(a, b, c), orient(a, b, d)
@@ -232,7 +234,7 @@ def _segment_segment_distance(a, b, c, d) -> float:
                _segment_distance(*d, *a, *b))
 
 
-def _edges(vertices):
+def _edges(vertices: Sequence[Point]) -> Iterator[tuple[Point, Point]]:
     a = vertices[-1]
     for b in vertices:
         yield a, b

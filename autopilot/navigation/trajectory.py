@@ -103,6 +103,9 @@ class Trajectory:
     waypoints reached in that update, each reported once), ``holding``, ``finished``, ``target``.
     """
 
+    _n: int  # points in the segment, set in reset(): declared for mypy (configure() uses them first in the file)
+    _k: int
+
     def __init__(self, step_m: float, accept_radius_m: float, cruise_speed_m_s: float, decel_m_s2: float = 1.0) -> None:
         self.step_m = _check_positive("step_m", step_m)
         self.accept_radius_m = _check_positive("accept_radius_m", accept_radius_m)

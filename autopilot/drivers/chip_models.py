@@ -29,7 +29,8 @@ from __future__ import annotations
 import errno
 import math
 import random
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import NamedTuple, Protocol
 
 from autopilot.core.frames import GRAVITY_M_S2
 
@@ -47,10 +48,20 @@ def nack() -> OSError:
     return OSError(errno.EREMOTEIO, "Remote I/O error")
 
 
+class Chip(Protocol):
+    """A chip model on a ``ChipBus``: its address, and one transfer's bytes read or written at a register."""
+
+    address: int
+
+    def read(self, register: int, length: int) -> list[int]: ...
+
+    def write(self, register: int, data: list[int]) -> None: ...
+
+
 class ChipBus:
     """An I2C bus with chip models on it, speaking smbus2's ``SMBus`` methods."""
 
-    def __init__(self, *chips) -> None:
+    def __init__(self, *chips: Chip) -> None:
         self.chips = {c.address: c for c in chips}
         self.log: list[Transfer] = []
         self.closed = False
@@ -63,7 +74,7 @@ class ChipBus:
     def transfers(self, address: int | None = None, op: str | None = None) -> list[Transfer]:
         return [t for t in self.log if (address is None or t.address == address) and (op is None or t.op == op)]
 
-    def _chip(self, address: int):
+    def _chip(self, address: int) -> Chip:
         if self.closed:
             raise OSError(errno.EBADF, "Bad file descriptor")
         faults = self._faults.get(address)
@@ -76,13 +87,13 @@ class ChipBus:
         return chip
 
     # --- the smbus2 interface ---
-    def read_byte_data(self, i2c_addr: int, register: int, force=None) -> int:
+    def read_byte_data(self, i2c_addr: int, register: int, force: bool | None = None) -> int:
         return self.read_i2c_block_data(i2c_addr, register, 1)[0]
 
-    def write_byte_data(self, i2c_addr: int, register: int, value: int, force=None) -> None:
+    def write_byte_data(self, i2c_addr: int, register: int, value: int, force: bool | None = None) -> None:
         self.write_i2c_block_data(i2c_addr, register, [value])
 
-    def read_i2c_block_data(self, i2c_addr: int, register: int, length: int, force=None) -> list[int]:
+    def read_i2c_block_data(self, i2c_addr: int, register: int, length: int, force: bool | None = None) -> list[int]:
         if not 1 <= length <= BLOCK_MAX:
             raise ValueError(f"Desired block length over {BLOCK_MAX} bytes")
         chip = self._chip(i2c_addr)
@@ -90,7 +101,8 @@ class ChipBus:
         self.log.append(Transfer("read", i2c_addr, register, tuple(data)))
         return data
 
-    def write_i2c_block_data(self, i2c_addr: int, register: int, data, force=None) -> None:
+    def write_i2c_block_data(self, i2c_addr: int, register: int, data: Sequence[int],
+                             force: bool | None = None) -> None:
         data = [int(b) for b in data]
         if len(data) > BLOCK_MAX:
             raise ValueError(f"Data length cannot exceed {BLOCK_MAX} bytes")
@@ -106,7 +118,7 @@ class ChipBus:
     def __enter__(self) -> ChipBus:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -224,7 +236,7 @@ class Mpu6050Model:
                    for w, b in zip(self.rate_rad_s, self.gyro_bias_rad_s, strict=True)]
         self._store(counts)
 
-    def _store(self, counts) -> None:
+    def _store(self, counts: Sequence[int]) -> None:
         for i, c in enumerate(counts):
             c &= 0xFFFF
             self.regs[0x3B + 2 * i] = c >> 8

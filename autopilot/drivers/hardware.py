@@ -21,16 +21,22 @@ from __future__ import annotations
 
 import atexit
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from autopilot.core.clock import RateGroup
 from autopilot.core.motor_order import to_px4_quad_x
 from autopilot.core.topics import Readings
 
+if TYPE_CHECKING:
+    from autopilot.core.messages import MotorOutputs
+    from autopilot.drivers.mpu6050 import Mpu6050
+    from autopilot.drivers.pca9685 import Pca9685
+
 NOTHING = Readings(None, None, None, None)
 
 
 class HardwareSensors:
-    def __init__(self, mpu, loop_hz: float, imu_hz: float, in_flight: Callable[[], bool] = lambda: False,
+    def __init__(self, mpu: Mpu6050, loop_hz: float, imu_hz: float, in_flight: Callable[[], bool] = lambda: False,
                  say: Callable[[str], None] | None = None) -> None:
         self.mpu = mpu
         self.group = RateGroup(loop_hz, imu_hz)  # refuses an IMU rate that does not divide the loop's
@@ -62,7 +68,7 @@ class HardwareSensors:
 
 
 class PcaMotors:
-    def __init__(self, pca, channels: tuple[int, int, int, int] = (0, 1, 2, 3), min_us: float = 1000.0,
+    def __init__(self, pca: Pca9685, channels: tuple[int, int, int, int] = (0, 1, 2, 3), min_us: float = 1000.0,
                  max_us: float = 2000.0, disarm_us: float = 900.0, armed: Callable[[], bool] = lambda: False) -> None:
         """``channels[i]`` is the PCA9685 channel of PX4 quad-X motor i (0 front-right, 1 rear-left,
         2 front-left, 3 rear-right)."""
@@ -78,13 +84,13 @@ class PcaMotors:
         self.min_us, self.max_us, self.disarm_us = float(min_us), float(max_us), float(disarm_us)
         self.armed = armed
         self.errors = 0  # updates that did not reach the chip
-        self.pulses_us = (self.disarm_us,) * 4  # last commanded, PX4 order
+        self.pulses_us: tuple[float, ...] = (self.disarm_us,) * 4  # last commanded, PX4 order
         self._stop_pulses = {ch: self.disarm_us for ch in self.channels}
         self._closed = False
         atexit.register(self.stop)
         self.stop()
 
-    def write(self, motors) -> None:
+    def write(self, motors: MotorOutputs) -> None:
         if self.armed():
             span = self.max_us - self.min_us
             pulses = []
@@ -120,6 +126,6 @@ class PcaMotors:
     def __enter__(self) -> PcaMotors:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 

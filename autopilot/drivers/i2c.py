@@ -7,9 +7,30 @@ caller's, and every failed try is counted (the drivers' health reports read ``er
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import Protocol, TypeVar
+
+T = TypeVar("T")
+
+
+class SMBusLike(Protocol):
+    """The part of smbus2's ``SMBus`` the drivers use (``autopilot.drivers.chip_models.ChipBus`` is another)."""
+
+    def read_byte_data(self, i2c_addr: int, register: int, force: bool | None = None) -> int: ...
+
+    def write_byte_data(self, i2c_addr: int, register: int, value: int, force: bool | None = None) -> None: ...
+
+    def read_i2c_block_data(self, i2c_addr: int, register: int, length: int,
+                            force: bool | None = None) -> list[int]: ...
+
+    def write_i2c_block_data(self, i2c_addr: int, register: int, data: Sequence[int],
+                             force: bool | None = None) -> None: ...
+
+    def close(self) -> None: ...
+
 
 class I2cDevice:
-    def __init__(self, bus, address: int, attempts: int) -> None:
+    def __init__(self, bus: SMBusLike, address: int, attempts: int) -> None:
         if attempts < 1:
             raise ValueError(f"attempts must be at least 1, got {attempts}")
         self.bus = bus
@@ -17,7 +38,7 @@ class I2cDevice:
         self.attempts = attempts
         self.errors = 0  # failed transfers, retries included
 
-    def _retry(self, fn, *args):
+    def _retry(self, fn: Callable[..., T], *args: int | Sequence[int]) -> T:
         for attempt in range(self.attempts):
             try:
                 return fn(*args)
@@ -25,4 +46,4 @@ class I2cDevice:
                 self.errors += 1
                 if attempt == self.attempts - 1:
                     raise
-        return None  # not reached: the last attempt returns or raises
+        raise AssertionError("not reached: the last attempt returns or raises")  # (attempts >= 1)

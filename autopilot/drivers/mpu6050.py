@@ -33,7 +33,7 @@ from collections.abc import Callable
 
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import ImuSample
-from autopilot.drivers.i2c import I2cDevice
+from autopilot.drivers.i2c import I2cDevice, SMBusLike
 
 WHO_AM_I, WHO_AM_I_VALUE = 0x75, 0x68
 PWR_MGMT_1, SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG = 0x6B, 0x19, 0x1A, 0x1B, 0x1C
@@ -86,7 +86,7 @@ def board_rotation(rotation: int) -> tuple[tuple[float, float, float], ...]:
     return ((c, -s * flip, 0.0), (s, c * flip, 0.0), (0.0, 0.0, flip))
 
 
-def chip_to_body(rotation: int = 0) -> tuple[tuple[float, float, float], ...]:
+def chip_to_body(rotation: int = 0) -> tuple[tuple[float, ...], ...]:
     """The matrix taking the chip's (x, y, z) to body FRD: the reference mounting (FLU -> FRD), then the
     board rotation."""
     r = board_rotation(rotation)
@@ -95,8 +95,9 @@ def chip_to_body(rotation: int = 0) -> tuple[tuple[float, float, float], ...]:
 
 
 class Mpu6050(I2cDevice):
-    def __init__(self, bus, address: int = 0x68, rate_hz: float = 250.0, dlpf_cfg: int = -1, gyro_fs_sel: int = 3,
-                 accel_fs_sel: int = 3, rotation: int = 0, attempts: int = 3, recover_reads: int = 100,
+    def __init__(self, bus: SMBusLike, address: int = 0x68, rate_hz: float = 250.0, dlpf_cfg: int = -1,
+                 gyro_fs_sel: int = 3, accel_fs_sel: int = 3, rotation: int = 0, attempts: int = 3,
+                 recover_reads: int = 100,
                  sleep: Callable[[float], None] = time.sleep) -> None:
         if gyro_fs_sel not in range(4) or accel_fs_sel not in range(4):
             raise ValueError(f"FS_SEL and AFS_SEL are 0..3, got {gyro_fs_sel} and {accel_fs_sel}")

@@ -23,7 +23,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 
-from autopilot.drivers.i2c import I2cDevice
+from autopilot.drivers.i2c import I2cDevice, SMBusLike
 
 MODE1, MODE2, LED0_ON_L, ALL_LED_OFF_H, PRE_SCALE = 0x00, 0x01, 0x06, 0xFD, 0xFE
 RESTART, AI, SLEEP, ALLCALL = 0x80, 0x20, 0x10, 0x01
@@ -46,7 +46,7 @@ def prescale_for(frequency_hz: float, osc_hz: float = OSC_HZ) -> int:
 
 
 class Pca9685(I2cDevice):
-    def __init__(self, bus, address: int = 0x40, frequency_hz: float = 400.0, attempts: int = 3,
+    def __init__(self, bus: SMBusLike, address: int = 0x40, frequency_hz: float = 400.0, attempts: int = 3,
                  osc_hz: float = OSC_HZ, sleep: Callable[[float], None] = time.sleep) -> None:
         super().__init__(bus, address, attempts)
         self.prescale = prescale_for(frequency_hz, osc_hz)

@@ -33,7 +33,7 @@ import platform
 from collections import Counter
 from collections.abc import Callable, Hashable, Iterable
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
 
 import autopilot
 from autopilot.core.failures import T_FAILURE, FailureInjected
@@ -78,6 +78,10 @@ from autopilot.flightlog import ulog_writer as ulog
 from autopilot.flightlog.store import TLOG_SUFFIX, LogStore
 from autopilot.flightlog.tlog import TlogEncoder
 
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
+    from autopilot.core.params import Params
+
 T_MISSION = "mission_item"
 
 
@@ -117,8 +121,8 @@ FLUSH_S = 1.0
 OFF, ARMED, BOOT_UNTIL_DISARM, BOOT_UNTIL_SHUTDOWN = -1, 0, 1, 2
 
 
-def _is_message(value) -> bool:
-    fields = getattr(type(value), "_fields", None)
+def _is_message(value: object) -> bool:
+    fields: tuple[str, ...] = getattr(type(value), "_fields", ())
     return isinstance(value, tuple) and bool(fields) and fields[0] == "timestamp_s"
 
 
@@ -133,13 +137,13 @@ class _OpenLog:
         self.start_s = start_s
         self.unix_start_us = unix_start_us
         self.file = open(path, "xb")  # noqa: SIM115 (held open for the flight)
-        self.tlog_file = None
+        self.tlog_file: BinaryIO | None = None
         self.buf = bytearray()
         self.tlog_buf = bytearray()
         self.last_flush_s = start_s
         self.unsubscribe: list[Callable[[], None]] = []
-        self.mission_ref = None
-        self.encoders: dict[str, Callable[[tuple], bytes]] = {}
+        self.mission_ref: object = None  # the mission plan last logged (compared by identity)
+        self.encoders: dict[str, Callable[[tuple[Any, ...]], bytes]] = {}
         self.closed = False
 
     def unix_us(self, now_s: float) -> int:
@@ -192,11 +196,11 @@ class _OpenLog:
 class FlightLogger:
     def __init__(
         self,
-        bus,
-        params,
+        bus: Bus,
+        params: Params,
         root: str | Path,
         unix_time_s: Callable[[], float] | None = None,
-        info: dict | None = None,
+        info: dict[str, Any] | None = None,
         say: Callable[[str, int], None] | None = None,
         topics: dict[str, type] | None = None,
         chunk_bytes: int = CHUNK_BYTES,
@@ -356,7 +360,7 @@ class FlightLogger:
             out += ulog.parameter_default(spec.name, spec.default, is_int)
         return bytes(out)
 
-    def _encode(self, log: _OpenLog, name: str, message) -> bytes:
+    def _encode(self, log: _OpenLog, name: str, message: tuple[Any, ...]) -> bytes:
         encode = log.encoders.get(name)
         if encode is None:
             return b""
@@ -366,10 +370,11 @@ class FlightLogger:
             self.dropped[name] += 1
             return b""
 
-    def _writer(self, log: _OpenLog, name: str, encode: Callable[[tuple], bytes]) -> Callable:
+    def _writer(self, log: _OpenLog, name: str, encode: Callable[[tuple[Any, ...]], bytes]
+                ) -> Callable[[tuple[Any, ...]], None]:
         buf, limit, dropped = log.buf, self.chunk_bytes, self.dropped
 
-        def write(message) -> None:
+        def write(message: tuple[Any, ...]) -> None:
             try:
                 buf.extend(encode(message))
             except Exception:  # a message of another type on this topic: counted, never the loop's problem

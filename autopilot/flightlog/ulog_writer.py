@@ -82,6 +82,7 @@ def _key_value(key: str, value: Any, ulog_type: str | None) -> bytes:
     name = f"{ulog_type} {key}".encode()
     if len(name) > 255:
         raise ValueError(f"ULog key {key!r} is too long")
+    data: bytes  # (value is Any: str, bool, int or float)
     if ulog_type.startswith("char["):
         data = value.encode()
     else:
@@ -186,14 +187,14 @@ class TopicFormat:
         text = f"{self.name}:" + "".join(f"{f.ulog_type} {f.name};" for f in self.fields)
         return _message(FORMAT, text.encode())
 
-    def encoder(self, msg_id: int) -> Callable[[tuple], bytes]:
+    def encoder(self, msg_id: int) -> Callable[[tuple[Any, ...]], bytes]:
         """``encode(message) -> bytes`` of one DATA message; TypeError if the message is not of this format."""
         prefix = struct.pack("<H", 2 + self.size) + DATA + struct.pack("<H", msg_id)
         pack, coerce = self._struct.pack, self.coerce
         if self._has_str:
             return lambda m: prefix + pack(*coerce(m))
 
-        def encode(m: tuple) -> bytes:
+        def encode(m: tuple[Any, ...]) -> bytes:
             try:  # the common case in one call; anything unusual (NaN time, overflow, a float int) is coerced
                 return prefix + pack(int(m[0] * 1e6 + 0.5), *m[1:])
             except (struct.error, ValueError, OverflowError, TypeError):
@@ -201,14 +202,14 @@ class TopicFormat:
 
         return encode
 
-    def coerce(self, m: tuple) -> list:
+    def coerce(self, m: tuple[Any, ...]) -> list[Any]:
         """The values as the format packs them: timestamp in whole microseconds (>= 0, 0 if not finite),
         floats clamped to +-inf beyond float32, ints clamped to int32, strings encoded and cut."""
         if len(m) != len(self.fields):
             raise TypeError(f"{self.name}: a {type(m).__name__} of {len(m)} fields is not a "
                             f"{self.message_type.__name__} ({len(self.fields)})")
         t = float(m[0])
-        out: list = [int(t * 1e6 + 0.5) if math.isfinite(t) and t > 0 else 0]
+        out: list[Any] = [int(t * 1e6 + 0.5) if math.isfinite(t) and t > 0 else 0]
         for f, v in zip(self.fields[1:], m[1:], strict=True):
             if f.kind is float:
                 v = float(v)

@@ -27,12 +27,18 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 from autopilot.core.frames import GeoOrigin
-from autopilot.core.messages import NAN, MotorOutputs, PositionFix, VehicleTruth
+from autopilot.core.messages import NAN, BaroSample, MagSample, MotorOutputs, PositionFix, VehicleTruth
 from autopilot.core.topics import Readings
 from autopilot.hil import protocol as hp
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import development as mavlink
+
+    from autopilot.core.params import Params
 
 NOTHING, NEW_STEP, REPEAT, STALE = 0, 1, 2, 3  # what a message meant for the loop
 UNIX_EPOCH_US = 10**15  # a HIL_SENSOR time above this (2001 on) is UNIX time: the clock starts at the first
@@ -44,7 +50,29 @@ class HilError(RuntimeError):
     """The simulator did something the link cannot follow (its clock went back: it restarted)."""
 
 
-def percentile(values, q: float) -> float:
+S_co = TypeVar("S_co", covariant=True)
+
+
+class SampleModel(Protocol[S_co]):
+    """A sensor model deriving one sensor's samples from the ground truth (None: no sample this step)."""
+
+    def sample(self, truth: VehicleTruth) -> S_co | None: ...
+
+
+class DerivedModels(Protocol):
+    """What ``derive`` builds (``autopilot.sim.sensors.DerivedSensors``): the models of GPS, baro and mag."""
+
+    @property
+    def gps(self) -> SampleModel[PositionFix]: ...
+
+    @property
+    def baro(self) -> SampleModel[BaroSample]: ...
+
+    @property
+    def mag(self) -> SampleModel[MagSample]: ...
+
+
+def percentile(values: Iterable[float], q: float) -> float:
     s = sorted(values)
     if not s:
         return NAN
@@ -84,8 +112,8 @@ class HilStats:
 class HilLink:
     """The vehicle's sensor source and motor sink over a simulator's HIL messages (see the module doc)."""
 
-    def __init__(self, params, seed: int = 0, origin: tuple[float, float, float] | None = None,
-                 derive: Callable[[int, float], object] | None = None) -> None:
+    def __init__(self, params: Params, seed: int = 0, origin: tuple[float, float, float] | None = None,
+                 derive: Callable[[int, float], DerivedModels] | None = None) -> None:
         """``derive(seed, origin_alt_m)`` builds the models that derive GPS, baro and mag from the ground truth
         (``autopilot.sim.sensors.DerivedSensors``: attributes ``gps``, ``baro``, ``mag``, each with
         ``sample(truth)``); the runtime hands it in, so this package needs none of the simulator's code. None:
@@ -94,7 +122,7 @@ class HilLink:
         self.seed = seed
         self._derive = derive
         self.geo: GeoOrigin | None = None
-        self.derived = None
+        self.derived: DerivedModels | None = None
         if origin is not None:
             self._set_origin(origin)
         self.stats = HilStats()
@@ -107,10 +135,10 @@ class HilLink:
         self.seen: dict[str, int] = {}  # message type -> how many arrived
         self._epoch_us = 0
         self._sensor_bits_seen = 0  # every fields_updated bit any HIL_SENSOR had
-        self._sensor = None
-        self._state = None
-        self._positions: list = []  # HIL_GPS, ODOMETRY, VISION_POSITION_ESTIMATE of this step
-        self._reply = None
+        self._sensor: mavlink.MAVLink_hil_sensor_message | None = None
+        self._state: mavlink.MAVLink_hil_state_quaternion_message | None = None
+        self._positions: list[mavlink.MAVLink_message] = []  # HIL_GPS, ODOMETRY, VISION_POSITION_ESTIMATE of this step
+        self._reply: mavlink.MAVLink_hil_actuator_controls_message | None = None
         self.arrival_s = NAN  # wall time this step's HIL_SENSOR arrived
         self._replied_s = NAN
 
@@ -125,7 +153,7 @@ class HilLink:
         self.derived = None if self._derive is None else self._derive(self.seed, self.geo.alt_m)
 
     # --- messages in ---
-    def handle(self, msg, arrival_s: float) -> int:
+    def handle(self, msg: mavlink.MAVLink_message, arrival_s: float) -> int:
         """Take one message from the simulator (``arrival_s``: wall time, for the statistics); returns NEW_STEP
         when it is the HIL_SENSOR of a step to fly, REPEAT for the step just flown again, STALE, or NOTHING."""
         kind = msg.get_type()
@@ -144,7 +172,7 @@ class HilLink:
             self._positions.append(msg)
         return NOTHING
 
-    def _on_sensor(self, msg, arrival_s: float) -> int:
+    def _on_sensor(self, msg: mavlink.MAVLink_hil_sensor_message, arrival_s: float) -> int:
         if msg.id != 0:
             return NOTHING  # a second IMU: PX4 too steps on sensor 0 only
         t_us = msg.time_usec
@@ -212,7 +240,7 @@ class HilLink:
     def write(self, motors: MotorOutputs) -> None:
         self.motors = motors
 
-    def reply(self, armed: bool):
+    def reply(self, armed: bool) -> mavlink.MAVLink_hil_actuator_controls_message:
         """The HIL_ACTUATOR_CONTROLS answering the step just flown (the same again for a REPEAT)."""
         if self._reply is None or self._reply.time_usec != self.time_usec:
             self._reply = hp.encode_actuators(self.time_usec * 1e-6, self.motors, armed)

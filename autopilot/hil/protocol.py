@@ -36,6 +36,7 @@ stamping UNIX time, as the spec allows) is not a simulation time; the decoders t
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -92,7 +93,7 @@ def _sim_time(time_usec: int, step_s: float) -> float:
 
 
 def encode_sensor(time_s: float, imu: ImuSample | None, mag: MagSample | None = None,
-                  baro: BaroSample | None = None, sensor_id: int = 0):
+                  baro: BaroSample | None = None, sensor_id: int = 0) -> mavlink.MAVLink_hil_sensor_message:
     """One HIL_SENSOR: the samples of this step, ``fields_updated`` naming which are new."""
     bits = 0
     ax = ay = az = gx = gy = gz = mx = my = mz = p_hpa = alt = temp = 0.0
@@ -116,7 +117,8 @@ def encode_sensor(time_s: float, imu: ImuSample | None, mag: MagSample | None = 
                                         bits, sensor_id)
 
 
-def decode_sensor(msg, time_s: float) -> tuple[ImuSample | None, MagSample | None, BaroSample | None]:
+def decode_sensor(msg: mavlink.MAVLink_hil_sensor_message, time_s: float
+                  ) -> tuple[ImuSample | None, MagSample | None, BaroSample | None]:
     """The samples a HIL_SENSOR carries, each only if all its ``fields_updated`` bits are set; stamped
     ``time_s`` (the vehicle's clock for this step). Non-finite values drop that sample. The baro altitude is
     the ISA altitude of ``abs_pressure``, as PX4 computes it (``pressure_alt`` is not read)."""
@@ -138,7 +140,7 @@ def decode_sensor(msg, time_s: float) -> tuple[ImuSample | None, MagSample | Non
 # --- HIL_GPS --------------------------------------------------------------------------------------------
 
 
-def encode_gps(fix: PositionFix, origin: GeoOrigin, gps_id: int = 0):
+def encode_gps(fix: PositionFix, origin: GeoOrigin, gps_id: int = 0) -> mavlink.MAVLink_hil_gps_message:
     """A GNSS fix as HIL_GPS (3D fix); ``vel``/``cog`` UINT16_MAX ("unknown") when it has no velocity."""
     lat, lon, alt_mm = origin.to_global_int(fix.x_m, fix.y_m, fix.z_m)
     vn, ve, vd = fix.vx_m_s, fix.vy_m_s, fix.vz_m_s
@@ -155,7 +157,7 @@ def encode_gps(fix: PositionFix, origin: GeoOrigin, gps_id: int = 0):
         vel, vn_cm, ve_cm, vd_cm, cog, sats, gps_id, 0)
 
 
-def decode_gps(msg, origin: GeoOrigin, step_s: float) -> PositionFix | None:
+def decode_gps(msg: mavlink.MAVLink_hil_gps_message, origin: GeoOrigin, step_s: float) -> PositionFix | None:
     """A HIL_GPS as a local NED fix, or None without a 3D fix. ``step_s``: the step it arrived with.
     ``satellites_visible`` UINT8_MAX ("unknown") reads as 0."""
     if msg.fix_type < FIX_3D:
@@ -171,7 +173,7 @@ def decode_gps(msg, origin: GeoOrigin, step_s: float) -> PositionFix | None:
     return PositionFix(_sim_time(msg.time_usec, step_s), x, y, z, vx, vy, vz, h_acc, v_acc, sats)
 
 
-def gps_origin(msg) -> tuple[float, float, float]:
+def gps_origin(msg: mavlink.MAVLink_message) -> tuple[float, float, float]:
     """(lat deg, lon deg, alt m) of a HIL_GPS or HIL_STATE_QUATERNION: where a local frame can start."""
     return msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
 
@@ -181,7 +183,7 @@ def gps_origin(msg) -> tuple[float, float, float]:
 _NAN21 = [NAN] * 21
 
 
-def encode_mocap(fix: PositionFix):
+def encode_mocap(fix: PositionFix) -> mavlink.MAVLink_odometry_message:
     """A motion-capture fix (local NED, no attitude, no velocity) as ODOMETRY."""
     pose = list(_NAN21)
     pose[0] = pose[6] = fix.h_acc_m * fix.h_acc_m
@@ -191,14 +193,14 @@ def encode_mocap(fix: PositionFix):
         NAN, NAN, NAN, NAN, NAN, NAN, pose, _NAN21, 0, MOCAP, 0)
 
 
-def _sigmas(cov, ix: int, iy: int, iz: int) -> tuple[float, float]:
+def _sigmas(cov: Sequence[float], ix: int, iy: int, iz: int) -> tuple[float, float]:
     var_h = max(cov[ix], cov[iy]) if math.isfinite(cov[ix] + cov[iy]) else NAN
     h = math.sqrt(var_h) if var_h > 0.0 else UNKNOWN_MOCAP_ACC_M
     v = math.sqrt(cov[iz]) if math.isfinite(cov[iz]) and cov[iz] > 0.0 else UNKNOWN_MOCAP_ACC_M
     return max(h, 0.001), max(v, 0.001)
 
 
-def decode_mocap(msg, step_s: float) -> PositionFix | None:
+def decode_mocap(msg: mavlink.MAVLink_message, step_s: float) -> PositionFix | None:
     """ODOMETRY in MAV_FRAME_LOCAL_NED, or VISION_POSITION_ESTIMATE, as a motion-capture fix (no satellites);
     None for another frame or a position that is not finite. Velocity only from ODOMETRY with its twist in
     MAV_FRAME_LOCAL_NED."""
@@ -220,7 +222,8 @@ def decode_mocap(msg, step_s: float) -> PositionFix | None:
 # --- HIL_STATE_QUATERNION -----------------------------------------------------------------------------------
 
 
-def encode_state(truth: VehicleTruth, origin: GeoOrigin, wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)):
+def encode_state(truth: VehicleTruth, origin: GeoOrigin, wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+                 ) -> mavlink.MAVLink_hil_state_quaternion_message:
     """The simulator's ground truth as HIL_STATE_QUATERNION."""
     lat, lon, alt_mm = origin.to_global_int(truth.x_m, truth.y_m, truth.z_m)
     wn, we, wd = wind_ned_m_s
@@ -238,7 +241,8 @@ def _int16(value: float) -> int:
     return max(-32768, min(32767, round(value))) if math.isfinite(value) else 0
 
 
-def decode_state(msg, origin: GeoOrigin, step_s: float) -> VehicleTruth | None:
+def decode_state(msg: mavlink.MAVLink_hil_state_quaternion_message, origin: GeoOrigin, step_s: float
+                 ) -> VehicleTruth | None:
     """HIL_STATE_QUATERNION as a VehicleTruth in the local frame; None for a quaternion that is not one.
 
     ``on_ground`` is not on the wire: False."""
@@ -258,7 +262,7 @@ def decode_state(msg, origin: GeoOrigin, step_s: float) -> VehicleTruth | None:
 # --- HIL_ACTUATOR_CONTROLS ----------------------------------------------------------------------------------
 
 
-def encode_heartbeat(armed: bool):
+def encode_heartbeat(armed: bool) -> mavlink.MAVLink_heartbeat_message:
     """The autopilot's HEARTBEAT on the simulator link, as PX4's simulator_mavlink sends one from the moment it
     connects: third-party simulators (RotorPy's PX4 bridge) wait for it before their first step."""
     base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
@@ -266,7 +270,8 @@ def encode_heartbeat(armed: bool):
     return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, 0, status, 3)
 
 
-def encode_actuators(time_s: float, motors: MotorOutputs, armed: bool, lockstep: bool = True):
+def encode_actuators(time_s: float, motors: MotorOutputs, armed: bool, lockstep: bool = True
+                     ) -> mavlink.MAVLink_hil_actuator_controls_message:
     """Our motor commands as PX4 sends them to a simulator: quad-X order, 0..1, the rest of the 16 zero."""
     controls = [0.0] * N_CONTROLS
     controls[0:4] = to_px4_quad_x(motors)
@@ -274,7 +279,7 @@ def encode_actuators(time_s: float, motors: MotorOutputs, armed: bool, lockstep:
     return M.MAVLink_hil_actuator_controls_message(usec(time_s), controls, mode, LOCKSTEP if lockstep else 0)
 
 
-def decode_actuators(msg, time_s: float) -> tuple[MotorOutputs, bool]:
+def decode_actuators(msg: mavlink.MAVLink_hil_actuator_controls_message, time_s: float) -> tuple[MotorOutputs, bool]:
     """(motor commands clamped to 0..1, NaN as 0, in our order; armed). Disarmed means the motors stop,
     whatever the controls say."""
     armed = bool(msg.mode & ARMED)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import select
 import socket
 import time
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -95,7 +96,8 @@ class HilSocket:
 
     @classmethod
     def tcp_connect(cls, host: str, port: int, timeout_s: float | None = None, retry_s: float = 0.05,
-                    wall_clock=time.monotonic, sleep=time.sleep, system: int = AUTOPILOT_SYSTEM) -> HilSocket:
+                    wall_clock: Callable[[], float] = time.monotonic,
+                    sleep: Callable[[float], None] = time.sleep, system: int = AUTOPILOT_SYSTEM) -> HilSocket:
         """The autopilot's end: connect, retrying while the simulator is not up yet (as PX4 does);
         TimeoutError after ``timeout_s`` (None: for ever). ``system``: the autopilot's MAV_SYS_ID."""
         deadline = None if timeout_s is None else wall_clock() + timeout_s
@@ -140,10 +142,11 @@ class HilSocket:
 
     @property
     def local_address(self) -> tuple[str, int]:
-        return self.sock.getsockname()[:2]
+        address: tuple[str, int] = self.sock.getsockname()[:2]  # (Any to mypy: the shape is the family's)
+        return address
 
     # --- traffic ---
-    def send(self, *msgs) -> None:
+    def send(self, *msgs: mavlink.MAVLink_message) -> None:
         """Send messages as one write (one datagram over UDP). Nothing is sent before a UDP peer wrote."""
         data = b"".join(m.pack(self._out) for m in msgs)
         if self.closed:
@@ -163,7 +166,7 @@ class HilSocket:
         except ConnectionRefusedError:
             pass  # UDP: nobody listening there (yet); the lockstep wait re-sends
 
-    def receive(self, timeout_s: float = 0.0) -> list:
+    def receive(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
         """Messages that arrive within ``timeout_s`` (all that are waiting once something is); [] if none.
         HilClosed when a TCP peer has closed."""
         if self.closed:
@@ -171,7 +174,7 @@ class HilSocket:
         ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
         if not ready:
             return []
-        out = []
+        out: list[mavlink.MAVLink_message] = []
         while True:
             try:
                 if self.stream:

@@ -63,7 +63,7 @@ class Airframe:
         """``mass=1.7,cg_x_m=0.02,motor2_thrust=0.95``: fields of the nominal airframe replaced by name (``mass`` is
         ``mass_kg``, ``motorN_thrust`` / ``motorN_tau`` one motor's scale, N 1-4 front-left clockwise). Raises
         ValueError with one readable line."""
-        changes: dict[str, object] = {}
+        changes: dict[str, float] = {}
         thrust = list(NOMINAL.thrust)
         tau = list(NOMINAL.tau)
         names = {f.name for f in fields(cls)} - {"thrust", "tau"}
@@ -86,7 +86,8 @@ class Airframe:
             else:
                 known = sorted(names | set(aliases) | {"motor1..4_thrust", "motor1..4_tau"})
                 raise ValueError(f"airframe: unknown name {key!r} (one of {', '.join(known)})")
-        return replace(NOMINAL, **changes, thrust=tuple(thrust), tau=tuple(tau))
+        return replace(NOMINAL, **changes, thrust=(thrust[0], thrust[1], thrust[2], thrust[3]),
+                       tau=(tau[0], tau[1], tau[2], tau[3]))
 
     def describe(self) -> str:
         """The differences from the nominal airframe, in ``parse``'s form ("nominal" if none)."""

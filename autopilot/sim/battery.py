@@ -12,7 +12,12 @@ On hardware a driver (a power module's ADC) will be the battery source instead; 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from autopilot.core.messages import BatteryState
+
+if TYPE_CHECKING:
+    from autopilot.core.messages import MotorOutputs
 
 # Open-circuit voltage of one LiPo cell against state of charge: the plateau near 3.7-3.9 V and the
 # knees at both ends are what make "remaining %" from voltage alone unreliable, hence coulomb counting.
@@ -63,7 +68,7 @@ class LipoBattery:
     def voltage_v(self) -> float:
         return max(0.0, self.cells * cell_ocv_v(self.remaining) - self.current_a * self.r_ohm)
 
-    def update(self, now_s: float, motors, dt_s: float) -> None:
+    def update(self, now_s: float, motors: MotorOutputs, dt_s: float) -> None:
         """Draw for ``dt_s`` seconds at the current the motor commands (MotorOutputs, 0..1) ask."""
         per_motor = self.full_current_a / 4.0
         load = 0.0

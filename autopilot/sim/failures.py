@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import NamedTuple
+from typing import Any, Generic, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -63,11 +63,11 @@ from autopilot.core.failures import (
     WRONG,
 )
 from autopilot.core.frames import GRAVITY_M_S2, GeoOrigin, isa_altitude_m, isa_pressure_pa
-from autopilot.core.messages import BatteryState, MotorOutputs
+from autopilot.core.messages import BaroSample, BatteryState, ImuSample, MagSample, MotorOutputs, PositionFix
 from autopilot.core.motor_order import PX4_QUAD_X, from_px4_quad_x, to_px4_quad_x
 from autopilot.sim.battery import cell_ocv_v
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
-from autopilot.sim.sensors import SensorReadings
+from autopilot.sim.sensors import SensorReadings, SensorSuite
 
 _TIME_TOL_S = 1e-7
 # Stream numbers of the failures' random draws, apart from the sensor models' (1..4).
@@ -108,7 +108,11 @@ class FaultConfig(NamedTuple):
 FAULTS = FaultConfig()
 
 
-class _Channel:
+# The sample a channel passes: each channel one type, its fields replaced by name.
+S = TypeVar("S", ImuSample, MagSample, BaroSample, PositionFix)
+
+
+class _Channel(Generic[S]):
     """One sensor's stream of samples (NamedTuples, timestamp first) and the failure acting on it.
 
     ``values`` does the failures in value on an arriving sample's ``fields``, ``timing`` those in time; both
@@ -120,18 +124,18 @@ class _Channel:
         self.divider, self.drop = max(1, int(config.slow_divider)), float(config.drop_probability)
         self._rng = np.random.default_rng([seed, stream])
         self.kind = OK
-        self.held = None  # STUCK: the sample whose values repeat
-        self._queue: deque = deque()  # DELAYED: the samples not yet due
+        self.held: S | None = None  # STUCK: the sample whose values repeat
+        self._queue: deque[S] = deque()  # DELAYED: the samples not yet due
         self._count = 0  # SLOW: samples seen since the failure began
 
-    def set(self, kind: int, last) -> None:
+    def set(self, kind: int, last: S | None) -> None:
         """Fail as ``kind`` from now on; ``last`` is the sample the flight stack got last (None: none yet)."""
         self.kind = kind
         self.held = last
         self._queue.clear()
         self._count = 0
 
-    def values(self, s):
+    def values(self, s: S) -> S:
         kind = self.kind
         if kind == STUCK:
             if self.held is None:
@@ -146,7 +150,7 @@ class _Channel:
             return s._replace(**{f: getattr(s, f) + o for f, o in zip(self.fields, self.offsets, strict=True)})
         return s
 
-    def timing(self, s, t: float):
+    def timing(self, s: S | None, t: float) -> S | None:
         kind = self.kind
         if kind == OFF:
             return None
@@ -169,11 +173,11 @@ class _Channel:
         return s
 
 
-class _BaroChannel(_Channel):
+class _BaroChannel(_Channel[BaroSample]):
     """The baro's pressure and the altitude it implies stay consistent: GARBAGE draws a pressure within a
     BMP280's range (300-1100 hPa) and a temperature within its -40..85 C; WRONG shifts the altitude."""
 
-    def values(self, s):
+    def values(self, s: BaroSample) -> BaroSample:
         kind = self.kind
         if kind == GARBAGE:
             p = float(self._rng.uniform(30_000.0, 110_000.0))
@@ -187,7 +191,7 @@ class _BaroChannel(_Channel):
 class SensorFaults:
     """The sensor suite's failures: applied to every tick's samples (``SensorSuite.faults``)."""
 
-    def __init__(self, suite, seed: int = 0, origin: tuple[float, float, float] | None = None,
+    def __init__(self, suite: SensorSuite, seed: int = 0, origin: tuple[float, float, float] | None = None,
                  config: FaultConfig = FAULTS) -> None:
         c = config
         imu = suite.imu.config
@@ -203,7 +207,8 @@ class SensorFaults:
         else:
             position_offsets = (c.vio_offset_m, c.vio_offset_m, 0.0, 0.0, 0.0, 0.0)
         xyz = ("x_m", "y_m", "z_m")
-        self.channels: dict[int, _Channel] = {
+        # Each channel its own sample type: Any here, the channels' own methods are typed.
+        self.channels: dict[int, _Channel[Any]] = {
             UNIT_GYRO: _Channel(("gyro_x", "gyro_y", "gyro_z"), (-gyro_fs, gyro_fs), (g, g, g), c.imu_delay_s, c,
                                 seed, _STREAM_GYRO),
             UNIT_ACCEL: _Channel(("accel_x", "accel_y", "accel_z"), (-accel_fs, accel_fs), (a, a, a), c.imu_delay_s,
@@ -216,7 +221,11 @@ class SensorFaults:
                 (*position_offsets, 0.0, 0.0, 0), c.position_delay_s, c, seed, _STREAM_POSITION),
         }
         self.active = False  # any channel failing: while not, samples pass untouched
-        self._last_imu = self._last_mag = self._last_baro = self._last_position = None  # what the flight stack got last
+        # What the flight stack got last:
+        self._last_imu: ImuSample | None = None
+        self._last_mag: MagSample | None = None
+        self._last_baro: BaroSample | None = None
+        self._last_position: PositionFix | None = None
 
     def kinds(self, unit: int) -> frozenset[int]:
         if unit not in self.channels:
@@ -238,12 +247,12 @@ class SensorFaults:
             if imu is not None:
                 imu = accel.values(gyro.values(imu))
             imu = accel.timing(gyro.timing(imu, t), t)
-            mag, baro, position = ch[UNIT_MAG], ch[UNIT_BARO], ch[self.position_unit]
+            mag_ch, baro_ch, position_ch = ch[UNIT_MAG], ch[UNIT_BARO], ch[self.position_unit]
             r = SensorReadings(
                 imu,
-                mag.timing(mag.values(r.mag) if r.mag is not None else None, t),
-                baro.timing(baro.values(r.baro) if r.baro is not None else None, t),
-                position.timing(position.values(r.position) if r.position is not None else None, t),
+                mag_ch.timing(mag_ch.values(r.mag) if r.mag is not None else None, t),
+                baro_ch.timing(baro_ch.values(r.baro) if r.baro is not None else None, t),
+                position_ch.timing(position_ch.values(r.position) if r.position is not None else None, t),
             )
         imu, mag, baro, position = r
         if imu is not None:
@@ -325,7 +334,7 @@ class SimFailures:
     ``supports`` and ``inject`` are ``autopilot.core.failures.FailureInjector``'s, less what the runtime adds
     (SYS_FAILURE_EN, the bus): ``inject`` checks the unit, kind and instance and changes nothing if refused."""
 
-    def __init__(self, suite, seed: int = 0, origin: tuple[float, float, float] | None = None,
+    def __init__(self, suite: SensorSuite, seed: int = 0, origin: tuple[float, float, float] | None = None,
                  config: FaultConfig = FAULTS) -> None:
         self.sensors = SensorFaults(suite, seed, origin, config)
         suite.faults = self.sensors

@@ -13,31 +13,38 @@ a turn takes ``turn_s`` at a constant body rate, which the gyro reads and the re
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from autopilot.core.commands import OK, Result
 from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
 from autopilot.core.handling import SIDE_ATTITUDES_DEG
-from autopilot.core.messages import VehicleTruth
+from autopilot.core.messages import CalibrationEvent, VehicleTruth
 from autopilot.core.topics import T_CALIBRATION, T_STATUS
 
-IDENTITY = (1.0, 0.0, 0.0, 0.0)
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
+    from autopilot.core.slots import Quaternion
+
+IDENTITY: Quaternion = (1.0, 0.0, 0.0, 0.0)
+Vec3 = tuple[float, float, float]
 _STREAM_HANDLING = 7
 REACTION_S = 0.5  # the auto person reads the prompt and reaches for the airframe
 
 
-def _conj(q):
+def _conj(q: Quaternion) -> Quaternion:
     return (q[0], -q[1], -q[2], -q[3])
 
 
-def _rotate(q, v):
+def _rotate(q: Quaternion, v: Vec3) -> Vec3:
     """v rotated by q (body -> parent)."""
     w, x, y, z = qmul(qmul(q, (0.0, *v)), _conj(q))
     return (x, y, z)
 
 
-def _log(q):
+def _log(q: Quaternion) -> Vec3:
     """Rotation vector (rad) of a unit quaternion, the short way round."""
     w, x, y, z = q
     if w < 0.0:
@@ -49,7 +56,7 @@ def _log(q):
     return (x / s * angle, y / s * angle, z / s * angle)
 
 
-def _exp(v):
+def _exp(v: Sequence[float]) -> Quaternion:
     angle = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
     if angle < 1e-12:
         return IDENTITY
@@ -60,7 +67,7 @@ def _exp(v):
 class Handling:
     """``AirframeHandler`` for SIL; ``apply(truth)`` is the truth as held (the truth itself when not held)."""
 
-    def __init__(self, bus, seed: int = 0, placement_error_deg: float = 2.0) -> None:
+    def __init__(self, bus: Bus, seed: int = 0, placement_error_deg: float = 2.0) -> None:
         self.bus = bus
         self.placement_error_deg = placement_error_deg
         self._rng = np.random.default_rng([seed, _STREAM_HANDLING])
@@ -69,7 +76,7 @@ class Handling:
         self._to = IDENTITY
         self._turn_start_s = 0.0
         self._turn_s = 0.0
-        self._rate = (0.0, 0.0, 0.0)
+        self._rate: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._active = False  # held, or turning back to rest
         self._now_s = 0.0
         self.auto = False
@@ -126,7 +133,7 @@ class Handling:
         status = self.bus.latest(T_STATUS)
         return bool(status is not None and status.armed)
 
-    def _turn(self, target, turn_s: float) -> None:
+    def _turn(self, target: Quaternion, turn_s: float) -> None:
         start = self._current(self._now_s)
         self._from, self._to = start, target
         self._turn_start_s = self._now_s
@@ -135,7 +142,7 @@ class Handling:
         self._rate = tuple(r / turn_s for r in rel) if turn_s > 0.0 else (0.0, 0.0, 0.0)
         self._active = True
 
-    def _current(self, t: float):
+    def _current(self, t: float) -> Quaternion:
         if not self._active:
             return IDENTITY
         if self._turn_s <= 0.0 or t >= self._turn_start_s + self._turn_s:
@@ -144,7 +151,7 @@ class Handling:
         rel = _log(qmul(_conj(self._from), self._to))
         return qmul(self._from, _exp(tuple(k * r for r in rel)))
 
-    def _on_calibration(self, event) -> None:
+    def _on_calibration(self, event: CalibrationEvent) -> None:
         if not self.auto:
             return
         if event.kind == "pending" and event.sides:
@@ -177,19 +184,19 @@ class Handling:
         held = self._current(t)
         spin_rate, q_spin = 0.0, IDENTITY
         if self._spin is not None:
-            start, rate, duration = self._spin
+            start, spin, duration = self._spin
             if t >= start + duration:
                 self._spin = None  # a whole number of turns: where it started
             else:
-                spin_rate = rate
-                q_spin = _exp((0.0, 0.0, rate * (t - start)))  # about the world's down axis
+                spin_rate = spin
+                q_spin = _exp((0.0, 0.0, spin * (t - start)))  # about the world's down axis
         if not turning and held == IDENTITY and self._spin is None:
             self._active = False  # back on its legs
             return truth
         q_rest = (truth.qw, truth.qx, truth.qy, truth.qz)
         q = qmul(q_spin, qmul(q_rest, held))
         n = math.sqrt(sum(c * c for c in q))
-        q = tuple(c / n for c in q)
+        q = (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
         # The resting specific force in NED (gravity's reaction, the legs' jitter), seen in the turned body.
         f_ned = _rotate(q_rest, (truth.ax_m_s2, truth.ay_m_s2, truth.az_m_s2))
         fx, fy, fz = _rotate(_conj(q), f_ned)

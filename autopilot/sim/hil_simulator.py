@@ -27,6 +27,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.messages import MotorOutputs, VehicleTruth
@@ -36,6 +37,11 @@ from autopilot.hil.link import HilStats
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
 from autopilot.sim.sensors import DEFAULT_GRADE
 from autopilot.sim.world import build_world
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import development as mavlink
+
+    from autopilot.hil.transport import HilSocket
 
 TRUTH_COLUMNS = ("t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad", "yaw_rad",
                  "armed", "m_fl", "m_fr", "m_rr", "m_rl")
@@ -47,7 +53,7 @@ class HilSimulator:
 
     def __init__(
         self,
-        connection,
+        connection: HilSocket,
         seed: int = 0,
         position_profile: str = "mocap",
         wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -82,9 +88,9 @@ class HilSimulator:
         self.truth: VehicleTruth = self.sim.truth()
         self.motors = MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0)
         self.armed = False
-        self.rows: list[tuple] | None = [] if record else None
+        self.rows: list[tuple[float, ...]] | None = [] if record else None
         self._wall = wall_clock
-        self._sent: tuple = ()
+        self._sent: tuple[mavlink.MAVLink_message, ...] = ()
         self._sent_s = math.nan
         self._step_us = 0
         self._answered = False  # the autopilot has answered a step: silence from now on is news

@@ -27,6 +27,9 @@ from autopilot.core.messages import MotorOutputs, VehicleTruth
 from autopilot.sim.airframe import NOMINAL, Airframe
 from jsbsim_models import MODEL_DIR
 
+# save_state's: (truth, rotor speeds rad/s, rotor commands, wind NED m/s, steps).
+SavedState = tuple[VehicleTruth, tuple[float, float, float, float], tuple[float, ...], tuple[float, ...], int]
+
 FT = 0.3048  # metres per foot
 LBF = 4.4482216152605  # newtons per pound-force
 SLUG = 14.593902937  # kilograms per slug
@@ -108,7 +111,7 @@ class JSBSimQuad:
 
         # debug_lvl (process-wide in JSBSim) 0 before the executive exists silences its banner;
         # set_debug_level the rest.
-        jsbsim.FGJSBBase().debug_lvl = 0
+        jsbsim.FGJSBBase().debug_lvl = 0  # type: ignore[no-untyped-call]  # (JSBSim's own stub: no -> None)
         fdm = jsbsim.FGFDMExec(str(MODEL_DIR))
         fdm.set_debug_level(0)
         # root_dir puts JSBSim's engine and systems paths in our folder too: nothing outside it is read.
@@ -144,7 +147,7 @@ class JSBSimQuad:
         self._fdm = fdm
         pm = fdm.get_property_manager()
 
-        def node(name: str):
+        def node(name: str) -> jsbsim.FGPropertyNode:
             n = pm.get_node(name)
             if n is None:
                 raise RuntimeError(f"JSBSim model has no property {name}")
@@ -270,14 +273,14 @@ class JSBSimQuad:
 
     # --- restarting from a saved state (the gym environment's resets) ------------------------------
 
-    def save_state(self) -> tuple:
+    def save_state(self) -> SavedState:
         """What ``restore_state`` needs to put the vehicle back here: the truth, the rotors' speeds and commands,
         the wind, the step count. A plain tuple (floats), so it can be kept beside a copied flight stack."""
         wind = tuple(n.get_double_value() * FT for n in self._wind)
         return (self.truth(), self.rotor_speeds_rad_s, tuple(n.get_double_value() for n in self._cmd), wind,
                 self._steps)
 
-    def restore_state(self, state: tuple) -> VehicleTruth:
+    def restore_state(self, state: SavedState) -> VehicleTruth:
         """Put the vehicle in ``state`` (from ``save_state``) through JSBSim's own ResetToInitialConditions,
         without loading the model again (a few hundred microseconds instead of tens of milliseconds). The same
         state gives the same flight afterwards, bit for bit: JSBSim's integrator history restarts with it."""

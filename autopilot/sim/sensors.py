@@ -30,12 +30,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from autopilot.core.frames import GRAVITY_M_S2, ISA_LAPSE_K_M, ISA_T0_K, isa_altitude_m, isa_pressure_pa, ned_to_body
 from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth
+
+if TYPE_CHECKING:
+    from autopilot.sim.failures import SensorFaults
 
 # MPU-6050 sensitivity per full-scale setting (datasheet, section 6.1 and 6.2).
 GYRO_LSB_PER_DPS = {250: 131.0, 500: 65.5, 1000: 32.8, 2000: 16.4}
@@ -73,7 +76,8 @@ class _Normals:
 
     def draw(self, n: int) -> list[float]:
         """n draws outside the row sequence: the turn-on state at reset."""
-        return self._rng.standard_normal(n).tolist()
+        draws: list[float] = self._rng.standard_normal(n).tolist()  # (tolist is Any to mypy)
+        return draws
 
     def row(self) -> list[float]:
         i = self._i
@@ -789,7 +793,7 @@ class SensorSuite:
         self.position = PositionModel(position, seed)
         # Failures injected into the samples (``autopilot.sim.failures.SensorFaults``: ``apply(readings, t)``);
         # None: the sensors work.
-        self.faults = None
+        self.faults: SensorFaults | None = None
 
     def reset(self) -> None:
         """Restart every sensor from the seed: the same truth then gives the same output again."""

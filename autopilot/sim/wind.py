@@ -35,9 +35,9 @@ class GustyWind:
         self.tau_v_s = h_ft * FT / carry
         self._rng = random.Random(0x6057 ^ seed)
         self._gust = [0.0, 0.0, 0.0]
-        self._dt = None
-        self._phi = (0.0, 0.0, 0.0)
-        self._drive = (0.0, 0.0, 0.0)
+        self._dt: float | None = None
+        self._phi: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._drive: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     def step(self, dt_s: float) -> tuple[float, float, float]:
         """The wind (NED m/s, where the air moves to) for the next ``dt_s``."""

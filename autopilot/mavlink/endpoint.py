@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from collections.abc import Callable, Hashable, Iterable
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -45,14 +45,16 @@ OUTBOX_LIMIT = 10_000  # packets; a caller that never drains loses the oldest, n
 
 
 class Service(Protocol):
-    handles: tuple[str, ...]
+    @property
+    def handles(self) -> tuple[str, ...]: ...  # read-only: a class's own tuple of names satisfies it
 
     def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None: ...
 
     def tick(self, now_s: float) -> None: ...
 
 
-Route = tuple | None  # the links a packet is for; None: every link
+S = TypeVar("S", bound=Service)
+Route = tuple[Hashable, ...] | None  # the links a packet is for; None: every link
 
 
 class _Outbox:
@@ -62,7 +64,7 @@ class _Outbox:
         self.packets: deque[tuple[Route, bytes]] = deque(maxlen=OUTBOX_LIMIT)
         self.route: Route = None
 
-    def write(self, data) -> None:
+    def write(self, data: bytes | bytearray) -> None:
         self.packets.append((self.route, bytes(data)))
 
 
@@ -99,7 +101,7 @@ class Endpoint:
         self.accept: Callable[[mavlink.MAVLink_message], bool] | None = None
         self.dropped = 0
 
-    def add(self, service):
+    def add(self, service: S) -> S:
         """Register a service for the message types it handles; returns it."""
         self._services.append(service)
         for name in service.handles:
@@ -155,7 +157,7 @@ class Endpoint:
         return accepted
 
     @staticmethod
-    def _target(msg) -> tuple[int, int] | None:
+    def _target(msg: mavlink.MAVLink_message) -> tuple[int, int] | None:
         """(target system, target component) of a message that names one (component 0 if it names only a
         system); None for one without a target (a broadcast)."""
         fields = msg.fieldnames
@@ -165,7 +167,7 @@ class Endpoint:
             return msg.target, 0
         return None
 
-    def _route(self, msg, link: Hashable) -> None:
+    def _route(self, msg: mavlink.MAVLink_message, link: Hashable) -> None:
         """Remember where the sender is, and send the packet on to the other links it is for."""
         source = (msg.get_srcSystem(), msg.get_srcComponent())
         me = (self.system_id, self.component_id)
@@ -187,14 +189,14 @@ class Endpoint:
             self._outbox.packets.append((tuple(route), bytes(msg.get_msgbuf())))
             self.forwarded += 1
 
-    def _heard_on(self, match, came_on: Hashable) -> list[Hashable]:
+    def _heard_on(self, match: Callable[[int, int], bool], came_on: Hashable) -> list[Hashable]:
         links: set[Hashable] = set()
         for (system, component), heard in self._heard.items():
             if match(system, component):
                 links |= heard
         return [x for x in self.links if x in links and x != came_on]
 
-    def _for_us(self, msg) -> bool:
+    def _for_us(self, msg: mavlink.MAVLink_message) -> bool:
         target = self._target(msg)
         if target is None:
             return True
@@ -226,6 +228,7 @@ class Endpoint:
         encoder = self._signed_encoders.get(link)
         if encoder is None:
             encoder = mavlink.MAVLink(self._outbox, srcSystem=self.system_id, srcComponent=self.component_id)
+            assert self.signing is not None  # signed encoders exist only with signing on
             encoder.signing = self.signing.link_state(link)  # the parser's too: one link id, one timestamp
             encoder.seq = self._encoder.seq  # the sequence carries on where it was
             self._signed_encoders[link] = encoder
@@ -248,7 +251,7 @@ class Endpoint:
         self._outbox.packets.clear()
         return packets
 
-    def _call(self, fn, *args) -> None:
+    def _call(self, fn: Callable[..., object], *args: object) -> None:
         try:
             fn(*args)
         except Exception as e:

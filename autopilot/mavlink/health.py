@@ -14,13 +14,18 @@ gyro, accel, mag, GPS and vision bits.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core.messages import FlightMode
 from autopilot.core.topics import T_BARO, T_IMU, T_MAG, T_POSITION_FIX
 from autopilot.mavlink.state import VehicleState
+
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
+    from autopilot.core.messages import BaroSample, ImuSample, MagSample, PositionFix
+    from autopilot.core.params import Params
 
 # How old a sample may be and still count as healthy, s: a few of each sensor's periods.
 IMU_TIMEOUT_S = 0.1
@@ -51,7 +56,7 @@ class SensorWatch:
     ``tick(now_s)`` comes first in every round of the server (before the vehicle reads its sensors in the
     same tick), and every sample published after it arrived at ``now_s``."""
 
-    def __init__(self, bus) -> None:
+    def __init__(self, bus: Bus) -> None:
         self.now_s = -math.inf
         self.imu_s = self.mag_s = self.baro_s = self.position_s = -math.inf
         self.position_is_gps = False
@@ -66,16 +71,16 @@ class SensorWatch:
             unsubscribe()
         self._unsubscribe = []
 
-    def _imu(self, sample) -> None:
+    def _imu(self, sample: ImuSample) -> None:
         self.imu_s = self.now_s
 
-    def _mag(self, sample) -> None:
+    def _mag(self, sample: MagSample) -> None:
         self.mag_s = self.now_s
 
-    def _baro(self, sample) -> None:
+    def _baro(self, sample: BaroSample) -> None:
         self.baro_s = self.now_s
 
-    def _position(self, fix) -> None:
+    def _position(self, fix: PositionFix) -> None:
         self.position_s = self.now_s
         self.position_is_gps = fix.num_sats > 0
 
@@ -86,7 +91,7 @@ class SensorBits(NamedTuple):
     health: int
 
 
-def sensor_bits(state: VehicleState, params, watch: SensorWatch, now_s: float) -> SensorBits:
+def sensor_bits(state: VehicleState, params: Params, watch: SensorWatch, now_s: float) -> SensorBits:
     present = enabled = health = 0
 
     def bit(flag: int, is_present: bool, is_enabled: bool, is_healthy: bool) -> None:

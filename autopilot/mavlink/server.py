@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import functools
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Hashable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -31,7 +32,7 @@ from autopilot.core.handling import AirframeHandler
 from autopilot.core.messages import SEVERITY_INFO, Announcement
 from autopilot.core.topics import T_ANNOUNCEMENT
 from autopilot.flightlog.logger import FlightLogger
-from autopilot.mavlink.endpoint import Endpoint
+from autopilot.mavlink.endpoint import Endpoint, Route
 from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.services.actuators import Actuators
 from autopilot.mavlink.services.calibration import GyroCalibrationService
@@ -55,7 +56,10 @@ from autopilot.mavlink.services.timesync import Timesync
 from autopilot.mavlink.services.version import AutopilotVersion, protocol_version
 from autopilot.mavlink.signing import Signing
 from autopilot.mavlink.state import VehicleState
-from autopilot.mavlink.transport import DEFAULT_URLS, Transport, signing_links, split_url
+from autopilot.mavlink.transport import DEFAULT_URLS, Transport, TransportLike, signing_links, split_url
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 PROTOCOL_VERSION_ID = 300  # not in pymavlink's dialects; services/version.py defines it
 
@@ -63,7 +67,7 @@ PROTOCOL_VERSION_ID = 300  # not in pymavlink's dialects; services/version.py de
 _STICK_MESSAGES = frozenset(("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"))
 
 
-def _delivered(failures: FailureInjector, msg) -> bool:
+def _delivered(failures: FailureInjector, msg: mavlink.MAVLink_message) -> bool:
     """Whether the link delivers ``msg`` while failures are injected, as PX4's SITL: with the MAVLink signal off
     nothing arrives but MAV_CMD_INJECT_FAILURE for the MAVLink signal itself (the one way a ground station can end
     the test); with the RC signal off no stick input arrives. The vehicle goes on sending: the ground station
@@ -80,10 +84,10 @@ class MavlinkServer:
         self,
         bus: Bus,
         commands: VehicleCommands,
-        params,
+        params: Params,
         origin: tuple[float, float, float],
         urls: Iterable[str] = DEFAULT_URLS,
-        transport=None,
+        transport: TransportLike | None = None,
         unix_time_s: Callable[[], float] | None = time.time,
         raise_errors: bool = False,
         state_dir: str | Path | None = None,
@@ -108,7 +112,7 @@ class MavlinkServer:
         self._now_s = 0.0
         urls = tuple(urls)
         setup_link, unsigned_links = signing_links(urls)  # ValueError for two setup links
-        links = {i: split_url(url)[0] for i, url in enumerate(urls)} or {0: "link 0"}
+        links: dict[Hashable, str] = {i: split_url(url)[0] for i, url in enumerate(urls)} or {0: "link 0"}
         self.signing = Signing(links, setup_link, unsigned_links, state_dir, unix_time_s, self.say,
                                lambda: state.armed)
         self._log_link = next(iter(links))  # with signing on each link gets its own copy: the .tlog keeps one
@@ -200,7 +204,7 @@ class MavlinkServer:
                 self._send(run, route, now_s)
                 run = []
 
-    def _send(self, packets: list[bytes], route, now_s: float) -> None:
+    def _send(self, packets: list[bytes], route: Route, now_s: float) -> None:
         if route is None:
             self.transport.send(packets)  # signing off: any transport with send(packets) will do
         else:

@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 import os
 from collections import Counter
-from collections.abc import Callable, Hashable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from pathlib import Path
 
 from pymavlink.dialects.v20 import development as mavlink
@@ -114,7 +114,7 @@ class Signing:
     ``link_state(link)`` object, hands SETUP_SIGNING to ``setup`` with the link it came on, and ticks it."""
 
     def __init__(self, links: Mapping[Hashable, str], setup_link: Hashable | None = None,
-                 unsigned_links=(), state_dir: str | Path | None = None,
+                 unsigned_links: Iterable[Hashable] = (), state_dir: str | Path | None = None,
                  unix_time_s: Callable[[], float] | None = None,
                  say: Callable[[str, int], None] | None = None, armed: Callable[[], bool] | None = None) -> None:
         """``links``: every link the endpoint sends on, in order, with a name for the operator (its URL).
@@ -137,7 +137,8 @@ class Signing:
         self._say = say or (lambda text, severity: None)
         self._armed = armed or (lambda: False)
         self.key: bytes | None = None  # None: signing is off
-        self._streams: dict = {}  # (link id, system, component) -> last timestamp, for every link at once
+        # (link id, system, component) -> last timestamp, for every link at once
+        self._streams: dict[tuple[Hashable, int, int], int] = {}
         self._states: dict[Hashable, mavlink.MAVLinkSigning] = {}
         for link in self.names:
             self.link_state(link)
@@ -171,7 +172,7 @@ class Signing:
         return state
 
     # --- SETUP_SIGNING ---
-    def setup(self, msg, link: Hashable, now_s: float) -> None:
+    def setup(self, msg: mavlink.MAVLink_message, link: Hashable, now_s: float) -> None:
         """A SETUP_SIGNING for us arrived on ``link`` (signed with the current key if signing is on: the parser
         refused it otherwise)."""
         name = self.names.get(link, f"link {link!r}")

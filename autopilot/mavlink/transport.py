@@ -19,7 +19,8 @@ timeout), but only their raw bytes are used: decoding is the endpoint's job.
 from __future__ import annotations
 
 import select
-from collections.abc import Callable, Collection, Iterable
+from collections.abc import Callable, Collection, Hashable, Iterable
+from typing import Protocol
 
 # PX4 SITL's instance 0 (px4-rc.mavlink) also listens on 14280 for a payload or companion computer (its "onboard"
 # link, answering to 14030) and on 13030 for a gimbal: a companion's MAVSDK writes to 14280 (PX4's
@@ -134,7 +135,7 @@ class Link:
         self.bytes_in = self.bytes_out = 0
         # A UDP socket keeps its descriptor: asking it whether anything is waiting costs a quarter of a read that
         # finds nothing (pymavlink's recv raises and catches EAGAIN), and the links are read every tick.
-        self._waiting: Callable[[int], list] | None = None
+        self._waiting: Callable[[int], list[tuple[int, int]]] | None = None
         fd = getattr(self.conn, "fd", None)
         if base.startswith(("udpin:", "udpout:", "udp:", "udpbcast:")) and isinstance(fd, int):
             poller = select.poll()
@@ -158,6 +159,16 @@ class Link:
 
     def close(self) -> None:
         self.conn.close()
+
+
+class TransportLike(Protocol):
+    """What the server needs of its links (``Transport``, or a test's own): read all, write all or some, close."""
+
+    def receive(self) -> list[tuple[int, bytes]]: ...
+
+    def send(self, packets: Iterable[bytes], links: Collection[Hashable] | None = None) -> None: ...
+
+    def close(self) -> None: ...
 
 
 class Transport:
@@ -198,7 +209,7 @@ class Transport:
             fds.append(fd)
         return fds
 
-    def send(self, packets: Iterable[bytes], links: Collection[int] | None = None) -> None:
+    def send(self, packets: Iterable[bytes], links: Collection[Hashable] | None = None) -> None:
         """Write ``packets`` to every link, or only to those whose index is in ``links``."""
         packets = list(packets)
         for i, link in enumerate(self.links):

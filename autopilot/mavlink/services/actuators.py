@@ -16,7 +16,8 @@ drives the four motors only.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -25,6 +26,9 @@ from autopilot.core.params import N_OUTPUTS
 from autopilot.core.topics import T_MOTORS
 from autopilot.mavlink.services.commands import ACCEPTED, DENIED, UNSUPPORTED, Answer, Command
 from autopilot.mavlink.state import VehicleState
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 M = mavlink
 N_ACTUATORS = 6  # one actuator set: DO_SET_ACTUATOR's six values
@@ -42,12 +46,12 @@ class Actuators:
 
     handles: tuple[str, ...] = ()
 
-    def __init__(self, state: VehicleState, params) -> None:
+    def __init__(self, state: VehicleState, params: Params) -> None:
         self.state = state
         self.params = params
         self.values: list[float] = [math.nan] * N_ACTUATORS  # NaN: never set
 
-    def set(self, values) -> str:
+    def set(self, values: Iterable[float]) -> str:
         """Six values, -1..1 or NaN (unchanged); all checked before any is taken. "" when taken, else why not."""
         values = tuple(float(v) for v in values)
         for i, v in enumerate(values, start=1):
@@ -79,7 +83,7 @@ class Actuators:
                 out.append(0.0)  # off, or a function this vehicle has nothing for
         return out
 
-    def output_status(self, now_s: float):
+    def output_status(self, now_s: float) -> mavlink.MAVLink_actuator_output_status_message:
         outputs = self.outputs_us()
         return M.MAVLink_actuator_output_status_message(int(now_s * 1e6), len(outputs),
                                                         [float(v) for v in outputs] + [0.0] * (32 - len(outputs)))
@@ -93,6 +97,9 @@ class Actuators:
             return Answer(UNSUPPORTED, f"DO_SET_ACTUATOR: actuator set index {index:g}: only 0 (six actuators)")
         why = self.set(cmd.params[:6])
         return Answer(DENIED, why) if why else Answer(ACCEPTED)
+
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        pass  # handles nothing (its commands come through CommandService): the endpoint's Service has it
 
     def tick(self, now_s: float) -> None:
         pass

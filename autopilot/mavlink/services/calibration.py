@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -70,6 +71,10 @@ from autopilot.core.topics import T_CALIBRATION
 from autopilot.mavlink.services.commands import Answer, Command
 from autopilot.mavlink.services.statustext import CRITICAL, INFO
 from autopilot.mavlink.state import VehicleState
+
+if TYPE_CHECKING:
+    from autopilot.core.messages import CalibrationEvent
+    from autopilot.core.params import Params
 
 M = mavlink
 
@@ -98,21 +103,23 @@ _OTHERS = (
 )
 # The ground calibrations the vehicle runs itself (param5): 1 accelerometer six sides, 2 level horizon; and the
 # magnetometer (param2 1).
-_GROUND = {1: "accel", 2: "level"}
+_GROUND: dict[int | None, str] = {1: "accel", 2: "level"}  # (keys: the flags, Nones refused before)
 
 
-def ground_text(event) -> list[tuple[str, int]]:
+def ground_text(event: CalibrationEvent) -> list[tuple[str, int]]:
     """PX4's "[cal]" lines (and severities) for one step of a ground calibration (``CalibrationEvent``), as
     PX4's calibration_routines.cpp and accelerometer_calibration.cpp word them."""
     line = _ground_line(event)
+    if line is None:  # (pending and rotate always have a line)
+        return []
     if event.kind == "pending":
         return [line, ("[cal] hold vehicle still on a pending side", INFO)]
     if event.kind == "rotate":
         return [line, (f"[cal] Continue rotation for {event.side} {event.detail} s", INFO)]
-    return [] if line is None else [line]
+    return [line]
 
 
-def _ground_line(event) -> tuple[str, int] | None:
+def _ground_line(event: CalibrationEvent) -> tuple[str, int] | None:
     k, side = event.kind, event.side
     if k == "started":
         return f"[cal] calibration started: 2 {event.sensor}", INFO
@@ -155,7 +162,7 @@ def _flag(value: float) -> int | None:
 class GyroCalibrationService:
     handles: tuple[str, ...] = ()  # commands reach it through the command service's table
 
-    def __init__(self, state: VehicleState, commands: VehicleCommands, params,
+    def __init__(self, state: VehicleState, commands: VehicleCommands, params: Params,
                  say: Callable[[str, int], None], origin: GeoOrigin | None = None) -> None:
         self.state = state
         self.origin = origin  # where the magnetometer calibration looks the declination up
@@ -170,7 +177,8 @@ class GyroCalibrationService:
         self._tries = 0
         self._retry_said_s = -math.inf
         self._progress = 0
-        self._ground_events: list = []  # the vehicle's ground-calibration steps, said at the next tick
+        # the vehicle's ground-calibration steps, said at the next tick
+        self._ground_events: list[CalibrationEvent] = []
         self._unsubscribe = state.bus.subscribe(T_CALIBRATION, self._ground_events.append)
 
     @property
@@ -183,7 +191,7 @@ class GyroCalibrationService:
     def command_handlers(self) -> dict[int, Callable[[Command], Answer]]:
         return {M.MAV_CMD_PREFLIGHT_CALIBRATION: self.preflight_calibration}
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         pass
 
     # --- the command: decides the answer, leaves the work to tick ---

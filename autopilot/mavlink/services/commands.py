@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -60,6 +60,10 @@ from autopilot.mavlink import identity
 from autopilot.mavlink.services import standard_modes
 from autopilot.mavlink.services.statustext import CRITICAL, INFO, WARNING
 from autopilot.mavlink.state import VehicleState
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
+    from autopilot.mavlink.services.telemetry import Telemetry
 
 M = mavlink
 FORCE_MAGIC = 21196  # PX4's param2 for "arm/disarm regardless of checks"
@@ -98,7 +102,7 @@ class Command(NamedTuple):
     source: tuple[int, int]  # (system, component) that sent it: the ACK goes back there
 
     @classmethod
-    def from_message(cls, msg) -> Command:
+    def from_message(cls, msg: mavlink.MAVLink_message) -> Command:
         source = (msg.get_srcSystem(), msg.get_srcComponent())
         if msg.get_type() == "COMMAND_INT":
             # x/y: 1e7 degrees in a global frame, 1e4 metres in a local one (the spec's COMMAND_INT fields).
@@ -133,8 +137,10 @@ def _int(value: float) -> int | None:
 class CommandService:
     handles = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")
 
-    def __init__(self, state: VehicleState, commands: VehicleCommands, params, origin: GeoOrigin, send: Callable,
-                 say: Callable[[str, int], None], telemetry=None, failures: FailureInjector | None = None) -> None:
+    def __init__(self, state: VehicleState, commands: VehicleCommands, params: Params, origin: GeoOrigin,
+                 send: Callable[[mavlink.MAVLink_message], None],
+                 say: Callable[[str, int], None], telemetry: Telemetry | None = None,
+                 failures: FailureInjector | None = None) -> None:
         """``say(text, severity)`` reaches the operator. ``telemetry`` (the streams) is what
         SET_MESSAGE_INTERVAL and REQUEST_MESSAGE act on; without it those commands are UNSUPPORTED. ``failures``
         is the simulated world INJECT_FAILURE breaks (None: there is none, the command is UNSUPPORTED)."""
@@ -173,7 +179,7 @@ class CommandService:
                 M.MAV_CMD_REQUEST_PROTOCOL_VERSION: lambda cmd: self.send_message(PROTOCOL_VERSION_ID, cmd),
             })
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         cmd = Command.from_message(msg)
         handler = self.handlers.get(cmd.command)
         try:
@@ -337,12 +343,14 @@ class CommandService:
         msg_id, interval_us = _int(cmd.params[0]), cmd.params[1]
         if msg_id is None or not math.isfinite(interval_us):
             return Answer(DENIED, "SET_MESSAGE_INTERVAL: message id and interval must be finite")
+        assert self.telemetry is not None  # (these handlers are there only with telemetry)
         return Answer(ACCEPTED if self.telemetry.set_interval_us(msg_id, interval_us) else FAILED)
 
     def get_message_interval(self, cmd: Command) -> Answer:
         msg_id = _int(cmd.params[0])
         if msg_id is None or not 0 <= msg_id <= 0xFFFF:
             return Answer(DENIED, "GET_MESSAGE_INTERVAL: param1 must be a message id")
+        assert self.telemetry is not None
         self._send(M.MAVLink_message_interval_message(msg_id, self.telemetry.interval_us(msg_id)))
         return Answer(ACCEPTED)
 
@@ -360,6 +368,7 @@ class CommandService:
         request = self.requests.get(msg_id)
         if request is not None:
             return Answer(ACCEPTED if request(cmd.params) else DENIED)  # e.g. no mode of that index
+        assert self.telemetry is not None
         if not self.telemetry.offers(msg_id):
             return Answer(DENIED)  # not a message of ours (ground truth without a simulator)
         return Answer(ACCEPTED if self.telemetry.send_now(msg_id) else TEMPORARILY_REJECTED)

@@ -65,8 +65,8 @@ def _number(p: Param, x: float) -> float | int:
     return int(x) if p.type == INT32 else float(x)
 
 
-def parameter_entry(p: Param) -> dict:
-    entry = {
+def parameter_entry(p: Param) -> dict[str, object]:
+    entry: dict[str, object] = {
         "name": p.name,
         "type": "Int32" if p.type == INT32 else "Float",
         "default": _number(p, p.default),
@@ -127,7 +127,7 @@ class MAVLink_component_metadata_message(mavlink.MAVLink_message):  # noqa: N801
         self.time_boot_ms, self.file_crc = time_boot_ms, file_crc
         self.uri = uri.decode("ascii", errors="replace").split("\x00", 1)[0] if isinstance(uri, bytes) else uri
 
-    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+    def pack(self, mav: mavlink.MAVLink, force_mavlink1: bool = False) -> bytes:
         return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.file_crc,
                                                                   self.uri.encode("ascii")),
                           force_mavlink1=force_mavlink1)

@@ -14,11 +14,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from autopilot.core.commands import VehicleCommands
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.messages import NAN, FollowTargetFix
 from autopilot.mavlink.services.statustext import WARNING
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import development as mavlink
 
 CAP_POS = 1
 CAP_VEL = 2
@@ -26,7 +30,8 @@ REMOTE_MAX_M = 10_000.0  # a target farther from the origin is a mistake (lat/lo
 SAY_EVERY_S = 1.0
 
 
-def fix_from_message(msg, now_s: float, origin: GeoOrigin) -> tuple[FollowTargetFix | None, str]:
+def fix_from_message(msg: mavlink.MAVLink_message, now_s: float, origin: GeoOrigin) -> tuple[FollowTargetFix | None,
+                     str]:
     """The fix a FOLLOW_TARGET carries, or None and why not."""
     caps = msg.est_capabilities
     x = y = z = vx = vy = vz = NAN
@@ -64,7 +69,7 @@ class FollowTargetService:
         self.received = 0
         self.dropped = 0
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         self.received += 1
         fix, why = fix_from_message(msg, now_s, self.origin)
         if fix is not None:

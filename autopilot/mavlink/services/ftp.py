@@ -44,6 +44,7 @@ import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO, Any
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -100,7 +101,7 @@ class Session:
     owner: tuple[int, int]  # (system, component) of the opener
     read: Callable[[int, int], bytes] | None = None  # (offset, n) -> bytes, None for a write session
     size: int = 0
-    file: object = None  # the open real file, if any
+    file: IO[bytes] | None = None  # the open real file, if any
     pack: bytearray | None = None  # a param.pck being written
     last_s: float = 0.0
     # the burst under way, if any
@@ -128,7 +129,7 @@ class _Mount:
 class FtpService:
     handles = ("FILE_TRANSFER_PROTOCOL",)
 
-    def __init__(self, params: Params, send: Callable, say: Callable[[str, int], None],
+    def __init__(self, params: Params, send: Callable[[mavlink.MAVLink_message], None], say: Callable[[str, int], None],
                  log_root: Path | None = None, scratch: Path | None = None,
                  files: Mapping[str, bytes] | None = None, burst_per_tick: int = BURST_PER_TICK) -> None:
         """``log_root``: the flight log store's root (None: no logs); ``scratch``: the writable directory (None:
@@ -151,7 +152,7 @@ class FtpService:
         self.now_s = 0.0
 
     # --- the wire ---
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         self.now_s = now_s
         sender = (msg.get_srcSystem(), msg.get_srcComponent())
         raw = bytes(msg.payload)
@@ -190,14 +191,15 @@ class FtpService:
         self._last_reply = (sender, request, out) if len(data) <= 4 else None
 
     def _reply(self, to: tuple[int, int], req_seq: int, session: int, opcode: int, req_opcode: int, data: bytes,
-               offset: int, burst_complete: int = 0, seq: int | None = None):
+               offset: int, burst_complete: int = 0, seq: int | None = None
+               ) -> mavlink.MAVLink_file_transfer_protocol_message:
         seq = (req_seq + 1) & 0xFFFF if seq is None else seq & 0xFFFF
         payload = HEADER.pack(seq, session & 0xFF, opcode, len(data), req_opcode, burst_complete, 0, offset) + data
         msg = mavlink.MAVLink_file_transfer_protocol_message(0, to[0], to[1], list(payload.ljust(251, b"\0")))
         self._send(msg)
         return msg
 
-    def _dispatch(self, req: Request, sender: tuple[int, int]):
+    def _dispatch(self, req: Request, sender: tuple[int, int]) -> tuple[int | None, bytes, int]:
         """(reply session, reply data, reply offset), None as session for a burst, or FtpError."""
         op = req.opcode
         if op in (LIST_DIRECTORY, LIST_DIRECTORY_WITH_TIME):
@@ -244,7 +246,7 @@ class FtpService:
         raise FtpError(UNKNOWN_COMMAND)
 
     # --- the tree ---
-    def _resolve(self, path: str):
+    def _resolve(self, path: str) -> tuple[Any, ...]:  # (kind, *what): as the docstring says
         """("param", query) | ("file", bytes) | ("dir", child names) | ("real", Path, mount) ; FtpError."""
         if param_pack.is_pack_path(path):
             return ("param", path.lstrip("/"))
@@ -311,10 +313,10 @@ class FtpService:
         else:
             raise FtpError(FILE_NOT_FOUND)
         out = bytearray()
-        for entry in entries[offset:]:
-            if len(out) + len(entry) + 1 > DATA_LEN:
+        for line in entries[offset:]:
+            if len(out) + len(line) + 1 > DATA_LEN:
                 break
-            out += entry + b"\0"
+            out += line + b"\0"
         if not out:
             raise FtpError(EOF)  # past the last entry (or an empty directory), as PX4
         return bytes(out)
@@ -366,7 +368,7 @@ class FtpService:
                     f = s.file = open(real, "rb")  # noqa: SIM115
                     s.size = os.fstat(f.fileno()).st_size
 
-                    def read(offset: int, n: int, f=f) -> bytes:
+                    def read(offset: int, n: int, f: IO[bytes] = f) -> bytes:
                         f.seek(offset)
                         return f.read(n)
 
@@ -384,6 +386,7 @@ class FtpService:
     def _read(self, s: Session, offset: int, n: int) -> bytes:
         if offset >= s.size:
             return b""
+        assert s.read is not None  # a read session: READ_FILE and BURST_READ_FILE check it
         try:
             return s.read(offset, n)
         except (OSError, ValueError) as e:
@@ -445,7 +448,7 @@ class FtpService:
             raise _oserror(e) from None
         return crc
 
-    def _resolve_for_write(self, path: str):
+    def _resolve_for_write(self, path: str) -> tuple[Any, ...]:
         """As ``_resolve``; a path outside every mount is FileProtected (nothing may be created there)."""
         try:
             return self._resolve(path)

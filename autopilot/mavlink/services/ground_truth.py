@@ -15,6 +15,7 @@ speed, as PX4 reports them for a vehicle without an airspeed sensor.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -22,11 +23,14 @@ from autopilot.core import units
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.topics import T_TRUTH
 
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
+
 M = mavlink
 
 
 class GroundTruth:
-    def __init__(self, bus, origin: GeoOrigin) -> None:
+    def __init__(self, bus: Bus, origin: GeoOrigin) -> None:
         self.bus = bus
         self.origin = origin
 
@@ -34,7 +38,7 @@ class GroundTruth:
         """True once a simulator has published its truth (SIL, HIL); never on hardware."""
         return self.bus.latest(T_TRUTH) is not None
 
-    def message(self, now_s: float):
+    def message(self, now_s: float) -> mavlink.MAVLink_hil_state_quaternion_message | None:
         t = self.bus.latest(T_TRUTH)
         if t is None:
             return None

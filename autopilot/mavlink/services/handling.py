@@ -41,7 +41,7 @@ class HandlingService:
     def command_handlers(self) -> dict[int, Callable[[Command], Answer]]:
         return {MAV_CMD_SIM_HANDLE: self.handle_command}
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         pass
 
     def tick(self, now_s: float) -> None:

@@ -19,7 +19,7 @@ PERIOD_S = 1.0
 class Heartbeat:
     handles = ("HEARTBEAT",)
 
-    def __init__(self, state: VehicleState, commands: VehicleCommands, send: Callable,
+    def __init__(self, state: VehicleState, commands: VehicleCommands, send: Callable[[mavlink.MAVLink_message], None],
                  period_s: float = PERIOD_S) -> None:
         self.state = state
         self.commands = commands
@@ -31,7 +31,7 @@ class Heartbeat:
     def gcs_seen_within(self, now_s: float, timeout_s: float) -> bool:
         return now_s - self.gcs_last_seen_s <= timeout_s  # False while none was ever seen (NaN)
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         self.peers[(msg.get_srcSystem(), msg.get_srcComponent())] = (msg.type, now_s)
         if msg.type == mavlink.MAV_TYPE_GCS:
             self.gcs_last_seen_s = now_s

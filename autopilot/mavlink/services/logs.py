@@ -27,6 +27,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -42,7 +43,8 @@ LAST = 0xFFFF
 class LogService:
     handles = ("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE")
 
-    def __init__(self, store: LogStore | None, send: Callable, active: Callable[[], Path | None] = lambda: None,
+    def __init__(self, store: LogStore | None, send: Callable[[mavlink.MAVLink_message], None],
+                 active: Callable[[], Path | None] = lambda: None,
                  per_tick: int = PER_TICK) -> None:
         """``store`` holds the logs (None: the vehicle keeps none); ``active()`` is the log being written,
         which an erase leaves alone."""
@@ -52,7 +54,7 @@ class LogService:
         self.per_tick = per_tick
         self._listed: list[LogFile] | None = None  # the list the ids of requests refer to
         self._entries: deque[LogFile] = deque()  # LOG_ENTRY still to send
-        self._file = None
+        self._file: BinaryIO | None = None
         self._file_id = -1
         self._ofs = 0
         self._end = 0  # the byte after the last to send; == _ofs when idle
@@ -64,7 +66,7 @@ class LogService:
         return self.store.entries() if self.store is not None else []
 
     # --- requests ---
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         kind = msg.get_type()
         if kind == "LOG_REQUEST_LIST":
             self._request_list(msg.start, msg.end)

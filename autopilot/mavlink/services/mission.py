@@ -59,7 +59,7 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core import units
-from autopilot.core.commands import VehicleCommands
+from autopilot.core.commands import Result, VehicleCommands
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.messages import FlightMode, MissionItemReached
 from autopilot.core.params import atomic_write_text
@@ -189,7 +189,7 @@ class WireItem(NamedTuple):
     autocontinue: int = 1
 
     @classmethod
-    def from_message(cls, msg) -> WireItem:
+    def from_message(cls, msg: mavlink.MAVLink_message) -> WireItem:
         x, y = float(msg.x), float(msg.y)
         if msg.get_type() == "MISSION_ITEM_INT" and msg.command == M.MAV_CMD_DO_SET_ACTUATOR:
             # PX4: actuators 5 and 6 (-1..1) travel x 1e7 in the int fields, INT32_MAX "not set" (NaN)
@@ -200,7 +200,8 @@ class WireItem(NamedTuple):
         return cls(msg.frame, msg.command, msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z,
                    msg.autocontinue)
 
-    def message(self, seq: int, target: tuple[int, int], as_int: bool, current: bool, mission_type: int = MISSION):
+    def message(self, seq: int, target: tuple[int, int], as_int: bool, current: bool,
+                mission_type: int = MISSION) -> mavlink.MAVLink_message:
         head = (*target, seq, self.frame, self.command, int(current), self.autocontinue,
                 self.param1, self.param2, self.param3, self.param4)
         if as_int and self.command == M.MAV_CMD_DO_SET_ACTUATOR:
@@ -500,7 +501,8 @@ class RallyBuilder:
         return tuple(self.points)
 
 
-_BUILDERS = {FENCE: FenceBuilder, RALLY: RallyBuilder}
+_BUILDERS: dict[int, type[FenceBuilder] | type[RallyBuilder]] = {FENCE: FenceBuilder, RALLY: RallyBuilder}
+Plan = Geofence | tuple[RallyPoint, ...]  # what a fence or rally upload builds
 
 
 # --- the service -----------------------------------------------------------------------------------------
@@ -517,7 +519,10 @@ class _Transfer:
         self.mission_type = mission_type
         # Fence and rally uploads check their items with a builder; missions with the converter.
         builder = _BUILDERS.get(mission_type)
-        self.builder = builder(converter, count) if builder is not None and upload else None
+        self.builder: FenceBuilder | RallyBuilder | None = None
+        if builder is not None and upload:
+            assert converter is not None  # an upload always has its converter
+            self.builder = builder(converter, count)
         self.converter = converter  # upload: one home altitude for every item
         self.partner = partner
         self.count = count
@@ -533,7 +538,8 @@ class MissionService:
     handles = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST", "MISSION_REQUEST",
                "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT")
 
-    def __init__(self, state: VehicleState, commands: VehicleCommands, origin: GeoOrigin, send: Callable,
+    def __init__(self, state: VehicleState, commands: VehicleCommands, origin: GeoOrigin,
+                 send: Callable[[mavlink.MAVLink_message], None],
                  say: Callable[[str, int], None], state_dir: str | Path | None = None, retry_s: float = RETRY_S,
                  timeout_s: float = TIMEOUT_S, max_items: int = MAX_ITEMS,
                  max_distance_m: float = MAX_DISTANCE_M) -> None:
@@ -604,7 +610,7 @@ class MissionService:
     def converter(self, total: int | None = None) -> Converter:
         return Converter(self.origin, self._home_z(), self.max_distance_m, total)
 
-    def _convert_all(self, wire) -> Mission:
+    def _convert_all(self, wire: tuple[WireItem, ...]) -> Mission:
         conv = self.converter(len(wire))
         mission = Mission(conv.item(seq, w) for seq, w in enumerate(wire))
         self._built_home_z = conv.home_z_m
@@ -637,6 +643,7 @@ class MissionService:
         atomic_write_text(self.path, json.dumps(doc, indent=1) + "\n")
 
     def _load_file(self) -> None:
+        assert self.path is not None  # loaded only where there is a file
         try:
             doc = json.loads(self.path.read_text())
             if doc.get("format") != FILE_FORMAT or doc.get("version") != FILE_VERSION:
@@ -655,25 +662,27 @@ class MissionService:
     def wire_of(self, mission_type: int) -> tuple[WireItem, ...]:
         return self.wire if mission_type == MISSION else self.plans[mission_type]
 
-    def _build_plan(self, mission_type: int, wire: tuple[WireItem, ...]):
+    def _build_plan(self, mission_type: int, wire: tuple[WireItem, ...]) -> tuple[tuple[WireItem, ...], Plan]:
         """(normalised wire, plan) of a whole fence or rally upload; raises Refused."""
         builder = _BUILDERS[mission_type](self.converter(), len(wire))
         normalised = tuple(builder.add(seq, w) for seq, w in enumerate(wire))
         return normalised, builder.finish()
 
-    def _use_plan(self, mission_type: int, wire: tuple[WireItem, ...], plan) -> None:
+    def _use_plan(self, mission_type: int, wire: tuple[WireItem, ...], plan: Plan) -> None:
         """Hand a validated fence or rally set to the vehicle and keep its wire form."""
         if mission_type == FENCE:
+            assert isinstance(plan, Geofence)  # FenceBuilder's
             result = self.commands.set_geofence(plan)
             self.geofence = plan
         else:
+            assert isinstance(plan, tuple)  # RallyBuilder's
             result = self.commands.set_rally_points(plan)
             self.rally_points = plan
         if not result.ok:
             raise OSError(result.reason)  # the vehicle refused it: reported as a store failure
         self.plans[mission_type] = wire
 
-    def _accept_plan(self, mission_type: int, wire: tuple[WireItem, ...], plan) -> None:
+    def _accept_plan(self, mission_type: int, wire: tuple[WireItem, ...], plan: Plan) -> None:
         """On disk first, so a failed write changes nothing; then the vehicle's."""
         path = self._plan_path(mission_type)
         if path is not None:
@@ -694,7 +703,7 @@ class MissionService:
         except (OSError, ValueError, TypeError, KeyError, AttributeError, Refused) as e:
             self._say(f"{name} in {path} not loaded: {e}", WARNING)
 
-    def _plan_summary(self, mission_type: int, wire) -> str:
+    def _plan_summary(self, mission_type: int, wire: tuple[WireItem, ...]) -> str:
         if mission_type == RALLY:
             return f"{len(wire)} points"
         fence = self.geofence
@@ -718,7 +727,7 @@ class MissionService:
         self._fly(self.wire, mission, keep_current=True)
 
     # --- messages in ---
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         t = self._transfer
@@ -751,7 +760,7 @@ class MissionService:
     def _max_items(self, mission_type: int) -> int:
         return {MISSION: self.max_items, FENCE: MAX_FENCE_ITEMS, RALLY: MAX_RALLY_ITEMS}[mission_type]
 
-    def _count(self, msg, src, now_s: float) -> None:
+    def _count(self, msg: mavlink.MAVLink_message, src: tuple[int, int], now_s: float) -> None:
         mt = msg.mission_type
         if mt not in _TYPES:
             self._ack(src, UNSUPPORTED, mt)
@@ -772,7 +781,7 @@ class MissionService:
         self._transfer = _Transfer(True, src, msg.count, now_s, self.converter(msg.count), mt)
         self._request_item(self._transfer, now_s)
 
-    def _item(self, msg, src, now_s: float) -> None:
+    def _item(self, msg: mavlink.MAVLink_message, src: tuple[int, int], now_s: float) -> None:
         t = self._transfer
         if t is None or not t.upload or t.partner != src:
             if t is None and self._last_upload == (src, msg.seq + 1, msg.mission_type):
@@ -800,6 +809,7 @@ class MissionService:
             if t.builder is not None:
                 wire = t.builder.add(msg.seq, wire)
             else:
+                assert t.converter is not None  # a mission upload's
                 t.converted.append(t.converter.item(msg.seq, wire))
         except Refused as e:
             self._abort(str(e), e.code)
@@ -829,6 +839,7 @@ class MissionService:
             self._say(f"Mission upload failed: cannot store it: {e}", CRITICAL)
             self._ack(t.partner, ERROR)
             return
+        assert t.converter is not None  # a mission upload's
         self._built_home_z = t.converter.home_z_m
         self._last_upload = (t.partner, t.count, MISSION)
         self._ack(t.partner, ACCEPTED)
@@ -836,6 +847,7 @@ class MissionService:
 
     def _finish_plan(self, t: _Transfer) -> None:
         mt, name = t.mission_type, PLAN_NAMES[t.mission_type]
+        assert t.builder is not None  # a fence or rally upload's
         try:
             plan = t.builder.finish()
         except Refused as e:
@@ -855,11 +867,12 @@ class MissionService:
 
     def _abort(self, reason: str, code: int) -> None:
         t = self._transfer
+        assert t is not None  # aborted while one is under way
         self._transfer = None
         self._say(f"{PLAN_NAMES[t.mission_type]} upload refused: {reason}", WARNING)
         self._ack(t.partner, code, t.mission_type)
 
-    def _request_list(self, msg, src, now_s: float) -> None:
+    def _request_list(self, msg: mavlink.MAVLink_message, src: tuple[int, int], now_s: float) -> None:
         mt = msg.mission_type
         if mt not in _TYPES:
             self._ack(src, UNSUPPORTED, mt)
@@ -871,7 +884,7 @@ class MissionService:
         self._transfer = _Transfer(False, src, count, now_s, mission_type=mt) if count else None
         self._send(M.MAVLink_mission_count_message(*src, count, mt))
 
-    def _request(self, msg, src) -> None:
+    def _request(self, msg: mavlink.MAVLink_message, src: tuple[int, int]) -> None:
         t = self._transfer
         if t is None or t.upload or t.partner != src or msg.mission_type != t.mission_type:
             return  # no download of ours: ignored, as PX4 does (some OSDs send these unasked)
@@ -886,7 +899,7 @@ class MissionService:
         self._send(self.wire_of(mt)[msg.seq].message(msg.seq, src, msg.get_type() == "MISSION_REQUEST_INT",
                                                       current, mt))
 
-    def _ack_in(self, msg, src, now_s: float) -> None:
+    def _ack_in(self, msg: mavlink.MAVLink_message, src: tuple[int, int], now_s: float) -> None:
         t = self._transfer
         if t is None or t.partner != src or msg.mission_type != t.mission_type:
             return
@@ -899,7 +912,7 @@ class MissionService:
             t.as_int = not t.as_int  # as PX4: the partner does not speak this request; try the other one
             self._request_item(t, now_s)
 
-    def _clear(self, msg, src) -> None:
+    def _clear(self, msg: mavlink.MAVLink_message, src: tuple[int, int]) -> None:
         mt = msg.mission_type
         if mt not in (*_TYPES, M.MAV_MISSION_TYPE_ALL):
             self._ack(src, UNSUPPORTED, mt)
@@ -911,7 +924,7 @@ class MissionService:
         self._last_upload = None
         self._clear_types(src, _TYPES if mt == M.MAV_MISSION_TYPE_ALL else (mt,), mt)
 
-    def _clear_types(self, src, types: tuple[int, ...], ack_type: int) -> None:
+    def _clear_types(self, src: tuple[int, int], types: tuple[int, ...], ack_type: int) -> None:
         """Empty each plan type in ``types`` (MAV_MISSION_TYPE_ALL: all three), one answer for the lot."""
         for mt in types:
             try:
@@ -925,7 +938,7 @@ class MissionService:
                 return
         self._ack(src, ACCEPTED, ack_type)
 
-    def _set_current_msg(self, msg) -> None:
+    def _set_current_msg(self, msg: mavlink.MAVLink_message) -> None:
         if not self._set_current(msg.seq):
             self._say(f"WP CURR CMD: item {msg.seq} not in the mission ({len(self.wire)} items)", WARNING)
 
@@ -961,7 +974,7 @@ class MissionService:
             mission_state = M.MISSION_STATE_ACTIVE if in_mission else M.MISSION_STATE_PAUSED
         return max(progress.current_seq, 0), n, mission_state, 1 if in_mission else 2
 
-    def current_message(self, now_s: float = 0.0):
+    def current_message(self, now_s: float = 0.0) -> mavlink.MAVLink_mission_current_message:
         """MISSION_CURRENT as of now: what the 1 Hz stream sends, and what REQUEST_MESSAGE should."""
         self._current_sent = fields = self._current_fields()
         return M.MAVLink_mission_current_message(*fields)
@@ -1003,7 +1016,8 @@ class MissionService:
         if first >= 0:
             self.commands.set_mission_current(int(first))
         c = self.commands
-        for step in (lambda: c.set_mode(FlightMode.MISSION), c.arm):
+        steps: tuple[Callable[[], Result], ...] = (lambda: c.set_mode(FlightMode.MISSION), c.arm)
+        for step in steps:
             result = step()
             if not result.ok:
                 code = M.MAV_RESULT_TEMPORARILY_REJECTED if result.temporary else M.MAV_RESULT_DENIED

@@ -40,7 +40,7 @@ def float32(x: float) -> float:
     return struct.unpack("<f", struct.pack("<f", x))[0]
 
 
-def int_to_wire(value: int) -> float:
+def int_to_wire(value: float) -> float:
     """An int32 as the float whose bytes are the int's (bytewise encoding)."""
     return struct.unpack("<f", struct.pack("<i", int(value)))[0]
 
@@ -69,7 +69,7 @@ def _name(raw: str) -> str:
 class ParamService:
     handles = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
 
-    def __init__(self, params: Params, send: Callable, say: Callable[[str, int], None],
+    def __init__(self, params: Params, send: Callable[[mavlink.MAVLink_message], None], say: Callable[[str, int], None],
                  per_tick: int = PER_TICK) -> None:
         """``say(text, severity)`` reaches the operator (STATUSTEXT)."""
         self.params = params
@@ -94,12 +94,12 @@ class ParamService:
         return mavlink.MAVLink_param_value_message(name.encode("ascii"), wire, MAV_PARAM_TYPE[spec.type],
                                                    len(self._names), index)
 
-    def _error(self, msg, name: str, index: int, error: int) -> None:
+    def _error(self, msg: mavlink.MAVLink_message, name: str, index: int, error: int) -> None:
         self._send(mavlink.MAVLink_param_error_message(msg.get_srcSystem(), msg.get_srcComponent(),
                                                        name.encode("ascii", errors="replace")[:16], index, error))
 
     # --- requests ---
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         self._now_s = now_s
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
@@ -109,7 +109,7 @@ class ParamService:
         else:
             self._set(msg)
 
-    def _read(self, msg) -> None:
+    def _read(self, msg: mavlink.MAVLink_message) -> None:
         if msg.param_index < 0:
             name = _name(msg.param_id)
             index = self._index.get(name)
@@ -123,7 +123,7 @@ class ParamService:
                 return
         self._send(self.value_message(index))
 
-    def _set(self, msg) -> None:
+    def _set(self, msg: mavlink.MAVLink_message) -> None:
         name = _name(msg.param_id)
         index = self._index.get(name)
         if index is None:

@@ -30,15 +30,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core import units
 from autopilot.core.frames import GRAVITY_M_S2, GeoOrigin
-from autopilot.core.messages import BatteryState
+from autopilot.core.messages import BaroSample, BatteryState, ImuSample, MagSample, PositionFix
 from autopilot.core.topics import T_BARO, T_BATTERY, T_IMU, T_MAG, T_POSITION_FIX
 from autopilot.mavlink.health import SensorWatch
 from autopilot.mavlink.state import VehicleState
+
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
 
 M = mavlink
 GPS_RAW_INT_HZ = 1.0
@@ -64,6 +68,9 @@ PRESSURE_ALT_BIT = 1 << 11
 TEMPERATURE_BIT = 1 << 12
 
 
+# A stream's builder (``Telemetry.add_stream``): now_s -> the message, a tuple of them, or None (nothing to send).
+Builder = Callable[[float], "mavlink.MAVLink_message | tuple[mavlink.MAVLink_message, ...] | None"]
+
 class ExternalBatteries:
     """The latest BATTERY_STATUS of each battery another component of our system reports (a service: the endpoint
     gives it every BATTERY_STATUS); ``messages(now_s)`` re-sends them as ours."""
@@ -72,9 +79,10 @@ class ExternalBatteries:
 
     def __init__(self, system_id: int, component_id: int) -> None:
         self.system_id, self.component_id = system_id, component_id
-        self._latest: dict[int, tuple[float, object]] = {}  # battery id -> (heard at, message)
+        # battery id -> (heard at, message)
+        self._latest: dict[int, tuple[float, mavlink.MAVLink_battery_status_message]] = {}
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if msg.get_srcSystem() != self.system_id or msg.get_srcComponent() == self.component_id:
             return  # another vehicle's, or our own come back
         if msg.battery_function == M.MAV_BATTERY_FUNCTION_PAYLOAD:
@@ -88,7 +96,7 @@ class ExternalBatteries:
             if now_s - heard_s > EXTERNAL_TIMEOUT_S:
                 del self._latest[battery_id]
 
-    def messages(self) -> list:
+    def messages(self) -> list[mavlink.MAVLink_battery_status_message]:
         """Each battery's last report, as a message of ours (sent with our system and component id)."""
         out = []
         for _, m in sorted(self._latest.values(), key=lambda e: e[1].id):
@@ -103,10 +111,13 @@ class ExternalBatteries:
 class SampleTap:
     """The latest sample of each kind the vehicle published; arrival times on the watch's clock."""
 
-    def __init__(self, bus, watch: SensorWatch) -> None:
+    def __init__(self, bus: Bus, watch: SensorWatch) -> None:
         self.watch = watch
-        self.imu = self.mag = self.baro = self.position = None
-        self.gnss = None  # the latest fix that came with satellites
+        self.imu: ImuSample | None = None
+        self.mag: MagSample | None = None
+        self.baro: BaroSample | None = None
+        self.position: PositionFix | None = None
+        self.gnss: PositionFix | None = None  # the latest fix that came with satellites
         self.gnss_arrival_s = -math.inf
         self.updated = 0  # HIGHRES_IMU bits of what arrived since ``take_updated``
         self._unsubscribe = [bus.subscribe(T_IMU, self._imu), bus.subscribe(T_MAG, self._mag),
@@ -117,19 +128,19 @@ class SampleTap:
             unsubscribe()
         self._unsubscribe = []
 
-    def _imu(self, imu) -> None:
+    def _imu(self, imu: ImuSample) -> None:
         self.imu = imu
         self.updated |= ACCEL_BITS | GYRO_BITS | (0 if math.isnan(imu.temperature_c) else TEMPERATURE_BIT)
 
-    def _mag(self, mag) -> None:
+    def _mag(self, mag: MagSample) -> None:
         self.mag = mag
         self.updated |= MAG_BITS
 
-    def _baro(self, baro) -> None:
+    def _baro(self, baro: BaroSample) -> None:
         self.baro = baro
         self.updated |= ABS_PRESSURE_BIT | PRESSURE_ALT_BIT
 
-    def _position(self, fix) -> None:
+    def _position(self, fix: PositionFix) -> None:
         self.position = fix
         if fix.num_sats > 0:
             self.gnss, self.gnss_arrival_s = fix, self.watch.now_s
@@ -160,7 +171,7 @@ class SensorTelemetry:
         """The latest battery state on the bus; None where nobody publishes one (no battery)."""
         return self.state.bus.latest(T_BATTERY)
 
-    def register(self, add_stream: Callable[[int, Callable, float], None]) -> None:
+    def register(self, add_stream: Callable[[int, Builder, float], None]) -> None:
         """Add the streams with ``add_stream(message id, builder, default rate Hz)`` (``Telemetry.add_stream``):
         BATTERY_STATUS once a battery state is on the bus (now, or when the first is published)."""
         add_stream(M.MAVLINK_MSG_ID_GPS_RAW_INT, self.gps_raw_int, GPS_RAW_INT_HZ)
@@ -168,7 +179,7 @@ class SensorTelemetry:
         add_stream(M.MAVLINK_MSG_ID_SCALED_IMU, self.scaled_imu, SCALED_IMU_HZ)
         add_stream(M.MAVLINK_MSG_ID_RAW_IMU, self.raw_imu, RAW_IMU_HZ)
 
-        def add_battery(_state=None) -> None:
+        def add_battery(_state: BatteryState | None = None) -> None:
             if self._unsubscribe_battery is not None:
                 self._unsubscribe_battery()
                 self._unsubscribe_battery = None
@@ -185,7 +196,7 @@ class SensorTelemetry:
             self._unsubscribe_battery = None
         self.tap.close()
 
-    def gps_raw_int(self, now_s: float):
+    def gps_raw_int(self, now_s: float) -> mavlink.MAVLink_gps_raw_int_message | None:
         fix = self.tap.gnss
         if fix is None:
             return None  # no GNSS receiver (motion capture): as PX4, no GPS_RAW_INT at all
@@ -205,7 +216,7 @@ class SensorTelemetry:
             alt,  # ellipsoid altitude: no geoid model, the same as the one reported as MSL (units.py)
             h_acc_mm, v_acc_mm, 0, 0, 0)
 
-    def highres_imu(self, now_s: float):
+    def highres_imu(self, now_s: float) -> mavlink.MAVLink_highres_imu_message | None:
         tap = self.tap
         imu = tap.imu
         if imu is None:
@@ -241,30 +252,32 @@ class SensorTelemetry:
                 _int16(1000.0 * (imu.gyro_z - bz)),
                 _int16(1000.0 * mx), _int16(1000.0 * my), _int16(1000.0 * mz), temperature)
 
-    def scaled_imu(self, now_s: float):
+    def scaled_imu(self, now_s: float) -> mavlink.MAVLink_scaled_imu_message | None:
         """PX4's SCALED_IMU: the IMU in mG and mrad/s (the gyro less the calibration's bias, as HIGHRES_IMU), the
         magnetometer in mGauss, in body FRD."""
         fields = self._imu_fields(bias_corrected=True)
         if fields is None:
             return None
+        assert self.tap.imu is not None  # _imu_fields gave fields: there is a sample
         return M.MAVLink_scaled_imu_message(round(self.tap.imu.timestamp_s * 1000.0) & 0xFFFFFFFF, *fields)
 
-    def raw_imu(self, now_s: float):
+    def raw_imu(self, now_s: float) -> mavlink.MAVLink_raw_imu_message | None:
         """RAW_IMU: the samples as the sensors gave them (no bias removed), in SCALED_IMU's units (mG, mrad/s,
         mGauss) as ArduPilot sends it: PX4 has no RAW_IMU stream; tools that plot it (MAVProxy's graphs) get one."""
         fields = self._imu_fields(bias_corrected=False)
         if fields is None:
             return None
+        assert self.tap.imu is not None  # _imu_fields gave fields: there is a sample
         return M.MAVLink_raw_imu_message(round(self.tap.imu.timestamp_s * 1e6), *fields[:9], 0, fields[9])
 
-    def battery_statuses(self, now_s: float) -> tuple | None:
+    def battery_statuses(self, now_s: float) -> tuple[mavlink.MAVLink_battery_status_message, ...] | None:
         """The stream's messages: our battery's, then the other components' batteries (``ExternalBatteries``)."""
         own = self.battery_status(now_s)
         if own is None:
             return None
         return (own, *(self.external.messages() if self.external is not None else ()))
 
-    def battery_status(self, now_s: float):
+    def battery_status(self, now_s: float) -> mavlink.MAVLink_battery_status_message | None:
         b = self.battery()
         if b is None:
             return None  # no battery: no BATTERY_STATUS, as PX4 without a battery monitor
@@ -286,7 +299,7 @@ class SensorTelemetry:
             [0, 0, 0, 0], M.MAV_BATTERY_MODE_UNKNOWN, 0)
 
     @staticmethod
-    def remaining_pct(b) -> int:
+    def remaining_pct(b: BatteryState) -> int:
         return round(100.0 * b.remaining)
 
     def battery_healthy(self) -> bool | None:

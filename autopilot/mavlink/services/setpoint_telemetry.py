@@ -6,6 +6,7 @@ station or a log viewer can draw setpoint against estimate. Registered on ``Tele
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -46,12 +47,12 @@ class SetpointTelemetry:
     def __init__(self, state: VehicleState) -> None:
         self.state = state
 
-    def streams(self):
+    def streams(self) -> list[tuple[int, Callable[[float], mavlink.MAVLink_message | None], float]]:
         """(message id, build(now_s), default rate Hz) for ``Telemetry.add_stream``."""
         return [(M.MAVLINK_MSG_ID_ATTITUDE_TARGET, self.attitude_target, ATTITUDE_TARGET_HZ),
                 (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, self.position_target_local_ned, POSITION_TARGET_HZ)]
 
-    def attitude_target(self, now_s: float):
+    def attitude_target(self, now_s: float) -> mavlink.MAVLink_attitude_target_message | None:
         state, bus = self.state, self.state.bus
         rate = bus.latest(T_RATE_SP)
         if not state.armed or rate is None:
@@ -69,7 +70,7 @@ class SetpointTelemetry:
                                                  _or_zero(rate.pitch_rad_s), _or_zero(rate.yaw_rad_s),
                                                  _or_zero(rate.thrust))
 
-    def position_target_local_ned(self, now_s: float):
+    def position_target_local_ned(self, now_s: float) -> mavlink.MAVLink_position_target_local_ned_message | None:
         sp = self.state.bus.latest(T_TRAJECTORY_SP)
         if not self.state.armed or sp is None:
             return None

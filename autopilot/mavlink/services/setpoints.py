@@ -84,7 +84,7 @@ def _axis(value: int) -> float:
     return 0.0 if value == INT16_MAX else min(max(value / 1000.0, -1.0), 1.0)
 
 
-def manual_from_message(msg, now_s: float) -> ManualControl:
+def manual_from_message(msg: mavlink.MAVLink_message, now_s: float) -> ManualControl:
     throttle = 0.5 if msg.z == INT16_MAX else min(max(msg.z / 1000.0, 0.0), 1.0)
     return ManualControl(now_s, roll=_axis(msg.y), pitch=_axis(msg.x), yaw=_axis(msg.r), throttle=throttle)
 
@@ -102,11 +102,12 @@ class SetpointService:
         self._said_s = -math.inf
         self.refused = 0  # setpoints dropped, said or not
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         name = msg.get_type()
         if name == "MANUAL_CONTROL":
             self.commands.set_manual(manual_from_message(msg, now_s))
             return
+        setpoint: AttitudeSetpoint | RateSetpoint | TrajectorySetpoint
         try:
             if name == "SET_ATTITUDE_TARGET":
                 setpoint = self.attitude_target(msg, now_s)
@@ -126,7 +127,7 @@ class SetpointService:
         pass
 
     # --- SET_POSITION_TARGET_* ---
-    def local_target(self, msg, now_s: float) -> TrajectorySetpoint:
+    def local_target(self, msg: mavlink.MAVLink_message, now_s: float) -> TrajectorySetpoint:
         frame, mask = msg.coordinate_frame, msg.type_mask
         if frame == M.MAV_FRAME_LOCAL_NED:
             x, y = _finite(msg.x, msg.y) if _given(mask, _XY) else (NAN, NAN)
@@ -147,7 +148,7 @@ class SetpointService:
         right = 0.0 if math.isnan(sp.vy_m_s) else sp.vy_m_s
         return sp._replace(vx_m_s=c * fwd - s * right, vy_m_s=s * fwd + c * right)
 
-    def global_target(self, msg, now_s: float) -> TrajectorySetpoint:
+    def global_target(self, msg: mavlink.MAVLink_message, now_s: float) -> TrajectorySetpoint:
         frame, mask = msg.coordinate_frame, msg.type_mask
         if frame not in _GLOBAL_AMSL + _GLOBAL_RELATIVE:
             raise Refused(f"frame {frame} not supported (GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT)")
@@ -165,7 +166,8 @@ class SetpointService:
                 z = home[2] - alt
         return self._trajectory(msg, mask, x, y, z, now_s)
 
-    def _trajectory(self, msg, mask: int, x: float, y: float, z: float, now_s: float) -> TrajectorySetpoint:
+    def _trajectory(self, msg: mavlink.MAVLink_message, mask: int, x: float, y: float, z: float,
+                    now_s: float) -> TrajectorySetpoint:
         """The velocity and heading fields, checked, around a position already in local NED."""
         if mask & _FORCE and (mask & _ACCEL) != _ACCEL:
             raise Refused("force setpoints not supported")
@@ -181,7 +183,7 @@ class SetpointService:
         return TrajectorySetpoint(now_s, x, y, z, vx, vy, vz, yaw, yaw_rate)
 
     # --- SET_ATTITUDE_TARGET ---
-    def attitude_target(self, msg, now_s: float) -> AttitudeSetpoint | RateSetpoint:
+    def attitude_target(self, msg: mavlink.MAVLink_message, now_s: float) -> AttitudeSetpoint | RateSetpoint:
         mask = msg.type_mask
         if mask & _THRUST_BODY:
             raise Refused("thrust_body not supported: give the collective thrust")

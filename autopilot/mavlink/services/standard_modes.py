@@ -64,7 +64,7 @@ def from_standard(standard: int) -> FlightMode | None:
 class StandardModes:
     handles: tuple[str, ...] = ()
 
-    def __init__(self, state: VehicleState, send: Callable) -> None:
+    def __init__(self, state: VehicleState, send: Callable[[mavlink.MAVLink_message], None]) -> None:
         self.state = state
         self._send = send
         self._reported: tuple[FlightMode, FlightMode] | None = None
@@ -100,7 +100,7 @@ class StandardModes:
     def monitor(self, now_s: float = 0.0) -> mavlink.MAVLink_available_modes_monitor_message:
         return M.MAVLink_available_modes_monitor_message(0)
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         pass
 
     def tick(self, now_s: float) -> None:

@@ -9,11 +9,15 @@ n x 50 characters gets an empty final chunk (MAVLink's STATUSTEXT rules).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core.messages import Announcement
 from autopilot.core.topics import T_ANNOUNCEMENT
+
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
 
 CHUNK = 50
 MAX_CHUNKS = 20  # longer texts are cut: nobody reads a kilobyte of STATUSTEXT
@@ -27,7 +31,7 @@ CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
 class StatusText:
     handles: tuple[str, ...] = ()
 
-    def __init__(self, bus, send: Callable) -> None:
+    def __init__(self, bus: Bus, send: Callable[[mavlink.MAVLink_message], None]) -> None:
         self._send = send
         self._next_id = 0
         self._unsubscribe = bus.subscribe(T_ANNOUNCEMENT, self._announced)
@@ -49,7 +53,7 @@ class StatusText:
         for seq, chunk in enumerate(chunks):
             self._send(mavlink.MAVLink_statustext_message(severity, chunk, self._next_id, seq))
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         pass
 
     def tick(self, now_s: float) -> None:

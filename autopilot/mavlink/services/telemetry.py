@@ -17,17 +17,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import development as mavlink
 
 from autopilot.core import units
 from autopilot.core.frames import GeoOrigin, ned_to_body
-from autopilot.core.messages import FlightMode
+from autopilot.core.messages import FlightMode, LocalPosition
 from autopilot.core.motor_order import to_px4_quad_x
 from autopilot.core.topics import T_MOTORS, T_TORQUE_SP
 from autopilot.mavlink.health import SensorWatch, sensor_bits
 from autopilot.mavlink.services.periodic import TOLERANCE_S, Periodic
 from autopilot.mavlink.state import VehicleState
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 M = mavlink
 DEFAULT_RATES_HZ: dict[int, float] = {
@@ -59,7 +63,8 @@ def _us(t_s: float) -> int:
 class Telemetry:
     handles: tuple[str, ...] = ()
 
-    def __init__(self, state: VehicleState, params, origin: GeoOrigin, send: Callable, watch: SensorWatch,
+    def __init__(self, state: VehicleState, params: Params, origin: GeoOrigin,
+                 send: Callable[[mavlink.MAVLink_message], None], watch: SensorWatch,
                  unix_time_s: Callable[[], float] | None = None, rates_hz: dict[int, float] | None = None) -> None:
         """``params`` say which sensors are used (SYS_STATUS). ``unix_time_s`` gives SYSTEM_TIME's wall-clock
         time (the server passes ``time.time``); None reports it unknown (0). ``rates_hz`` overrides defaults
@@ -149,13 +154,13 @@ class Telemetry:
         self._send_all(msg)
         return True
 
-    def _send_all(self, msg) -> None:
+    def _send_all(self, msg: mavlink.MAVLink_message) -> None:
         """One message, or a builder's tuple of them (one per instance: BATTERY_STATUS per battery)."""
         for m in msg if isinstance(msg, tuple) else (msg,):
             self._send(m)
 
     # --- the tick ---
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         pass
 
     def tick(self, now_s: float) -> None:
@@ -174,7 +179,7 @@ class Telemetry:
             self.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)
 
     # --- the messages ---
-    def _position(self):
+    def _position(self) -> LocalPosition | None:
         lp = self.state.local_position
         return lp if lp is not None and lp.xy_valid and lp.z_valid else None
 
@@ -187,28 +192,28 @@ class Telemetry:
         lp = self._position()
         return (lp.x_m, lp.y_m, lp.z_m) if lp is not None and not state.armed else None
 
-    def attitude(self, now_s: float):
+    def attitude(self, now_s: float) -> mavlink.MAVLink_attitude_message | None:
         a = self.state.attitude
         if a is None:
             return None
         return M.MAVLink_attitude_message(_ms(a.timestamp_s), a.roll_rad, a.pitch_rad, a.yaw_rad,
                                           a.rollspeed_rad_s, a.pitchspeed_rad_s, a.yawspeed_rad_s)
 
-    def attitude_quaternion(self, now_s: float):
+    def attitude_quaternion(self, now_s: float) -> mavlink.MAVLink_attitude_quaternion_message | None:
         a = self.state.attitude
         if a is None:
             return None
         return M.MAVLink_attitude_quaternion_message(_ms(a.timestamp_s), a.qw, a.qx, a.qy, a.qz, a.rollspeed_rad_s,
                                                      a.pitchspeed_rad_s, a.yawspeed_rad_s, [0.0, 0.0, 0.0, 0.0])
 
-    def local_position_ned(self, now_s: float):
+    def local_position_ned(self, now_s: float) -> mavlink.MAVLink_local_position_ned_message | None:
         lp = self.state.local_position
         if lp is None or not (lp.xy_valid or lp.z_valid):
             return None
         return M.MAVLink_local_position_ned_message(_ms(lp.timestamp_s), lp.x_m, lp.y_m, lp.z_m,
                                                     lp.vx_m_s, lp.vy_m_s, lp.vz_m_s)
 
-    def odometry(self, now_s: float):
+    def odometry(self, now_s: float) -> mavlink.MAVLink_odometry_message | None:
         """As PX4 sends it: pose in local NED, velocity in body FRD (the child frame), covariances unknown."""
         lp, a = self._position(), self.state.attitude
         if lp is None or a is None:
@@ -221,7 +226,7 @@ class Telemetry:
                                           a.pitchspeed_rad_s, a.yawspeed_rad_s, unknown, unknown, 0,
                                           M.MAV_ESTIMATOR_TYPE_AUTOPILOT)
 
-    def global_position_int(self, now_s: float):
+    def global_position_int(self, now_s: float) -> mavlink.MAVLink_global_position_int_message | None:
         lp = self._position()
         if lp is None:
             return None
@@ -234,7 +239,7 @@ class Telemetry:
             _ms(lp.timestamp_s), lat, lon, alt, units.mm(home_z - lp.z_m),
             units.cm_s(lp.vx_m_s), units.cm_s(lp.vy_m_s), units.cm_s(lp.vz_m_s), hdg)
 
-    def sys_status(self, now_s: float):
+    def sys_status(self, now_s: float) -> mavlink.MAVLink_sys_status_message:
         bits = sensor_bits(self.state, self.params, self.watch, now_s)
         present, enabled, health = bits.present, bits.enabled, bits.health
         battery_ok = self.battery_healthy()
@@ -246,7 +251,7 @@ class Telemetry:
         return M.MAVLink_sys_status_message(present, enabled, health, 0, voltage_mv, current_ca,
                                             remaining_pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
-    def extended_sys_state(self, now_s: float):
+    def extended_sys_state(self, now_s: float) -> mavlink.MAVLink_extended_sys_state_message:
         state = self.state
         mode = state.mode
         if state.landed:
@@ -259,7 +264,7 @@ class Telemetry:
             landed = M.MAV_LANDED_STATE_IN_AIR
         return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
 
-    def home_position(self, now_s: float):
+    def home_position(self, now_s: float) -> mavlink.MAVLink_home_position_message | None:
         home = self._home()
         if home is None:
             return None
@@ -274,7 +279,7 @@ class Telemetry:
         q = [1.0, 0.0, 0.0, 0.0] if math.isnan(yaw) else [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
         return M.MAVLink_home_position_message(lat, lon, alt, x, y, z, q, 0.0, 0.0, 0.0, _us(now_s))
 
-    def vfr_hud(self, now_s: float):
+    def vfr_hud(self, now_s: float) -> mavlink.MAVLink_vfr_hud_message | None:
         state = self.state
         lp, a = state.local_position, state.attitude
         if lp is None or a is None:
@@ -287,7 +292,7 @@ class Telemetry:
                                          round(100.0 * min(max(thrust, 0.0), 1.0)),
                                          self.origin.alt_m - lp.z_m, -lp.vz_m_s)
 
-    def servo_output_raw(self, now_s: float):
+    def servo_output_raw(self, now_s: float) -> mavlink.MAVLink_servo_output_raw_message:
         motors = self.state.bus.latest(T_MOTORS)
         if self.state.armed and motors is not None:
             pwm = [round(PWM_MIN + (PWM_MAX - PWM_MIN) * min(max(u, 0.0), 1.0))
@@ -296,6 +301,6 @@ class Telemetry:
             pwm = [PWM_DISARMED] * 4
         return M.MAVLink_servo_output_raw_message(_us(now_s) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
-    def system_time(self, now_s: float):
+    def system_time(self, now_s: float) -> mavlink.MAVLink_system_time_message:
         unix_us = _us(self.unix_time_s()) if self.unix_time_s is not None else 0
         return M.MAVLink_system_time_message(unix_us, _ms(now_s))

@@ -13,10 +13,10 @@ from pymavlink.dialects.v20 import development as mavlink
 class Timesync:
     handles = ("TIMESYNC",)
 
-    def __init__(self, send: Callable) -> None:
+    def __init__(self, send: Callable[[mavlink.MAVLink_message], None]) -> None:
         self._send = send
 
-    def handle(self, msg, now_s: float) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if msg.tc1 == 0:
             self._send(mavlink.MAVLink_timesync_message(round(now_s * 1e9), msg.ts1))
 

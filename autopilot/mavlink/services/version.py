@@ -88,7 +88,7 @@ class MAVLink_protocol_version_message(mavlink.MAVLink_message):  # noqa: N801 (
         self.spec_version_hash = list(spec_version_hash)
         self.library_version_hash = list(library_version_hash)
 
-    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+    def pack(self, mav: mavlink.MAVLink, force_mavlink1: bool = False) -> bytes:
         return self._pack(mav, self.crc_extra, self.unpacker.pack(
             self.version, self.min_version, self.max_version, *self.spec_version_hash, *self.library_version_hash),
             force_mavlink1=force_mavlink1)

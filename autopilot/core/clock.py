@@ -117,7 +117,7 @@ class Scheduler:
         self._timer = timer
         self._next_s = clock.now()
 
-    def run_tick(self, fn: Callable[[int, float], None]) -> None:
+    def run_tick(self, fn: Callable[[int, float], object]) -> None:
         self.clock.sleep_until(self._next_s)
         now = self.clock.now()
         jitter = now - self._next_s

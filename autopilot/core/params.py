@@ -410,7 +410,7 @@ class Params:
                 return rule
         return None
 
-    def set(self, name: str, value: float) -> float:
+    def set(self, name: str, value: float | str) -> float:  # (text too: a scenario's line, validate parses it)
         value = self.validate(name, value)
         self.set_many({name: value})
         return value

@@ -68,7 +68,7 @@ class HardwareSensors:
 
 
 class PcaMotors:
-    def __init__(self, pca: Pca9685, channels: tuple[int, int, int, int] = (0, 1, 2, 3), min_us: float = 1000.0,
+    def __init__(self, pca: Pca9685, channels: tuple[int, ...] = (0, 1, 2, 3), min_us: float = 1000.0,
                  max_us: float = 2000.0, disarm_us: float = 900.0, armed: Callable[[], bool] = lambda: False) -> None:
         """``channels[i]`` is the PCA9685 channel of PX4 quad-X motor i (0 front-right, 1 rear-left,
         2 front-left, 3 rear-right)."""

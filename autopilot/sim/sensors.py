@@ -30,15 +30,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from autopilot.core.frames import GRAVITY_M_S2, ISA_LAPSE_K_M, ISA_T0_K, isa_altitude_m, isa_pressure_pa, ned_to_body
 from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth
-
-if TYPE_CHECKING:
-    from autopilot.sim.failures import SensorFaults
 
 # MPU-6050 sensitivity per full-scale setting (datasheet, section 6.1 and 6.2).
 GYRO_LSB_PER_DPS = {250: 131.0, 500: 65.5, 1000: 32.8, 2000: 16.4}
@@ -751,6 +748,12 @@ class SensorReadings(NamedTuple):
     position: PositionFix | None
 
 
+class Faults(Protocol):
+    """What a suite's ``faults`` does (``autopilot.sim.failures.SensorFaults``): a tick's samples as failed."""
+
+    def apply(self, r: SensorReadings, t: float) -> SensorReadings: ...
+
+
 class SensorSuite:
     """IMU, magnetometer, barometer and a position sensor, all from one seed; call once per tick.
 
@@ -793,7 +796,7 @@ class SensorSuite:
         self.position = PositionModel(position, seed)
         # Failures injected into the samples (``autopilot.sim.failures.SensorFaults``: ``apply(readings, t)``);
         # None: the sensors work.
-        self.faults: SensorFaults | None = None
+        self.faults: Faults | None = None
 
     def reset(self) -> None:
         """Restart every sensor from the seed: the same truth then gives the same output again."""

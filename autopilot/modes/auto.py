@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, TrajectorySetpoint
@@ -12,13 +13,16 @@ from autopilot.navigation.mission import Action, MissionRunner
 from autopilot.navigation.mission import Mission as MissionModel
 from autopilot.navigation.trajectory import Trajectory
 
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
-def trajectory_config(p) -> tuple[float, float, float, float]:
+
+def trajectory_config(p: Params) -> tuple[float, float, float, float]:
     """(step, acceptance radius, cruise speed, deceleration) of the paper's trajectory, from the parameters."""
     return p["TRJ_STEP_M"], p["NAV_ACC_RAD"], min(p["MPC_XY_CRUISE"], p["MPC_XY_VEL_MAX"]), p["MPC_ACC_HOR"]
 
 
-def trajectory_from_params(p) -> Trajectory:
+def trajectory_from_params(p: Params) -> Trajectory:
     return Trajectory(*trajectory_config(p))
 
 
@@ -61,7 +65,7 @@ class Takeoff(Mode):
 
     REACHED_M = 0.15
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.next_mode = FlightMode.HOLD
         self.ramp = VerticalRamp()
@@ -113,7 +117,7 @@ class Land(Mode):
     BLIND_FILTER_S = 0.3  # time constant of the low-pass on the vertical acceleration
     BLIND_MARGIN_M = 5.0  # a timed descent (no accelerometer) plans for this much more height than last known
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.target = (NAN, NAN, NAN)
         self.z_m = NAN
@@ -197,7 +201,7 @@ class ReturnToLaunch(Mode):
     requires_altitude = True
     allows_arming = False
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.next_mode = FlightMode.LAND
         self.trajectory = trajectory_from_params(params)
@@ -261,7 +265,7 @@ class Mission(Mode):
     requires_position = True
     requires_altitude = True
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.runner = MissionRunner(trajectory_from_params(params), params["MPC_TKO_SPEED"])
         self.reached: list[int] = []  # item seqs reached since the mission was set, in order (the vehicle

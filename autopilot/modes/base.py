@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from autopilot.core.messages import (
     AttitudeEstimate,
@@ -14,6 +14,9 @@ from autopilot.core.messages import (
     RateSetpoint,
     TrajectorySetpoint,
 )
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 
 class ModeInputs(NamedTuple):
@@ -48,7 +51,7 @@ class Mode:
     allows_arming = True  # arming is allowed while this mode is selected
     requires_manual = False  # needs stick input
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         self.p = params
         self.done = False  # set when an automatic mode has finished its job
         self.next_mode: FlightMode | None = None  # where the commander goes when done

@@ -19,10 +19,14 @@ it lost it, heading kept, as PX4 does, and follows again when fixes return.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.core.messages import NAN, FlightMode, FollowTargetFix, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, deadzone, hold_point
 from autopilot.navigation.follow_target import TargetFilter
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 DEG = math.pi / 180.0
 COURSE_MIN_SPEED_M_S = 0.5  # slower than this the course is not updated (noise would spin it)
@@ -45,7 +49,7 @@ class FollowTarget(Mode):
     requires_altitude = True
     allows_arming = False  # it never takes off: arm in Hold, take off, then follow
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.filter = TargetFilter(params["FLW_TGT_RS"])
         self.course_rad = NAN

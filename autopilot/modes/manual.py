@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, deadzone
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 DEG = math.pi / 180.0
 
@@ -17,7 +21,7 @@ class ClimbStick:
     altitude-step experiment commands a new altitude.
     """
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         self.p = params
         self.target_z_m = NAN
 
@@ -42,7 +46,7 @@ class ClimbStick:
 class _StickMode(Mode):
     """Shared by acro and stabilized: sticks in, optional altitude hold."""
 
-    def __init__(self, params, altitude_hold: bool = False) -> None:
+    def __init__(self, params: Params, altitude_hold: bool = False) -> None:
         super().__init__(params)
         self.altitude_hold = altitude_hold
         self.climb = ClimbStick(params)
@@ -114,7 +118,7 @@ class AltitudeHold(Stabilized):
     name = FlightMode.ALTITUDE
     requires_manual = False  # with no sticks it holds level at its altitude
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params, altitude_hold=True)
 
     def set_altitude_hold(self, on: bool, inputs: ModeInputs) -> None:

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, deadzone, hold_point
 from autopilot.modes.manual import ClimbStick
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 DEG = math.pi / 180.0
 
@@ -18,9 +22,9 @@ class Hold(Mode):
     requires_position = True
     requires_altitude = True
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
-        self.target = (NAN, NAN, NAN, NAN)
+        self.target: tuple[float, ...] = (NAN, NAN, NAN, NAN)  # (x, y, z m, yaw rad)
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
@@ -54,7 +58,7 @@ class PositionControl(Mode):
     # Below this speed a released stick locks the position; above, the vehicle first brakes.
     LOCK_SPEED_M_S = 0.5
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.climb = ClimbStick(params)
         self.lock: tuple[float, float] | None = None
@@ -103,7 +107,7 @@ class Offboard(Mode):
 
     name = FlightMode.OFFBOARD
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.setpoint: TrajectorySetpoint | AttitudeSetpoint | RateSetpoint | None = None
         self.setpoint_time_s = NAN
@@ -137,7 +141,7 @@ class Offboard(Mode):
         self._hold = TrajectorySetpoint(inputs.now_s, x, y, z, yaw_rad=yaw)
         self._z_now_m = self._hold_z_m = z
 
-    def set_setpoint(self, setpoint, now_s: float) -> None:
+    def set_setpoint(self, setpoint: AttitudeSetpoint | RateSetpoint | TrajectorySetpoint, now_s: float) -> None:
         """The latest external setpoint. An attitude or rate setpoint with NaN thrust asks for altitude
         hold: the altitude held is the one the vehicle had when such setpoints began."""
         if not isinstance(setpoint, TrajectorySetpoint) and math.isnan(setpoint.thrust):

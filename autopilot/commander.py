@@ -12,10 +12,18 @@ import functools
 import math
 from collections import deque
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Concatenate, Literal, NamedTuple, ParamSpec, TypeVar
 
 from autopilot.core.commands import OK, Result
-from autopilot.core.messages import NAN, FlightMode, RateSetpoint, VehicleStatus
+from autopilot.core.messages import (
+    NAN,
+    AttitudeEstimate,
+    FlightMode,
+    LocalPosition,
+    ManualControl,
+    RateSetpoint,
+    VehicleStatus,
+)
 from autopilot.modes import (
     Acro,
     AltitudeHold,
@@ -35,6 +43,9 @@ from autopilot.modes import (
 from autopilot.modes.land_detector import LandDetector
 from autopilot.navigation.geofence import NO_FENCE, Breach, Geofence, RallyPoint, contingency_breach, distance_breach
 
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
+
 MANUAL_TIMEOUT_S = 1.0  # stick input older than this is lost (PX4 COM_RC_LOSS_T's default)
 IMU_TIMEOUT_S = 0.1
 
@@ -48,7 +59,8 @@ class Health(NamedTuple):
 
 
 # Entry rules: (mode attribute or check, refusal) evaluated in order; the first failing one refuses.
-def _needs(check: Callable[[Commander, Mode, ModeInputs], bool], reason: str, temporary: bool = True):
+def _needs(check: Callable[[Commander, Mode, ModeInputs], bool], reason: str, temporary: bool = True
+           ) -> tuple[Callable[[Commander, Mode, ModeInputs], bool], str, bool]:
     return check, reason, temporary
 
 
@@ -59,7 +71,8 @@ ENTRY_RULES = (
     # As PX4: take-off may be selected before arming (QGroundControl does); arming then starts the climb.
     _needs(lambda c, m, i: m.name is not FlightMode.TAKEOFF or c.landed, "takeoff needs the vehicle on the ground",
            temporary=False),
-    _needs(lambda c, m, i: m.name is not FlightMode.MISSION or c.modes[FlightMode.MISSION].has_mission(),
+    _needs(lambda c, m, i: m.name is not FlightMode.MISSION
+           or c.modes[FlightMode.MISSION].has_mission(),  # type: ignore[attr-defined]  # (the Mission mode's)
            "no mission uploaded", temporary=False),
     # As PX4: setpoints must already be streaming (COM_OF_LOSS_T), so the mode never starts on nothing.
     _needs(lambda c, m, i: m.name is not FlightMode.OFFBOARD or c.offboard_fresh(i.now_s),
@@ -78,7 +91,8 @@ _STICK_MODES = (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.STABILIZED,
 BATTERY_LEVELS = (("BAT_EMERGEN_THR", "emergency"), ("BAT_CRIT_THR", "critical"), ("BAT_LOW_THR", "low"))
 _NO_HOME = (NAN, NAN, NAN)
 # GF_ACTION, PX4's numbering: what a geofence breach does (None: no mode change; "terminate": motors cut).
-GEOFENCE_ACTIONS = (None, None, FlightMode.HOLD, FlightMode.RTL, "terminate", FlightMode.LAND)
+Action = FlightMode | Literal["terminate"] | None  # a failsafe's: a mode, the motors cut, or announced only
+GEOFENCE_ACTIONS: tuple[Action, ...] = (None, None, FlightMode.HOLD, FlightMode.RTL, "terminate", FlightMode.LAND)
 # NAV_RCL_ACT, PX4's numbering (its 5 Terminate and 6 Lockdown are not offered): a stick loss outside the stick modes.
 RC_LOSS_ACTIONS = (None, FlightMode.HOLD, FlightMode.RTL, FlightMode.LAND)
 # COM_RCL_EXCEPT bits: modes where a stick loss is only announced (bit 1: PX4's Hold, here every automatic mode).
@@ -87,15 +101,19 @@ _RC_LOSS_EXCEPTIONS = ((0, (FlightMode.MISSION,)),
                             FlightMode.FOLLOW_TARGET)),
                        (2, (FlightMode.OFFBOARD,)))
 # COM_ACT_FAIL_ACT, PX4's numbering: what a motor failure in the air does (None: announced only).
-MOTOR_FAILURE_ACTIONS = (None, FlightMode.HOLD, FlightMode.LAND, FlightMode.RTL, "terminate")
+MOTOR_FAILURE_ACTIONS: tuple[Action, ...] = (None, FlightMode.HOLD, FlightMode.LAND, FlightMode.RTL, "terminate")
 
 
-def _request(method):
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _request(method: Callable[Concatenate[Commander, P], R]) -> Callable[Concatenate[Commander, P], R]:
     """A request from outside: once it (and any request it makes itself) is done, ``on_change`` is called, so
     the vehicle publishes what changed before the caller reads the bus."""
 
     @functools.wraps(method)
-    def request(self, *args, **kwargs):
+    def request(self: Commander, /, *args: P.args, **kwargs: P.kwargs) -> R:
         self._requests += 1
         try:
             return method(self, *args, **kwargs)
@@ -107,7 +125,7 @@ def _request(method):
     return request
 
 
-def _asks_descent(out: ModeOutput | None, position, z_vel_max_m_s: float) -> bool:
+def _asks_descent(out: ModeOutput | None, position: LocalPosition, z_vel_max_m_s: float) -> bool:
     """Does the demand go down, as PX4's land detector reads "in descend": a descent faster than 1.1
     LNDMC_Z_VEL_MAX, or an altitude setpoint more than DESCENT_LEAD_M below the vehicle."""
     traj = out.trajectory if out is not None else None
@@ -120,7 +138,7 @@ DESCENT_LEAD_M = 0.3
 
 
 class Commander:
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         self.p = params
         self.modes: dict[FlightMode, Mode] = {
             m.name: m
@@ -138,7 +156,7 @@ class Commander:
         # the vehicle goes back to when it disarms, so a ground station can arm and fly again after a landing.
         self._mode_after_disarm: FlightMode = FlightMode.HOLD
         self.armed = False
-        self.landed = True
+        self.landed: bool = True
         self.home: tuple[float, float, float] | None = None
         self._home_is_set = False  # by set_home: arming then keeps it, as PX4 keeps a manual home
         self.home_yaw_rad = NAN  # the heading when home was set, as PX4's home.yaw
@@ -194,7 +212,7 @@ class Commander:
         """The battery's charge, 0..1 (the vehicle passes on what the battery monitor publishes)."""
         self.battery_remaining = remaining
 
-    def set_manual(self, manual) -> None:
+    def set_manual(self, manual: ManualControl | None) -> None:
         """New stick input: counts at once for requests made before the next tick."""
         if self._inputs is not None:
             self._inputs = self._inputs._replace(manual=manual)
@@ -238,6 +256,7 @@ class Commander:
             if not self._home_is_set:
                 self.home = (pos.x_m, pos.y_m, pos.z_m)
                 self.home_yaw_rad = self._inputs.attitude.yaw_rad
+            assert self.home is not None  # set just now, or by set_home
             self._inputs = self._inputs._replace(home=self.home)
             self.mode.enter(self._inputs)
         self.say("Armed")
@@ -330,7 +349,7 @@ class Commander:
         self.modes[FlightMode.RTL].rally_points = tuple(points)  # type: ignore[attr-defined]
         return OK
 
-    def geofence_breach(self, inputs: ModeInputs):
+    def geofence_breach(self, inputs: ModeInputs) -> Breach | None:
         """How the position breaks the fence or GF_MAX_* from home (None: it does not, or no position to tell)."""
         pos = inputs.position
         breach = None
@@ -403,7 +422,8 @@ class Commander:
             self._switch(self.modes[wanted], intended=False)
 
     # --- the tick ---
-    def update(self, now_s: float, attitude, position, manual, thrust: float, dt_s: float) -> ModeOutput | None:
+    def update(self, now_s: float, attitude: AttitudeEstimate, position: LocalPosition, manual: ManualControl | None,
+               thrust: float, dt_s: float) -> ModeOutput | None:
         """Run the land detector, the failsafes and the current mode. None while disarmed.
 
         ``thrust`` is the collective thrust the cascade commanded last tick (the land detector's clue).
@@ -446,7 +466,7 @@ class Commander:
                 return None
         if self.mode.done and self.mode.next_mode is not None:
             finished = self.mode
-            self._switch(self.modes[finished.next_mode])
+            self._switch(self.modes[self.mode.next_mode])  # (self.mode: the narrowed one, for mypy)
             if finished.handover is not None:
                 # The next mode carries on from the point the finished one aimed at, not from where the
                 # vehicle was when it was declared done (take-off: REACHED_M short; RTL: still moving).
@@ -476,6 +496,7 @@ class Commander:
             self.intended = mode.name
             if mode.allows_arming and mode.name is not FlightMode.TAKEOFF:
                 self._mode_after_disarm = mode.name
+        assert self._inputs is not None  # every caller has them (set_mode refuses without)
         mode.enter(self._inputs)
         if not quiet:
             self.say(f"Mode {mode.name.value}")
@@ -531,7 +552,7 @@ class Commander:
         else:
             self._battery_failsafe(inputs)
 
-    def _attitude_failure(self, now_s: float, attitude) -> None:
+    def _attitude_failure(self, now_s: float, attitude: AttitudeEstimate) -> None:
         """PX4's failure detector: roll beyond FD_FAIL_R for FD_FAIL_R_TTRI, or pitch beyond FD_FAIL_P for
         FD_FAIL_P_TTRI, is a vehicle out of control (a motor gone, a prop off): the motors are cut, so it comes
         down where it is instead of flying off or thrashing on the ground. Not on the ground before a take-off, nor

@@ -15,7 +15,8 @@ changed (status, estimator status, mission progress, announcements).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 from autopilot.commander import Commander, Health
 from autopilot.control.altitude import AltitudeController
@@ -24,6 +25,7 @@ from autopilot.control.mixer import NO_SATURATION, Mixer
 from autopilot.control.motor_failure import MotorFailureDetector
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
+from autopilot.core import slots
 from autopilot.core.bus import Bus
 from autopilot.core.commands import OK, Result
 from autopilot.core.frames import isa_altitude_m
@@ -32,15 +34,20 @@ from autopilot.core.messages import (
     Announcement,
     AttitudeEstimate,
     AttitudeSetpoint,
+    BaroSample,
+    BatteryState,
     CalibrationEvent,
     EstimatorStatus,
     FlightMode,
     FollowTargetFix,
+    ImuSample,
     LocalPosition,
+    MagSample,
     ManualControl,
     MissionItemReached,
     MissionProgress,
     MotorOutputs,
+    PositionFix,
     RateSetpoint,
     TorqueSetpoint,
     TrajectorySetpoint,
@@ -75,10 +82,10 @@ from autopilot.core.topics import (
     Readings,
     SensorSource,
 )
-from autopilot.estimation.accel_cal import LevelCalibration, SixSideCalibration
+from autopilot.estimation.accel_cal import Event, LevelCalibration, SixSideCalibration
 from autopilot.estimation.baro_cal import BaroCalibration
 from autopilot.estimation.gyro_bias import GyroBiasObserver
-from autopilot.estimation.gyro_cal import GyroCalibration
+from autopilot.estimation.gyro_cal import GyroCalibration, GyroCalResult
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.mag_cal import MagCalibration, heading_check
@@ -86,6 +93,10 @@ from autopilot.estimation.position import PositionEstimator
 from autopilot.estimation.sensor_checks import SensorChecks
 from autopilot.navigation.geofence import Geofence, RallyPoint
 from autopilot.navigation.mission import Mission
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
+    from autopilot.modes.base import ModeOutput
 
 DEG = math.pi / 180.0
 STEADY_ACCEL_M_S2 = 0.5  # estimated |ax|+|ay|+|az| under which the raw accelerometer is gravity to within 3 deg
@@ -106,14 +117,14 @@ BUILTINS: dict[str, Factory] = {
 class _Overlay:
     """A parameter table with a few values replaced, for one reader (``Vehicle._position_params``)."""
 
-    def __init__(self, params, values: dict) -> None:
+    def __init__(self, params: Params, values: dict[str, float]) -> None:
         self._params = params
         self._values = values
 
-    def __getitem__(self, name: str):
+    def __getitem__(self, name: str) -> float:
         return self._values[name] if name in self._values else self._params[name]
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Any:  # the table's own attribute, whatever it is
         return getattr(self._params, name)
 
 
@@ -122,7 +133,7 @@ def _finite(*values: float) -> bool:
 
 
 class Vehicle:
-    def __init__(self, params, source: SensorSource, sink: MotorSink, bus: Bus | None = None,
+    def __init__(self, params: Params, source: SensorSource, sink: MotorSink, bus: Bus | None = None,
                  plugins: Mapping[str, Factory] | None = None) -> None:
         """``plugins``: slot -> factory (``autopilot.core.slots``; the runtime resolves names into these) for the
         slots that fly something other than the built-in; each object is checked against its slot's Protocol
@@ -139,7 +150,7 @@ class Vehicle:
         # indirection per tick).
         factories = {**BUILTINS, **(plugins or {})}
 
-        def build(slot: str):
+        def build(slot: str) -> Any:  # the slot's object: typed by the attribute it is kept in (below)
             try:
                 obj = factories[slot](params)
             except PluginError:
@@ -148,16 +159,16 @@ class Vehicle:
                 raise PluginError(f"plug-in {slot}: construction failed: {type(e).__name__}: {e}") from e
             return check_slot(slot, obj, getattr(factories[slot], "__qualname__", ""))
 
-        self.attitude_filter = build("attitude_estimator")
+        self.attitude_filter: slots.AttitudeEstimator = build("attitude_estimator")
         self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
-        self.position_estimator = build("position_estimator")
+        self.position_estimator: slots.PositionEstimator = build("position_estimator")
         self.motor_failure = MotorFailureDetector(params["FD_MOT_TRIM"], params["FD_MOT_TTRI"])
-        self.rate_control = build("rate_controller")
-        self.attitude_control = build("attitude_controller")
-        self.position_control = build("position_controller")
+        self.rate_control: slots.RateController = build("rate_controller")
+        self.attitude_control: slots.AttitudeController = build("attitude_controller")
+        self.position_control: slots.PositionController = build("position_controller")
         self._yaw_given_up = False  # after a motor failure (the mixer and the angle loop let the heading go)
         self.altitude_control = AltitudeController(*self._altitude_gains())
-        self.mixer = build("mixer")
+        self.mixer: slots.Mixer = build("mixer")
         self._motor_check = self._motor_check_possible(params)
         # The accelerometer's calibration (CAL_ACC0_*) and the board's offsets (SENS_BOARD_X/Y_OFF), applied to
         # every IMU sample before anything reads it; a ground calibration asked for, while it runs.
@@ -168,7 +179,7 @@ class Vehicle:
         self._mag_offsets = (0.0, 0.0, 0.0)
         self._mag_soft: tuple[float, ...] | None = None  # W row-major; None: identity (the sample untouched)
         self._load_sensor_calibration()
-        self.ground_cal: SixSideCalibration | LevelCalibration | None = None
+        self.ground_cal: SixSideCalibration | LevelCalibration | BaroCalibration | None = None
         self._declination_deg = NAN
         self._ground_cal_sensor = ""
         params.subscribe(self._on_param)
@@ -208,14 +219,17 @@ class Vehicle:
         self._status: VehicleStatus | None = None
         self._estimator: EstimatorStatus | None = None
         self._progress: MissionProgress | None = None
-        self._status_key = self._estimator_key = self._progress_key = None  # what each was last built from
+        # What each was last built from:
+        self._status_key: tuple[object, ...] | None = None
+        self._estimator_key: tuple[object, ...] | None = None
+        self._progress_key: tuple[int, int, bool] | None = None
         self._reached: tuple[list[int] | None, int] = (None, 0)  # the mission mode's list, and how many published
         # So the bus has the start state before the first tick: status, estimators, the (empty) mission.
         self.bus.publish(T_MISSION_PLAN, self.commander.modes[FlightMode.MISSION].runner.mission)  # type: ignore[attr-defined]
         self._publish_state(0.0, periodic=True)
 
     # --- inputs from the edges ---
-    def _on_battery(self, battery) -> None:
+    def _on_battery(self, battery: BatteryState) -> None:
         self.commander.set_battery(battery.remaining)
 
     def set_manual(self, manual: ManualControl) -> None:
@@ -224,12 +238,12 @@ class Vehicle:
         self.bus.publish(T_MANUAL, manual)
 
     # --- parameters -> controllers: the one place units are converted ---
-    def _motor_check_possible(self, p) -> bool:
+    def _motor_check_possible(self, p: Params) -> bool:
         """FD_ACT_EN, where it can act: the detector reads the built-in rate loop's trim and the built-in mixer
         gives up yaw; a plug-in rate controller or mixer flies without it."""
         return bool(p["FD_ACT_EN"]) and isinstance(self.rate_control, RateController) and isinstance(self.mixer, Mixer)
 
-    def _position_params(self):
+    def _position_params(self) -> Params | _Overlay:
         """The table as the position controller reads it: after a motor failure, MPC_TILTMAX_AIR no more than
         FD_MOT_TILT (three rotors: what the tilt takes from the thrust is missed more)."""
         p = self.p
@@ -237,7 +251,7 @@ class Vehicle:
             return p
         return _Overlay(p, {"MPC_TILTMAX_AIR": p["FD_MOT_TILT"]})
 
-    def _altitude_gains(self):
+    def _altitude_gains(self) -> tuple[float, float, float, float, float, float, float]:
         p = self.p
         return (p["POS_Z_P"], p["POS_Z_I"], p["POS_Z_D"], p["POS_Z_I_LIM"],
                 p["MPC_THR_HOVER"], p["MPC_THR_MIN"], p["MPC_THR_MAX"])
@@ -283,6 +297,7 @@ class Vehicle:
         readings = self.source.read(now_s)
         dt = self._estimate(now_s, readings)
         att, pos = self.attitude, self.local_position
+        assert pos is not None  # _estimate sets it every tick
         if att is not None:
             demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, dt)
         else:
@@ -292,6 +307,7 @@ class Vehicle:
             self.motors = MotorOutputs(now_s, 0.0, 0.0, 0.0, 0.0)
             self._thrust = 0.0
         else:
+            assert att is not None  # a demand needs the attitude (the commander ran on it)
             self.motors = self._control(now_s, demand, att, pos, dt)
         self.sink.write(self.motors)
         self.tick += 1
@@ -319,7 +335,7 @@ class Vehicle:
         # status changes only with these (the pre-arm answer is moot); disarmed, the pre-arm answer may change
         # by itself (the estimator converging), so it is built every tick.
         mode = c.mode
-        key = (mode, c.intended, c.armed, c.landed, c.home, getattr(mode, "altitude_hold", False),
+        key: tuple[object, ...] = (mode, c.intended, c.armed, c.landed, c.home, getattr(mode, "altitude_hold", False),
                type(getattr(mode, "setpoint", None)))
         if periodic or not c.armed or key != self._status_key:
             self._status_key = key
@@ -339,10 +355,10 @@ class Vehicle:
             bus.publish(T_ESTIMATOR_STATUS, estimator)
         mission = c.modes[FlightMode.MISSION]
         runner = mission.runner  # type: ignore[attr-defined]
-        key = (runner.current_seq, len(runner.mission), runner.finished)
-        if key != self._progress_key:
-            self._progress_key = key
-            self._progress = progress = MissionProgress(t, *key)
+        progress_key = (runner.current_seq, len(runner.mission), runner.finished)
+        if progress_key != self._progress_key:
+            self._progress_key = progress_key
+            self._progress = progress = MissionProgress(t, *progress_key)
             bus.publish(T_MISSION_PROGRESS, progress)
         reached = mission.reached  # type: ignore[attr-defined]
         seen_list, published = self._reached
@@ -413,8 +429,9 @@ class Vehicle:
                 learn = accel_ok and (not c.armed or holding)
                 # Judged only while it does not accelerate: the raw accelerometer then reads gravity tilted by a/g
                 # (2 m/s^2 into a goto is 11 deg), which would be taken for an attitude error and realigned to.
-                steady = not c.armed or (holding and abs(lp.ax_m_s2) + abs(lp.ay_m_s2) + abs(lp.az_m_s2)
-                                           < STEADY_ACCEL_M_S2)
+                # (lp is not None: holding says so; tested again so that mypy knows)
+                steady = not c.armed or (holding and lp is not None
+                                         and abs(lp.ax_m_s2) + abs(lp.ay_m_s2) + abs(lp.az_m_s2) < STEADY_ACCEL_M_S2)
                 if not learn:
                     obs.sync(f.magnetic_quaternion)
                 obs.update(gx, gy, gz, ax, ay, az, dt,
@@ -425,7 +442,9 @@ class Vehicle:
                 if off:
                     # The whole attitude: a gyro bias runs the heading off as much as the tilt (60 deg, measured),
                     # and tilt alone left the vehicle flying off on the wrong heading.
-                    f.realign(obs.attitude)
+                    attitude = obs.attitude
+                    assert attitude is not None  # inconsistent() compared it: the observer has one
+                    f.realign(attitude)
                     self.position_estimator.forget_accel_bias_xy()
                     self._realigned += 1
                     if self._realigned == 1:  # once a flight: the operator needs the news, not every repeat
@@ -485,7 +504,7 @@ class Vehicle:
         self._announce_estimate_loss(lp)
         return dt
 
-    def _calibrated_mag(self, mag):
+    def _calibrated_mag(self, mag: MagSample) -> MagSample:
         """The magnetometer's calibration (PX4's W (raw - offset)) and the board's offsets (an on-board chip)."""
         ox, oy, oz = self._mag_offsets
         x, y, z = mag.x_ga - ox, mag.y_ga - oy, mag.z_ga - oz
@@ -506,7 +525,8 @@ class Vehicle:
             return Result(False, "Calibration denied: vehicle is armed", temporary=True)
         if self.ground_cal is not None or not self.gyro_cal.done:
             return Result(False, "calibration already running", temporary=True)
-        kinds = {"accel": SixSideCalibration, "level": LevelCalibration, "mag": MagCalibration}
+        kinds: dict[str, type[SixSideCalibration] | type[LevelCalibration]] = {
+            "accel": SixSideCalibration, "level": LevelCalibration, "mag": MagCalibration}
         self.ground_cal = BaroCalibration(origin_alt_m) if sensor == "baro" else kinds[sensor]()
         self._declination_deg = declination_deg
         self._ground_cal_sensor = sensor
@@ -519,14 +539,19 @@ class Vehicle:
             self._end_ground_calibration([("cancelled", "", (), -1, "")])
         return OK
 
-    def _ground_calibration_step(self, imu, ax: float, ay: float, az: float, gyro, mag, baro=None, fix=None,
+    def _ground_calibration_step(self, imu: ImuSample | None, ax: float, ay: float, az: float,
+                                 gyro: tuple[float, float, float] | None, mag: MagSample | None,
+                                 baro: BaroSample | None = None, fix: PositionFix | None = None,
                                  now_s: float = NAN) -> None:
         cal = self.ground_cal
+        assert cal is not None  # a step is run only while one is
         if self.commander.armed:
             self._end_ground_calibration([("failed", "", (), -1, "vehicle armed")])
             return
         if isinstance(cal, BaroCalibration):
             events = cal.update(now_s, None if baro is None else baro.pressure_pa, fix)
+        elif imu is None:  # (only the baro's steps come without an IMU sample)
+            raise ValueError("a ground calibration step without an IMU sample")
         elif isinstance(cal, MagCalibration):
             # The raw magnetometer (the fit replaces its calibration), the calibrated accelerometer for the sides.
             events = cal.update(imu.timestamp_s, ax, ay, az, gyro,
@@ -564,7 +589,7 @@ class Vehicle:
                 events = [ev for ev in events if ev[0] != "done"] + [("failed", "", (), -1, str(e))]
         self._end_ground_calibration(events)
 
-    def _end_ground_calibration(self, events) -> None:
+    def _end_ground_calibration(self, events: list[Event]) -> None:
         cal, self.ground_cal = self.ground_cal, None
         self._publish_cal_events(events)
         if isinstance(cal, BaroCalibration):
@@ -583,7 +608,7 @@ class Vehicle:
         self.attitude = None
         self._publish_state()
 
-    def _publish_cal_events(self, events) -> None:
+    def _publish_cal_events(self, events: list[Event]) -> None:
         t = self._time_s()
         for kind, side, sides, progress, detail in events:
             self.bus.publish(T_CALIBRATION, CalibrationEvent(t, self._ground_cal_sensor, kind, side, sides, progress,
@@ -660,6 +685,7 @@ class Vehicle:
             if self.motor_failure.failed >= 0:  # a new flight trusts its motors again (and flies its yaw)
                 self.motor_failure.reset()
                 self._yaw_given_up = False
+                assert isinstance(self.mixer, Mixer)  # a motor failure is detected only with the built-ins
                 self.mixer.yaw_enabled = True
                 self.position_control.params_updated(self._position_params())
         if c.armed != self._armed or (c.landed and c.mode is not self._mode):
@@ -678,7 +704,8 @@ class Vehicle:
         self._saturation = NO_SATURATION
         self._tilt_sp = (0.0, 0.0)
 
-    def _control(self, now_s, demand, att: AttitudeEstimate, pos: LocalPosition, dt: float) -> MotorOutputs:
+    def _control(self, now_s: float, demand: ModeOutput, att: AttitudeEstimate, pos: LocalPosition,
+                 dt: float) -> MotorOutputs:
         traj, att_sp, rate_sp = demand
         bus = self.bus
         if traj is not None:
@@ -701,6 +728,7 @@ class Vehicle:
             elif rate_sp is not None and math.isnan(rate_sp.thrust):
                 rate_sp = rate_sp._replace(thrust=thrust)
         if rate_sp is None:
+            assert att_sp is not None  # a demand at the attitude if not at the rates (ModeOutput)
             if self._yaw_given_up:
                 # Yaw given up after a motor failure: the heading is let go, and the turn flown is fed to the angle
                 # loop, whose exact map then holds roll and pitch while the vehicle turns under them.
@@ -725,6 +753,7 @@ class Vehicle:
         """The motor failure detector (FD_ACT_EN), on the rate loop's trim; a failure gives up yaw at once (the
         mixer and the angle loop), limits the tilt to FD_MOT_TILT, and tells the commander (COM_ACT_FAIL_ACT)."""
         c, rc = self.commander, self.rate_control
+        assert isinstance(rc, RateController) and isinstance(self.mixer, Mixer)  # _motor_check: the built-ins
         home = c.home
         height = home[2] - pos.z_m if home is not None and pos.z_valid else NAN
         failed = self.motor_failure.update(now_s, rc.roll.i_term, rc.pitch.i_term, c.armed and not c.landed, height)
@@ -755,7 +784,8 @@ class Commands:
     def __init__(self, vehicle: Vehicle) -> None:
         self._vehicle = vehicle
         self._commander = vehicle.commander
-        self._previous_gyro_cal = None  # the result a requested gyro calibration replaces, for a cancel
+        # the result a requested gyro calibration replaces, for a cancel
+        self._previous_gyro_cal: GyroCalResult | None = None
 
     # --- the commander's ---
     def arm(self, force: bool = False) -> Result:
@@ -803,7 +833,7 @@ class Commands:
             return Result(False, f"not a geofence: {type(fence).__name__}")
         return self._commander.set_geofence(fence)
 
-    def set_rally_points(self, points) -> Result:
+    def set_rally_points(self, points: Iterable[RallyPoint]) -> Result:
         points = tuple(points)
         if not all(isinstance(p, RallyPoint) and _finite(p.x_m, p.y_m) for p in points):
             return Result(False, "rally points must be RallyPoints with a finite north and east")
@@ -818,7 +848,7 @@ class Commands:
         self._vehicle._publish_state()
         return OK
 
-    def set_offboard_setpoint(self, setpoint, now_s: float) -> Result:
+    def set_offboard_setpoint(self, setpoint: object, now_s: float) -> Result:  # (checked: the edge's input)
         if not isinstance(setpoint, (TrajectorySetpoint, AttitudeSetpoint, RateSetpoint)):
             return Result(False, f"not a setpoint: {type(setpoint).__name__}")
         self._commander.modes[FlightMode.OFFBOARD].set_setpoint(setpoint, now_s)  # type: ignore[attr-defined]

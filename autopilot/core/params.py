@@ -297,11 +297,6 @@ def _whole_multiple(a: float, b: float) -> bool:
     return b > 0 and a >= b and a % b == 0
 
 
-def _is_output_function(name: str) -> Callable[[Mapping[str, float]], bool]:
-    # A function per output (not a lambda with a default argument, whose type mypy cannot infer).
-    return lambda v: v[name] in OUTPUT_FUNCTIONS
-
-
 RULES: tuple[Rule, ...] = (
     Rule(("MPC_THR_MIN", "MPC_THR_HOVER", "MPC_THR_MAX"),
          lambda v: v["MPC_THR_MIN"] <= v["MPC_THR_HOVER"] <= v["MPC_THR_MAX"],
@@ -324,7 +319,9 @@ RULES: tuple[Rule, ...] = (
     Rule(("PCA_CH_MOT1", "PCA_CH_MOT2", "PCA_CH_MOT3", "PCA_CH_MOT4"),
          lambda v: len({v[f"PCA_CH_MOT{i}"] for i in range(1, 5)}) == 4,
          "needs PCA_CH_MOT1..4 on four different channels"),
-    *(Rule((f"PWM_MAIN_FUNC{i}",), _is_output_function(f"PWM_MAIN_FUNC{i}"),
+    # A default argument, not a closure: the gym environment pickles the flight stack and refuses closures; mypy
+    # cannot infer such a lambda's type.
+    *(Rule((f"PWM_MAIN_FUNC{i}",), lambda v, n=f"PWM_MAIN_FUNC{i}": v[n] in OUTPUT_FUNCTIONS,  # type: ignore[misc]
            f"needs PWM_MAIN_FUNC{i} to be one of PX4's output functions (0, 1, 2, 101..112, 201..215, ...)")
       for i in range(1, N_OUTPUTS + 1)),
 )

@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import autopilot
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcement
@@ -23,11 +24,16 @@ from autopilot.flightlog.logger import FlightLogger
 from autopilot.mavlink.services.version import pack_version
 from autopilot.runtime.plugins import describe as describe_plugins
 
+if TYPE_CHECKING:
+    from autopilot.mavlink.server import MavlinkServer
+    from autopilot.runtime.loop import Loop
+
 
 class Assembly:
     """What ``assemble`` built; ``close()`` ends the links and closes the flight log, whatever was built."""
 
-    def __init__(self, server, flight_log: FlightLogger | None, reporter: Reporter | None) -> None:
+    def __init__(self, server: MavlinkServer | None, flight_log: FlightLogger | None,
+                 reporter: Reporter | None) -> None:
         self.server, self.flight_log, self.reporter = server, flight_log, reporter
 
     def close(self) -> None:
@@ -37,7 +43,7 @@ class Assembly:
             self.flight_log.close()
 
 
-def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, float] | None = None,
+def assemble(loop: Loop, *, urls: Iterable[str] = (), origin: tuple[float, float, float] | None = None,
              state_dir: Path | None = None, say: Callable[[str], None] | None = None,
              report_every_s: float | None = 5.0, unix_time_s: Callable[[], float] = time.time) -> Assembly:
     """Give ``loop`` (a backend: Sil, HilRunner, HardwareRun) its surroundings.
@@ -54,6 +60,7 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
     if urls:
         from autopilot.mavlink.server import MavlinkServer
 
+        assert origin is not None  # a backend with links knows its origin (HIL waits for the simulator's)
         server = MavlinkServer(loop.bus, loop.commands, loop.params, origin, urls, unix_time_s=unix_time_s,
                                state_dir=state_dir, flight_log=flight_log,
                                failures=getattr(loop, "failures", None),  # SIL's simulated world; HIL: none yet
@@ -76,7 +83,8 @@ def assemble(loop, *, urls: Iterable[str] = (), origin: tuple[float, float, floa
     return Assembly(server, flight_log, reporter)
 
 
-def flight_logger(loop, root: Path, unix_time_s: Callable[[], float] | None = time.time, **kwargs) -> FlightLogger:
+def flight_logger(loop: Loop, root: Path, unix_time_s: Callable[[], float] | None = time.time,
+                  **kwargs: Any) -> FlightLogger:
     """The flight log of a loop's vehicle: everything on its bus, and what it runs on (``ver_hw``: the sensor
     source's class, e.g. SimSensors in SIL) in the log's INFO."""
     bus = loop.bus
@@ -93,7 +101,7 @@ class Reporter:
     """The console: every announcement as it is published, and every ``every_s`` of loop time the backend's
     ``status_line(now_s)``."""
 
-    def __init__(self, loop, say: Callable[[str], None], every_s: float | None = 5.0) -> None:
+    def __init__(self, loop: Loop, say: Callable[[str], None], every_s: float | None = 5.0) -> None:
         self.loop, self.say, self.every_s = loop, say, every_s
         self.next_s = 0.0
         loop.bus.subscribe(T_ANNOUNCEMENT, self._announce)
@@ -110,6 +118,6 @@ class Reporter:
             self.say(line)
 
 
-def announce(loop, text: str, severity: int = SEVERITY_INFO) -> None:
+def announce(loop: Loop, text: str, severity: int = SEVERITY_INFO) -> None:
     """A line from the runtime itself (HIL link reports, loop overruns) to the operator, like any other."""
     loop.bus.publish(T_ANNOUNCEMENT, Announcement(loop.now_s, text, severity))

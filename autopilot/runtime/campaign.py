@@ -30,6 +30,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 from autopilot.core.params import atomic_write_text
 from autopilot.core.topics import (
@@ -42,8 +43,20 @@ from autopilot.core.topics import (
     T_TRUTH,
 )
 from autopilot.runtime import scenario
-from autopilot.runtime.campaign_spec import MACHINE_COLUMNS, METRICS, Run, Spec, SpecError, airframe_of, sil_keywords
+from autopilot.runtime.campaign_spec import (
+    MACHINE_COLUMNS,
+    METRICS,
+    Row,
+    Run,
+    Spec,
+    SpecError,
+    airframe_of,
+    sil_keywords,
+)
 from autopilot.runtime.sil import Sil, profile_params
+
+if TYPE_CHECKING:
+    from autopilot.core.messages import Announcement, AttitudeEstimate, LocalPosition, TrajectorySetpoint, VehicleTruth
 
 SIL_KEYWORDS = tuple(inspect.signature(Sil).parameters)
 JOURNAL = "journal.jsonl"
@@ -82,7 +95,7 @@ class Meter:
         s = self.bus.latest(T_STATUS)
         return s is not None and s.armed and not s.landed
 
-    def _attitude(self, a) -> None:
+    def _attitude(self, a: AttitudeEstimate) -> None:
         t = self.sil.truth
         tilt = math.acos(max(-1.0, min(1.0, math.cos(t.roll_rad) * math.cos(t.pitch_rad))))
         if tilt > self.max_tilt:
@@ -97,7 +110,7 @@ class Meter:
         if err > self.max_att:
             self.max_att = err
 
-    def _position(self, p) -> None:
+    def _position(self, p: LocalPosition) -> None:
         if not self._airborne():
             return
         t = self.sil.truth
@@ -105,7 +118,7 @@ class Meter:
         if err > self.max_pos_est:
             self.max_pos_est = err
 
-    def _setpoint(self, sp) -> None:
+    def _setpoint(self, sp: TrajectorySetpoint) -> None:
         if not self._airborne():
             return
         t = self.sil.truth
@@ -120,11 +133,11 @@ class Meter:
             self.sum_z2 += dz * dz
             self.max_z = max(self.max_z, dz)
 
-    def _announcement(self, a) -> None:
+    def _announcement(self, a: Announcement) -> None:
         if a.text.startswith("Failsafe"):
             self.failsafes.append(a.text)
 
-    def _truth(self, t) -> None:
+    def _truth(self, t: VehicleTruth) -> None:
         self.truth_hash.update(_TRUTH_STRUCT.pack(*t))
         if t.on_ground and not self._was_on_ground:
             v = math.sqrt(t.vx_m_s ** 2 + t.vy_m_s ** 2 + t.vz_m_s ** 2)
@@ -133,7 +146,7 @@ class Meter:
             self.on_side = True
         self._was_on_ground = t.on_ground
 
-    def metrics(self) -> dict:
+    def metrics(self) -> Row:
         def rms(total: float, n: float) -> float:
             return math.sqrt(total / n) if n else math.nan
 
@@ -167,7 +180,7 @@ def build_sil(run: Run) -> Sil:
     return Sil(params, **kwargs)
 
 
-def _fly(run: Run, log_dir: Path | None = None) -> dict:
+def _fly(run: Run, log_dir: Path | None = None) -> Row:
     sil = build_sil(run)
     meter = Meter(sil)
     log = None
@@ -187,7 +200,7 @@ def _fly(run: Run, log_dir: Path | None = None) -> dict:
     return {"outcome": outcome, "error": error, **meter.metrics()}
 
 
-def fly_row(run: Run, log_dir: Path | None = None) -> dict:
+def fly_row(run: Run, log_dir: Path | None = None) -> Row:
     """One run's row; never raises: an exception is the outcome ``crashed`` with its traceback."""
     start, cpu_start = time.perf_counter(), time.process_time()
     try:
@@ -214,7 +227,7 @@ class Journal:
 
     def __init__(self, out_dir: Path, spec: Spec) -> None:
         self.path = out_dir / JOURNAL
-        self.rows: dict[int, dict] = {}
+        self.rows: dict[int, Row] = {}
         header = {"campaign": spec.name, "spec_sha256": spec.digest, "runs": len(spec.runs)}
         out_dir.mkdir(parents=True, exist_ok=True)
         if self.path.exists():
@@ -237,7 +250,7 @@ class Journal:
             atomic_write_text(self.path, json.dumps(header) + "\n")
         self._file = open(self.path, "a")  # noqa: SIM115  (held open for the campaign; closed by close())
 
-    def append(self, row: dict) -> None:
+    def append(self, row: Row) -> None:
         self._file.write(json.dumps(row) + "\n")
         self._file.flush()
         os.fsync(self._file.fileno())
@@ -263,7 +276,7 @@ def _exit_with_parent(parent_pid: int, every_s: float = 1.0) -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
-def pool_map(runs: list[Run], workers: int, mp_context: str = "spawn") -> Iterator[dict]:
+def pool_map(runs: list[Run], workers: int, mp_context: str = "spawn") -> Iterator[Row]:
     """Rows as runs finish, at most ``workers`` runs in flight (so a kill loses at most that many). A worker that
     dies (a segfault, the OOM killer) makes crashed rows of the runs in flight and a new pool flies the rest."""
     import concurrent.futures as cf
@@ -274,7 +287,7 @@ def pool_map(runs: list[Run], workers: int, mp_context: str = "spawn") -> Iterat
     while todo:
         with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(mp_context),
                                     initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
-            flying: dict = {}
+            flying: dict[cf.Future[Row], Run] = {}
             try:
                 while todo or flying:
                     while todo and len(flying) < workers:
@@ -290,14 +303,14 @@ def pool_map(runs: list[Run], workers: int, mp_context: str = "spawn") -> Iterat
                     yield fly_row_failed(run, f"the worker process died: {e}")
 
 
-def fly_row_failed(run: Run, why: str) -> dict:
+def fly_row_failed(run: Run, why: str) -> Row:
     row = {"run": run.index, **run.values}
     row.update({c: _EMPTY[k] for c, k in _METRIC_TYPES.items()})
     row.update(outcome="crashed", error=why, wall_time_s=math.nan, cpu_time_s=math.nan)
     return row
 
 
-def ray_map(runs: list[Run], workers: int | None, address: str | None) -> Iterator[dict]:
+def ray_map(runs: list[Run], workers: int | None, address: str | None) -> Iterator[Row]:
     """Rows as runs finish on Ray: the cluster at ``address`` ("auto", "ray://host:10001"), or a local Ray of
     ``workers`` CPUs. Each run is a task of one CPU; the nodes need pyquad installed (``pip install
     pyquad-autopilot[sim]``); the scenario's text travels with the run."""
@@ -330,7 +343,8 @@ def ray_map(runs: list[Run], workers: int | None, address: str | None) -> Iterat
 class Progress:
     """A progress bar on stderr: runs done, their rate and the ETA (a line per update when not a terminal)."""
 
-    def __init__(self, total: int, done: int, stream=None, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, total: int, done: int, stream: TextIO | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.total, self.done, self.start_done = total, done, done
         self.stream = stream if stream is not None else sys.stderr
         self.clock = clock
@@ -338,11 +352,11 @@ class Progress:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.show()
 
-    def add(self, row: dict) -> None:
+    def add(self, row: Row) -> None:
         self.done += 1
         self.show(row)
 
-    def show(self, row: dict | None = None) -> None:
+    def show(self, row: Row | None = None) -> None:
         elapsed = self.clock() - self.start
         new = self.done - self.start_done
         rate = new / elapsed if elapsed > 0 and new else math.nan
@@ -378,7 +392,8 @@ def default_workers() -> int:
 
 
 def run_campaign(spec: Spec, out_dir: Path, workers: int | None = None, executor: str = "pool",
-                 ray_address: str | None = None, progress=None, mp_context: str = "spawn") -> list[dict]:
+                 ray_address: str | None = None, progress: TextIO | None = None,
+                 mp_context: str = "spawn") -> list[Row]:
     """Fly the runs the journal in ``out_dir`` does not have yet, then write the outputs; returns every row, by
     run index. ``executor``: "pool" (a process pool of ``workers``, default every core) or "ray"."""
     workers = workers or default_workers()
@@ -387,7 +402,7 @@ def run_campaign(spec: Spec, out_dir: Path, workers: int | None = None, executor
         todo = [r for r in spec.runs if r.index not in journal.rows]
         bar = Progress(len(spec.runs), len(spec.runs) - len(todo), progress)
         if todo:
-            rows: Iterable[dict] = (ray_map(todo, None if ray_address else workers, ray_address)
+            rows: Iterable[Row] = (ray_map(todo, None if ray_address else workers, ray_address)
                                     if executor == "ray" else pool_map(todo, workers, mp_context))
             for row in rows:
                 journal.append(row)
@@ -400,7 +415,7 @@ def run_campaign(spec: Spec, out_dir: Path, workers: int | None = None, executor
     return rows
 
 
-def write_outputs(spec: Spec, rows: list[dict], out_dir: Path) -> list[Path]:
+def write_outputs(spec: Spec, rows: list[Row], out_dir: Path) -> list[Path]:
     """runs.csv, runs.parquet (if pyarrow is there), report.md and its plots; each atomically."""
     from autopilot.runtime.campaign_report import write_csv, write_parquet, write_report
 
@@ -412,7 +427,7 @@ def write_outputs(spec: Spec, rows: list[dict], out_dir: Path) -> list[Path]:
     return written
 
 
-def replay(spec: Spec, index: int, out_dir: Path) -> tuple[dict, Path]:
+def replay(spec: Spec, index: int, out_dir: Path) -> tuple[Row, Path]:
     """Fly run ``index`` again with its flight log in ``out_dir/replay-<index>/log``; (its row, the log folder)."""
     if not 0 <= index < len(spec.runs):
         raise SpecError(f"{spec.path}: run {index} does not exist (the campaign has runs 0..{len(spec.runs) - 1})")
@@ -420,7 +435,7 @@ def replay(spec: Spec, index: int, out_dir: Path) -> tuple[dict, Path]:
     return fly_row(spec.runs[index], log_dir), log_dir
 
 
-def same_row(a: dict, b: dict) -> list[str]:
+def same_row(a: Row, b: Row) -> list[str]:
     """The columns in which two rows of the same run differ, the machine's times aside (NaN equals NaN)."""
     diff = []
     for key in a.keys() | b.keys():

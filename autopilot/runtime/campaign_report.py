@@ -11,10 +11,16 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from autopilot.core.params import atomic_write_bytes, atomic_write_text
-from autopilot.runtime.campaign_spec import Spec, factor_value
+from autopilot.runtime.campaign_spec import Row, Spec, factor_value
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 
 # The metrics the report looks at, with the unit they are shown in (angles in degrees, for people).
 SHOWN = (("track_xy_rms_m", "m", 1.0), ("track_xy_max_m", "m", 1.0), ("track_z_max_m", "m", 1.0),
@@ -25,7 +31,7 @@ WORST_BY = "track_xy_max_m"
 WORST_COUNT = 5
 
 
-def write_csv(spec: Spec, rows: list[dict], path: Path) -> Path:
+def write_csv(spec: Spec, rows: list[Row], path: Path) -> Path:
     names = [c for c, _ in spec.columns()]
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
@@ -37,7 +43,7 @@ def write_csv(spec: Spec, rows: list[dict], path: Path) -> Path:
     return path
 
 
-def write_parquet(spec: Spec, rows: list[dict], path: Path) -> Path | None:
+def write_parquet(spec: Spec, rows: list[Row], path: Path) -> Path | None:
     """None when pyarrow is not installed (``pip install -e '.[campaign]'``)."""
     try:
         import pyarrow as pa
@@ -53,11 +59,11 @@ def write_parquet(spec: Spec, rows: list[dict], path: Path) -> Path | None:
     return path
 
 
-def success(row: dict) -> bool:
+def success(row: Row) -> bool:
     return row["outcome"] == "completed" and not row["vehicle_crashed"]
 
 
-def _finite(values) -> list[float]:
+def _finite(values: Iterable[object]) -> list[float]:
     return sorted(v for v in values if isinstance(v, (int, float)) and math.isfinite(v))
 
 
@@ -70,12 +76,12 @@ def _quantile(sorted_values: list[float], q: float) -> float:
     return sorted_values[lo] + (sorted_values[hi] - sorted_values[lo]) * (i - lo)
 
 
-def _values(rows: list[dict], key: str) -> list:
+def _values(rows: list[Row], key: str) -> list[Any]:
     """The values a factor takes in the rows, in a stable order."""
     return sorted({factor_value(r, key) for r in rows}, key=lambda v: (str(type(v)), v))
 
 
-def _fmt(v) -> str:
+def _fmt(v: object) -> str:
     if isinstance(v, tuple):
         return "(" + ", ".join(_fmt(x) for x in v) + ")"
     if isinstance(v, float):
@@ -83,13 +89,13 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _table(header: list[str], body: list[list]) -> list[str]:
+def _table(header: list[str], body: list[list[Any]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in body]
     return lines
 
 
-def write_report(spec: Spec, rows: list[dict], out_dir: Path, parquet_written: bool = True) -> list[Path]:
+def write_report(spec: Spec, rows: list[Row], out_dir: Path, parquet_written: bool = True) -> list[Path]:
     varied = [c for c in spec.varied if c != "seed"]
     n = len(rows)
     counts = {o: sum(r["outcome"] == o for r in rows) for o in ("completed", "failed", "crashed")}
@@ -154,7 +160,7 @@ def write_report(spec: Spec, rows: list[dict], out_dir: Path, parquet_written: b
     return [report, *written]
 
 
-def _plots(spec: Spec, rows: list[dict], varied: list[str], worst: list[dict], out_dir: Path) -> list[Path] | None:
+def _plots(spec: Spec, rows: list[Row], varied: list[str], worst: list[Row], out_dir: Path) -> list[Path] | None:
     try:
         import matplotlib
 
@@ -165,7 +171,7 @@ def _plots(spec: Spec, rows: list[dict], varied: list[str], worst: list[dict], o
     out = []
     done = [r for r in rows if r["outcome"] == "completed"]
 
-    def save(fig, name: str) -> None:
+    def save(fig: Figure, name: str) -> None:
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", dpi=90)
         plt.close(fig)

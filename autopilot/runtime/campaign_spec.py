@@ -31,9 +31,10 @@ import json
 import math
 import random
 import re
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from autopilot.core.params import ParamError, Params
 from autopilot.core.slots import PluginError
@@ -46,6 +47,12 @@ try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10: the same parser, as a package
     import tomli as tomllib  # type: ignore[no-redef]
+
+# A factor's value as TOML gave it (a number, a string, the wind's [n, e, d]): the spec checks each by hand.
+Value = Any
+Factors = dict[str, Any]  # key -> the list of its values, or a _Uniform range
+# One run's row: its inputs and metrics by column name (numbers, strings, None), as the outputs write them.
+Row = dict[str, Any]
 
 PROFILES = ("mocap", "gps")
 GRADES = ("ideal", "legacy", "datasheet", "calibrated")  # autopilot.sim.sensors.SENSOR_GRADES (the sim is not pure)
@@ -68,11 +75,11 @@ class Run:
     (shipped with the run, so a worker on another machine needs no file of ours)."""
 
     index: int
-    inputs: tuple[tuple[str, object], ...]
+    inputs: tuple[tuple[str, Value], ...]
     scenario_text: str
 
     @property
-    def values(self) -> dict[str, object]:
+    def values(self) -> dict[str, Value]:
         return dict(self.inputs)
 
 
@@ -172,6 +179,7 @@ def parse_spec(text: str, name: str, read_scenario: Callable[[str], str],
         except ScenarioError as e:
             raise where.error("scenario", str(e)) from None
     columns = _input_columns(factors)
+    combos: Iterable[Sequence[Value]]
     if sample == "grid":
         if "runs" in options or "sample_seed" in options:
             raise where.error("campaign.runs" if "runs" in options else "campaign.sample_seed",
@@ -191,7 +199,7 @@ def parse_spec(text: str, name: str, read_scenario: Callable[[str], str],
         combos = ([v.draw(rng) if isinstance(v, _Uniform) else rng.choice(v) for v in factors.values()]
                   for _ in range(runs))
     out = []
-    checked: dict[tuple, str | None] = {}
+    checked: dict[tuple[tuple[str, Value], ...], str | None] = {}
     for index, combo in enumerate(combos):
         chosen = dict(zip(factors, combo, strict=True))
         _check_params(chosen, where, checked)
@@ -202,22 +210,23 @@ def parse_spec(text: str, name: str, read_scenario: Callable[[str], str],
     return Spec(name, title, sample, tuple(out), varied, tuple(columns), digest)
 
 
-def sil_keywords(inputs: Mapping[str, object]) -> tuple[dict, dict[str, float]]:
+def sil_keywords(inputs: Mapping[str, Value]) -> tuple[dict[str, Any], dict[str, float]]:
     """The one mapping of a run's inputs onto the simulator: (``Sil`` keyword arguments, parameter values to set on
     the profile's fresh parameters). ``airframe.X`` -> ``airframe={"X": v}``, ``plugin.S`` -> ``plugins={"S": v}``."""
-    kwargs: dict = {"seed": int(inputs["seed"]), "position_profile": inputs["profile"], "sensors": inputs["sensors"],
-                    "wind_ned_m_s": (inputs["wind_n_m_s"], inputs["wind_e_m_s"], inputs["wind_d_m_s"])}
+    kwargs: dict[str, Any] = {"seed": int(inputs["seed"]), "position_profile": inputs["profile"],
+                              "sensors": inputs["sensors"],
+                              "wind_ned_m_s": (inputs["wind_n_m_s"], inputs["wind_e_m_s"], inputs["wind_d_m_s"])}
     params: dict[str, float] = {}
     for key, value in inputs.items():
         family, _, rest = key.partition(".")
         if family == "params":
             params[rest] = value
-        elif family in FAMILIES:
-            kwargs.setdefault(FAMILIES[family], {})[rest] = value
+        elif (keyword := FAMILIES.get(family)) is not None:  # (the families but params, handled above)
+            kwargs.setdefault(keyword, {})[rest] = value
     return kwargs, params
 
 
-def factor_value(row: Mapping[str, object], key: str):
+def factor_value(row: Mapping[str, Value], key: str) -> Value:
     """A factor's value in a row (or a run's inputs): the wind is its three columns, (N, E, D)."""
     if key == "wind":
         return (row["wind_n_m_s"], row["wind_e_m_s"], row["wind_d_m_s"])
@@ -264,24 +273,24 @@ class _Where:
         return SpecError(f"{self.name}:{line if line is not None else '?'}: {key}: {why}")
 
 
-def _option(options: dict, key: str, kind: type, default, where: _Where):
+def _option(options: dict[str, Value], key: str, kind: type, default: Value, where: _Where) -> Value:
     value = options.get(key, default)
     if value is not default and (not isinstance(value, kind) or isinstance(value, bool)):
         raise where.error(f"campaign.{key}", f"must be {'a whole number' if kind is int else 'a string'}")
     return value
 
 
-def _as_list(value) -> list:
+def _as_list(value: Value) -> list[Value]:
     return value if isinstance(value, list) else [value]
 
 
-def _number(key: str, v, where: _Where) -> float:
+def _number(key: str, v: Value, where: _Where) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise where.error(key, f"expected a finite number, got {v!r}")
     return float(v)
 
 
-def _nonempty(key: str, values: list, where: _Where) -> list:
+def _nonempty(key: str, values: list[Value], where: _Where) -> list[Value]:
     if not values:
         raise where.error(key, "an empty list flies nothing")
     if len({json.dumps(v) for v in values}) != len(values):
@@ -289,14 +298,14 @@ def _nonempty(key: str, values: list, where: _Where) -> list:
     return values
 
 
-def _factors(data: dict, where: _Where) -> dict[str, list | _Uniform]:
+def _factors(data: dict[str, Value], where: _Where) -> Factors:
     """key -> the values it takes (or a uniform range), in the grid's order."""
     known = FACTORS
     for key in data:
         if key not in known and key not in FAMILIES:
             raise where.error(key, f"unknown key (known: {', '.join(known)}, params.NAME, airframe.NAME, "
                                    "plugin.SLOT, [campaign])")
-    out: dict[str, list | _Uniform] = {}
+    out: Factors = {}
     if "scenario" not in data:
         raise SpecError(f"{where.name}: scenario: missing (the scenario file(s) to fly)")
     scenarios = _as_list(data["scenario"])
@@ -378,14 +387,14 @@ def airframe_of(values: Mapping[str, float]) -> Airframe:
     return Airframe.parse(",".join(f"{name}={v!r}" for name, v in values.items()))
 
 
-def _input_columns(factors: Mapping[str, object]) -> list[str]:
-    cols = []
+def _input_columns(factors: Mapping[str, Value]) -> list[str]:
+    cols: list[str] = []
     for key in factors:
         cols.extend(("wind_n_m_s", "wind_e_m_s", "wind_d_m_s") if key == "wind" else (key,))
     return cols
 
 
-def _columns_of(chosen: Mapping[str, object]) -> Iterable[tuple[str, object]]:
+def _columns_of(chosen: Mapping[str, Value]) -> Iterable[tuple[str, Value]]:
     for key, value in chosen.items():
         if key == "wind":
             yield from zip(("wind_n_m_s", "wind_e_m_s", "wind_d_m_s"), value, strict=True)
@@ -393,7 +402,8 @@ def _columns_of(chosen: Mapping[str, object]) -> Iterable[tuple[str, object]]:
             yield key, value
 
 
-def _check_params(chosen: Mapping[str, object], where: _Where, checked: dict) -> None:
+def _check_params(chosen: Mapping[str, Value], where: _Where,
+                  checked: dict[tuple[tuple[str, Value], ...], str | None]) -> None:
     """Each run's parameter values, validated as one set (ranges and the table's rules) as the vehicle will."""
     values = {k[len("params."):]: v for k, v in chosen.items() if k.startswith("params.")}
     if not values:
@@ -405,6 +415,7 @@ def _check_params(chosen: Mapping[str, object], where: _Where, checked: dict) ->
             checked[key] = None
         except ParamError as e:
             checked[key] = str(e)
-    if checked[key] is not None:
+    why = checked[key]
+    if why is not None:
         first = next(k for k in chosen if k.startswith("params."))
-        raise where.error(first, checked[key])
+        raise where.error(first, why)

@@ -34,6 +34,7 @@ import math
 import pickle
 import types
 from collections.abc import Callable
+from typing import IO, Any
 
 import gymnasium as gym
 import numpy as np
@@ -53,10 +54,11 @@ OBS_NAMES = ("ex_m", "ey_m", "ez_m", "vx_m_s", "vy_m_s", "vz_m_s", "qw", "qx", "
 # the rest are well beyond what the airframe reaches. Observations are clipped to them.
 _OBS_HIGH = np.array([50.0] * 3 + [30.0] * 3 + [1.0] * 4 + [20.0] * 3, dtype=np.float32)
 
-RewardFn = Callable[[np.ndarray, np.ndarray, dict], float]
+Info = dict[str, Any]  # gymnasium's info: truth, target_ned_m, time_s, reason
+RewardFn = Callable[[np.ndarray, np.ndarray, Info], float]
 
 
-def hover_reward(obs: np.ndarray, action: np.ndarray, info: dict) -> float:
+def hover_reward(obs: np.ndarray, action: np.ndarray, info: Info) -> float:
     """1 per step at the target at rest, less half the true distance to it (m), a twentieth of the true speed
     (m/s) and a fiftieth of the true body rate (rad/s); an episode that ends early loses the steps it would have
     earned, which is the penalty for a crash."""
@@ -73,11 +75,11 @@ class _SnapshotPickler(pickle.Pickler):
     saved apart) and plain functions (module-level, stateless: shared). A closure would keep a reference into the
     original stack, so it is refused here rather than silently shared."""
 
-    def __init__(self, file, sim: JSBSimQuad, functions: list) -> None:
+    def __init__(self, file: IO[bytes], sim: JSBSimQuad, functions: list[types.FunctionType]) -> None:
         super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
         self._sim, self._functions = sim, functions
 
-    def persistent_id(self, obj):
+    def persistent_id(self, obj: Any) -> Any:  # (pickle's own signature)
         if obj is self._sim:
             return "sim"
         if isinstance(obj, types.FunctionType):
@@ -89,11 +91,11 @@ class _SnapshotPickler(pickle.Pickler):
 
 
 class _SnapshotUnpickler(pickle.Unpickler):
-    def __init__(self, file, sim: JSBSimQuad, functions: list) -> None:
+    def __init__(self, file: IO[bytes], sim: JSBSimQuad, functions: list[types.FunctionType]) -> None:
         super().__init__(file)
         self._sim, self._functions = sim, functions
 
-    def persistent_load(self, pid):
+    def persistent_load(self, pid: Any) -> Any:
         return self._sim if pid == "sim" else self._functions[pid]
 
 
@@ -144,13 +146,14 @@ class PyquadEnv(gym.Env):
         self._sim = self.sil.sim
         self._warm_up()
         # The collective the vehicle hovered with when the snapshot was taken: a policy's feed-forward.
+        assert self.sil.vehicle.torque_sp is not None  # it has flown: warmed up in the hover
         self.hover_thrust = float(self.sil.vehicle.torque_sp.thrust)
-        self._functions: list = []
+        self._functions: list[types.FunctionType] = []
         buf = io.BytesIO()
         _SnapshotPickler(buf, self._sim, self._functions).dump(self.sil)
         self._snapshot = buf.getvalue()
         self._sim_state = self._sim.save_state()
-        self._target = self.hover_point_ned_m
+        self._target: tuple[float, ...] = self.hover_point_ned_m
         self._start_s = self.sil.now_s
         self._ended = True  # until the first reset
 
@@ -180,6 +183,7 @@ class PyquadEnv(gym.Env):
         if not sil.run_until(still, timeout_s=30.0):
             raise RuntimeError("gym warm-up: the vehicle did not settle at the hover point")
         # Into OFFBOARD on a rate setpoint holding the collective the position loops found.
+        assert self.sil.vehicle.torque_sp is not None  # it has flown: settled in the hover
         thrust = self.sil.vehicle.torque_sp.thrust
         c.set_offboard_setpoint(RateSetpoint(sil.now_s, 0.0, 0.0, 0.0, thrust), sil.now_s)
         if not (result := c.set_mode(FlightMode.OFFBOARD)).ok:
@@ -188,7 +192,7 @@ class PyquadEnv(gym.Env):
 
     # --- gymnasium ---
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, Info]:
         """``options``: ``{"target_ned_m": (x, y, z)}`` flies to that target instead of a drawn one."""
         super().reset(seed=seed)
         rng = self.np_random
@@ -215,7 +219,7 @@ class PyquadEnv(gym.Env):
         obs = self._observation()
         return obs, self._info(obs, "")
 
-    def step(self, action):
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, Info]:
         if self._ended:
             raise RuntimeError("step() after the episode ended: call reset()")
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -264,7 +268,7 @@ class PyquadEnv(gym.Env):
             return f"more than {self.max_distance_m:g} m from the target"
         return ""
 
-    def _info(self, obs: np.ndarray, reason: str) -> dict:
+    def _info(self, obs: np.ndarray, reason: str) -> Info:
         return {"truth": self.sil.truth, "target_ned_m": self._target, "time_s": self.sil.now_s - self._start_s,
                 "reason": reason}
 
@@ -295,7 +299,7 @@ class PdHoverPolicy:
                         dtype=np.float32)
 
 
-def make_env(**kwargs) -> PyquadEnv:
+def make_env(**kwargs: Any) -> PyquadEnv:
     """The registered entry point (kept a function so the registry's kwargs name the task's defaults)."""
     return PyquadEnv(**kwargs)
 

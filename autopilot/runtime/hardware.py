@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import time
 from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 from autopilot.core.clock import Scheduler, WallClock
 from autopilot.core.messages import SEVERITY_WARNING
@@ -24,6 +25,11 @@ from autopilot.runtime.plugins import chosen as chosen_plugins
 from autopilot.runtime.plugins import resolve as resolve_plugins
 from autopilot.vehicle import Vehicle
 
+if TYPE_CHECKING:
+    from autopilot.core.clock import Clock
+    from autopilot.core.params import Params
+    from autopilot.drivers.i2c import SMBusLike
+
 STATUS_EVERY_S = 5.0
 
 
@@ -35,7 +41,8 @@ class HardwareRun(Loop):
     """The hardware backend on one I2C bus. The PCA9685 comes first, so the motors are at the disarmed pulse
     before anything else can fail."""
 
-    def __init__(self, params, bus, mpu_address: int = 0x68, pca_address: int = 0x40, clock=None,
+    def __init__(self, params: Params, bus: SMBusLike, mpu_address: int = 0x68, pca_address: int = 0x40,
+                 clock: Clock | None = None,
                  sleep: Callable[[float], None] = time.sleep, timer: Callable[[], float] = time.perf_counter,
                  plugins: Mapping[str, str] | None = None) -> None:
         """``clock`` paces the loop (default WallClock); ``timer`` measures each tick's compute time; ``plugins``:

@@ -18,6 +18,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, VehicleTruth
 from autopilot.core.params import Params
@@ -32,6 +33,12 @@ from autopilot.sim.battery import LipoBattery
 from autopilot.sim.sensors import DerivedSensors
 from autopilot.vehicle import Vehicle
 
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import development as mavlink
+
+    from autopilot.core.messages import MotorOutputs
+    from autopilot.hil.transport import HilSocket
+
 
 class HilRunner(Loop):
     """The HIL backend: the simulator drives, one tick per HIL_SENSOR, on the simulator's clock."""
@@ -41,7 +48,7 @@ class HilRunner(Loop):
     REPORT_EVERY_S = 20.0  # simulated seconds between link reports
     ADVICE_AFTER_S = 2.0  # simulated seconds of flying before telling what the simulator does not send
 
-    def __init__(self, connection, params: Params | None = None, seed: int = 0,
+    def __init__(self, connection: HilSocket, params: Params | None = None, seed: int = 0,
                  origin: tuple[float, float, float] | None = None, timeout_s: float = 1.0,
                  wall_clock: Callable[[], float] = time.perf_counter, plugins: Mapping[str, str] | None = None) -> None:
         """``connection``: a ``HilSocket`` (anything with ``send(*msgs)`` and ``receive(timeout_s)``); ``plugins``:
@@ -55,7 +62,7 @@ class HilRunner(Loop):
         self.battery = LipoBattery()
         self.timeout_s = timeout_s
         self._wall = wall_clock
-        self._inbox: deque = deque()
+        self._inbox: deque[tuple[mavlink.MAVLink_message, float]] = deque()
         self._last_step_wall_s = math.nan
         self._silent = False
         self._next_report_s = math.nan
@@ -165,7 +172,7 @@ class HilRunner(Loop):
         self.tick(now, start_s=link.arrival_s)  # the tick's cost: HIL_SENSOR in -> reply out
         self._report(now)
 
-    def after_tick(self, now_s: float, motors) -> None:
+    def after_tick(self, now_s: float, motors: MotorOutputs) -> None:
         link = self.link
         self.battery.update(now_s, motors, link.period_us * 1e-6 if link.period_us else self.dt_s)
         self.bus.publish(T_BATTERY, self.battery.state())

@@ -19,14 +19,28 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from autopilot.core.clock import TickStats
 from autopilot.core.messages import LoopTiming, MotorOutputs
 from autopilot.core.topics import T_LOCAL_POSITION, T_LOOP_TIMING, T_STATUS, T_TRUTH
 
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
+    from autopilot.core.params import Params
+    from autopilot.vehicle import Vehicle
+
 
 class LockstepLoop:
     """``run_for`` and ``run_until`` in loop time, for anything with ``step()``, ``now_s`` and ``dt_s``."""
+
+    if TYPE_CHECKING:  # what the subclasses give (declared for mypy only: each backend has its own now_s)
+        dt_s: float
+
+        @property
+        def now_s(self) -> float: ...
+
+        def step(self) -> object: ...
 
     def run_for(self, seconds: float) -> None:
         end = self.now_s + seconds - 0.5 * self.dt_s
@@ -46,7 +60,7 @@ class LockstepLoop:
 class Loop(LockstepLoop):
     """The loop around one vehicle. Subclasses (the backends) set ``now_s`` and implement ``step()``."""
 
-    def __init__(self, vehicle, params, timer: Callable[[], float] = time.perf_counter) -> None:
+    def __init__(self, vehicle: Vehicle, params: Params, timer: Callable[[], float] = time.perf_counter) -> None:
         self.vehicle = vehicle
         self.params = params
         self.bus = vehicle.bus
@@ -62,8 +76,6 @@ class Loop(LockstepLoop):
         self.tick_stats = TickStats(self.dt_s)
         self._timer = timer
         self._tick_start_s = math.nan
-
-    now_s: float
 
     def step(self) -> object:
         raise NotImplementedError
@@ -97,7 +109,7 @@ class Loop(LockstepLoop):
         return motors
 
 
-def position_status_line(bus, now_s: float) -> str | None:
+def position_status_line(bus: Bus, now_s: float) -> str | None:
     """Mode, arming, landing and where the vehicle is (the simulator's truth if there is one, else the estimate)."""
     status, where = bus.latest(T_STATUS), bus.latest(T_TRUTH) or bus.latest(T_LOCAL_POSITION)
     if status is None or where is None:

@@ -38,7 +38,7 @@ def load(slot: str, name: str) -> Factory:
                           f"(entry-point group {GROUP_PREFIX}{slot})")
     ep = found[0]
     try:
-        factory = ep.load()
+        factory: Factory = ep.load()  # (an entry point's object is Any: checked callable below)
     except Exception as e:  # an import error inside someone's package: say which, in one line
         first = str(e).splitlines()[0] if str(e) else ""
         raise PluginError(f"plug-in {slot}={name} ({ep.value}) does not load: {type(e).__name__}: {first}") from e

@@ -29,15 +29,21 @@ The runner sees the vehicle as the MAVLink server does: it asks through the loop
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, NoReturn
 
 from autopilot.core.geomag import declination_deg
 from autopilot.core.messages import NAN, FlightMode, ManualControl, MissionProgress, VehicleStatus
 from autopilot.core.params import ParamError
 from autopilot.core.topics import T_CALIBRATION, T_MANUAL, T_MISSION_PROGRESS, T_STATUS
 from autopilot.navigation.mission import Command, Mission, MissionItem
+
+if TYPE_CHECKING:
+    from autopilot.core.bus import Bus
+    from autopilot.core.commands import Result, VehicleCommands
+    from autopilot.core.messages import CalibrationEvent
+    from autopilot.runtime.loop import Loop
 
 
 class ScenarioError(Exception):
@@ -81,7 +87,7 @@ def load(path: str | Path) -> list[Step]:
     return parse(text, str(path))
 
 
-def _floats(step: Step, name: str, words, count: int | None = None) -> list[float]:
+def _floats(step: Step, name: str, words: Sequence[str], count: int | None = None) -> list[float]:
     try:
         values = [float(w) for w in words]
     except ValueError:
@@ -93,20 +99,21 @@ def _floats(step: Step, name: str, words, count: int | None = None) -> list[floa
     return values
 
 
-def waypoints_mission(points: list[tuple[float, float, float]]) -> Mission:
+def waypoints_mission(points: Sequence[Sequence[float]]) -> Mission:
     return Mission(MissionItem(i, Command.WAYPOINT, x, y, z) for i, (x, y, z) in enumerate(points))
 
 
-def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], None] = lambda s: None) -> None:
+def run(loop: Loop, steps: list[Step], name: str = "<scenario>",
+        log: Callable[[str], None] = lambda s: None) -> None:
     """Fly the steps on a loop (``Sil``, ``HilRunner``: anything with ``bus``, ``commands``, ``params``,
     ``services``, ``now_s``, ``run_for`` and ``run_until``); raises ScenarioError at the first step that fails."""
     c = loop.commands
     bus = loop.bus
 
-    def fail(step: Step, why: str):
+    def fail(step: Step, why: str) -> NoReturn:
         raise ScenarioError(f"{name}:{step.line}: {' '.join((step.verb, *step.args))}: {why}")
 
-    def check(step: Step, result) -> None:
+    def check(step: Step, result: Result) -> None:
         if not result.ok:
             fail(step, result.reason)
 
@@ -182,7 +189,7 @@ def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], 
                 if not rest:
                     fail(step, "wait mode NAME [timeout]")
                 target, rest = rest[0].upper(), rest[1:]
-                predicate = lambda t=target: _status(bus).mode == t  # noqa: E731
+                predicate = _mode_is(bus, target)
             else:
                 predicate = _CONDITIONS[cond](bus)
             timeout = _floats(step, name, rest, 1)[0] if rest else DEFAULT_WAIT_S
@@ -191,11 +198,12 @@ def run(loop, steps: list[Step], name: str = "<scenario>", log: Callable[[str], 
                 fail(step, f"not true after {timeout:g} s (mode {s.mode}, armed {s.armed}, landed {s.landed})")
 
 
-def _calibrate(loop, step: Step, a, fail, check) -> None:
+def _calibrate(loop: Loop, step: Step, a: tuple[str, ...], fail: Callable[[Step, str], NoReturn],
+               check: Callable[[Step, Result], None]) -> None:
     if not a or a[0] not in ("accel", "level", "mag", "baro") or len(a) > 2:
         fail(step, "calibrate accel | level | mag | baro [timeout]")
     timeout = float(a[1]) if len(a) == 2 else CALIBRATE_S
-    events: list = []
+    events: list[CalibrationEvent] = []
     unsubscribe = loop.bus.subscribe(T_CALIBRATION, events.append)
     try:
         c = loop.commands
@@ -216,16 +224,22 @@ def _calibrate(loop, step: Step, a, fail, check) -> None:
         unsubscribe()
 
 
-def _status(bus) -> VehicleStatus:
-    return bus.latest(T_STATUS)
+def _status(bus: Bus) -> VehicleStatus:
+    status: VehicleStatus = bus.latest(T_STATUS)  # (the bus is Any: one type a topic)
+    return status
 
 
-def _mission(bus) -> MissionProgress:
-    return bus.latest(T_MISSION_PROGRESS)
+def _mission(bus: Bus) -> MissionProgress:
+    progress: MissionProgress = bus.latest(T_MISSION_PROGRESS)
+    return progress
+
+
+def _mode_is(bus: Bus, mode: str) -> Callable[[], bool]:
+    return lambda: _status(bus).mode == mode
 
 
 # Each reads what the vehicle published last: its state as of the latest tick (or request).
-_CONDITIONS = {
+_CONDITIONS: dict[str, Callable[[Bus], Callable[[], bool]]] = {
     "landed": lambda bus: lambda: _status(bus).landed,
     "airborne": lambda bus: lambda: not _status(bus).landed,
     "disarmed": lambda bus: lambda: not _status(bus).armed,
@@ -239,7 +253,7 @@ class _StickRepeater:
     """A transmitter repeats its sticks every frame; so does a scenario, until the next ``sticks`` line (or
     whatever stick input came last, as the vehicle published it)."""
 
-    def __init__(self, bus, commands) -> None:
+    def __init__(self, bus: Bus, commands: VehicleCommands) -> None:
         self.bus = bus
         self.commands = commands
 

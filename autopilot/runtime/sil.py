@@ -12,6 +12,7 @@ import math
 import select
 import time
 from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 from autopilot.core.clock import SimClock
 from autopilot.core.commands import Result
@@ -32,6 +33,9 @@ from autopilot.sim.sensors import DEFAULT_GRADE, SensorSuite, sensor_grade
 from autopilot.sim.wind import GustyWind
 from autopilot.sim.world import build_world
 from autopilot.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from autopilot.core.messages import CalibrationEvent
 
 # The height reference (EKF2_HGT_REF) a position profile is flown with when nobody chose one: motion capture is
 # the vision source, and with 2 cm of white noise and no drift it is a better height than the baro (0.2 m of noise
@@ -246,7 +250,7 @@ class Sil(Loop):
         return fds
 
 
-def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
+def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict[str, float]:
     """The product's own ground calibrations, as a person does them before a first flight: the accelerometer on
     its six sides, the level horizon, then the magnetometer (six sides turned about the vertical; the declination
     at the origin from the world magnetic model), with a GNSS the barometer, and the gyro last, asked through the
@@ -255,7 +259,7 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     a warmer board, as a real one would."""
     from autopilot.core.params import BY_NAME
 
-    events: list = []
+    events: list[CalibrationEvent] = []
     unsubscribe = sil.bus.subscribe(T_CALIBRATION, events.append)
     hands = sil.handling
     try:
@@ -272,7 +276,8 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
             result = start()
             if not result.ok:
                 raise RuntimeError(f"{name} calibration refused: {result.reason}")
-            if not sil.run_until(lambda: events and events[-1].kind in ("done", "failed", "cancelled"), timeout_s):
+            if not sil.run_until(lambda: bool(events) and events[-1].kind in ("done", "failed", "cancelled"),
+                                 timeout_s):
                 raise RuntimeError(f"{name} calibration did not end in {timeout_s} s")
             if events[-1].kind != "done":
                 raise RuntimeError(f"{name} calibration {events[-1].kind}: {events[-1].detail}")

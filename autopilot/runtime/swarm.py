@@ -23,6 +23,7 @@ import math
 import select
 import time
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 from autopilot.core.frames import GeoOrigin
 from autopilot.core.params import Params
@@ -30,6 +31,9 @@ from autopilot.runtime.loop import LockstepLoop
 from autopilot.runtime.sil import Sil, profile_params
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
 from autopilot.sim.sensors import DEFAULT_GRADE
+
+if TYPE_CHECKING:
+    from collections.abc import MutableSequence
 
 DEFAULT_SPACING_M = 3.0  # PX4's sitl_multiple_run.sh: 3 m between instances
 
@@ -200,7 +204,8 @@ class TickGate:
     than ``slack_ticks`` behind it. Pacing alone keeps them together only while every process keeps real time; the
     gate also holds when the CPU is short. A process silent for ``give_up_s`` (ended, or killed) is not waited for."""
 
-    def __init__(self, counts, index: int, slack_ticks: int, sleep: Callable[[float], None] = time.sleep,
+    def __init__(self, counts: MutableSequence[int], index: int, slack_ticks: int,
+                 sleep: Callable[[float], None] = time.sleep,
                  wall_clock: Callable[[], float] = time.monotonic, give_up_s: float = 5.0) -> None:
         self.counts, self.index, self.slack = counts, index, slack_ticks
         self._sleep, self._wall, self.give_up_s = sleep, wall_clock, give_up_s

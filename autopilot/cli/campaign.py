@@ -41,7 +41,7 @@ def _run_index(text: str) -> int:
     return n
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     campaign = sub.add_parser("campaign", help="fly a campaign of SIL runs from a TOML spec (and replay one)")
     what = campaign.add_subparsers(dest="campaign_command", required=True)
     run = what.add_parser("run", help="fly the spec's runs; resumes a killed campaign in the same --out")
@@ -60,7 +60,7 @@ def register(sub) -> None:
     replay.set_defaults(func=cmd_replay)
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     import io
 
     from autopilot.runtime.campaign import SIL_KEYWORDS, run_campaign
@@ -81,7 +81,7 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
-def cmd_replay(args) -> int:
+def cmd_replay(args: argparse.Namespace) -> int:
     from autopilot.runtime.campaign import JOURNAL, SIL_KEYWORDS, Journal, replay, same_row
     from autopilot.runtime.campaign_spec import METRICS, load_spec
 

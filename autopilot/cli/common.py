@@ -7,9 +7,14 @@ import contextlib
 import math
 import os
 import sys
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
 
 from autopilot.core.params import Params
+
+if TYPE_CHECKING:
+    from types import FrameType
 
 
 def default_state_dir(vehicle: str, instance: int = 0) -> Path:
@@ -74,7 +79,7 @@ def vector3_arg(text: str) -> tuple[float, float, float]:
         values = ()
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected three numbers N,E,D in m/s, got {text!r}")
-    return values  # type: ignore[return-value]
+    return values
 
 
 def mavlink_url(text: str) -> str:
@@ -118,7 +123,9 @@ def add_gcs_options(p: argparse.ArgumentParser, vehicle: str, instances: bool = 
                         "first); a link given as URL?signing=off stays unsigned")
     parse = p.parse_known_args
 
-    def parse_and_check(args=None, namespace=None):  # a setup link that is no link is a usage error, at once
+    # A setup link that is no link is a usage error, at once.
+    def parse_and_check(args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+                        ) -> tuple[argparse.Namespace, list[str]]:
         ns, rest = parse(args, namespace)
         if ns.state_dir is None:
             ns.state_dir = default_state_dir(vehicle, getattr(ns, "instance", 0))
@@ -128,10 +135,10 @@ def add_gcs_options(p: argparse.ArgumentParser, vehicle: str, instances: bool = 
             p.error(str(e))
         return ns, rest
 
-    p.parse_known_args = parse_and_check  # type: ignore[method-assign]
+    p.parse_known_args = parse_and_check  # type: ignore[method-assign, assignment]  # (argparse's overloads)
 
 
-def ground_station_urls(args, headless: bool) -> tuple[str, ...]:
+def ground_station_urls(args: argparse.Namespace, headless: bool) -> tuple[str, ...]:
     """The MAVLink links asked for; by default PX4 SITL's two, unless flying a scenario (headless); the one
     ``--signing-setup-link`` names is marked ``?signing=setup`` (ValueError if it is none of them)."""
     from autopilot.mavlink.transport import instance_urls, mark_signing_setup
@@ -143,13 +150,13 @@ def ground_station_urls(args, headless: bool) -> tuple[str, ...]:
 
 
 @contextlib.contextmanager
-def sigterm_as_interrupt():
+def sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM (kill, a systemd stop) ends a run as Ctrl-C does, so the finally blocks run: motors stopped,
     truth file and link report written."""
     import signal
     import threading
 
-    def interrupt(signum, frame):
+    def interrupt(signum: int, frame: FrameType | None) -> NoReturn:
         raise KeyboardInterrupt
 
     if threading.current_thread() is not threading.main_thread():
@@ -183,7 +190,7 @@ def add_plugin_options(p: argparse.ArgumentParser) -> None:
                    help="a TOML file whose [plugins] table names slot = \"name\" (a --plugin wins over it)")
 
 
-def plugin_selection(args) -> dict[str, str]:
+def plugin_selection(args: argparse.Namespace) -> dict[str, str]:
     """The slots and names asked for, each loaded once to check it (PluginError, one line, if one cannot fly)."""
     from autopilot.runtime.plugins import resolve, selection_from_args
 

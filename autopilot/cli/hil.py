@@ -7,6 +7,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.cli.common import (
     EXIT_FAILED,
@@ -25,6 +26,9 @@ from autopilot.cli.common import (
 )
 from autopilot.core.topics import T_STATUS
 from autopilot.runtime.assemble import assemble
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 # --- HIL: `autopilot sim` (the simulator) and `autopilot hil` (the autopilot flying it) ---------------------
 
@@ -63,7 +67,7 @@ def _origin(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     sim = sub.add_parser("sim", help="the simulator (JSBSim) on PX4's simulator MAVLink API, for HIL")
     where = sim.add_mutually_exclusive_group()
     where.add_argument("--tcp", type=_address, metavar="[HOST:]PORT", default=None,
@@ -108,23 +112,25 @@ def register(sub) -> None:
     hil.set_defaults(func=cmd_hil)
 
 
-def cmd_sim(args) -> int:
+def cmd_sim(args: argparse.Namespace) -> int:
     with sigterm_as_interrupt():
         return _sim(args)
 
 
-def cmd_hil(args) -> int:
+def cmd_hil(args: argparse.Namespace) -> int:
     with sigterm_as_interrupt():
         return _hil(args)
 
 
-def _sim(args) -> int:
+def _sim(args: argparse.Namespace) -> int:
     from autopilot.hil.transport import HilClosed, HilSocket
     from autopilot.sim.hil_simulator import HilSimulator
 
-    say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+    say: Callable[[str], None] = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     warn = lambda s: print(f"simulator: {s}", file=sys.stderr, flush=True)  # noqa: E731
-    sim = HilSimulator(None, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, rate_hz=args.rate,
+    # No connection yet: it is made below, before the first step (HilSimulator's own callers pass one).
+    sim = HilSimulator(None,  # type: ignore[arg-type]
+                       seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, rate_hz=args.rate,
                        send_gps=not args.no_gps, send_mag=not args.no_mag, send_baro=not args.no_baro,
                        timeout_s=args.timeout_s, log=warn, record=args.truth_out is not None, sensors=args.sensors)
     try:
@@ -138,10 +144,12 @@ def _sim(args) -> int:
                 host, port = listener.getsockname()[:2]
                 say(f"simulator: listening on tcp:{host}:{port}; waiting for the autopilot "
                     f"(autopilot hil --sim tcp:THIS_HOST:{port})")
-                sim.connection = HilSocket.tcp_accept(listener, system=args.instance + 1)
+                conn = HilSocket.tcp_accept(listener, system=args.instance + 1)
+                assert conn is not None and conn.peer is not None  # no timeout: it waits; an accepted one has a peer
+                sim.connection = conn
             finally:
                 listener.close()
-            say(f"simulator: the autopilot connected from {sim.connection.peer[0]}:{sim.connection.peer[1]}")
+            say(f"simulator: the autopilot connected from {conn.peer[0]}:{conn.peer[1]}")
         sim.run(args.speed, args.duration, every_s=0.0 if args.quiet else 5.0, status=lambda: say(sim.status_line()))
     except HilClosed:
         say(f"simulator: the autopilot closed the connection at t={sim.now_s:.2f} s")
@@ -157,14 +165,14 @@ def _sim(args) -> int:
     return EXIT_OK
 
 
-def sim_listen_address(args) -> tuple[str, int]:
+def sim_listen_address(args: argparse.Namespace) -> tuple[str, int]:
     """Where ``autopilot sim`` listens: ``--tcp``, else PX4's simulator port of instance N, 4560+N."""
     from autopilot.hil.transport import DEFAULT_PORT
 
     return args.tcp if args.tcp is not None else ("0.0.0.0", DEFAULT_PORT + args.instance)
 
 
-def _hil(args) -> int:
+def _hil(args: argparse.Namespace) -> int:
     from autopilot.hil.link import HilError
     from autopilot.hil.transport import HilClosed, HilSocket
     from autopilot.runtime import scenario
@@ -172,7 +180,7 @@ def _hil(args) -> int:
 
     plugins = plugin_selection(args)  # refused before the simulator is even dialled
     steps = scenario.load(args.scenario) if args.scenario else None
-    say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+    say: Callable[[str], None] = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     scheme, host, port = args.sim
     params = load_params(args.state_dir, stderr=args.quiet)
     apply_instance(params, args.instance)

@@ -45,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     from autopilot.runtime.scenario import ScenarioError  # noqa: I001
 
     try:
-        return args.func(args)
+        code: int = args.func(args)  # (argparse's Namespace is Any: each command returns its exit code)
+        return code
     except (ScenarioError, ParamError, ValueError, OSError) as e:
         print(f"autopilot: {e}", file=sys.stderr)
         return EXIT_FAILED

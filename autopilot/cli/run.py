@@ -24,6 +24,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.cli.common import (
     add_plugin_options,
@@ -41,6 +42,10 @@ from autopilot.drivers.pca9685 import Pca9685Error
 from autopilot.runtime.assemble import assemble
 from autopilot.runtime.hardware import STATUS_EVERY_S, HardwareError, HardwareRun
 
+if TYPE_CHECKING:
+    from autopilot.core.clock import Clock
+    from autopilot.drivers.i2c import SMBusLike
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # No GPS: the local frame has no place on the globe; MAVLink's global fields get this neutral point.
 NO_ORIGIN = (0.0, 0.0, 0.0)
@@ -56,7 +61,7 @@ def _address(text: str) -> int:
     return value
 
 
-def register(subparsers) -> argparse.ArgumentParser:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse.ArgumentParser:
     run = subparsers.add_parser("run", help="fly the hardware: MPU-6050 and PCA9685 on the Pi's I2C bus")
     run.add_argument("--bus", type=int, default=1, help="I2C bus number, /dev/i2c-N (default 1: Pi pins 3 and 5)")
     run.add_argument("--mpu-address", type=_address, default=0x68,
@@ -76,7 +81,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     return run
 
 
-def _open_smbus(bus: int):
+def _open_smbus(bus: int) -> SMBusLike:
     try:
         from smbus2 import SMBus
     except ImportError:
@@ -84,14 +89,14 @@ def _open_smbus(bus: int):
     return SMBus(bus)
 
 
-def cmd_run(args, open_bus: Callable[[int], object] | None = None, clock=None,
+def cmd_run(args: argparse.Namespace, open_bus: Callable[[int], SMBusLike] | None = None, clock: Clock | None = None,
             sleep: Callable[[float], None] = time.sleep) -> int:
     """``open_bus(n)`` gives the bus object (default ``smbus2.SMBus``; tests pass chip models)."""
     if not args.mavlink and not args.no_mavlink:
         print("autopilot run: say where the ground station is: --mavlink udpout:GCS_IP:14550 (Wi-Fi), "
               "--mavlink /dev/serial0,57600 (telemetry radio), or --no-mavlink", file=sys.stderr)
         return EXIT_USAGE
-    say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+    say: Callable[[str], None] = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     try:
         plugins = plugin_selection(args)  # before the I2C bus is opened: a bad plug-in touches no chip
     except PluginError as e:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.cli.common import (
     EXIT_OK,
@@ -23,6 +24,14 @@ from autopilot.runtime.assemble import assemble
 from autopilot.sim.airframe import NOMINAL, Airframe
 from autopilot.sim.sensors import SENSOR_GRADES
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from autopilot.core.params import Params
+    from autopilot.runtime.assemble import Assembly
+    from autopilot.runtime.scenario import Step
+    from autopilot.runtime.sil import Sil
+
 
 def airframe_arg(text: str) -> Airframe:
     try:
@@ -31,7 +40,7 @@ def airframe_arg(text: str) -> Airframe:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     sil = sub.add_parser("sil", help="fly the simulated quadrotor (JSBSim, lockstep)")
     sil.add_argument("--speed", type=speed_arg, default=1.0, help="times real time, or 'max' (default 1)")
     sil.add_argument("--scenario", type=Path, help="fly this scenario file headless, then exit")
@@ -60,7 +69,7 @@ def register(sub) -> None:
     sil.set_defaults(func=cmd_sil)
 
 
-def cmd_sil(args) -> int:
+def cmd_sil(args: argparse.Namespace) -> int:
     sil, parts, steps, say = build(args)
     try:
         return _fly(sil, args, steps, say)
@@ -68,7 +77,7 @@ def cmd_sil(args) -> int:
         parts.close()
 
 
-def build(args):
+def build(args: argparse.Namespace) -> tuple[Sil, Assembly, list[Step] | None, Callable[[str], None]]:
     """What ``autopilot sil`` flies, from its parsed arguments: ``(sil, parts, steps, say)`` (the ``Sil``, its
     ``assemble`` surroundings to close, the scenario's steps or None, the console). ``tools.bench`` builds its SIL
     row with this, so it measures the SIL as the command runs it."""
@@ -83,7 +92,7 @@ def build(args):
     sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors,
               plugins=plugins, airframe=args.airframe, gusts=args.gusts)
     sil.handling.set_auto(args.hands == "auto")
-    say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+    say: Callable[[str], None] = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)
     # A status line every 5 s only when flying free: a scenario prints its own progress.
     parts = assemble(sil, urls=urls, origin=sil.origin, state_dir=args.state_dir, say=None if args.quiet else say,
@@ -93,7 +102,7 @@ def build(args):
     return sil, parts, steps, say
 
 
-def _profile_height_reference(params, profile: str) -> None:
+def _profile_height_reference(params: Params, profile: str) -> None:
     """The profile's height reference (vision for mocap, see ``PROFILE_HGT_REF``) unless the state file chose one;
     not written to the file: it follows the profile of each run."""
     from autopilot.runtime.sil import PROFILE_HGT_REF
@@ -102,7 +111,7 @@ def _profile_height_reference(params, profile: str) -> None:
         set_unless_chosen(params, "EKF2_HGT_REF", PROFILE_HGT_REF[profile])
 
 
-def _fly(sil, args, steps, say) -> int:
+def _fly(sil: Sil, args: argparse.Namespace, steps: list[Step] | None, say: Callable[[str], None]) -> int:
     from autopilot.runtime import scenario
 
     if steps is not None:

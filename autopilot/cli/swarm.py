@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.cli.common import (
     EXIT_OK,
@@ -23,6 +24,16 @@ from autopilot.cli.common import (
 )
 from autopilot.runtime.assemble import assemble
 from autopilot.sim.sensors import SENSOR_GRADES
+
+if TYPE_CHECKING:
+    from collections.abc import MutableSequence
+    from typing import Any
+
+    from autopilot.runtime.swarm import Swarm, TickGate
+
+    # cmd_swarm's (barrier, shared start time, the processes' tick counts): multiprocessing's objects.
+    SwarmSync = tuple[Any, Any, MutableSequence[int]]
+    from collections.abc import Callable
 
 
 def _count(text: str) -> int:
@@ -53,7 +64,7 @@ def _port(text: str) -> int:
     return int(text)
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("swarm", help="fly COUNT simulated quadrotors on one clock, each PX4 SITL's instance N")
     p.add_argument("count", type=_count, metavar="COUNT", help="how many vehicles (instances 0 .. COUNT-1)")
     p.add_argument("--speed", type=speed_arg, default=1.0, help="times real time, or 'max' (default 1)")
@@ -92,7 +103,7 @@ def state_dir(root: Path | None, instance: int) -> Path:
     return root / default_state_dir("sil", instance).name
 
 
-def cmd_swarm(args) -> int:
+def cmd_swarm(args: argparse.Namespace) -> int:
     if args.processes > 1 and math.isinf(args.speed):
         raise ValueError("--processes shares the wall clock between processes: it needs a paced --speed, not max")
     processes = min(args.processes, args.count)
@@ -128,14 +139,14 @@ def _blocks(count: int, parts: int) -> list[range]:
     return blocks
 
 
-def _run_part(args, instances: range, sync, index: int = 0) -> int:
+def _run_part(args: argparse.Namespace, instances: range, sync: SwarmSync | None, index: int = 0) -> int:
     """Fly the swarm's vehicles ``instances`` in this process; with ``sync`` (a barrier, a shared start time, the
     processes' tick counts) on one clock with the other processes' vehicles (process ``index``)."""
     from autopilot.mavlink.transport import instance_urls
     from autopilot.runtime.sil import PROFILE_HGT_REF
     from autopilot.runtime.swarm import Swarm, TickGate
 
-    say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
+    say: Callable[[str], None] = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     dirs = [state_dir(args.state_root, n) for n in instances]
     tables = []
     for n, d in zip(instances, dirs, strict=True):
@@ -152,7 +163,7 @@ def _run_part(args, instances: range, sync, index: int = 0) -> int:
             urls = () if args.no_mavlink else instance_urls(n, args.gcs_port, args.api_port, args.payload_port)
             sysid = int(vehicle.params["MAV_SYS_ID"])
             parts.append(assemble(vehicle, urls=urls, origin=vehicle.origin, state_dir=d,
-                                  say=None if args.quiet else (lambda s, k=sysid: say(f"system {k}: {s}")),
+                                  say=None if args.quiet else _prefixed(say, f"system {sysid}: "),
                                   report_every_s=None))
             if urls:
                 say(f"vehicle {n}: MAVLink system {sysid}, {', '.join(urls)}; state {d}")
@@ -172,7 +183,11 @@ def _run_part(args, instances: range, sync, index: int = 0) -> int:
     return EXIT_OK
 
 
-def _start_together(sync, first: bool) -> float | None:
+def _prefixed(say: Callable[[str], None], prefix: str) -> Callable[[str], None]:
+    return lambda s: say(prefix + s)
+
+
+def _start_together(sync: SwarmSync | None, first: bool) -> float | None:
     """The wall-clock instant every process's simulated time 0 is due (None: one process, now)."""
     if sync is None:
         return None
@@ -183,10 +198,12 @@ def _start_together(sync, first: bool) -> float | None:
     if first:
         start.value = time.monotonic() + 0.05  # CLOCK_MONOTONIC: one clock for every process on the machine
     barrier.wait(timeout=120.0)
-    return start.value
+    start_s: float = start.value  # (a shared multiprocessing double)
+    return start_s
 
 
-def _fly(swarm, args, say, start_wall_s: float | None = None, leader: bool = True, keep_up=None) -> None:
+def _fly(swarm: Swarm, args: argparse.Namespace, say: Callable[[str], None], start_wall_s: float | None = None,
+         leader: bool = True, keep_up: TickGate | None = None) -> None:
     speed = "max" if math.isinf(args.speed) else args.speed
     if leader:
         say(f"{args.count} simulated quadrotors on one clock at {speed} x real time"

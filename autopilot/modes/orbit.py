@@ -23,9 +23,13 @@ As PX4 flies it:
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from autopilot.core.messages import NAN, FlightMode, OrbitStatus, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput
+
+if TYPE_CHECKING:
+    from autopilot.core.params import Params
 
 DEG = math.pi / 180.0
 RADIUS_MIN_M = 1.0  # PX4's _radius_min
@@ -49,7 +53,7 @@ class Orbit(Mode):
     requires_altitude = True
     allows_arming = False  # it circles in the air: take off first
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.radius_m = RADIUS_MIN_M
         self.velocity_m_s = DEFAULT_SPEED_M_S

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -73,7 +73,8 @@ class _Normals:
 
     def draw(self, n: int) -> list[float]:
         """n draws outside the row sequence: the turn-on state at reset."""
-        return self._rng.standard_normal(n).tolist()
+        draws: list[float] = self._rng.standard_normal(n).tolist()  # (tolist is Any to mypy)
+        return draws
 
     def row(self) -> list[float]:
         i = self._i
@@ -747,6 +748,12 @@ class SensorReadings(NamedTuple):
     position: PositionFix | None
 
 
+class Faults(Protocol):
+    """What a suite's ``faults`` does (``autopilot.sim.failures.SensorFaults``): a tick's samples as failed."""
+
+    def apply(self, r: SensorReadings, t: float) -> SensorReadings: ...
+
+
 class SensorSuite:
     """IMU, magnetometer, barometer and a position sensor, all from one seed; call once per tick.
 
@@ -789,7 +796,7 @@ class SensorSuite:
         self.position = PositionModel(position, seed)
         # Failures injected into the samples (``autopilot.sim.failures.SensorFaults``: ``apply(readings, t)``);
         # None: the sensors work.
-        self.faults = None
+        self.faults: Faults | None = None
 
     def reset(self) -> None:
         """Restart every sensor from the seed: the same truth then gives the same output again."""

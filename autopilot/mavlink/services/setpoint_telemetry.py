@@ -7,6 +7,7 @@ Registered on ``Telemetry`` with ``add_stream``; nothing to say while disarmed (
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -51,13 +52,13 @@ class SetpointTelemetry:
         self.state = state
         self.origin = origin
 
-    def streams(self):
+    def streams(self) -> list[tuple[int, Callable[[float], mavlink.MAVLink_message | None], float]]:
         """(message id, build(now_s), default rate Hz) for ``Telemetry.add_stream``."""
         return [(M.MAVLINK_MSG_ID_ATTITUDE_TARGET, self.attitude_target, ATTITUDE_TARGET_HZ),
                 (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, self.position_target_local_ned, POSITION_TARGET_HZ),
                 (M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS, self.orbit_execution_status, ORBIT_STATUS_HZ)]
 
-    def orbit_execution_status(self, now_s: float):
+    def orbit_execution_status(self, now_s: float) -> mavlink.MAVLink_message | None:
         orbit = self.state.bus.latest(T_ORBIT)
         if orbit is None or self.origin is None or self.state.mode is not FlightMode.ORBIT:
             return None
@@ -67,7 +68,7 @@ class SetpointTelemetry:
         return M.MAVLink_orbit_execution_status_message(int(now_s * 1e6), orbit.radius_m, M.MAV_FRAME_GLOBAL,
                                                         round(lat * 1e7), round(lon * 1e7), alt)
 
-    def attitude_target(self, now_s: float):
+    def attitude_target(self, now_s: float) -> mavlink.MAVLink_attitude_target_message | None:
         state, bus = self.state, self.state.bus
         rate = bus.latest(T_RATE_SP)
         if not state.armed or rate is None:
@@ -85,7 +86,7 @@ class SetpointTelemetry:
                                                  _or_zero(rate.pitch_rad_s), _or_zero(rate.yaw_rad_s),
                                                  _or_zero(rate.thrust))
 
-    def position_target_local_ned(self, now_s: float):
+    def position_target_local_ned(self, now_s: float) -> mavlink.MAVLink_position_target_local_ned_message | None:
         sp = self.state.bus.latest(T_TRAJECTORY_SP)
         if not self.state.armed or sp is None:
             return None

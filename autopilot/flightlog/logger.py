@@ -5,10 +5,12 @@ When (``SDLOG_MODE``, PX4's): 0 from arming to disarming, 1 from boot until the 
 position-loop rate, so a log starts within one position-loop period (20 ms at 50 Hz) of the arming.
 
 What: every topic of ``TOPICS`` (the vehicle's, the loop's timing, the simulator's truth in SIL) and any
-other NamedTuple topic on the bus when the log starts; at the start the latest message of each, then every
-message published, at its own rate, stamped with its own ``timestamp_s``. Also the parameters (and their
-changes), the commander's announcements as ULog LOGGING lines, and the mission's waypoints (again when
-the mission changes), as the topic ``mission_item``.
+other NamedTuple topic on the bus when the log starts; at the start the latest message of each, then the
+messages published, each stamped with its own ``timestamp_s``, at the topic's rate in ``INTERVALS_S`` (PX4's
+logger has the same per-topic intervals, ``logged_topics.cpp``): the raw sensor samples, the status, the
+loop's timing and the events at every message, the estimates, setpoints and outputs the cascade makes every
+tick at 100 or 50 Hz. Also the parameters (and their changes), the commander's announcements as ULog LOGGING
+lines, and the mission's waypoints (again when the mission changes), as the topic ``mission_item``.
 
 How: messages are encoded as they are published into a buffer that goes to the file every ``chunk_bytes``
 or ``flush_s`` of flight time, whichever comes first (a SYNC marker each time); the header and definitions
@@ -60,6 +62,7 @@ from autopilot.core.topics import (
     T_ATTITUDE,
     T_ATTITUDE_SP,
     T_BARO,
+    T_BATTERY,
     T_IMU,
     T_LOCAL_POSITION,
     T_LOOP_TIMING,
@@ -111,6 +114,29 @@ TOPICS: dict[str, type] = {
     T_MISSION: MissionWaypoint,
     T_FAILURE: FailureInjected,
 }
+
+# A topic's shortest interval between two logged messages, seconds of its own timestamps (0 or absent: every
+# message), as PX4's logger's add_topic(name, interval_ms). Every message of: the raw sensor samples as they
+# arrived (the IMU as PX4's sensor_combined; an estimator replay needs them all), the status (on change and at the
+# position-loop rate), the loop's timing (the summary's tick count, its worst compute time and overruns are about
+# every tick), and the events (mission items, failures, the pilot's sticks). At 100 Hz what the attitude and rate
+# loops are judged by (PX4: attitude 20 Hz, rate setpoint and torque 50 Hz, SITL's ground truth 100 Hz): the
+# estimate, the setpoints, the motors, the truth; at 50 Hz the position loop's rate (its estimate and setpoint;
+# PX4 10 and 5 Hz), the battery at 5 Hz (PX4's 200 ms). The square flight's log then holds 5.7 messages a tick
+# instead of every one published (11.8), and is half the size (3.6 instead of 7.7 MB a minute).
+INTERVALS_S: dict[str, float] = {
+    T_ATTITUDE: 0.01,
+    T_ATTITUDE_SP: 0.01,
+    T_RATE_SP: 0.01,
+    T_TORQUE_SP: 0.01,
+    T_MOTORS: 0.01,
+    T_TRUTH: 0.01,
+    T_LOCAL_POSITION: 0.02,
+    T_TRAJECTORY_SP: 0.02,
+    T_BATTERY: 0.2,
+}
+# Timestamps are sums of float tick periods: a message due "now" may read a hair early.
+_DUE_TOLERANCE_S = 1e-6
 
 CHUNK_BYTES = 64 * 1024
 FLUSH_S = 1.0
@@ -201,17 +227,20 @@ class FlightLogger:
         topics: dict[str, type] | None = None,
         chunk_bytes: int = CHUNK_BYTES,
         flush_s: float = FLUSH_S,
+        intervals_s: dict[str, float] | None = None,
     ) -> None:
         """``root`` is the log directory (``<state_dir>/log``). ``unix_time_s`` gives UTC (None: unknown,
         logs are named by session). The mission's items (``MissionItem``: seq, command, x_m, y_m, z_m) come from
         ``mission_plan`` on the bus. ``info`` adds or overrides ULog INFO keys: ``{key: value}`` or ``{key: (value,
-        ulog_type)}``. ``say(text, severity)`` tells the operator when a log fails."""
+        ulog_type)}``. ``say(text, severity)`` tells the operator when a log fails. ``intervals_s``: each topic's
+        shortest interval between logged messages (default ``INTERVALS_S``; ``{}``: every message)."""
         self.bus = bus
         self.params = params
         self.store = LogStore(root)
         self.unix_time_s = unix_time_s
         self.say = say
         self.topics = dict(TOPICS if topics is None else topics)
+        self.intervals_s = dict(INTERVALS_S if intervals_s is None else intervals_s)
         self.chunk_bytes = chunk_bytes
         self.flush_s = flush_s
         self.info = {
@@ -368,6 +397,7 @@ class FlightLogger:
 
     def _writer(self, log: _OpenLog, name: str, encode: Callable[[tuple], bytes]) -> Callable:
         buf, limit, dropped = log.buf, self.chunk_bytes, self.dropped
+        interval_s = self.intervals_s.get(name, 0.0)
 
         def write(message) -> None:
             try:
@@ -378,7 +408,23 @@ class FlightLogger:
             if len(buf) >= limit:
                 self._flush(log, log.last_flush_s)
 
-        return write
+        if not interval_s > 0.0:
+            return write
+        due_s = -math.inf
+
+        def write_at_rate(message) -> None:
+            # On a schedule, not "interval since the last one": at 250 Hz ticks a 10 ms interval then logs 100
+            # messages a second (every 2nd or 3rd tick), not 83. After a gap (a topic that paused) it starts over.
+            nonlocal due_s
+            t = message.timestamp_s
+            if t < due_s - _DUE_TOLERANCE_S:
+                return
+            due_s += interval_s
+            if due_s <= t:
+                due_s = t + interval_s
+            write(message)
+
+        return write_at_rate
 
     def _append(self, log: _OpenLog, data: bytes) -> None:
         log.buf.extend(data)

@@ -9,7 +9,8 @@ running sequence number, and waits in an outbox until ``drain()``.
 
 A service is any object with ``handles`` (message type names, e.g. ``("PARAM_SET",)``),
 ``handle(msg, now_s)`` and ``tick(now_s)``; it gets a send function at construction and so never sees
-the endpoint. Services are ticked in the order they were added.
+the endpoint. Services are ticked in the order they were added, every loop tick; one whose ``needs_tick`` is False
+(it acts on messages only, its tick does nothing) is not.
 
 With ``signing`` (``autopilot/mavlink/signing.py``) each link's parser checks signatures once there is a key:
 what it refuses never reaches a service (counted in ``refused``), and SETUP_SIGNING goes to the signing state
@@ -84,6 +85,7 @@ class Endpoint:
         self._signed_encoders: dict[Hashable, mavlink.MAVLink] = {}
         self._unsigned_route: Route = tuple(signing.unsigned_links) if signing is not None else None
         self._services: list[Service] = []
+        self._tickers: list[Service] = []  # the services with something to do every tick
         self._routes: dict[str, list[Service]] = {}
         self.received: Counter[str] = Counter()  # by message type, including ignored ones
         self.ignored = 0  # addressed to another system or component
@@ -102,6 +104,8 @@ class Endpoint:
     def add(self, service):
         """Register a service for the message types it handles; returns it."""
         self._services.append(service)
+        if getattr(service, "needs_tick", True):
+            self._tickers.append(service)
         for name in service.handles:
             self._routes.setdefault(name, []).append(service)
         return service
@@ -234,8 +238,14 @@ class Endpoint:
     def tick(self, now_s: float) -> None:
         if self.signing is not None:
             self._call(self.signing.tick, now_s)  # timestamps to the clock before anything is sent
-        for service in self._services:
-            self._call(service.tick, now_s)
+        # Inline rather than through _call: this runs every tick for every service (a dozen calls a tick).
+        for service in self._tickers:
+            try:
+                service.tick(now_s)
+            except Exception as e:
+                if self.raise_errors:
+                    raise
+                self.errors.append(f"{type(e).__name__}: {e}")
 
     def drain(self) -> list[bytes]:
         """Every packet sent since the last drain, oldest first, one bytes object each (with signing on, one

@@ -208,3 +208,58 @@ def test_without_utc_logs_are_numbered_by_session(tmp_path):
     assert store.new_path(None, session=first.parent) == tmp_path / "sess001" / "log002.ulg"
     assert store.new_path(None) == tmp_path / "sess002" / "log001.ulg"
     assert [e.time_utc for e in store.entries()] == [0]
+
+
+def test_each_topic_is_logged_at_its_own_rate_and_the_raw_samples_every_one(tmp_path):
+    """INTERVALS_S: the estimates, setpoints, motors and truth at 100 or 50 Hz on a schedule (each logged message
+    one that was published, with its own timestamp), the raw sensor samples and the loop's timing every one."""
+    from autopilot.flightlog.logger import INTERVALS_S
+
+    sil, logger = rig(tmp_path)
+    published: dict[str, list] = {}
+    for name in ("sensor_imu", "sensor_mag", "sensor_baro", "loop_timing", "vehicle_attitude", "sim_truth",
+                 "actuator_motors", "vehicle_local_position", "trajectory_setpoint", "battery_status"):
+        sil.bus.subscribe(name, published.setdefault(name, []).append)
+    fly(sil, hold_s=3.0)
+    log = ULog(str(logger.logs_written[-1]))
+    start, end = log.start_timestamp, log.last_timestamp
+
+    def stamps(name):
+        return log.get_dataset(name).data["timestamp"]
+
+    def published_in_log(name):
+        # What was published while the log was open: the log closes on the disarmed status, before that tick's
+        # loop timing.
+        return [round(m.timestamp_s * 1e6) for m in published[name] if start <= round(m.timestamp_s * 1e6) < end]
+
+    for name in ("sensor_imu", "sensor_mag", "sensor_baro", "loop_timing"):  # every message
+        got, sent = list(stamps(name)), published_in_log(name)
+        # At most two more: the latest when the log opened, and the closing tick's (published before its status).
+        assert set(sent) <= set(got) and len(got) - len(sent) <= 2, name
+    span_s = (end - start) / 1e6
+    assert span_s > 8.0  # take-off, 3 s of hold, landing
+    for name, rate_hz in (("vehicle_attitude", 100), ("sim_truth", 100), ("actuator_motors", 100),
+                          ("vehicle_local_position", 50), ("trajectory_setpoint", 50), ("battery_status", 5)):
+        assert INTERVALS_S[name] == pytest.approx(1.0 / rate_hz)
+        got = stamps(name)
+        # Only messages that were published (the first: the latest when the log opened).
+        assert set(got[1:]) <= set(published_in_log(name)) | {end}, name
+        assert np.all(np.diff(got) > 0)
+        # The schedule keeps the average rate whatever the tick rate (250 Hz: every 2.5th tick at 100 Hz) ...
+        # (the first, the latest when the log opened, comes on top)
+        assert abs(len(got) - rate_hz * span_s) <= 2, name
+        # ... and no gap is longer than the interval plus one tick.
+        assert np.max(np.diff(got)) <= 1e6 / rate_hz + 4000 + 1, name
+    assert len(published_in_log("vehicle_attitude")) > 2.3 * len(stamps("vehicle_attitude"))  # it did thin them
+
+
+def test_with_no_intervals_every_message_published_is_logged(tmp_path):
+    sil, logger = rig(tmp_path, intervals_s={})
+    flown = []
+    sil.bus.subscribe(T_TRUTH, flown.append)
+    fly(sil, hold_s=0.5)
+    log = ULog(str(logger.logs_written[-1]))
+    got = log.get_dataset("sim_truth").data["timestamp"]
+    # The first is the latest truth when the log opened (published before this test listened), then every one.
+    sent = [round(m.timestamp_s * 1e6) for m in flown if got[1] <= round(m.timestamp_s * 1e6) <= got[-1]]
+    assert list(got[1:]) == sent and len(sent) > 250 * 5

@@ -108,3 +108,31 @@ def test_a_failing_service_is_recorded_and_the_others_still_run_unless_errors_ar
     strict.add(Broken("HEARTBEAT"))
     with pytest.raises(RuntimeError):
         strict.receive(gcs.encode(heartbeat()), 0.0)
+
+
+def test_a_service_that_needs_no_tick_still_gets_its_messages_but_is_not_ticked():
+    class MessagesOnly(Recorder):
+        needs_tick = False
+
+    ep, gcs = Endpoint(), BytesGcs()
+    quiet, ticked = ep.add(MessagesOnly("HEARTBEAT")), ep.add(Recorder("HEARTBEAT"))
+    ep.receive(gcs.encode(heartbeat()), now_s=1.0)
+    ep.tick(1.0)
+    assert quiet.got == ticked.got == [("HEARTBEAT", 1.0)]
+    assert quiet.ticks == [] and ticked.ticks == [1.0]
+
+
+def test_a_tick_that_raises_is_counted_and_the_others_still_run():
+    class Broken(Recorder):
+        def tick(self, now_s: float) -> None:
+            raise RuntimeError("boom")
+
+    ep = Endpoint()
+    ep.add(Broken())
+    after = ep.add(Recorder())
+    ep.tick(2.0)
+    assert list(ep.errors) == ["RuntimeError: boom"] and after.ticks == [2.0]
+    strict = Endpoint(raise_errors=True)
+    strict.add(Broken())
+    with pytest.raises(RuntimeError, match="boom"):
+        strict.tick(2.0)

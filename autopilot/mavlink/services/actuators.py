@@ -94,5 +94,7 @@ class Actuators:
         why = self.set(cmd.params[:6])
         return Answer(DENIED, why) if why else Answer(ACCEPTED)
 
+    needs_tick = False  # acts on messages only: the endpoint skips its tick (see Endpoint.add)
+
     def tick(self, now_s: float) -> None:
         pass

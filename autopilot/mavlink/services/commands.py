@@ -191,6 +191,8 @@ class CommandService:
         system, component = cmd.source
         self._send(M.MAVLink_command_ack_message(cmd.command, result, 0, 0, system, component))
 
+    needs_tick = False  # acts on messages only: the endpoint skips its tick (see Endpoint.add)
+
     def tick(self, now_s: float) -> None:
         pass
 

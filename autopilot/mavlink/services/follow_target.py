@@ -76,5 +76,7 @@ class FollowTargetService:
                 self._said_s = now_s
                 self._say(f"FOLLOW_TARGET dropped: {why}"[:50], WARNING)  # STATUSTEXT holds 50
 
+    needs_tick = False  # acts on messages only: the endpoint skips its tick (see Endpoint.add)
+
     def tick(self, now_s: float) -> None:
         pass

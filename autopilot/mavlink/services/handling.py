@@ -44,6 +44,8 @@ class HandlingService:
     def handle(self, msg, now_s: float) -> None:
         pass
 
+    needs_tick = False  # acts on messages only: the endpoint skips its tick (see Endpoint.add)
+
     def tick(self, now_s: float) -> None:
         pass
 

@@ -122,6 +122,8 @@ class SetpointService:
             return
         self.commands.set_offboard_setpoint(setpoint, now_s)
 
+    needs_tick = False  # acts on messages only: the endpoint skips its tick (see Endpoint.add)
+
     def tick(self, now_s: float) -> None:
         pass
 

@@ -20,5 +20,7 @@ class Timesync:
         if msg.tc1 == 0:
             self._send(mavlink.MAVLink_timesync_message(round(now_s * 1e9), msg.ts1))
 
+    needs_tick = False  # acts on messages only: the endpoint skips its tick (see Endpoint.add)
+
     def tick(self, now_s: float) -> None:
         pass

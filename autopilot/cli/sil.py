@@ -52,6 +52,9 @@ def register(sub) -> None:
                           "front-left clockwise; default the paper's 1.5 kg quadrotor)")
     sil.add_argument("--gusts", type=float, default=0.0, metavar="X",
                      help="Dryden gusts on top of --wind at X times the standard's intensity (default 0: steady)")
+    sil.add_argument("--physics-hz", type=int, default=1000, metavar="HZ",
+                     help="JSBSim steps per second, a whole multiple of LOOP_HZ (default 1000: 4 a tick at 250 Hz; "
+                          "500 flies faster and differently: tools/experiments/physics_rate.py)")
     sil.add_argument("--hands", choices=("off", "auto"), default="off",
                      help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
                           "six sides, level), so a ground station's calibration runs unattended (default off)")
@@ -81,7 +84,7 @@ def build(args):
     _profile_height_reference(params, args.profile)
     apply_instance(params, args.instance)
     sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors,
-              plugins=plugins, airframe=args.airframe, gusts=args.gusts)
+              plugins=plugins, airframe=args.airframe, gusts=args.gusts, physics_hz=args.physics_hz)
     sil.handling.set_auto(args.hands == "auto")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     urls = ground_station_urls(args, headless=steps is not None)

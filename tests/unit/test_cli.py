@@ -165,3 +165,22 @@ def test_sil_profile_mocap_flies_with_vision_as_height_reference_unless_the_stat
     again = load_params(fresh, stderr=False)
     _profile_height_reference(again, "mocap")
     assert again["EKF2_HGT_REF"] == 1
+
+
+def test_sil_physics_hz_sets_jsbsims_rate_and_a_rate_loop_hz_does_not_divide_is_refused(tmp_path, capsys):
+    from autopilot.cli import sil as cli_sil
+    from autopilot.cli.main import build_parser
+
+    args = build_parser().parse_args(["sil", "--speed", "max", "--quiet", "--state-dir", str(tmp_path),
+                                      "--physics-hz", "500", "--duration", "0.1"])
+    sil, parts, _steps, _say = cli_sil.build(args)
+    try:
+        assert sil.sim.physics_hz == 500
+        assert sil.sim._fdm.get_delta_t() == pytest.approx(0.002)  # JSBSim's own step: 2 of them a 4 ms tick
+        sil.run_for(0.1)
+        assert sil.sim.time_s == pytest.approx(0.1)
+    finally:
+        parts.close()
+    assert common.main(["sil", "--speed", "max", "--quiet", "--state-dir", str(tmp_path), "--physics-hz", "300",
+                        "--duration", "0.1"]) == 1
+    assert capsys.readouterr().err.strip() == "autopilot: physics rate 300 Hz must be a multiple of LOOP_HZ 250 Hz"

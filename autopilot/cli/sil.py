@@ -61,6 +61,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                           "front-left clockwise; default the paper's 1.5 kg quadrotor)")
     sil.add_argument("--gusts", type=float, default=0.0, metavar="X",
                      help="Dryden gusts on top of --wind at X times the standard's intensity (default 0: steady)")
+    sil.add_argument("--physics-hz", type=int, default=1000, metavar="HZ",
+                     help="JSBSim steps per second, a whole multiple of LOOP_HZ (default 1000: 4 a tick at 250 Hz; "
+                          "500 flies faster and differently: tools/experiments/physics_rate.py)")
     sil.add_argument("--hands", choices=("off", "auto"), default=None,
                      help="auto: the simulator's hands turn the airframe as the ground calibrations ask (accel "
                           "six sides, level, compass), so a ground station's calibration runs unattended, as PX4 "
@@ -92,7 +95,7 @@ def build(args: argparse.Namespace) -> tuple[Sil, Assembly, list[Step] | None, C
     _profile_height_reference(params, args.profile)
     apply_instance(params, args.instance)
     sil = Sil(params, seed=args.seed, position_profile=args.profile, wind_ned_m_s=args.wind, sensors=args.sensors,
-              plugins=plugins, airframe=args.airframe, gusts=args.gusts)
+              plugins=plugins, airframe=args.airframe, gusts=args.gusts, physics_hz=args.physics_hz)
     # Unattended by default, as PX4 SITL's calibrations pass with nobody turning the vehicle (MAVSDK's calibrate_*,
     # QGroundControl's sensor page); a scenario is a script that handles the airframe in its own steps.
     hands = args.hands if args.hands is not None else ("off" if steps is not None else "auto")

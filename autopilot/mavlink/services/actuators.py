@@ -98,6 +98,8 @@ class Actuators:
         why = self.set(cmd.params[:6])
         return Answer(DENIED, why) if why else Answer(ACCEPTED)
 
+    needs_tick = False  # acts on messages only: the endpoint skips its tick (see Endpoint.add)
+
     def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         pass  # handles nothing (its commands come through CommandService): the endpoint's Service has it
 

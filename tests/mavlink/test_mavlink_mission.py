@@ -626,6 +626,7 @@ def test_udp_a_500_item_upload_and_download(station, capsys):
 
 def test_udp_the_square_uploaded_downloaded_and_flown(station):
     sil, gcs = station.sil, station.gcs
+    station.heard()  # run alone (-k), nothing before it has given pymavlink's udpin an address to send to
     c = sil.vehicle.commander
     assert sil.run_until(lambda: c.prearm_check().ok, timeout_s=10)
     items = square_items(station.server.origin)

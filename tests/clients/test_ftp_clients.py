@@ -22,7 +22,7 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.component_metadata import ComponentMetadataAsync
 from mavsdk.asyncio.plugins.ftp import FtpAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
-from mavsdk.plugins.component_metadata import MetadataType
+from mavsdk.plugins.component_metadata import ComponentMetadataError, ComponentMetadataResult, MetadataType
 from mavsdk.plugins.ftp import FtpError, FtpResult
 from pymavlink.mavftp import MAVFTP
 
@@ -31,6 +31,7 @@ from tests.mavlink.ftp_helpers import FtpVehicle, pack_file
 from tests.processes import free_udp_port
 
 LOG = "/fs/microsd/log/2026-12-21/07_00_00.ulg"
+AUTOPILOT_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1, as PX4
 
 
 class Station:
@@ -152,10 +153,17 @@ def test_px4s_param_ftp_upload_takes_effect(station):
 def test_mavsdk_fetches_our_parameter_metadata(station):
     station.run(station.metadata.request_autopilot_component(), 10.0)
 
+    # Asked for until it is there rather than through subscribe_metadata_available: that subscription's callback
+    # keeps firing on MAVSDK's thread after the update we wanted, and unsubscribing from it there raced a callback
+    # in flight (a segfault in mavsdk 4.1's ctypes trampoline, one run in ten: the core's backtrace was in it).
     async def parameters():
-        async for update in station.metadata.subscribe_metadata_available():
-            if update.type == MetadataType.PARAMETER:
-                return update
+        while True:
+            try:
+                return await station.metadata.get_metadata(AUTOPILOT_COMPID, MetadataType.PARAMETER)
+            except ComponentMetadataError as e:
+                if e.result != ComponentMetadataResult.NOT_AVAILABLE:  # not yet fetched; anything else fails
+                    raise
+            await asyncio.sleep(0.2)
 
     update = station.run(parameters(), 30.0)
     doc = json.loads(update.json_metadata)

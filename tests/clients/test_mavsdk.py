@@ -263,17 +263,31 @@ def test_offboard_position_setpoints(flight):
     assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 5.0)
 
 
+# How far the landed estimate may be from home. RTL flies the *estimate* to home (set from the estimate when it
+# armed) and LAND holds it there, so at touchdown the two differ by the position loop's error (~0.1 m); what
+# moves the estimate afterwards is the GPS profile's error (autopilot/sim/sensors.py GPS: Gauss-Markov 0.6 m per
+# axis, tau 30 s), which the estimator follows while the vehicle sits still. Over dt its change has a sigma of
+# 0.6 * sqrt(2 * (1 - exp(-dt / 30))) per axis: 0.33 m after 5 s (what reading after the disarm saw: 0.88 m in
+# CI, a 2-D Rayleigh tail of 11 % beyond 0.7 m), 0.26 m after 3 s, touchdown to ON_GROUND (LNDMC_TRIG_TIME 1 s
+# and the thrust ramp) plus the read, both simulated at SPEED 2. 1.2 m is 4.6 of those sigmas (a 3e-5 tail), and
+# still far short of where the return began (the offboard target, (2, 1): 3.2 m from home at (3, -2)).
+LANDED_AT_HOME_M = 1.2
+
+
 def test_return_to_launch_lands_at_home(flight):
+    start = flight.local()
     flight.run(flight.action.return_to_launch(), 10.0)
     assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.RETURN_TO_LAUNCH, 5.0)
     assert flight.until(flight.telemetry.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 60.0)
+    p = flight.run(flight.telemetry.position(), 5.0)  # the latest estimate MAVSDK has: as ON_GROUND is seen
     assert flight.until(flight.telemetry.subscribe_armed(), lambda armed: not armed, 20.0) is not None
     home = flight.run(flight.telemetry.home(), 2.0)
-    p = flight.run(flight.telemetry.position(), 5.0)
     north, east, _ = ORIGIN.to_local(p.latitude_deg, p.longitude_deg, p.absolute_altitude_m)
     home_north, home_east, _ = ORIGIN.to_local(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
     assert math.hypot(home_north - 3.0, home_east + 2.0) < 1.0  # set where it armed last, after the first landing
-    assert math.hypot(north - home_north, east - home_east) < 0.7
+    # The return began far enough from home that landing where it began could not pass for landing at home.
+    assert math.hypot(start.north_m - home_north, start.east_m - home_east) > LANDED_AT_HOME_M + 1.5
+    assert math.hypot(north - home_north, east - home_east) < LANDED_AT_HOME_M
 
 
 def test_action_settings_are_parameters_and_speed_a_command(flight):

@@ -22,7 +22,8 @@ from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.sim.sensors import MAG_DATASHEET, MPU6050_DATASHEET, ImuModel, MagModel
 from tests.processes import free_udp_port, stop
 
-SPEED = 3.0  # times real time: the six sides take about a minute of simulated time
+SPEED = 6.0  # times real time: the six sides take about a minute of simulated time (the SIL with the datasheet
+# sensors needs about a tenth of a core per simulated second: 6 leaves it a margin beside the other worker)
 MG = 1e-3 * GRAVITY_M_S2
 
 

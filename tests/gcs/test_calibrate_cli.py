@@ -9,7 +9,9 @@ SIDES = ("back", "front", "left", "right", "up", "down")
 
 
 def test_accel_six_sides_level_and_mag_from_the_command_line(start_sil):
-    sil = start_sil("4", "mocap", "--sensors", "datasheet")
+    # 6 times real time (it was 4): the CLI's turns and prompts are the vehicle's simulated time, its waits wall
+    # time, with minutes to spare; the SIL needs about a tenth of a core per simulated second.
+    sil = start_sil("6", "mocap", "--sensors", "datasheet")
     standby = 3  # MAV_STATE_STANDBY: the start-up gyro calibration is over (CALIBRATING before)
     sil.monitor.wait_until(lambda: getattr(sil.monitor.latest("HEARTBEAT"), "system_status", None) == standby,
                            30.0, "the vehicle ready")

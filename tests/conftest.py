@@ -56,7 +56,8 @@ def _unit(item: pytest.Item) -> str:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if getattr(config.option, "dist", "no") != "loadgroup":
+    # An xdist worker runs with dist "no" and loadgroup set (xdist's remote.setup_config).
+    if not (getattr(config.option, "loadgroup", False) or getattr(config.option, "dist", "no") == "loadgroup"):
         return  # a serial run: file order, no groups
     for item in items:
         if item.get_closest_marker("xdist_group") is None:

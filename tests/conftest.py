@@ -9,6 +9,10 @@ the other:
   other, a two-core file would starve the timing of the other worker's paced vehicle; in one group they take
   turns, and beside each of them the other worker runs one process at a time.
 
+While a test of a ``TIMED`` file runs, the other worker starts no test (``_cores_to_the_timed``): it finishes the
+one it is in, then waits. The machine's other users may still starve a timing (SkipIfStarved says so); this
+suite's own second worker does not.
+
 The heaviest units are handed out first (``FIRST``), so that the last unit to start is a short one and both
 workers finish together.
 
@@ -20,7 +24,9 @@ PYTEST_XDIST_AUTO_NUM_WORKERS, decide instead.
 
 from __future__ import annotations
 
+import fcntl
 import os
+import time
 
 import pytest
 
@@ -38,6 +44,10 @@ GROUPS = {
     "tests/sil/test_paced_wait.py": CORES,
 }
 
+# The files that measure wall-clock timing (SkipIfStarved): each of their tests runs with the other worker idle.
+TIMED = {"tests/mavlink/test_paced_ground_station.py", "tests/sil/test_paced_wait.py"}
+LOCK_WAIT_S = 600.0  # longer than any one test; past it a timed test runs anyway (and may skip, starved)
+
 # The units of work that take longest (seconds of wall time in a serial run, --durations), heaviest first.
 FIRST = [
     CORES,
@@ -48,6 +58,47 @@ FIRST = [
     "tests/sil/test_experiments.py",
     "tests/gcs/test_cli_end_to_end.py",
 ]
+
+
+def _lock(fd: int, how: int, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            fcntl.flock(fd, how | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+
+
+@pytest.fixture(autouse=True)
+def _cores_to_the_timed(request, tmp_path_factory):
+    """A readers-writer lock between the workers, on files in the session's temporary directory (both workers'
+    basetemps are in it): a timed test holds ``run`` exclusively, any other test shares it. A timed test first
+    takes ``turn``, which every other test passes through on its way in, so the other worker cannot keep
+    ``run`` shared for ever by starting one test after another."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        yield  # one process: nothing runs beside the test
+        return
+    shared = tmp_path_factory.getbasetemp().parent
+    timed = request.node.nodeid.split("::", 1)[0] in TIMED
+    with open(shared / "cores.turn", "a") as turn, open(shared / "cores.run", "a") as run:
+        if timed:
+            got_turn = _lock(turn.fileno(), fcntl.LOCK_EX, LOCK_WAIT_S)
+            got_run = _lock(run.fileno(), fcntl.LOCK_EX, LOCK_WAIT_S)
+        else:
+            got_turn = _lock(turn.fileno(), fcntl.LOCK_SH, LOCK_WAIT_S)
+            got_run = _lock(run.fileno(), fcntl.LOCK_SH, LOCK_WAIT_S)
+            if got_turn:
+                fcntl.flock(turn.fileno(), fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            if got_run:
+                fcntl.flock(run.fileno(), fcntl.LOCK_UN)
+            if timed and got_turn:
+                fcntl.flock(turn.fileno(), fcntl.LOCK_UN)
 
 
 def _unit(item: pytest.Item) -> str:

@@ -285,8 +285,9 @@ def test_return_to_launch_lands_at_home(flight):
     north, east, _ = ORIGIN.to_local(p.latitude_deg, p.longitude_deg, p.absolute_altitude_m)
     home_north, home_east, _ = ORIGIN.to_local(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
     assert math.hypot(home_north - 3.0, home_east + 2.0) < 1.0  # set where it armed last, after the first landing
-    # The return began far enough from home that landing where it began could not pass for landing at home.
-    assert math.hypot(start.north_m - home_north, start.east_m - home_east) > LANDED_AT_HOME_M + 1.5
+    # The return began far enough from home that landing where it began could not pass for landing at home
+    # (3.2 m, less home's own drift when it was set: test_land_and_disarm allows it 1 m).
+    assert math.hypot(start.north_m - home_north, start.east_m - home_east) > 2 * LANDED_AT_HOME_M
     assert math.hypot(north - home_north, east - home_east) < LANDED_AT_HOME_M
 
 

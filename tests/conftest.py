@@ -1,4 +1,4 @@
-"""How the suite shares the machine's cores (pytest-xdist, ``-n 2 --dist loadgroup`` in pyproject's addopts).
+"""How the suite shares the machine's cores (pytest-xdist: `-n auto --dist loadgroup` in pyproject's addopts).
 
 Each test file is one unit of work, run whole by one worker: a module's fixture (tests/clients/test_mavsdk.py's
 one flight, in order) is set up once, as in a serial run. A few files share a group and so a worker, one after

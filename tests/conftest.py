@@ -39,6 +39,11 @@ GROUPS = {
     "tests/sil/test_example_plugin.py": CORES,
     "tests/sil/test_campaign.py": CORES,
     "tests/gcs/test_swarm_gcs.py": CORES,
+    # The simulator and the autopilot as two processes at --speed max, each with a wall-clock timeout: in the
+    # first two-worker run (the machine at a load of 11 besides) all four HIL pairs timed out, while the other
+    # worker was in this group's Ray, pools or swarm; serially, on the same machine, three of them had too.
+    "tests/hil/test_hil_processes.py": CORES,
+    "tests/hil/test_hil_silence.py": CORES,
     # Timing a vehicle paced to real time against the wall clock.
     "tests/mavlink/test_paced_ground_station.py": CORES,
     "tests/sil/test_paced_wait.py": CORES,

@@ -163,6 +163,7 @@ class Vehicle:
         # every IMU sample before anything reads it; a ground calibration asked for, while it runs.
         self._accel_offsets = (0.0, 0.0, 0.0)
         self._accel_scales = (1.0, 1.0, 1.0)
+        self._gyro_scales: tuple[float, float, float] | None = None  # CAL_GYRO0_*SCALE; None: all 1
         self._board: tuple[float, ...] | None = None  # sensor -> body rotation, row-major; None: none
         self._baro_offset_pa = 0.0
         self._mag_offsets = (0.0, 0.0, 0.0)
@@ -246,6 +247,8 @@ class Vehicle:
         p = self.p
         self._accel_offsets = (p["CAL_ACC0_XOFF"], p["CAL_ACC0_YOFF"], p["CAL_ACC0_ZOFF"])
         self._accel_scales = (p["CAL_ACC0_XSCALE"], p["CAL_ACC0_YSCALE"], p["CAL_ACC0_ZSCALE"])
+        scales = (p["CAL_GYRO0_XSCALE"], p["CAL_GYRO0_YSCALE"], p["CAL_GYRO0_ZSCALE"])
+        self._gyro_scales = None if scales == (1.0, 1.0, 1.0) else scales  # None: untouched, bit for bit
         self._baro_offset_pa = p["CAL_BARO0_OFF"]
         self._mag_offsets = (p["CAL_MAG0_XOFF"], p["CAL_MAG0_YOFF"], p["CAL_MAG0_ZOFF"])
         xx, yy, zz = p["CAL_MAG0_XSCALE"], p["CAL_MAG0_YSCALE"], p["CAL_MAG0_ZSCALE"]
@@ -261,7 +264,7 @@ class Vehicle:
             self._board = (cp, sp * sr, sp * cr, 0.0, cr, -sr, -sp, cp * sr, cp * cr)
 
     def _on_param(self, name: str, value: float) -> None:
-        if name.startswith(("CAL_ACC0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")):
+        if name.startswith(("CAL_ACC0_", "CAL_GYRO0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")):
             self._load_sensor_calibration()
         p = self.p
         self.rate_control.params_updated(p)
@@ -369,6 +372,9 @@ class Vehicle:
             if cal.done or self.commander.armed:
                 bx, by, bz = cal.bias
                 gx, gy, gz = imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz
+                if self._gyro_scales is not None:  # the sensitivity the magnetometer calibration's turns measured
+                    kx, ky, kz = self._gyro_scales
+                    gx, gy, gz = gx * kx, gy * ky, gz * kz
             else:
                 # Until the bias is known the gyro is worse than nothing (an MPU-6050's turn-on bias is up to
                 # 20 deg/s): the vehicle is still, or the calibration starts over, so the filter holds on the
@@ -552,6 +558,12 @@ class Vehicle:
                               **{f"CAL_MAG0_{a}ODIAG": k for a, k in zip("XYZ", w[3:], strict=True)}}
                     if math.isfinite(self._declination_deg):
                         values["ATT_MAG_DECL"] = self._declination_deg  # the origin's, from the world model
+                    # The gyro's sensitivity, measured against the compass on the turns; an axis no side measured
+                    # keeps its present scale. The turns were integrated through the present scales, so the new
+                    # one multiplies them.
+                    for a, k in zip("XYZ", cal.gyro_scales, strict=True):
+                        if k is not None:
+                            values[f"CAL_GYRO0_{a}SCALE"] = self.p[f"CAL_GYRO0_{a}SCALE"] * k
                     self.p.set_many(values)
                 elif isinstance(cal, SixSideCalibration):
                     offsets, scales = cal.result

@@ -68,6 +68,11 @@ TABLE: tuple[Param, ...] = (
        "VQF filter: 1 its own gyro-bias estimation (rest and motion); 0 off, the vehicle's observer does it"),
     _p("CAL_GYRO_TIME", R, 1.0, 0.0, 10.0, "s", "Gyro-bias calibration at start-up (vehicle must be still)"),
     _p("CAL_GYRO_MAXDEV", R, 0.05, 0.001, 1.0, "rad/s", "Gyro spread above which start-up calibration refuses"),
+    # Gyro scale (the MPU-6050's sensitivity is +-3 %): corrected = (raw - bias) * scale, per axis, measured during the
+    # magnetometer calibration's turns (the integrated gyro against the calibrated compass's angle). PX4 had these
+    # names until v1.9, always 1; it has no calibration that sets them.
+    *(_p(f"CAL_GYRO0_{a}SCALE", R, 1.0, 0.8, 1.2, "", f"Gyro {a.lower()} scale (the magnetometer calibration's turns)")
+      for a in "XYZ"),
     # Accelerometer calibration (PX4's): corrected = (raw - offset) * scale, per axis, before anything else reads it.
     *(_p(f"CAL_ACC0_{a}OFF", R, 0.0, -20.0, 20.0, "m/s^2", f"Accelerometer {a.lower()} offset (six-side calibration)")
       for a in "XYZ"),

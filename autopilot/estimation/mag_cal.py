@@ -9,6 +9,17 @@ sphere) a least-squares quadric fit gives the centre (the hard iron, CAL_MAG0_*O
 maps the ellipsoid back onto a sphere of the same mean radius (the soft iron: CAL_MAG0_*SCALE on the diagonal,
 *ODIAG off it): corrected = W (raw - offset), as PX4's.
 
+The turns also measure the gyro's sensitivity, which the MPU-6050 leaves within +-3 % and no other calibration of
+ours or PX4's touches (a rate loop holds the measured rate, so a roll-rate step flies 3 % off the command, and an
+attitude integrated through a fast step lands that far off the truth). On each side the (bias-corrected) gyro is
+integrated through the sampling, and once the fit has made the compass a sphere, the angle the calibrated field
+turned about the gyro's rotation axis is a second, independent measure of the same turn: the slope of the gyro's
+angle against the compass's, fitted over the side's samples (so a hand that turns unevenly or not quite a full
+circle does not matter), is that axis' scale error. The axis a side measures is the one its rotation is about (the
+vertical: x on back / front, y on left / right, z on up / down); both sides of an axis are averaged
+(``gyro_scales``, stored as CAL_GYRO0_*SCALE: corrected = (raw - bias) * scale). A side turned less than
+``MIN_GYRO_TURN_RAD`` measures nothing, and an axis without a side keeps its present scale.
+
 Pure but for numpy in the one-off fit (never in the loop).
 """
 
@@ -22,6 +33,8 @@ from autopilot.estimation.accel_cal import STILL_THR2, SixSideCalibration, _even
 
 GYRO_TURN_RAD = 0.5  # PX4's: a turn this far on any axis starts the side's sampling
 MIN_SAMPLES = 30  # per side
+MIN_GYRO_TURN_RAD = math.pi  # a side's compass turn must be this long to measure the gyro's scale on it
+GYRO_SCALE_LIMIT = 0.1  # a measured scale further than this from 1 is not the chip's (+-3 %): not stored
 
 
 def fit_ellipsoid(points) -> tuple[tuple[float, float, float], tuple[float, ...]] | None:
@@ -53,6 +66,81 @@ def fit_ellipsoid(points) -> tuple[tuple[float, float, float], tuple[float, ...]
                      float(corr[1, 2]))
 
 
+SIDE_AXIS = {"back": 0, "front": 0, "left": 1, "right": 1, "up": 2, "down": 2}  # the body axis a side turns about
+MAX_AXIS_OFF = math.cos(math.radians(20.0))  # a turn further than this from the side's axis is not measured
+
+
+def _turn_side(records, offsets, corr, side: str):
+    """One side's turn, [(t, gyro integral xyz, raw mag xyz)], as rows of the scale fit: (axis, sign, t, compass
+    angle, gyro angle about the axis) arrays; None if the turn is not one about the side's axis or too short."""
+    t = np.array([r[0] for r in records], dtype=float)
+    g = np.array([r[1] for r in records], dtype=float)
+    m = np.array([r[2] for r in records], dtype=float)
+    span = g[-1] - g[0]
+    turned = float(np.linalg.norm(span))
+    if not turned > 0.0:
+        return None
+    axis = span / turned  # the rotation axis as the gyro sees it
+    i = SIDE_AXIS[side]
+    # A hand still setting the airframe on its side while it turns it: not a turn about one axis.
+    if not abs(axis[i]) >= MAX_AXIS_OFF or int(np.argmax(np.abs(axis))) != i:
+        return None
+    xx, yy, zz, xy, xz, yz = corr
+    w = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    b = (m - np.asarray(offsets)) @ w.T  # the calibrated field
+    # The compass's own rotation axis: the field traces a circle about it (b . axis constant), so it is the normal of
+    # the plane through the samples. Not the gyro's axis, which its cross-axis terms tilt by a degree or so: the
+    # field's large component along the axis (the inclination) would then wobble the angle by degrees through a turn.
+    c_axis = np.linalg.svd(b - b.mean(axis=0), full_matrices=False)[2][2]
+    c_axis = c_axis if c_axis @ axis > 0.0 else -c_axis
+    h = b - np.outer(b @ c_axis, c_axis)  # its part across the rotation axis, which the turn rotates
+    # A right-handed frame across the axis, and the field's angle in it, unwrapped: the compass's turn.
+    e1 = np.cross(c_axis, [1.0, 0.0, 0.0] if abs(c_axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(c_axis, e1)
+    # The field is fixed in the world; seen from the body turning +theta about ``axis`` it turns -theta.
+    compass = -np.unwrap(np.arctan2(h @ e2, h @ e1))
+    if not abs(compass[-1] - compass[0]) >= MIN_GYRO_TURN_RAD:
+        return None
+    return i, float(np.sign(axis[i])), t - t[0], compass, g @ axis
+
+
+def fit_gyro_scales(sides, offsets, corr, names) -> tuple[float | None, float | None, float | None]:
+    """Per gyro axis, the correction (1 / measured scale) from the sides' turns, or None where no side measured it
+    (or what it measured is not a chip's sensitivity error).
+
+    Per axis one least-squares fit over its sides: gyro angle = scale * compass angle + sign * bias * t + a constant
+    per side. The bias is what the gyro's calibration has left (the board has warmed since it: tenths of a deg/s,
+    0.5 % of a turn at 90 deg/s); it reads with the turn on one side and against it on the opposite one, so with
+    both sides it is told from the scale; with one side it is taken as zero."""
+    rows: list[list] = [[], [], []]
+    for records, side in zip(sides, names, strict=True):
+        if len(records) >= MIN_SAMPLES and (r := _turn_side(records, offsets, corr, side)) is not None:
+            rows[r[0]].append(r[1:])
+    out: list[float | None] = []
+    for turns in rows:
+        if not turns:
+            out.append(None)
+            continue
+        with_bias = len({sign for sign, *_ in turns}) == 2
+        n = sum(len(c) for _, _, c, _ in turns)
+        cols = 1 + (1 if with_bias else 0) + len(turns)
+        a, y, row = np.zeros((n, cols)), np.zeros(n), 0
+        for k, (sign, t, compass, gyro) in enumerate(turns):
+            rows_k = slice(row, row + len(t))
+            a[rows_k, 0] = compass
+            if with_bias:
+                a[rows_k, 1] = sign * t
+            a[rows_k, cols - len(turns) + k] = 1.0
+            y[rows_k] = gyro
+            row += len(t)
+        solution, *_ = np.linalg.lstsq(a, y, rcond=None)
+        scale = float(solution[0])
+        k = 1.0 / scale if scale > 0.0 else math.inf
+        out.append(k if abs(k - 1.0) <= GYRO_SCALE_LIMIT else None)
+    return out[0], out[1], out[2]
+
+
 class MagCalibration(SixSideCalibration):
     """Six sides with a turn on each; ``update(t, accel, gyro, mag)``. ``result`` as ``fit_ellipsoid``."""
 
@@ -63,6 +151,9 @@ class MagCalibration(SixSideCalibration):
         super().__init__()
         self.side_s = side_s
         self.samples: list[tuple[float, float, float]] = []
+        self.turns: list[list[tuple]] = []  # per side: (t, the gyro's integral, the raw mag) at each mag sample
+        self.turn_sides: list[str] = []  # the side each of ``turns`` was on
+        self.gyro_scales: tuple[float | None, float | None, float | None] = (None, None, None)
 
     def update(self, t: float, ax: float, ay: float, az: float, gyro=None, mag=None) -> list:
         if self.finished:
@@ -78,12 +169,20 @@ class MagCalibration(SixSideCalibration):
                     self._phase = "collect"
                     self._collect_start = t
                     self._side_samples: list[tuple[float, float, float]] = []
+                    self._side_turn: list = []  # (the gyro's integral since the side's sampling began, the mag)
+                    self._gyro_angle = (0.0, 0.0, 0.0)
             if self._phase == "turn" and t - self._turn_start > 5.0 * self.side_s:
                 self.finished = True
                 return [_event("failed", detail="timeout: no motion")]
             return []
+        if gyro is not None:
+            dt = t - self._t_prev if self._t_prev is not None else 0.0
+            self._t_prev = t
+            a = self._gyro_angle
+            self._gyro_angle = (a[0] + gyro[0] * dt, a[1] + gyro[1] * dt, a[2] + gyro[2] * dt)
         if mag is not None:
             self._side_samples.append(mag)
+            self._side_turn.append((t, self._gyro_angle, mag))
         if t - self._collect_start < self.side_s:
             return []
         side = self._side
@@ -91,6 +190,8 @@ class MagCalibration(SixSideCalibration):
             self.finished = True
             return [_event("failed", detail=f"not enough measurements for {side} side")]
         self.samples += self._side_samples
+        self.turns.append(self._side_turn)
+        self.turn_sides.append(side)
         self.means[side] = (0.0, 0.0, 0.0)  # done (the mean means nothing for the magnetometer)
         events = [_event("progress", progress=round(100 * len(self.means) / 6)), _event("side_done", side=side)]
         if len(self.means) == 6:
@@ -98,6 +199,7 @@ class MagCalibration(SixSideCalibration):
             self.result = fit_ellipsoid(self.samples)
             if self.result is None:
                 return events + [_event("failed", detail="the samples do not fit an ellipsoid")]
+            self.gyro_scales = fit_gyro_scales(self.turns, *self.result, self.turn_sides)
             return events + [_event("done")]
         self._detect_reset(t)
         return events + [_event("pending", sides=self.pending())]

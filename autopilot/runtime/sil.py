@@ -292,6 +292,6 @@ def calibrate_on_the_ground(sil: Sil, timeout_s: float = 180.0) -> dict:
     finally:
         hands.set_auto(False)
         unsubscribe()
-    names = [n for n in BY_NAME
-             if n.startswith(("CAL_ACC0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")) or n == "ATT_MAG_DECL"]
+    kept = ("CAL_ACC0_", "CAL_GYRO0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")
+    names = [n for n in BY_NAME if n.startswith(kept) or n == "ATT_MAG_DECL"]
     return {n: sil.params[n] for n in names}

@@ -15,7 +15,7 @@ from autopilot.core.handling import SIDE_ATTITUDES_DEG
 from autopilot.core.messages import VehicleStatus, VehicleTruth
 from autopilot.core.topics import T_STATUS
 from autopilot.estimation.accel_cal import EXPECTED, SIDES, LevelCalibration, SixSideCalibration, fit_six_sides
-from autopilot.estimation.mag_cal import fit_ellipsoid
+from autopilot.estimation.mag_cal import fit_ellipsoid, fit_gyro_scales
 from autopilot.sim.handling import Handling
 
 G = GRAVITY_M_S2
@@ -109,6 +109,59 @@ def test_ellipsoid_fit_undoes_hard_and_soft_iron():
     radii = np.linalg.norm((raw - h) @ wm.T, axis=1)
     assert np.ptp(radii) < 1e-9 and radii.mean() == pytest.approx(0.48, rel=0.02)  # a sphere, in gauss
     assert fit_ellipsoid(raw[:5]) is None
+
+
+def _turns(gyro_m, bias, soft, hard, field, sides, rng, rate_dps=90.0, turn_s=3.7, dt=0.01):
+    """Each side's records as the magnetometer calibration keeps them: (t, the gyro's integral, the raw compass),
+    the airframe on ``side`` a few degrees off and turned about the vertical at ``rate``."""
+    from autopilot.core.frames import qmul, quaternion_from_euler
+
+    out, rate = [], math.radians(rate_dps)
+    for side in sides:
+        roll, pitch = SIDE_ATTITUDES_DEG[side]
+        err = rng.standard_normal(3) * math.radians(2.0)
+        q_side = qmul(quaternion_from_euler(math.radians(roll), math.radians(pitch), 0.0),
+                      quaternion_from_euler(*err))
+        records, integral = [], np.zeros(3)
+        for k in range(int(turn_s / dt)):
+            psi = rate * k * dt
+            q = qmul(quaternion_from_euler(0.0, 0.0, psi), q_side)  # turned about the world's down axis
+            w_body = np.array(ned_to_body(q, 0.0, 0.0, rate))
+            b = soft @ np.array(ned_to_body(q, *field)) + hard + rng.standard_normal(3) * 0.003
+            records.append((k * dt, tuple(integral), tuple(b)))
+            integral = integral + (gyro_m @ w_body + bias) * dt
+        out.append(records)
+    return out
+
+
+def test_the_magnetometer_turns_measure_the_gyro_scale_against_the_compass():
+    """A gyro 2.6 % slow on x, 1.7 % fast on y, 2.4 % slow on z, with 1-2 % cross-axis terms and 0.3 deg/s of bias
+    left: both sides of each axis give its scale within 0.2 %; one side alone (the bias not told from the scale) within
+    0.5 %; a side turned about the wrong axis (a hand still setting it down) measures nothing."""
+    rng = np.random.default_rng(3)
+    scale = np.array([0.974, 1.017, 0.976])
+    gyro_m = np.diag(scale) + np.array([[0.0, 0.01, -0.02], [0.015, 0.0, 0.01], [-0.01, 0.02, 0.0]])
+    bias = np.radians([0.3, -0.25, 0.3])
+    soft = np.array([[1.03, 0.02, -0.01], [0.02, 0.97, 0.015], [-0.01, 0.015, 1.01]])
+    hard = np.array([0.08, -0.05, 0.12])
+    field = (0.215, 0.014, 0.433)
+    sides = ("back", "front", "left", "right", "up", "down")
+    turns = _turns(gyro_m, bias, soft, hard, field, sides, rng)
+    samples = [r[2] for side in turns for r in side]
+    offsets, w = fit_ellipsoid(samples)
+    k = fit_gyro_scales(turns, offsets, w, sides)
+    assert [ki * si for ki, si in zip(k, scale, strict=True)] == pytest.approx([1.0, 1.0, 1.0], abs=0.002)
+    one = fit_gyro_scales(turns[::2], offsets, w, sides[::2])  # back, left, up
+    assert [ki * si for ki, si in zip(one, scale, strict=True)] == pytest.approx([1.0, 1.0, 1.0], abs=0.005)
+    # The bias, one-sided, is in it (0.5 % on y and z here, against 0.1 % with both sides).
+    assert max(abs(b * si - 1.0) for b, si in zip(one, scale, strict=True)) > 0.003
+    # The up side's records said to be the back side's: its turn is about z, not x; x keeps no measurement.
+    wrong = fit_gyro_scales([turns[4]], offsets, w, ["back"])
+    assert wrong == (None, None, None)
+    # A turn too short to measure (under half a circle), and a "scale" no MPU-6050 has (20 % off), store nothing.
+    assert fit_gyro_scales([turns[0][:100]], offsets, w, ["back"]) == (None, None, None)
+    fast = _turns(np.eye(3) * 1.2, bias, soft, hard, field, ("back", "front"), rng)
+    assert fit_gyro_scales(fast, offsets, w, ("back", "front"))[0] is None
 
 
 def test_declination_table_against_the_world_magnetic_model():

@@ -2,10 +2,11 @@
 the product's own ground calibrations, on a pool of 2, as ``python -m tools.experiments --seeds`` flies them; and a
 forked flight (one calibration per seed) is the same flight, bit for bit, as calibrating before it.
 
-The altitude hold because it meets its must on every seed (0.011-0.014 m against the paper's 0.05 m, seeds 0-7);
-the rate and angle steps do not (0.26 deg/s and 0.62 deg at worst over these seeds: the MPU-6050's gyro
-sensitivity error, +-3 %, which no calibration of ours or PX4's removes; see the README). The cost is the
-calibrations (about 4.5 s of CPU a seed), not the flights (about 1 s)."""
+The altitude hold because it is the cheapest flight and its must holds with a margin on every seed (0.011-0.014 m
+against the paper's 0.05 m, seeds 0-7); the other four meet theirs over these seeds too since the magnetometer
+calibration measures the gyro's scale (the angle step closest: p95 0.34 deg against 0.35; see the README).
+The gyro-scale calibration itself has its own test (tests/sil/test_gyro_scale_calibration.py). The cost is the
+calibrations (about 4.5 s of CPU a seed), not the flights (about 1 s)"""
 
 from __future__ import annotations
 

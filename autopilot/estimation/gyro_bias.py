@@ -37,11 +37,20 @@ and a gyro bias that ran it 25 degrees off before being learned leaves it there,
 difference stays within a few degrees (the square's corners lean the raw accelerometer by up to 11 degrees
 for a second, which the observer follows at its time constant of 1/kp = 2 s).
 
-Deadband. What the vehicle takes off the gyro is ``correction``: the learned bias less ``DEADBAND_RAD_S`` a
-side (zero within it). The Madgwick filter's own slew (2*ATT_BETA = 0.03 rad/s) already follows a bias
-smaller than that, and the raw accelerometer's wander in a hold moves the learned bias by a few mrad/s: so a
-healthy gyro's flight is not touched at all (the trajectory fingerprint is unchanged), and a bias beyond the
-slew is taken off down to what the slew can carry.
+Deadband. What the vehicle takes off the gyro is ``correction``: on x and y the learned bias less
+``DEADBAND_RAD_S`` a side (zero within it). The Madgwick filter's accelerometer step already follows a tilt
+bias smaller than that, and the raw accelerometer's wander in a hold moves the learned bias by a few mrad/s: so
+a healthy gyro's tilt is not touched, and a bias beyond the slew is taken off down to what the slew can carry.
+Not on z once the magnetometer has taught it (``MAG_TRUST_S`` of learning on samples with a field): the Madgwick filter's
+heading correction is only the share of its normalised step that the heading error wins against the
+accelerometer's noise, on the 100 Hz magnetometer's samples of the 250 Hz loop -- about 0.006 rad/s in a hover,
+measured --, well under the deadband, while the MPU-6050's z drift on a warming board (0.08 deg/s per C over
+12 C) reaches 0.01-0.02 rad/s: the heading ran 25 deg off the compass in 250 s after calibration and 60 deg off
+uncalibrated, with this observer's own heading within 2 deg of the compass and its z bias within 1 mrad/s of
+the simulated one. PX4's estimators likewise take the whole learned z bias off (EKF2's delta-angle bias, Q's
+gyro bias). The compass is what a heading has; the z bias it teaches is low-passed at wn (a few mrad/s of
+wander), against which a deadband would buy nothing. Without a magnetometer the heading bias is unobservable and
+z keeps the deadband.
 
 Cost: ~2 us per IMU sample, scalar floats.
 """
@@ -58,6 +67,7 @@ SETTLE_S = 2.0
 TRUST_S = 3.0
 REALIGN_DEG = 10.0
 REALIGN_S = 1.0
+MAG_TRUST_S = 5.0  # summed over the samples that carried a field: about 12 s of a 250 Hz loop with a 100 Hz compass
 
 
 class GyroBiasObserver:
@@ -85,8 +95,7 @@ class GyroBiasObserver:
         self._settle = SETTLE_S
         self._learnt_s = 0.0
         self._off_s = 0.0
-        self._learnt_s = 0.0
-        self._off_s = 0.0
+        self._mag_learnt_s = 0.0
 
     def sync(self, q: tuple[float, float, float, float]) -> None:
         """Take the attitude ``q`` (body->NED) as the observer's own, keeping the bias learned; settle again."""
@@ -95,9 +104,12 @@ class GyroBiasObserver:
 
     @property
     def correction(self) -> tuple[float, float, float]:
-        """The bias to take off the gyro (rad/s, FRD): the learned bias beyond the deadband."""
+        """The bias to take off the gyro (rad/s, FRD): on x and y the learned bias beyond the deadband; on z the
+        whole of it once the magnetometer has taught it for MAG_TRUST_S (else beyond the deadband too)."""
         d = DEADBAND_RAD_S
-        return tuple(v - d if v > d else v + d if v < -d else 0.0 for v in self.bias)
+        bx, by, bz = self.bias
+        return (bx - d if bx > d else bx + d if bx < -d else 0.0, by - d if by > d else by + d if by < -d else 0.0,
+                bz if self._mag_learnt_s >= MAG_TRUST_S else bz - d if bz > d else bz + d if bz < -d else 0.0)
 
     @property
     def attitude(self) -> tuple[float, float, float, float] | None:
@@ -143,6 +155,7 @@ class GyroBiasObserver:
         dy = 2.0 * (w * x + y * z)
         dz = 1.0 - 2.0 * (x * x + y * y)
         ex = ey = ez = 0.0
+        taught = False
         n = ax * ax + ay * ay + az * az
         if learn and n > 0.0 and abs(sqrt(n) - GRAVITY_M_S2) <= self.accel_tol * GRAVITY_M_S2:
             r = -1.0 / sqrt(n)
@@ -167,12 +180,15 @@ class GyroBiasObserver:
                     # Magnetic north is where the horizontal field points; the filter's frame is the magnetic one.
                     s = ((py * nz - pz * ny) * dx + (pz * nx - px * nz) * dy + (px * ny - py * nx) * dz) / h
                     ex, ey, ez = ex + s * dx, ey + s * dy, ez + s * dz
+                    taught = True
         if not -_INF < ex + ey + ez + gx + gy + gz < _INF:
             return False
         if learn and self._settle > 0.0:
             self._settle -= dt
         elif learn:
             self._learnt_s += dt
+            if taught:
+                self._mag_learnt_s += dt
             ki, m = self._ki * dt, self.bias_max
             bx, by, bz = self.bias
             self.bias = (min(max(bx - ki * ex, -m), m), min(max(by - ki * ey, -m), m), min(max(bz - ki * ez, -m), m))

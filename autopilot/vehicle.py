@@ -420,15 +420,19 @@ class Vehicle:
                 c = self.commander
                 lp = self.local_position
                 # Only where the raw accelerometer averages to gravity: still on the ground, or flying a position
-                # (not a pilot's lean in ACRO or ALTITUDE, which it would read as level).
-                holding = c.mode.requires_position and lp is not None and lp.xy_valid
+                # (not a pilot's lean in ACRO or ALTITUDE, which it would read as level). LAND holds its position
+                # when it has one: frozen there, the warming gyro's z drift ran the heading 12 deg off in a 40 s
+                # descent from an RTL (datasheet sensors, calibrated).
+                holding = ((c.mode.requires_position or c.mode.name is FlightMode.LAND)
+                           and lp is not None and lp.xy_valid)
                 learn = accel_ok and (not c.armed or holding)
                 # Judged only while it does not accelerate: the raw accelerometer then reads gravity tilted by a/g
                 # (2 m/s^2 into a goto is 11 deg), which would be taken for an attitude error and realigned to.
                 steady = not c.armed or (holding and abs(lp.ax_m_s2) + abs(lp.ay_m_s2) + abs(lp.az_m_s2)
                                            < STEADY_ACCEL_M_S2)
                 if not learn:
-                    obs.sync(f.magnetic_quaternion)
+                    # The tilt from the filter; the heading stays the observer's, on the compass.
+                    obs.sync(f.magnetic_quaternion, keep_heading=True)
                 obs.update(gx, gy, gz, ax, ay, az, dt,
                            (mag.x_ga, mag.y_ga, mag.z_ga) if mag is not None and f.use_mag else None, learn)
                 bx, by, bz = obs.correction

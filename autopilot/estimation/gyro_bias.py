@@ -41,25 +41,25 @@ Deadband. What the vehicle takes off the gyro is ``correction``: on x and y the 
 ``DEADBAND_RAD_S`` a side (zero within it). The Madgwick filter's accelerometer step already follows a tilt
 bias smaller than that, and the raw accelerometer's wander in a hold moves the learned bias by a few mrad/s: so
 a healthy gyro's tilt is not touched, and a bias beyond the slew is taken off down to what the slew can carry.
-Not on z once the magnetometer has taught it (``MAG_TRUST_S`` of learning on samples with a field): the Madgwick filter's
-heading correction is only the share of its normalised step that the heading error wins against the
-accelerometer's noise, on the 100 Hz magnetometer's samples of the 250 Hz loop -- about 0.006 rad/s in a hover,
-measured --, well under the deadband, while the MPU-6050's z drift on a warming board (0.08 deg/s per C over
-12 C) reaches 0.01-0.02 rad/s: the heading ran 25 deg off the compass in 250 s after calibration and 60 deg off
-uncalibrated, with this observer's own heading within 2 deg of the compass and its z bias within 1 mrad/s of
-the simulated one. PX4's estimators likewise take the whole learned z bias off (EKF2's delta-angle bias, Q's
-gyro bias). The compass is what a heading has; the z bias it teaches is low-passed at wn (a few mrad/s of
-wander), against which a deadband would buy nothing. Without a magnetometer the heading bias is unobservable and
-z keeps the deadband.
+Not on z once the magnetometer has taught it (``MAG_TRUST_S`` of learning on samples with a field): the
+Madgwick filter's heading correction is only the share of its normalised step that the heading error wins
+against the accelerometer's noise, on the 100 Hz compass samples of the 250 Hz loop -- about 0.006 rad/s in
+flight (its heading began to run off when the simulated z drift passed that) --, well under the deadband, while
+the MPU-6050's z drift on a warming board (0.08 deg/s per C over 12 C) reaches 0.01-0.02 rad/s: the heading ran
+25 deg off the compass in 250 s after calibration and 60 deg off uncalibrated, with this observer's own heading
+within a few degrees of the compass and its z bias within ~2 mrad/s of the simulated one, never taken off. PX4's
+estimators likewise take the whole learned z bias off (EKF2's delta-angle bias, attitude_estimator_q's gyro
+bias). The z bias the compass teaches is low-passed at wn (a few mrad/s of wander), against which a deadband buys
+nothing. Without a magnetometer the heading bias is unobservable and z keeps the deadband.
 
 Cost: ~2 us per IMU sample, scalar floats.
 """
 
 from __future__ import annotations
 
-from math import acos, degrees, sqrt
+from math import acos, cos, degrees, sin, sqrt
 
-from autopilot.core.frames import GRAVITY_M_S2
+from autopilot.core.frames import GRAVITY_M_S2, euler_from_quaternion, qmul
 
 _INF = float("inf")
 DEADBAND_RAD_S = 0.02
@@ -97,8 +97,14 @@ class GyroBiasObserver:
         self._off_s = 0.0
         self._mag_learnt_s = 0.0
 
-    def sync(self, q: tuple[float, float, float, float]) -> None:
-        """Take the attitude ``q`` (body->NED) as the observer's own, keeping the bias learned; settle again."""
+    def sync(self, q: tuple[float, float, float, float], keep_heading: bool = False) -> None:
+        """Take the attitude ``q`` (body->NED) as the observer's own, keeping the bias learned; settle again.
+        ``keep_heading``: take only its tilt and keep this observer's own heading (which the compass goes on
+        teaching while the tilt is not learned)."""
+        o = self._q
+        if keep_heading and o is not None:
+            half = 0.5 * (euler_from_quaternion(o)[2] - euler_from_quaternion(q)[2])
+            q = qmul((cos(half), 0.0, 0.0, sin(half)), q)  # turned about the world's down axis onto our heading
         self._q = q
         self._settle = SETTLE_S
 
@@ -143,12 +149,12 @@ class GyroBiasObserver:
     def update(self, gx: float, gy: float, gz: float, ax: float, ay: float, az: float, dt: float,
                mag: tuple[float, float, float] | None = None, learn: bool = True) -> bool:
         """One IMU sample (gyro rad/s after the ground calibration, accelerometer m/s^2, FRD); ``mag`` (any unit)
-        corrects heading when given. Not ``learn``: no correction, no learning. False, and no change, for a bad
-        sample or before ``reset(q)``."""
+        corrects heading when given. Not ``learn``: the accelerometer neither corrects nor teaches (the caller
+        gives the tilt with ``sync(q, keep_heading=True)``), the compass goes on correcting the heading and, once
+        it has taught for MAG_TRUST_S, learning the bias about the vertical: a warming gyro's z drift does not
+        wait for a position mode. False, and no change, for a bad sample or before ``reset(q)``."""
         if self._q is None or self.wn <= 0.0 or not dt > 0.0:
             return False
-        if not learn:
-            mag = None
         w, x, y, z = self._q
         # Estimated down in the body: the third row of R (body->NED), i.e. R^T (0, 0, 1).
         dx = 2.0 * (x * z - w * y)
@@ -185,8 +191,10 @@ class GyroBiasObserver:
             return False
         if learn and self._settle > 0.0:
             self._settle -= dt
-        elif learn:
-            self._learnt_s += dt
+        elif learn or (taught and self._mag_learnt_s >= MAG_TRUST_S):
+            # Not learn: (ex, ey, ez) is the compass's term alone, about the vertical.
+            if learn:
+                self._learnt_s += dt
             if taught:
                 self._mag_learnt_s += dt
             ki, m = self._ki * dt, self.bias_max

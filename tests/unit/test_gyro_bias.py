@@ -39,9 +39,29 @@ def test_a_constant_bias_is_learned_on_every_axis_and_the_attitude_stays(bias):
     assert obs.bias == pytest.approx(bias, abs=0.005)
     assert [math.degrees(a - b) for a, b in zip(euler_from_quaternion(obs.attitude), (0.1, -0.05, 0.7),
                                                  strict=True)] == pytest.approx([0, 0, 0], abs=1.0)
-    # What is taken off the gyro: the bias beyond the deadband.
+    # What is taken off the gyro: on x and y the bias beyond the deadband; on z, which the compass taught, all of it.
     d = gb.DEADBAND_RAD_S
-    assert obs.correction == pytest.approx([math.copysign(max(0.0, abs(b) - d), b) for b in bias], abs=0.005)
+    expected = [math.copysign(max(0.0, abs(b) - d), b) for b in bias[:2]] + [bias[2]]
+    assert obs.correction == pytest.approx(expected, abs=0.005)
+
+
+def test_a_heading_bias_under_the_deadband_is_taken_off_once_the_compass_has_taught_it():
+    """The warming MPU-6050's z drift, 0.01 rad/s: more than the Madgwick heading correction carries, less than the
+    deadband. Taught by the compass for MAG_TRUST_S it is taken off whole; without a compass z keeps the deadband."""
+    q = quaternion_from_euler(0.05, 0.02, -1.2)
+    bias = (0.0, 0.0, 0.01)
+    obs = GyroBiasObserver(wn=0.25)
+    obs.reset(q)
+    fly_still(obs, q, bias, 4.0)  # learning on a field for 4 - SETTLE_S = 2 s of samples: not yet trusted
+    assert obs.correction[2] == 0.0
+    fly_still(obs, q, bias, 40.0)
+    assert obs.bias[2] == pytest.approx(0.01, abs=0.001)
+    assert obs.correction[2] == pytest.approx(0.01, abs=0.001)
+    blind = GyroBiasObserver(wn=0.25)
+    blind.reset(q)
+    blind.bias = (0.0, 0.0, 0.01)  # as if learned; without a compass it stays under the deadband
+    fly_still(blind, q, bias, 20.0, mag=False)
+    assert blind.correction == (0.0, 0.0, 0.0)
 
 
 def test_without_the_compass_heading_bias_is_not_observable_and_learning_can_be_stopped():
@@ -73,3 +93,24 @@ def test_a_filter_far_off_is_found_inconsistent_after_the_trust_time_and_a_near_
     hits = [i for i, f in enumerate(found) if f]
     assert hits and hits[0] * DT == pytest.approx(gb.REALIGN_S, abs=2 * DT)
     assert found[hits[0]] == pytest.approx(15.0, abs=0.5)
+
+
+def test_with_the_tilt_not_learned_the_compass_still_teaches_the_heading_bias_and_keeps_the_heading():
+    """Out of a position mode (OFFBOARD, ALTITUDE) the caller gives the tilt (``sync(q, keep_heading=True)``, here
+    a filter whose heading ran 20 deg off) and passes learn=False: the z drift is still learned from the compass,
+    the observer's heading stays its own (on the compass), and the tilt neither corrects nor is learned."""
+    q = quaternion_from_euler(0.05, -0.03, 0.4)
+    obs = GyroBiasObserver(wn=0.25)
+    obs.reset(q)
+    fly_still(obs, q, (0.0, 0.0, 0.0), 20.0)  # taught by the compass for longer than MAG_TRUST_S
+    off = quaternion_from_euler(0.05, -0.03, 0.4 + math.radians(20.0))
+    a = body(q, (0.0, 0.0, -G))
+    m = body(q, (0.2, 0.0, 0.45))
+    for _ in range(round(40.0 / DT)):
+        obs.sync(off, keep_heading=True)
+        obs.update(0.0, 0.0, 0.01, *a, DT, m, False)
+    assert obs.bias[2] == pytest.approx(0.01, abs=0.001)
+    assert obs.bias[0] == pytest.approx(0.0, abs=0.002) and obs.bias[1] == pytest.approx(0.0, abs=0.002)
+    roll, pitch, yaw = euler_from_quaternion(obs.attitude)
+    assert math.degrees(yaw - 0.4) == pytest.approx(0.0, abs=1.0)
+    assert (roll, pitch) == pytest.approx((0.05, -0.03), abs=0.002)  # the tilt it was given

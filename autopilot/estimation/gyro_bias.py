@@ -20,11 +20,13 @@ ki = wn^2. A multirotor's raw accelerometer reads the thrust axis, not gravity, 
 tilt reference only on average over a flight whose velocity comes back to where it was -- a position hold, a
 closed square -- not in a sustained lean (the paper's 10 degree roll step would be learned as a bias). So the
 caller learns only while a position-controlled mode holds a valid position (or the vehicle is still on the
-ground) and otherwise passes ``learn=False``: the bias is frozen and the observer follows the gyro from the
-attitude it is given (``sync``); when learning resumes, the first ``SETTLE_S`` seconds correct the attitude
-only (the proportional term, time constant 1/kp), so that the attitude it was given -- the Madgwick filter's,
-which may be degrees off -- is not learned as a bias. Samples whose norm is off g by more than ``accel_tol``
-(a fraction) are left out of the accelerometer term. The learned bias is clamped to ``bias_max`` (ATT_BIAS_MAX) a side.
+ground) and otherwise passes ``learn=False``: the accelerometer's part is frozen and the observer takes its tilt
+from the attitude it is given (``sync(q, keep_heading=True)``), while the compass goes on correcting its own
+heading and learning the bias about the vertical (a compass needs no position mode); when learning resumes, the
+first ``SETTLE_S`` seconds correct the attitude only (the proportional term, time constant 1/kp), so that the
+attitude it was given -- the Madgwick filter's, which may be degrees off -- is not learned as a bias.
+Samples whose norm is off g by more than ``accel_tol`` (a fraction) are left out of the accelerometer term.
+The learned bias is clamped to ``bias_max`` (ATT_BIAS_MAX) a side.
 
 Consistency. The observer's attitude is an independent one, locked to the raw accelerometer and the
 magnetometer. When it has learned for ``TRUST_S`` seconds in a row and the Madgwick filter's attitude
@@ -67,6 +69,14 @@ SETTLE_S = 2.0
 TRUST_S = 3.0
 REALIGN_DEG = 10.0
 REALIGN_S = 1.0
+# Turning about the vertical faster than TURN_RAD_S (mission and offboard yaw turns run at ~0.8 rad/s, PX4's
+# MPC_YAWRAUTO_MAX), and for TURN_HOLD_S after, nothing is learned: the gyro's scale error (up to 3 % on an
+# MPU-6050: 5 deg over a 180 deg turn) is then the heading error the compass sees, and learned it came back as a
+# false z bias of 0.01 rad/s after every turn (offboard 90 deg yaw steps swung the heading +-4 deg, measured). The
+# proportional term still pulls the heading in. A gyro fault's bias (0.1 rad/s, clamped at ATT_BIAS_MAX) stays
+# under the rate and is learned.
+TURN_RAD_S = 0.3
+TURN_HOLD_S = 3.0
 MAG_TRUST_S = 5.0  # summed over the samples that carried a field: about 12 s of a 250 Hz loop with a 100 Hz compass
 
 
@@ -96,6 +106,7 @@ class GyroBiasObserver:
         self._learnt_s = 0.0
         self._off_s = 0.0
         self._mag_learnt_s = 0.0
+        self._turn_s = 0.0
 
     def sync(self, q: tuple[float, float, float, float], keep_heading: bool = False) -> None:
         """Take the attitude ``q`` (body->NED) as the observer's own, keeping the bias learned; settle again.
@@ -189,8 +200,15 @@ class GyroBiasObserver:
                     taught = True
         if not -_INF < ex + ey + ez + gx + gy + gz < _INF:
             return False
+        bx, by, bz = self.bias
+        if abs((gx - bx) * dx + (gy - by) * dy + (gz - bz) * dz) > TURN_RAD_S:
+            self._turn_s = TURN_HOLD_S
+        elif self._turn_s > 0.0:
+            self._turn_s -= dt
         if learn and self._settle > 0.0:
             self._settle -= dt
+        elif self._turn_s > 0.0:
+            pass
         elif learn or (taught and self._mag_learnt_s >= MAG_TRUST_S):
             # Not learn: (ex, ey, ez) is the compass's term alone, about the vertical.
             if learn:

@@ -114,3 +114,23 @@ def test_with_the_tilt_not_learned_the_compass_still_teaches_the_heading_bias_an
     roll, pitch, yaw = euler_from_quaternion(obs.attitude)
     assert math.degrees(yaw - 0.4) == pytest.approx(0.0, abs=1.0)
     assert (roll, pitch) == pytest.approx((0.05, -0.03), abs=0.002)  # the tilt it was given
+
+
+def test_a_yaw_turn_on_a_gyro_with_a_scale_error_leaves_no_false_heading_bias():
+    """A 180 deg turn at 0.8 rad/s (a mission's yaw rate) on a z gyro reading 3 % high (an MPU-6050 within its
+    sensitivity tolerance): the compass sees the 5 deg the gyro overcounted, which is not a bias. Nothing is learned
+    in the turn and for TURN_HOLD_S after; the heading is pulled back onto the compass all the same."""
+    q = quaternion_from_euler(0.0, 0.0, 0.3)
+    obs = GyroBiasObserver(wn=0.25)
+    obs.reset(q)
+    fly_still(obs, q, (0.0, 0.0, 0.0), 20.0)
+    rate, yaw = 0.8, 0.3
+    for _ in range(round(math.pi / rate / DT)):
+        yaw += rate * DT
+        qt = quaternion_from_euler(0.0, 0.0, yaw)
+        obs.update(0.0, 0.0, 1.03 * rate, *body(qt, (0.0, 0.0, -G)), DT, body(qt, (0.2, 0.0, 0.45)), True)
+    qt = quaternion_from_euler(0.0, 0.0, yaw)
+    fly_still(obs, qt, (0.0, 0.0, 0.0), 10.0)
+    assert abs(obs.bias[2]) < 0.001
+    assert math.degrees(math.remainder(euler_from_quaternion(obs.attitude)[2] - yaw, 2 * math.pi)) == pytest.approx(
+        0.0, abs=0.5)

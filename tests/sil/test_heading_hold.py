@@ -28,8 +28,11 @@ from autopilot.runtime.sil import Sil
 # After calibration the compass itself reads up to 2.5 deg off (the fit's residual); on top of it the estimate lags
 # the compass in the far turn (180 deg): the gyro's scale error (up to 3 %: 5 deg over the turn) and the raw
 # accelerometer's lean in the turn, which the bias observer's tilt follows and which its heading from a field
-# inclined 63.5 deg doubles. Measured (seeds 0, 1, 2, reset off): 95th percentile 3.4 / 4.3 / 5.4 deg, worst
-# 5.5 / 7.4 / 8.0 deg.
+# inclined 63.5 deg doubles. Measured (seeds 0, 1, 2, reset off): 95th percentile 3.2 / 4.2 / 5.0 deg, worst
+# 3.9 / 7.4 / 5.8 deg; before the fix seed 0 was 20 / 23 deg. Uncalibrated, seed 0: worst 19 deg against the
+# compass's own 22 (before: 101 deg, landed 303 m from home). Seed 1's hard iron is 2/3 of the horizontal field
+# (the compass 50 deg off at some headings): with the reset off it still ran 85 deg off (before: 171), so it is
+# not asserted here; with the GNSS reset on it held within the compass's 50 deg and came home.
 HOLD_DEG = 6.0  # 95 % of the time in the air
 TURN_DEG = 10.0  # at worst
 MARGIN_DEG = 6.0

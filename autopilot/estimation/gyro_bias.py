@@ -20,11 +20,13 @@ ki = wn^2. A multirotor's raw accelerometer reads the thrust axis, not gravity, 
 tilt reference only on average over a flight whose velocity comes back to where it was -- a position hold, a
 closed square -- not in a sustained lean (the paper's 10 degree roll step would be learned as a bias). So the
 caller learns only while a position-controlled mode holds a valid position (or the vehicle is still on the
-ground) and otherwise passes ``learn=False``: the bias is frozen and the observer follows the gyro from the
-attitude it is given (``sync``); when learning resumes, the first ``SETTLE_S`` seconds correct the attitude
-only (the proportional term, time constant 1/kp), so that the attitude it was given -- the Madgwick filter's,
-which may be degrees off -- is not learned as a bias. Samples whose norm is off g by more than ``accel_tol``
-(a fraction) are left out of the accelerometer term. The learned bias is clamped to ``bias_max`` (ATT_BIAS_MAX) a side.
+ground) and otherwise passes ``learn=False``: the accelerometer's part is frozen and the observer takes its tilt
+from the attitude it is given (``sync(q, keep_heading=True)``), while the compass goes on correcting its own
+heading and learning the bias about the vertical (a compass needs no position mode); when learning resumes, the
+first ``SETTLE_S`` seconds correct the attitude only (the proportional term, time constant 1/kp), so that the
+attitude it was given -- the Madgwick filter's, which may be degrees off -- is not learned as a bias.
+Samples whose norm is off g by more than ``accel_tol`` (a fraction) are left out of the accelerometer term.
+The learned bias is clamped to ``bias_max`` (ATT_BIAS_MAX) a side.
 
 Consistency. The observer's attitude is an independent one, locked to the raw accelerometer and the
 magnetometer. When it has learned for ``TRUST_S`` seconds in a row and the Madgwick filter's attitude
@@ -37,20 +39,29 @@ and a gyro bias that ran it 25 degrees off before being learned leaves it there,
 difference stays within a few degrees (the square's corners lean the raw accelerometer by up to 11 degrees
 for a second, which the observer follows at its time constant of 1/kp = 2 s).
 
-Deadband. What the vehicle takes off the gyro is ``correction``: the learned bias less ``DEADBAND_RAD_S`` a
-side (zero within it). The Madgwick filter's own slew (2*ATT_BETA = 0.03 rad/s) already follows a bias
-smaller than that, and the raw accelerometer's wander in a hold moves the learned bias by a few mrad/s: so a
-healthy gyro's flight is not touched at all (the trajectory fingerprint is unchanged), and a bias beyond the
-slew is taken off down to what the slew can carry.
+Deadband. What the vehicle takes off the gyro is ``correction``: on x and y the learned bias less
+``DEADBAND_RAD_S`` a side (zero within it). The Madgwick filter's accelerometer step already follows a tilt
+bias smaller than that, and the raw accelerometer's wander in a hold moves the learned bias by a few mrad/s: so
+a healthy gyro's tilt is not touched, and a bias beyond the slew is taken off down to what the slew can carry.
+Not on z once the magnetometer has taught it (``MAG_TRUST_S`` of learning on samples with a field): the
+Madgwick filter's heading correction is only the share of its normalised step that the heading error wins
+against the accelerometer's noise, on the 100 Hz compass samples of the 250 Hz loop -- about 0.006 rad/s in
+flight (its heading began to run off when the simulated z drift passed that) --, well under the deadband, while
+the MPU-6050's z drift on a warming board (0.08 deg/s per C over 12 C) reaches 0.01-0.02 rad/s: the heading ran
+25 deg off the compass in 250 s after calibration and 60 deg off uncalibrated, with this observer's own heading
+within a few degrees of the compass and its z bias within ~2 mrad/s of the simulated one, never taken off. PX4's
+estimators likewise take the whole learned z bias off (EKF2's delta-angle bias, attitude_estimator_q's gyro
+bias). The z bias the compass teaches is low-passed at wn (a few mrad/s of wander), against which a deadband buys
+nothing. Without a magnetometer the heading bias is unobservable and z keeps the deadband.
 
 Cost: ~2 us per IMU sample, scalar floats.
 """
 
 from __future__ import annotations
 
-from math import acos, degrees, sqrt
+from math import acos, cos, degrees, sin, sqrt
 
-from autopilot.core.frames import GRAVITY_M_S2
+from autopilot.core.frames import GRAVITY_M_S2, euler_from_quaternion, qmul
 
 _INF = float("inf")
 DEADBAND_RAD_S = 0.02
@@ -58,6 +69,15 @@ SETTLE_S = 2.0
 TRUST_S = 3.0
 REALIGN_DEG = 10.0
 REALIGN_S = 1.0
+# Turning about the vertical faster than TURN_RAD_S (mission and offboard yaw turns run at ~0.8 rad/s, PX4's
+# MPC_YAWRAUTO_MAX), and for TURN_HOLD_S after, nothing is learned: the gyro's scale error (up to 3 % on an
+# MPU-6050: 5 deg over a 180 deg turn) is then the heading error the compass sees, and learned it came back as a
+# false z bias of 0.01 rad/s after every turn (offboard 90 deg yaw steps swung the heading +-4 deg, measured). The
+# proportional term still pulls the heading in. A gyro fault's bias (0.1 rad/s, clamped at ATT_BIAS_MAX) stays
+# under the rate and is learned.
+TURN_RAD_S = 0.3
+TURN_HOLD_S = 3.0
+MAG_TRUST_S = 5.0  # summed over the samples that carried a field: about 12 s of a 250 Hz loop with a 100 Hz compass
 
 
 class GyroBiasObserver:
@@ -85,19 +105,28 @@ class GyroBiasObserver:
         self._settle = SETTLE_S
         self._learnt_s = 0.0
         self._off_s = 0.0
-        self._learnt_s = 0.0
-        self._off_s = 0.0
+        self._mag_learnt_s = 0.0
+        self._turn_s = 0.0
 
-    def sync(self, q: tuple[float, float, float, float]) -> None:
-        """Take the attitude ``q`` (body->NED) as the observer's own, keeping the bias learned; settle again."""
+    def sync(self, q: tuple[float, float, float, float], keep_heading: bool = False) -> None:
+        """Take the attitude ``q`` (body->NED) as the observer's own, keeping the bias learned; settle again.
+        ``keep_heading``: take only its tilt and keep this observer's own heading (which the compass goes on
+        teaching while the tilt is not learned)."""
+        o = self._q
+        if keep_heading and o is not None:
+            half = 0.5 * (euler_from_quaternion(o)[2] - euler_from_quaternion(q)[2])
+            q = qmul((cos(half), 0.0, 0.0, sin(half)), q)  # turned about the world's down axis onto our heading
         self._q = q
         self._settle = SETTLE_S
 
     @property
-    def correction(self) -> tuple[float, ...]:
-        """The bias to take off the gyro (rad/s, FRD): the learned bias beyond the deadband."""
+    def correction(self) -> tuple[float, float, float]:
+        """The bias to take off the gyro (rad/s, FRD): on x and y the learned bias beyond the deadband; on z the
+        whole of it once the magnetometer has taught it for MAG_TRUST_S (else beyond the deadband too)."""
         d = DEADBAND_RAD_S
-        return tuple(v - d if v > d else v + d if v < -d else 0.0 for v in self.bias)
+        bx, by, bz = self.bias
+        return (bx - d if bx > d else bx + d if bx < -d else 0.0, by - d if by > d else by + d if by < -d else 0.0,
+                bz if self._mag_learnt_s >= MAG_TRUST_S else bz - d if bz > d else bz + d if bz < -d else 0.0)
 
     @property
     def attitude(self) -> tuple[float, float, float, float] | None:
@@ -131,18 +160,19 @@ class GyroBiasObserver:
     def update(self, gx: float, gy: float, gz: float, ax: float, ay: float, az: float, dt: float,
                mag: tuple[float, float, float] | None = None, learn: bool = True) -> bool:
         """One IMU sample (gyro rad/s after the ground calibration, accelerometer m/s^2, FRD); ``mag`` (any unit)
-        corrects heading when given. Not ``learn``: no correction, no learning. False, and no change, for a bad
-        sample or before ``reset(q)``."""
+        corrects heading when given. Not ``learn``: the accelerometer neither corrects nor teaches (the caller
+        gives the tilt with ``sync(q, keep_heading=True)``), the compass goes on correcting the heading and, once
+        it has taught for MAG_TRUST_S, learning the bias about the vertical: a warming gyro's z drift does not
+        wait for a position mode. False, and no change, for a bad sample or before ``reset(q)``."""
         if self._q is None or self.wn <= 0.0 or not dt > 0.0:
             return False
-        if not learn:
-            mag = None
         w, x, y, z = self._q
         # Estimated down in the body: the third row of R (body->NED), i.e. R^T (0, 0, 1).
         dx = 2.0 * (x * z - w * y)
         dy = 2.0 * (w * x + y * z)
         dz = 1.0 - 2.0 * (x * x + y * y)
         ex = ey = ez = 0.0
+        taught = False
         n = ax * ax + ay * ay + az * az
         if learn and n > 0.0 and abs(sqrt(n) - GRAVITY_M_S2) <= self.accel_tol * GRAVITY_M_S2:
             r = -1.0 / sqrt(n)
@@ -167,12 +197,24 @@ class GyroBiasObserver:
                     # Magnetic north is where the horizontal field points; the filter's frame is the magnetic one.
                     s = ((py * nz - pz * ny) * dx + (pz * nx - px * nz) * dy + (px * ny - py * nx) * dz) / h
                     ex, ey, ez = ex + s * dx, ey + s * dy, ez + s * dz
+                    taught = True
         if not -_INF < ex + ey + ez + gx + gy + gz < _INF:
             return False
+        bx, by, bz = self.bias
+        if abs((gx - bx) * dx + (gy - by) * dy + (gz - bz) * dz) > TURN_RAD_S:
+            self._turn_s = TURN_HOLD_S
+        elif self._turn_s > 0.0:
+            self._turn_s -= dt
         if learn and self._settle > 0.0:
             self._settle -= dt
-        elif learn:
-            self._learnt_s += dt
+        elif self._turn_s > 0.0:
+            pass
+        elif learn or (taught and self._mag_learnt_s >= MAG_TRUST_S):
+            # Not learn: (ex, ey, ez) is the compass's term alone, about the vertical.
+            if learn:
+                self._learnt_s += dt
+            if taught:
+                self._mag_learnt_s += dt
             ki, m = self._ki * dt, self.bias_max
             bx, by, bz = self.bias
             self.bias = (min(max(bx - ki * ex, -m), m), min(max(by - ki * ey, -m), m), min(max(bz - ki * ez, -m), m))

@@ -292,6 +292,11 @@ class Trajectory:
         along = self._along(px, py, pz)
         if not math.isfinite(along):
             along = (self._k - 1) * self.step_m
+        if self._k >= self._n and along > self._len:
+            # Past the waypoint's plane, yet not within its radius (a corner flown wide): a feed-forward on along
+            # the leg would hold the vehicle where it balances the position loop's pull back (v / MPC_XY_P
+            # beyond the waypoint: 4 m at 2.3 m/s), never reaching it, and the mission would stop there.
+            return TrajectorySetpoint(now_s, tx, ty, tz, 0.0, 0.0, 0.0, wp.yaw_rad)
         remaining = self._len - min(self._len, max(0.0, along))
         v_end = self._end_speed()
         taper = math.sqrt(v_end * v_end + 2.0 * self.decel_m_s2 * remaining)

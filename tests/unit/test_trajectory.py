@@ -231,6 +231,21 @@ def test_corner_speed_depends_on_the_turn():
     assert v45 < 2.0
 
 
+def test_a_corner_passed_wide_of_its_radius_is_flown_back_to_and_reached():
+    """A vehicle whose position loop is slow next to the corner speed passes the corner outside its radius; the
+    feed-forward along the leg must not then hold it beyond the waypoint (where kp x error balances it) for ever."""
+    traj = Trajectory(step_m=0.5, accept_radius_m=0.3, cruise_speed_m_s=3.0, decel_m_s2=1.0)
+    corner = [(20.0, 0.0, 0.0), (40.0, 20.0, 0.0)]  # a 45 degree turn: the corner is flown at 0.7 of the speed
+    traj.start(corner, (0.0, 1.5, 0.0))  # a leg begun 1.5 m to the side of it
+    stop_past = traj.update((20.5, 1.0, 0.0), 0.0)  # beyond the corner's plane, 1.1 m from the corner
+    assert (stop_past.x_m, stop_past.y_m) == (20.0, 0.0)
+    assert (stop_past.vx_m_s, stop_past.vy_m_s, stop_past.vz_m_s) == (0.0, 0.0, 0.0)
+    traj.start(corner, (0.0, 1.5, 0.0))
+    log = fly(traj, (0.0, 1.5, 0.0), 30.0, kp=0.3, v_max=3.0)
+    reached = [i for _, _, _, r, _ in log for i in r]
+    assert reached == [0, 1] and log[-1][4]
+
+
 def test_per_waypoint_speed():
     traj = Trajectory(step_m=0.5, accept_radius_m=0.2, cruise_speed_m_s=2.0)
     traj.start([Waypoint(0.0, 0.0, -20.0, speed_m_s=0.5)], (0.0, 0.0, 0.0))

@@ -19,6 +19,7 @@ import math
 import re
 import tempfile
 from pathlib import Path
+from typing import Final
 
 import jsbsim
 
@@ -55,29 +56,31 @@ class JSBSimQuad:
     ``airframe`` and ``rest_height_m`` describe.
     """
 
-    MASS_KG = 1.5
-    IXX_KG_M2 = 0.0458929
-    IYY_KG_M2 = 0.0458929
-    IZZ_KG_M2 = 0.0977
-    ARM_XY_M = 0.127279  # each rotor's |x| and |y| from the CG: sqrt(2) * 0.09 m arm (ardrone.xacro)
-    MAX_ROTOR_SPEED = 838.0  # rad/s
-    MOTOR_CONSTANT = 8.54858e-06  # N per (rad/s)^2
-    MOMENT_CONSTANT = 0.016  # m: reaction torque per newton of thrust
-    TIME_CONSTANT_UP_S = 0.0125
-    TIME_CONSTANT_DOWN_S = 0.025
-    ROTOR_DRAG_COEFFICIENT = 8.06428e-05  # N per (m/s) of in-plane airspeed per (rad/s) of rotor speed
-    GRAVITY = GRAVITY_M_S2  # JSBSim's WGS-84 gravity at the PX4 origin is within 0.01 % of it
-    MAX_ROTOR_THRUST_N = MOTOR_CONSTANT * MAX_ROTOR_SPEED**2  # 6.00 N
-    MAX_THRUST_N = 4.0 * MAX_ROTOR_THRUST_N  # 24.0 N, all four rotors
-    HOVER_THRUST_FRACTION = MASS_KG * GRAVITY / MAX_THRUST_N  # 0.613 of MAX_THRUST_N
-    HOVER_COMMAND = math.sqrt(HOVER_THRUST_FRACTION)  # 0.783: the motor command (speed fraction) that hovers
-    LEG_DEPTH_M = 0.08  # legs' feet below the CG (half the 0.16 m body box)
-    LEG_SPRING_N_M = 3700.0  # per leg, as in the XML
-    REST_HEIGHT_M = LEG_DEPTH_M - MASS_KG * GRAVITY / (4.0 * LEG_SPRING_N_M)  # CG above the ground at rest
+    # Final: the model's constants are read through the class (JSBSimQuad.MAX_ROTOR_SPEED), which a class compiled
+    # by mypyc (tools/build_compiled.py) keeps only for Final attributes; plain ones become instance defaults.
+    MASS_KG: Final = 1.5
+    IXX_KG_M2: Final = 0.0458929
+    IYY_KG_M2: Final = 0.0458929
+    IZZ_KG_M2: Final = 0.0977
+    ARM_XY_M: Final = 0.127279  # each rotor's |x| and |y| from the CG: sqrt(2) * 0.09 m arm (ardrone.xacro)
+    MAX_ROTOR_SPEED: Final = 838.0  # rad/s
+    MOTOR_CONSTANT: Final = 8.54858e-06  # N per (rad/s)^2
+    MOMENT_CONSTANT: Final = 0.016  # m: reaction torque per newton of thrust
+    TIME_CONSTANT_UP_S: Final = 0.0125
+    TIME_CONSTANT_DOWN_S: Final = 0.025
+    ROTOR_DRAG_COEFFICIENT: Final = 8.06428e-05  # N per (m/s) of in-plane airspeed per (rad/s) of rotor speed
+    GRAVITY: Final = GRAVITY_M_S2  # JSBSim's WGS-84 gravity at the PX4 origin is within 0.01 % of it
+    MAX_ROTOR_THRUST_N: Final = MOTOR_CONSTANT * MAX_ROTOR_SPEED**2  # 6.00 N
+    MAX_THRUST_N: Final = 4.0 * MAX_ROTOR_THRUST_N  # 24.0 N, all four rotors
+    HOVER_THRUST_FRACTION: Final = MASS_KG * GRAVITY / MAX_THRUST_N  # 0.613 of MAX_THRUST_N
+    HOVER_COMMAND: Final = math.sqrt(HOVER_THRUST_FRACTION)  # 0.783: the motor command (speed fraction), hovering
+    LEG_DEPTH_M: Final = 0.08  # legs' feet below the CG (half the 0.16 m body box)
+    LEG_SPRING_N_M: Final = 3700.0  # per leg, as in the XML
+    REST_HEIGHT_M: Final = LEG_DEPTH_M - MASS_KG * GRAVITY / (4.0 * LEG_SPRING_N_M)  # CG above the ground at rest
     # Per rotor, the paper's order (FL, FR, RR, RL): hub position (x forward, y right) from the CG, and the
     # sign of its reaction torque about body z (FRD) per newton of thrust: CW rotors -, CCW rotors +.
-    ROTOR_XY_M = ((ARM_XY_M, -ARM_XY_M), (ARM_XY_M, ARM_XY_M), (-ARM_XY_M, ARM_XY_M), (-ARM_XY_M, -ARM_XY_M))
-    ROTOR_YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)
+    ROTOR_XY_M: Final = ((ARM_XY_M, -ARM_XY_M), (ARM_XY_M, ARM_XY_M), (-ARM_XY_M, ARM_XY_M), (-ARM_XY_M, -ARM_XY_M))
+    ROTOR_YAW_SIGN: Final = (-1.0, 1.0, -1.0, 1.0)
 
     def __init__(
         self,

@@ -372,7 +372,9 @@ class ImuModel(_Periodic):
         c = self.config
         temp = (c.temperature_c if c.warmup_c == 0.0 else self.board_temperature_c(t)) + c.temperature_noise_c * n[6]
         if c.quantize:
-            gx, gy, gz, ax, ay, az = round(gx), round(gy), round(gz), round(ax), round(ay), round(az)
+            # float(): the register's integer counts, kept float-typed (the same value) for the compiled build.
+            gx, gy, gz = float(round(gx)), float(round(gy)), float(round(gz))
+            ax, ay, az = float(round(ax)), float(round(ay)), float(round(az))
             temp = round(temp * 340.0) / 340.0  # the temperature register: 340 LSB per deg C
 
         self._walk_countdown -= 1

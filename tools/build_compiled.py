@@ -39,7 +39,6 @@ COMPILED = [
     "autopilot/control",
     "autopilot/estimation",
     "autopilot/navigation",
-    "autopilot/modes",
     "autopilot/commander.py",
     "autopilot/vehicle.py",
     "autopilot/sim/sensors.py",
@@ -53,9 +52,31 @@ COMPILED = [
     "autopilot/flightlog/ulog_writer.py",
 ]
 
+# Tests that cannot run on the compiled build, as they test through Python's dynamism rather than the behaviour:
+# they subclass a compiled class in the test (mypyc: "interpreted classes cannot inherit from compiled"), replace
+# a compiled method on an instance (its attributes are read-only), fake a package's absence after compiled code
+# imported it (the module object is cached in C), or check the identity of a returned NamedTuple (mypyc rebuilds
+# it from the native tuple on the way out: equal, not the same object). .ci/run deselects them.
+NOT_ON_COMPILED = [
+    "tests/unit/test_attitude_plugins.py::test_vqf_missing_package_is_one_readable_line",
+    "tests/unit/test_clock.py::test_scheduler_records_start_jitter_and_keeps_the_grid",
+    "tests/unit/test_mixer.py::test_non_finite_input_refused_with_last_output",
+    "tests/unit/test_position_estimator.py::"
+    "test_baro_reference_frame_starts_at_zero_and_the_fix_bias_takes_the_difference",
+    "tests/unit/test_position_estimator.py::"
+    "test_a_lost_baro_hands_the_reference_to_the_fix_and_takes_it_back_without_a_jump",
+]
+
 # Left interpreted, with the reason (they run at start-up or on a ground station's request, not per tick, or
 # mypyc cannot compile them as they are).
 LEFT_OUT: dict[str, str] = {
+    "autopilot/modes": "compiled, the base Mode's plain attribute requires_altitude is read from its slot, so the "
+                       "ALTITUDE/OFFBOARD modes' overriding properties (type: ignore[override]) were ignored: the "
+                       "commander let ALTITUDE in without an altitude estimate (tests/unit/test_commander.py); a "
+                       "subclass of a compiled class must be compiled too, so the package stays out whole",
+    "autopilot/core/params.py": "the edge where a ground station's values arrive: compiled, an int given for a "
+                                "float is converted (500 -> 500.0, test_params) and None for `float | str` raises "
+                                "TypeError instead of the refusal; it runs at set time, not per tick",
     "autopilot/core/slots.py": "the plug-in slots' Protocols spell optional arguments `x: float = ...`; compiled, "
                                "the default is type-checked at import (TypeError: float expected, got ellipsis)",
     "autopilot/sim/failures.py": "mypy, run by mypyc over this module set, rejects the generic values() "
@@ -143,8 +164,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--check", action="store_true", help="only say whether the build is current")
+    parser.add_argument("--deselect", action="store_true",
+                        help="only print pytest's --deselect arguments for NOT_ON_COMPILED")
     parser.add_argument("modules", nargs="*", help=f"paths to compile (default: {' '.join(COMPILED)})")
     args = parser.parse_args(argv)
+    if args.deselect:
+        print(" ".join(f"--deselect={t}" for t in NOT_ON_COMPILED))
+        return 0
     if args.check:
         why = stale(args.out)
         print(why or f"the compiled build in {args.out} is current")

@@ -17,6 +17,12 @@ nothing changes. ``DIR/BUILD.json`` lists the compiled modules and the sha256 of
 build is detected (``python -m tools.build_compiled --check``) rather than measured.
 
 Which modules are compiled and which are not, and why, is ``COMPILED`` / ``LEFT_OUT`` below.
+
+Not on the compiled build: the Gymnasium environment (``autopilot.runtime.gym_env``). Its reset unpickles a
+snapshot of the flight stack, and a mypyc class has no ``__new__`` apart from ``__init__``: unpickling calls
+``__init__`` with no arguments (``_Normals.__init__() missing required argument 'seed'``). Pickling fails before
+that on the parameter rules' lambdas, which compiled are callable objects pickle cannot copy. Making it work would
+take ``__reduce__`` methods (or default arguments) on every pickled flight-stack class.
 """
 
 from __future__ import annotations

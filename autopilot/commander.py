@@ -49,6 +49,9 @@ if TYPE_CHECKING:
 
 MANUAL_TIMEOUT_S = 1.0  # stick input older than this is lost (PX4 COM_RC_LOSS_T's default)
 IMU_TIMEOUT_S = 0.1
+# Armed, no IMU sample for this long is the IMU lost (a DELAYED one is 0.02 s late; an INTERMITTENT one losing half
+# its samples misses 0.3 s in a row with probability 0.5**75).
+IMU_LOST_S = 0.3
 
 
 class Health(NamedTuple):
@@ -602,6 +605,14 @@ class Commander:
             what = "roll" if roll_out else "pitch"
             self._disarm(f"Failsafe: attitude failure ({what} {math.degrees(abs(getattr(attitude, what + '_rad'))):.0f}"
                          f" deg), motors cut")
+
+    def imu_lost(self, silent_s: float) -> None:
+        """No IMU sample for ``silent_s`` while armed (PX4's "Accel #0 fail: TIMEOUT!"): with no rate sensor a
+        multirotor is open-loop unstable within tenths of a second, and the attitude the estimators hold is frozen
+        where the IMU stopped, so the attitude-failure detector never sees the vehicle tip over. As that detector
+        does, the motors are cut: it falls where it is, instead of flying off on a frozen attitude, and says why."""
+        if self.armed:
+            self._disarm(f"Failsafe: IMU lost (no gyro or accelerometer sample for {silent_s:.1f} s), motors cut")
 
     def _rc_loss_failsafe(self, inputs: ModeInputs) -> None:
         """PX4's RC loss failsafe in the modes that fly on without sticks (Position and Altitude hold, the automatic

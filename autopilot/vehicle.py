@@ -18,7 +18,7 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING, Any
 
-from autopilot.commander import Commander, Health
+from autopilot.commander import IMU_LOST_S, Commander, Health
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.attitude import AttitudeController
 from autopilot.control.mixer import NO_SATURATION, Mixer
@@ -306,6 +306,8 @@ class Vehicle:
         dt = self._estimate(now_s, readings)
         att, pos = self.attitude, self.local_position
         assert pos is not None  # _estimate sets it every tick
+        if self.commander.armed and now_s - self._last_imu_arrival_s > IMU_LOST_S:
+            self.commander.imu_lost(now_s - self._last_imu_arrival_s)
         if att is not None:
             demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, dt)
         else:

@@ -494,3 +494,20 @@ def test_a_run_with_failures_is_as_repeatable_as_one_without():
         sil.run_for(0.5)
         runs.append(([m for _, m in imu.got], [m for _, m in baro.got]))
     assert runs[0] == runs[1]
+
+
+def test_the_imu_lost_in_flight_cuts_the_motors_at_once_and_says_why():
+    """Gyro OFF (the IMU gone) at 5 m: the estimate freezes, so only the IMU's silence can tell; within IMU_LOST_S
+    plus a tick the motors are cut and the ground station told, and it falls where it was (sqrt(2 g h): ~10 m/s)."""
+    from autopilot.commander import IMU_LOST_S
+
+    sil = hovering(0)
+    said = Tap(sil, T_ANNOUNCEMENT)
+    x0, y0 = sil.truth.x_m, sil.truth.y_m
+    t0 = inject(sil, F.UNIT_GYRO, F.OFF, 0)
+    assert sil.run_until(lambda: not sil.vehicle.commander.armed, 2.0)
+    assert sil.now_s - t0 <= IMU_LOST_S + 2.0 / sil.vehicle.loop_hz
+    texts = [a.text for _, a in said.got]
+    assert any(t.startswith("Failsafe: IMU lost") and t.endswith("motors cut") for t in texts), texts
+    assert sil.run_until(lambda: sil.truth.on_ground, 5.0)
+    assert math.hypot(sil.truth.x_m - x0, sil.truth.y_m - y0) < 2.0

@@ -106,7 +106,9 @@ TABLE: tuple[Param, ...] = (
        "Position fixes refused this long: position and velocity reset onto them (dead reckoning meanwhile)"),
     _p("EST_FIX_RESET_M", R, 20.0, 1.0, 1000.0, "m",
        "Largest horizontal disagreement a reset accepts; a fix further off is declared failed, not flown to"),
-    _p("EST_GNSS_YAW_RST", R, 10.0, 0.0, 90.0, "deg",
+    # 15, not 10: the GNSS velocity's own heading errs by 2-3 deg (at 10 one reset fired on 8 deg of true error, a
+    # calibrated compass holding it), and the calibrated compass's worst in a 260 s mission is 8 deg.
+    _p("EST_GNSS_YAW_RST", R, 15.0, 0.0, 90.0, "deg",
        "Heading reset when the GNSS velocity finds the heading this far off in flight (0: never; PX4's EKF-GSF)"),
     # --- rate control (PX4 names and units) ---------------------------------------------------------
     _p("MC_ROLLRATE_P", R, 0.15, 0.0, 2.0, "", "Roll rate P: torque per rad/s of error"),

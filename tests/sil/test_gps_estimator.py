@@ -124,7 +124,7 @@ def _yaw_error_deg(sil: Sil) -> float:
     return math.degrees(math.remainder(sil.vehicle.attitude.yaw_rad - sil.truth.yaw_rad, 2.0 * math.pi))
 
 
-@pytest.mark.parametrize("reset_deg", [10.0, 0.0])
+@pytest.mark.parametrize("reset_deg", [Params()["EST_GNSS_YAW_RST"], 0.0])
 def test_a_heading_40_deg_off_is_found_by_the_gps_velocity_and_reset(reset_deg):
     """The heading turned 40 deg off in a hover (what the datasheet gyro's warm-up drift did over 3 minutes of
     mission); no compass, so nothing else corrects it. Flying the legs, the GPS velocity shows it at the first

@@ -107,7 +107,7 @@ def fly_mission(seed: int, grade: str, **params: float) -> dict:
     return out
 
 
-@pytest.mark.parametrize("seed, reset_deg", [(0, 0.0), (1, 0.0), (2, 0.0), (0, 10.0)])
+@pytest.mark.parametrize("seed, reset_deg", [(0, 0.0), (1, 0.0), (2, 0.0), (0, Params()["EST_GNSS_YAW_RST"])])
 def test_after_calibration_the_heading_holds_within_a_few_degrees_of_the_truth(seed, reset_deg):
     r = fly_mission(seed, "calibrated", EST_GNSS_YAW_RST=reset_deg)
     assert r["air_s"] > 200.0, repr(r)  # the flight the drift showed in

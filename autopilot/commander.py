@@ -52,6 +52,7 @@ IMU_TIMEOUT_S = 0.1
 # Armed, no IMU sample for this long is the IMU lost (a DELAYED one is 0.02 s late; an INTERMITTENT one losing half
 # its samples misses 0.3 s in a row with probability 0.5**75).
 IMU_LOST_S = 0.3
+GNSS_FENCE_S = 1.0  # GF_SOURCE 1: a GNSS fix older than this tells nothing of where the vehicle is
 
 
 class Health(NamedTuple):
@@ -188,6 +189,7 @@ class Commander:
         self.battery_remaining = NAN  # 0..1, from the battery monitor (NaN: no battery known)
         self._battery_level = ""  # the worst level announced so far ("" none); a failsafe acts once per level
         self.geofence: Geofence = NO_FENCE  # the uploaded fence (local NED), checked with GF_MAX_* in flight
+        self._gnss: tuple[float, float, float, float] = (NAN, NAN, NAN, NAN)  # the last GNSS fix: x, y, z m, at s
         self._fence_breached = False  # outside the fence now (announced, acted on once until back inside)
         self._sticks_seen = False  # stick input was fresh at some time in this flight (PX4: "RC was available")
         self._rc_lost = False  # ...and is lost now (announced; acted on once per loss)
@@ -382,9 +384,19 @@ class Commander:
         self.modes[FlightMode.RTL].rally_points = tuple(points)  # type: ignore[attr-defined]
         return OK
 
+    def gnss_fix(self, x_m: float, y_m: float, z_m: float, now_s: float) -> None:
+        """A GNSS receiver's fix (local NED), for GF_SOURCE 1."""
+        self._gnss = (x_m, y_m, z_m, now_s)
+
     def geofence_breach(self, inputs: ModeInputs) -> Breach | None:
-        """How the position breaks the fence or GF_MAX_* from home (None: it does not, or no position to tell)."""
+        """How the position breaks the fence or GF_MAX_* from home (None: it does not, or no position to tell).
+        The position is the estimate's, or with GF_SOURCE 1 the GNSS receiver's own last fix, as PX4's navigator
+        checks either (without a fix in the last GNSS_FENCE_S, or with no receiver, there is nothing to check)."""
         pos = inputs.position
+        if int(self.p["GF_SOURCE"]) == 1:
+            x, y, z, at_s = self._gnss
+            fresh = inputs.now_s - at_s <= GNSS_FENCE_S
+            pos = pos._replace(x_m=x, y_m=y, z_m=z, xy_valid=fresh, z_valid=fresh)
         breach = None
         if pos.xy_valid and len(self.geofence):
             breach = self.geofence.breach(pos.x_m, pos.y_m)

@@ -501,6 +501,8 @@ class Vehicle:
             fix = r.position
             self.bus.publish(T_POSITION_FIX, fix)
             self._fix_is_gps = fix.num_sats > 0
+            if self._fix_is_gps:
+                self.commander.gnss_fix(fix.x_m, fix.y_m, fix.z_m, now_s)
             checks.fix(now_s, (fix.x_m, fix.y_m, fix.z_m, fix.vx_m_s, fix.vy_m_s, fix.vz_m_s), in_air)
             if "fix" in checks.failed:
                 est.fail("fix", checks.failed["fix"])

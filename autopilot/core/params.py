@@ -256,6 +256,8 @@ TABLE: tuple[Param, ...] = (
     # --- geofence (PX4's GF_*) ------------------------------------------------------------------------
     _p("GF_ACTION", I, 2, 0, 5, "",
        "Geofence breach: 0 None, 1 Warning, 2 Hold, 3 Return, 4 Terminate (motors cut), 5 Land"),
+    _p("GF_SOURCE", I, 0, 0, 1, "",
+       "Geofence position: 0 the position estimate, 1 the GNSS receiver's own fixes (none fresh: not checked)"),
     _p("GF_MAX_HOR_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: horizontal distance from home allowed; 0 off"),
     _p("GF_MAX_VER_DIST", R, 0.0, 0.0, 10000.0, "m", "Geofence: height above home allowed; 0 off"),
     _p("GF_CONT_H_MARGIN", R, 0.0, 0.0, 10000.0, "m",

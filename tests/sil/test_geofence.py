@@ -13,7 +13,8 @@ import pytest
 from autopilot.core.messages import NAN, FlightMode, TrajectorySetpoint
 from autopilot.core.topics import T_STATUS
 from autopilot.navigation.geofence import Circle, Geofence, Polygon, RallyPoint
-from tests.sil.test_flight_modes import Stream, hovering, report, start_up
+from autopilot.runtime.sil import Sil
+from tests.sil.test_flight_modes import ALT_M, Stream, hovering, listened, paper, report, start_up
 
 M = FlightMode
 SEEDS = (0, 1, 2)
@@ -219,3 +220,29 @@ def test_a_breach_while_landing_keeps_landing_and_a_warning_only_warns():
     assert status(sil).mode == M.LAND.value  # a return would climb away from the landing
     assert sil.said[-1] == "Geofence exceeded: 95.0 m outside the inclusion zone, LAND"
     assert sil.run_until(lambda: not status(sil).armed, 20.0)
+
+
+@pytest.mark.parametrize("profile", ["gps", "mocap"])
+def test_gf_source_1_checks_the_fence_on_the_gnss_receivers_own_fixes(profile):
+    """PX4's GF_SOURCE 1: the fence judged on the receiver's fixes, not the estimate. On GPS the exclusion circle
+    flown into lands the vehicle at its edge as with the estimate; with motion capture (no GNSS receiver) there is
+    nothing to judge: the same flight into the same circle is never called a breach."""
+    sil = listened(Sil(seed=0, position_profile=profile))
+    paper._hover(sil, ALT_M, 3.0)
+    sil.params.set("GF_SOURCE", 1)
+    sil.params.set("GF_ACTION", 5)
+    sil.params.set("COM_FAIL_ACT_T", 0.0)
+    hx, hy, _ = home(sil)
+    zone = Circle(hx + 12.0, hy, 8.0, inclusion=False)  # its edge 4 m ahead of home
+    fence = Geofence([zone])
+    assert sil.commands.set_geofence(fence).ok
+    depth = Track(sil, lambda t: -fence.clearance_m(t.x_m, t.y_m))
+    fly_at(sil, SPEED_M_S, 0.0)
+    landed = sil.run_until(lambda: status(sil).mode == M.LAND.value, 6.0)
+    if profile == "mocap":
+        assert not landed and depth.worst > 5.0  # well inside it, nothing said
+        assert not any(s.startswith("Geofence") for s in sil.said), sil.said
+        return
+    assert landed and any(s.startswith("Geofence exceeded") for s in sil.said), sil.said
+    assert sil.run_until(lambda: not status(sil).armed, 30.0)
+    assert 0.0 < depth.worst < 4.0  # the braking distance at 5 m/s, and the GNSS fix's 0.15 s delay on top

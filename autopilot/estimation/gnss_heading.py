@@ -6,7 +6,8 @@ e turns every horizontal acceleration by e: while the vehicle accelerates (a tur
 runs off sideways by |a| sin e, its GNSS fixes are refused, and the vehicle flies a heading-rotated path. Measured
 on the datasheet sensors (``autopilot sil``'s default): the gyro's warm-up drift (0.08 deg/s/C, 12 C over 5 min)
 ran the Madgwick heading 12 -> 60 deg off in 200 s of mission flight before the compass taught the z gyro bias
-(estimation/gyro_bias: it now holds 4-7 deg after calibration, so this is the backstop for a compass that cannot); at the return's turn the fixes were refused and the vehicle landed 460 m from home (PX4's
+(estimation/gyro_bias: it now holds 4-7 deg after calibration, so this is the backstop for a compass that
+cannot); at the return's turn the fixes were refused and the vehicle landed 460 m from home (PX4's
 rtl_with_geofence). EKF2 carries yaw as a state that the GNSS velocity observes whenever the vehicle accelerates,
 and resets yaw onto its GSF estimate when the velocity innovations fail; this filter has no yaw state, so the
 observation is made here and the heading is reset from outside, as the in-flight gyro-bias observer realigns.

@@ -26,15 +26,12 @@ Pure but for numpy in the one-off fit (never in the loop).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
 
 from autopilot.estimation.accel_cal import STILL_THR2, Event, SixSideCalibration, _event
-
-if TYPE_CHECKING:
-    from collections.abc import Sequence
 
 GYRO_TURN_RAD = 0.5  # PX4's: a turn this far on any axis starts the side's sampling
 MIN_SAMPLES = 30  # per side
@@ -74,15 +71,15 @@ def fit_ellipsoid(points: Sequence[tuple[float, float, float]]
 
 Vec3 = tuple[float, float, float]
 TurnSample = tuple[float, Vec3, Vec3]  # (t s, the gyro's integral rad xyz, the raw mag xyz) at a mag sample
-Offsets = Vec3
-Corr = tuple[float, ...]  # xx, yy, zz, xy, xz, yz of the soft-iron matrix (fit_ellipsoid's)
+Offsets = Sequence[float]  # x, y, z (any sequence: the compiled build checks the declared type)
+Corr = Sequence[float]  # xx, yy, zz, xy, xz, yz of the soft-iron matrix (fit_ellipsoid's)
 Turn = tuple[int, float, npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]
 
 SIDE_AXIS = {"back": 0, "front": 0, "left": 1, "right": 1, "up": 2, "down": 2}  # the body axis a side turns about
 MAX_AXIS_OFF = math.cos(math.radians(20.0))  # a turn further than this from the side's axis is not measured
 
 
-def _turn_side(records: list[TurnSample], offsets: Offsets, corr: Corr, side: str) -> Turn | None:
+def _turn_side(records: Sequence[TurnSample], offsets: Offsets, corr: Corr, side: str) -> Turn | None:
     """One side's turn, [(t, gyro integral xyz, raw mag xyz)], as rows of the scale fit: (axis, sign, t, compass
     angle, gyro angle about the axis) arrays; None if the turn is not one about the side's axis or too short."""
     t = np.array([r[0] for r in records], dtype=float)
@@ -117,7 +114,7 @@ def _turn_side(records: list[TurnSample], offsets: Offsets, corr: Corr, side: st
     return i, float(np.sign(axis[i])), t - t[0], compass, g @ axis
 
 
-def fit_gyro_scales(sides: list[list[TurnSample]], offsets: Offsets, corr: Corr, names: list[str]
+def fit_gyro_scales(sides: Sequence[Sequence[TurnSample]], offsets: Offsets, corr: Corr, names: Sequence[str]
                     ) -> tuple[float | None, float | None, float | None]:
     """Per gyro axis, the correction (1 / measured scale) from the sides' turns, or None where no side measured it
     (or what it measured is not a chip's sensitivity error).

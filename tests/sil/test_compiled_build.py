@@ -21,7 +21,10 @@ ROOT = Path(__file__).resolve().parents[2]
 _why = stale(DEFAULT_OUT)
 if _why and os.environ.get("PYQUAD_REQUIRE_COMPILED") == "1":
     raise RuntimeError(f"PYQUAD_REQUIRE_COMPILED=1 but {_why}")
-pytestmark = pytest.mark.skipif(_why is not None, reason=_why or "")
+# Only where the optional build is absent or stale (a developer's worktree without it): the reason names the
+# command that builds it, and CI, which builds it first, runs these tests (and with PYQUAD_REQUIRE_COMPILED=1 a
+# missing build fails instead of skipping).
+pytestmark = pytest.mark.skipif(_why is not None, reason=f"{_why}: the optional compiled build; CI builds and runs it")
 
 
 def _run(compiled: bool, *args: str) -> str:

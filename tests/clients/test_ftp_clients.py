@@ -18,7 +18,6 @@ import struct
 import time
 
 import pytest
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.component_metadata import ComponentMetadataAsync
 from mavsdk.asyncio.plugins.ftp import FtpAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
@@ -27,6 +26,7 @@ from mavsdk.plugins.ftp import FtpError, FtpResult
 from pymavlink.mavftp import MAVFTP
 
 from autopilot.core.params import INT32
+from tests.clients.mavsdk_session import MavsdkStation
 from tests.mavlink.ftp_helpers import FtpVehicle, pack_file
 from tests.processes import free_udp_port
 
@@ -34,26 +34,15 @@ LOG = "/fs/microsd/log/2026-12-21/07_00_00.ulg"
 AUTOPILOT_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1, as PX4
 
 
-class Station:
+class Station(MavsdkStation):
     def __init__(self, tmp) -> None:
         port = free_udp_port()
         self.vehicle = FtpVehicle(tmp, f"udpout:127.0.0.1:{port}", log_size=50_000)
         self.tmp = tmp
-        self.loop = asyncio.new_event_loop()
-        self.sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-        try:
-            self.run(self.sdk.add_any_connection(f"udpin://127.0.0.1:{port}"), 5.0)
-            self.system = self.run(self.sdk.first_autopilot(timeout_s=10.0), 15.0)
-            assert self.system is not None, "no autopilot heard"
-        except BaseException:
-            self.close()
-            raise
+        super().__init__(port)
         self.ftp = FtpAsync(self.system)
         self.param = ParamAsync(self.system)
         self.metadata = ComponentMetadataAsync(self.system)
-
-    def run(self, coro, timeout_s: float):
-        return self.loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
 
     def transfer(self, generator, timeout_s: float = 30.0):
         async def last():
@@ -62,9 +51,7 @@ class Station:
 
         return self.run(last(), timeout_s)
 
-    def close(self) -> None:
-        self.sdk.destroy()
-        self.loop.close()
+    def stop_vehicle(self) -> None:
         self.vehicle.close()
 
 

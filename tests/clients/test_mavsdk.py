@@ -10,12 +10,9 @@ from __future__ import annotations
 
 import asyncio
 import math
-import subprocess
-import sys
 import time
 
 import pytest
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
 from mavsdk.asyncio.plugins.calibration import CalibrationAsync, CalibrationResult
 from mavsdk.asyncio.plugins.log_files import LogFilesAsync, LogFilesResult
@@ -26,7 +23,7 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryA
 
 from autopilot.core.frames import GeoOrigin
 from autopilot.sim.jsbsim_vehicle import PX4_SITL_ORIGIN
-from tests.processes import free_udp_port, stop
+from tests.clients.mavsdk_session import MavsdkSil
 
 # Times real time: MAVSDK's command timeouts are wall-clock, so faster pacing trades margin for speed.
 SPEED = 2.0
@@ -34,31 +31,13 @@ ORIGIN = GeoOrigin(*PX4_SITL_ORIGIN)
 TAKEOFF_ALT_M = 2.5  # MIS_TAKEOFF_ALT's default
 
 
-class Flight:
+class Flight(MavsdkSil):
     """The SIL subprocess, one event loop for the module, and MAVSDK's plugins on the one system."""
 
     def __init__(self, tmp) -> None:
-        self.state_dir = tmp
-        port = free_udp_port()
-        self.log_path = tmp / "sil.log"
-        self.log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
         # --profile gps: MAVSDK's global-position health reads SYS_STATUS's GPS bit, which mocap honestly lacks.
-        self.proc = subprocess.Popen(
-            [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
-             "--speed", str(SPEED), "--profile", "gps", "--state-dir", str(tmp), "--duration", "600",
-             "--mavlink", f"udpout:127.0.0.1:{port}"],
-            stdout=self.log, stderr=subprocess.STDOUT,
-        )
-        self.loop = asyncio.new_event_loop()
-        self.sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-        try:
-            self.run(self.sdk.add_any_connection(f"udpin://127.0.0.1:{port}"), 5.0)
-            system = self.run(self.sdk.first_autopilot(timeout_s=10.0), 15.0)
-            assert system is not None, f"no autopilot heard; SIL log:\n{self.sil_log()}"
-        except BaseException:
-            self.close()
-            raise
-        self.system = system
+        super().__init__(tmp, ["--speed", str(SPEED), "--profile", "gps", "--duration", "600"])
+        system = self.system
         self.action = ActionAsync(system)
         self.telemetry = TelemetryAsync(system)
         self.mission = MissionAsync(system)
@@ -67,35 +46,8 @@ class Flight:
         self.log_files = LogFilesAsync(system)
         self.calibration = CalibrationAsync(system)
 
-    def run(self, coro, timeout_s: float):
-        return self.loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
-
-    def until(self, subscription, condition, timeout_s: float):
-        """The first value of ``subscription`` (an async generator) for which ``condition`` holds."""
-
-        async def first():
-            async for value in subscription:
-                if condition(value):
-                    return value
-            return None
-
-        try:
-            return self.run(first(), timeout_s)
-        finally:
-            self.loop.run_until_complete(asyncio.wait_for(subscription.aclose(), 5.0))
-
-    def sil_log(self) -> str:
-        self.log.flush()
-        return self.log_path.read_text()[-3000:]
-
     def local(self):
         return self.run(self.telemetry.position_velocity_ned(), 5.0).position
-
-    def close(self) -> None:
-        self.sdk.destroy()
-        self.loop.close()
-        stop(self.proc)
-        self.log.close()
 
 
 @pytest.fixture(scope="module")

@@ -10,18 +10,15 @@ board temperature the vehicle reports; CAL_MAG0_* find the airframe's hard iron.
 from __future__ import annotations
 
 import asyncio
-import subprocess
-import sys
 
 import pytest
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.calibration import CalibrationAsync, CalibrationResult
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.sim.sensors import MAG_DATASHEET, MPU6050_DATASHEET, ImuModel, MagModel
-from tests.processes import free_udp_port, stop
+from tests.clients.mavsdk_session import MavsdkSil
 
 SPEED = 6.0  # times real time: the six sides take about a minute of simulated time (the SIL with the datasheet
 # sensors needs about a tenth of a core per simulated second: 6 leaves it a margin beside the other worker)
@@ -31,30 +28,11 @@ MG = 1e-3 * GRAVITY_M_S2
 @pytest.fixture(scope="module")
 def sil(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("mavsdk_cal")
-    port = free_udp_port()
-    log = open(tmp / "sil.log", "w")  # noqa: SIM115 (closed below)
-    proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
-         "--speed", str(SPEED), "--sensors", "datasheet", "--state-dir", str(tmp),
-         "--duration", "600", "--mavlink", f"udpout:127.0.0.1:{port}"],
-        stdout=log, stderr=subprocess.STDOUT,
-    )
-    loop = asyncio.new_event_loop()
-    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-
-    def run(coro, timeout_s):
-        return loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
-
+    session = MavsdkSil(tmp, ["--speed", str(SPEED), "--sensors", "datasheet", "--duration", "600"])
     try:
-        run(sdk.add_any_connection(f"udpin://127.0.0.1:{port}"), 5.0)
-        system = run(sdk.first_autopilot(timeout_s=10.0), 15.0)
-        assert system is not None, "no autopilot heard"
-        yield run, system, tmp
+        yield session.run, session.system, tmp
     finally:
-        sdk.destroy()
-        loop.close()
-        stop(proc)
-        log.close()
+        session.close()
 
 
 def test_accelerometer_level_horizon_and_magnetometer_unattended(sil):

@@ -7,19 +7,16 @@ ninth, and the last), which MAVSDK asks for again. Every await has a wall-clock 
 
 from __future__ import annotations
 
-import asyncio
 import socket
-import subprocess
-import sys
 import threading
 import time
 
 import pytest
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.log_files import LogFilesAsync, LogFilesResult
 
+from tests.clients.mavsdk_session import MavsdkSil
 from tests.clients.test_mavsdk import Flight
-from tests.processes import free_udp_port, stop
+from tests.processes import free_udp_port
 
 CHUNK_BYTES = 512 * 90  # MAVSDK's chunk: 512 LOG_DATA of 90 bytes
 
@@ -125,21 +122,14 @@ def test_a_lossy_link_still_downloads_to_100_percent_byte_identical(tmp_path):
     (tmp_path / "params.params").write_text("1\t1\tSDLOG_MODE\t2\t6\n")
     client_port = free_udp_port()
     relay = LossyRelay(client_port)
-    log = open(tmp_path / "sil.log", "w")  # noqa: SIM115 (closed below)
-    proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from autopilot.cli.main import main; sys.exit(main())", "sil",
-         "--speed", "2", "--profile", "gps", "--state-dir", str(tmp_path), "--duration", "300",
-         "--mavlink", f"udpout:127.0.0.1:{relay.port}"], stdout=log, stderr=subprocess.STDOUT)
-    loop = asyncio.new_event_loop()
-    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-
-    def run(coro, timeout_s):
-        return loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
-
     try:
-        run(sdk.add_any_connection(f"udpin://127.0.0.1:{client_port}"), 5.0)
-        system = run(sdk.first_autopilot(timeout_s=10.0), 15.0)
-        assert system is not None, "no autopilot heard"
+        session = MavsdkSil(tmp_path, ["--speed", "2", "--profile", "gps", "--duration", "300"],
+                            listen_port=client_port, send_port=relay.port)
+    except BaseException:
+        relay.close()
+        raise
+    run, system = session.run, session.system
+    try:
         log_files = LogFilesAsync(system)
         deadline = time.monotonic() + 30.0
         on_disk: list = []
@@ -162,8 +152,5 @@ def test_a_lossy_link_still_downloads_to_100_percent_byte_identical(tmp_path):
         # Not longer either: the lost last bin, asked for again as 90 bytes, is served to the size announced.
         assert target.read_bytes() == on_disk[0].read_bytes()[:size]
     finally:
-        sdk.destroy()
-        loop.close()
-        stop(proc)
+        session.close()
         relay.close()
-        log.close()

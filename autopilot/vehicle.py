@@ -178,6 +178,7 @@ class Vehicle:
         # every IMU sample before anything reads it; a ground calibration asked for, while it runs.
         self._accel_offsets = (0.0, 0.0, 0.0)
         self._accel_scales = (1.0, 1.0, 1.0)
+        self._accel_align: tuple[float, ...] | None = None  # CAL_ACC0_M* as K row-major; None: identity
         self._gyro_scales: tuple[float, float, float] | None = None  # CAL_GYRO0_*SCALE; None: all 1
         self._board: tuple[float, ...] | None = None  # sensor -> body rotation, row-major; None: none
         self._baro_offset_pa = 0.0
@@ -266,6 +267,9 @@ class Vehicle:
         p = self.p
         self._accel_offsets = (p["CAL_ACC0_XOFF"], p["CAL_ACC0_YOFF"], p["CAL_ACC0_ZOFF"])
         self._accel_scales = (p["CAL_ACC0_XSCALE"], p["CAL_ACC0_YSCALE"], p["CAL_ACC0_ZSCALE"])
+        k = (1.0, p["CAL_ACC0_MXY"], p["CAL_ACC0_MXZ"], p["CAL_ACC0_MYX"], 1.0, p["CAL_ACC0_MYZ"],
+             p["CAL_ACC0_MZX"], p["CAL_ACC0_MZY"], 1.0)
+        self._accel_align = None if k == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0) else k
         scales = (p["CAL_GYRO0_XSCALE"], p["CAL_GYRO0_YSCALE"], p["CAL_GYRO0_ZSCALE"])
         self._gyro_scales = None if scales == (1.0, 1.0, 1.0) else scales  # None: untouched, bit for bit
         self._baro_offset_pa = p["CAL_BARO0_OFF"]
@@ -414,6 +418,9 @@ class Vehicle:
             # offsets on both sensors: everything below sees the airframe's axes.
             (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
             ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
+            k = self._accel_align
+            if k is not None:  # into the gyro's axes (CAL_ACC0_M*, the magnetometer calibration's turns)
+                ax, ay, az = (ax + k[1] * ay + k[2] * az, k[3] * ax + ay + k[5] * az, k[6] * ax + k[7] * ay + az)
             if self.ground_cal is not None and not isinstance(self.ground_cal, BaroCalibration):
                 self._ground_calibration_step(imu, ax, ay, az, (gx, gy, gz), r.mag)
             board = self._board
@@ -635,6 +642,8 @@ class Vehicle:
                     for a, k in zip("XYZ", cal.gyro_scales, strict=True):
                         if k is not None:
                             values[f"CAL_GYRO0_{a}SCALE"] = self.p[f"CAL_GYRO0_{a}SCALE"] * k
+                    if cal.accel_alignment is not None:
+                        values.update(self._accel_alignment_values(cal.accel_alignment))
                     self.p.set_many(values)
                 elif isinstance(cal, SixSideCalibration):
                     offsets, scales = cal.result
@@ -646,6 +655,27 @@ class Vehicle:
             except ValueError as e:  # a result out of the parameters' ranges: nothing is stored
                 events = [ev for ev in events if ev[0] != "done"] + [("failed", "", (), -1, str(e))]
         self._end_ground_calibration(events)
+
+    def _accel_alignment_values(self, fit: tuple[float, ...]) -> dict[str, float]:
+        """The new CAL_ACC0_M* and SENS_BOARD_X/Y_OFF from the magnetometer calibration's alignment fit.
+
+        The fit was made on samples already corrected by the present K, so the new K is the fit times it. The level
+        horizon measured the board's tilt with the accelerometer as it was: part of that tilt was the accelerometer's
+        own (its cross-axis terms read gravity tilted, up to a degree, on a chip square on the airframe), and
+        applied to the gyro and the compass it misaligned them by as much. So the level direction the accelerometer
+        read is carried into the gyro's axes, and what is left of its tilt is the board's, for every sensor."""
+        old = self._accel_align or (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        new = [sum(fit[3 * r + i] * old[3 * i + c] for i in range(3)) for r in range(3) for c in range(3)]
+        p = self.p
+        roll, pitch = p["SENS_BOARD_X_OFF"] * DEG, p["SENS_BOARD_Y_OFF"] * DEG
+        # The specific force the level calibration measured (its roll and pitch, as LevelCalibration reads them).
+        f = (math.sin(pitch), -math.cos(pitch) * math.sin(roll), -math.cos(pitch) * math.cos(roll))
+        fx, fy, fz = (sum(fit[3 * r + i] * f[i] for i in range(3)) for r in range(3))
+        values = {f"CAL_ACC0_M{n}": new[i] for n, i in (("XY", 1), ("XZ", 2), ("YX", 3), ("YZ", 5), ("ZX", 6),
+                                                         ("ZY", 7))}
+        values["SENS_BOARD_X_OFF"] = math.degrees(math.atan2(-fy, -fz))
+        values["SENS_BOARD_Y_OFF"] = math.degrees(math.atan2(fx, math.hypot(fy, fz)))
+        return values
 
     def _end_ground_calibration(self, events: list[Event]) -> None:
         cal, self.ground_cal = self.ground_cal, None

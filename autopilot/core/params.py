@@ -78,6 +78,12 @@ TABLE: tuple[Param, ...] = (
       for a in "XYZ"),
     *(_p(f"CAL_ACC0_{a}SCALE", R, 1.0, 0.5, 1.5, "", f"Accelerometer {a.lower()} scale (six-side calibration)")
       for a in "XYZ"),
+    # The accelerometer's alignment with the gyro (ours; PX4 keeps no accel cross-axis terms): corrected = K c, c the
+    # six-side corrected sample, K = I + these off the diagonal (MXY: row x, column y). The magnetometer calibration
+    # measures them: on each side its turn's axis, integrated by the gyro, is the vertical the still accelerometer
+    # reads, so the accel's cross-axis terms and misalignment relative to the gyro show (estimation/mag_cal.py).
+    *(_p(f"CAL_ACC0_M{r}{c}", R, 0.0, -0.1, 0.1, "", f"Accel alignment term {r.lower()}{c.lower()} (mag calibration)")
+      for r, c in ("XY", "XZ", "YX", "YZ", "ZX", "ZY")),
     # Magnetometer calibration (PX4's): corrected = W (raw - offset), W symmetric (scales on, ODIAG off the diagonal).
     *(_p(f"CAL_MAG0_{a}OFF", R, 0.0, -2.0, 2.0, "gauss", f"Magnetometer {a.lower()} offset (hard iron)")
       for a in "XYZ"),

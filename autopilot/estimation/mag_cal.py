@@ -152,6 +152,45 @@ def fit_gyro_scales(sides: Sequence[Sequence[TurnSample]], offsets: Offsets, cor
     return out[0], out[1], out[2]
 
 
+STILL_RATE_RAD_S = 0.05  # the gyro below this: the accelerometer's sample is one of the side at rest
+MIN_STILL_SAMPLES = 20  # per side, for its vertical
+ALIGN_LIMIT = 0.1  # an alignment term beyond this (6 deg) is not the chip's (+-2 % cross-axis): not stored
+
+
+def fit_accel_alignment(spans: Sequence[Sequence[float]], verticals: Sequence[Sequence[float]]
+                        ) -> tuple[float, ...] | None:
+    """The accelerometer's alignment with the gyro from the sides' turns: K (row-major 3x3, ones on the diagonal)
+    that maps the accelerometer into the gyro's axes, or None when the sides do not span the three axes (or the
+    fit is not a chip's).
+
+    Each side turns about the vertical: the gyro's integral over the turn (``spans``, rad) lies along it in the
+    gyro's axes, and the accelerometer at rest on that side (``verticals``, its mean specific force) reads it in
+    its own. One least-squares map M (gyro axes -> accelerometer axes) over the sides, M s = |s| v (v the unit
+    vertical, oriented along s: the spin's sense does not matter). A gyro bias left over adds the same vector to
+    both sides of an axis, whose turns are opposite in the body: it cancels between them. Only M's off-diagonal
+    terms are kept: a direction says nothing of scales (the six-side fit's), and K = (I + M's off-diagonal)^-1."""
+    s = np.asarray(spans, dtype=float)
+    v = np.asarray(verticals, dtype=float)
+    if len(s) < 3 or len(s) != len(v):
+        return None
+    norms_v = np.linalg.norm(v, axis=1)
+    norms_s = np.linalg.norm(s, axis=1)
+    if not (np.all(norms_v > 0.0) and np.all(norms_s > 0.0)):
+        return None
+    u = v / norms_v[:, None]
+    u *= np.sign(np.sum(u * s, axis=1))[:, None]
+    y = u * norms_s[:, None]
+    if np.linalg.matrix_rank(s, tol=0.3 * float(norms_s.max())) < 3:
+        return None  # the turns are not about three different axes
+    mt, *_ = np.linalg.lstsq(s, y, rcond=None)  # s @ M^T = y
+    off = mt.T - np.diag(np.diag(mt.T))
+    if not np.all(np.abs(off) <= ALIGN_LIMIT):
+        return None
+    k = np.linalg.inv(np.eye(3) + off)
+    k = k - np.diag(np.diag(k)) + np.eye(3)  # scales stay the six-side fit's
+    return tuple(float(x) for x in k.ravel())
+
+
 class MagCalibration(SixSideCalibration):
     """Six sides with a turn on each; ``update(t, accel, gyro, mag)``. ``result`` as ``fit_ellipsoid``."""
 
@@ -166,6 +205,12 @@ class MagCalibration(SixSideCalibration):
         self.turns: list[list[TurnSample]] = []  # per side: (t, the gyro's integral, the raw mag) at each mag sample
         self.turn_sides: list[str] = []  # the side each of ``turns`` was on
         self.gyro_scales: tuple[float | None, float | None, float | None] = (None, None, None)
+        # Per side: the accelerometer's sum and count while the gyro reads rest (before and after the turn: the
+        # turn's centripetal acceleration where the chip is off the axis must not tilt it), for its vertical.
+        self.verticals: list[tuple[float, float, float]] = []
+        self.accel_alignment: tuple[float, ...] | None = None  # fit_accel_alignment's, once done
+        self._still_sum = [0.0, 0.0, 0.0]
+        self._still_n = 0
 
     def update(self, t: float, ax: float, ay: float, az: float, gyro: tuple[float, float, float] | None = None,
                mag: tuple[float, float, float] | None = None) -> list[Event]:
@@ -173,6 +218,12 @@ class MagCalibration(SixSideCalibration):
             return []
         if self._phase == "detect":
             return self._detect(t, (ax, ay, az))
+        if gyro is not None and max(abs(g) for g in gyro) < STILL_RATE_RAD_S:
+            ss = self._still_sum
+            ss[0] += ax
+            ss[1] += ay
+            ss[2] += az
+            self._still_n += 1
         if self._phase == "turn":
             if gyro is not None:
                 dt = t - self._t_prev if self._t_prev is not None else 0.0
@@ -205,6 +256,9 @@ class MagCalibration(SixSideCalibration):
         self.samples += self._side_samples
         self.turns.append(self._side_turn)
         self.turn_sides.append(side)
+        n = self._still_n
+        self.verticals.append((math.nan, math.nan, math.nan) if n < MIN_STILL_SAMPLES else
+                              (self._still_sum[0] / n, self._still_sum[1] / n, self._still_sum[2] / n))
         self.means[side] = (0.0, 0.0, 0.0)  # done (the mean means nothing for the magnetometer)
         events = [_event("progress", progress=round(100 * len(self.means) / 6)), _event("side_done", side=side)]
         if len(self.means) == 6:
@@ -213,13 +267,26 @@ class MagCalibration(SixSideCalibration):
             if self.result is None:
                 return events + [_event("failed", detail="the samples do not fit an ellipsoid")]
             self.gyro_scales = fit_gyro_scales(self.turns, *self.result, self.turn_sides)
+            self.accel_alignment = self._alignment()
             return events + [_event("done")]
         self._detect_reset(t)
         return events + [_event("pending", sides=self.pending())]
 
+    def _alignment(self) -> tuple[float, ...] | None:
+        """fit_accel_alignment over the sides that have both a turn and a vertical."""
+        spans, verticals = [], []
+        for records, vertical in zip(self.turns, self.verticals, strict=True):
+            if len(records) >= 2 and all(math.isfinite(c) for c in vertical):
+                g0, g1 = records[0][1], records[-1][1]
+                spans.append((g1[0] - g0[0], g1[1] - g0[1], g1[2] - g0[2]))
+                verticals.append(vertical)
+        return fit_accel_alignment(spans, verticals)
+
     def _judge(self, t: float) -> list[Event]:
         events = super()._judge(t)
         if self._phase == "measure":  # recognised: instead of measuring still, ask for a turn
+            self._still_sum = [0.0, 0.0, 0.0]
+            self._still_n = 0
             self._phase = "turn"
             self._turn_start = t
             self._t_prev = t

@@ -15,7 +15,7 @@ from autopilot.core.handling import SIDE_ATTITUDES_DEG
 from autopilot.core.messages import VehicleStatus, VehicleTruth
 from autopilot.core.topics import T_STATUS
 from autopilot.estimation.accel_cal import EXPECTED, SIDES, LevelCalibration, SixSideCalibration, fit_six_sides
-from autopilot.estimation.mag_cal import fit_ellipsoid, fit_gyro_scales
+from autopilot.estimation.mag_cal import fit_accel_alignment, fit_ellipsoid, fit_gyro_scales
 from autopilot.sim.handling import Handling
 
 G = GRAVITY_M_S2
@@ -221,3 +221,55 @@ def test_placement_error_is_a_few_degrees():
         held = hands.apply(REST._replace(timestamp_s=float(k)))
         errs.append(math.degrees(math.acos(min(1.0, -held.az_m_s2 / G))))
     assert 0.5 < sum(errs) / len(errs) < 6.0 and max(errs) < 12.0
+
+
+def _alignment_sides(accel_m, gyro_m, bias, rng, axes=(0, 1, 2), placement_deg=2.0, turn_rad=2.0 * math.pi - 0.5,
+                     turn_s=4.0):
+    """Per side (both of each axis): the gyro's integral over a turn about the vertical and the still accel's mean."""
+    spans, verticals = [], []
+    for i in axes:
+        for sign in (1.0, -1.0):
+            down = np.zeros(3)
+            down[i] = sign  # the body axis that points down on this side
+            tilt = rng.standard_normal(3) * math.radians(placement_deg)
+            down = down + np.cross(tilt, down)
+            down /= np.linalg.norm(down)
+            spans.append(gyro_m @ (turn_rad * down) + bias * turn_s)
+            verticals.append(accel_m @ (-G * down))
+    return spans, verticals
+
+
+def test_the_magnetometer_turns_measure_the_accelerometers_alignment_with_the_gyro():
+    """An accelerometer with 1-2 % cross-axis terms and a gyro with its own (and 2-3 % scale errors, 0.3 deg/s of
+    bias left), turned about the vertical on its six sides placed 2 deg off: K maps the accel into the gyro's axes
+    within 0.15 deg for any direction (over a degree without), its terms within 0.002 of the difference of the two
+    chips' cross-axis terms; turns about two axes only, or a "misalignment" of 10 %, store nothing."""
+    rng = np.random.default_rng(5)
+    cross_a = np.array([[0.0, 0.012, -0.018], [0.02, 0.0, 0.009], [-0.015, 0.011, 0.0]])
+    cross_g = np.array([[0.0, -0.01, 0.006], [0.014, 0.0, -0.019], [0.008, 0.017, 0.0]])
+    accel_m = np.eye(3) + cross_a
+    gyro_m = np.diag([0.974, 1.017, 0.976]) @ (np.eye(3) + cross_g)
+    bias = np.radians([0.3, -0.25, 0.3])
+    spans, verticals = _alignment_sides(accel_m, gyro_m, bias, rng)
+    k = fit_accel_alignment(spans, verticals)
+    assert k is not None
+    km = np.array(k).reshape(3, 3)
+    assert np.diag(km) == pytest.approx([1.0, 1.0, 1.0])  # scales stay the six-side fit's
+    off = ~np.eye(3, dtype=bool)
+    # To first order the difference of the two chips' terms (their products, 2 % times 2 %, are the rest).
+    assert km[off] == pytest.approx(-(cross_a - cross_g)[off], abs=0.002)
+    worst = 0.0
+    for d in rng.standard_normal((50, 3)):
+        a, g = km @ accel_m @ d, (np.eye(3) + cross_g) @ d
+        worst = max(worst, math.degrees(math.acos(min(1.0, a @ g / np.linalg.norm(a) / np.linalg.norm(g)))))
+    assert worst < 0.15  # second order: the gyro's 4 % of scale spread times 2 % cross-axis terms
+    # Without the fit the two disagree by a degree somewhere (the test would not see a fit that did nothing).
+    assert math.degrees(np.max(np.abs(cross_a - cross_g))) > 1.0
+    # The turns' sense does not matter (a hand spinning the other way round).
+    flipped = fit_accel_alignment([-s for s in spans], verticals)
+    assert flipped is not None and flipped == pytest.approx(k, abs=1e-9)
+    # Two axes only: the third column is unknown.
+    assert fit_accel_alignment(*_alignment_sides(accel_m, gyro_m, bias, rng, axes=(0, 2))) is None
+    # Not a chip's cross-axis terms (10 % is 6 deg: a bent mount, or a side not held still).
+    bent = np.eye(3) + np.array([[0.0, 0.12, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    assert fit_accel_alignment(*_alignment_sides(bent, gyro_m, bias, rng)) is None

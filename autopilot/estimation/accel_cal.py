@@ -10,8 +10,10 @@ counts as a failure; five in a row end it ("timeout: no motion"), as PX4's orien
 
 From the six means, per axis, the offset is the mean of its two opposite sides and the scale 2 g over their span
 (``fit_six_sides``), stored as PX4 stores them (CAL_ACC0_*OFF, *SCALE: corrected = (raw - offset) * scale). The
-cross-axis terms are not kept, as PX4's parameters do not keep them: what they leave at rest is a small tilt,
-which the level-horizon calibration takes out.
+cross-axis terms are not in it (PX4's parameters do not keep them, and opposite sides cannot tell them from the
+placement error): what they leave at rest is a small tilt, which the level-horizon calibration first reads as the
+board's; the magnetometer calibration's turns then measure them against the gyro (CAL_ACC0_M*, see mag_cal) and
+give the accelerometer its part of that tilt back.
 
 ``LevelCalibration``: held level and still for ``duration_s``, the mean tilt of the (six-side corrected) specific
 force is the board's roll and pitch offset from the airframe (SENS_BOARD_X_OFF, SENS_BOARD_Y_OFF); refused

@@ -20,6 +20,15 @@ vertical: x on back / front, y on left / right, z on up / down); both sides of a
 (``gyro_scales``, stored as CAL_GYRO0_*SCALE: corrected = (raw - bias) * scale). A side turned less than
 ``MIN_GYRO_TURN_RAD`` measures nothing, and an axis without a side keeps its present scale.
 
+The turns measure the accelerometer too: each is about the vertical, so the gyro's integral over it lies along the
+vertical in the gyro's axes, and the accelerometer still on that side (before and after the turn, where the gyro
+reads rest) reads the same vertical in its own axes. Over the six sides one least-squares map between the two gives
+the accelerometer's cross-axis terms and misalignment relative to the gyro (``fit_accel_alignment``), which the
+six-side fit cannot see: their z-into-x/y part the level horizon had taken for a board tilt of up to a degree and
+turned the gyro and the compass by (on a chip square on the airframe). Stored as CAL_ACC0_M* (corrected = K c),
+with the level's tilt split: the accelerometer's part in K, what is left the board's (vehicle.py). Measured
+against the gyro, not the airframe: what both chips share (the gyro's own cross-axis terms) stays.
+
 Pure but for numpy in the one-off fit (never in the loop).
 """
 

@@ -164,6 +164,9 @@ def fit_gyro_scales(sides: Sequence[Sequence[TurnSample]], offsets: Offsets, cor
 STILL_RATE_RAD_S = 0.05  # the gyro below this: the accelerometer's sample is one of the side at rest
 MIN_STILL_SAMPLES = 20  # per side, for its vertical
 ALIGN_LIMIT = 0.1  # an alignment term beyond this (6 deg) is not the chip's (+-2 % cross-axis): not stored
+# A side whose turn is further than this from the vertical its accelerometer read is not a turn about the vertical
+# (the level side, recognised on its legs before the hands took it, "turns" while they set it on the next side).
+MAX_TURN_OFF_VERTICAL = math.cos(math.radians(5.0))
 
 
 def fit_accel_alignment(spans: Sequence[Sequence[float]], verticals: Sequence[Sequence[float]]
@@ -287,8 +290,12 @@ class MagCalibration(SixSideCalibration):
         for records, vertical in zip(self.turns, self.verticals, strict=True):
             if len(records) >= 2 and all(math.isfinite(c) for c in vertical):
                 g0, g1 = records[0][1], records[-1][1]
-                spans.append((g1[0] - g0[0], g1[1] - g0[1], g1[2] - g0[2]))
-                verticals.append(vertical)
+                span = (g1[0] - g0[0], g1[1] - g0[1], g1[2] - g0[2])
+                cos = abs(sum(a * b for a, b in zip(span, vertical, strict=True))) / (
+                    math.hypot(*span) * math.hypot(*vertical) or math.inf)
+                if cos >= MAX_TURN_OFF_VERTICAL:
+                    spans.append(span)
+                    verticals.append(vertical)
         return fit_accel_alignment(spans, verticals)
 
     def _judge(self, t: float) -> list[Event]:

@@ -15,7 +15,7 @@ from autopilot.core.handling import SIDE_ATTITUDES_DEG
 from autopilot.core.messages import VehicleStatus, VehicleTruth
 from autopilot.core.topics import T_STATUS
 from autopilot.estimation.accel_cal import EXPECTED, SIDES, LevelCalibration, SixSideCalibration, fit_six_sides
-from autopilot.estimation.mag_cal import fit_accel_alignment, fit_ellipsoid, fit_gyro_scales
+from autopilot.estimation.mag_cal import MagCalibration, fit_accel_alignment, fit_ellipsoid, fit_gyro_scales
 from autopilot.sim.handling import Handling
 
 G = GRAVITY_M_S2
@@ -273,3 +273,21 @@ def test_the_magnetometer_turns_measure_the_accelerometers_alignment_with_the_gy
     # Not a chip's cross-axis terms (10 % is 6 deg: a bent mount, or a side not held still).
     bent = np.eye(3) + np.array([[0.0, 0.12, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     assert fit_accel_alignment(*_alignment_sides(bent, gyro_m, bias, rng)) is None
+
+
+def test_a_side_not_turned_about_its_vertical_is_left_out_of_the_alignment():
+    """The level side is recognised on its legs before the hands take it, and "turns" while they set it on the next
+    side: that turn is not about the vertical its accelerometer read, and taken in it would spoil the fit."""
+    rng = np.random.default_rng(8)
+    accel_m = np.eye(3) + np.array([[0.0, 0.012, -0.018], [0.02, 0.0, 0.009], [-0.015, 0.011, 0.0]])
+    spans, verticals = _alignment_sides(accel_m, np.eye(3), np.zeros(3), rng)
+    cal = MagCalibration()
+    cal.turns = [[(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (4.0, tuple(s), (0.0, 0.0, 0.0))] for s in spans]
+    cal.verticals = [tuple(v) for v in verticals]
+    good = cal._alignment()
+    assert good is not None and good == pytest.approx(fit_accel_alignment(spans, verticals))
+    # A seventh side: still level (gravity on -z) while the gyro turned 90 deg about x.
+    cal.turns.append([(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (2.0, (1.57, 0.0, 0.0), (0.0, 0.0, 0.0))])
+    cal.verticals.append((0.0, 0.0, -G))
+    assert cal._alignment() == pytest.approx(good)
+    assert fit_accel_alignment([*spans, (1.57, 0.0, 0.0)], [*verticals, (0.0, 0.0, -G)]) != pytest.approx(good)

@@ -134,6 +134,14 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+
+def _alignment_params(prefix: str, fit: tuple[float, ...], present: tuple[float, ...] | None) -> dict[str, float]:
+    """The off-diagonal terms of fit x present (a fit made on samples the present correction had corrected), as
+    ``prefix`` + XY, XZ, YX, YZ, ZX, ZY."""
+    old = present or (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    new = [sum(fit[3 * r + i] * old[3 * i + c] for i in range(3)) for r in range(3) for c in range(3)]
+    return {prefix + n: new[i] for n, i in (("XY", 1), ("XZ", 2), ("YX", 3), ("YZ", 5), ("ZX", 6), ("ZY", 7))}
+
 class Vehicle:
     def __init__(self, params: Params, source: SensorSource, sink: MotorSink, bus: Bus | None = None,
                  plugins: Mapping[str, Factory] | None = None) -> None:
@@ -179,6 +187,7 @@ class Vehicle:
         self._accel_offsets = (0.0, 0.0, 0.0)
         self._accel_scales = (1.0, 1.0, 1.0)
         self._accel_align: tuple[float, ...] | None = None  # CAL_ACC0_M* as K row-major; None: identity
+        self._gyro_align: tuple[float, ...] | None = None  # CAL_GYRO0_M*, the same way
         self._gyro_scales: tuple[float, float, float] | None = None  # CAL_GYRO0_*SCALE; None: all 1
         self._board: tuple[float, ...] | None = None  # sensor -> body rotation, row-major; None: none
         self._baro_offset_pa = 0.0
@@ -270,6 +279,9 @@ class Vehicle:
         k = (1.0, p["CAL_ACC0_MXY"], p["CAL_ACC0_MXZ"], p["CAL_ACC0_MYX"], 1.0, p["CAL_ACC0_MYZ"],
              p["CAL_ACC0_MZX"], p["CAL_ACC0_MZY"], 1.0)
         self._accel_align = None if k == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0) else k
+        k = (1.0, p["CAL_GYRO0_MXY"], p["CAL_GYRO0_MXZ"], p["CAL_GYRO0_MYX"], 1.0, p["CAL_GYRO0_MYZ"],
+             p["CAL_GYRO0_MZX"], p["CAL_GYRO0_MZY"], 1.0)
+        self._gyro_align = None if k == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0) else k
         scales = (p["CAL_GYRO0_XSCALE"], p["CAL_GYRO0_YSCALE"], p["CAL_GYRO0_ZSCALE"])
         self._gyro_scales = None if scales == (1.0, 1.0, 1.0) else scales  # None: untouched, bit for bit
         self._baro_offset_pa = p["CAL_BARO0_OFF"]
@@ -409,6 +421,9 @@ class Vehicle:
                 if self._gyro_scales is not None:  # the sensitivity the magnetometer calibration's turns measured
                     kx, ky, kz = self._gyro_scales
                     gx, gy, gz = gx * kx, gy * ky, gz * kz
+                k = self._gyro_align
+                if k is not None:  # its cross-axis terms (CAL_GYRO0_M*, the magnetometer calibration's turns)
+                    gx, gy, gz = (gx + k[1] * gy + k[2] * gz, k[3] * gx + gy + k[5] * gz, k[6] * gx + k[7] * gy + gz)
             else:
                 # Until the bias is known the gyro is worse than nothing (an MPU-6050's turn-on bias is up to
                 # 20 deg/s): the vehicle is still, or the calibration starts over, so the filter holds on the
@@ -644,6 +659,8 @@ class Vehicle:
                             values[f"CAL_GYRO0_{a}SCALE"] = self.p[f"CAL_GYRO0_{a}SCALE"] * k
                     if cal.accel_alignment is not None:
                         values.update(self._accel_alignment_values(cal.accel_alignment))
+                    if cal.gyro_alignment is not None:  # measured on samples already corrected by the present K
+                        values.update(_alignment_params("CAL_GYRO0_M", cal.gyro_alignment, self._gyro_align))
                     self.p.set_many(values)
                 elif isinstance(cal, SixSideCalibration):
                     offsets, scales = cal.result
@@ -664,15 +681,12 @@ class Vehicle:
         own (its cross-axis terms read gravity tilted, up to a degree, on a chip square on the airframe), and
         applied to the gyro and the compass it misaligned them by as much. So the level direction the accelerometer
         read is carried into the gyro's axes, and what is left of its tilt is the board's, for every sensor."""
-        old = self._accel_align or (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        new = [sum(fit[3 * r + i] * old[3 * i + c] for i in range(3)) for r in range(3) for c in range(3)]
         p = self.p
         roll, pitch = p["SENS_BOARD_X_OFF"] * DEG, p["SENS_BOARD_Y_OFF"] * DEG
         # The specific force the level calibration measured (its roll and pitch, as LevelCalibration reads them).
         f = (math.sin(pitch), -math.cos(pitch) * math.sin(roll), -math.cos(pitch) * math.cos(roll))
         fx, fy, fz = (sum(fit[3 * r + i] * f[i] for i in range(3)) for r in range(3))
-        values = {f"CAL_ACC0_M{n}": new[i] for n, i in (("XY", 1), ("XZ", 2), ("YX", 3), ("YZ", 5), ("ZX", 6),
-                                                         ("ZY", 7))}
+        values = _alignment_params("CAL_ACC0_M", fit, self._accel_align)
         values["SENS_BOARD_X_OFF"] = math.degrees(math.atan2(-fy, -fz))
         values["SENS_BOARD_Y_OFF"] = math.degrees(math.atan2(fx, math.hypot(fy, fz)))
         return values

@@ -84,6 +84,10 @@ TABLE: tuple[Param, ...] = (
     # reads, so the accel's cross-axis terms and misalignment relative to the gyro show (estimation/mag_cal.py).
     *(_p(f"CAL_ACC0_M{r}{c}", R, 0.0, -0.1, 0.1, "", f"Accel alignment term {r.lower()}{c.lower()} (mag calibration)")
       for r, c in ("XY", "XZ", "YX", "YZ", "ZX", "ZY")),
+    # The gyro's symmetric cross-axis terms (ours; PX4 has none): corrected = K g, g bias- and scale-corrected, K = I +
+    # these off the diagonal; measured by the magnetometer calibration's turns against the calibrated compass.
+    *(_p(f"CAL_GYRO0_M{r}{c}", R, 0.0, -0.1, 0.1, "", f"Gyro cross-axis term {r.lower()}{c.lower()} (mag calibration)")
+      for r, c in ("XY", "XZ", "YX", "YZ", "ZX", "ZY")),
     # Magnetometer calibration (PX4's): corrected = W (raw - offset), W symmetric (scales on, ODIAG off the diagonal).
     *(_p(f"CAL_MAG0_{a}OFF", R, 0.0, -2.0, 2.0, "gauss", f"Magnetometer {a.lower()} offset (hard iron)")
       for a in "XYZ"),

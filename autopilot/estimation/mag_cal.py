@@ -169,38 +169,87 @@ ALIGN_LIMIT = 0.1  # an alignment term beyond this (6 deg) is not the chip's (+-
 MAX_TURN_OFF_VERTICAL = math.cos(math.radians(5.0))
 
 
-def fit_accel_alignment(spans: Sequence[Sequence[float]], verticals: Sequence[Sequence[float]]
-                        ) -> tuple[float, ...] | None:
-    """The accelerometer's alignment with the gyro from the sides' turns: K (row-major 3x3, ones on the diagonal)
-    that maps the accelerometer into the gyro's axes, or None when the sides do not span the three axes (or the
-    fit is not a chip's).
+def _direction_map(src: npt.NDArray[np.float64], dst: npt.NDArray[np.float64]) -> npt.NDArray[np.float64] | None:
+    """The off-diagonal terms of the least-squares map M with M src_i along dst_i over the sides (src_i any length;
+    dst_i oriented along src_i: a turn's sense does not matter), or None when the sides are not about three axes or
+    a term is beyond what a chip has. The diagonal is left out: a direction says nothing of scales."""
+    if len(src) < 3 or len(src) != len(dst):
+        return None
+    norms_s = np.linalg.norm(src, axis=1)
+    norms_d = np.linalg.norm(dst, axis=1)
+    if not (np.all(norms_s > 0.0) and np.all(norms_d > 0.0)):
+        return None
+    if np.linalg.matrix_rank(src, tol=0.3 * float(norms_s.max())) < 3:
+        return None  # the turns are not about three different axes
+    u = dst / norms_d[:, None]
+    u *= np.sign(np.sum(u * src, axis=1))[:, None]
+    mt, *_ = np.linalg.lstsq(src, u * norms_s[:, None], rcond=None)  # src @ M^T = |src| u
+    off: npt.NDArray[np.float64] = mt.T - np.diag(np.diag(mt.T))
+    return off if bool(np.all(np.abs(off) <= ALIGN_LIMIT)) else None
+
+
+def _correction(off: npt.NDArray[np.float64]) -> tuple[float, ...]:
+    """(I + off)^-1 with ones on its diagonal (the scales stay the other calibrations'), row-major."""
+    k = np.linalg.inv(np.eye(3) + off)
+    k = k - np.diag(np.diag(k)) + np.eye(3)
+    return tuple(float(x) for x in k.ravel())
+
+
+def _sym(m: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    return 0.5 * (m + m.T)
+
+
+def fit_accel_alignment(spans: Sequence[Sequence[float]], verticals: Sequence[Sequence[float]],
+                        axes: Sequence[Sequence[float]] | None = None) -> tuple[float, ...] | None:
+    """The accelerometer's correction from the sides' turns: K (row-major 3x3, ones on the diagonal) that maps it
+    into the gyro's axes, or None when the sides do not span the three axes (or the fit is not a chip's).
 
     Each side turns about the vertical: the gyro's integral over the turn (``spans``, rad) lies along it in the
     gyro's axes, and the accelerometer at rest on that side (``verticals``, its mean specific force) reads it in
-    its own. One least-squares map M (gyro axes -> accelerometer axes) over the sides, M s = |s| v (v the unit
-    vertical, oriented along s: the spin's sense does not matter). A gyro bias left over adds the same vector to
-    both sides of an axis, whose turns are opposite in the body: it cancels between them. Only M's off-diagonal
-    terms are kept: a direction says nothing of scales (the six-side fit's), and K = (I + M's off-diagonal)^-1."""
+    its own. One least-squares map D (gyro axes -> accelerometer axes) over the sides: its off-diagonal terms are
+    the difference of the two chips' cross-axis terms (to first order). A gyro bias left over adds the same vector
+    to both sides of an axis, whose turns are opposite in the body: it cancels between them.
+
+    With ``axes``, the turns' axes as the calibrated compass saw them (its field's circle's normal, oriented along
+    the gyro's turn): the compass, made a sphere by a symmetric W, is the airframe's axes up to a rotation, so
+    the symmetric part of the accelerometer's map from them is its own cross-axis error, which is taken out too
+    (``fit_gyro_alignment`` takes out the gyro's); the rotation between accelerometer and gyro stays D's (a
+    rotation of the compass, e.g. an external one mounted askew, cancels in D and in the symmetric parts). Without,
+    K = (I + D)^-1: the accelerometer takes the gyro's cross-axis errors, which both then share."""
     s = np.asarray(spans, dtype=float)
-    v = np.asarray(verticals, dtype=float)
-    if len(s) < 3 or len(s) != len(v):
+    d = _direction_map(s, np.asarray(verticals, dtype=float))
+    if d is None:
         return None
-    norms_v = np.linalg.norm(v, axis=1)
-    norms_s = np.linalg.norm(s, axis=1)
-    if not (np.all(norms_v > 0.0) and np.all(norms_s > 0.0)):
+    if axes is not None:
+        m_ac = _direction_map(np.asarray(axes, dtype=float), np.asarray(verticals, dtype=float))
+        m_gc = _direction_map(np.asarray(axes, dtype=float), s)
+        if m_ac is not None and m_gc is not None:
+            d = _sym(m_ac) + (d - _sym(d))  # its own symmetric error, and D's rotation into the gyro's axes
+    return _correction(d)
+
+
+def fit_gyro_alignment(spans: Sequence[Sequence[float]], axes: Sequence[Sequence[float]]) -> tuple[float, ...] | None:
+    """The gyro's correction (row-major, ones on the diagonal) for its symmetric cross-axis terms, from its turns'
+    integrals against the compass's axes of the same turns (see fit_accel_alignment), or None. Its rotation part is
+    not taken: it is the compass's mounting as much as the gyro's, and the level horizon takes the tilt out."""
+    m = _direction_map(np.asarray(axes, dtype=float), np.asarray(spans, dtype=float))
+    return None if m is None else _correction(_sym(m))
+
+
+def compass_axis(records: Sequence[TurnSample], offsets: Offsets, corr: Corr) -> Vec3 | None:
+    """A side's turn axis as the calibrated compass saw it: the normal of the plane its samples' circle lies in,
+    oriented along the gyro's integral over the turn; None if it turned too little to tell."""
+    if len(records) < MIN_SAMPLES:
         return None
-    u = v / norms_v[:, None]
-    u *= np.sign(np.sum(u * s, axis=1))[:, None]
-    y = u * norms_s[:, None]
-    if np.linalg.matrix_rank(s, tol=0.3 * float(norms_s.max())) < 3:
-        return None  # the turns are not about three different axes
-    mt, *_ = np.linalg.lstsq(s, y, rcond=None)  # s @ M^T = y
-    off = mt.T - np.diag(np.diag(mt.T))
-    if not np.all(np.abs(off) <= ALIGN_LIMIT):
+    span = np.asarray(records[-1][1], dtype=float) - np.asarray(records[0][1], dtype=float)
+    if not float(np.linalg.norm(span)) >= MIN_GYRO_TURN_RAD:
         return None
-    k = np.linalg.inv(np.eye(3) + off)
-    k = k - np.diag(np.diag(k)) + np.eye(3)  # scales stay the six-side fit's
-    return tuple(float(x) for x in k.ravel())
+    xx, yy, zz, xy, xz, yz = corr
+    w = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    b = (np.array([r[2] for r in records], dtype=float) - np.asarray(offsets)) @ w.T
+    c = np.linalg.svd(b - b.mean(axis=0), full_matrices=False)[2][2]
+    c = c if c @ span > 0.0 else -c
+    return (float(c[0]), float(c[1]), float(c[2]))
 
 
 class MagCalibration(SixSideCalibration):
@@ -221,6 +270,7 @@ class MagCalibration(SixSideCalibration):
         # turn's centripetal acceleration where the chip is off the axis must not tilt it), for its vertical.
         self.verticals: list[tuple[float, float, float]] = []
         self.accel_alignment: tuple[float, ...] | None = None  # fit_accel_alignment's, once done
+        self.gyro_alignment: tuple[float, ...] | None = None  # fit_gyro_alignment's
         self._still_sum = [0.0, 0.0, 0.0]
         self._still_n = 0
 
@@ -279,14 +329,19 @@ class MagCalibration(SixSideCalibration):
             if self.result is None:
                 return events + [_event("failed", detail="the samples do not fit an ellipsoid")]
             self.gyro_scales = fit_gyro_scales(self.turns, *self.result, self.turn_sides)
-            self.accel_alignment = self._alignment()
+            self.accel_alignment, self.gyro_alignment = self._alignment()
             return events + [_event("done")]
         self._detect_reset(t)
         return events + [_event("pending", sides=self.pending())]
 
-    def _alignment(self) -> tuple[float, ...] | None:
-        """fit_accel_alignment over the sides that have both a turn and a vertical."""
-        spans, verticals = [], []
+    def _alignment(self) -> tuple[tuple[float, ...] | None, tuple[float, ...] | None]:
+        """(accelerometer, gyro) corrections over the sides that have a turn about the vertical their accelerometer
+        read; each None when not measured."""
+        spans: list[Vec3] = []
+        verticals: list[Vec3] = []
+        axes: list[Vec3 | None] = []
+        assert self.result is not None  # the ellipsoid, fitted before
+        offsets, corr = self.result
         for records, vertical in zip(self.turns, self.verticals, strict=True):
             if len(records) >= 2 and all(math.isfinite(c) for c in vertical):
                 g0, g1 = records[0][1], records[-1][1]
@@ -296,7 +351,13 @@ class MagCalibration(SixSideCalibration):
                 if cos >= MAX_TURN_OFF_VERTICAL:
                     spans.append(span)
                     verticals.append(vertical)
-        return fit_accel_alignment(spans, verticals)
+                    axes.append(compass_axis(records, offsets, corr))
+        compass: list[Vec3] | None = [a for a in axes if a is not None]
+        if compass is not None and len(compass) != len(axes):
+            compass = None  # a side the compass could not tell: the gyro's axes are the reference
+        accel = fit_accel_alignment(spans, verticals, compass)
+        gyro = None if compass is None or accel is None else fit_gyro_alignment(spans, compass)
+        return accel, gyro
 
     def _judge(self, t: float) -> list[Event]:
         events = super()._judge(t)

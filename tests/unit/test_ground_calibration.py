@@ -15,7 +15,13 @@ from autopilot.core.handling import SIDE_ATTITUDES_DEG
 from autopilot.core.messages import VehicleStatus, VehicleTruth
 from autopilot.core.topics import T_STATUS
 from autopilot.estimation.accel_cal import EXPECTED, SIDES, LevelCalibration, SixSideCalibration, fit_six_sides
-from autopilot.estimation.mag_cal import MagCalibration, fit_accel_alignment, fit_ellipsoid, fit_gyro_scales
+from autopilot.estimation.mag_cal import (
+    MagCalibration,
+    fit_accel_alignment,
+    fit_ellipsoid,
+    fit_gyro_alignment,
+    fit_gyro_scales,
+)
 from autopilot.sim.handling import Handling
 
 G = GRAVITY_M_S2
@@ -224,9 +230,11 @@ def test_placement_error_is_a_few_degrees():
 
 
 def _alignment_sides(accel_m, gyro_m, bias, rng, axes=(0, 1, 2), placement_deg=2.0, turn_rad=2.0 * math.pi - 0.5,
-                     turn_s=4.0):
-    """Per side (both of each axis): the gyro's integral over a turn about the vertical and the still accel's mean."""
-    spans, verticals = [], []
+                     turn_s=4.0, compass_m=None, with_axes=False):
+    """Per side (both of each axis): the gyro's integral over a turn about the vertical and the still accel's mean
+    (and, ``with_axes``, the turn's axis as a compass rotated by ``compass_m`` sees it)."""
+    compass_m = np.eye(3) if compass_m is None else compass_m
+    spans, verticals, seen = [], [], []
     for i in axes:
         for sign in (1.0, -1.0):
             down = np.zeros(3)
@@ -236,7 +244,8 @@ def _alignment_sides(accel_m, gyro_m, bias, rng, axes=(0, 1, 2), placement_deg=2
             down /= np.linalg.norm(down)
             spans.append(gyro_m @ (turn_rad * down) + bias * turn_s)
             verticals.append(accel_m @ (-G * down))
-    return spans, verticals
+            seen.append(compass_m @ down)
+    return (spans, verticals, seen) if with_axes else (spans, verticals)
 
 
 def test_the_magnetometer_turns_measure_the_accelerometers_alignment_with_the_gyro():
@@ -282,12 +291,45 @@ def test_a_side_not_turned_about_its_vertical_is_left_out_of_the_alignment():
     accel_m = np.eye(3) + np.array([[0.0, 0.012, -0.018], [0.02, 0.0, 0.009], [-0.015, 0.011, 0.0]])
     spans, verticals = _alignment_sides(accel_m, np.eye(3), np.zeros(3), rng)
     cal = MagCalibration()
+    cal.result = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 0.0, 0.0, 0.0))  # (two records a side: no compass axis to tell)
     cal.turns = [[(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (4.0, tuple(s), (0.0, 0.0, 0.0))] for s in spans]
     cal.verticals = [tuple(v) for v in verticals]
-    good = cal._alignment()
+    good, gyro = cal._alignment()
+    assert gyro is None  # no compass axes: the gyro's terms are not measured
     assert good is not None and good == pytest.approx(fit_accel_alignment(spans, verticals))
     # A seventh side: still level (gravity on -z) while the gyro turned 90 deg about x.
     cal.turns.append([(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (2.0, (1.57, 0.0, 0.0), (0.0, 0.0, 0.0))])
     cal.verticals.append((0.0, 0.0, -G))
-    assert cal._alignment() == pytest.approx(good)
+    assert cal._alignment()[0] == pytest.approx(good)
     assert fit_accel_alignment([*spans, (1.57, 0.0, 0.0)], [*verticals, (0.0, 0.0, -G)]) != pytest.approx(good)
+
+
+def test_against_the_compass_axes_the_symmetric_cross_axis_terms_of_both_chips_come_out():
+    """The same chips, and the turns' axes as the calibrated compass sees them: the accelerometer and the gyro
+    corrected each lose their symmetric cross-axis error (within 0.002, from 0.007-0.018) and agree with each other
+    within 0.15 deg; what is left of both is one rotation, which the level horizon takes the tilt of. A compass
+    mounted 3 deg askew changes the corrections by under 0.001 (its rotation cancels to first order)."""
+
+    cross_a = np.array([[0.0, 0.012, -0.018], [0.02, 0.0, 0.009], [-0.015, 0.011, 0.0]])
+    cross_g = np.array([[0.0, -0.01, 0.006], [0.014, 0.0, -0.019], [0.008, 0.017, 0.0]])
+    accel_m = np.eye(3) + cross_a
+    gyro_m = np.diag([0.974, 1.017, 0.976]) @ (np.eye(3) + cross_g)
+    bias = np.radians([0.3, -0.25, 0.3])
+    a = math.radians(3.0)
+    askew = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    results = []
+    for compass_m in (np.eye(3), askew):
+        spans, verticals, axes = _alignment_sides(accel_m, gyro_m, bias, np.random.default_rng(6), compass_m=compass_m,
+                                                  with_axes=True)
+        ka, kg = fit_accel_alignment(spans, verticals, axes), fit_gyro_alignment(spans, axes)
+        assert ka is not None and kg is not None
+        ea = np.array(ka).reshape(3, 3) @ accel_m - np.eye(3)
+        eg = np.array(kg).reshape(3, 3) @ (np.eye(3) + cross_g) - np.eye(3)  # (its scales are the turns' fit)
+        for e, before in ((ea, cross_a), (eg, cross_g)):
+            sym, sym_before = 0.5 * (e + e.T), 0.5 * (before + before.T)
+            assert np.max(np.abs(sym - np.diag(np.diag(sym)))) < 0.002 < 0.005 < np.max(np.abs(sym_before))
+        assert np.max(np.abs(ea - eg)) < math.radians(0.15)  # one frame: the same rotation left in both
+        results.append((ka, kg))
+    # (to second order: 3 deg times 2 % terms)
+    assert results[1][0] == pytest.approx(results[0][0], abs=1e-3)
+    assert results[1][1] == pytest.approx(results[0][1], abs=1e-3)

@@ -172,6 +172,7 @@ class Commander:
         self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"],
                                           math.radians(params["LNDMC_ROT_MAX"]))
         self._tilted_since_s = NAN  # roll or pitch beyond FD_FAIL_R / FD_FAIL_P since then (NaN: not now)
+        self._attitude_unreliable = False  # its failsafe acted this flight
         # Announcements for the operator: to ``announce(text)`` when set (the vehicle publishes them on the bus
         # at once), else kept here for whoever reads them; bounded if nobody does.
         self.messages: deque[str] = deque(maxlen=100)
@@ -257,6 +258,7 @@ class Commander:
         self.armed = True
         self._took_off = False
         self._fence_breached = self._cont_breached = False  # a new flight: the first breach acts
+        self._attitude_unreliable = False
         self._delayed_action = None
         self._sticks_seen = self._rc_lost = False  # and its own stick input
         self._armed_since_s = self._inputs.now_s if self._inputs else 0.0
@@ -678,6 +680,16 @@ class Commander:
         self.say(f"{what}, {wanted.value}")
         if self.mode.name is not wanted:
             self._switch(self.modes[wanted], intended=False)
+
+    def attitude_unreliable(self, why: str) -> None:
+        """The attitude cannot be kept right in the air (the vehicle's tilt monitor: a gyro bias it cannot learn,
+        an error that stays): announced and LAND, once per flight, as PX4 lands when its estimator cannot be trusted.
+        LAND holds the position while the position estimate stays valid: the vehicle comes down where it is, on an
+        attitude the monitor still corrects as it can. A pilot may choose another mode afterwards."""
+        if not self.armed or self.landed or self._attitude_unreliable:
+            return
+        self._attitude_unreliable = True
+        self._failsafe(f"Failsafe: {why}, {FlightMode.LAND.value}", FlightMode.LAND)
 
     def _failsafe(self, why: str, fallback: FlightMode) -> None:
         self.say(why)

@@ -28,7 +28,7 @@ from autopilot.control.rate import RateController
 from autopilot.core import slots
 from autopilot.core.bus import Bus
 from autopilot.core.commands import OK, Result
-from autopilot.core.frames import isa_altitude_m
+from autopilot.core.frames import euler_from_quaternion, isa_altitude_m, qmul
 from autopilot.core.messages import (
     NAN,
     Announcement,
@@ -86,7 +86,7 @@ from autopilot.core.topics import (
 from autopilot.estimation.accel_cal import Event, LevelCalibration, SixSideCalibration
 from autopilot.estimation.baro_cal import BaroCalibration
 from autopilot.estimation.gnss_heading import GnssHeading
-from autopilot.estimation.gyro_bias import GyroBiasObserver
+from autopilot.estimation.gyro_bias import ENGAGED_P, GyroBiasObserver, TiltMonitor
 from autopilot.estimation.gyro_cal import GyroCalibration, GyroCalResult
 from autopilot.estimation.linear_accel import remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
@@ -130,6 +130,10 @@ class _Overlay:
         return getattr(self._params, name)
 
 
+def _conj(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    return (q[0], -q[1], -q[2], -q[3])
+
+
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -163,6 +167,7 @@ class Vehicle:
 
         self.attitude_filter: slots.AttitudeEstimator = build("attitude_estimator")
         self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
+        self.tilt_monitor = TiltMonitor(params["ATT_BIAS_MAX"])  # the attitude against the fixes' motion
         self.position_estimator: slots.PositionEstimator = build("position_estimator")
         self.gnss_heading = GnssHeading()  # the heading error the GNSS velocity sees in flight (EST_GNSS_YAW_RST)
         self._heading_resets = 0
@@ -295,6 +300,7 @@ class Vehicle:
         self._motor_check = self._motor_check_possible(p)
         self.attitude_filter.params_updated(p)
         self.gyro_bias.configure(p["ATT_W_GYRO_BIAS"], p["ATT_BIAS_MAX"])
+        self.tilt_monitor.configure(p["ATT_BIAS_MAX"])
         self.position_estimator.params_updated(p)
         self.commander.land_detector.set_config(self.p["LNDMC_Z_VEL_MAX"], self.p["LNDMC_TRIG_TIME"],
                                                 self.p["LNDMC_ROT_MAX"] * DEG)
@@ -436,6 +442,11 @@ class Vehicle:
             accel_ok = "accel" not in checks.failed
             f = self.attitude_filter
             obs = self.gyro_bias
+            mon = self.tilt_monitor
+            if mon.engaged:
+                # What the position fixes taught (see TiltMonitor), before the observer: it learns what is left.
+                mx, my, mz = mon.bias
+                gx, gy, gz = gx - mx, gy - my, gz - mz
             if f.initialised and cal.done and self.ground_cal is None:
                 # The bias learned in flight, on top of the ground calibration's (see estimation/gyro_bias); not
                 # while hands turn the airframe for a ground calibration, which starts the filters over after.
@@ -449,7 +460,9 @@ class Vehicle:
                 # descent from an RTL (datasheet sensors, calibrated).
                 holding = ((c.mode.requires_position or c.mode.name is FlightMode.LAND)
                            and lp is not None and lp.xy_valid)
-                learn = accel_ok and (not c.armed or holding)
+                # Engaged, the monitor judges the tilt against the fixes and teaches the bias; the raw accelerometer
+                # (tilted by every acceleration) would teach the observer the error back. The compass goes on.
+                learn = accel_ok and (not c.armed or holding) and not mon.engaged
                 # Judged only while it does not accelerate: the raw accelerometer then reads gravity tilted by a/g
                 # (2 m/s^2 into a goto is 11 deg), which would be taken for an attitude error and realigned to.
                 # (lp is not None: holding says so; tested again so that mypy knows)
@@ -475,6 +488,8 @@ class Vehicle:
                         self._announce(f"Inflight: attitude {off:.0f} deg off the accelerometer's, realigned")
             fx, fy, fz = ax, ay, az  # the calibrated specific force, airframe axes: what the position filter reads
             lp = self.local_position
+            if f.initialised:
+                self._monitor_tilt(fx, fy, fz, dt, lp if accel_ok else None)
             if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
             if not accel_ok and f.initialised:
@@ -535,6 +550,52 @@ class Vehicle:
         self._announce_estimate_loss(lp)
         return dt
 
+    def _monitor_tilt(self, fx: float, fy: float, fz: float, dt: float, lp: LocalPosition | None) -> None:
+        """The attitude flown on against the motion the position estimate shows (estimation/gyro_bias.TiltMonitor):
+        judged in the air while the position and altitude are valid (``lp``: the previous tick's, valid at this IMU
+        sample's start). Engaged, it turns the attitude filter by what it finds; said once a flight when it engages,
+        and a failsafe (LAND) when it cannot correct it."""
+        c = self.commander
+        mon, f = self.tilt_monitor, self.attitude_filter
+        # On motion capture (PX4's vision) fixes only: with GPS (metre-level, 0.2 s late, its heading resets of
+        # 20-57 deg) the estimate's velocity follows its own prediction between fixes, and datasheet-grade healthy
+        # flights showed 7-11 deg of apparent error on the square's corners (engaged, it then taught a false bias).
+        judged = (lp is not None and lp.xy_valid and lp.z_valid and c.armed and not c.landed and not self._fix_is_gps
+                  and self.ground_cal is None and _finite(lp.vx_m_s, lp.vy_m_s, lp.vz_m_s))
+        was = mon.engaged
+        rot = mon.update(f.quaternion, fx, fy, fz, dt,
+                         (lp.vx_m_s, lp.vy_m_s, lp.vz_m_s) if judged and lp is not None else None)
+        if rot is None:
+            return
+        rx, ry = rot
+        half = 0.5 * math.sqrt(rx * rx + ry * ry)
+        s = math.sin(half) / (2.0 * half) if half > 0.0 else 0.5
+        turn = (math.cos(half), rx * s, ry * s, 0.0)  # the quaternion of the rotation vector (rx, ry, 0)
+        # The turn is about NED axes; the filter keeps its attitude in its own (magnetic) frame, which differs from
+        # NED by the declination about the down axis: D = q q_mag^-1 carries the turn into that frame.
+        q, qm = f.quaternion, f.magnetic_quaternion
+        d = qmul(q, _conj(qm))
+        f.realign(qmul(qmul(_conj(d), turn), qmul(d, qm)))
+        obs = self.gyro_bias
+        heading = obs.attitude
+        if heading is not None and getattr(f, "use_mag", False) and hasattr(f, "set_yaw"):
+            # About the vertical a tilt says nothing: the heading is the compass's, which the observer follows (at
+            # FAULT_GAIN once engaged) while the gyro's z bias is learned; the filter's heading is pulled onto it.
+            qm = f.magnetic_quaternion
+            e = math.remainder(euler_from_quaternion(heading)[2] - euler_from_quaternion(qm)[2], 2.0 * math.pi)
+            k = 1.0 if not was else ENGAGED_P
+            f.realign(qmul((math.cos(0.5 * k * e), 0.0, 0.0, math.sin(0.5 * k * e)), qm))
+            mon.turned_heading(k * e)
+        if not was:
+            obs.fault = True
+            # The position filter's horizontal accelerometer bias held part of the old attitude's error.
+            self.position_estimator.forget_accel_bias_xy()
+            bx, by, _ = mon.bias
+            self._announce(f"Inflight: attitude {mon.detected_deg:.0f} deg off the position fixes' motion, gyro bias "
+                           f"{math.hypot(bx, by):.2f} rad/s learned")
+        if mon.failed and c.armed:
+            c.attitude_unreliable(mon.failed)
+
     def _check_heading(self, fix: PositionFix) -> None:
         """PX4's yaw reset from the GNSS velocity: a heading the velocity finds EST_GNSS_YAW_RST off is turned
         onto it (see estimation/gnss_heading). The accelerometer bias the position filter learned held the old
@@ -551,6 +612,7 @@ class Vehicle:
         if e is None or limit <= 0.0 or abs(e) < math.radians(limit) or set_yaw is None or yaw is None:
             return
         set_yaw(yaw - e)
+        self.tilt_monitor.turned_heading(-e)
         h.reset()
         self.position_estimator.forget_accel_bias_xy()
         self._heading_resets += 1
@@ -662,6 +724,7 @@ class Vehicle:
         # position filter starts afresh from the next fix.
         self.attitude_filter.reset()
         self.gyro_bias.reset()
+        self.tilt_monitor.reset()
         self.position_estimator.reset()
         self.attitude = None
         self._publish_state()
@@ -739,6 +802,8 @@ class Vehicle:
             self.gnss_heading.reset()
             self._announced_failures.clear()
             self._realigned = 0
+            self.tilt_monitor.reset()  # a new flight judges its gyro afresh
+            self.gyro_bias.fault = False
             self._estimates_seen.clear()
             self._estimates_lost.clear()
             if self.motor_failure.failed >= 0:  # a new flight trusts its motors again (and flies its yaw)

@@ -6,7 +6,7 @@ flying on, within the bound (``tools.fault_campaign.BOUND``: 15 m from where the
 no touchdown faster than 3 m/s) and the ground station was told (an announcement, sent as STATUSTEXT).
 
 The sample (``SAMPLE_KINDS``, 17 flights, under a minute on a loaded 2-core machine) keeps one failure per path:
-the IMU gone (gyro off), no rate sensor (gyro stuck), a gyro bias (wrong: the bias observer), the IMU at a tenth
+the IMU gone (gyro off), no rate sensor (gyro stuck), a gyro bias (wrong: the bias observer and the tilt monitor), the IMU at a tenth
 of its rate (slow), a late IMU (delayed); the accelerometer out of range (garbage: altitude and position lost); a
 stuck compass; a stuck and a wrong barometer (the two rejections); motion capture off and stuck; GPS wrong and
 intermittent (the GPS profile); a motor off, stuck and slow (the motor failure detector); the battery reading
@@ -50,17 +50,10 @@ UNBOUNDED = {
 
 
 # (unit, kind, phase) not bounded today, though a flight stack could bound them: the reason, to be fixed, not hidden.
-NOT_YET_BOUNDED = {
-    # The gyro-bias observer judges the attitude only while the vehicle does not accelerate (accelerating, the raw
-    # accelerometer is not gravity: judging then realigned healthy attitudes by 11-14 deg). On the offboard leg
-    # the tilt error a wrong gyro builds keeps the vehicle accelerating, so it is never judged: crashed 35 m off.
-    (F.UNIT_GYRO, F.WRONG, "offboard"): "observer never judges while the vehicle accelerates",
-    # The same on the mission leg (seed 2, the sample's: crashed 163 m off after 18 s, the accelerometer driven out
-    # of range; bit-identical with the motor failure detector off, so not this branch's): the 0.1 rad/s bias is
-    # learned at 0.035 rad/s in 4 s (ATT_W_GYRO_BIAS 0.25), the observer's own attitude is off by bias/kp = 11 deg in
-    # the same direction, so the realignment (10 deg apart for 1 s) never fires before the tilt error is 20-30 deg.
-    (F.UNIT_GYRO, F.WRONG, "mission"): "bias learned too slowly, realignment never fires",
-}
+# Empty since the tilt monitor (estimation/gyro_bias.TiltMonitor): gyro WRONG on the mission and offboard legs, where
+# the raw-accelerometer observer never judged while the vehicle accelerated (crashed 25-164 m off), is found from
+# the motion capture fixes' motion in 1.8-2.1 s, learned and flown on (3.1-4.9 m, seeds 0-2).
+NOT_YET_BOUNDED: dict[tuple[int, int, str], str] = {}
 
 
 # One failure per way the flight stack meets it (see the module's doc).

@@ -55,6 +55,10 @@ bias). The z bias the compass teaches is low-passed at wn (a few mrad/s of wande
 nothing. Without a magnetometer the heading bias is unobservable and z keeps the deadband.
 
 Cost: ~2 us per IMU sample, scalar floats.
+
+``TiltMonitor`` (below) judges the attitude flown on against the motion capture fixes' motion instead, which holds
+while the vehicle accelerates; engaged by a large error it learns a stepped bias in seconds and sets ``fault`` here,
+so that the compass's term runs faster.
 """
 
 from __future__ import annotations
@@ -394,7 +398,9 @@ class TiltMonitor:
         if len(subs) < MONITOR_WINDOW:
             return None
         win = subs[-MONITOR_WINDOW:]
-        ex, ey = self._tilt(tuple(sum(s[i] for s in win) for i in range(6)) + (0.0,))  # type: ignore[arg-type]
+        total = (sum([s_[0] for s_ in win]), sum([s_[1] for s_ in win]), sum([s_[2] for s_ in win]),
+                 sum([s_[3] for s_ in win]), sum([s_[4] for s_ in win]), sum([s_[5] for s_ in win]), 0.0)
+        ex, ey = self._tilt(total)
         self.error_deg = degrees(sqrt(ex * ex + ey * ey))
         if not self.engaged:
             self.max_error_deg = max(self.max_error_deg, self.error_deg)

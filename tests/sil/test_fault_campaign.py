@@ -6,11 +6,11 @@ flying on, within the bound (``tools.fault_campaign.BOUND``: 15 m from where the
 no touchdown faster than 3 m/s) and the ground station was told (an announcement, sent as STATUSTEXT).
 
 The sample (``SAMPLE_KINDS``, 17 flights, under a minute on a loaded 2-core machine) keeps one failure per path:
-the IMU gone (gyro off), no rate sensor (gyro stuck), a gyro bias (wrong: the bias observer and the tilt monitor), the IMU at a tenth
-of its rate (slow), a late IMU (delayed); the accelerometer out of range (garbage: altitude and position lost); a
-stuck compass; a stuck and a wrong barometer (the two rejections); motion capture off and stuck; GPS wrong and
-intermittent (the GPS profile); a motor off, stuck and slow (the motor failure detector); the battery reading
-empty. Left out (``LEFT_OUT``), each the twin of one kept or flown on untouched in the full campaign: the gyro's
+the IMU gone (gyro off), no rate sensor (gyro stuck), a gyro bias (wrong: the bias observer and the tilt monitor),
+the IMU at a tenth of its rate (slow), a late IMU (delayed); the accelerometer out of range (garbage: altitude and
+position lost); a stuck compass; a stuck and a wrong barometer (the two rejections); motion capture off and stuck;
+GPS wrong and intermittent (the GPS profile); a motor off, stuck and slow (the motor failure detector); the battery
+reading empty. Left out (``LEFT_OUT``), each the twin of one kept or flown on untouched in the full campaign: the gyro's
 garbage and intermittent, the accelerometer's other kinds, the compass's and barometer's others, motion capture's
 wrong/slow/delayed/intermittent, GPS's off/stuck/slow/delayed, a motor at 75 % thrust, the battery's stuck and
 wrong readings.

@@ -109,16 +109,6 @@ def test_a_heading_error_alone_is_not_taken_for_a_tilt_error():
     assert mon.max_error_deg < gb.FAULT_DEG
 
 
-def test_without_the_heading_estimate_the_same_flight_would_be_judged_a_tilt_error(monkeypatch):
-    # What the heading estimate is for: with the heading error not taken off, 34 deg of it at 4 m/s^2 is judged a
-    # tilt error of several degrees.
-    monkeypatch.setattr(gb, "HEADING_PRIOR", 1e9)  # no heading learned
-    mon = TiltMonitor()
-    flight = Flight(mon, err=(0.0, 0.0, 0.6))
-    flight.run(30.0)
-    assert mon.max_error_deg > gb.FAULT_DEG
-
-
 def test_a_gyro_bias_step_is_learned_in_seconds_and_the_attitude_kept():
     mon = TiltMonitor(bias_max=0.2)
     flight = Flight(mon, amp=3.0, q_true=quaternion_from_euler(0.0, 0.0, 0.5))

@@ -80,3 +80,16 @@ def test_no_sticks_this_flight_no_rc_loss():
     rig.run(3.0)
     assert rig.c.mode.name is M.HOLD
     assert not any("manual control" in m.lower() for m in rig.c.messages)
+
+
+def test_an_attitude_that_cannot_be_kept_lands_once_a_flight_and_says_why():
+    rig = Rig()
+    rig.fly_to_hold()
+    rig.c.attitude_unreliable("gyro bias beyond ATT_BIAS_MAX (0.25 rad/s)")
+    assert rig.c.mode.name is M.LAND and rig.c.armed
+    assert "Failsafe: gyro bias beyond ATT_BIAS_MAX (0.25 rad/s), LAND" in rig.c.messages
+    assert rig.c.intended is M.HOLD  # a failsafe, not the operator's choice
+    assert rig.c.set_mode(M.HOLD).ok  # a pilot may choose another mode afterwards: it does not act again
+    rig.c.attitude_unreliable("attitude 9 deg off the position fixes' motion for 5 s")
+    assert rig.c.mode.name is M.HOLD
+    assert sum(m.startswith("Failsafe: ") for m in rig.c.messages) == 1

@@ -7,6 +7,7 @@ __version__ = "0.1.0"
 # The Gymnasium tasks (``autopilot.runtime.gym_env``): id -> the environment's keyword arguments.
 GYM_ENVS = {
     "pyquad/Hover-v0": {"target_offset_m": (1.0, 1.0, 0.5), "episode_s": 10.0},
+    "pyquad/HoverTorque-v0": {"target_offset_m": (1.0, 1.0, 0.5), "episode_s": 10.0, "action_mode": "torque"},
     "pyquad/Waypoint-v0": {"target_offset_m": (4.0, 4.0, 1.0), "episode_s": 15.0, "max_distance_m": 12.0},
 }
 

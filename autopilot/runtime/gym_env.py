@@ -1,11 +1,16 @@
-"""A Gymnasium environment around the lockstep SIL: the policy flies the rate controller, sees the estimator.
+"""A Gymnasium environment around the lockstep SIL: the policy flies the rate controller or the mixer, sees the
+estimator.
 
-The action goes in where an offboard ground station's body-rate setpoint goes (MAVLink SET_ATTITUDE_TARGET with
-body rates): ``VehicleCommands.set_offboard_setpoint(RateSetpoint)`` in OFFBOARD. The cascade, the estimators
-and the commander are the product's own, untouched; the policy replaces the position and attitude loops only.
+``action_mode="rates"`` (``pyquad/Hover-v0``): the action goes in where an offboard ground station's body-rate
+setpoint goes (MAVLink SET_ATTITUDE_TARGET with body rates): ``VehicleCommands.set_offboard_setpoint(RateSetpoint)``
+in OFFBOARD. The policy replaces the position and attitude loops. ``action_mode="torque"``
+(``pyquad/HoverTorque-v0``): the action is the mixer's input in place of the rate controller's output (PX4's
+offboard thrust-and-torque); the rate loop is the policy's too. Either way the cascade below the action, the
+estimators and the commander are the product's own, untouched.
 
-- Action: ``Box(-1, 1, (4,))``: roll, pitch and yaw rate as fractions of ``max_rate_rad_s`` (body FRD), and the
-  collective thrust mapped from -1..1 to the rate controller's 0..1.
+- Action: ``Box(-1, 1, (4,))``: roll, pitch and yaw rate as fractions of ``max_rate_rad_s`` (body FRD), or roll,
+  pitch and yaw torque in the mixer's own units (-1..1: one unit moves each motor's thrust fraction by one); then
+  the collective thrust mapped from -1..1 to the mixer's 0..1.
 - Observation: ``Box((13,))`` float32, all from the estimator as the vehicle publishes it on the bus, never the
   simulator's truth: position minus target (local NED, m), velocity (NED, m/s), attitude quaternion (w, x, y, z,
   body to NED), body rates (FRD, rad/s). ``OBS_NAMES`` names them.
@@ -21,9 +26,10 @@ back through its ResetToInitialConditions (``JSBSimQuad.restore_state``), restar
 drawn from the seed (``SensorSuite.reseed_noise``: the turn-on errors, which the calibrations know, stay) and
 draws the target. The same seed gives the same episode, bit for bit.
 
-Registered as ``pyquad/Hover-v0`` (a target within about a metre of the hover point, 10 s) and
-``pyquad/Waypoint-v0`` (a target up to 4 m away, 15 s) by importing this module, or ``autopilot`` after
-gymnasium; ``gymnasium.make("autopilot.runtime.gym_env:pyquad/Hover-v0")`` works from a bare shell.
+Registered as ``pyquad/Hover-v0`` (a target within about a metre of the hover point, 10 s),
+``pyquad/HoverTorque-v0`` (the same task on torques) and ``pyquad/Waypoint-v0`` (a target up to 4 m away, 15 s)
+by importing this module, or ``autopilot`` after gymnasium;
+``gymnasium.make("autopilot.runtime.gym_env:pyquad/Hover-v0")`` works from a bare shell.
 """
 
 from __future__ import annotations
@@ -41,8 +47,10 @@ import numpy as np
 from gymnasium import spaces
 
 import autopilot
+from autopilot.control.mixer import MixerSaturation
+from autopilot.control.rate import RateController
 from autopilot.core.frames import GRAVITY_M_S2
-from autopilot.core.messages import FlightMode, RateSetpoint, VehicleTruth
+from autopilot.core.messages import FlightMode, RateSetpoint, TorqueSetpoint, VehicleTruth
 from autopilot.core.params import Params
 from autopilot.core.topics import T_ATTITUDE, T_LOCAL_POSITION, T_STATUS
 from autopilot.runtime.sil import Sil, profile_params
@@ -56,6 +64,8 @@ _OBS_HIGH = np.array([50.0] * 3 + [30.0] * 3 + [1.0] * 4 + [20.0] * 3, dtype=np.
 
 Info = dict[str, Any]  # gymnasium's info: truth, target_ned_m, time_s, reason
 RewardFn = Callable[[np.ndarray, np.ndarray, Info], float]
+ACTION_MODES = ("rates", "torque")
+NAN = math.nan
 
 
 def hover_reward(obs: np.ndarray, action: np.ndarray, info: Info) -> float:
@@ -68,6 +78,29 @@ def hover_reward(obs: np.ndarray, action: np.ndarray, info: Info) -> float:
     speed = math.sqrt(t.vx_m_s**2 + t.vy_m_s**2 + t.vz_m_s**2)
     rate = math.sqrt(t.p_rad_s**2 + t.q_rad_s**2 + t.r_rad_s**2)
     return 1.0 - 0.5 * distance - 0.05 * speed - 0.02 * rate
+
+
+class TorqueAction:
+    """The rate controller slot (``autopilot.core.slots.RateController``) of the torque action: the built-in PID
+    flies the warm-up; once the environment hands over (``torque`` set) the policy's torques are the output, the
+    rate setpoint ignored. A plug-in in the slot, not a change to the cascade: the vehicle flies it as any other
+    (its motor-failure check, which reads the built-in's trim, then off: FD_ACT_EN is off by default)."""
+
+    def __init__(self, params: Params) -> None:
+        self.builtin = RateController.from_params(params)
+        self.torque: TorqueSetpoint | None = None
+
+    def update(self, sp: RateSetpoint, p: float, q: float, r: float, dt: float,
+               saturation: MixerSaturation | None = None) -> TorqueSetpoint:
+        if self.torque is None:
+            return self.builtin.update(sp, p, q, r, dt, saturation)
+        return self.torque
+
+    def reset(self) -> None:
+        self.builtin.reset()
+
+    def params_updated(self, params: Params) -> None:
+        self.builtin.params_updated(params)
 
 
 class _SnapshotPickler(pickle.Pickler):
@@ -100,7 +133,7 @@ class _SnapshotUnpickler(pickle.Unpickler):
 
 
 class PyquadEnv(gym.Env):
-    """The vehicle in lockstep SIL, flown through its rate controller (see the module's docstring)."""
+    """The vehicle in lockstep SIL, flown through its rate controller or its mixer (see the module's docstring)."""
 
     metadata = {"render_modes": []}
 
@@ -113,6 +146,7 @@ class PyquadEnv(gym.Env):
         action_hz: int = 50,
         max_rate_rad_s: float = 3.0,
         max_distance_m: float = 8.0,
+        action_mode: str = "rates",
         world_seed: int = 0,
         position_profile: str = "mocap",
         sensors: str = "legacy",
@@ -122,7 +156,8 @@ class PyquadEnv(gym.Env):
         """``target_offset_m``: each episode's target is the hover point (``hover_alt_m`` above the take-off point)
         plus a uniform draw within +-these (north, east, down). ``world_seed``: the airframe's sensors (turn-on
         errors) and the warm-up flight; the episodes' seeds draw their targets and sensor noise. ``params``: the
-        vehicle's parameters (default: the table's, for ``position_profile``)."""
+        vehicle's parameters (default: the table's, for ``position_profile``). ``action_mode``: "rates" (the
+        rate controller's input) or "torque" (the mixer's); ``max_rate_rad_s`` scales the rates only."""
         if render_mode is not None:
             raise ValueError(f"no render modes (got {render_mode!r}): the flight log and the truth in info show it")
         params = params if params is not None else profile_params(position_profile)
@@ -131,6 +166,9 @@ class PyquadEnv(gym.Env):
             raise ValueError(f"action_hz {action_hz} must divide LOOP_HZ {loop_hz}")
         if not (hover_alt_m > 0.5 and episode_s > 0.0 and max_rate_rad_s > 0.0 and max_distance_m > 0.0):
             raise ValueError("hover_alt_m > 0.5 m, episode_s, max_rate_rad_s and max_distance_m > 0 are needed")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode {action_mode!r}: one of {', '.join(ACTION_MODES)}")
+        self.action_mode = action_mode
         self.render_mode = render_mode
         self.reward_fn: RewardFn = reward_fn or hover_reward
         self.target_offset_m = tuple(float(v) for v in target_offset_m)
@@ -142,7 +180,8 @@ class PyquadEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(-_OBS_HIGH, _OBS_HIGH, dtype=np.float32)
 
-        self.sil = Sil(params, seed=world_seed, position_profile=position_profile, sensors=sensors)
+        plugins = {"rate_controller": TorqueAction} if action_mode == "torque" else None
+        self.sil = Sil(params, seed=world_seed, position_profile=position_profile, sensors=sensors, plugins=plugins)
         self._sim = self.sil.sim
         self._warm_up()
         # The collective the vehicle hovered with when the snapshot was taken: a policy's feed-forward.
@@ -224,8 +263,17 @@ class PyquadEnv(gym.Env):
             raise RuntimeError("step() after the episode ended: call reset()")
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         sil = self.sil
-        k = self.max_rate_rad_s
-        sp = RateSetpoint(sil.now_s, float(a[0]) * k, float(a[1]) * k, float(a[2]) * k, 0.5 * (float(a[3]) + 1.0))
+        thrust = 0.5 * (float(a[3]) + 1.0)
+        if self.action_mode == "torque":
+            rc = sil.vehicle.rate_control
+            assert isinstance(rc, TorqueAction)  # the torque mode's vehicle is built with it
+            rc.torque = TorqueSetpoint(sil.now_s, float(a[0]), float(a[1]), float(a[2]), thrust)
+            # OFFBOARD still wants its stream (COM_OF_LOSS_T): a rate setpoint whose rates are NaN, not
+            # controlled (the torques fly them), and whose thrust is the action's, so no altitude hold.
+            sp = RateSetpoint(sil.now_s, NAN, NAN, NAN, thrust)
+        else:
+            k = self.max_rate_rad_s
+            sp = RateSetpoint(sil.now_s, float(a[0]) * k, float(a[1]) * k, float(a[2]) * k, thrust)
         result = sil.commands.set_offboard_setpoint(sp, sil.now_s)
         if not result.ok:
             raise RuntimeError(f"rate setpoint refused: {result.reason}")
@@ -275,13 +323,26 @@ class PyquadEnv(gym.Env):
 
 class PdHoverPolicy:
     """A baseline: a PD position loop on the observation, its tilt and collective turned into the action (rates
-    toward the tilt, thrust from the hover collective and the tilt). What a learned policy should beat."""
+    toward the tilt, thrust from the hover collective and the tilt). What a learned policy should beat.
 
-    def __init__(self, hover_thrust: float, max_rate_rad_s: float, max_tilt_rad: float = 0.35) -> None:
+    ``action_mode="torque"`` closes the rate loop too, as a P on the estimated body rates with the built-in's
+    proportional gains (MC_ROLLRATE_P, MC_PITCHRATE_P, MC_YAWRATE_P defaults): torque = ``rate_p`` x (rate asked
+    - rate seen), in the mixer's units."""
+
+    def __init__(self, hover_thrust: float, max_rate_rad_s: float, max_tilt_rad: float = 0.35,
+                 action_mode: str = "rates", rate_p: tuple[float, float, float] = (0.15, 0.15, 0.6)) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode {action_mode!r}: one of {', '.join(ACTION_MODES)}")
         self.hover_thrust, self.max_rate_rad_s, self.max_tilt_rad = hover_thrust, max_rate_rad_s, max_tilt_rad
+        self.action_mode, self.rate_p = action_mode, rate_p
+
+    @classmethod
+    def for_env(cls, env: PyquadEnv) -> PdHoverPolicy:
+        """The baseline for ``env``'s action mode, with its hover collective and rate scale."""
+        return cls(env.hover_thrust, env.max_rate_rad_s, action_mode=env.action_mode)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        ex, ey, ez, vx, vy, vz, qw, qx, qy, qz, _, _, _ = (float(v) for v in obs)
+        ex, ey, ez, vx, vy, vz, qw, qx, qy, qz, p, q, r = (float(v) for v in obs)
         roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
@@ -291,11 +352,15 @@ class PdHoverPolicy:
         lim = self.max_tilt_rad
         pitch_sp = max(-lim, min(lim, -forward / GRAVITY_M_S2))  # nose down to go forward
         roll_sp = max(-lim, min(lim, right / GRAVITY_M_S2))
-        rates = (6.0 * (roll_sp - roll), 6.0 * (pitch_sp - pitch), -2.0 * yaw)
+        k = self.max_rate_rad_s
+        rates = tuple(max(-k, min(k, w)) for w in (6.0 * (roll_sp - roll), 6.0 * (pitch_sp - pitch), -2.0 * yaw))
         tilt = max(0.5, math.cos(roll) * math.cos(pitch))
         thrust = self.hover_thrust * (1.0 + (1.5 * ez + 1.2 * vz) / GRAVITY_M_S2) / tilt  # z down: below, more
-        k = self.max_rate_rad_s
-        return np.array([*(max(-1.0, min(1.0, w / k)) for w in rates), 2.0 * min(1.0, max(0.0, thrust)) - 1.0],
+        if self.action_mode == "torque":
+            axes = tuple(g * (w - seen) for g, w, seen in zip(self.rate_p, rates, (p, q, r), strict=True))
+        else:
+            axes = tuple(w / k for w in rates)
+        return np.array([*(max(-1.0, min(1.0, v)) for v in axes), 2.0 * min(1.0, max(0.0, thrust)) - 1.0],
                         dtype=np.float32)
 
 

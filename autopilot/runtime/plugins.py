@@ -48,22 +48,27 @@ def load(slot: str, name: str) -> Factory:
     return factory
 
 
-def resolve(selection: Mapping[str, str] | None) -> dict[str, Factory]:
-    """Factories for the slots ``selection`` names (slot -> plug-in name); slots not named are not in the result
-    (the vehicle flies its built-in there, the same class the default name registers)."""
+def resolve(selection: Mapping[str, str | Factory] | None) -> dict[str, Factory]:
+    """Factories for the slots ``selection`` names (slot -> plug-in name, or the factory itself: Python callers
+    such as the Gymnasium environment fly a class of their own without registering it); slots not named are not
+    in the result (the vehicle flies its built-in there, the same class the default name registers)."""
     selection = dict(selection or {})
-    for slot in selection:
+    for slot, choice in selection.items():
         if slot not in SLOTS:
             raise PluginError(f"no plug-in slot {slot!r}; slots: {', '.join(SLOTS)}")
-    return {slot: load(slot, name) for slot, name in selection.items()}
+        if not isinstance(choice, str) and not callable(choice):
+            raise PluginError(f"plug-in {slot}: {choice!r} is neither a name nor a factory taking the parameters")
+    return {slot: load(slot, choice) if isinstance(choice, str) else choice for slot, choice in selection.items()}
 
 
-def chosen(selection: Mapping[str, str] | None) -> dict[str, str]:
-    """Every slot's name as flown: the selection over the defaults."""
-    return {**DEFAULTS, **dict(selection or {})}
+def chosen(selection: Mapping[str, str | Factory] | None) -> dict[str, str]:
+    """Every slot's name as flown: the selection over the defaults (a factory given itself: its qualified name)."""
+    names = {slot: choice if isinstance(choice, str) else getattr(choice, "__qualname__", repr(choice))
+             for slot, choice in (selection or {}).items()}
+    return {**DEFAULTS, **names}
 
 
-def describe(selection: Mapping[str, str] | None) -> list[str]:
+def describe(selection: Mapping[str, str | Factory] | None) -> list[str]:
     """The boot lines for a selection, one per slot not flying its default (none for the defaults): short, so that
     each fits one STATUSTEXT (50 characters) whole."""
     names = chosen(selection)

@@ -20,6 +20,7 @@ from autopilot.core.failures import OK, T_FAILURE, FailureInjected, describe
 from autopilot.core.geomag import declination_deg
 from autopilot.core.messages import SEVERITY_INFO, SEVERITY_WARNING, Announcement, MotorOutputs, VehicleTruth
 from autopilot.core.params import Params
+from autopilot.core.slots import Factory
 from autopilot.core.topics import T_ANNOUNCEMENT, T_BATTERY, T_CALIBRATION, T_TRUTH, Readings
 from autopilot.runtime.loop import Loop
 from autopilot.runtime.plugins import chosen as chosen_plugins
@@ -134,13 +135,14 @@ class Sil(Loop):
         origin: tuple[float, float, float] = PX4_SITL_ORIGIN,
         ideal_sensors: bool = False,
         sensors: str = DEFAULT_GRADE,
-        plugins: Mapping[str, str] | None = None,
+        plugins: Mapping[str, str | Factory] | None = None,
         airframe: Airframe = NOMINAL,
         gusts: float = 0.0,
     ) -> None:
         """``sensors``: the sensor grade (``autopilot.sim.sensors.SENSOR_GRADES``: ideal, legacy, datasheet,
         calibrated); ``ideal_sensors`` is the grade ideal. ``plugins``: slot -> plug-in name
-        (``autopilot.runtime.plugins``), e.g. ``{"attitude_estimator": "mahony"}``; PluginError if one cannot
+        (``autopilot.runtime.plugins``), e.g. ``{"attitude_estimator": "mahony"}``, or a factory taking the
+        parameters (a class of the caller's own, unregistered); PluginError if one cannot
         fly. ``airframe``: the vehicle JSBSim flies (``autopilot.sim.airframe``; the flight stack keeps its nominal
         tuning). ``gusts``: Dryden turbulence on top of ``wind_ned_m_s`` at this multiple of the standard's
         intensity for that wind (0: steady wind)."""

@@ -2,12 +2,15 @@
 
     autopilot campaign run SPEC --out DIR [--workers N] [--ray [ADDRESS]]
     autopilot campaign replay SPEC --run K [--out DIR]
+    autopilot campaign compare DIR_A DIR_B
 
 ``run`` flies every run of SPEC (``autopilot.runtime.campaign_spec``) that DIR's journal does not have yet, on a
 process pool of N workers (default: every core) or on Ray (``--ray``: a local Ray; ``--ray ADDRESS``: that
 cluster), then writes DIR/runs.parquet, runs.csv, report.md and the plots. Killed, it resumes where it stopped
 when run again with the same SPEC and DIR. ``replay`` flies run K again with its flight log in
-DIR/replay-K/log and, when DIR holds the campaign, says whether its row is the same (exit 1 if not).
+DIR/replay-K/log and, when DIR holds the campaign, says whether its row is the same (exit 1 if not). ``compare``
+checks that two folders of the same spec (the pool's and Ray's, two machines') hold the same rows, run for run, every
+column but the machine's times (exit 1 if not), and prints each one's runs per CPU-hour.
 """
 
 from __future__ import annotations
@@ -58,6 +61,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     replay.add_argument("--out", type=Path, default=Path("."),
                         help="where the flight log goes (DIR/replay-K/log); the campaign's folder to compare rows")
     replay.set_defaults(func=cmd_replay)
+    compare = what.add_parser("compare", help="check two folders of one spec hold the same rows, run for run")
+    compare.add_argument("a", type=Path, metavar="DIR_A", help="a campaign's --out folder")
+    compare.add_argument("b", type=Path, metavar="DIR_B", help="another --out folder of the same spec")
+    compare.set_defaults(func=cmd_compare)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -110,3 +117,41 @@ def cmd_replay(args: argparse.Namespace) -> int:
     print(f"the campaign's row, every column but the machine's wall_time_s and cpu_time_s identical "
           f"({args.out / JOURNAL})")
     return EXIT_OK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from autopilot.runtime.campaign import JOURNAL, Comparison, cpu_throughput, read_journal
+
+    (head_a, rows_a), (head_b, rows_b) = read_journal(args.a), read_journal(args.b)
+    if head_a["spec_sha256"] != head_b["spec_sha256"]:
+        print(f"{args.a} and {args.b} hold different campaigns ({head_a.get('campaign')!r}, "
+              f"{head_b.get('campaign')!r}: another spec digest in {JOURNAL})", file=sys.stderr)
+        return EXIT_FAILED
+    for folder, rows in ((args.a, rows_a), (args.b, rows_b)):
+        n, cpu_s, per_hour = cpu_throughput(rows.values())
+        print(f"{folder}: {len(rows)} of {head_a['runs']} runs; {cpu_s:.0f} s of CPU in its runs, "
+              f"{per_hour:.0f} runs per CPU-hour")
+    c = Comparison(rows_a, rows_b)
+    for k, columns in list(c.differ.items())[:10]:
+        print(f"  run {k}: {', '.join(columns)} differ", file=sys.stderr)
+    if len(c.differ) > 10:
+        print(f"  ... and {len(c.differ) - 10} runs more", file=sys.stderr)
+    for folder, only in ((args.a, c.only_a), (args.b, c.only_b)):
+        if only:
+            print(f"  only {folder} has runs {_ranges(only)}", file=sys.stderr)
+    if not c.identical:
+        print(f"NOT the same: {len(c.differ)} of {len(c.common)} common runs differ", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"the same {len(c.common)} rows, run for run, every column but the machine's wall_time_s and cpu_time_s")
+    return EXIT_OK
+
+
+def _ranges(runs: list[int]) -> str:
+    """[0, 1, 2, 5] -> "0-2, 5" (sorted input)."""
+    spans: list[list[int]] = []
+    for k in runs:
+        if spans and k == spans[-1][1] + 1:
+            spans[-1][1] = k
+        else:
+            spans.append([k, k])
+    return ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in spans)

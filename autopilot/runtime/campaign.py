@@ -446,3 +446,43 @@ def same_row(a: Row, b: Row) -> list[str]:
         if x != y and not both_nan:
             diff.append(key)
     return sorted(diff)
+
+
+def read_journal(out_dir: Path) -> tuple[dict[str, object], dict[int, Row]]:
+    """A campaign folder's journal, read only (nothing rewritten, unlike ``Journal``): its header and its rows by
+    run index, a last line cut by a kill left out."""
+    path = out_dir / JOURNAL
+    try:
+        lines = path.read_text().split("\n")[:-1]  # the last piece: empty, or a line cut mid-write
+    except OSError as e:
+        raise SpecError(f"{out_dir}: no campaign journal ({e.strerror or e})") from None
+    try:
+        header = json.loads(lines[0]) if lines else None
+        rows = [json.loads(line) for line in lines[1:]]
+    except json.JSONDecodeError as e:
+        raise SpecError(f"{path}: not a campaign journal ({e})") from None
+    if not isinstance(header, dict) or "spec_sha256" not in header:
+        raise SpecError(f"{path}: not a campaign journal (no header line)")
+    return header, {row["run"]: row for row in rows}
+
+
+class Comparison:
+    """Two campaign folders' rows, run by run (``same_row``): which runs differ and in what, which only one has."""
+
+    def __init__(self, a: dict[int, Row], b: dict[int, Row]) -> None:
+        self.common = sorted(a.keys() & b.keys())
+        self.only_a = sorted(a.keys() - b.keys())
+        self.only_b = sorted(b.keys() - a.keys())
+        self.differ = {k: d for k in self.common if (d := same_row(a[k], b[k]))}
+
+    @property
+    def identical(self) -> bool:
+        return not (self.differ or self.only_a or self.only_b)
+
+
+def cpu_throughput(rows: Iterable[Row]) -> tuple[int, float, float]:
+    """(runs timed, their CPU seconds summed, runs per CPU-hour): each run's own process time in its worker, the
+    campaign's start (imports, a Ray's start) and the machine's other work left out."""
+    times = [float(r["cpu_time_s"]) for r in rows if math.isfinite(float(r["cpu_time_s"]))]
+    total = sum(times)
+    return len(times), total, 3600.0 * len(times) / total if total > 0 else math.nan

@@ -117,6 +117,10 @@ def test_the_example_on_a_local_ray_gives_the_pools_rows(example, tmp_path):
     assert [row["run"] for row in rows] == list(range(8))
     assert [same_row(a, b) for a, b in zip(rows, pool, strict=True)] == [[]] * 8
     assert (tmp_path / "runs.parquet").exists() and (tmp_path / "report.md").exists()
+    # The CLI's check of the same: what the README tells a newcomer to run after the two campaigns.
+    r = _autopilot("campaign", "compare", str(out), str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "the same 8 rows, run for run, every column but the machine's wall_time_s and cpu_time_s" in r.stdout
 
 
 def _hop_spec(tmp_path: Path, seeds: int) -> Path:

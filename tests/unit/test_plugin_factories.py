@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.control.rate import RateController
 from autopilot.core.slots import DEFAULTS, PluginError
 from autopilot.runtime.plugins import chosen, describe, resolve
 
@@ -13,6 +12,10 @@ from autopilot.runtime.plugins import chosen, describe, resolve
 class MyRates:
     def __init__(self, params: object) -> None:
         self.params = params
+
+    @classmethod
+    def build(cls, params: object) -> MyRates:
+        return cls(params)
 
 
 def test_a_factory_is_resolved_as_itself_beside_a_name():
@@ -24,8 +27,8 @@ def test_a_factory_is_resolved_as_itself_beside_a_name():
 def test_a_factory_is_named_by_its_qualified_name_and_told_at_boot():
     names = chosen({"rate_controller": MyRates})
     assert names == {**DEFAULTS, "rate_controller": "MyRates"}
-    assert describe({"rate_controller": RateController.from_params}) == [
-        "Plug-in rate_controller: RateController.from_params"]
+    assert describe({"rate_controller": MyRates.build}) == ["Plug-in rate_controller: MyRates.build"]
+    assert describe({"rate_controller": "pid"}) == []  # the default, by name: nothing to tell
 
 
 def test_neither_a_name_nor_callable_is_refused_in_one_line():

@@ -420,6 +420,7 @@ class FlightLogger:
         def write_at_rate(message: Any) -> None:
             # On a schedule, not "interval since the last one": at 250 Hz ticks a 10 ms interval then logs 100
             # messages a second (every 2nd or 3rd tick), not 83. After a gap (a topic that paused) it starts over.
+            # (write's body repeated, not called: eight topics a tick come through here.)
             nonlocal due_s
             t = message.timestamp_s
             if t < due_s - _DUE_TOLERANCE_S:
@@ -427,7 +428,13 @@ class FlightLogger:
             due_s += interval_s
             if due_s <= t:
                 due_s = t + interval_s
-            write(message)
+            try:
+                buf.extend(encode(message))
+            except Exception:
+                dropped[name] += 1
+                return
+            if len(buf) >= limit:
+                self._flush(log, log.last_flush_s)
 
         return write_at_rate
 

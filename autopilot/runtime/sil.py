@@ -66,7 +66,7 @@ class SimSensors:
 
     def read(self, now_s: float) -> Readings:
         truth = self.truth if self.handling is None else self.handling.apply(self.truth)
-        return Readings(*self.suite.sample(truth))
+        return self.suite.sample(truth)  # (the suite's SensorReadings are Readings)
 
 
 class SimMotors:

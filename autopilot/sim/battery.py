@@ -27,10 +27,15 @@ _OCV_CURVE: tuple[tuple[float, float], ...] = (
 )  # fmt: skip
 
 
+# The curve's segments as (s0, v0, s1, v1), paired once: the pack is read every tick.
+_OCV_SEGMENTS: tuple[tuple[float, float, float, float], ...] = tuple(
+    (s0, v0, s1, v1) for (s0, v0), (s1, v1) in zip(_OCV_CURVE, _OCV_CURVE[1:], strict=False))
+
+
 def cell_ocv_v(soc: float) -> float:
     """Open-circuit cell voltage (V) at a state of charge 0..1 (clamped)."""
     soc = min(max(soc, 0.0), 1.0)
-    for (s0, v0), (s1, v1) in zip(_OCV_CURVE, _OCV_CURVE[1:], strict=False):
+    for s0, v0, s1, v1 in _OCV_SEGMENTS:
         if soc <= s1:
             return v0 + (v1 - v0) * (soc - s0) / (s1 - s0)
     return _OCV_CURVE[-1][1]
@@ -73,12 +78,15 @@ class LipoBattery:
         per_motor = self.full_current_a / 4.0
         load = 0.0
         for u in (motors.m_fl, motors.m_fr, motors.m_rr, motors.m_rl):
-            u = min(max(u, 0.0), 1.0)
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)  # min(max(u, 0), 1) without the two calls
             load += per_motor * u * u * u
         self.current_a = self.idle_current_a + load
         self.consumed_mah += self.current_a * dt_s / 3.6  # A * s -> mAh
         self.timestamp_s = now_s
 
     def state(self) -> BatteryState:
-        return BatteryState(self.timestamp_s, self.voltage_v, self.current_a, self.consumed_mah, self.remaining,
-                            self.cells, self.capacity_mah)
+        # voltage_v and remaining inlined (the charge left once, not twice): the SIL publishes this every tick.
+        remaining = max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
+        voltage = max(0.0, self.cells * cell_ocv_v(remaining) - self.current_a * self.r_ohm)
+        return BatteryState(self.timestamp_s, voltage, self.current_a, self.consumed_mah, remaining, self.cells,
+                            self.capacity_mah)

@@ -36,6 +36,7 @@ import numpy as np
 
 from autopilot.core.frames import GRAVITY_M_S2, ISA_LAPSE_K_M, ISA_T0_K, isa_altitude_m, isa_pressure_pa, ned_to_body
 from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth
+from autopilot.core.topics import Readings
 
 # MPU-6050 sensitivity per full-scale setting (datasheet, section 6.1 and 6.2).
 GYRO_LSB_PER_DPS = {250: 131.0, 500: 65.5, 1000: 32.8, 2000: 16.4}
@@ -322,7 +323,7 @@ class ImuModel(_Periodic):
 
     def sample(self, truth: VehicleTruth) -> ImuSample | None:
         t = truth.timestamp_s
-        if not self._due(t):
+        if not t >= self._next_s - _TIME_TOL_S:  # self._due(t), inlined: four sensors a tick
             return None
         self._advance(t)
         n = self._normals.row()
@@ -337,8 +338,12 @@ class ImuModel(_Periodic):
             cxy, cxz, cyx, cyz, czx, czy = self._accel_cross
             fx, fy, fz = fx + cxy * fy + cxz * fz, fy + cyx * fx + cyz * fz, fz + czx * fx + czy * fy
         gbx, gby, gbz, abx, aby, abz = self._gbx, self._gby, self._gbz, self._abx, self._aby, self._abz
+        c = self.config
+        # The board's temperature once per sample (the biases' and the register's): its exp() was a twentieth
+        # of the sensor models' time when taken twice.
+        board_c = c.temperature_c if c.warmup_c == 0.0 else self.board_temperature_c(t)
         if self._thermal:
-            dT = self.board_temperature_c(t) - self.config.temperature_c
+            dT = board_c - c.temperature_c
             kx, ky, kz = self._gyro_tempco
             gbx, gby, gbz = gbx + kx * dT, gby + ky * dT, gbz + kz * dT
             kx, ky, kz = self._accel_tempco
@@ -369,8 +374,7 @@ class ImuModel(_Periodic):
             self._fgx, self._fgy, self._fgz, self._fax, self._fay, self._faz = gx, gy, gz, ax, ay, az
             self._primed = True
 
-        c = self.config
-        temp = (c.temperature_c if c.warmup_c == 0.0 else self.board_temperature_c(t)) + c.temperature_noise_c * n[6]
+        temp = board_c + c.temperature_noise_c * n[6]
         if c.quantize:
             # float(): the register's integer counts, kept float-typed (the same value) for the compiled build.
             gx, gy, gz = float(round(gx)), float(round(gy)), float(round(gz))
@@ -480,7 +484,7 @@ class MagModel(_Periodic):
 
     def sample(self, truth: VehicleTruth) -> MagSample | None:
         t = truth.timestamp_s
-        if not self._due(t):
+        if not t >= self._next_s - _TIME_TOL_S:  # self._due(t), inlined: four sensors a tick
             return None
         self._advance(t)
         c = self.config
@@ -546,7 +550,7 @@ class BaroModel(_Periodic):
 
     def sample(self, truth: VehicleTruth) -> BaroSample | None:
         t = truth.timestamp_s
-        if not self._due(t):
+        if not t >= self._next_s - _TIME_TOL_S:  # self._due(t), inlined: four sensors a tick
             return None
         self._advance(t)
         n = self._normals.row()
@@ -665,7 +669,7 @@ class PositionModel(_Periodic):
         if delay > 0.0:
             buf = self._buffer
             buf.append(truth)
-        if not self._due(t):
+        if not t >= self._next_s - _TIME_TOL_S:  # self._due(t), inlined: four sensors a tick
             return None
         if delay > 0.0:
             target = t - delay + _TIME_TOL_S
@@ -741,13 +745,9 @@ def sensor_grade(name: str) -> SensorGrade:
 # --- the suite ----------------------------------------------------------------------------------------
 
 
-class SensorReadings(NamedTuple):
-    """One tick's new samples; None where a sensor had nothing due."""
-
-    imu: ImuSample | None
-    mag: MagSample | None
-    baro: BaroSample | None
-    position: PositionFix | None
+# One tick's new samples, None where a sensor had nothing due: the flight stack's own ``Readings``, so the SIL's
+# sensor source hands the suite's tuple over as it is (one message built a tick, not two).
+SensorReadings = Readings
 
 
 class Faults(Protocol):

@@ -46,6 +46,7 @@ COMPILED = [
     "autopilot/estimation",
     "autopilot/navigation",
     "autopilot/commander.py",
+    "autopilot/modes",
     "autopilot/vehicle.py",
     "autopilot/sim/sensors.py",
     "autopilot/sim/jsbsim_vehicle.py",
@@ -79,13 +80,6 @@ NOT_ON_COMPILED = [
 # Left interpreted, with the reason (they run at start-up or on a ground station's request, not per tick, or
 # mypyc cannot compile them as they are).
 LEFT_OUT: dict[str, str] = {
-    "autopilot/modes": "compiled, the base Mode's plain attribute requires_altitude is read from its slot, so the "
-                       "ALTITUDE/OFFBOARD modes' overriding properties (type: ignore[override]) were ignored: the "
-                       "commander let ALTITUDE in without an altitude estimate (tests/unit/test_commander.py); a "
-                       "subclass of a compiled class must be compiled too, so the package stays out whole",
-    "autopilot/core/params.py": "the edge where a ground station's values arrive: compiled, an int given for a "
-                                "float is converted (500 -> 500.0, test_params) and None for `float | str` raises "
-                                "TypeError instead of the refusal; it runs at set time, not per tick",
     "autopilot/core/slots.py": "the plug-in slots' Protocols spell optional arguments `x: float = ...`; compiled, "
                                "the default is type-checked at import (TypeError: float expected, got ellipsis)",
     "autopilot/sim/failures.py": "mypy, run by mypyc over this module set, rejects the generic values() "

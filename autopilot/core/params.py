@@ -16,25 +16,30 @@ import os
 import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 INT32 = "INT32"
 REAL32 = "REAL32"
 # MAV_PARAM_TYPE values, used by the .params format and the MAVLink edge.
 MAV_PARAM_TYPE = {INT32: 6, REAL32: 9}
 
+# A parameter's value: an int for INT32, a float for REAL32. Spelled as the union, not float (which mypy lets an int
+# pass as): compiled (tools/build_compiled.py), a value typed float is converted on the way (500 -> 500.0), and an
+# INT32 would read back a float there but an int in pure Python.
+Value = int | float
+
 
 class Param(NamedTuple):
     name: str
     type: str  # INT32 or REAL32
-    default: float
-    min: float
-    max: float
+    default: Value
+    min: Value
+    max: Value
     unit: str
     doc: str
 
 
-def _p(name: str, typ: str, default: float, lo: float, hi: float, unit: str, doc: str) -> Param:
+def _p(name: str, typ: str, default: Value, lo: Value, hi: Value, unit: str, doc: str) -> Param:
     return Param(name, typ, default, lo, hi, unit, doc)
 
 
@@ -373,7 +378,7 @@ class Params:
         self.table: tuple[Param, ...] = tuple(table)
         self.rules: tuple[Rule, ...] = tuple(rules)
         self._spec = {p.name: p for p in self.table}
-        self._values: dict[str, float] = {p.name: p.default for p in self.table}
+        self._values: dict[str, Value] = {p.name: p.default for p in self.table}
         self._listeners: list[Listener] = []
         self.path = Path(path) if path is not None else None
         # What a state file at boot had wrong; each such value stays at its default (the vehicle always boots).
@@ -382,10 +387,10 @@ class Params:
             self._boot_from(self.path)
 
     # --- reading ---
-    def __getitem__(self, name: str) -> float:
+    def __getitem__(self, name: str) -> Value:
         return self._values[name]
 
-    def get(self, name: str) -> float:
+    def get(self, name: str) -> Value:
         return self._values[name]
 
     def spec(self, name: str) -> Param:
@@ -400,26 +405,30 @@ class Params:
     def index(self, name: str) -> int:
         return self.names().index(name)
 
-    def items(self) -> list[tuple[str, float]]:
+    def items(self) -> list[tuple[str, Value]]:
         return [(p.name, self._values[p.name]) for p in self.table]
 
     # --- changing ---
-    def validate(self, name: str, value: float | str) -> float:
-        """The value as it would be stored, or ParamError saying why not."""
+    def validate(self, name: str, value: object) -> Value:
+        """The value as it would be stored, or ParamError saying why not. ``value`` is whatever an edge was given
+        (a number, a scenario's text, a ground station's None): anything float() does not take is refused, not a
+        TypeError (compiled, a narrower argument type would raise one before this runs)."""
         p = self.spec(name)
+        given: Any = value  # (float() takes what it takes; it says so with TypeError or ValueError)
         try:
-            value = float(value)
+            number = float(given)
         except (TypeError, ValueError):
             raise ParamError(f"{name}: {value!r} is not a number") from None
-        if not math.isfinite(value):
-            raise ParamError(f"{name}: {value} is not finite")
+        if not math.isfinite(number):
+            raise ParamError(f"{name}: {number} is not finite")
+        stored: Value = number
         if p.type == INT32:
-            if value != int(value):
-                raise ParamError(f"{name}: {value} is not a whole number")
-            value = int(value)
-        if not p.min <= value <= p.max:
-            raise ParamError(f"{name}: {value:g} is outside {p.min:g}..{p.max:g} {p.unit}".rstrip())
-        return value
+            if number != int(number):
+                raise ParamError(f"{name}: {number} is not a whole number")
+            stored = int(number)
+        if not p.min <= stored <= p.max:
+            raise ParamError(f"{name}: {stored:g} is outside {p.min:g}..{p.max:g} {p.unit}".rstrip())
+        return stored
 
     def broken_rule(self, values: Mapping[str, float], changed: Iterable[str] | None = None) -> Rule | None:
         """The first rule that ``values`` (a whole set) break among those naming a ``changed`` parameter (None:
@@ -432,12 +441,12 @@ class Params:
                 return rule
         return None
 
-    def set(self, name: str, value: float | str) -> float:  # (text too: a scenario's line, validate parses it)
+    def set(self, name: str, value: object) -> Value:  # (text too: a scenario's line, validate parses it)
         value = self.validate(name, value)
         self.set_many({name: value})
         return value
 
-    def set_many(self, values: dict[str, float]) -> None:
+    def set_many(self, values: Mapping[str, object]) -> None:
         """All or nothing: every value is validated before any is applied or saved."""
         checked = {name: self.validate(name, v) for name, v in values.items()}
         changed = {n: v for n, v in checked.items() if self._values[n] != v}
@@ -463,7 +472,7 @@ class Params:
     def save(self, path: str | os.PathLike[str], sysid: int | None = None, compid: int = 1) -> None:
         self._write(Path(path), self._values, sysid, compid)
 
-    def _write(self, path: Path, values: dict[str, float], sysid: int | None = None, compid: int = 1) -> None:
+    def _write(self, path: Path, values: dict[str, Value], sysid: int | None = None, compid: int = 1) -> None:
         # QGC's Vehicle-Id column is the vehicle's own system id (a swarm's files say whose they are).
         sysid = int(values.get("MAV_SYS_ID", 1)) if sysid is None else sysid
         lines = ["# Onboard parameters", "#", "# Vehicle-Id Component-Id Name Value Type"]
@@ -493,14 +502,14 @@ class Params:
                 continue
             self._values[name] = value
 
-    def _parse_file(self, path: Path) -> dict[str, float]:
+    def _parse_file(self, path: Path) -> dict[str, Value]:
         """Strict: the first bad line raises ParamError naming it."""
         return dict(self._parse_lines(path, None).values())
 
-    def _parse_lines(self, path: Path, problems: list[str] | None) -> dict[int, tuple[str, float]]:
+    def _parse_lines(self, path: Path, problems: list[str] | None) -> dict[int, tuple[str, Value]]:
         """line number -> (name, value) of every good line. With ``problems`` (boot), a bad line is reported there
         and skipped; without, it raises."""
-        values: dict[int, tuple[str, float]] = {}
+        values: dict[int, tuple[str, Value]] = {}
         for lineno, raw in enumerate(path.read_text().splitlines(), start=1):
             line = raw.strip()
             if not line or line.startswith("#"):

@@ -42,7 +42,12 @@ class ModeOutput(NamedTuple):
 
 
 class Mode:
-    """A flight mode. Subclasses set the class attributes and implement ``run``."""
+    """A flight mode. Subclasses set the class attributes and implement ``run``.
+
+    The declared needs below are plain attributes, read by the commander every tick. A mode whose needs follow
+    its state (a stick mode's altitude hold, offboard's setpoint) assigns them when that state changes, never
+    overrides them with a property: compiled (tools/build_compiled.py), a read through ``Mode`` takes the
+    attribute's slot and would never see a subclass's property."""
 
     name: FlightMode
     requires_position = False  # needs a valid horizontal position estimate

@@ -48,16 +48,15 @@ class _StickMode(Mode):
 
     def __init__(self, params: Params, altitude_hold: bool = False) -> None:
         super().__init__(params)
-        self.altitude_hold = altitude_hold
+        self.altitude_hold = False
+        self._hold_altitude(altitude_hold)
         self.climb = ClimbStick(params)
 
-    @property
-    def manual_throttle(self) -> bool:  # type: ignore[override]
-        return not self.altitude_hold
-
-    @property
-    def requires_altitude(self) -> bool:  # type: ignore[override]
-        return self.altitude_hold
+    def _hold_altitude(self, on: bool) -> None:
+        # The needs follow the hold (see Mode): the altitude estimate with it, the throttle stick without.
+        self.altitude_hold = on
+        self.requires_altitude = on
+        self.manual_throttle = not on
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
@@ -66,7 +65,7 @@ class _StickMode(Mode):
     def set_altitude_hold(self, on: bool, inputs: ModeInputs) -> None:
         if on and not self.altitude_hold:
             self.climb.reset(inputs.position.z_m)
-        self.altitude_hold = on
+        self._hold_altitude(on)
 
     def _thrust(self, inputs: ModeInputs, dt_s: float) -> tuple[float, TrajectorySetpoint | None]:
         if self.altitude_hold:

@@ -110,30 +110,11 @@ class Offboard(Mode):
     def __init__(self, params: Params) -> None:
         super().__init__(params)
         self.setpoint: TrajectorySetpoint | AttitudeSetpoint | RateSetpoint | None = None
+        self.requires_position, self.requires_altitude = _needs(None)
         self.setpoint_time_s = NAN
         self._hold: TrajectorySetpoint | None = None
         self._z_now_m = NAN
         self._hold_z_m = NAN
-
-    # What it needs follows what it is asked to fly (PX4's offboard control mode): a position or velocity setpoint
-    # needs the horizontal position estimate, anything with z, vz or a NaN thrust the altitude; an attitude or rate
-    # setpoint with its own thrust needs neither. Before the first setpoint it holds where it entered: both.
-    @property
-    def requires_position(self) -> bool:  # type: ignore[override]
-        sp = self.setpoint
-        if sp is None:
-            return True
-        return isinstance(sp, TrajectorySetpoint) and not (
-            math.isnan(sp.x_m) and math.isnan(sp.y_m) and math.isnan(sp.vx_m_s) and math.isnan(sp.vy_m_s))
-
-    @property
-    def requires_altitude(self) -> bool:  # type: ignore[override]
-        sp = self.setpoint
-        if sp is None:
-            return True
-        if isinstance(sp, TrajectorySetpoint):
-            return not (math.isnan(sp.z_m) and math.isnan(sp.vz_m_s))
-        return math.isnan(sp.thrust)
 
     def enter(self, inputs: ModeInputs) -> None:
         super().enter(inputs)
@@ -149,6 +130,7 @@ class Offboard(Mode):
             if previous is None or isinstance(previous, TrajectorySetpoint) or not math.isnan(previous.thrust):
                 self._hold_z_m = self._z_now_m
         self.setpoint = setpoint
+        self.requires_position, self.requires_altitude = _needs(setpoint)  # (see Mode: assigned, not a property)
         self.setpoint_time_s = now_s
 
     def run(self, inputs: ModeInputs, dt_s: float) -> ModeOutput:
@@ -164,6 +146,19 @@ class Offboard(Mode):
         if isinstance(sp, RateSetpoint):
             return ModeOutput(trajectory=altitude, rate=sp)
         return ModeOutput(trajectory=self._hold)
+
+
+def _needs(sp: TrajectorySetpoint | AttitudeSetpoint | RateSetpoint | None) -> tuple[bool, bool]:
+    """(requires_position, requires_altitude) of offboard flying ``sp``. What it needs follows what it is asked to
+    fly (PX4's offboard control mode): a position or velocity setpoint needs the horizontal position estimate,
+    anything with z, vz or a NaN thrust the altitude; an attitude or rate setpoint with its own thrust needs neither.
+    Before the first setpoint it holds where it entered: both."""
+    if sp is None:
+        return True, True
+    if isinstance(sp, TrajectorySetpoint):
+        return (not (math.isnan(sp.x_m) and math.isnan(sp.y_m) and math.isnan(sp.vx_m_s) and math.isnan(sp.vy_m_s)),
+                not (math.isnan(sp.z_m) and math.isnan(sp.vz_m_s)))
+    return False, math.isnan(sp.thrust)
 
 
 def _speed_limited(sp: TrajectorySetpoint, vmax_m_s: float) -> TrajectorySetpoint:

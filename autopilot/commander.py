@@ -196,6 +196,18 @@ class Commander:
         self._cont_breached = False  # in the contingency margin now (GF_CONT_ACTION acted once until out of it)
         # COM_FAIL_ACT_T: a geofence Return or Land held back, (action, due at s, why); None: nothing pending.
         self._delayed_action: tuple[FlightMode, float, str] | None = None
+        params.subscribe(self._on_param)
+        self._on_param("", 0.0)
+
+    def _on_param(self, name: str, value: float) -> None:
+        """The parameters every tick reads, copied here (and converted) when one changes: not nine table look-ups
+        and two conversions a tick."""
+        p = self.p
+        self._thr_hover = p["MPC_THR_HOVER"]
+        self._z_vel_max = p["LNDMC_Z_VEL_MAX"]
+        self._fence_limits = p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0
+        self._fail_limits_rad = (math.radians(p["FD_FAIL_R"]), math.radians(p["FD_FAIL_P"]))
+        self._battery_levels = tuple((p[param], level) for param, level in BATTERY_LEVELS)
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -487,7 +499,7 @@ class Commander:
         rotation = math.sqrt(attitude.rollspeed_rad_s ** 2 + attitude.pitchspeed_rad_s ** 2
                              + attitude.yawspeed_rad_s ** 2)
         self.landed = landed = self.land_detector.update(
-            now_s, self.armed, thrust, self.p["MPC_THR_HOVER"], vz, speed, self._descent_demanded, rotation
+            now_s, self.armed, thrust, self._thr_hover, vz, speed, self._descent_demanded, rotation
         )
         home = self.home if self.home is not None else (position.x_m, position.y_m, position.z_m)
         self._inputs = inputs = ModeInputs(now_s, attitude, position, manual, home, landed)
@@ -503,7 +515,7 @@ class Commander:
         self._rc_loss_failsafe(inputs)  # first: a stick mode's own fallback (in _failsafes) is not acted on twice
         self._failsafes(inputs)
         self._delayed_failsafe(inputs)
-        if not (len(self.geofence) or self.p["GF_MAX_HOR_DIST"] > 0.0 or self.p["GF_MAX_VER_DIST"] > 0.0):
+        if not (len(self.geofence) or self._fence_limits):
             self._fence_breached = False  # no fence any more: the next one's first breach acts
         elif not landed:
             self._geofence_failsafe(inputs)
@@ -524,7 +536,7 @@ class Commander:
                 return None
             # As PX4's commander answers a disarm that is not forced in the air: the motors keep running.
             self.say("Disarming denied: not landed")
-        self._descent_demanded = _asks_descent(out, position, self.p["LNDMC_Z_VEL_MAX"])
+        self._descent_demanded = _asks_descent(out, position, self._z_vel_max)
         return out
 
     # --- internals ---
@@ -603,7 +615,7 @@ class Commander:
         down where it is instead of flying off or thrashing on the ground. Not on the ground before a take-off, nor
         in ACRO, where a pilot's flip is no failure."""
         p = self.p
-        roll_lim, pitch_lim = math.radians(p["FD_FAIL_R"]), math.radians(p["FD_FAIL_P"])
+        roll_lim, pitch_lim = self._fail_limits_rad
         roll_out = roll_lim > 0.0 and abs(attitude.roll_rad) > roll_lim
         pitch_out = pitch_lim > 0.0 and abs(attitude.pitch_rad) > pitch_lim
         if not (roll_out or pitch_out) or (self.landed and not self._took_off) or self.mode.name is FlightMode.ACRO:
@@ -688,7 +700,7 @@ class Commander:
         as the charge falls through it; at critical (action 2: Land; 1 and 3: Return) and at emergency (Land)
         the mode changes once, and a pilot may choose another afterwards."""
         remaining = self.battery_remaining
-        level = next((name for param, name in BATTERY_LEVELS if remaining < self.p[param]), "")
+        level = next((name for threshold, name in self._battery_levels if remaining < threshold), "")
         order = ("", "low", "critical", "emergency")
         if order.index(level) <= order.index(self._battery_level):
             return

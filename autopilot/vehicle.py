@@ -184,6 +184,7 @@ class Vehicle:
         self._mag_offsets = (0.0, 0.0, 0.0)
         self._mag_soft: tuple[float, ...] | None = None  # W row-major; None: identity (the sample untouched)
         self._load_sensor_calibration()
+        self._acc_comp = bool(params["ATT_ACC_COMP"])  # read every tick: kept here, refreshed by _on_param
         self.ground_cal: SixSideCalibration | LevelCalibration | BaroCalibration | None = None
         self._declination_deg = NAN
         self._ground_cal_sensor = ""
@@ -231,7 +232,8 @@ class Vehicle:
         self._orbit_key: tuple[object, ...] | None = None
         self._reached: tuple[list[int] | None, int] = (None, 0)  # the mission mode's list, and how many published
         # So the bus has the start state before the first tick: status, estimators, the (empty) mission.
-        self.bus.publish(T_MISSION_PLAN, self.commander.modes[FlightMode.MISSION].runner.mission)  # type: ignore[attr-defined]
+        self._mission_mode = self.commander.modes[FlightMode.MISSION]  # (its progress is read every tick)
+        self.bus.publish(T_MISSION_PLAN, self._mission_mode.runner.mission)  # type: ignore[attr-defined]
         self._publish_state(0.0, periodic=True)
 
     # --- inputs from the edges ---
@@ -286,6 +288,7 @@ class Vehicle:
         if name.startswith(("CAL_ACC0_", "CAL_GYRO0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")):
             self._load_sensor_calibration()
         p = self.p
+        self._acc_comp = bool(p["ATT_ACC_COMP"])
         self.rate_control.params_updated(p)
         self.attitude_control.params_updated(p)
         self.position_control.params_updated(self._position_params())
@@ -363,7 +366,7 @@ class Vehicle:
                                                           self._attitude_reason(),
                                                           self._ground_cal_sensor if self.ground_cal else "")
             bus.publish(T_ESTIMATOR_STATUS, estimator)
-        mission = c.modes[FlightMode.MISSION]
+        mission = self._mission_mode
         runner = mission.runner  # type: ignore[attr-defined]
         progress_key = (runner.current_seq, len(runner.mission), runner.finished)
         if progress_key != self._progress_key:
@@ -475,7 +478,7 @@ class Vehicle:
                         self._announce(f"Inflight: attitude {off:.0f} deg off the accelerometer's, realigned")
             fx, fy, fz = ax, ay, az  # the calibrated specific force, airframe axes: what the position filter reads
             lp = self.local_position
-            if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
+            if lp is not None and lp.xy_valid and lp.z_valid and self._acc_comp:
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
             if not accel_ok and f.initialised:
                 f.propagate(gx, gy, gz, dt)  # the accelerometer is not to be believed: the gyro alone

@@ -23,6 +23,7 @@ from autopilot.core.messages import (
     ManualControl,
     RateSetpoint,
     VehicleStatus,
+    make,
 )
 from autopilot.modes import (
     Acro,
@@ -502,7 +503,7 @@ class Commander:
             now_s, self.armed, thrust, self._thr_hover, vz, speed, self._descent_demanded, rotation
         )
         home = self.home if self.home is not None else (position.x_m, position.y_m, position.z_m)
-        self._inputs = inputs = ModeInputs(now_s, attitude, position, manual, home, landed)
+        self._inputs = inputs = make(ModeInputs, (now_s, attitude, position, manual, home, landed))
         if not self._entered:
             self.mode.enter(inputs)
             self._entered = True

@@ -52,6 +52,7 @@ from autopilot.core.messages import (
     TorqueSetpoint,
     TrajectorySetpoint,
     VehicleStatus,
+    make,
     severity_of,
 )
 from autopilot.core.motor_order import PX4_QUAD_X
@@ -784,7 +785,8 @@ class Vehicle:
                     else:
                         self._tilt_sp = (0.0, 0.0)  # no horizontal demand: level (e.g. landing blind)
                 yaw_rate = traj.yawspeed_rad_s if math.isfinite(traj.yawspeed_rad_s) else 0.0
-                att_sp = AttitudeSetpoint(now_s, self._tilt_sp[0], self._tilt_sp[1], traj.yaw_rad, yaw_rate, thrust)
+                att_sp = make(AttitudeSetpoint, (now_s, self._tilt_sp[0], self._tilt_sp[1], traj.yaw_rad, yaw_rate,
+                                                 thrust))
             elif att_sp is not None and math.isnan(att_sp.thrust):
                 att_sp = att_sp._replace(thrust=thrust)
             elif rate_sp is not None and math.isnan(rate_sp.thrust):

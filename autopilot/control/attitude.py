@@ -44,7 +44,7 @@ import math
 from typing import TYPE_CHECKING
 
 from autopilot.control.pid import clamp
-from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint
+from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint, make
 
 if TYPE_CHECKING:
     from autopilot.core.params import Params
@@ -168,7 +168,7 @@ class AttitudeController:
         if not math.isfinite(needed):
             self.rejected += 1
             p, q, r = self._last_rates
-            return RateSetpoint(att.timestamp_s, p, q, r, sp.thrust)
+            return make(RateSetpoint, (att.timestamp_s, p, q, r, sp.thrust))
 
         roll_err = wrap_pi(sp.roll_rad - roll)
         pitch_err = sp.pitch_rad - pitch
@@ -198,4 +198,4 @@ class AttitudeController:
         q = clamp(q, -self.pitch_rate_max, self.pitch_rate_max)
         r = clamp(r, -lim, lim)
         self._last_rates = (p, q, r)
-        return RateSetpoint(att.timestamp_s, p, q, r, sp.thrust)
+        return make(RateSetpoint, (att.timestamp_s, p, q, r, sp.thrust))

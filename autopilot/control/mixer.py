@@ -34,7 +34,7 @@ import math
 from typing import TYPE_CHECKING, NamedTuple
 
 from autopilot.control.pid import clamp
-from autopilot.core.messages import MotorOutputs, TorqueSetpoint
+from autopilot.core.messages import MotorOutputs, TorqueSetpoint, make
 
 if TYPE_CHECKING:
     from autopilot.core.params import Params
@@ -142,13 +142,13 @@ class Mixer:
             # The default, rotor speed as command: u = sqrt(thrust), inlined (this runs every tick).
             sqrt = math.sqrt
             a, b, c, d = fl - yaw_out, fr + yaw_out, rr - yaw_out, rl + yaw_out
-            motors = MotorOutputs(
+            motors = make(MotorOutputs, (
                 t.timestamp_s,
                 0.0 if a <= 0.0 else 1.0 if a >= 1.0 else sqrt(a),
                 0.0 if b <= 0.0 else 1.0 if b >= 1.0 else sqrt(b),
                 0.0 if c <= 0.0 else 1.0 if c >= 1.0 else sqrt(c),
                 0.0 if d <= 0.0 else 1.0 if d >= 1.0 else sqrt(d),
-            )
+            ))
         else:
             motors = MotorOutputs(
                 t.timestamp_s,

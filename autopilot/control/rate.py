@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 from autopilot.control.mixer import NO_SATURATION, MixerSaturation
 from autopilot.control.pid import PID, PidGains
-from autopilot.core.messages import RateSetpoint, TorqueSetpoint
+from autopilot.core.messages import RateSetpoint, TorqueSetpoint, make
 
 if TYPE_CHECKING:
     from autopilot.core.params import Params
@@ -89,10 +89,10 @@ class RateController:
             self.roll.set_saturation(s.roll_pos, s.roll_neg)
             self.pitch.set_saturation(s.pitch_pos, s.pitch_neg)
             self.yaw.set_saturation(s.yaw_pos, s.yaw_neg)
-        return TorqueSetpoint(
+        return make(TorqueSetpoint, (
             sp.timestamp_s,
             self.roll.update(sp.roll_rad_s, p, dt),
             self.pitch.update(sp.pitch_rad_s, q, dt),
             self.yaw.update(sp.yaw_rad_s, r, dt),
             sp.thrust,
-        )
+        ))

@@ -33,6 +33,11 @@ class FlightMode(enum.Enum):
 
 NAN = float("nan")
 
+# ``make(Message, (field, ...))`` is ``Message(field, ...)`` without the Python-level ``__new__`` that NamedTuple
+# generates: 0.25 -> 0.1 us in pure Python, and compiled, no Python frame at all (mypyc calls the class). Every field
+# in order (no defaults filled in); for the messages the loop builds every tick.
+make = tuple.__new__
+
 
 # --- sensors -------------------------------------------------------------------------------------
 

@@ -73,7 +73,7 @@ from math import sqrt
 from typing import TYPE_CHECKING, TypedDict
 
 from autopilot.core.frames import GRAVITY_M_S2
-from autopilot.core.messages import BaroSample, LocalPosition, PositionFix
+from autopilot.core.messages import BaroSample, LocalPosition, PositionFix, make
 
 if TYPE_CHECKING:
     from autopilot.core.params import Params
@@ -703,14 +703,15 @@ class PositionEstimator:
         X, Y, Z = self._x, self._y, self._z
         tau = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.1)
         baro_fresh = self.use_baro and now - self._t_baro <= self.timeout_s
-        return LocalPosition(
+        ax, ay, az = self._acc
+        return make(LocalPosition, (
             now,
             X.p + X.v * tau, Y.p + Y.v * tau, Z.p + Z.v * tau,
             X.v, Y.v, Z.v,
-            *self._acc,
+            ax, ay, az,
             now - self._t_xy <= self.timeout_s or self._dead_reckoning(now),
             now - self._t_zfix <= self.timeout_s or baro_fresh,
-        )
+        ))
 
     def _dead_reckoning(self, now: float) -> bool:
         """Fixes keep arriving, refused for less than reset_s: the estimate is carried by the accelerometer until

@@ -24,7 +24,7 @@ from math import atan2, cos, pi, sin, sqrt
 from typing import TYPE_CHECKING
 
 from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
-from autopilot.core.messages import AttitudeEstimate
+from autopilot.core.messages import AttitudeEstimate, make
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -204,4 +204,4 @@ class QuaternionFilter:
         att = self.quaternion
         roll, pitch, yaw = euler_from_quaternion(att)
         w, x, y, z = att
-        return AttitudeEstimate(timestamp_s, w, x, y, z, roll, pitch, yaw, p, q, r)
+        return make(AttitudeEstimate, (timestamp_s, w, x, y, z, roll, pitch, yaw, p, q, r))

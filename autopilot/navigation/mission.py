@@ -40,7 +40,7 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
 
-from autopilot.core.messages import NAN, TrajectorySetpoint
+from autopilot.core.messages import NAN, TrajectorySetpoint, make
 from autopilot.navigation.trajectory import Trajectory, Waypoint
 
 
@@ -295,7 +295,8 @@ class MissionRunner:
                 self._begin(pos, landed, reached)
             result = self._run(now_s, pos, landed, reached)
             if result is not None:
-                return MissionStatus(result[0], result[1], self.current_seq, tuple(reached), False, self._disarm)
+                return make(MissionStatus, (result[0], result[1], self.current_seq, tuple(reached), False,
+                                            self._disarm))
             self._last_seq = self._mission[self._next_index - 1].seq
             self._index, self._begun = self._resolve(self._next_index), False
             if self._index >= len(self._mission):

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from autopilot.core.clock import TickStats
-from autopilot.core.messages import LoopTiming, MotorOutputs
+from autopilot.core.messages import LoopTiming, MotorOutputs, make
 from autopilot.core.topics import T_LOCAL_POSITION, T_LOOP_TIMING, T_STATUS, T_TRUTH
 
 if TYPE_CHECKING:
@@ -103,8 +103,8 @@ class Loop(LockstepLoop):
         self.ticks += 1
         compute_s = self._timer() - start_s
         self.tick_stats.record(compute_s, 0.0)
-        self.bus.publish(T_LOOP_TIMING, LoopTiming(now_s, compute_s, start_s - self._tick_start_s,
-                                                   self.overruns(compute_s)))
+        self.bus.publish(T_LOOP_TIMING, make(LoopTiming, (now_s, compute_s, start_s - self._tick_start_s,
+                                                          self.overruns(compute_s))))
         self._tick_start_s = start_s
         return motors
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from autopilot.core.messages import BatteryState
+from autopilot.core.messages import BatteryState, make
 
 if TYPE_CHECKING:
     from autopilot.core.messages import MotorOutputs
@@ -88,5 +88,5 @@ class LipoBattery:
         # voltage_v and remaining inlined (the charge left once, not twice): the SIL publishes this every tick.
         remaining = max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
         voltage = max(0.0, self.cells * cell_ocv_v(remaining) - self.current_a * self.r_ohm)
-        return BatteryState(self.timestamp_s, voltage, self.current_a, self.consumed_mah, remaining, self.cells,
-                            self.capacity_mah)
+        return make(BatteryState, (self.timestamp_s, voltage, self.current_a, self.consumed_mah, remaining,
+                                   self.cells, self.capacity_mah))

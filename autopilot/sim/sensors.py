@@ -35,7 +35,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from autopilot.core.frames import GRAVITY_M_S2, ISA_LAPSE_K_M, ISA_T0_K, isa_altitude_m, isa_pressure_pa, ned_to_body
-from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth
+from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth, make
 from autopilot.core.topics import Readings
 
 # MPU-6050 sensitivity per full-scale setting (datasheet, section 6.1 and 6.2).
@@ -387,7 +387,7 @@ class ImuModel(_Periodic):
             self._walk_bias()
         kg = self._kg
         ka = self._ka
-        return ImuSample(t, gx / kg, gy / kg, gz / kg, ax / ka, ay / ka, az / ka, temp)
+        return make(ImuSample, (t, gx / kg, gy / kg, gz / kg, ax / ka, ay / ka, az / ka, temp))
 
     def _walk_bias(self) -> None:
         n = self._normals.row()

@@ -6,7 +6,7 @@ import math
 from typing import TYPE_CHECKING
 
 from autopilot.core.frames import GRAVITY_M_S2
-from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, TrajectorySetpoint
+from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, TrajectorySetpoint, make
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, hold_point
 from autopilot.navigation.geofence import NO_FENCE, Geofence, RallyPoint, avoiding_path, closest_safe_point
 from autopilot.navigation.mission import Action, MissionRunner
@@ -306,7 +306,8 @@ class Mission(Mode):
         if status.disarm:
             self.disarm_requested = True
         sp = status.setpoint
-        if math.isfinite(sp.yaw_rad):
+        heading_given = math.isfinite(sp.yaw_rad)
+        if heading_given:
             self._yaw_rad = sp.yaw_rad
         if status.action is Action.RTL:
             self.next_mode, self.done = FlightMode.RTL, True
@@ -319,4 +320,5 @@ class Mission(Mode):
                 self._landing.target = (sp.x_m, sp.y_m, self._yaw_rad)
             return self._landing.run(inputs, dt_s)
         self._landing = None
-        return ModeOutput(trajectory=sp._replace(yaw_rad=self._yaw_rad))
+        # The path's own heading flies as it is (no copy made every tick); one it leaves open, the one held.
+        return make(ModeOutput, (sp if heading_given else sp._replace(yaw_rad=self._yaw_rad), None, None))

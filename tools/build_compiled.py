@@ -55,6 +55,7 @@ COMPILED = [
     "autopilot/sim/world.py",
     "autopilot/sim/airframe.py",
     "autopilot/sim/handling.py",
+    "autopilot/sim/failures.py",
     "autopilot/flightlog/logger.py",
     "autopilot/flightlog/ulog_writer.py",
 ]
@@ -82,8 +83,6 @@ NOT_ON_COMPILED = [
 LEFT_OUT: dict[str, str] = {
     "autopilot/core/slots.py": "the plug-in slots' Protocols spell optional arguments `x: float = ...`; compiled, "
                                "the default is type-checked at import (TypeError: float expected, got ellipsis)",
-    "autopilot/sim/failures.py": "mypy, run by mypyc over this module set, rejects the generic values() "
-                                 "(NamedTuple._replace returns the union, not S); the faults run only when injected",
 }
 
 

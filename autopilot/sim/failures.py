@@ -112,6 +112,13 @@ FAULTS = FaultConfig()
 S = TypeVar("S", ImuSample, MagSample, BaroSample, PositionFix)
 
 
+def _replaced(s: S, values: dict[str, Any]) -> S:
+    """``s._replace(**values)`` for a sample of any channel's type (mypy, as mypyc runs it, types ``_replace`` on the
+    constrained S as the union of the four, so the compiled build could not take this module)."""
+    out: S = type(s)._make(values.get(name, v) for name, v in zip(s._fields, s, strict=True))
+    return out
+
+
 class _Channel(Generic[S]):
     """One sensor's stream of samples (NamedTuples, timestamp first) and the failure acting on it.
 
@@ -141,13 +148,13 @@ class _Channel(Generic[S]):
             if self.held is None:
                 self.held = s
             held = self.held
-            return s._replace(**{f: getattr(held, f) for f in self.fields})
+            return _replaced(s, {f: getattr(held, f) for f in self.fields})
         if kind == GARBAGE:
             lo, hi = self.garbage
-            return s._replace(**dict(zip(self.fields, self._rng.uniform(lo, hi, len(self.fields)).tolist(),
+            return _replaced(s, dict(zip(self.fields, self._rng.uniform(lo, hi, len(self.fields)).tolist(),
                                          strict=True)))
         if kind == WRONG:
-            return s._replace(**{f: getattr(s, f) + o for f, o in zip(self.fields, self.offsets, strict=True)})
+            return _replaced(s, {f: getattr(s, f) + o for f, o in zip(self.fields, self.offsets, strict=True)})
         return s
 
     def timing(self, s: S | None, t: float) -> S | None:

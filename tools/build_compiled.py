@@ -66,9 +66,6 @@ COMPILED = [
 # imported it (the module object is cached in C), or check the identity of a returned NamedTuple (mypyc rebuilds
 # it from the native tuple on the way out: equal, not the same object). .ci/run deselects them.
 NOT_ON_COMPILED = [
-    # The benchmark's section 1 (per-stage tick times) wraps Vehicle.step and JSBSimQuad.step on the instances,
-    # so `tools.bench --sections 1` does not run compiled either; sections 3 and 9 do.
-    "tests/unit/test_bench_json.py",
     "tests/unit/test_attitude_plugins.py::test_vqf_missing_package_is_one_readable_line",
     "tests/unit/test_clock.py::test_scheduler_records_start_jitter_and_keeps_the_grid",
     "tests/unit/test_mixer.py::test_non_finite_input_refused_with_last_output",

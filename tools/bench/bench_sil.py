@@ -55,13 +55,18 @@ class HoverRun(NamedTuple):
 
 
 class _Probe:
-    """Wraps the parts of one Sil's step on the instance (the class is untouched) and records them."""
+    """Times the parts of one Sil's step and records them. The Sil (interpreted) is handed stand-ins for its vehicle
+    and its JSBSim vehicle that time the real ones' ``step`` and pass everything else through; the vehicle's sensor
+    source is replaced by one that gives it the readings sampled just before its timer started. Nothing is set on
+    the vehicle's or the simulator's own methods, so this measures the compiled build as well (a compiled
+    instance's methods cannot be replaced)."""
 
     def __init__(self, sil: Sil) -> None:
         self.run: HoverRun | None = None
         vehicle, sim = sil.vehicle, sil.sim
         read, vehicle_step, sim_step = vehicle.source.read, vehicle.step, sim.step
         pending = [None]
+        probe = self
 
         class _Handed:
             """The vehicle's sensor source: gives the readings sampled just before its timer started."""
@@ -71,31 +76,39 @@ class _Probe:
 
         vehicle.source = _Handed()
 
-        def timed_vehicle_step(now_s: float):
-            r = self.run
-            t0 = _ns()
-            pending[0] = readings = read(now_s)
-            t1 = _ns()
-            due = vehicle.tick % vehicle.pos_divider == 0
-            motors = vehicle_step(now_s)
-            t2 = _ns()
-            if r is not None:
-                r.sensors_ns.append(t1 - t0)
-                r.vehicle_ns.append(t2 - t1)
-                r.position_due.append(due)
-                r.fused.append(readings.position is not None or readings.baro is not None)
-            return motors
+        class _TimedVehicle:
+            def __getattr__(self, name: str):
+                return getattr(vehicle, name)
 
-        def timed_sim_step(motors, dt_s):
-            t0 = _ns()
-            truth = sim_step(motors, dt_s)
-            t1 = _ns()
-            if self.run is not None:
-                self.run.jsbsim_ns.append(t1 - t0)
-            return truth
+            def step(self, now_s: float):
+                r = probe.run
+                t0 = _ns()
+                pending[0] = readings = read(now_s)
+                t1 = _ns()
+                due = vehicle.tick % vehicle.pos_divider == 0
+                motors = vehicle_step(now_s)
+                t2 = _ns()
+                if r is not None:
+                    r.sensors_ns.append(t1 - t0)
+                    r.vehicle_ns.append(t2 - t1)
+                    r.position_due.append(due)
+                    r.fused.append(readings.position is not None or readings.baro is not None)
+                return motors
 
-        vehicle.step = timed_vehicle_step
-        sim.step = timed_sim_step
+        class _TimedSim:
+            def __getattr__(self, name: str):
+                return getattr(sim, name)
+
+            def step(self, motors, dt_s):
+                t0 = _ns()
+                truth = sim_step(motors, dt_s)
+                t1 = _ns()
+                if probe.run is not None:
+                    probe.run.jsbsim_ns.append(t1 - t0)
+                return truth
+
+        sil.vehicle = _TimedVehicle()
+        sil.sim = _TimedSim()
 
 
 def _hovering_sil(altitude_m: float = 1.5, settle_s: float = 2.0) -> Sil:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -107,6 +108,11 @@ def build(args: argparse.Namespace) -> tuple[Sil, Assembly, list[Step] | None, C
                      report_every_s=None if steps is not None else 5.0)
     if urls:
         say(f"MAVLink (system {int(params['MAV_SYS_ID'])}, PX4 quadrotor): {', '.join(urls)}")
+    # What is built by now (the flight stack, JSBSim's model, the parameter table, the imported modules) lives as long
+    # as the run: frozen out of the garbage collector's passes, which otherwise walk all of it again and again while
+    # the loop makes its messages (about 3 % of the samples in a perf profile of the compiled build's square flight).
+    gc.collect()
+    gc.freeze()
     return sil, parts, steps, say
 
 

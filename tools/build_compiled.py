@@ -21,8 +21,11 @@ Which modules are compiled and which are not, and why, is ``COMPILED`` / ``LEFT_
 Not on the compiled build: the Gymnasium environment (``autopilot.runtime.gym_env``). Its reset unpickles a
 snapshot of the flight stack, and a mypyc class has no ``__new__`` apart from ``__init__``: unpickling calls
 ``__init__`` with no arguments (``_Normals.__init__() missing required argument 'seed'``). Pickling fails before
-that on the parameter rules' lambdas, which compiled are callable objects pickle cannot copy. Making it work would
-take ``__reduce__`` methods (or default arguments) on every pickled flight-stack class.
+that on the parameter rules' lambdas (``core/params.py`` is compiled): compiled they are callable objects pickle
+cannot copy (``type object '__mypyc_lambda__0_obj' has no attribute '__mypyc_attrs__'``). Making it work would take
+the rules' checks as module-level functions and, on every pickled flight-stack class whose ``__init__`` needs
+arguments, mypyc's ``@mypyc_attr(serializable=True)`` (mypy_extensions, then a runtime dependency) or a
+``__reduce__`` of its own.
 """
 
 from __future__ import annotations

@@ -77,6 +77,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def cmd_sil(args: argparse.Namespace) -> int:
     sil, parts, steps, say = build(args)
+    freeze_built()
     try:
         return _fly(sil, args, steps, say)
     finally:
@@ -108,12 +109,17 @@ def build(args: argparse.Namespace) -> tuple[Sil, Assembly, list[Step] | None, C
                      report_every_s=None if steps is not None else 5.0)
     if urls:
         say(f"MAVLink (system {int(params['MAV_SYS_ID'])}, PX4 quadrotor): {', '.join(urls)}")
-    # What is built by now (the flight stack, JSBSim's model, the parameter table, the imported modules) lives as long
-    # as the run: frozen out of the garbage collector's passes, which otherwise walk all of it again and again while
-    # the loop makes its messages (about 3 % of the samples in a perf profile of the compiled build's square flight).
+    return sil, parts, steps, say
+
+
+def freeze_built() -> None:
+    """What is built before the flight (the flight stack, JSBSim's model, the parameter table, the imported modules)
+    lives as long as the command: frozen out of the garbage collector's passes, which otherwise walk all of it again
+    and again while the loop makes its messages (about 3 % of the samples in a perf profile of the compiled build's
+    square flight). Only for a process that flies one vehicle to its end (``cmd_sil``; ``tools.bench`` as it): a frozen
+    object's cycles are never collected, so a caller that builds again must ``gc.unfreeze()`` after each."""
     gc.collect()
     gc.freeze()
-    return sil, parts, steps, say
 
 
 def _profile_height_reference(params: Params, profile: str) -> None:

@@ -13,8 +13,9 @@ its own figure is reported, nothing is subtracted.
 (at the default cruise speed), flown as ``autopilot sil --speed max --quiet --scenario FILE`` flies it: the
 vehicle built by the command's own ``autopilot.cli.sil.build`` from its parsed arguments (its defaults: GPS
 profile, datasheet sensors, seed 0; the flight log on in a fresh state directory; no links, as a scenario
-opens none), then ``scenario.run`` uninstrumented; then ``JSBSimQuad.step`` alone, hover commands held, for
-the same number of ticks. Both as real-time factors (simulated s / process CPU s: what a quiet machine's wall
+opens none) and what it built frozen out of the garbage collector's passes as the command does
+(``cli.sil.freeze_built``), then ``scenario.run`` uninstrumented; then ``JSBSimQuad.step`` alone, hover commands
+held, for the same number of ticks. Both as real-time factors (simulated s / process CPU s: what a quiet machine's wall
 clock shows, and other work on a shared one does not count), each flight timed from the scenario's first step
 to its last (building the vehicle, JSBSim's model load included, is not).
 
@@ -23,6 +24,7 @@ to its last (building the vehicle, JSBSim's model load included, is not).
 
 from __future__ import annotations
 
+import gc
 import statistics
 import tempfile
 import time
@@ -195,6 +197,7 @@ def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
             args = build_parser().parse_args(["sil", "--speed", "max", "--quiet", "--scenario", str(SQUARE),
                                               "--state-dir", state])
             sil, parts, _one_lap, say = cli_sil.build(args)
+            cli_sil.freeze_built()  # as the command does before it flies
             try:
                 t_sim0, tick0 = sil.now_s, sil.ticks
                 t0 = _cpu()
@@ -202,6 +205,7 @@ def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
                 sil_cpu = _cpu() - t0
             finally:
                 parts.close()
+                gc.unfreeze()  # this flight's vehicle is garbage after it: the next repeat builds its own
         ticks, sim_s = sil.ticks - tick0, sil.now_s - t_sim0
         if sil.vehicle.commander.armed:
             raise RuntimeError("the square flight did not end disarmed")

@@ -52,6 +52,7 @@ from autopilot.core.messages import (
     TorqueSetpoint,
     TrajectorySetpoint,
     VehicleStatus,
+    make,
     severity_of,
 )
 from autopilot.core.motor_order import PX4_QUAD_X
@@ -199,6 +200,7 @@ class Vehicle:
         self._mag_offsets = (0.0, 0.0, 0.0)
         self._mag_soft: tuple[float, ...] | None = None  # W row-major; None: identity (the sample untouched)
         self._load_sensor_calibration()
+        self._acc_comp = bool(params["ATT_ACC_COMP"])  # read every tick: kept here, refreshed by _on_param
         self.ground_cal: SixSideCalibration | LevelCalibration | BaroCalibration | None = None
         self._declination_deg = NAN
         self._ground_cal_sensor = ""
@@ -246,7 +248,8 @@ class Vehicle:
         self._orbit_key: tuple[object, ...] | None = None
         self._reached: tuple[list[int] | None, int] = (None, 0)  # the mission mode's list, and how many published
         # So the bus has the start state before the first tick: status, estimators, the (empty) mission.
-        self.bus.publish(T_MISSION_PLAN, self.commander.modes[FlightMode.MISSION].runner.mission)  # type: ignore[attr-defined]
+        self._mission_mode = self.commander.modes[FlightMode.MISSION]  # (its progress is read every tick)
+        self.bus.publish(T_MISSION_PLAN, self._mission_mode.runner.mission)  # type: ignore[attr-defined]
         self._publish_state(0.0, periodic=True)
 
     # --- inputs from the edges ---
@@ -307,6 +310,7 @@ class Vehicle:
         if name.startswith(("CAL_ACC0_", "CAL_GYRO0_", "CAL_MAG0_", "CAL_BARO0_", "SENS_BOARD_")):
             self._load_sensor_calibration()
         p = self.p
+        self._acc_comp = bool(p["ATT_ACC_COMP"])
         self.rate_control.params_updated(p)
         self.attitude_control.params_updated(p)
         self.position_control.params_updated(self._position_params())
@@ -385,7 +389,7 @@ class Vehicle:
                                                           self._attitude_reason(),
                                                           self._ground_cal_sensor if self.ground_cal else "")
             bus.publish(T_ESTIMATOR_STATUS, estimator)
-        mission = c.modes[FlightMode.MISSION]
+        mission = self._mission_mode
         runner = mission.runner  # type: ignore[attr-defined]
         progress_key = (runner.current_seq, len(runner.mission), runner.finished)
         if progress_key != self._progress_key:
@@ -512,7 +516,7 @@ class Vehicle:
             lp = self.local_position
             if f.initialised:
                 self._monitor_tilt(fx, fy, fz, dt, lp if accel_ok else None)
-            if lp is not None and lp.xy_valid and lp.z_valid and self.p["ATT_ACC_COMP"]:
+            if lp is not None and lp.xy_valid and lp.z_valid and self._acc_comp:
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
             if not accel_ok and f.initialised:
                 f.propagate(gx, gy, gz, dt)  # the accelerometer is not to be believed: the gyro alone
@@ -890,7 +894,8 @@ class Vehicle:
                     else:
                         self._tilt_sp = (0.0, 0.0)  # no horizontal demand: level (e.g. landing blind)
                 yaw_rate = traj.yawspeed_rad_s if math.isfinite(traj.yawspeed_rad_s) else 0.0
-                att_sp = AttitudeSetpoint(now_s, self._tilt_sp[0], self._tilt_sp[1], traj.yaw_rad, yaw_rate, thrust)
+                att_sp = make(AttitudeSetpoint, (now_s, self._tilt_sp[0], self._tilt_sp[1], traj.yaw_rad, yaw_rate,
+                                                 thrust))
             elif att_sp is not None and math.isnan(att_sp.thrust):
                 att_sp = att_sp._replace(thrust=thrust)
             elif rate_sp is not None and math.isnan(rate_sp.thrust):

@@ -21,8 +21,11 @@ Which modules are compiled and which are not, and why, is ``COMPILED`` / ``LEFT_
 Not on the compiled build: the Gymnasium environment (``autopilot.runtime.gym_env``). Its reset unpickles a
 snapshot of the flight stack, and a mypyc class has no ``__new__`` apart from ``__init__``: unpickling calls
 ``__init__`` with no arguments (``_Normals.__init__() missing required argument 'seed'``). Pickling fails before
-that on the parameter rules' lambdas, which compiled are callable objects pickle cannot copy. Making it work would
-take ``__reduce__`` methods (or default arguments) on every pickled flight-stack class.
+that on the parameter rules' lambdas (``core/params.py`` is compiled): compiled they are callable objects pickle
+cannot copy (``type object '__mypyc_lambda__0_obj' has no attribute '__mypyc_attrs__'``). Making it work would take
+the rules' checks as module-level functions and, on every pickled flight-stack class whose ``__init__`` needs
+arguments, mypyc's ``@mypyc_attr(serializable=True)`` (mypy_extensions, then a runtime dependency) or a
+``__reduce__`` of its own.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ COMPILED = [
     "autopilot/estimation",
     "autopilot/navigation",
     "autopilot/commander.py",
+    "autopilot/modes",
     "autopilot/vehicle.py",
     "autopilot/sim/sensors.py",
     "autopilot/sim/jsbsim_vehicle.py",
@@ -54,6 +58,7 @@ COMPILED = [
     "autopilot/sim/world.py",
     "autopilot/sim/airframe.py",
     "autopilot/sim/handling.py",
+    "autopilot/sim/failures.py",
     "autopilot/flightlog/logger.py",
     "autopilot/flightlog/ulog_writer.py",
 ]
@@ -64,9 +69,6 @@ COMPILED = [
 # imported it (the module object is cached in C), or check the identity of a returned NamedTuple (mypyc rebuilds
 # it from the native tuple on the way out: equal, not the same object). .ci/run deselects them.
 NOT_ON_COMPILED = [
-    # The benchmark's section 1 (per-stage tick times) wraps Vehicle.step and JSBSimQuad.step on the instances,
-    # so `tools.bench --sections 1` does not run compiled either; sections 3 and 9 do.
-    "tests/unit/test_bench_json.py",
     "tests/unit/test_attitude_plugins.py::test_vqf_missing_package_is_one_readable_line",
     "tests/unit/test_clock.py::test_scheduler_records_start_jitter_and_keeps_the_grid",
     "tests/unit/test_mixer.py::test_non_finite_input_refused_with_last_output",
@@ -79,17 +81,8 @@ NOT_ON_COMPILED = [
 # Left interpreted, with the reason (they run at start-up or on a ground station's request, not per tick, or
 # mypyc cannot compile them as they are).
 LEFT_OUT: dict[str, str] = {
-    "autopilot/modes": "compiled, the base Mode's plain attribute requires_altitude is read from its slot, so the "
-                       "ALTITUDE/OFFBOARD modes' overriding properties (type: ignore[override]) were ignored: the "
-                       "commander let ALTITUDE in without an altitude estimate (tests/unit/test_commander.py); a "
-                       "subclass of a compiled class must be compiled too, so the package stays out whole",
-    "autopilot/core/params.py": "the edge where a ground station's values arrive: compiled, an int given for a "
-                                "float is converted (500 -> 500.0, test_params) and None for `float | str` raises "
-                                "TypeError instead of the refusal; it runs at set time, not per tick",
     "autopilot/core/slots.py": "the plug-in slots' Protocols spell optional arguments `x: float = ...`; compiled, "
                                "the default is type-checked at import (TypeError: float expected, got ellipsis)",
-    "autopilot/sim/failures.py": "mypy, run by mypyc over this module set, rejects the generic values() "
-                                 "(NamedTuple._replace returns the union, not S); the faults run only when injected",
 }
 
 

@@ -13,8 +13,9 @@ its own figure is reported, nothing is subtracted.
 (at the default cruise speed), flown as ``autopilot sil --speed max --quiet --scenario FILE`` flies it: the
 vehicle built by the command's own ``autopilot.cli.sil.build`` from its parsed arguments (its defaults: GPS
 profile, datasheet sensors, seed 0; the flight log on in a fresh state directory; no links, as a scenario
-opens none), then ``scenario.run`` uninstrumented; then ``JSBSimQuad.step`` alone, hover commands held, for
-the same number of ticks. Both as real-time factors (simulated s / process CPU s: what a quiet machine's wall
+opens none) and what it built frozen out of the garbage collector's passes as the command does
+(``cli.sil.freeze_built``), then ``scenario.run`` uninstrumented; then ``JSBSimQuad.step`` alone, hover commands
+held, for the same number of ticks. Both as real-time factors (simulated s / process CPU s: what a quiet machine's wall
 clock shows, and other work on a shared one does not count), each flight timed from the scenario's first step
 to its last (building the vehicle, JSBSim's model load included, is not).
 
@@ -23,6 +24,7 @@ to its last (building the vehicle, JSBSim's model load included, is not).
 
 from __future__ import annotations
 
+import gc
 import statistics
 import tempfile
 import time
@@ -55,13 +57,18 @@ class HoverRun(NamedTuple):
 
 
 class _Probe:
-    """Wraps the parts of one Sil's step on the instance (the class is untouched) and records them."""
+    """Times the parts of one Sil's step and records them. The Sil (interpreted) is handed stand-ins for its vehicle
+    and its JSBSim vehicle that time the real ones' ``step`` and pass everything else through; the vehicle's sensor
+    source is replaced by one that gives it the readings sampled just before its timer started. Nothing is set on
+    the vehicle's or the simulator's own methods, so this measures the compiled build as well (a compiled
+    instance's methods cannot be replaced)."""
 
     def __init__(self, sil: Sil) -> None:
         self.run: HoverRun | None = None
         vehicle, sim = sil.vehicle, sil.sim
         read, vehicle_step, sim_step = vehicle.source.read, vehicle.step, sim.step
         pending = [None]
+        probe = self
 
         class _Handed:
             """The vehicle's sensor source: gives the readings sampled just before its timer started."""
@@ -71,31 +78,39 @@ class _Probe:
 
         vehicle.source = _Handed()
 
-        def timed_vehicle_step(now_s: float):
-            r = self.run
-            t0 = _ns()
-            pending[0] = readings = read(now_s)
-            t1 = _ns()
-            due = vehicle.tick % vehicle.pos_divider == 0
-            motors = vehicle_step(now_s)
-            t2 = _ns()
-            if r is not None:
-                r.sensors_ns.append(t1 - t0)
-                r.vehicle_ns.append(t2 - t1)
-                r.position_due.append(due)
-                r.fused.append(readings.position is not None or readings.baro is not None)
-            return motors
+        class _TimedVehicle:
+            def __getattr__(self, name: str):
+                return getattr(vehicle, name)
 
-        def timed_sim_step(motors, dt_s):
-            t0 = _ns()
-            truth = sim_step(motors, dt_s)
-            t1 = _ns()
-            if self.run is not None:
-                self.run.jsbsim_ns.append(t1 - t0)
-            return truth
+            def step(self, now_s: float):
+                r = probe.run
+                t0 = _ns()
+                pending[0] = readings = read(now_s)
+                t1 = _ns()
+                due = vehicle.tick % vehicle.pos_divider == 0
+                motors = vehicle_step(now_s)
+                t2 = _ns()
+                if r is not None:
+                    r.sensors_ns.append(t1 - t0)
+                    r.vehicle_ns.append(t2 - t1)
+                    r.position_due.append(due)
+                    r.fused.append(readings.position is not None or readings.baro is not None)
+                return motors
 
-        vehicle.step = timed_vehicle_step
-        sim.step = timed_sim_step
+        class _TimedSim:
+            def __getattr__(self, name: str):
+                return getattr(sim, name)
+
+            def step(self, motors, dt_s):
+                t0 = _ns()
+                truth = sim_step(motors, dt_s)
+                t1 = _ns()
+                if probe.run is not None:
+                    probe.run.jsbsim_ns.append(t1 - t0)
+                return truth
+
+        sil.vehicle = _TimedVehicle()
+        sil.sim = _TimedSim()
 
 
 def _hovering_sil(altitude_m: float = 1.5, settle_s: float = 2.0) -> Sil:
@@ -182,6 +197,7 @@ def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
             args = build_parser().parse_args(["sil", "--speed", "max", "--quiet", "--scenario", str(SQUARE),
                                               "--state-dir", state])
             sil, parts, _one_lap, say = cli_sil.build(args)
+            cli_sil.freeze_built()  # as the command does before it flies
             try:
                 t_sim0, tick0 = sil.now_s, sil.ticks
                 t0 = _cpu()
@@ -189,6 +205,7 @@ def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
                 sil_cpu = _cpu() - t0
             finally:
                 parts.close()
+                gc.unfreeze()  # this flight's vehicle is garbage after it: the next repeat builds its own
         ticks, sim_s = sil.ticks - tick0, sil.now_s - t_sim0
         if sil.vehicle.commander.armed:
             raise RuntimeError("the square flight did not end disarmed")

@@ -23,6 +23,10 @@ in which direction, for the rate PIDs' and the altitude loop's anti-windup. Keep
 the altitude loop asks for at the top is the position loop's job: it limits the tilt so that the
 vertical demand fits under MPC_THR_MAX (control/position.py).
 
+With yaw given up after a motor failure (``Mixer.yaw_enabled``) the two diagonal pairs' collectives are set apart
+where one pair's roll/pitch torque leaves it no room for the demand, so that the collective asked is still
+delivered (``_pair_collectives``): the yaw this makes is the vehicle's turn, already let go.
+
 Finally the command is the thrust model inverted (PX4's THR_MDL_FAC):
 ``thrust = fac*u**2 + (1 - fac)*u``, with u the fraction of maximum rotor speed; fac=1 is a rotor
 whose thrust is quadratic in speed, fac=0 a motor whose thrust is linear in command.
@@ -79,6 +83,33 @@ def command_from_thrust(thrust: float, thr_mdl_fac: float) -> float:
     return 2.0 * thrust / (b + math.sqrt(b * b + 4.0 * thr_mdl_fac * thrust))
 
 
+def _pair_collectives(roll: float, pitch: float, thrust: float) -> tuple[float, float]:
+    """Yaw given up (a motor failure): the yaw freedom spent on the collective. Returns the collectives of the pairs
+    (front-left, rear-right) and (front-right, rear-left).
+
+    On a quad X each diagonal pair holds one torque alone: front-left minus rear-right is 2(roll + pitch), front-right
+    minus rear-left is 2(pitch - roll); the pairs' means add up to the collective, and their difference is yaw. With
+    yaw free the two means need not be equal, so the failed motor's pair, whose torque takes all its room (the rate
+    loop drives the suspect to a limit and its partner to the other), no longer drags the healthy pair's collective
+    down with it, as one shared collective did (motor stuck on the mission leg, seed 2: the rear-left cut to 0 and
+    the front-left and rear-right held under 0.9 while the altitude loop asked 0.95; it touched down at 3.2 m/s).
+    Each mean is kept as close to the demand as its pair's torque leaves room for, and what one pair cannot give the
+    other takes, up to its own room: the collective asked is delivered whenever the four motors together can, and the
+    means differ (the vehicle turns faster) only then. Nothing here needs to know which motor failed, which the
+    detector cannot tell ("motor 1 weak or 2 stuck"): a weak motor's partner comes down to it, a stuck-high one's
+    rises to it, through the rate loop as before.
+
+    ``roll`` and ``pitch`` fit (|roll| + |pitch| <= 0.5, the caller's cut): each pair's range below is not empty."""
+    demand = clamp(thrust, 0.0, 1.0)
+    d_a, d_b = roll + pitch, pitch - roll  # half of each pair's difference: FL - RR, FR - RL
+    lo_a, hi_a = abs(d_a), 1.0 - abs(d_a)
+    lo_b, hi_b = abs(d_b), 1.0 - abs(d_b)
+    m_a = clamp(demand, lo_a, hi_a)
+    m_b = clamp(demand + (demand - m_a), lo_b, hi_b)  # written so that room for both gives both exactly the demand
+    m_a = clamp(demand + (demand - m_b), lo_a, hi_a)  # what the second pair could not take, back to the first
+    return m_a, m_b
+
+
 class Mixer:
     def __init__(self, thr_mdl_fac: float = 1.0) -> None:
         self.rejected = 0
@@ -122,13 +153,17 @@ class Mixer:
         else:
             roll_out, pitch_out = roll, pitch
 
-        # Collective: the demand clamped to [0, 1], then shifted so that roll and pitch fit.
-        thr = clamp(clamp(thrust, 0.0, 1.0), rp, 1.0 - rp)
-
-        fl = thr + roll_out + pitch_out
-        fr = thr - roll_out + pitch_out
-        rr = thr - roll_out - pitch_out
-        rl = thr + roll_out - pitch_out
+        if self.yaw_enabled:
+            # Collective: the demand clamped to [0, 1], then shifted so that roll and pitch fit.
+            thr_a = thr_b = thr = clamp(clamp(thrust, 0.0, 1.0), rp, 1.0 - rp)
+        else:
+            # Each diagonal pair its own collective (the same as above where both have room, bit for bit).
+            thr_a, thr_b = _pair_collectives(roll_out, pitch_out, thrust)
+            thr = 0.5 * (thr_a + thr_b)
+        fl = thr_a + roll_out + pitch_out
+        fr = thr_b - roll_out + pitch_out
+        rr = thr_a - roll_out - pitch_out
+        rl = thr_b + roll_out - pitch_out
 
         # Yaw: raises FR and RL, lowers FL and RR, by no more than the room those motors have left.
         if yaw >= 0.0:

@@ -117,3 +117,19 @@ def test_the_sample_covers_every_failure_kind_of_every_unit_phase_and_seed():
     assert {c[1] for c in SAMPLE} == {u for _, u, _, _ in fc.CASES}
     assert {c[4] for c in SAMPLE} == set(fc.PHASES)
     assert {c[5] for c in SAMPLE} == {0, 1, 2}
+
+
+def test_motor_stuck_on_the_mission_leg_lands_under_the_touchdown_bound():
+    """Motor 1 (front-right) stuck at cruise, seed 2: it sinks 2 m/s before the detector judges it (1.1 s) and
+    touched down at 3.2 m/s while the mixer shared one collective between the diagonal pairs, the failed pair's
+    torque pulling the healthy pair's thrust down with it. With yaw given up each pair has its own collective
+    (control/mixer.py ``_pair_collectives``) and the altitude loop's demand is delivered: 2.2 m/s."""
+    row = fc.fly("mocap", F.UNIT_MOTOR, 1, F.STUCK, "mission", 2)
+    print(fc.table([row]).splitlines()[-1])
+    assert row.injected and row.outcome == "landed", row
+    assert row.touchdown_m_s < fc.BOUND.touchdown_m_s, row
+    assert row.max_horizontal_m < fc.BOUND.horizontal_m, row
+    assert row.max_alt_m < row.failure_alt_m + fc.BOUND.above_failure_m, row
+    assert row.failsafe_s < 2.0, row  # the detector's judgement, unchanged by the mixer
+    assert any(t.startswith("Failsafe: motor 1 weak or 2 stuck, yaw control given up") for t in row.told), row
+    assert row.within_bound, row.why

@@ -189,3 +189,45 @@ def test_priority_order_holds_for_any_demand(fac):
         without_yaw = delivered(thrusts(mixer, roll, pitch, 0.0, thrust)[0])
         assert (d_roll, d_pitch, d_thrust) == pytest.approx((without_yaw[0], without_yaw[1], without_yaw[3]),
                                                               abs=1e-9)
+
+
+def test_yaw_given_up_delivers_the_collective_a_failed_pair_has_no_room_for():
+    # The failed motor's diagonal (FR, RL) spends all its room on the roll/pitch torque: FR - RL = 0.8. With yaw
+    # flown, one shared collective had to stay within 1 - 0.4 and the 0.8 asked was cut to 0.6 (the sink on the
+    # mission leg); with yaw given up, the healthy pair (FL, RR) takes what the other cannot.
+    healthy, failed = Mixer(thr_mdl_fac=0.0), Mixer(thr_mdl_fac=0.0)
+    failed.yaw_enabled = False
+    ask = dict(roll=-0.2, pitch=0.2, thrust=0.8)
+    before, sat_before = thrusts(healthy, **ask)
+    assert delivered(before)[3] == pytest.approx(0.6)
+    assert sat_before.thrust_pos
+    t, sat = thrusts(failed, **ask)
+    roll, pitch, _, collective = delivered(t)
+    assert (roll, pitch, collective) == pytest.approx((-0.2, 0.2, 0.8))
+    assert t == pytest.approx((1.0, 1.0, 1.0, 0.2))
+    assert not (sat.thrust_pos or sat.thrust_neg or sat.roll_pos or sat.roll_neg or sat.pitch_pos or sat.pitch_neg)
+
+
+def test_yaw_given_up_gives_the_most_collective_the_four_can_and_says_so():
+    failed = Mixer(thr_mdl_fac=0.0)
+    failed.yaw_enabled = False
+    t, sat = thrusts(failed, roll=0.1, pitch=0.2, thrust=0.95)  # pairs' torques 0.3 (FL-RR) and 0.1 (FR-RL)
+    roll, pitch, _, collective = delivered(t)
+    assert (roll, pitch) == pytest.approx((0.1, 0.2))
+    assert collective == pytest.approx((1.0 - 0.3 + 1.0 - 0.1) / 2)  # each pair's mean at its own top
+    assert max(t) == pytest.approx(1.0) and min(t) >= 0.0
+    assert sat.thrust_pos and not sat.thrust_neg  # the altitude loop's anti-windup is told
+    # Near idle the same, downwards: the pair with the larger torque holds its mean up, the other comes down.
+    t, sat = thrusts(failed, roll=0.1, pitch=0.2, thrust=0.05)
+    assert delivered(t)[3] == pytest.approx((0.3 + 0.1) / 2)
+    assert min(t) == pytest.approx(0.0)
+    assert sat.thrust_neg and not sat.thrust_pos
+
+
+def test_yaw_given_up_with_room_for_both_pairs_flies_one_collective():
+    # The pairs' means differ only where one has no room: otherwise no yaw torque is made (the turn stays slow).
+    failed = Mixer(thr_mdl_fac=0.0)
+    failed.yaw_enabled = False
+    t, sat = thrusts(failed, roll=-0.1, pitch=0.15, thrust=0.55)
+    assert delivered(t) == pytest.approx((-0.1, 0.15, 0.0, 0.55))
+    assert sat is NO_SATURATION

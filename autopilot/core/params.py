@@ -51,7 +51,9 @@ TABLE: tuple[Param, ...] = (
     _p("LOOP_HZ", I, 250, 50, 1000, "Hz", "Main loop rate: sensors, estimator, attitude and rate control, mixer"),
     _p("POS_LOOP_HZ", I, 50, 10, 250, "Hz", "Position controller rate; must divide LOOP_HZ"),
     # --- estimation -------------------------------------------------------------------------------
-    _p("ATT_BETA", R, 0.015, 0.0, 1.0, "rad/s", "Madgwick filter gain: weight of accel/mag correction against gyro"),
+    # The range is what flies (python -m tools.experiments --seeds 0:8 --robustness): at 0.3 the square fails on every
+    # seed and position hold is 1.9 m; at 1 no experiment finishes. At 0.1 everything flies, worse (hold 0.9 m).
+    _p("ATT_BETA", R, 0.015, 0.0, 0.1, "rad/s", "Madgwick filter gain: weight of accel/mag correction against gyro"),
     _p("ATT_BETA_INIT", R, 2.0, 0.0, 10.0, "rad/s", "Madgwick gain for the first ATT_INIT_TIME seconds"),
     _p("ATT_INIT_TIME", R, 0.5, 0.0, 10.0, "s", "Time the initial attitude is formed from the accelerometer"),
     _p("ATT_USE_MAG", I, 1, 0, 1, "", "1: MARG Madgwick (magnetometer for heading); 0: IMU-only variant"),

@@ -104,7 +104,7 @@ def test_airframe_names_and_plug_in_names_are_checked_before_any_run():
     ('scenario = "hop.txt"\nseed = = 1\n', "c.toml: "),  # TOML's own error: it names line and column
     ('scenario = "hop.txt"\nseeds = [0, 1]\n', "c.toml:2: seeds: unknown key"),
     ('scenario = "hop.txt"\n\nparams.ATT_BETTA = 0.1\n', "c.toml:3: params.ATT_BETTA: unknown parameter 'ATT_BETTA'"),
-    ('scenario = "hop.txt"\nparams.ATT_BETA = [0.01, 7]\n', "c.toml:2: params.ATT_BETA: ATT_BETA: 7 is outside 0..1"),
+    ('scenario = "hop.txt"\nparams.ATT_BETA = [0.01, 7]\n', "c.toml:2: params.ATT_BETA: ATT_BETA: 7 is outside 0..0.1"),
     ('scenario = "hop.txt"\n[params]\nMPC_THR_HOVER = 0.3\nMPC_THR_MIN = [0.1, 0.4]\n',
      "c.toml:3: params.MPC_THR_HOVER: MPC_THR_HOVER, MPC_THR_MIN: refused, the set needs MPC_THR_MIN <= MPC_THR_HOVER"),
     ('scenario = "nope.txt"\n', "c.toml:1: scenario: cannot read nope.txt: No such file or directory"),

@@ -81,8 +81,9 @@ MAIN = (
     Config("mocap_plain", "mocap, plain Madgwick (ATT_ACC_COMP 0)", params={"ATT_ACC_COMP": 0}),
     Config("gps", "GPS profile (baro height), ATT_ACC_COMP 1", profile="gps"),
 )
-# ATT_BETA's documented range is 0..1 rad/s; the sweep spans it, log-spaced where the behaviour changes.
-BETA_SWEEP = (0.0, 0.005, 0.015, 0.05, 0.1, 0.3, 1.0)
+# ATT_BETA's range (0..0.1 rad/s, narrowed from 0..1 to what flies: at 0.3 the square failed on every seed, at 1
+# nothing finished); the sweep spans it, log-spaced where the behaviour changes.
+BETA_SWEEP = (0.0, 0.005, 0.015, 0.05, 0.1)
 ROBUSTNESS = (
     Config("mass+15%", "mass +15 % (1.725 kg)", airframe=Airframe(mass_kg=1.725)),
     Config("mass-15%", "mass -15 % (1.275 kg)", airframe=Airframe(mass_kg=1.275)),

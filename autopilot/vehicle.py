@@ -89,7 +89,7 @@ from autopilot.estimation.baro_cal import BaroCalibration
 from autopilot.estimation.gnss_heading import GnssHeading
 from autopilot.estimation.gyro_bias import ENGAGED_P, GyroBiasObserver, TiltMonitor
 from autopilot.estimation.gyro_cal import GyroCalibration, GyroCalResult
-from autopilot.estimation.linear_accel import remove_acceleration
+from autopilot.estimation.linear_accel import FixAcceleration, remove_acceleration
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.mag_cal import MagCalibration, heading_check
 from autopilot.estimation.position import PositionEstimator
@@ -178,6 +178,7 @@ class Vehicle:
         self.gyro_bias = GyroBiasObserver(params["ATT_W_GYRO_BIAS"], params["ATT_BIAS_MAX"])
         self.tilt_monitor = TiltMonitor(params["ATT_BIAS_MAX"])  # the attitude against the fixes' motion
         self.position_estimator: slots.PositionEstimator = build("position_estimator")
+        self.fix_accel = FixAcceleration()  # under GNSS, the acceleration removed before Madgwick (see its doc)
         self.gnss_heading = GnssHeading()  # the heading error the GNSS velocity sees in flight (EST_GNSS_YAW_RST)
         self._heading_resets = 0
         self.motor_failure = MotorFailureDetector(params["FD_MOT_TRIM"], params["FD_MOT_TTRI"])
@@ -517,7 +518,14 @@ class Vehicle:
             if f.initialised:
                 self._monitor_tilt(fx, fy, fz, dt, lp if accel_ok else None)
             if lp is not None and lp.xy_valid and lp.z_valid and self._acc_comp:
-                ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (lp.ax_m_s2, lp.ay_m_s2, lp.az_m_s2))
+                an, ae = lp.ax_m_s2, lp.ay_m_s2
+                if self._fix_is_gps:
+                    # GNSS: the filter's horizontal acceleration is built on this attitude and would cancel the
+                    # accelerometer's view of the tilt (FixAcceleration's doc); the fixes' own one does not. None
+                    # (too few fresh fixes with velocity): no horizontal compensation, plain Madgwick there.
+                    fa = self.fix_accel.acceleration(now_s)
+                    an, ae = fa if fa is not None else (0.0, 0.0)
+                ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (an, ae, lp.az_m_s2))
             if not accel_ok and f.initialised:
                 f.propagate(gx, gy, gz, dt)  # the accelerometer is not to be believed: the gyro alone
             elif mag is not None and f.use_mag:
@@ -543,6 +551,7 @@ class Vehicle:
             self.bus.publish(T_POSITION_FIX, fix)
             self._fix_is_gps = fix.num_sats > 0
             if self._fix_is_gps:
+                self.fix_accel.add(fix.timestamp_s, fix.vx_m_s, fix.vy_m_s, now_s)
                 self.commander.gnss_fix(fix.x_m, fix.y_m, fix.z_m, now_s)
             checks.fix(now_s, (fix.x_m, fix.y_m, fix.z_m, fix.vx_m_s, fix.vy_m_s, fix.vz_m_s), in_air)
             if "fix" in checks.failed:

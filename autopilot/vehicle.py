@@ -522,9 +522,10 @@ class Vehicle:
                 if self._fix_is_gps:
                     # GNSS: the filter's horizontal acceleration is built on this attitude and would cancel the
                     # accelerometer's view of the tilt (FixAcceleration's doc); the fixes' own one does not. None
-                    # (too few fresh fixes with velocity): no horizontal compensation, plain Madgwick there.
+                    # (too few fresh fixes with velocity, dead reckoning after a loss): the filter's, as before.
                     fa = self.fix_accel.acceleration(now_s)
-                    an, ae = fa if fa is not None else (0.0, 0.0)
+                    if fa is not None:
+                        an, ae = fa
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (an, ae, lp.az_m_s2))
             if not accel_ok and f.initialised:
                 f.propagate(gx, gy, gz, dt)  # the accelerometer is not to be believed: the gyro alone

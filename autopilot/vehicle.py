@@ -139,13 +139,13 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-
 def _alignment_params(prefix: str, fit: tuple[float, ...], present: tuple[float, ...] | None) -> dict[str, float]:
     """The off-diagonal terms of fit x present (a fit made on samples the present correction had corrected), as
     ``prefix`` + XY, XZ, YX, YZ, ZX, ZY."""
     old = present or (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
     new = [sum(fit[3 * r + i] * old[3 * i + c] for i in range(3)) for r in range(3) for c in range(3)]
     return {prefix + n: new[i] for n, i in (("XY", 1), ("XZ", 2), ("YX", 3), ("YZ", 5), ("ZX", 6), ("ZY", 7))}
+
 
 class Vehicle:
     def __init__(self, params: Params, source: SensorSource, sink: MotorSink, bus: Bus | None = None,

@@ -26,9 +26,17 @@ from __future__ import annotations
 
 import fcntl
 import os
+import signal
 import time
 
 import pytest
+
+# A suite started in the background of a non-interactive shell (`cmd &` in a script) inherits SIGINT ignored, and so
+# would every process it starts: Python then installs no KeyboardInterrupt, and the tests that press Ctrl-C on a CLI
+# (tests/hil, tests/gcs_view) wait for an exit that never comes. A handler here (in each worker too) is not
+# inherited through exec, so the CLIs start with SIGINT at its default, as from a terminal.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 WORKERS = 2  # the CI machine's cores; the groups below are made for two
 

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from autopilot.core.frames import qmul, quaternion_from_euler
+from autopilot.core.frames import ned_to_body, qmul, quaternion_from_euler
 from autopilot.estimation import gyro_bias as gb
 from autopilot.estimation.gyro_bias import TiltMonitor
 
@@ -21,14 +21,6 @@ def rotvec_q(rx: float, ry: float, rz: float) -> tuple[float, float, float, floa
         return (1.0, 0.0, 0.0, 0.0)
     s = math.sin(0.5 * a) / a
     return (math.cos(0.5 * a), rx * s, ry * s, rz * s)
-
-
-def to_body(q, v):
-    w, x, y, z = q
-    r = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
-    return tuple(sum(r[i][j] * v[i] for i in range(3)) for j in range(3))
 
 
 TILTED_YAWED = quaternion_from_euler(0.05, -0.1, 0.6)
@@ -57,7 +49,7 @@ class Flight:
     def run(self, seconds: float, velocity: bool = True) -> None:
         for _ in range(round(seconds / DT)):
             a = accel(self.t, self.amp)
-            f = to_body(self.q_true, (a[0], a[1], a[2] - G))
+            f = ned_to_body(self.q_true, a[0], a[1], a[2] - G)
             out = self.mon.update(self.q_est(), *f, DT, self.v if velocity else None)
             if out is not None:
                 self.rotations.append(out)
@@ -68,7 +60,7 @@ class Flight:
                                              strict=True))
             w, x, y, z = self.q_true
             conj = (w, -x, -y, -z)
-            rd = to_body(conj, db)  # R db: the body vector in NED
+            rd = ned_to_body(conj, *db)  # R db: the body vector in NED
             self.err[0] += rd[0] * DT
             self.err[1] += rd[1] * DT
             self.v = tuple(v + ai * DT for v, ai in zip(self.v, a, strict=True))

@@ -30,6 +30,7 @@ import signal
 import time
 
 import pytest
+from pymavlink import mavutil
 
 # A suite started in the background of a non-interactive shell (`cmd &` in a script) inherits SIGINT ignored, and so
 # would every process it starts: Python then installs no KeyboardInterrupt, and the tests that press Ctrl-C on a CLI
@@ -112,6 +113,21 @@ def _cores_to_the_timed(request, tmp_path_factory):
                 fcntl.flock(run.fileno(), fcntl.LOCK_UN)
             if timed and got_turn:
                 fcntl.flock(turn.fileno(), fcntl.LOCK_UN)
+
+
+@pytest.fixture(autouse=True)
+def _pymavlink_dialect_restored():
+    """``mavutil.mavlink_connection(dialect=...)`` sets the dialect of every later connection in the process: after
+    a test that named "common", a station that names none in the same worker cannot decode development-only
+    messages (CURRENT_MODE), and pymavlink hands those on undecoded without checking their signature. Each test
+    starts from the dialect the process started with."""
+    module, dialect, mavlink20 = mavutil.mavlink, mavutil.current_dialect, os.environ.get("MAVLINK20")
+    yield
+    mavutil.mavlink, mavutil.current_dialect = module, dialect
+    if mavlink20 is None:
+        os.environ.pop("MAVLINK20", None)
+    else:
+        os.environ["MAVLINK20"] = mavlink20
 
 
 def _unit(item: pytest.Item) -> str:

@@ -66,7 +66,9 @@ class Station:
     """A pymavlink ground station (mavutil, as MAVProxy and scripts use it) and everything it has received."""
 
     def __init__(self, url: str, system: int = 255, component: int = 190) -> None:
-        self.conn = mavutil.mavlink_connection(url, source_system=system, source_component=component)
+        # The vehicle's dialect: pymavlink passes a message it cannot decode without checking its signature.
+        self.conn = mavutil.mavlink_connection(url, source_system=system, source_component=component,
+                                               dialect="development")
         self.system, self.component = system, component
         self.seen: list = []
         self.refused: list = []  # what its pymavlink refused (unsigned, or a signature that did not check)

@@ -174,6 +174,9 @@ class Commander:
                                           math.radians(params["LNDMC_ROT_MAX"]))
         self._tilted_since_s = NAN  # roll or pitch beyond FD_FAIL_R / FD_FAIL_P since then (NaN: not now)
         self._attitude_unreliable = False  # its failsafe acted this flight
+        # What an IMU rate fault does (``imu_rate_fault``): "land", or "terminate" (the motors cut, as for the IMU
+        # lost). Land: measured over the fault campaign's slow rows (tools/fault_campaign_results.md).
+        self.imu_rate_action: Literal["land", "terminate"] = "land"
         # Announcements for the operator: to ``announce(text)`` when set (the vehicle publishes them on the bus
         # at once), else kept here for whoever reads them; bounded if nobody does.
         self.messages: deque[str] = deque(maxlen=100)
@@ -640,6 +643,23 @@ class Commander:
         does, the motors are cut: it falls where it is, instead of flying off on a frozen attitude, and says why."""
         if self.armed:
             self._disarm(f"Failsafe: IMU lost (no gyro or accelerometer sample for {silent_s:.1f} s), motors cut")
+
+    def imu_rate_fault(self, rate_hz: float, nominal_hz: float) -> None:
+        """IMU samples arriving at ``rate_hz``, far under the nominal ``nominal_hz`` (the vehicle's ImuRateMonitor):
+        the rate loop, tuned for the nominal rate, flew on stale rates between them and wobbled the vehicle off
+        (4-25 m at 25 Hz, measured). By then the vehicle runs its rate loop on each new sample with the time it
+        measured between them, as PX4's rate loop runs on each gyro publication; this lands at once (LAND holds the
+        position while it has one), or, with ``imu_rate_action`` "terminate", cuts the motors where it is. Said
+        once; the vehicle calls it once a flight."""
+        if not self.armed:
+            return
+        what = f"Failsafe: IMU rate {rate_hz:.0f} Hz, expected {nominal_hz:.0f} Hz"
+        if self.imu_rate_action == "terminate":
+            self._disarm(f"{what}, motors cut")
+        elif self.landed or self.mode.name is FlightMode.LAND:
+            self.say(f"{what}, landing")
+        else:
+            self._failsafe(f"{what}, {FlightMode.LAND.value}", FlightMode.LAND)
 
     def _rc_loss_failsafe(self, inputs: ModeInputs) -> None:
         """PX4's RC loss failsafe in the modes that fly on without sticks (Position and Altitude hold, the automatic

@@ -93,7 +93,7 @@ from autopilot.estimation.linear_accel import FixAcceleration, remove_accelerati
 from autopilot.estimation.madgwick import Madgwick
 from autopilot.estimation.mag_cal import MagCalibration, heading_check
 from autopilot.estimation.position import PositionEstimator
-from autopilot.estimation.sensor_checks import SensorChecks
+from autopilot.estimation.sensor_checks import ImuRateMonitor, SensorChecks
 from autopilot.navigation.geofence import Geofence, RallyPoint
 from autopilot.navigation.mission import Mission
 
@@ -225,6 +225,11 @@ class Vehicle:
         self._last_tick_s = NAN
         self.commander.health_source = self.health
         self.sensor_checks = SensorChecks()
+        self.imu_rate = ImuRateMonitor(params["IMU_RATE_HZ"])  # new IMU samples against the nominal rate
+        # Its failsafe acted this flight: from then on the cascade runs on each new sample only, with the time
+        # measured between them (see step).
+        self._imu_rate_fault = False
+        self._pos_tick = 0  # the tick the position loop last ran (in an IMU rate fault: not on a fixed grid)
         self._announced_failures: set[str] = set()
         self._realigned = 0  # attitude realignments this flight
         self._estimates_seen: set[str] = set()  # "xy", "z": valid at some time in this flight
@@ -322,6 +327,7 @@ class Vehicle:
         self.attitude_filter.params_updated(p)
         self.gyro_bias.configure(p["ATT_W_GYRO_BIAS"], p["ATT_BIAS_MAX"])
         self.tilt_monitor.configure(p["ATT_BIAS_MAX"])
+        self.imu_rate.configure(p["IMU_RATE_HZ"])
         self.position_estimator.params_updated(p)
         self.commander.land_detector.set_config(self.p["LNDMC_Z_VEL_MAX"], self.p["LNDMC_TRIG_TIME"],
                                                 self.p["LNDMC_ROT_MAX"] * DEG)
@@ -335,6 +341,10 @@ class Vehicle:
         assert pos is not None  # _estimate sets it every tick
         if self.commander.armed and now_s - self._last_imu_arrival_s > IMU_LOST_S:
             self.commander.imu_lost(now_s - self._last_imu_arrival_s)
+        if self.imu_rate.low and self.commander.armed and not self._imu_rate_fault:
+            self._imu_rate_fault = True
+            self._pos_tick = self.tick
+            self.commander.imu_rate_fault(self.imu_rate.rate_hz, self.imu_rate.nominal_hz)
         if att is not None:
             demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, dt)
         else:
@@ -343,6 +353,11 @@ class Vehicle:
         if demand is None:
             self.motors = MotorOutputs(now_s, 0.0, 0.0, 0.0, 0.0)
             self._thrust = 0.0
+        elif self._imu_rate_fault and readings.imu is None:
+            # The IMU too slow: the cascade runs on each new sample (PX4's rate loop runs on each gyro publication),
+            # the motors hold between them. Run every tick on a stale gyro, the rate loop's D term saw nothing for
+            # nine ticks and then the whole change in one, and the vehicle wobbled off.
+            self.motors = self.motors._replace(timestamp_s=now_s)
         else:
             assert att is not None  # a demand needs the attitude (the commander ran on it)
             self.motors = self._control(now_s, demand, att, pos, dt)
@@ -418,10 +433,15 @@ class Vehicle:
         dt = 1.0 / self.loop_hz
         if imu is not None:
             if math.isfinite(self._last_imu_s):
-                # Clamped: a lost sample must not make a huge integration step, nor a repeated one a zero.
-                dt = min(max(imu.timestamp_s - self._last_imu_s, 0.2 / self.loop_hz), 5.0 / self.loop_hz)
+                # Clamped: a lost sample must not make a huge integration step, nor a repeated one a zero. In an
+                # IMU rate fault the samples are that far apart: up to the IMU-lost timeout, the gap is integrated
+                # whole (clamped at 5 ticks, a 40 ms gap integrated half the rotation and half the acceleration,
+                # and the tilt monitor took the error for a gyro bias).
+                longest = IMU_LOST_S if self._imu_rate_fault else 5.0 / self.loop_hz
+                dt = min(max(imu.timestamp_s - self._last_imu_s, 0.2 / self.loop_hz), longest)
             self._last_imu_s = imu.timestamp_s
             self._last_imu_arrival_s = now_s
+            self.imu_rate.sample(now_s)
             self.bus.publish(T_IMU, imu)
             cal = self.gyro_cal
             if not cal.done and not self.commander.armed:
@@ -596,8 +616,10 @@ class Vehicle:
         # On motion capture (PX4's vision) fixes only: with GPS (metre-level, 0.2 s late, its heading resets of
         # 20-57 deg) the estimate's velocity follows its own prediction between fixes, and datasheet-grade healthy
         # flights showed 7-11 deg of apparent error on the square's corners (engaged, it then taught a false bias).
+        # Nor in an IMU rate fault: the vehicle lands at once, and the errors of a wobble between sparse samples
+        # are no gyro bias to learn.
         judged = (lp is not None and lp.xy_valid and lp.z_valid and c.armed and not c.landed and not self._fix_is_gps
-                  and self.ground_cal is None and _finite(lp.vx_m_s, lp.vy_m_s, lp.vz_m_s))
+                  and self.ground_cal is None and not self._imu_rate_fault and _finite(lp.vx_m_s, lp.vy_m_s, lp.vz_m_s))
         was = mon.engaged
         rot = mon.update(f.quaternion, fx, fy, fz, dt,
                          (lp.vx_m_s, lp.vy_m_s, lp.vz_m_s) if judged and lp is not None else None)
@@ -834,6 +856,9 @@ class Vehicle:
                     if key in failed), "")
         if imu_ok and bad:
             return Health(attitude_ok, False, bad)  # a chip declared failed does not fly again until it passes
+        rate = self.imu_rate
+        if imu_ok and rate.low:
+            return Health(attitude_ok, False, f"IMU rate {rate.rate_hz:.0f} Hz, expected {rate.nominal_hz:.0f} Hz")
         return Health(attitude_ok, imu_ok, "no samples" if not imu_ok else self._attitude_reason())
 
     def _attitude_reason(self) -> str:
@@ -861,6 +886,7 @@ class Vehicle:
             self._announced_failures.clear()
             self._realigned = 0
             self.tilt_monitor.reset()  # a new flight judges its gyro afresh
+            self._imu_rate_fault = False  # and runs its cascade every tick again (the rate monitor goes on judging)
             self.gyro_bias.fault = False
             self._estimates_seen.clear()
             self._estimates_lost.clear()
@@ -895,12 +921,12 @@ class Vehicle:
             bus.publish(T_TRAJECTORY_SP, traj)
             thrust = self._altitude(traj, att, pos, dt)
             if att_sp is None and rate_sp is None:
-                if self.tick % self.pos_divider == 0:
+                pos_dt = self._position_step(dt)
+                if pos_dt > 0.0:
                     if _finite(traj.x_m, traj.y_m) or _finite(traj.vx_m_s, traj.vy_m_s):
                         # The altitude loop's vertical demand (NaN: none) bounds the tilt (altitude first).
                         thrust_z = self.altitude_control.vertical_demand if math.isfinite(thrust) else NAN
-                        self._tilt_sp = self.position_control.update(traj, pos, att.yaw_rad, dt * self.pos_divider,
-                                                                     thrust_z)
+                        self._tilt_sp = self.position_control.update(traj, pos, att.yaw_rad, pos_dt, thrust_z)
                     else:
                         self._tilt_sp = (0.0, 0.0)  # no horizontal demand: level (e.g. landing blind)
                 yaw_rate = traj.yawspeed_rad_s if math.isfinite(traj.yawspeed_rad_s) else 0.0
@@ -931,6 +957,18 @@ class Vehicle:
         motors, self._saturation = self.mixer.mix(torque)
         self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
         return motors
+
+    def _position_step(self, dt: float) -> float:
+        """The position loop's turn: the time it integrates over, 0 when it is not its turn. Every POS_LOOP_HZ on
+        the tick grid; in an IMU rate fault, at the first new sample a position period after its last run (the
+        grid's ticks may all fall between samples), over the time since."""
+        if not self._imu_rate_fault:
+            return dt * self.pos_divider if self.tick % self.pos_divider == 0 else 0.0
+        ticks = self.tick - self._pos_tick
+        if ticks < self.pos_divider:
+            return 0.0
+        self._pos_tick = self.tick
+        return ticks / self.loop_hz
 
     def _check_motors(self, now_s: float, pos: LocalPosition) -> None:
         """The motor failure detector (FD_ACT_EN), on the rate loop's trim; a failure gives up yaw at once (the

@@ -21,6 +21,10 @@ and EKF2 checks do, each stream is tested on its own:
   the ground before arming; ``MAG_BAD_MIN`` of the last ``WINDOW`` samples outside it is a failed (or newly
   magnetised) compass.
 
+* IMU rate (``ImuRateMonitor``): new samples counted over the last 0.2 s against IMU_RATE_HZ; below a fifth of
+  it (MAV_CMD_INJECT_FAILURE's SLOW, one sample in ten: 25 Hz) the rate loop flies on stale rates and the vehicle
+  wobbles off; the vehicle then fails safe (``Commander.imu_rate_fault``).
+
 A declared failure latches until ``reset`` (the vehicle resets at disarming: the next flight's checks
 start over). ``failed`` maps a sensor ("gyro", "accel", "mag", "baro", "fix") to why; ``take_new`` returns
 the failures not yet announced.
@@ -149,3 +153,57 @@ class SensorChecks:
     def fix(self, t: float, values: tuple[float, ...], in_air: bool) -> None:
         if in_air and "fix" not in self.failed and self._stuck["fix"].update(t, values):
             self._fail("fix", "stuck")
+
+
+# The IMU's rate. A new sample is one the sensor source hands over (``Readings.imu`` not None: the simulated chip's
+# sample, HIL_SENSOR, the MPU-6050 driver's read); between them the rate loop flies on the last one.
+IMU_RATE_WINDOW_S = 0.2
+# Judged low below this fraction of the nominal rate (IMU_RATE_HZ): 50 Hz of 250. Not half: the fault campaign's
+# INTERMITTENT IMU (each sample lost with probability 0.5, 125 Hz on average) flies its square within the bound, and
+# half its 0.2 s windows hold fewer than 25 of the 50 samples (a binomial's median); under 10 of them has probability
+# 3e-6 a window. And the rate loop flies at a steady 62 Hz (one sample in four) as it does at 250 (measured, gyro
+# SLOW with slow_divider 4: the square flown, hover and mission legs, 3.0 and 4.8 m as at 250 Hz); at 25 Hz
+# (one in ten) it wobbles off and crashes 4-25 m away.
+IMU_RATE_MIN_FRACTION = 0.2
+_TIME_TOL_S = 1e-9
+
+
+class ImuRateMonitor:
+    """How many new IMU samples arrived in the last ``IMU_RATE_WINDOW_S``, against the nominal rate.
+
+    ``sample(now_s)`` at each new sample's arrival (the vehicle's clock) counts it and judges the window ending
+    then: ``rate_hz`` the rate it held, ``low`` whether that is below ``IMU_RATE_MIN_FRACTION`` of the nominal one.
+    Judged only at a sample: an IMU that stops altogether is the IMU lost (the commander's IMU_LOST_S), not a slow
+    one; and only once a whole window has been watched. Nothing else reads or changes anything: a healthy flight is
+    untouched."""
+
+    def __init__(self, nominal_hz: float) -> None:
+        self.configure(nominal_hz)
+        self.reset()
+
+    def configure(self, nominal_hz: float) -> None:
+        self.nominal_hz = float(nominal_hz)
+        self.min_hz = IMU_RATE_MIN_FRACTION * self.nominal_hz
+
+    def reset(self) -> None:
+        self._times: deque[float] = deque()
+        self._start_s = float("nan")
+        self.rate_hz = float("nan")  # NaN: not judged yet
+        self.low = False
+
+    def sample(self, now_s: float) -> bool:
+        """A new sample arrived at ``now_s``; returns ``low``."""
+        times = self._times
+        times.append(now_s)
+        if not self._start_s <= now_s:  # the first sample (NaN start), or a clock that went back: start over
+            times.clear()
+            times.append(now_s)
+            self._start_s = now_s
+        since = now_s - IMU_RATE_WINDOW_S + _TIME_TOL_S
+        while times[0] < since:
+            times.popleft()
+        if now_s - self._start_s < IMU_RATE_WINDOW_S - _TIME_TOL_S:
+            return False  # not a whole window yet
+        self.rate_hz = len(times) / IMU_RATE_WINDOW_S
+        self.low = self.rate_hz < self.min_hz
+        return self.low

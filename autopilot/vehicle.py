@@ -858,7 +858,7 @@ class Vehicle:
             return Health(attitude_ok, False, bad)  # a chip declared failed does not fly again until it passes
         rate = self.imu_rate
         if imu_ok and rate.low:
-            return Health(attitude_ok, False, f"IMU rate {rate.rate_hz:.0f} Hz, expected {rate.nominal_hz:.0f} Hz")
+            return Health(attitude_ok, False, f"rate {rate.rate_hz:.0f} Hz, expected {rate.nominal_hz:.0f} Hz")
         return Health(attitude_ok, imu_ok, "no samples" if not imu_ok else self._attitude_reason())
 
     def _attitude_reason(self) -> str:

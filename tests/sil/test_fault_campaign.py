@@ -16,15 +16,19 @@ wrong/slow/delayed/intermittent, GPS's off/stuck/slow/delayed, a motor at 75 % t
 wrong readings.
 
 Some failures cannot be bounded by any flight stack on this vehicle, and are asserted for what is physically
-possible instead (``UNBOUNDED``): with no rate sensor (the IMU off or at a tenth of its rate, the gyro stuck or
-garbage) a multirotor is open-loop unstable within a few tenths of a second; the attitude-failure detector
-(FD_FAIL_R/P) cuts the motors and it falls where it is, at sqrt(2 g h) = 7 m/s from 2.5 m. A motor off leaves two
-rotors that can carry the weight: with one rotor gone, roll and pitch balance only with the opposite one off too
-(Mueller and D'Andrea), and two rotors give at most 12 N against the 14.7 N this 1.5 kg quad weighs (hover needs 61 %
-of all four): it falls whatever the controller does, and the same detector cuts it where it is. For those the test
-asserts that it came down near where the failure began and that the ground station was told. The IMU at a tenth of
-its rate (25 Hz) leaves a rate loop tuned for 250 Hz unstable but not at once: it wobbles off for seconds (38 m,
-measured) before the detector cuts it; for it only the telling is asserted.
+possible instead (``UNBOUNDED``): with no rate sensor (the IMU off, the gyro stuck or garbage) a multirotor is
+open-loop unstable within a few tenths of a second; the attitude-failure detector (FD_FAIL_R/P) cuts the motors and it
+falls where it is, at sqrt(2 g h) = 7 m/s from 2.5 m. A motor off leaves two rotors that can carry the weight: with
+one rotor gone, roll and pitch balance only with the opposite one off too (Mueller and D'Andrea), and two rotors
+give at most 12 N against the 14.7 N this 1.5 kg quad weighs (hover needs 61 % of all four): it falls whatever the
+controller does, and the same detector cuts it where it is. For those the test asserts that it came down near where
+the failure began and that the ground station was told.
+
+The IMU at a tenth of its rate (25 Hz, SLOW) is bounded now (it wobbled off 4-25 m before the attitude-failure
+detector cut it): the vehicle counts new IMU samples (estimation/sensor_checks.ImuRateMonitor), judges the rate fault
+within 0.2 s, runs its cascade on each new sample with the time measured between them and lands
+(``Commander.imu_rate_fault``; tests/sil/test_imu_rate.py). The accelerometer's SLOW is the same failure of the
+chip (one read gives both), flown in the full campaign.
 
 A motor stuck or slow is bounded now (it was a fly-away of 68-179 m): the motor failure detector
 (control/motor_failure.py) judges it within 1-4 s from the rate loop's trim, yaw is given up and it lands under
@@ -43,7 +47,6 @@ from tools import fault_campaign as fc
 # (unit, kind) that no flight stack can bound on this vehicle (see the module's doc), with the reason.
 UNBOUNDED = {
     (F.UNIT_GYRO, F.OFF): "no IMU", (F.UNIT_ACCEL, F.OFF): "no IMU",
-    (F.UNIT_GYRO, F.SLOW): "IMU at 25 Hz",
     (F.UNIT_GYRO, F.STUCK): "no rate sensor", (F.UNIT_GYRO, F.GARBAGE): "no rate sensor",
     (F.UNIT_MOTOR, F.OFF): "two rotors cannot carry the weight",
 }
@@ -99,9 +102,8 @@ def test_every_failure_type_ends_within_the_bound_and_is_told(case):
         assert row.told, row  # at least the operator hears of it
         return
     if (unit, kind) in UNBOUNDED:
-        # It comes down where it was (not at 25 Hz: see the module's doc), and the operator knows why.
-        if kind != F.SLOW:
-            assert row.max_horizontal_m < fc.BOUND.horizontal_m, row
+        # It comes down where it was, and the operator knows why.
+        assert row.max_horizontal_m < fc.BOUND.horizontal_m, row
         assert row.told, row
         return
     assert row.within_bound, row.why

@@ -216,3 +216,33 @@ def test_a_stuck_position_sensor_mid_air_is_told_as_statustext_and_the_vehicle_l
     station.pump(lambda msgs: not armed(station), 30.0)
     assert not armed(station) and station.sil.truth.on_ground
     assert math.hypot(station.sil.truth.x_m - x0, station.sil.truth.y_m - y0) < 5.0
+
+
+def test_a_slow_imu_mid_air_is_told_as_statustext_and_the_heartbeat_shows_land(station):
+    # The IMU at a tenth of its rate (issue 10): the rate fault within 0.2 s, told, LAND, landed where it was.
+    from autopilot.core.messages import FlightMode
+    from autopilot.mavlink.identity import custom_mode_parts, from_px4
+
+    enable(station)
+    take_off(station, 2.5)
+    x0, y0 = station.sil.truth.x_m, station.sil.truth.y_m
+    t0 = station.sil.now_s
+    result, texts = inject(station, F.UNIT_GYRO, F.SLOW, 0)
+    assert result == M.MAV_RESULT_ACCEPTED
+    told: list[tuple[int, str, float]] = [(M.MAV_SEVERITY_INFO, t, math.nan) for t in texts]
+    modes = []
+
+    def heard(msgs):
+        told.extend((m.severity, m.text, station.sil.now_s) for m in msgs if m.get_type() == "STATUSTEXT")
+        modes.extend(from_px4(*custom_mode_parts(m.custom_mode)) for m in msgs if m.get_type() == "HEARTBEAT"
+                     and m.get_srcSystem() == 1 and m.get_srcComponent() == 1)
+        return any(t.startswith("Failsafe: IMU rate") for _, t, _ in told) and modes and modes[-1] is FlightMode.LAND
+
+    station.pump(heard, 3.0)
+    said = [(s, t, when) for s, t, when in told if t.startswith("Failsafe: IMU rate")]
+    assert said and said[0][1] == "Failsafe: IMU rate 25 Hz, expected 250 Hz, LAND", told
+    assert said[0][0] == M.MAV_SEVERITY_CRITICAL
+    assert said[0][2] - t0 < 0.5  # judged in 0.2 s; heard within a few telemetry ticks
+    station.pump(lambda msgs: not armed(station), 20.0)
+    assert station.sil.truth.on_ground
+    assert math.hypot(station.sil.truth.x_m - x0, station.sil.truth.y_m - y0) < 1.0

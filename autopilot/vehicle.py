@@ -346,7 +346,10 @@ class Vehicle:
             self._pos_tick = self.tick
             self.commander.imu_rate_fault(self.imu_rate.rate_hz, self.imu_rate.nominal_hz)
         if att is not None:
-            demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, dt)
+            # The modes step every tick: in an IMU rate fault by the tick, not by the gap since the last sample
+            # (which, every tenth tick, would run their ramps and setpoints on nearly twice the time).
+            mode_dt = dt if not self._imu_rate_fault else 1.0 / self.loop_hz
+            demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, mode_dt)
         else:
             demand = None
         self._on_mode_or_arming_change()

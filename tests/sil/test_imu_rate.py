@@ -80,7 +80,9 @@ def test_a_slow_imu_in_the_air_is_judged_at_once_and_lands_with_the_cascade_on_e
     assert not any("attitude failure" in x or "motors cut" in x for x in texts), texts
     assert far < 1.0, far  # measured 0.1 m (seeds 0-2, takeoff/hover/landing phases: 0.0-0.1 m)
     assert high < alt0 + 0.5, (high, alt0)
-    assert touchdown < 2.0, touchdown  # measured 1.4-1.5 m/s; the bound is 3
+    # Measured 0.7-0.8 m/s, LAND's MPC_LAND_SPEED (1.4-1.5 while the modes stepped by the 40 ms gap every tenth
+    # tick, 1.9 times the time); the bound is 3.
+    assert touchdown < 1.1, touchdown
     # The mechanism: after the fault the motors changed only on ticks that brought a new IMU sample, and the
     # samples came at 25 Hz.
     new_sample_ticks = {round(now * 1e6) for now, _ in imu.got if now > t_fault}

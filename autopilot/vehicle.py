@@ -358,8 +358,9 @@ class Vehicle:
             self._thrust = 0.0
         elif self._imu_rate_fault and readings.imu is None:
             # The IMU too slow: the cascade runs on each new sample (PX4's rate loop runs on each gyro publication),
-            # the motors hold between them. Run every tick on a stale gyro, the rate loop's D term saw nothing for
-            # nine ticks and then the whole change in one, and the vehicle wobbled off.
+            # the motors hold between them: one update per measurement, what the D term and the integrators are
+            # written for (run every tick, the D term sees nothing for nine ticks and the whole change in the tenth;
+            # measured no worse here once the gaps are integrated whole: tools/fault_campaign_results.md).
             self.motors = self.motors._replace(timestamp_s=now_s)
         else:
             assert att is not None  # a demand needs the attitude (the commander ran on it)

@@ -22,8 +22,8 @@ and EKF2 checks do, each stream is tested on its own:
   magnetised) compass.
 
 * IMU rate (``ImuRateMonitor``): new samples counted over the last 0.2 s against IMU_RATE_HZ; below a fifth of
-  it (MAV_CMD_INJECT_FAILURE's SLOW, one sample in ten: 25 Hz) the rate loop flies on stale rates and the vehicle
-  wobbles off; the vehicle then fails safe (``Commander.imu_rate_fault``).
+  it (MAV_CMD_INJECT_FAILURE's SLOW, one sample in ten: 25 Hz) a cascade flown as at the nominal rate wobbles the
+  vehicle off; the vehicle then flies on each new sample and lands (``Commander.imu_rate_fault``).
 
 A declared failure latches until ``reset`` (the vehicle resets at disarming: the next flight's checks
 start over). ``failed`` maps a sensor ("gyro", "accel", "mag", "baro", "fix") to why; ``take_new`` returns
@@ -161,9 +161,9 @@ IMU_RATE_WINDOW_S = 0.2
 # Judged low below this fraction of the nominal rate (IMU_RATE_HZ): 50 Hz of 250. Not half: the fault campaign's
 # INTERMITTENT IMU (each sample lost with probability 0.5, 125 Hz on average) flies its square within the bound, and
 # half its 0.2 s windows hold fewer than 25 of the 50 samples (a binomial's median); under 10 of them has probability
-# 3e-6 a window. And the rate loop flies at a steady 62 Hz (one sample in four) as it does at 250 (measured, gyro
-# SLOW with slow_divider 4: the square flown, hover and mission legs, 3.0 and 4.8 m as at 250 Hz); at 25 Hz
-# (one in ten) it wobbles off and crashes 4-25 m away.
+# 3e-6 a window. And the vehicle flies at a steady 50 Hz (one sample in five) as it does at 250 (measured, gyro SLOW
+# with slow_divider 2..5: the square flown, hover and mission legs, 3.0 and 4.8 m as at 250 Hz); at 42 Hz the tilt
+# monitor lands it on a false gyro bias, at 31 Hz it crashes 9-14 m away, at 25 Hz (one in ten) 4-25 m.
 IMU_RATE_MIN_FRACTION = 0.2
 _TIME_TOL_S = 1e-9
 

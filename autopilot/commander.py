@@ -14,6 +14,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Concatenate, Literal, NamedTuple, ParamSpec, TypeVar
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.commands import OK, Result
 from autopilot.core.messages import (
     NAN,
@@ -146,6 +148,7 @@ def _asks_descent(out: ModeOutput | None, position: LocalPosition, z_vel_max_m_s
 DESCENT_LEAD_M = 0.3
 
 
+@mypyc_attr(serializable=True)
 class Commander:
     def __init__(self, params: Params) -> None:
         self.p = params

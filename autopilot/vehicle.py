@@ -18,6 +18,8 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING, Any
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.commander import IMU_LOST_S, Commander, Health
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.attitude import AttitudeController
@@ -117,6 +119,7 @@ BUILTINS: dict[str, Factory] = {
 }
 
 
+@mypyc_attr(serializable=True)
 class _Overlay:
     """A parameter table with a few values replaced, for one reader (``Vehicle._position_params``)."""
 
@@ -147,6 +150,7 @@ def _alignment_params(prefix: str, fit: tuple[float, ...], present: tuple[float,
     return {prefix + n: new[i] for n, i in (("XY", 1), ("XZ", 2), ("YX", 3), ("YZ", 5), ("ZX", 6), ("ZY", 7))}
 
 
+@mypyc_attr(serializable=True)
 class Vehicle:
     def __init__(self, params: Params, source: SensorSource, sink: MotorSink, bus: Bus | None = None,
                  plugins: Mapping[str, Factory] | None = None) -> None:
@@ -959,6 +963,7 @@ class Vehicle:
         )
 
 
+@mypyc_attr(serializable=True)
 class Commands:
     """The vehicle's side of ``VehicleCommands``: each request goes to its owner (the commander, a mode, the
     gyro calibration), and what it changed is on the bus when it returns (the commander's requests call

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import math
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.control.pid import PID, clamp
 from autopilot.core.frames import GRAVITY_M_S2
 
@@ -27,6 +29,7 @@ NAN = math.nan
 G = GRAVITY_M_S2
 
 
+@mypyc_attr(serializable=True)
 class AltitudeController:
     def __init__(
         self,

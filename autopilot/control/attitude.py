@@ -43,6 +43,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.control.pid import clamp
 from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint, make
 
@@ -69,6 +71,7 @@ def gains_from_params(p: Params) -> tuple[float, float, float, float, float, flo
             p["MC_YAW_WEIGHT"], p["MPC_YAWRAUTO_ACC"] * DEG)
 
 
+@mypyc_attr(serializable=True)
 class AttitudeController:
     def __init__(
         self,

@@ -33,6 +33,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.control.attitude import wrap_pi
 from autopilot.control.pid import clamp
 from autopilot.core.frames import quaternion_from_euler
@@ -104,6 +106,7 @@ def desired_attitude(roll: float, pitch: float, yaw_now: float, yaw_sp: float) -
     return quaternion_from_euler(roll, pitch, yaw_sp)
 
 
+@mypyc_attr(serializable=True)
 class QuaternionAttitudeController:
     """Gains in (rad/s) per rad of error (MC_ROLL_P, MC_PITCH_P, MC_YAW_P); rate limits in rad/s; ``yaw_weight``
     0..1 (MC_YAW_WEIGHT)."""

@@ -37,6 +37,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, NamedTuple
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.control.pid import clamp
 from autopilot.core.messages import MotorOutputs, TorqueSetpoint, make
 
@@ -110,6 +112,7 @@ def _pair_collectives(roll: float, pitch: float, thrust: float) -> tuple[float, 
     return m_a, m_b
 
 
+@mypyc_attr(serializable=True)
 class Mixer:
     def __init__(self, thr_mdl_fac: float = 1.0) -> None:
         self.rejected = 0

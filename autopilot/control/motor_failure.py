@@ -21,10 +21,13 @@ from __future__ import annotations
 
 import math
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 # The paper's order (FL, FR, RR, RL): each motor's roll and pitch mixing signs (control/mixer.py).
 _SIGNS = ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))
 
 
+@mypyc_attr(serializable=True)
 class MotorFailureDetector:
     def __init__(self, trim_max: float = 0.12, trigger_s: float = 0.3, min_height_m: float = 0.5) -> None:
         self.configure(trim_max, trigger_s, min_height_m)

@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 INF = math.inf
 TWO_PI = 2.0 * math.pi
 
@@ -37,6 +39,7 @@ class PidGains(NamedTuple):
     i_limit: float
 
 
+@mypyc_attr(serializable=True)
 class PID:
     """u = kp*e + I + kd*(setpoint_rate - d(measurement)/dt) + feedforward, clamped to [out_min, out_max]."""
 

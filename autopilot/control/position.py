@@ -30,6 +30,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.control.pid import PID
 from autopilot.core.messages import LocalPosition, TrajectorySetpoint
 
@@ -50,6 +52,7 @@ def gains_from_params(p: Params) -> tuple[float, float, float, float, float, flo
             p["MPC_THR_MAX"], p["MPC_THR_XY_MARG"])
 
 
+@mypyc_attr(serializable=True)
 class PositionController:
     def __init__(
         self,

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.control.mixer import NO_SATURATION, MixerSaturation
 from autopilot.control.pid import PID, PidGains
 from autopilot.core.messages import RateSetpoint, TorqueSetpoint, make
@@ -27,6 +29,7 @@ def gains_from_params(p: Params) -> tuple[PidGains, PidGains, PidGains, float]:
     )
 
 
+@mypyc_attr(serializable=True)
 class RateController:
     def __init__(
         self,

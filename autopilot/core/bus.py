@@ -8,9 +8,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 Callback = Callable[[Any], None]
 
 
+@mypyc_attr(serializable=True)
 class Bus:
     def __init__(self) -> None:
         self._latest: dict[str, Any] = {}
@@ -37,6 +40,7 @@ class Bus:
         return sorted(self._latest)
 
 
+@mypyc_attr(serializable=True)
 class _Unsubscribe:
     """What ``Bus.subscribe`` returns: an object rather than a closure, so that a bus and its subscribers can be
     copied whole (the gym environment's snapshot, ``pickle``) and the copy's unsubscribe acts on the copy."""

@@ -13,6 +13,8 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 
 class Clock(Protocol):
     """What the flight stack is handed as its clock: ``SimClock`` or ``WallClock`` (or a test's own)."""
@@ -22,6 +24,7 @@ class Clock(Protocol):
     def sleep_until(self, t_s: float) -> None: ...
 
 
+@mypyc_attr(serializable=True)
 class SimClock:
     """Simulated time in seconds; advanced by whoever steps the physics."""
 
@@ -56,6 +59,7 @@ class WallClock:
             time.sleep(delay)
 
 
+@mypyc_attr(serializable=True)
 class TickStats:
     """Per-tick compute time, start jitter and overruns of a fixed-rate loop."""
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from math import asin, atan2, cos, sin
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 GRAVITY_M_S2 = 9.80665  # standard gravity (the MPU-6050's "g" too); the only definition in the flight stack
 
 # ISA troposphere (valid below 11 km).
@@ -95,6 +97,7 @@ def ned_to_body(q: tuple[float, float, float, float], n: float, e: float, d: flo
 # --- geodesy -------------------------------------------------------------------------------------
 
 
+@mypyc_attr(serializable=True)
 class GeoOrigin:
     """The geodetic point (lat deg, lon deg, alt m) where local NED is (0, 0, 0)."""
 

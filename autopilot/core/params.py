@@ -15,8 +15,11 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Iterable, Mapping
+from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
+
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
 INT32 = "INT32"
 REAL32 = "REAL32"
@@ -340,31 +343,70 @@ def _whole_multiple(a: float, b: float) -> bool:
     return b > 0 and a >= b and a % b == 0
 
 
+# The rules' checks are module-level functions, not lambdas: the gym environment pickles the flight stack (Params
+# holds its rules), and a function pickles by its name, in pure Python and compiled alike; a lambda compiled by
+# mypyc is an object pickle cannot copy, and a closure would tie the copy to the original.
+def _thrust_order(v: Mapping[str, float]) -> bool:
+    return v["MPC_THR_MIN"] <= v["MPC_THR_HOVER"] <= v["MPC_THR_MAX"]
+
+
+def _battery_order(v: Mapping[str, float]) -> bool:
+    return v["BAT_EMERGEN_THR"] < v["BAT_CRIT_THR"] < v["BAT_LOW_THR"]
+
+
+def _contingency_not_terminate(v: Mapping[str, float]) -> bool:
+    return v["GF_CONT_ACTION"] != 4
+
+
+def _no_forced_approach(v: Mapping[str, float]) -> bool:
+    return v["RTL_APPR_FORCE"] == 0
+
+
+def _no_rangefinder_height(v: Mapping[str, float]) -> bool:
+    return v["EKF2_HGT_REF"] != 2
+
+
+def _loop_per_position_loop(v: Mapping[str, float]) -> bool:
+    return _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"])
+
+
+def _loop_per_imu_sample(v: Mapping[str, float]) -> bool:
+    return _whole_multiple(v["LOOP_HZ"], v["IMU_RATE_HZ"])
+
+
+def _disarmed_pulse_at_most_min(v: Mapping[str, float]) -> bool:
+    return v["PWM_MAIN_DISARM"] <= v["PWM_MAIN_MIN"]
+
+
+def _motor_channels_differ(v: Mapping[str, float]) -> bool:
+    return len({v[f"PCA_CH_MOT{i}"] for i in range(1, 5)}) == 4
+
+
+def _is_output_function(name: str, v: Mapping[str, float]) -> bool:
+    return v[name] in OUTPUT_FUNCTIONS
+
+
 RULES: tuple[Rule, ...] = (
-    Rule(("MPC_THR_MIN", "MPC_THR_HOVER", "MPC_THR_MAX"),
-         lambda v: v["MPC_THR_MIN"] <= v["MPC_THR_HOVER"] <= v["MPC_THR_MAX"],
+    Rule(("MPC_THR_MIN", "MPC_THR_HOVER", "MPC_THR_MAX"), _thrust_order,
          "needs MPC_THR_MIN <= MPC_THR_HOVER <= MPC_THR_MAX"),
-    Rule(("BAT_EMERGEN_THR", "BAT_CRIT_THR", "BAT_LOW_THR"),
-         lambda v: v["BAT_EMERGEN_THR"] < v["BAT_CRIT_THR"] < v["BAT_LOW_THR"],
+    Rule(("BAT_EMERGEN_THR", "BAT_CRIT_THR", "BAT_LOW_THR"), _battery_order,
          "needs BAT_EMERGEN_THR < BAT_CRIT_THR < BAT_LOW_THR"),
-    Rule(("GF_CONT_ACTION",), lambda v: v["GF_CONT_ACTION"] != 4,
+    Rule(("GF_CONT_ACTION",), _contingency_not_terminate,
          "needs GF_CONT_ACTION 0, 1, 2, 3 or 5: the contingency geofence does not terminate (GF_ACTION may)"),
-    Rule(("RTL_APPR_FORCE",), lambda v: v["RTL_APPR_FORCE"] == 0,
+    Rule(("RTL_APPR_FORCE",), _no_forced_approach,
          "needs RTL_APPR_FORCE 0: this vehicle flies no landing approaches, a forced one could never be flown"),
-    Rule(("EKF2_HGT_REF",), lambda v: v["EKF2_HGT_REF"] != 2,
+    Rule(("EKF2_HGT_REF",), _no_rangefinder_height,
          "needs EKF2_HGT_REF 0 (baro), 1 (GNSS) or 3 (vision): this vehicle has no rangefinder"),
-    Rule(("LOOP_HZ", "POS_LOOP_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["POS_LOOP_HZ"]),
+    Rule(("LOOP_HZ", "POS_LOOP_HZ"), _loop_per_position_loop,
          "needs LOOP_HZ to be POS_LOOP_HZ times a whole number"),
-    Rule(("LOOP_HZ", "IMU_RATE_HZ"), lambda v: _whole_multiple(v["LOOP_HZ"], v["IMU_RATE_HZ"]),
+    Rule(("LOOP_HZ", "IMU_RATE_HZ"), _loop_per_imu_sample,
          "needs LOOP_HZ to be IMU_RATE_HZ times a whole number"),
-    Rule(("PWM_MAIN_DISARM", "PWM_MAIN_MIN"), lambda v: v["PWM_MAIN_DISARM"] <= v["PWM_MAIN_MIN"],
+    Rule(("PWM_MAIN_DISARM", "PWM_MAIN_MIN"), _disarmed_pulse_at_most_min,
          "needs PWM_MAIN_DISARM at most PWM_MAIN_MIN (0: no pulses)"),
-    Rule(("PCA_CH_MOT1", "PCA_CH_MOT2", "PCA_CH_MOT3", "PCA_CH_MOT4"),
-         lambda v: len({v[f"PCA_CH_MOT{i}"] for i in range(1, 5)}) == 4,
+    Rule(("PCA_CH_MOT1", "PCA_CH_MOT2", "PCA_CH_MOT3", "PCA_CH_MOT4"), _motor_channels_differ,
          "needs PCA_CH_MOT1..4 on four different channels"),
-    # A default argument, not a closure: the gym environment pickles the flight stack and refuses closures; mypy
-    # cannot infer such a lambda's type.
-    *(Rule((f"PWM_MAIN_FUNC{i}",), lambda v, n=f"PWM_MAIN_FUNC{i}": v[n] in OUTPUT_FUNCTIONS,  # type: ignore[misc]
+    # functools.partial of a module-level function pickles (by the function's name and the bound argument).
+    *(Rule((f"PWM_MAIN_FUNC{i}",), partial(_is_output_function, f"PWM_MAIN_FUNC{i}"),
            f"needs PWM_MAIN_FUNC{i} to be one of PX4's output functions (0, 1, 2, 101..112, 201..215, ...)")
       for i in range(1, N_OUTPUTS + 1)),
 )
@@ -381,6 +423,7 @@ class ParamError(ValueError):
 Listener = Callable[[str, float], None]
 
 
+@mypyc_attr(serializable=True)
 class Params:
     """The live parameter values. ``set`` validates; listeners hear every change; ``path`` persists."""
 

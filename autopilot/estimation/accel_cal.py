@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import GRAVITY_M_S2
 
 G = GRAVITY_M_S2
@@ -77,6 +79,7 @@ def fit_six_sides(means: dict[str, tuple[float, float, float]]) -> Fit | None:
     return tuple(offsets), tuple(scales)
 
 
+@mypyc_attr(serializable=True)
 class SixSideCalibration:
     still_thr2 = STILL_THR2
     still_time_s = STILL_TIME_S
@@ -208,6 +211,7 @@ class SixSideCalibration:
         return events + [_event("pending", sides=self.pending())]
 
 
+@mypyc_attr(serializable=True)
 class LevelCalibration:
     """Mean roll and pitch (rad) of the specific force over a still window: the board's offsets."""
 

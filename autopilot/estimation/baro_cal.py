@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import isa_pressure_pa
 
 if TYPE_CHECKING:
@@ -22,6 +24,7 @@ DURATION_S = 3.0
 MAX_V_ACC_M = 100.0  # PX4's epv < 100
 
 
+@mypyc_attr(serializable=True)
 class BaroCalibration:
     def __init__(self, origin_alt_m: float, duration_s: float = DURATION_S) -> None:
         self.origin_alt_m = origin_alt_m

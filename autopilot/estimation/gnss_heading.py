@@ -27,9 +27,12 @@ from __future__ import annotations
 from collections import deque
 from math import atan2, exp, hypot
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 _INF = float("inf")
 
 
+@mypyc_attr(serializable=True)
 class GnssHeading:
     """Heading error of the attitude estimate (rad, estimate minus truth, clockwise from above) from the GNSS
     velocity and the accelerometer in NED."""

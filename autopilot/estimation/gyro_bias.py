@@ -65,6 +65,8 @@ from __future__ import annotations
 
 from math import acos, cos, degrees, exp, sin, sqrt
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import GRAVITY_M_S2, euler_from_quaternion, qmul
 
 _INF = float("inf")
@@ -88,6 +90,7 @@ MAG_TRUST_S = 5.0  # summed over the samples that carried a field: about 12 s of
 FAULT_GAIN = 4.0
 
 
+@mypyc_attr(serializable=True)
 class GyroBiasObserver:
     """The gyro bias (rad/s, body FRD) a PI complementary filter on the raw accelerometer and magnetometer finds."""
 
@@ -270,6 +273,7 @@ HEADING_PRIOR = (SUB_NOISE_DEG / HEADING_PRIOR_DEG) ** 2
 FAIL_S = 5.0  # engaged, the error still beyond FAULT_DEG for this long: it cannot be corrected
 
 
+@mypyc_attr(serializable=True)
 class TiltMonitor:
     """The attitude the vehicle flies on, judged against the motion the position estimate shows, accelerating
     or not; engaged when they disagree, it corrects the attitude and learns the gyro bias that made the error.

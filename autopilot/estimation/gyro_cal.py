@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from math import sqrt
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 _INF = float("inf")
 # Fewer samples than this make the spread test meaningless, whatever the window's length.
 MIN_SAMPLES = 10
@@ -23,6 +25,7 @@ MIN_SAMPLES = 10
 GyroCalResult = tuple[tuple[float, float, float], tuple[float, float, float] | None]
 
 
+@mypyc_attr(serializable=True)
 class GyroCalibration:
     def __init__(self, duration_s: float = 1.0, max_dev: float = 0.05) -> None:
         self.configure(duration_s, max_dev)

@@ -14,6 +14,8 @@ with a low-passed derivative of the velocity estimate 0.36 deg, with this 0.24 d
 
 from __future__ import annotations
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import ned_to_body
 
 _INF = float("inf")
@@ -26,6 +28,7 @@ def remove_acceleration(fx: float, fy: float, fz: float, q: tuple[float, float, 
     return fx - bx, fy - by, fz - bz
 
 
+@mypyc_attr(serializable=True)
 class FixAcceleration:
     """The horizontal acceleration that GNSS fixes observe: the least-squares slope of their velocity over the
     last ``window_s`` (by the fixes' own timestamps), or None while there are too few fresh ones.

@@ -39,6 +39,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
 from autopilot.estimation.accel_cal import STILL_THR2, Event, SixSideCalibration, _event
 
@@ -252,6 +253,7 @@ def compass_axis(records: Sequence[TurnSample], offsets: Offsets, corr: Corr) ->
     return (float(c[0]), float(c[1]), float(c[2]))
 
 
+@mypyc_attr(serializable=True)
 class MagCalibration(SixSideCalibration):
     """Six sides with a turn on each; ``update(t, accel, gyro, mag)``. ``result`` as ``fit_ellipsoid``."""
 

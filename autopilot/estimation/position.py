@@ -72,6 +72,8 @@ from collections import deque
 from math import sqrt
 from typing import TYPE_CHECKING, TypedDict
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import BaroSample, LocalPosition, PositionFix, make
 
@@ -98,6 +100,7 @@ REF_BARO, REF_FIX = "baro", "fix"
 _ORIGIN_MIN_SAMPLES = 5
 
 
+@mypyc_attr(serializable=True)
 class _Axis:
     """State and covariance of one axis: position, velocity, accel bias (and on z the baro offset and the
     fix's height bias).
@@ -225,6 +228,7 @@ def config_from_params(p: Params) -> EstimatorConfig:
                            reset_m=p["EST_FIX_RESET_M"])
 
 
+@mypyc_attr(serializable=True)
 class PositionEstimator:
     """Per-axis Kalman filter on position, velocity and accelerometer bias, with delayed fixes."""
 

@@ -23,6 +23,8 @@ from __future__ import annotations
 from math import atan2, cos, pi, sin, sqrt
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
 from autopilot.core.messages import AttitudeEstimate, make
 
@@ -61,6 +63,7 @@ def attitude_from_vectors(
     return quaternion_from_euler(roll, pitch, yaw)
 
 
+@mypyc_attr(serializable=True)
 class QuaternionFilter:
     """The shared part. A subclass adds ``update_imu`` and ``update_marg`` (and its gains), calls
     ``self._average(...)`` while not ``_aligned``, and may override ``_on_reset(given)``."""

@@ -31,6 +31,8 @@ from __future__ import annotations
 from collections import deque
 from math import sqrt
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import GRAVITY_M_S2
 
 STUCK_S = 0.04
@@ -42,6 +44,7 @@ MAG_RATIO = 2.0
 MAG_BAD_MIN = 10
 
 
+@mypyc_attr(serializable=True)
 class _Stuck:
     """How long one stream's readings have been identical."""
 
@@ -60,6 +63,7 @@ class _Stuck:
         return self.count >= STUCK_MIN_SAMPLES and t - self.since >= STUCK_S
 
 
+@mypyc_attr(serializable=True)
 class _Window:
     """How many of the last WINDOW samples were bad."""
 
@@ -78,6 +82,7 @@ class _Window:
         return self.bad
 
 
+@mypyc_attr(serializable=True)
 class SensorChecks:
     """The checks of every stream the vehicle reads; feed each sample, read ``failed``."""
 

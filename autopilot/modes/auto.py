@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, TrajectorySetpoint, make
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, hold_point
@@ -26,6 +28,7 @@ def trajectory_from_params(p: Params) -> Trajectory:
     return Trajectory(*trajectory_config(p))
 
 
+@mypyc_attr(serializable=True)
 class VerticalRamp:
     """A z setpoint that moves toward a target at a set speed, speeding up and slowing down at set
     accelerations: it arrives at rest, and says the acceleration it makes (the altitude loop's feed-forward)."""

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, NamedTuple
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.messages import (
     AttitudeEstimate,
     AttitudeSetpoint,
@@ -41,6 +43,7 @@ class ModeOutput(NamedTuple):
     rate: RateSetpoint | None = None
 
 
+@mypyc_attr(serializable=True)
 class Mode:
     """A flight mode. Subclasses set the class attributes and implement ``run``.
 

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import math
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
+
+@mypyc_attr(serializable=True)
 class LandDetector:
     TAKEOFF_CLIMB_M_S = 0.2  # upward speed that, with flying thrust, means it left the ground
     LOW_THRUST_OF_HOVER = 0.35  # thrust below this fraction of hover cannot carry the vehicle

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, deadzone
 
@@ -14,6 +16,7 @@ if TYPE_CHECKING:
 DEG = math.pi / 180.0
 
 
+@mypyc_attr(serializable=True)
 class ClimbStick:
     """Altitude hold from the throttle stick: centre holds, up climbs, down descends.
 

@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 NAN = math.nan
 TARGET_TIMEOUT_S = 3.0  # no fix for this long: the target is lost
 VELOCITY_LAG = 3.0
@@ -36,6 +38,7 @@ class TargetEstimate(NamedTuple):
     vz_m_s: float
 
 
+@mypyc_attr(serializable=True)
 class TargetFilter:
     def __init__(self, responsiveness: float = 0.1, timeout_s: float = TARGET_TIMEOUT_S) -> None:
         self.timeout_s = timeout_s

@@ -16,6 +16,8 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 Point = tuple[float, float]  # (north, east), m
 
 
@@ -112,6 +114,7 @@ def _check(index: int, shape: object) -> str | None:
     return f"fence shape {index}: not a Polygon or Circle ({type(shape).__name__})"
 
 
+@mypyc_attr(serializable=True)
 class Geofence:
     """An immutable, validated set of inclusion and exclusion shapes (local NED); empty means no shape fence."""
 

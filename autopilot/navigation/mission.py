@@ -40,6 +40,8 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.messages import NAN, TrajectorySetpoint, make
 from autopilot.navigation.trajectory import Trajectory, Waypoint
 
@@ -131,6 +133,7 @@ def _problems(item: MissionItem) -> list[str]:
     return out
 
 
+@mypyc_attr(serializable=True)
 class Mission:
     """An immutable, validated sequence of items; ``seq`` runs 0..n-1 in order."""
 
@@ -183,6 +186,7 @@ _BETWEEN = (Command.CHANGE_SPEED, Command.PAYLOAD, Command.ARM_DISARM)
 _TRAJ, _LAND, _RTL, _DONE = "traj", "land", "rtl", "done"
 
 
+@mypyc_attr(serializable=True)
 class MissionRunner:
     """Walks a mission, driving ``trajectory``; ``update`` says what to do now.
 

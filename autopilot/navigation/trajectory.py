@@ -30,6 +30,8 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.messages import NAN, TrajectorySetpoint
 
 # Floating slack when comparing distances to multiples of the step: 3 * 0.1 is 0.30000000000000004.
@@ -92,6 +94,7 @@ def _as_waypoint(i: int, wp: Waypoint | Sequence[float]) -> Waypoint:
     return wp
 
 
+@mypyc_attr(serializable=True)
 class Trajectory:
     """Densify-and-pass trajectory follower; ``update`` gives the position controller its setpoint.
 

@@ -20,11 +20,13 @@ estimators and the commander are the product's own, untouched.
   estimate is ``max_distance_m`` from the target; ``truncated`` after ``episode_s`` of simulated time.
 
 Resets are a copy, not a rebuild: the environment flies the vehicle once (ground, gyro calibration, take-off,
-hover at the hover point, OFFBOARD), then keeps that moment, the whole flight stack and sensor models pickled
-(the JSBSim executive left out) beside JSBSim's state. ``reset()`` unpickles the flight stack (~2 ms), puts JSBSim
-back through its ResetToInitialConditions (``JSBSimQuad.restore_state``), restarts the sensors' noise on a stream
-drawn from the seed (``SensorSuite.reseed_noise``: the turn-on errors, which the calibrations know, stay) and
-draws the target. The same seed gives the same episode, bit for bit.
+hover at the hover point, OFFBOARD), then keeps that moment (``autopilot.runtime.snapshot.FlightSnapshot``: the
+whole flight stack and sensor models pickled, the JSBSim executive left out, beside JSBSim's state). ``reset()``
+unpickles the flight stack (~1-2 ms), puts JSBSim back through its ResetToInitialConditions
+(``JSBSimQuad.restore_state``), restarts the sensors' noise on a stream drawn from the seed
+(``SensorSuite.reseed_noise``: the turn-on errors, which the calibrations know, stay) and draws the target. The same
+seed gives the same episode, bit for bit, and the same on the optional compiled build (``tools/build_compiled.py``)
+as in pure Python.
 
 Registered as ``pyquad/Hover-v0`` (a target within about a metre of the hover point, 10 s),
 ``pyquad/HoverTorque-v0`` (the same task on torques) and ``pyquad/Waypoint-v0`` (a target up to 4 m away, 15 s)
@@ -34,13 +36,9 @@ by importing this module, or ``autopilot`` after gymnasium;
 
 from __future__ import annotations
 
-import gc
-import io
 import math
-import pickle
-import types
 from collections.abc import Callable
-from typing import IO, Any
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -54,7 +52,7 @@ from autopilot.core.messages import FlightMode, RateSetpoint, TorqueSetpoint, Ve
 from autopilot.core.params import Params
 from autopilot.core.topics import T_ATTITUDE, T_LOCAL_POSITION, T_STATUS
 from autopilot.runtime.sil import Sil, profile_params
-from autopilot.sim.jsbsim_vehicle import JSBSimQuad
+from autopilot.runtime.snapshot import FlightSnapshot
 
 OBS_NAMES = ("ex_m", "ey_m", "ez_m", "vx_m_s", "vy_m_s", "vz_m_s", "qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s",
              "r_rad_s")
@@ -101,35 +99,6 @@ class TorqueAction:
 
     def params_updated(self, params: Params) -> None:
         self.builtin.params_updated(params)
-
-
-class _SnapshotPickler(pickle.Pickler):
-    """Pickles the flight stack and the sensor models, leaving out the JSBSim vehicle (kept as it is, its state
-    saved apart) and plain functions (module-level, stateless: shared). A closure would keep a reference into the
-    original stack, so it is refused here rather than silently shared."""
-
-    def __init__(self, file: IO[bytes], sim: JSBSimQuad, functions: list[types.FunctionType]) -> None:
-        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
-        self._sim, self._functions = sim, functions
-
-    def persistent_id(self, obj: Any) -> Any:  # (pickle's own signature)
-        if obj is self._sim:
-            return "sim"
-        if isinstance(obj, types.FunctionType):
-            if obj.__closure__:
-                raise TypeError(f"the flight stack holds a closure ({obj.__qualname__}): it cannot be copied whole")
-            self._functions.append(obj)
-            return len(self._functions) - 1
-        return None
-
-
-class _SnapshotUnpickler(pickle.Unpickler):
-    def __init__(self, file: IO[bytes], sim: JSBSimQuad, functions: list[types.FunctionType]) -> None:
-        super().__init__(file)
-        self._sim, self._functions = sim, functions
-
-    def persistent_load(self, pid: Any) -> Any:
-        return self._sim if pid == "sim" else self._functions[pid]
 
 
 class PyquadEnv(gym.Env):
@@ -182,16 +151,11 @@ class PyquadEnv(gym.Env):
 
         plugins = {"rate_controller": TorqueAction} if action_mode == "torque" else None
         self.sil = Sil(params, seed=world_seed, position_profile=position_profile, sensors=sensors, plugins=plugins)
-        self._sim = self.sil.sim
         self._warm_up()
         # The collective the vehicle hovered with when the snapshot was taken: a policy's feed-forward.
         assert self.sil.vehicle.torque_sp is not None  # it has flown: warmed up in the hover
         self.hover_thrust = float(self.sil.vehicle.torque_sp.thrust)
-        self._functions: list[types.FunctionType] = []
-        buf = io.BytesIO()
-        _SnapshotPickler(buf, self._sim, self._functions).dump(self.sil)
-        self._snapshot = buf.getvalue()
-        self._sim_state = self._sim.save_state()
+        self._snapshot = FlightSnapshot(self.sil)
         self._target: tuple[float, ...] = self.hover_point_ned_m
         self._start_s = self.sil.now_s
         self._ended = True  # until the first reset
@@ -237,17 +201,7 @@ class PyquadEnv(gym.Env):
         rng = self.np_random
         episode = int(rng.integers(0, 2**31 - 1))
         offset = tuple(float(rng.uniform(-h, h)) if h > 0.0 else 0.0 for h in self.target_offset_m)
-        sim = self._sim
-        # Thousands of small objects at once: the cyclic collector would run several times inside the load (and
-        # did, doubling it at random); one collection afterwards would cost the same, so none.
-        enabled = gc.isenabled()
-        gc.disable()
-        try:
-            self.sil = _SnapshotUnpickler(io.BytesIO(self._snapshot), sim, self._functions).load()
-        finally:
-            if enabled:
-                gc.enable()
-        self.sil.sensors.truth = sim.restore_state(self._sim_state)
+        self.sil = self._snapshot.restore()
         self.sil.suite.reseed_noise(episode)
         if options and "target_ned_m" in options:
             self._target = tuple(float(v) for v in options["target_ned_m"])

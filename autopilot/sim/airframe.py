@@ -17,12 +17,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 ROTOR_NAMES = ("fl", "fr", "rr", "rl")  # the paper's order
 # The CLI's one-line form names a motor 1-4 in the same order: motor1 = front-left ... motor4 = rear-left.
 _MOTOR_KEYS = {f"motor{i + 1}_{what}": (what, i) for i in range(4) for what in ("thrust", "tau")}
 
 
 @dataclass(frozen=True, slots=True)
+@mypyc_attr(serializable=True)
 class Airframe:
     mass_kg: float = 1.5
     ixx_kg_m2: float = 0.0458929

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 from autopilot.core.messages import BatteryState, make
 
 if TYPE_CHECKING:
@@ -41,6 +43,7 @@ def cell_ocv_v(soc: float) -> float:
     return _OCV_CURVE[-1][1]
 
 
+@mypyc_attr(serializable=True)
 class LipoBattery:
     def __init__(self, cells: int = 4, capacity_mah: float = 5000.0, internal_resistance_ohm: float = 0.02,
                  full_current_a: float = 28.0, idle_current_a: float = 0.5, charge: float = 1.0) -> None:

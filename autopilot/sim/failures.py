@@ -37,6 +37,7 @@ from collections import deque
 from typing import Any, Generic, NamedTuple, TypeVar
 
 import numpy as np
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
 from autopilot.core.commands import OK as RESULT_OK
 from autopilot.core.commands import Result
@@ -119,6 +120,7 @@ def _replaced(s: S, values: dict[str, Any]) -> S:
     return out
 
 
+@mypyc_attr(serializable=True)
 class _Channel(Generic[S]):
     """One sensor's stream of samples (NamedTuples, timestamp first) and the failure acting on it.
 
@@ -195,6 +197,7 @@ class _BaroChannel(_Channel[BaroSample]):
         return super().values(s)
 
 
+@mypyc_attr(serializable=True)
 class SensorFaults:
     """The sensor suite's failures: applied to every tick's samples (``SensorSuite.faults``)."""
 
@@ -273,6 +276,7 @@ class SensorFaults:
         return r
 
 
+@mypyc_attr(serializable=True)
 class MotorFaults:
     """The motor commands between the vehicle's outputs and the physics, per PX4 motor (instance 1..4)."""
 
@@ -307,6 +311,7 @@ class MotorFaults:
         return m
 
 
+@mypyc_attr(serializable=True)
 class BatteryFaults:
     """The battery's reading (the power module), not the pack: the motors fly on as before."""
 
@@ -334,6 +339,7 @@ class BatteryFaults:
         return s
 
 
+@mypyc_attr(serializable=True)
 class SimFailures:
     """Every failure the simulated world models: its sensors (``sensors``, hooked into the suite), its motors
     (``motors.apply`` before the physics) and its battery's reading (``battery.apply``).

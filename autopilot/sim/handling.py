@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
 from autopilot.core.commands import OK, Result
 from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
@@ -64,6 +65,7 @@ def _exp(v: Sequence[float]) -> Quaternion:
     return (math.cos(0.5 * angle), v[0] * s, v[1] * s, v[2] * s)
 
 
+@mypyc_attr(serializable=True)
 class Handling:
     """``AirframeHandler`` for SIL; ``apply(truth)`` is the truth as held (the truth itself when not held)."""
 

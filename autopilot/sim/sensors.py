@@ -33,6 +33,7 @@ from collections import deque
 from typing import NamedTuple, Protocol
 
 import numpy as np
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
 from autopilot.core.frames import GRAVITY_M_S2, ISA_LAPSE_K_M, ISA_T0_K, isa_altitude_m, isa_pressure_pa, ned_to_body
 from autopilot.core.messages import NAN, BaroSample, ImuSample, MagSample, PositionFix, VehicleTruth, make
@@ -60,6 +61,7 @@ _STREAM_MAG_EXTRA = 6
 _STREAM_BARO_EXTRA = 8
 
 
+@mypyc_attr(serializable=True)
 class _Normals:
     """Standard normal draws in rows of a fixed width, pre-drawn in blocks from one seeded stream."""
 
@@ -180,6 +182,7 @@ def noise_bandwidth_hz(config: ImuConfig) -> float:
     return 0.5 * config.rate_hz
 
 
+@mypyc_attr(serializable=True)
 class _Periodic:
     """A sensor's schedule: due once per period, keeping phase so the mean rate is exact; a slot missed
     by a slow caller is dropped and the schedule restarts from then."""
@@ -756,6 +759,7 @@ class Faults(Protocol):
     def apply(self, r: SensorReadings, t: float) -> SensorReadings: ...
 
 
+@mypyc_attr(serializable=True)
 class SensorSuite:
     """IMU, magnetometer, barometer and a position sensor, all from one seed; call once per tick.
 
@@ -825,6 +829,7 @@ class SensorSuite:
         return readings if faults is None else faults.apply(readings, truth.timestamp_s)
 
 
+@mypyc_attr(serializable=True)
 class DerivedSensors:
     """GPS, barometer and magnetometer from the ground truth, each with its own seeded noise stream."""
 

@@ -14,9 +14,12 @@ from __future__ import annotations
 import math
 import random
 
+from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
+
 FT = 0.3048
 
 
+@mypyc_attr(serializable=True)
 class GustyWind:
     """The steady ``mean_ned_m_s`` plus gusts, body-independent (NED), stepped every ``dt_s``."""
 

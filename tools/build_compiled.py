@@ -18,14 +18,15 @@ build is detected (``python -m tools.build_compiled --check``) rather than measu
 
 Which modules are compiled and which are not, and why, is ``COMPILED`` / ``LEFT_OUT`` below.
 
-Not on the compiled build: the Gymnasium environment (``autopilot.runtime.gym_env``). Its reset unpickles a
-snapshot of the flight stack, and a mypyc class has no ``__new__`` apart from ``__init__``: unpickling calls
-``__init__`` with no arguments (``_Normals.__init__() missing required argument 'seed'``). Pickling fails before
-that on the parameter rules' lambdas (``core/params.py`` is compiled): compiled they are callable objects pickle
-cannot copy (``type object '__mypyc_lambda__0_obj' has no attribute '__mypyc_attrs__'``). Making it work would take
-the rules' checks as module-level functions and, on every pickled flight-stack class whose ``__init__`` needs
-arguments, mypyc's ``@mypyc_attr(serializable=True)`` (mypy_extensions, then a runtime dependency) or a
-``__reduce__`` of its own.
+Pickling (the Gymnasium environment's reset unpickles a snapshot of the flight stack, ``autopilot.runtime.snapshot``):
+a mypyc class's ``__new__`` runs its ``__init__`` unless the class is marked ``@mypyc_attr(serializable=True)``
+(mypy_extensions), so unpickling one whose ``__init__`` needs arguments fails (``__init__() missing required
+argument``) and one whose ``__init__`` needs none runs it where Python's pickle would not. Every class of the flight
+stack a ``Sil`` holds carries the mark (``tests/unit/test_flight_snapshot.py`` checks, on this build, that every
+native class of the compiled modules does or is listed there as never in a snapshot). A callable it holds must be
+a module-level function (compiled, pickled by its name): a compiled lambda is an object pickle cannot copy
+(``type object '__mypyc_lambda__0_obj' has no attribute '__mypyc_attrs__'``), which is why the parameter rules'
+checks in ``core/params.py`` are functions.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """The optional compiled build (``python -m tools.build_compiled``, mypyc over the same sources into build/compiled)
-flies the seeded square bit-identically to the pure-Python stack: the two flights run in subprocesses, one with
-the build on PYTHONPATH and one without.
+flies the seeded square bit-identically to the pure-Python stack, and seeded Gymnasium episodes (whose resets
+unpickle a snapshot of the flight stack) give the same observations: the two runs are subprocesses, one with the
+build on PYTHONPATH and one without.
 
 Skipped when no current build exists (a developer's worktree); CI builds it and sets PYQUAD_REQUIRE_COMPILED=1, so
 that a missing or stale build fails there instead.
@@ -53,4 +54,13 @@ def test_the_compiled_stack_flies_the_seeded_square_to_the_bit(args):
     pure = _run(False, "-m", "tools.trajectory_hash", *args)
     compiled = _run(True, "-m", "tools.trajectory_hash", *args)
     assert "ticks, sha256 " in pure
+    assert compiled == pure
+
+
+@pytest.mark.parametrize("task", ["pyquad/Hover-v0", "pyquad/HoverTorque-v0"])
+def test_seeded_gym_episodes_give_the_same_observations_compiled_to_the_bit(task):
+    """Two seeds, each from a reset (the snapshot restored), 250 steps each: every observation, reward and end."""
+    pure = _run(False, "-m", "tools.gym_hash", "--task", task, "--seeds", "0,1", "--steps", "250")
+    compiled = _run(True, "-m", "tools.gym_hash", "--task", task, "--seeds", "0,1", "--steps", "250")
+    assert f"{task} seeds 0,1: 500 steps, sha256 " in pure  # both episodes flew their 250 steps
     assert compiled == pure

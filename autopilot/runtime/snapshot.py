@@ -64,9 +64,8 @@ class FlightSnapshot:
             _SnapshotPickler(buf, self._sim, self._functions).dump(sil)
         except (AttributeError, pickle.PicklingError) as e:
             # What pickle says names the object, not how to fix its class: say that too.
-            raise TypeError(f"the flight stack cannot be copied: {e} (compiled, a class of the flight stack needs "
-                            "@mypyc_attr(serializable=True) and a callable it holds must be a module-level "
-                            "function)") from e
+            raise TypeError(f"the flight stack cannot be copied: {e} (compiled, a callable it holds must be a "
+                            "module-level function, a class of it needs @mypyc_attr(serializable=True))") from e
         self._data = buf.getvalue()
         self._sim_state: SavedState = self._sim.save_state()
 
@@ -82,6 +81,10 @@ class FlightSnapshot:
         gc.disable()
         try:
             sil: Sil = _SnapshotUnpickler(io.BytesIO(self._data), self._sim, self._functions).load()
+        except TypeError as e:
+            # Compiled, an unmarked class's __new__ calls its __init__ with no arguments: name the fix.
+            raise TypeError(f"the flight stack cannot be restored: {e} (compiled, a class of the flight stack "
+                            "needs @mypyc_attr(serializable=True))") from e
         finally:
             if enabled:
                 gc.enable()

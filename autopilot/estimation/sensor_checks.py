@@ -173,6 +173,7 @@ IMU_RATE_MIN_FRACTION = 0.2
 _TIME_TOL_S = 1e-9
 
 
+@mypyc_attr(serializable=True)
 class ImuRateMonitor:
     """How many new IMU samples arrived in the last ``IMU_RATE_WINDOW_S``, against the nominal rate.
 

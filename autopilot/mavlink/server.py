@@ -179,6 +179,12 @@ class MavlinkServer:
                                      scratch=scratch, files=self.metadata.files))
         self.transport = transport if transport is not None else Transport(urls)
 
+    def burst_limit_s(self) -> float:
+        """The longest burst a paced loop may send this server's messages in, in the server's (simulated) seconds:
+        half the shortest stream period, so each stream's messages leave at most half a period late and never two
+        in one burst (inf: nothing streams)."""
+        return 0.5 * self.telemetry.shortest_period_s()
+
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
         """A service's words to the operator: an announcement on the bus, so STATUSTEXT, the console and the
         flight log all get it, once."""

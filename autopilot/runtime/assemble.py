@@ -70,6 +70,9 @@ def assemble(loop: Loop, *, urls: Iterable[str] = (), origin: tuple[float, float
         fds = getattr(server.transport, "fds", None)  # a transport without descriptors is polled while waiting
         if fds is not None:
             loop.wake_fds.append(fds)
+        burst_limits = getattr(loop, "burst_limits", None)  # a loop that batches paced ticks (SIL)
+        if burst_limits is not None:
+            burst_limits.append(server.burst_limit_s)
     reporter = None
     if say is not None:
         reporter = Reporter(loop, say, report_every_s)

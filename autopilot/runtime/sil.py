@@ -120,10 +120,14 @@ class Sil(Loop):
     # clocked down, so a lone tick cost ~4x a lockstep one, and the hover a fifth of a core. Physics is lockstep,
     # so the vehicle cannot tell; simulated time lags the wall clock by at most this (half on average), and a
     # packet still wakes the loop at once. Longer batches save more (measured, in-process hover with a link: 0 ms
-    # 18 %, 8 ms 16 %, 16 ms 11 %, 32 ms 7 % of a core, on a busy machine) but the telemetry a ground station sees
-    # then lags and arrives in bursts of that length: 16 ms keeps both within one 60 Hz display frame. The hardware
+    # 18 %, 8 ms 16 %, 16 ms 11 %, 32 ms 7 % of a core, on a busy machine; `autopilot sil` hovering with a pymavlink
+    # ground station, as tools.bench section 9, three runs each, load 3-4: 16 ms 9.1-9.5 %, 32 ms 7.0-7.2 %) but the
+    # telemetry a ground station sees then lags by up to the batch and leaves in bursts: a batch is never longer than
+    # the links allow (``burst_limits``: the MAVLink server's is half its fastest stream's period), so no stream has
+    # two messages in one burst and none leaves more than half its period late (PX4's ground-station streams,
+    # fastest ATTITUDE at 15 Hz: 32 ms; a client asking for ATTITUDE at 50 Hz gets 10 ms batches). The hardware
     # scheduler (real IMU timing) and HIL (the simulator drives the steps) never batch.
-    PACE_BATCH_S = 0.016
+    PACE_BATCH_S = 0.032
 
     def __init__(
         self,
@@ -166,6 +170,9 @@ class Sil(Loop):
         # Failures of the simulated world, injected on request (MAV_CMD_INJECT_FAILURE, scenarios, tests).
         self.faults = SimFailures(self.suite, seed, origin)
         self.failures = SilFailures(self, self.faults)
+        # The longest burst each sender of timed messages allows a paced run's batch, in simulated seconds (assemble
+        # adds the MAVLink server's, ``MavlinkServer.burst_limit_s``); asked before every wait, as rates can change.
+        self.burst_limits: list[Callable[[], float]] = []
         if sensor_grade(self.sensor_grade).calibrate:
             self.calibration_report = calibrate_on_the_ground(self)
 
@@ -207,14 +214,13 @@ class Sil(Loop):
         Between ticks it sleeps on the links' sockets (``select``) until ticks are due or a packet arrives, and
         then runs the ``idle`` callbacks (the MAVLink links), so a ground station's request is answered within
         about a millisecond, not at the next tick. With nothing arriving it sleeps until ``batch_s`` of wall time
-        (default ``PACE_BATCH_S``; 0: every tick on its own) are due and runs those ticks back to back; after a
-        packet the ticks already due run at once and the next one on time. A link without a descriptor is polled
-        every ``IDLE_POLL_S`` instead.
+        (default ``PACE_BATCH_S``, never longer than ``burst_limits`` allow; 0: every tick on its own) are due and
+        runs those ticks back to back; after a packet the ticks already due run at once and the next one on time. A
+        link without a descriptor is polled every ``IDLE_POLL_S`` instead.
         """
         batch_s = self.PACE_BATCH_S if batch_s is None else batch_s
         tick_wall_s = self.dt_s / speed
-        # How late the first tick of a batch may run: then the batch's last tick is due.
-        slack_s = max(0.0, batch_s - tick_wall_s)
+        limits = self.burst_limits
         start_wall, start_sim = wall_clock(), self.now_s
         last_wake = -math.inf
         while not stop() and (seconds is None or self.now_s - start_sim < seconds):
@@ -222,7 +228,11 @@ class Sil(Loop):
             due = start_wall + (self.now_s - start_sim) / speed  # the next tick's wall time
             if due <= wall_clock():
                 continue  # late already (the rest of a batch, or an overrun): no waiting
-            wake = due + slack_s
+            burst_s = batch_s
+            for limit in limits:
+                burst_s = min(burst_s, limit() / speed)
+            # How late the first tick of a batch may run: then the batch's last tick is due.
+            wake = due + max(0.0, burst_s - tick_wall_s)
             while (wait := wake - wall_clock()) > 0:
                 fds = self._wake_fds() if self.wake_fds else None  # idle callbacks with no descriptors: poll
                 if fds is None or not self.idle:

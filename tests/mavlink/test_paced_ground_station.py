@@ -117,7 +117,7 @@ def _judge(what: str, times: list[float], echoes: list[float]) -> None:
     echo_median_ms, echo_p95_ms = statistics.median(echoes) * 1e3, _p95(echoes) * 1e3
     print(f"\n  {what}, paced 1x: median {median_ms:.2f} ms, p95 {p95_ms:.2f} ms "
           f"(a bare echo process: median {echo_median_ms:.2f} ms, p95 {echo_p95_ms:.2f} ms)")
-    # Held to the batch, the answers would wait up to 16 ms more (8 ms median).
+    # Held to the batch, the answers would wait up to 32 ms more (16 ms median).
     assert median_ms < echo_median_ms + 2.5
     assert p95_ms < echo_p95_ms + 10.0
 
@@ -172,3 +172,58 @@ def test_telemetry_keeps_its_rates_and_the_vehicle_clock_keeps_to_the_wall(vehic
     # The vehicle's clock ran as fast as the wall's over the window, to within a batch and the scheduling noise.
     wall_s, boot_s = last[0] - first[0], (last[1] - first[1]) / 1e3
     assert abs(boot_s - wall_s) < Sil.PACE_BATCH_S + 0.03
+
+
+def _attitude_arrivals(gcs, window_s: float) -> list[float]:
+    """Wall times (perf_counter) at which ATTITUDE datagrams arrived over ``window_s``, read straight off the
+    station's socket as they come (one packet a datagram, as the vehicle sends them), HEARTBEATs sent meanwhile."""
+    parser = M.MAVLink(None)
+    sock = gcs.port
+    sock.settimeout(0.05)
+    arrivals: list[float] = []
+    try:
+        start = time.perf_counter()
+        next_beat = start
+        while (now := time.perf_counter()) - start < window_s:
+            if now >= next_beat:
+                gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                next_beat += 1.0
+            try:
+                data = sock.recv(2048)
+            except TimeoutError:
+                continue
+            at = time.perf_counter()
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "ATTITUDE" and m.get_srcSystem() == 1:
+                    arrivals.append(at)
+    finally:
+        sock.setblocking(False)  # as pymavlink keeps it
+    return arrivals
+
+
+def test_a_fast_stream_keeps_its_rate_and_never_bunches_into_a_batch(vehicle):
+    """ATTITUDE asked at 50 Hz: the paced loop's batches shrink to half its period (10 ms), so the messages arrive one
+    at a time, 20 ms apart on average, where the default 32 ms batch would send them in pairs (gaps of ~0 ms)."""
+    gcs, pid = vehicle
+    command = M.MAV_CMD_SET_MESSAGE_INTERVAL
+
+    def set_interval(interval_us: float) -> None:
+        gcs.mav.command_long_send(1, 1, command, 0, M.MAVLINK_MSG_ID_ATTITUDE, interval_us, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=5.0,
+                             condition=f"COMMAND_ACK.command == {command}")
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+
+    set_interval(20_000)
+    try:
+        with SkipIfStarved(pid):
+            arrivals = _attitude_arrivals(gcs, 0.5)  # the new rate settles
+            arrivals = _attitude_arrivals(gcs, 4.0)
+    finally:
+        set_interval(0)  # PX4's 15 Hz again, for the other tests of this vehicle
+    gaps = [b - a for a, b in zip(arrivals, arrivals[1:], strict=False)]
+    bunched = sum(g < 0.003 for g in gaps)
+    print(f"\n  ATTITUDE at 50 Hz, paced 1x: {len(arrivals)} in 4 s, median gap "
+          f"{statistics.median(gaps) * 1e3:.1f} ms, {bunched} of {len(gaps)} gaps under 3 ms")
+    assert 0.9 * 200 <= len(arrivals) <= 1.1 * 200
+    assert 0.015 < statistics.median(gaps) < 0.025
+    assert bunched <= 0.1 * len(gaps)  # a busy machine can make the station read two at once now and then

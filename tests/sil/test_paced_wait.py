@@ -72,9 +72,13 @@ def test_a_link_without_a_descriptor_is_polled_as_before():
         link.sock.close()
 
 
-def _tick_walls(link: _Link, seconds: float, batch_s: float | None = None) -> tuple[Sil, list[float], float]:
-    """A paced run with nothing arriving; the wall time of every tick (from the run's start) and the run's length."""
+def _tick_walls(link: _Link, seconds: float, batch_s: float | None = None,
+                burst_limit_s: float | None = None) -> tuple[Sil, list[float], float]:
+    """A paced run with nothing arriving; the wall time of every tick (from the run's start) and the run's length.
+    ``burst_limit_s``: a sender of timed messages that allows bursts no longer than this (simulated seconds)."""
     sil = Sil(seed=0)
+    if burst_limit_s is not None:
+        sil.burst_limits.append(lambda: burst_limit_s)
     sil.idle.append(link.poll)
     sil.wake_fds.append(lambda: [link.sock.fileno()])
     walls: list[float] = []
@@ -103,7 +107,7 @@ def test_with_nothing_arriving_the_due_ticks_run_in_batches_and_keep_to_the_wall
         sil, walls, elapsed = _tick_walls(link, 1.0)
         ticks = len(walls)
         assert ticks == 250
-        per_wake = Sil.PACE_BATCH_S * sil.loop_hz  # 4 ticks a wake-up at 250 Hz
+        per_wake = Sil.PACE_BATCH_S * sil.loop_hz  # 8 ticks a wake-up at 250 Hz
         assert _wakes(walls) <= 1.5 * ticks / per_wake  # not one per tick (250)
         # Simulated time keeps to the wall clock: each tick runs no earlier than its time and at most a batch late
         # (a median, as the machine is shared), and the run lasts as long as it simulates.
@@ -125,8 +129,28 @@ def test_a_batch_of_zero_wakes_for_every_tick():
         link.sock.close()
 
 
+def test_a_burst_limit_shortens_the_batches_and_how_late_a_tick_runs():
+    """A sender that allows bursts of 8 ms (the MAVLink server with a 62.5 Hz stream) gets them: twice as many
+    wake-ups a second as ticks over two, and no tick more than a burst late, where the default batch would run 8
+    ticks a wake-up, the first 28 ms late."""
+    link = _Link()
+    try:
+        sil, walls, _elapsed = _tick_walls(link, 1.0, burst_limit_s=0.008)
+        assert len(walls) == 250
+        assert _wakes(walls) >= 0.8 * len(walls) / 2  # 2 ticks a wake-up (125), not 8 (31)
+        lateness = sorted(w - k * sil.dt_s for k, w in enumerate(walls))
+        assert lateness[0] > -0.001
+        assert lateness[len(lateness) // 2] < 0.008
+        # A limit longer than the batch changes nothing: the batch is the longest a burst ever gets.
+        sil, walls, _elapsed = _tick_walls(link, 1.0, burst_limit_s=1.0)
+        per_wake = Sil.PACE_BATCH_S * sil.loop_hz
+        assert 0.5 * len(walls) / per_wake <= _wakes(walls) <= 1.5 * len(walls) / per_wake
+    finally:
+        link.sock.close()
+
+
 def test_a_packet_wakes_a_batching_loop_at_once():
-    """Sent 5 ms into a 16 ms batch wait, the packet is taken within a couple of milliseconds, not at the batch."""
+    """Sent 5 ms into a 32 ms batch wait, the packet is taken within a couple of milliseconds, not at the batch."""
     link = _Link()
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     taken_at: list[float] = []
@@ -150,7 +174,7 @@ def test_a_packet_wakes_a_batching_loop_at_once():
             _paced(link, 0.3)
         timer.join(timeout=5)
         assert link.taken == [b"ping"]
-        assert taken_at[0] - sent_at[0] < 0.005  # the batch would have held it up to 16 ms
+        assert taken_at[0] - sent_at[0] < 0.005  # the batch would have held it up to 32 ms
     finally:
         sender.close()
         link.sock.close()

@@ -14,8 +14,9 @@ Nine measurements, each repeated; the table gives the median over the repeats an
 7. HIL on loopback: the step round trip and the largest lockstep rate, simulator and autopilot as two processes
    (``bench_hil``).
 8. the flight log: write cost per tick, size per minute of flight, download over loopback (``bench_logs``).
-9. a vehicle at real time: ``autopilot sil`` hovering after a take-off from a ground station, process CPU
-   (``bench_hover_cpu``).
+9. a vehicle at real time: ``autopilot sil`` hovering after a take-off from a ground station, process CPU and
+   wake-ups a second, beside the same hover flown lockstep (CPU per simulated second) and the ratio of the two, one
+   repeat of each interleaved (``bench_hover_cpu``; at most 5 repeats).
 
 The table is Markdown, on stdout; progress goes to stderr. ``--json FILE`` also writes it as JSON (``to_json``:
 every row with its figures and unit, the headline figures under ``summary``, the command, the machine, the
@@ -37,6 +38,7 @@ import sys
 import time
 from pathlib import Path
 
+from autopilot.runtime.sil import Sil
 from tools.bench import bench_drivers, bench_hil, bench_hover_cpu, bench_logs, bench_madgwick, bench_sil, bench_view
 
 US = 1e-3  # microseconds per nanosecond
@@ -181,14 +183,17 @@ def machine_info() -> dict:
     }
 
 
-def to_json(rows: list[Row], *, argv: list[str], repeats: int, quick: bool, duration_s: float) -> dict:
+def to_json(rows: list[Row], *, argv: list[str], repeats: int, quick: bool, duration_s: float,
+            load_at_start: float | None = None) -> dict:
     """The table as a JSON document: schema ``pyquad-bench/1``."""
+    machine = machine_info()
+    machine["load_average_1m_at_start"] = load_at_start
     return {
         "schema": JSON_SCHEMA,
         "command": " ".join(["python", "-m", "tools.bench", *argv]),
         "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "commit": _commit(),
-        "machine": machine_info(),
+        "machine": machine,
         "repeats": repeats,
         "quick": quick,
         "duration_s": round(duration_s, 1),
@@ -233,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     def progress(text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
+    load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     t0 = time.perf_counter()
     rows: list[Row] = []
     hover = None
@@ -259,20 +265,40 @@ def main(argv: list[str] | None = None) -> int:
     if "8" in want:
         rows += [Row("8", *row) for row in bench_logs.rows(repeats, quick)]  # flight log: cost, size, download
     if "9" in want:
-        progress("9: hover CPU at 1x (autopilot sil + a pymavlink ground station)")
-        shares = [100.0 * bench_hover_cpu.hover_cpu(8.0 if quick else 20.0) for _ in range(min(repeats, 3))]
-        rows.append(Row("9", "autopilot sil at 1x, hovering, one GCS link: process CPU", *_over_runs(shares),
-                        "% of a core", "paced loop batches its due ticks between packets; must <= 10 %, goal <= 5 %",
+        hover_repeats = min(repeats, 5)  # ~50 s each: the live hover, then the same hover lockstep
+        progress(f"9: hover CPU at 1x (autopilot sil + a pymavlink ground station), then lockstep, "
+                 f"{hover_repeats} repeats ...")
+        hover_s = 8.0 if quick else 20.0
+        paced, lockstep = [], []
+        for _ in range(hover_repeats):  # interleaved, so a busy spell of the machine hits both
+            paced.append(bench_hover_cpu.hover_cpu(hover_s))
+            lockstep.append(bench_hover_cpu.lockstep_cpu(hover_s))
+        rows.append(Row("9", "autopilot sil at 1x, hovering, one GCS link: process CPU",
+                        *_over_runs([100.0 * p.share for p in paced]), "% of a core",
+                        "paced loop batches its due ticks between packets; must <= 10 %, goal <= 5 %",
                         1, key="hover_cpu_percent"))
+        rows.append(Row("9", "its wake-ups (voluntary context switches)",
+                        *_over_runs([p.wakeups_per_s for p in paced]), "per s",
+                        f"one a batch of {1e3 * Sil.PACE_BATCH_S:.0f} ms ({1 / Sil.PACE_BATCH_S:.1f}/s), one a packet",
+                        0))
+        rows.append(Row("9", "the same hover lockstep (the CLI's vehicle, one GCS link)",
+                        *_over_runs([100.0 * x for x in lockstep]), "% of a core per sim s",
+                        "the ticks' own cost: what 1x would cost if waking were free", 2))
+        rows.append(Row("9", "paced / lockstep, same repeat", *_over_runs(
+            [p.share / x for p, x in zip(paced, lockstep, strict=True)]), "ratio",
+            "what waking in real time adds (cold caches, a clocked-down CPU after each sleep)", 2,
+            key="hover_paced_over_lockstep"))
     duration_s = time.perf_counter() - t0
     today = datetime.date.today().isoformat()
     cpu = platform.processor() or platform.machine()
     print(f"Benchmarks {today}, Python {platform.python_version()}, {cpu}, {platform.system()}; "
           f"median of {repeats} repeats ({flight_repeats} for the flights){', --quick' if quick else ''}; "
-          f"the whole run took {duration_s:.0f} s.\n")
+          f"the whole run took {duration_s:.0f} s; load average (1 min) {load_before:.2f} at the start, "
+          f"{os.getloadavg()[0] if hasattr(os, 'getloadavg') else math.nan:.2f} at the end.\n")
     print(markdown(rows))
     if args.json is not None:
-        doc = to_json(rows, argv=argv, repeats=repeats, quick=quick, duration_s=duration_s)
+        doc = to_json(rows, argv=argv, repeats=repeats, quick=quick, duration_s=duration_s,
+                      load_at_start=None if math.isnan(load_before) else load_before)
         args.json.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
         progress(f"JSON: {args.json}")
     return 0

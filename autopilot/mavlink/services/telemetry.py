@@ -94,6 +94,7 @@ class Telemetry:
         # The earliest time any stream is due: most ticks none is, and then the streams are not asked one by one.
         # Back to -inf (ask them all) whenever a stream is added or its rate changes.
         self._next_due_s = -math.inf
+        self._shortest_s: float | None = None  # shortest_period_s, None when a rate changed since
         # SYS_STATUS's (voltage mV, current cA, remaining %); the server points it at a battery if there is one.
         self.battery_fields: Callable[[], tuple[int, int, int]] = lambda: (UINT16_MAX, -1, -1)
         # SYS_STATUS's battery bit: None without a battery, else whether it is healthy.
@@ -112,6 +113,7 @@ class Telemetry:
         self.default_period_s[msg_id] = 1.0 / rate_hz if rate_hz > 0 else 0.0
         self.streams[msg_id] = Periodic(self.default_period_s[msg_id])
         self._next_due_s = -math.inf
+        self._shortest_s = None
         if available is not None:
             self._available[msg_id] = available
 
@@ -130,6 +132,7 @@ class Telemetry:
         if stream is None or not self.offers(msg_id) or not math.isfinite(interval_us):
             return False
         self._next_due_s = -math.inf
+        self._shortest_s = None
         if interval_us < 0:
             stream.set_period(0.0)
         elif interval_us == 0:
@@ -137,6 +140,14 @@ class Telemetry:
         else:
             stream.set_period(interval_us * 1e-6)
         return True
+
+    def shortest_period_s(self) -> float:
+        """The shortest period of any stream running now (inf: none runs): a paced loop that sends its ticks' messages
+        in bursts keeps them shorter than this, so no stream ever has two messages in one burst."""
+        if self._shortest_s is None:
+            self._shortest_s = min((p.period_s for p in self.streams.values() if 0.0 < p.period_s < math.inf),
+                                   default=math.inf)
+        return self._shortest_s
 
     def interval_us(self, msg_id: int) -> int:
         """MESSAGE_INTERVAL's answer: the interval in us, -1 if stopped, 0 if we do not stream it."""

@@ -667,7 +667,7 @@ class Vehicle:
             x, y, z = r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
         if (x, y, z) == (mag.x_ga, mag.y_ga, mag.z_ga):
             return mag
-        return mag._replace(x_ga=x, y_ga=y, z_ga=z)
+        return make(MagSample, (mag.timestamp_s, x, y, z))  # (make, not _replace: a Python frame a sample)
 
     # --- ground calibrations (accelerometer six sides, level horizon), asked through the commands ---
     def start_ground_calibration(self, sensor: str, declination_deg: float = NAN, origin_alt_m: float = NAN) -> Result:
@@ -907,9 +907,12 @@ class Vehicle:
                 att_sp = make(AttitudeSetpoint, (now_s, self._tilt_sp[0], self._tilt_sp[1], traj.yaw_rad, yaw_rate,
                                                  thrust))
             elif att_sp is not None and math.isnan(att_sp.thrust):
-                att_sp = att_sp._replace(thrust=thrust)
+                # (make, not _replace: a Python frame every tick of ALTITUDE)
+                att_sp = make(AttitudeSetpoint, (att_sp.timestamp_s, att_sp.roll_rad, att_sp.pitch_rad, att_sp.yaw_rad,
+                                                 att_sp.yaw_rate_rad_s, thrust))
             elif rate_sp is not None and math.isnan(rate_sp.thrust):
-                rate_sp = rate_sp._replace(thrust=thrust)
+                rate_sp = make(RateSetpoint, (rate_sp.timestamp_s, rate_sp.roll_rad_s, rate_sp.pitch_rad_s,
+                                              rate_sp.yaw_rad_s, thrust))
         if rate_sp is None:
             assert att_sp is not None  # a demand at the attitude if not at the rates (ModeOutput)
             if self._yaw_given_up:

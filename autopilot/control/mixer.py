@@ -185,26 +185,27 @@ class Mixer:
                 0.0 if d <= 0.0 else 1.0 if d >= 1.0 else sqrt(d),
             ))
         else:
-            motors = MotorOutputs(
+            motors = make(MotorOutputs, (
                 t.timestamp_s,
                 command_from_thrust(fl - yaw_out, fac),
                 command_from_thrust(fr + yaw_out, fac),
                 command_from_thrust(rr - yaw_out, fac),
                 command_from_thrust(rl + yaw_out, fac),
-            )
+            ))
 
         yaw_cut = yaw_out != yaw
         if rp_cut or yaw_cut or thr != thrust:
-            sat = MixerSaturation(
-                roll_pos=rp_cut and roll > 0.0,
-                roll_neg=rp_cut and roll < 0.0,
-                pitch_pos=rp_cut and pitch > 0.0,
-                pitch_neg=rp_cut and pitch < 0.0,
-                yaw_pos=yaw_cut and yaw > 0.0,
-                yaw_neg=yaw_cut and yaw < 0.0,
-                thrust_pos=thr < thrust,
-                thrust_neg=thr > thrust,
-            )
+            # make(), in field order (roll, pitch, yaw, thrust; pos, neg): a saturated flight cuts every tick.
+            sat = make(MixerSaturation, (
+                rp_cut and roll > 0.0,
+                rp_cut and roll < 0.0,
+                rp_cut and pitch > 0.0,
+                rp_cut and pitch < 0.0,
+                yaw_cut and yaw > 0.0,
+                yaw_cut and yaw < 0.0,
+                thr < thrust,
+                thr > thrust,
+            ))
         else:
             sat = NO_SATURATION
         self._last = (motors, sat)

@@ -170,6 +170,7 @@ class _OpenLog:
         self.unsubscribe: list[Callable[[], None]] = []
         self.mission_ref: object = None  # the mission plan last logged (compared by identity)
         self.encoders: dict[str, Callable[[tuple[Any, ...]], bytes]] = {}
+        self.appenders: dict[str, Callable[[bytearray, tuple[Any, ...]], None]] = {}  # the same bytes, for the bus
         self.closed = False
 
     def unix_us(self, now_s: float) -> int:
@@ -312,9 +313,9 @@ class FlightLogger:
         except OSError as e:
             self._fail(f"cannot start a log in {self.store.root}: {e}")
             return None
-        for name, encode in log.encoders.items():
+        for name, append in log.appenders.items():
             if name != T_MISSION:  # written by the logger itself, not a bus topic
-                log.unsubscribe.append(self.bus.subscribe(name, self._writer(log, name, encode)))
+                log.unsubscribe.append(self.bus.subscribe(name, self._writer(log, name, append)))
         self.logs_written.append(log.path)
         return log.path
 
@@ -350,6 +351,7 @@ class FlightLogger:
             for msg_id, fmt in enumerate(self.formats.values()):
                 log.file.write(ulog.add_logged(fmt.name, msg_id))
                 log.encoders[fmt.name] = fmt.encoder(msg_id)
+                log.appenders[fmt.name] = fmt.appender(msg_id)
             for name in self.formats:
                 latest = self.bus.latest(name)
                 if latest is not None:
@@ -399,14 +401,14 @@ class FlightLogger:
             self.dropped[name] += 1
             return b""
 
-    def _writer(self, log: _OpenLog, name: str, encode: Callable[[tuple[Any, ...]], bytes]
+    def _writer(self, log: _OpenLog, name: str, append: Callable[[bytearray, tuple[Any, ...]], None]
                 ) -> Callable[[tuple[Any, ...]], None]:
         buf, limit, dropped = log.buf, self.chunk_bytes, self.dropped
         interval_s = self.intervals_s.get(name, 0.0)
 
         def write(message: tuple[Any, ...]) -> None:
             try:
-                buf.extend(encode(message))
+                append(buf, message)
             except Exception:  # a message of another type on this topic: counted, never the loop's problem
                 dropped[name] += 1
                 return
@@ -429,7 +431,7 @@ class FlightLogger:
             if due_s <= t:
                 due_s = t + interval_s
             try:
-                buf.extend(encode(message))
+                append(buf, message)
             except Exception:
                 dropped[name] += 1
                 return

@@ -47,6 +47,7 @@ EMERGENCY, ALERT, CRITICAL, ERROR, WARNING, NOTICE, INFO_LEVEL, DEBUG = (ord("0"
 
 _FLOAT32_MAX = 3.4028234663852886e38
 _INT32 = (-(2**31), 2**31 - 1)
+_STAMP = struct.Struct("<Q")
 _CODES = {"float": "f", "double": "d", "bool": "?", "int32_t": "i", "uint32_t": "I", "uint64_t": "Q",
           "int64_t": "q", "uint8_t": "B", "int8_t": "b", "uint16_t": "H", "int16_t": "h"}
 
@@ -180,6 +181,8 @@ class TopicFormat:
         self.fields = fields_of(message_type, double_fields, str_lengths)
         codes = "".join(f"{f.size}s" if f.kind is str else _CODES[f.ulog_type] for f in self.fields)
         self._struct = struct.Struct("<" + codes)
+        # The same layout with the timestamp as the message holds it, a double (8 bytes too): see appender.
+        self._as_given = struct.Struct("<d" + codes[1:])
         self.size = self._struct.size
         self._has_str = any(f.kind is str for f in self.fields)
 
@@ -201,6 +204,34 @@ class TopicFormat:
                 return prefix + pack(*coerce(m))
 
         return encode
+
+    def appender(self, msg_id: int) -> Callable[[bytearray, tuple[Any, ...]], None]:
+        """``append(buf, message)``: ``encoder(msg_id)(message)`` written onto the end of ``buf``, the same bytes,
+        without the bytes objects an encode makes (the flight log writes several messages a tick: this halves
+        their cost); TypeError, and ``buf`` as it was, if the message is not of this format."""
+        encode = self.encoder(msg_id)
+        if self._has_str:
+            def append_encoded(buf: bytearray, m: tuple[Any, ...]) -> None:
+                buf += encode(m)
+
+            return append_encoded
+        head = struct.pack("<H", 2 + self.size) + DATA + struct.pack("<H", msg_id)
+        blank, at = head + bytes(self.size), len(head)
+        pack_into, stamp_into = self._as_given.pack_into, _STAMP.pack_into
+
+        def append(buf: bytearray, m: tuple[Any, ...]) -> None:
+            n = len(buf)
+            buf += blank
+            try:
+                # The fields packed in place as they are (the tuple itself as the arguments: no slice), then the
+                # timestamp's 8 bytes overwritten with its whole microseconds.
+                pack_into(buf, n + at, *m)
+                stamp_into(buf, n + at, int(m[0] * 1e6 + 0.5))
+            except (struct.error, ValueError, OverflowError, TypeError):
+                del buf[n:]
+                buf += encode(m)  # anything unusual: coerced there, or its TypeError
+
+        return append
 
     def coerce(self, m: tuple[Any, ...]) -> list[Any]:
         """The values as the format packs them: timestamp in whole microseconds (>= 0, 0 if not finite),

@@ -86,7 +86,9 @@ class Takeoff(Mode):
         if vz == 0.0 and abs(inputs.position.z_m - z_target) < self.REACHED_M:
             self.done = True
             self.handover = self.target
-        return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, z, 0.0, 0.0, vz, yaw, az_m_s2=az))
+        # make(): every tick of a take-off (a NamedTuple's own __new__ is a Python frame).
+        return make(ModeOutput, (make(TrajectorySetpoint, (inputs.now_s, x, y, z, 0.0, 0.0, vz, yaw, NAN, az)),
+                                 None, None))
 
 
 class Land(Mode):
@@ -151,7 +153,9 @@ class Land(Mode):
         v = self.p["MPC_LAND_SPEED"]
         self.z_m = min(self.z_m + v * dt_s, pos.z_m + self.LEAD_M)
         # Without a position, x and y stay NaN and the zero velocity keeps the vehicle from drifting off.
-        return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, self.z_m, 0.0, 0.0, v, yaw))
+        # (make(): every tick of a landing)
+        return make(ModeOutput, (make(TrajectorySetpoint, (inputs.now_s, x, y, self.z_m, 0.0, 0.0, v, yaw, NAN, NAN)),
+                                 None, None))
 
     def _blind(self, inputs: ModeInputs, yaw: float, dt_s: float) -> AttitudeSetpoint:
         pos, now = inputs.position, inputs.now_s
@@ -321,4 +325,7 @@ class Mission(Mode):
             return self._landing.run(inputs, dt_s)
         self._landing = None
         # The path's own heading flies as it is (no copy made every tick); one it leaves open, the one held.
-        return make(ModeOutput, (sp if heading_given else sp._replace(yaw_rad=self._yaw_rad), None, None))
+        if not heading_given:  # (a copy with the held heading: make(), not _replace, a Python frame every tick)
+            sp = make(TrajectorySetpoint, (sp.timestamp_s, sp.x_m, sp.y_m, sp.z_m, sp.vx_m_s, sp.vy_m_s, sp.vz_m_s,
+                                           self._yaw_rad, sp.yawspeed_rad_s, sp.az_m_s2))
+        return make(ModeOutput, (sp, None, None))

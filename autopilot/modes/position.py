@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint
+from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint, make
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, deadzone, hold_point
 from autopilot.modes.manual import ClimbStick
 
@@ -43,9 +43,12 @@ class Hold(Mode):
         x, y, z, yaw = self.target
         if inputs.landed:
             pos = inputs.position
-            return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, pos.x_m, pos.y_m,
-                                                            pos.z_m + self.GROUND_PUSH_M, 0.0, 0.0, 0.0, yaw))
-        return ModeOutput(trajectory=TrajectorySetpoint(inputs.now_s, x, y, z, yaw_rad=yaw))
+            sp = make(TrajectorySetpoint, (inputs.now_s, pos.x_m, pos.y_m, pos.z_m + self.GROUND_PUSH_M, 0.0, 0.0, 0.0,
+                                           yaw, NAN, NAN))
+            return make(ModeOutput, (sp, None, None))
+        # make(): every tick of a hold (a NamedTuple's own __new__ is a Python frame).
+        return make(ModeOutput, (make(TrajectorySetpoint, (inputs.now_s, x, y, z, NAN, NAN, NAN, yaw, NAN, NAN)),
+                                 None, None))
 
 
 class PositionControl(Mode):

@@ -410,6 +410,7 @@ class MissionRunner:
         return None  # _DONE: completed when it began
 
     def _finished_status(self, now_s: float, pos: tuple[float, float, float], reached: list[int]) -> MissionStatus:
+        # make(): every tick once the mission is done (a NamedTuple's own __new__ is a Python frame).
         if self._action is Action.LAND:
             sp = TrajectorySetpoint(now_s, self._land_xy[0], self._land_xy[1])
         elif self._action is Action.RTL:
@@ -418,6 +419,6 @@ class MissionRunner:
             if self._hold is None:
                 self._hold = (pos[0], pos[1], pos[2], NAN)
             x, y, z, yaw = self._hold
-            sp = TrajectorySetpoint(now_s, x, y, z, yaw_rad=yaw)
+            sp = make(TrajectorySetpoint, (now_s, x, y, z, NAN, NAN, NAN, yaw, NAN, NAN))
             self._action = Action.HOLD
-        return MissionStatus(sp, self._action, self._last_seq, tuple(reached), True, self._disarm)
+        return make(MissionStatus, (sp, self._action, self._last_seq, tuple(reached), True, self._disarm))

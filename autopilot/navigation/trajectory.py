@@ -30,7 +30,7 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from typing import NamedTuple
 
-from autopilot.core.messages import NAN, TrajectorySetpoint
+from autopilot.core.messages import NAN, TrajectorySetpoint, make
 
 # Floating slack when comparing distances to multiples of the step: 3 * 0.1 is 0.30000000000000004.
 _EPS = 1e-9
@@ -241,7 +241,9 @@ class Trajectory:
             self._next_waypoint()
             return True
         tx, ty, tz = self._point(self._k)
-        dist = math.sqrt((px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2)
+        # math.pow, not ** 2: the same C pow() (x * x can differ in the last bit), and compiled a native call
+        # where float ** int is a generic one.
+        dist = math.sqrt(math.pow(px - tx, 2.0) + math.pow(py - ty, 2.0) + math.pow(pz - tz, 2.0))
         if self._k < self._n:
             along = self._along(px, py, pz)
             if along >= self._k * self.step_m - _EPS:
@@ -288,7 +290,8 @@ class Trajectory:
         tx, ty, tz = self._b if self.finished else self._point(self._k)
         stops_here = self.waypoint_index + 1 >= len(self._wps) or wp.hold_time_s > 0.0
         if self.finished or self.holding or (self._k >= self._n and stops_here):
-            return TrajectorySetpoint(now_s, tx, ty, tz, yaw_rad=wp.yaw_rad)
+            # make(): every tick of a mission builds one (a NamedTuple's own __new__ is a Python frame).
+            return make(TrajectorySetpoint, (now_s, tx, ty, tz, NAN, NAN, NAN, wp.yaw_rad, NAN, NAN))
         along = self._along(px, py, pz)
         if not math.isfinite(along):
             along = (self._k - 1) * self.step_m
@@ -296,13 +299,13 @@ class Trajectory:
             # Past the waypoint's plane, yet not within its radius (a corner flown wide): a feed-forward on along
             # the leg would hold the vehicle where it balances the position loop's pull back (v / MPC_XY_P
             # beyond the waypoint: 4 m at 2.3 m/s), never reaching it, and the mission would stop there.
-            return TrajectorySetpoint(now_s, tx, ty, tz, 0.0, 0.0, 0.0, wp.yaw_rad)
+            return make(TrajectorySetpoint, (now_s, tx, ty, tz, 0.0, 0.0, 0.0, wp.yaw_rad, NAN, NAN))
         remaining = self._len - min(self._len, max(0.0, along))
         v_end = self._end_speed()
         taper = math.sqrt(v_end * v_end + 2.0 * self.decel_m_s2 * remaining)
         speed = min(self._segment_speed(self.waypoint_index), taper)
         ux, uy, uz = self._u
-        return TrajectorySetpoint(now_s, tx, ty, tz, ux * speed, uy * speed, uz * speed, wp.yaw_rad)
+        return make(TrajectorySetpoint, (now_s, tx, ty, tz, ux * speed, uy * speed, uz * speed, wp.yaw_rad, NAN, NAN))
 
 
 def _direction(

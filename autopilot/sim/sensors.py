@@ -496,7 +496,7 @@ class MagModel(_Periodic):
         n = self._normals.row()
         s = c.noise_ga
         hx, hy, hz = self.hard_iron_ga
-        return MagSample(t, bx + hx + s * n[0], by + hy + s * n[1], bz + hz + s * n[2])
+        return make(MagSample, (t, bx + hx + s * n[0], by + hy + s * n[1], bz + hz + s * n[2]))
 
 
 # --- barometer ----------------------------------------------------------------------------------------
@@ -564,7 +564,7 @@ class BaroModel(_Periodic):
         p = isa_pressure_pa(wrong) + self.offset_pa
         self.drift_m += self._walk * n[1]
         temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
-        return BaroSample(t, p, isa_altitude_m(p), temp_c)
+        return make(BaroSample, (t, p, isa_altitude_m(p), temp_c))
 
 
 # --- position: motion capture or GPS ------------------------------------------------------------------
@@ -705,9 +705,9 @@ class PositionModel(_Periodic):
             fewer = math.sqrt(c.num_sats / sats)
             h_acc *= fewer
             v_acc *= fewer
-        return PositionFix(
+        return make(PositionFix, (
             truth.timestamp_s, x, y, z, vx, vy, vz, max(h_acc, _MIN_ACC_M), max(v_acc, _MIN_ACC_M), sats
-        )
+        ))
 
 
 # --- grades -------------------------------------------------------------------------------------------
@@ -818,9 +818,10 @@ class SensorSuite:
             model._normals = _Normals(self.seed, stream, model._normals._width, episode)
 
     def sample(self, truth: VehicleTruth) -> SensorReadings:
-        readings = SensorReadings(
+        # make() here and in the models' sample(): every tick (a NamedTuple's own __new__ is a Python frame).
+        readings = make(SensorReadings, (
             self.imu.sample(truth), self.mag.sample(truth), self.baro.sample(truth), self.position.sample(truth)
-        )
+        ))
         faults = self.faults
         return readings if faults is None else faults.apply(readings, truth.timestamp_s)
 

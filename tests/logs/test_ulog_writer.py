@@ -175,3 +175,26 @@ def test_reader_refuses_what_is_not_a_ulog_naming_the_file(tmp_path):
         reader.read(path)
     with pytest.raises(reader.ULogError, match="missing.ulg"):
         reader.read(tmp_path / "missing.ulg")
+
+
+def test_appender_writes_the_encoders_bytes_and_leaves_the_buffer_whole_on_a_refusal():
+    # What the flight log's bus writers use (in place, no bytes objects a message): the encoder's bytes exactly, the
+    # unusual values too (they take the encoder's coercion), and a message of another type refused with the buffer
+    # as it was.
+    cases = {
+        "position_fix": [PositionFix(1.25, 1.0, -2.0, 3.0, 0.1, 0.2, 0.3, 0.5, 0.7, 9),
+                         PositionFix(float("nan"), 1e39, -1e39, 3.0, num_sats=2.0**40),
+                         PositionFix(-5.0, 1.0, 2.0, 3.0, num_sats=3.0)],
+        "sim_truth": [truth(0.004 * k, k) for k in range(3)],
+        "vehicle_status": [VehicleStatus(2.0, "HOLD", True, False, False, True, "ok")],
+    }
+    for name, messages in cases.items():
+        fmt = ulog.TopicFormat(name, TOPICS[name])
+        encode, append = fmt.encoder(3), fmt.appender(3)
+        buf = bytearray(b"before")
+        for m in messages:
+            append(buf, m)
+        assert bytes(buf) == b"before" + b"".join(encode(m) for m in messages)
+        with pytest.raises(TypeError):
+            append(buf, ImuSample(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0))
+        assert bytes(buf) == b"before" + b"".join(encode(m) for m in messages)

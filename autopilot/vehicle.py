@@ -399,11 +399,12 @@ class Vehicle:
             bus.publish(T_MISSION_PROGRESS, progress)
         reached = mission.reached  # type: ignore[attr-defined]
         seen_list, published = self._reached
-        if reached is not seen_list:  # a new mission: a new list
-            published = 0
-        for seq in reached[published:]:
-            bus.publish(T_MISSION_ITEM_REACHED, MissionItemReached(t, seq))
-        self._reached = (reached, len(reached))
+        if reached is not seen_list or len(reached) != published:  # (most ticks: neither, nothing built)
+            if reached is not seen_list:  # a new mission: a new list
+                published = 0
+            for seq in reached[published:]:
+                bus.publish(T_MISSION_ITEM_REACHED, MissionItemReached(t, seq))
+            self._reached = (reached, len(reached))
         if mode.name is FlightMode.ORBIT:  # what ORBIT_EXECUTION_STATUS reports, when it changes
             orbit = mode.status(t)  # type: ignore[attr-defined]
             if orbit[1:] != self._orbit_key:
@@ -799,6 +800,8 @@ class Vehicle:
         lost = self._estimates_lost
         if not self.commander.armed:
             return
+        if lp.xy_valid and lp.z_valid and len(self._estimates_seen) == 2:
+            return  # the flight's every tick: both valid and seen, nothing to add or say
         for flag, valid, what in (("xy", lp.xy_valid, "horizontal position"), ("z", lp.z_valid, "height")):
             if valid:
                 self._estimates_seen.add(flag)
@@ -812,6 +815,8 @@ class Vehicle:
 
     def _announce_sensor_failures(self) -> None:
         """Every sensor declared failed, once, as a STATUSTEXT-bound announcement."""
+        if not self.sensor_checks.failed and not self.position_estimator.failures:
+            return  # (every tick: no copy made of nothing)
         failed = dict(self.sensor_checks.failed)
         for source, why in self.position_estimator.failures.items():
             failed.setdefault(source, why)

@@ -195,7 +195,24 @@ class TopicFormat:
         prefix = struct.pack("<H", 2 + self.size) + DATA + struct.pack("<H", msg_id)
         pack, coerce = self._struct.pack, self.coerce
         if self._has_str:
-            return lambda m: prefix + pack(*coerce(m))
+            strings = [(i, f.size) for i, f in enumerate(self.fields) if f.kind is str]
+
+            def encode_with_strings(m: tuple[Any, ...]) -> bytes:
+                # The common case (ASCII strings that fit, the status at 50 Hz) without coerce's walk over every
+                # field: the same bytes, as an ASCII string is its own cut; anything else is coerced.
+                try:
+                    values = list(m)
+                    values[0] = int(m[0] * 1e6 + 0.5)
+                    for i, size in strings:
+                        v = values[i]
+                        if type(v) is not str or len(v) > size or not v.isascii():
+                            raise ValueError(v)
+                        values[i] = v.encode()
+                    return prefix + pack(*values)
+                except (struct.error, ValueError, OverflowError, TypeError, IndexError):
+                    return prefix + pack(*coerce(m))
+
+            return encode_with_strings
 
         def encode(m: tuple[Any, ...]) -> bytes:
             try:  # the common case in one call; anything unusual (NaN time, overflow, a float int) is coerced

@@ -198,3 +198,13 @@ def test_appender_writes_the_encoders_bytes_and_leaves_the_buffer_whole_on_a_ref
         with pytest.raises(TypeError):
             append(buf, ImuSample(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0))
         assert bytes(buf) == b"before" + b"".join(encode(m) for m in messages)
+
+
+def test_a_message_with_strings_encodes_as_its_coerced_values_whatever_its_strings():
+    # The fast path (ASCII strings that fit) and the coerced one give the same bytes: too long, not ASCII, not a str.
+    fmt = ulog.TopicFormat("vehicle_status", VehicleStatus, str_lengths={"prearm_reason": 5})
+    encode = fmt.encoder(2)
+    for reason in ("", "ok", "abcde", "abcdef", "abcdé", 42):
+        m = VehicleStatus(1.5, "HOLD", True, False, False, True, reason)
+        got = encode(m)
+        assert got[5:] == fmt._struct.pack(*fmt.coerce(m))

@@ -397,7 +397,7 @@ class Vehicle:
             self._progress_key = progress_key
             self._progress = progress = MissionProgress(t, *progress_key)
             bus.publish(T_MISSION_PROGRESS, progress)
-        reached = mission.reached  # type: ignore[attr-defined]
+        reached: list[int] = mission.reached  # type: ignore[attr-defined]
         seen_list, published = self._reached
         if reached is not seen_list or len(reached) != published:  # (most ticks: neither, nothing built)
             if reached is not seen_list:  # a new mission: a new list

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 from autopilot.commander import IMU_LOST_S, Commander, Health
 from autopilot.control.altitude import AltitudeController
@@ -101,7 +101,7 @@ if TYPE_CHECKING:
     from autopilot.core.params import Params
     from autopilot.modes.base import ModeOutput
 
-DEG = math.pi / 180.0
+DEG: Final = math.pi / 180.0
 STEADY_ACCEL_M_S2 = 0.5  # estimated |ax|+|ay|+|az| under which the raw accelerometer is gravity to within 3 deg
 
 ZERO_MOTORS = MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0)

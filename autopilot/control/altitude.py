@@ -19,12 +19,13 @@ the trim it had and kd acts on the climb-rate error. Both NaN is treated as a cl
 from __future__ import annotations
 
 import math
+from typing import Final
 
 from autopilot.control.pid import PID, clamp
 from autopilot.core.frames import GRAVITY_M_S2
 
 NAN = math.nan
-G = GRAVITY_M_S2
+G: Final = GRAVITY_M_S2
 
 
 class AltitudeController:

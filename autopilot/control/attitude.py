@@ -41,7 +41,7 @@ yaw than in roll and pitch (this one: about a seventeenth) and yaw does not keep
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from autopilot.control.pid import clamp
 from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint, make
@@ -59,7 +59,7 @@ def wrap_pi(angle: float) -> float:
     return math.remainder(angle, TWO_PI)
 
 
-DEG = math.pi / 180.0
+DEG: Final = math.pi / 180.0
 
 
 def gains_from_params(p: Params) -> tuple[float, float, float, float, float, float, float, float]:

@@ -31,7 +31,7 @@ sank 1.9-2.3 m out of a 2.5 m hover (seeds 0, 1), where the Euler loop held its 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from autopilot.control.attitude import wrap_pi
 from autopilot.control.pid import clamp
@@ -42,8 +42,8 @@ if TYPE_CHECKING:
     from autopilot.core.params import Params
     from autopilot.core.slots import Quaternion
 
-DEG = math.pi / 180.0
-_EPS = 1e-5
+DEG: Final = math.pi / 180.0
+_EPS: Final = 1e-5
 
 
 def _mul(a: Quaternion, b: Quaternion) -> Quaternion:

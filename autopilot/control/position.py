@@ -28,7 +28,7 @@ The PIDs do not integrate past whichever limit cut the demand.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from autopilot.control.pid import PID
 from autopilot.core.messages import LocalPosition, TrajectorySetpoint
@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 NAN = math.nan
 
 
-DEG = math.pi / 180.0
+DEG: Final = math.pi / 180.0
 
 
 def gains_from_params(p: Params) -> tuple[float, float, float, float, float, float, float]:

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 from math import asin, atan2, cos, sin
+from typing import Final
 
-GRAVITY_M_S2 = 9.80665  # standard gravity (the MPU-6050's "g" too); the only definition in the flight stack
+GRAVITY_M_S2: Final = 9.80665  # standard gravity (the MPU-6050's "g" too); the only definition in the flight stack
 
 # ISA troposphere (valid below 11 km).
 ISA_P0_PA = 101325.0

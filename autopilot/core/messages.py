@@ -13,7 +13,7 @@ A NaN in a setpoint field means "do not control this axis" (PX4's TrajectorySetp
 from __future__ import annotations
 
 import enum
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 
 class FlightMode(enum.Enum):
@@ -31,12 +31,13 @@ class FlightMode(enum.Enum):
     ORBIT = "ORBIT"  # circle a point (PX4 Orbit: POSCTL sub-mode ORBIT, MAV_CMD_DO_ORBIT)
 
 
-NAN = float("nan")
+# Final (NAN and make): compiled, a C static where they are used, not a dict lookup of a module global each time.
+NAN: Final = float("nan")
 
 # ``make(Message, (field, ...))`` is ``Message(field, ...)`` without the Python-level ``__new__`` that NamedTuple
 # generates: 0.25 -> 0.1 us in pure Python, and compiled, no Python frame at all (mypyc calls the class). Every field
 # in order (no defaults filled in); for the messages the loop builds every tick.
-make = tuple.__new__
+make: Final = tuple.__new__
 
 
 # --- sensors -------------------------------------------------------------------------------------

@@ -26,8 +26,9 @@ from __future__ import annotations
 
 from collections import deque
 from math import atan2, exp, hypot
+from typing import Final
 
-_INF = float("inf")
+_INF: Final = float("inf")
 
 
 class GnssHeading:

@@ -15,8 +15,9 @@ Pure: sample timestamps come in with the samples.
 from __future__ import annotations
 
 from math import sqrt
+from typing import Final
 
-_INF = float("inf")
+_INF: Final = float("inf")
 # Fewer samples than this make the spread test meaningless, whatever the window's length.
 MIN_SAMPLES = 10
 # What ``recalibrate`` hands back for ``restore``: (bias, std) in rad/s.

@@ -14,9 +14,11 @@ with a low-passed derivative of the velocity estimate 0.36 deg, with this 0.24 d
 
 from __future__ import annotations
 
+from typing import Final
+
 from autopilot.core.frames import ned_to_body
 
-_INF = float("inf")
+_INF: Final = float("inf")
 
 
 def remove_acceleration(fx: float, fy: float, fz: float, q: tuple[float, float, float, float],

@@ -40,7 +40,7 @@ tools/bench/bench_madgwick.py.
 from __future__ import annotations
 
 from math import sqrt
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from autopilot.core.frames import euler_from_quaternion, quaternion_from_euler
 from autopilot.estimation.quaternion_filter import DEG, QuaternionFilter, _about_down, attitude_from_vectors
@@ -52,7 +52,7 @@ if TYPE_CHECKING:
 __all__ = ["Madgwick", "QuaternionFilter", "_about_down", "attitude_from_vectors", "euler_from_quaternion",
            "quaternion_from_euler"]
 
-_INF = float("inf")
+_INF: Final = float("inf")
 
 
 class Madgwick(QuaternionFilter):

@@ -25,14 +25,14 @@ Start-up (averaging for ATT_INIT_TIME), north (ATT_MAG_DECL) and outputs are ``Q
 from __future__ import annotations
 
 from math import atan2, sqrt
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from autopilot.estimation.quaternion_filter import DEG, QuaternionFilter
 
 if TYPE_CHECKING:
     from autopilot.core.params import Params
 
-_INF = float("inf")
+_INF: Final = float("inf")
 SPIN_RATE_MAX_RAD_S = 0.175  # above this body rate the bias is not learned (PX4's attitude_estimator_q)
 
 

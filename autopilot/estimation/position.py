@@ -70,7 +70,7 @@ from __future__ import annotations
 from bisect import bisect_right
 from collections import deque
 from math import sqrt
-from typing import TYPE_CHECKING, TypedDict
+from typing import TYPE_CHECKING, Final, TypedDict
 
 from autopilot.core.frames import GRAVITY_M_S2
 from autopilot.core.messages import BaroSample, LocalPosition, PositionFix, make
@@ -78,22 +78,23 @@ from autopilot.core.messages import BaroSample, LocalPosition, PositionFix, make
 if TYPE_CHECKING:
     from autopilot.core.params import Params
 
-G = GRAVITY_M_S2
-_INF = float("inf")
+G: Final = GRAVITY_M_S2
+_INF: Final = float("inf")
 # Initial variances: position unknown, vehicle about still, bias up to an uncalibrated MPU-6050's.
 _P0 = (1e4, 1.0, 0.3**2)
 # Floor for a fix's own accuracy: a sensor claiming zero error would make the filter singular.
-_MIN_SIGMA = 1e-3
+_MIN_SIGMA: Final = 1e-3
 # Measurement rows, as (state index, coefficient): position, velocity, baro altitude = offset - z, a fix's
 # height = z + its bias.
-_H_POS = ((0, 1.0),)
+_H_POS: Final = ((0, 1.0),)
 _H_VEL = ((1, 1.0),)
 _H_BARO = ((0, -1.0), (3, 1.0))
 _H_FIX_Z = ((0, 1.0), (4, 1.0))
 # EKF2_HGT_REF values; RANGE is refused (no rangefinder).
 HGT_BARO, HGT_GNSS, HGT_RANGE, HGT_VISION = 0, 1, 2, 3
 # The effective reference: the barometer or the position fix (GNSS or vision, whichever is fitted).
-REF_BARO, REF_FIX = "baro", "fix"
+REF_BARO: Final = "baro"
+REF_FIX: Final = "fix"
 # Fewest baro samples averaged into a new origin, whatever origin_s says.
 _ORIGIN_MIN_SAMPLES = 5
 

@@ -21,7 +21,7 @@ frame, unit norm), its start-up state in ``self._aligned``, and counts refused s
 from __future__ import annotations
 
 from math import atan2, cos, pi, sin, sqrt
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from autopilot.core.frames import euler_from_quaternion, qmul, quaternion_from_euler
 from autopilot.core.messages import AttitudeEstimate, make
@@ -29,8 +29,8 @@ from autopilot.core.messages import AttitudeEstimate, make
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-_INF = float("inf")
-DEG = pi / 180.0
+_INF: Final = float("inf")
+DEG: Final = pi / 180.0
 
 
 def _about_down(angle: float) -> tuple[float, float, float, float]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from autopilot.core.messages import NAN, AttitudeSetpoint, FlightMode, RateSetpoint, TrajectorySetpoint, make
 from autopilot.modes.base import Mode, ModeInputs, ModeOutput, deadzone, hold_point
@@ -12,7 +12,7 @@ from autopilot.modes.manual import ClimbStick
 if TYPE_CHECKING:
     from autopilot.core.params import Params
 
-DEG = math.pi / 180.0
+DEG: Final = math.pi / 180.0
 
 
 class Hold(Mode):

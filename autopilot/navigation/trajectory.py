@@ -28,12 +28,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Iterator, Sequence
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from autopilot.core.messages import NAN, TrajectorySetpoint, make
 
 # Floating slack when comparing distances to multiples of the step: 3 * 0.1 is 0.30000000000000004.
-_EPS = 1e-9
+_EPS: Final = 1e-9
 
 
 class Waypoint(NamedTuple):

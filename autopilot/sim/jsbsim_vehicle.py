@@ -31,10 +31,10 @@ from jsbsim_models import MODEL_DIR
 # save_state's: (truth, rotor speeds rad/s, rotor commands, wind NED m/s, steps).
 SavedState = tuple[VehicleTruth, tuple[float, float, float, float], tuple[float, ...], tuple[float, ...], int]
 
-FT = 0.3048  # metres per foot
-LBF = 4.4482216152605  # newtons per pound-force
-SLUG = 14.593902937  # kilograms per slug
-SLUG_FT2 = SLUG * FT * FT  # kg m^2 per slug ft^2
+FT: Final = 0.3048  # metres per foot
+LBF: Final = 4.4482216152605  # newtons per pound-force
+SLUG: Final = 14.593902937  # kilograms per slug
+SLUG_FT2: Final = SLUG * FT * FT  # kg m^2 per slug ft^2
 
 PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)  # lat deg, lon deg, alt m: PX4 SITL's default home
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import NamedTuple, Protocol
+from typing import Final, NamedTuple, Protocol
 
 import numpy as np
 
@@ -45,7 +45,7 @@ ACCEL_LSB_PER_G = {2: 16384.0, 4: 8192.0, 8: 4096.0, 16: 2048.0}
 ORIGIN_ALT_M = 400.0  # default height of the local origin above mean sea level (Zurich is ~410 m)
 
 # Timestamps built by summing floats land a hair either side of the due instant.
-_TIME_TOL_S = 1e-7
+_TIME_TOL_S: Final = 1e-7
 _BLOCK_ROWS = 64  # small blocks keep the occasional refill short (15-30 us)
 
 # Stream numbers: each sensor draws from its own sequence, so changing one cannot shift another.
@@ -617,8 +617,8 @@ GPS = PositionConfig(
 )
 POSITION_PROFILES = {"mocap": MOCAP, "gps": GPS}
 
-_MIN_ACC_M = 0.001  # reported accuracy floor: a zero sigma would make an estimator divide by zero
-_MIN_SATS = 4  # fewer and a receiver has no 3D fix
+_MIN_ACC_M: Final = 0.001  # reported accuracy floor: a zero sigma would make an estimator divide by zero
+_MIN_SATS: Final = 4  # fewer and a receiver has no 3D fix
 
 
 class PositionModel(_Periodic):

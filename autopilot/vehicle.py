@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
@@ -103,7 +103,7 @@ if TYPE_CHECKING:
     from autopilot.core.params import Params
     from autopilot.modes.base import ModeOutput
 
-DEG = math.pi / 180.0
+DEG: Final = math.pi / 180.0
 STEADY_ACCEL_M_S2 = 0.5  # estimated |ax|+|ay|+|az| under which the raw accelerometer is gravity to within 3 deg
 
 ZERO_MOTORS = MotorOutputs(0.0, 0.0, 0.0, 0.0, 0.0)
@@ -420,13 +420,14 @@ class Vehicle:
             self._progress_key = progress_key
             self._progress = progress = MissionProgress(t, *progress_key)
             bus.publish(T_MISSION_PROGRESS, progress)
-        reached = mission.reached  # type: ignore[attr-defined]
+        reached: list[int] = mission.reached  # type: ignore[attr-defined]
         seen_list, published = self._reached
-        if reached is not seen_list:  # a new mission: a new list
-            published = 0
-        for seq in reached[published:]:
-            bus.publish(T_MISSION_ITEM_REACHED, MissionItemReached(t, seq))
-        self._reached = (reached, len(reached))
+        if reached is not seen_list or len(reached) != published:  # (most ticks: neither, nothing built)
+            if reached is not seen_list:  # a new mission: a new list
+                published = 0
+            for seq in reached[published:]:
+                bus.publish(T_MISSION_ITEM_REACHED, MissionItemReached(t, seq))
+            self._reached = (reached, len(reached))
         if mode.name is FlightMode.ORBIT:  # what ORBIT_EXECUTION_STATUS reports, when it changes
             orbit = mode.status(t)  # type: ignore[attr-defined]
             if orbit[1:] != self._orbit_key:
@@ -697,7 +698,7 @@ class Vehicle:
             x, y, z = r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
         if (x, y, z) == (mag.x_ga, mag.y_ga, mag.z_ga):
             return mag
-        return mag._replace(x_ga=x, y_ga=y, z_ga=z)
+        return make(MagSample, (mag.timestamp_s, x, y, z))  # (make, not _replace: a Python frame a sample)
 
     # --- ground calibrations (accelerometer six sides, level horizon), asked through the commands ---
     def start_ground_calibration(self, sensor: str, declination_deg: float = NAN, origin_alt_m: float = NAN) -> Result:
@@ -829,6 +830,8 @@ class Vehicle:
         lost = self._estimates_lost
         if not self.commander.armed:
             return
+        if lp.xy_valid and lp.z_valid and len(self._estimates_seen) == 2:
+            return  # the flight's every tick: both valid and seen, nothing to add or say
         for flag, valid, what in (("xy", lp.xy_valid, "horizontal position"), ("z", lp.z_valid, "height")):
             if valid:
                 self._estimates_seen.add(flag)
@@ -842,6 +845,8 @@ class Vehicle:
 
     def _announce_sensor_failures(self) -> None:
         """Every sensor declared failed, once, as a STATUSTEXT-bound announcement."""
+        if not self.sensor_checks.failed and not self.position_estimator.failures:
+            return  # (every tick: no copy made of nothing)
         failed = dict(self.sensor_checks.failed)
         for source, why in self.position_estimator.failures.items():
             failed.setdefault(source, why)
@@ -941,9 +946,12 @@ class Vehicle:
                 att_sp = make(AttitudeSetpoint, (now_s, self._tilt_sp[0], self._tilt_sp[1], traj.yaw_rad, yaw_rate,
                                                  thrust))
             elif att_sp is not None and math.isnan(att_sp.thrust):
-                att_sp = att_sp._replace(thrust=thrust)
+                # (make, not _replace: a Python frame every tick of ALTITUDE)
+                att_sp = make(AttitudeSetpoint, (att_sp.timestamp_s, att_sp.roll_rad, att_sp.pitch_rad, att_sp.yaw_rad,
+                                                 att_sp.yaw_rate_rad_s, thrust))
             elif rate_sp is not None and math.isnan(rate_sp.thrust):
-                rate_sp = rate_sp._replace(thrust=thrust)
+                rate_sp = make(RateSetpoint, (rate_sp.timestamp_s, rate_sp.roll_rad_s, rate_sp.pitch_rad_s,
+                                              rate_sp.yaw_rad_s, thrust))
         if rate_sp is None:
             assert att_sp is not None  # a demand at the attitude if not at the rates (ModeOutput)
             if self._yaw_given_up:

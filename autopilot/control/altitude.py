@@ -19,6 +19,7 @@ the trim it had and kd acts on the climb-rate error. Both NaN is treated as a cl
 from __future__ import annotations
 
 import math
+from typing import Final
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
@@ -26,7 +27,7 @@ from autopilot.control.pid import PID, clamp
 from autopilot.core.frames import GRAVITY_M_S2
 
 NAN = math.nan
-G = GRAVITY_M_S2
+G: Final = GRAVITY_M_S2
 
 
 @mypyc_attr(serializable=True)

@@ -41,7 +41,7 @@ yaw than in roll and pitch (this one: about a seventeenth) and yaw does not keep
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
@@ -61,7 +61,7 @@ def wrap_pi(angle: float) -> float:
     return math.remainder(angle, TWO_PI)
 
 
-DEG = math.pi / 180.0
+DEG: Final = math.pi / 180.0
 
 
 def gains_from_params(p: Params) -> tuple[float, float, float, float, float, float, float, float]:

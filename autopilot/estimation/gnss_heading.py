@@ -26,10 +26,11 @@ from __future__ import annotations
 
 from collections import deque
 from math import atan2, exp, hypot
+from typing import Final
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
-_INF = float("inf")
+_INF: Final = float("inf")
 
 
 @mypyc_attr(serializable=True)

@@ -14,11 +14,13 @@ with a low-passed derivative of the velocity estimate 0.36 deg, with this 0.24 d
 
 from __future__ import annotations
 
+from typing import Final
+
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
 from autopilot.core.frames import ned_to_body
 
-_INF = float("inf")
+_INF: Final = float("inf")
 
 
 def remove_acceleration(fx: float, fy: float, fz: float, q: tuple[float, float, float, float],

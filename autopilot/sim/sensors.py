@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import NamedTuple, Protocol
+from typing import Final, NamedTuple, Protocol
 
 import numpy as np
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
@@ -46,7 +46,7 @@ ACCEL_LSB_PER_G = {2: 16384.0, 4: 8192.0, 8: 4096.0, 16: 2048.0}
 ORIGIN_ALT_M = 400.0  # default height of the local origin above mean sea level (Zurich is ~410 m)
 
 # Timestamps built by summing floats land a hair either side of the due instant.
-_TIME_TOL_S = 1e-7
+_TIME_TOL_S: Final = 1e-7
 _BLOCK_ROWS = 64  # small blocks keep the occasional refill short (15-30 us)
 
 # Stream numbers: each sensor draws from its own sequence, so changing one cannot shift another.
@@ -499,7 +499,7 @@ class MagModel(_Periodic):
         n = self._normals.row()
         s = c.noise_ga
         hx, hy, hz = self.hard_iron_ga
-        return MagSample(t, bx + hx + s * n[0], by + hy + s * n[1], bz + hz + s * n[2])
+        return make(MagSample, (t, bx + hx + s * n[0], by + hy + s * n[1], bz + hz + s * n[2]))
 
 
 # --- barometer ----------------------------------------------------------------------------------------
@@ -567,7 +567,7 @@ class BaroModel(_Periodic):
         p = isa_pressure_pa(wrong) + self.offset_pa
         self.drift_m += self._walk * n[1]
         temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
-        return BaroSample(t, p, isa_altitude_m(p), temp_c)
+        return make(BaroSample, (t, p, isa_altitude_m(p), temp_c))
 
 
 # --- position: motion capture or GPS ------------------------------------------------------------------
@@ -620,8 +620,8 @@ GPS = PositionConfig(
 )
 POSITION_PROFILES = {"mocap": MOCAP, "gps": GPS}
 
-_MIN_ACC_M = 0.001  # reported accuracy floor: a zero sigma would make an estimator divide by zero
-_MIN_SATS = 4  # fewer and a receiver has no 3D fix
+_MIN_ACC_M: Final = 0.001  # reported accuracy floor: a zero sigma would make an estimator divide by zero
+_MIN_SATS: Final = 4  # fewer and a receiver has no 3D fix
 
 
 class PositionModel(_Periodic):
@@ -708,9 +708,9 @@ class PositionModel(_Periodic):
             fewer = math.sqrt(c.num_sats / sats)
             h_acc *= fewer
             v_acc *= fewer
-        return PositionFix(
+        return make(PositionFix, (
             truth.timestamp_s, x, y, z, vx, vy, vz, max(h_acc, _MIN_ACC_M), max(v_acc, _MIN_ACC_M), sats
-        )
+        ))
 
 
 # --- grades -------------------------------------------------------------------------------------------
@@ -822,9 +822,10 @@ class SensorSuite:
             model._normals = _Normals(self.seed, stream, model._normals._width, episode)
 
     def sample(self, truth: VehicleTruth) -> SensorReadings:
-        readings = SensorReadings(
+        # make() here and in the models' sample(): every tick (a NamedTuple's own __new__ is a Python frame).
+        readings = make(SensorReadings, (
             self.imu.sample(truth), self.mag.sample(truth), self.baro.sample(truth), self.position.sample(truth)
-        )
+        ))
         faults = self.faults
         return readings if faults is None else faults.apply(readings, truth.timestamp_s)
 

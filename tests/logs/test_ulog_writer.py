@@ -175,3 +175,36 @@ def test_reader_refuses_what_is_not_a_ulog_naming_the_file(tmp_path):
         reader.read(path)
     with pytest.raises(reader.ULogError, match="missing.ulg"):
         reader.read(tmp_path / "missing.ulg")
+
+
+def test_appender_writes_the_encoders_bytes_and_leaves_the_buffer_whole_on_a_refusal():
+    # What the flight log's bus writers use (in place, no bytes objects a message): the encoder's bytes exactly, the
+    # unusual values too (they take the encoder's coercion), and a message of another type refused with the buffer
+    # as it was.
+    cases = {
+        "position_fix": [PositionFix(1.25, 1.0, -2.0, 3.0, 0.1, 0.2, 0.3, 0.5, 0.7, 9),
+                         PositionFix(float("nan"), 1e39, -1e39, 3.0, num_sats=2.0**40),
+                         PositionFix(-5.0, 1.0, 2.0, 3.0, num_sats=3.0)],
+        "sim_truth": [truth(0.004 * k, k) for k in range(3)],
+        "vehicle_status": [VehicleStatus(2.0, "HOLD", True, False, False, True, "ok")],
+    }
+    for name, messages in cases.items():
+        fmt = ulog.TopicFormat(name, TOPICS[name])
+        encode, append = fmt.encoder(3), fmt.appender(3)
+        buf = bytearray(b"before")
+        for m in messages:
+            append(buf, m)
+        assert bytes(buf) == b"before" + b"".join(encode(m) for m in messages)
+        with pytest.raises(TypeError):
+            append(buf, ImuSample(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0))
+        assert bytes(buf) == b"before" + b"".join(encode(m) for m in messages)
+
+
+def test_a_message_with_strings_encodes_as_its_coerced_values_whatever_its_strings():
+    # The fast path (ASCII strings that fit) and the coerced one give the same bytes: too long, not ASCII, not a str.
+    fmt = ulog.TopicFormat("vehicle_status", VehicleStatus, str_lengths={"prearm_reason": 5})
+    encode = fmt.encoder(2)
+    for reason in ("", "ok", "abcde", "abcdef", "abcdé", 42):
+        m = VehicleStatus(1.5, "HOLD", True, False, False, True, reason)
+        got = encode(m)
+        assert got[5:] == fmt._struct.pack(*fmt.coerce(m))

@@ -19,7 +19,7 @@ import math
 
 import pytest
 
-from autopilot.core.messages import FlightMode
+from autopilot.core.messages import FlightMode, MagSample
 from autopilot.core.params import Params
 from autopilot.core.topics import T_ATTITUDE, T_STATUS
 from autopilot.navigation.mission import Command, Mission, MissionItem
@@ -43,21 +43,11 @@ def _wrap_deg(a: float) -> float:
     return math.degrees(math.remainder(a, 2.0 * math.pi))
 
 
-class _Mag:
-    """A reading to put through the vehicle's calibration (``_calibrated_mag`` uses these fields only)."""
-
-    def __init__(self, x: float, y: float, z: float) -> None:
-        self.x_ga, self.y_ga, self.z_ga = x, y, z
-
-    def _replace(self, x_ga: float, y_ga: float, z_ga: float) -> _Mag:
-        return _Mag(x_ga, y_ga, z_ga)
-
-
 def _compass_error_deg(sil: Sil) -> float:
     """The heading the noiseless reading (through the vehicle's own calibration) gives at the true attitude, minus
     the true heading: what the compass itself gets wrong."""
     t = sil.truth
-    m = sil.vehicle._calibrated_mag(_Mag(*sil.suite.mag.reading(t.qw, t.qx, t.qy, t.qz)))
+    m = sil.vehicle._calibrated_mag(MagSample(0.0, *sil.suite.mag.reading(t.qw, t.qx, t.qy, t.qz)))
     cr, sr, cp, sp = math.cos(t.roll_rad), math.sin(t.roll_rad), math.cos(t.pitch_rad), math.sin(t.pitch_rad)
     hx = cp * m.x_ga + sp * sr * m.y_ga + sp * cr * m.z_ga
     hy = cr * m.y_ga - sr * m.z_ga

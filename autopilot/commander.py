@@ -177,9 +177,6 @@ class Commander:
                                           math.radians(params["LNDMC_ROT_MAX"]))
         self._tilted_since_s = NAN  # roll or pitch beyond FD_FAIL_R / FD_FAIL_P since then (NaN: not now)
         self._attitude_unreliable = False  # its failsafe acted this flight
-        # What an IMU rate fault does (``imu_rate_fault``): "land", or "terminate" (the motors cut, as for the IMU
-        # lost). Land: measured over the fault campaign's slow rows (tools/fault_campaign_results.md).
-        self.imu_rate_action: Literal["land", "terminate"] = "land"
         # Announcements for the operator: to ``announce(text)`` when set (the vehicle publishes them on the bus
         # at once), else kept here for whoever reads them; bounded if nobody does.
         self.messages: deque[str] = deque(maxlen=100)
@@ -652,15 +649,13 @@ class Commander:
         flown as at the nominal rate, the estimators integrated a part of every gap, the tilt monitor took the error
         for a gyro bias and the vehicle wobbled off (crashed 4-25 m away at 25 Hz, measured). By then the vehicle runs
         its cascade on each new sample with the time measured between them, as PX4's rate loop runs on each gyro
-        publication; this lands at once (LAND holds the position while it has one), or, with ``imu_rate_action``
-        "terminate", cuts the motors where it is (measured: LAND 15 of 15 slow flights within the bound, the cut 0).
-        Said once; the vehicle calls it once a flight."""
+        publication; this lands at once (LAND holds the position while it has one). Not the motors cut, as for the
+        IMU lost: measured over the fault campaign's slow rows, LAND 15 of 15 flights within the bound, the cut 0
+        (tools/fault_campaign_results.md). Said once; the vehicle calls it once a flight."""
         if not self.armed:
             return
         what = f"Failsafe: IMU rate {rate_hz:.0f} Hz, expected {nominal_hz:.0f} Hz"
-        if self.imu_rate_action == "terminate":
-            self._disarm(f"{what}, motors cut")
-        elif self.landed or self.mode.name is FlightMode.LAND:
+        if self.landed or self.mode.name is FlightMode.LAND:
             self.say(f"{what}, landing")
         else:
             self._failsafe(f"{what}, {FlightMode.LAND.value}", FlightMode.LAND)

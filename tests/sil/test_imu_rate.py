@@ -108,20 +108,6 @@ def test_a_slow_imu_in_the_air_is_judged_at_once_and_lands_with_the_cascade_on_e
     assert any(m.message.startswith(EXPECTED) for m in log.logged_messages)
 
 
-def test_the_terminate_action_cuts_the_motors_where_it_is():
-    """The alternative measured against LAND (imu_rate_action "terminate"): it falls where it is and crashes (5.4-7.0
-    m/s on the campaign's slow rows), which is why LAND is the default."""
-    sil = hovering(1)
-    c = sil.vehicle.commander
-    c.imu_rate_action = "terminate"
-    said = Tap(sil, T_ANNOUNCEMENT)
-    assert sil.failures.inject(F.UNIT_GYRO, F.SLOW, 0).ok
-    t0 = sil.now_s
-    assert sil.run_until(lambda: not c.armed, 1.0)
-    assert sil.now_s - t0 <= IMU_RATE_WINDOW_S + 0.02
-    assert f"{EXPECTED}, motors cut" in [a.text for _, a in said.got]
-
-
 def test_an_intermittent_imu_at_half_its_rate_is_no_rate_fault_and_a_slow_one_is_no_ready_to_arm():
     """INTERMITTENT (each sample lost with probability 0.5: 125 Hz on average) flies on: half of its 0.2 s windows
     are under half the nominal rate, none under a fifth. On the ground, a slow IMU fails the pre-arm check."""

@@ -125,7 +125,8 @@ def cmd_run(args: argparse.Namespace, open_bus: Callable[[int], SMBusLike] | Non
             parts = assemble(run, urls=urls, origin=NO_ORIGIN, state_dir=args.state_dir,
                              say=None if args.quiet else say, report_every_s=STATUS_EVERY_S)
             m = run.mpu
-            say(f"MPU-6050 0x{args.mpu_address:02x}: {m.sample_rate_hz:g} Hz, DLPF_CFG {m.dlpf_cfg}, "
+            say(f"MPU-6050 0x{args.mpu_address:02x}: {m.read_rate_hz:g} Hz (sampling at {m.sample_rate_hz:g} Hz), "
+                f"DLPF_CFG {m.dlpf_cfg}, "
                 f"+-{m.gyro_range_dps} deg/s, +-{m.accel_range_g} g; PCA9685 0x{args.pca_address:02x}: "
                 f"{run.pca.frequency_hz:.1f} Hz, motors on channels {run.motors.channels} (PX4 quad-X order)")
             say(f"MAVLink (system 1, PX4 quadrotor): {', '.join(urls)}" if urls else "MAVLink: no links")

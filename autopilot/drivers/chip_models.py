@@ -12,7 +12,12 @@ MPU-6050: power-on and reset values (every register 0, PWR_MGMT_1 0x40: asleep, 
 DEVICE_RESET reads back set, and writes are ignored, for the next few transfers, then it clears itself;
 while SLEEP is set the data registers do not update; block reads auto-increment; the outputs are the
 physical inputs (chip axes: x, y, z as printed on the package) scaled by the FS_SEL / AFS_SEL in force,
-rounded and clipped to int16, big-endian, and temperature as (T - 36.53) * 340.
+rounded and clipped to int16, big-endian, and temperature as (T - 36.53) * 340. Sampling: without a ``clock``
+every read of the data registers finds a fresh sample; with one (the test's time, seconds) the data registers
+refresh at SMPLRT_DIV's rate times ``rate_scale`` (below 1: a chip that samples too slowly), so a read between
+two sample instants finds the old one again. Each refresh sets INT_STATUS.DATA_RDY_INT (0x3A bit 0) if
+INT_ENABLE.DATA_RDY_EN (0x38 bit 0) is set, and reading INT_STATUS clears it (INT_PIN_CFG.INT_RD_CLEAR 0, the
+reset value).
 
 PCA9685: power-on values (MODE1 0x11: asleep, all-call; MODE2 0x04: totem pole; every LEDn full off;
 PRE_SCALE 0x1E); PRE_SCALE writes are ignored unless SLEEP is set and values below 3 read 3; without
@@ -29,7 +34,7 @@ from __future__ import annotations
 import errno
 import math
 import random
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple, Protocol
 
 from autopilot.core.frames import GRAVITY_M_S2
@@ -127,6 +132,7 @@ class ChipBus:
 GYRO_LSB_PER_DPS = (131.0, 65.5, 32.8, 16.4)  # by FS_SEL
 ACCEL_LSB_PER_G = (16384.0, 8192.0, 4096.0, 2048.0)  # by AFS_SEL
 _MPU_READ_ONLY = set(range(0x3A, 0x61)) | {0x72, 0x73, 0x75}
+INT_ENABLE, INT_STATUS, DATA_RDY = 0x38, 0x3A, 0x01
 
 
 def _int16(value: float) -> int:
@@ -137,8 +143,11 @@ def _int16(value: float) -> int:
 class Mpu6050Model:
     """An MPU-6050 whose physical inputs (chip axes, SI) the test sets; see the module docstring."""
 
-    def __init__(self, address: int = 0x68, who_am_i: int = 0x68, reset_transfers: int = 2, seed: int = 0) -> None:
+    def __init__(self, address: int = 0x68, who_am_i: int = 0x68, reset_transfers: int = 2, seed: int = 0,
+                 clock: Callable[[], float] | None = None) -> None:
         self.address = address
+        self.clock = clock  # None: a fresh sample at every read of the data registers
+        self._rate_scale = 1.0
         self.who_am_i = who_am_i
         self.reset_transfers = reset_transfers
         # What the chip senses, in its own axes: at rest, flat, the reaction to gravity points up (+z).
@@ -160,6 +169,20 @@ class Mpu6050Model:
         self.regs[0x75] = self.who_am_i
         self._resetting = 0
         self.samples = 0  # how many times the data registers were refreshed
+        self._first_sample_s: float | None = None  # with a clock: the first refresh after power-on
+        self._last_index = 0  # ...and the grid index of the last
+
+    @property
+    def rate_scale(self) -> float:
+        """With a clock: the chip's real sample rate over SMPLRT_DIV's (a slow chip: below 1)."""
+        return self._rate_scale
+
+    @rate_scale.setter
+    def rate_scale(self, scale: float) -> None:
+        if self._first_sample_s is not None:  # the new rate's grid starts at the last sample
+            self._first_sample_s += self._last_index / (self.sample_rate_hz * self._rate_scale)
+            self._last_index = 0
+        self._rate_scale = scale
 
     # --- what the registers say ---
     @property
@@ -191,8 +214,11 @@ class Mpu6050Model:
     # --- the bus side ---
     def read(self, register: int, length: int) -> list[int]:
         self._transfer()
-        if register + length > 0x3B and register <= 0x48 and not self.sleeping and not self._resetting:
-            self._sample()
+        if not self.sleeping and not self._resetting:
+            if self.clock is not None:
+                self._sample_on_time(self.clock())
+            elif register + length > 0x3B and register <= 0x48:
+                self._sample()
         out = []
         for i in range(length):
             r = (register + i) & 0x7F
@@ -200,6 +226,8 @@ class Mpu6050Model:
             if r == 0x6B and self._resetting:
                 value |= 0x80
             out.append(value)
+        if register <= INT_STATUS < register + length:
+            self.regs[INT_STATUS] = 0  # read, so cleared
         return out
 
     def write(self, register: int, data: list[int]) -> None:
@@ -221,8 +249,21 @@ class Mpu6050Model:
         if self._resetting:
             self._resetting -= 1
 
+    def _sample_on_time(self, now_s: float) -> None:
+        # The samples fall on the chip's own grid from its first one after waking, however late the reads.
+        if self._first_sample_s is None:
+            self._first_sample_s, self._last_index = now_s, 0
+            self._sample()
+            return
+        index = math.floor((now_s - self._first_sample_s) * self.sample_rate_hz * self.rate_scale + 1e-9)
+        if index > self._last_index:
+            self._last_index = index
+            self._sample()
+
     def _sample(self) -> None:
         self.samples += 1
+        if self.regs[INT_ENABLE] & DATA_RDY:
+            self.regs[INT_STATUS] |= DATA_RDY
         if self.raw_counts is not None:
             self._store(self.raw_counts)
             return

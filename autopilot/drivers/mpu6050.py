@@ -3,13 +3,17 @@
 Registers (InvenSense RM-MPU-6000A): WHO_AM_I 0x75 must read 0x68; PWR_MGMT_1 0x6B resets the chip
 (DEVICE_RESET, which clears itself) and wakes it with the PLL on the X gyro as clock (the data sheet's
 advice over the internal 8 MHz oscillator); SMPLRT_DIV 0x19, CONFIG 0x1A (DLPF_CFG), GYRO_CONFIG 0x1B
-(FS_SEL), ACCEL_CONFIG 0x1C (AFS_SEL); every written value is read back. A sample is ACCEL_XOUT_H 0x3B
-onwards: accel x, y, z, temperature, gyro x, y, z, each a big-endian int16, read in one transfer so the
-seven values come from the same sample.
+(FS_SEL), ACCEL_CONFIG 0x1C (AFS_SEL), INT_ENABLE 0x38 (DATA_RDY_EN); every written value is read back. A
+sample is one 15-byte transfer from INT_STATUS 0x3A: the status, then ACCEL_XOUT_H 0x3B onwards (accel x, y, z,
+temperature, gyro x, y, z, each a big-endian int16), so the seven values come from the same sample and the status
+says whether that sample is new. Reading INT_STATUS clears DATA_RDY_INT; a read that finds it clear found the
+sample it already delivered, and delivers nothing (``stale`` counts them): a chip that samples too slowly then
+shows as missing samples, which the vehicle's IMU rate check judges, instead of repeats taken for new ones.
 
 Sample rate = gyro output rate / (1 + SMPLRT_DIV), the gyro output rate being 1 kHz with the DLPF on
-(DLPF_CFG 1..6) and 8 kHz with it off (0). The divider is the largest that still samples at least as
-fast as asked, so a read at the asked rate never finds an old sample twice when the rates divide.
+(DLPF_CFG 1..6) and 8 kHz with it off (0). The chip samples at least twice as fast as it is read where the
+divider allows (``OVERSAMPLE``; the DLPF is chosen from the read rate): its oscillator and the Pi's clock drift
+apart, and a read that the loop's jitter brings early would find no new sample at equal rates.
 
 Axes. The chip's own axes are those printed on the package and on breakout boards such as the GY-521
 (x and y arrows, z out of the component side). The reference mounting is flat, component side up, the
@@ -37,7 +41,7 @@ from autopilot.drivers.i2c import I2cDevice, SMBusLike
 
 WHO_AM_I, WHO_AM_I_VALUE = 0x75, 0x68
 PWR_MGMT_1, SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG = 0x6B, 0x19, 0x1A, 0x1B, 0x1C
-ACCEL_XOUT_H = 0x3B
+INT_ENABLE, INT_STATUS, DATA_RDY = 0x38, 0x3A, 0x01  # DATA_RDY_EN / DATA_RDY_INT, bit 0 of each
 DEVICE_RESET = 0x80
 CLKSEL_PLL_XGYRO = 0x01
 
@@ -50,8 +54,9 @@ DLPF_GYRO_HZ = (256, 188, 98, 42, 20, 10, 5)  # gyro -3 dB bandwidth by DLPF_CFG
 RESET_WAIT_S = 0.1  # the data sheet's wait after DEVICE_RESET
 RESET_POLLS = 10
 WAKE_WAIT_S = 0.03  # gyro start-up time (PS-MPU-6000A: 30 ms)
+OVERSAMPLE = 2  # chip samples per read, at least, where the divider allows
 
-_BURST = struct.Struct(">7h")
+_BURST = struct.Struct(">B7h")  # INT_STATUS, then the seven int16
 
 
 class Mpu6050Error(RuntimeError):
@@ -68,12 +73,13 @@ def dlpf_for_rate(rate_hz: float) -> int:
 
 
 def sample_divider(rate_hz: float, dlpf_cfg: int) -> int:
-    """SMPLRT_DIV for at least ``rate_hz`` samples per second."""
+    """SMPLRT_DIV for at least ``OVERSAMPLE`` samples per read at ``rate_hz`` reads per second (or the fastest
+    the DLPF allows, at least one a read)."""
     gyro_out_hz = 8000.0 if dlpf_cfg in (0, 7) else 1000.0
     if not 0 < rate_hz <= gyro_out_hz:
         raise ValueError(f"MPU-6050 sample rate {rate_hz:g} Hz is outside (0, {gyro_out_hz:g}] "
                          f"with DLPF_CFG {dlpf_cfg}")
-    return min(255, max(0, math.floor(gyro_out_hz / rate_hz + 1e-9) - 1))
+    return min(255, max(0, math.floor(gyro_out_hz / (OVERSAMPLE * rate_hz) + 1e-9) - 1))
 
 
 def board_rotation(rotation: int) -> tuple[tuple[float, float, float], ...]:
@@ -109,6 +115,7 @@ class Mpu6050(I2cDevice):
         self.recover_reads = recover_reads
         self._sleep = sleep
         self.dlpf_cfg = dlpf_for_rate(rate_hz) if dlpf_cfg < 0 else dlpf_cfg
+        self.read_rate_hz = float(rate_hz)  # reads a second the caller makes
         self.divider = sample_divider(rate_hz, self.dlpf_cfg)
         self.sample_rate_hz = (8000.0 if self.dlpf_cfg == 0 else 1000.0) / (1 + self.divider)
         self.gyro_fs_sel, self.accel_fs_sel = gyro_fs_sel, accel_fs_sel
@@ -124,6 +131,7 @@ class Mpu6050(I2cDevice):
         self.healthy = True
         self.reads = 0  # samples delivered
         self.missed = 0  # samples reported missing (every attempt failed)
+        self.stale = 0  # reads that found no new sample (DATA_RDY_INT clear): nothing delivered
         self.clipped = 0  # samples with an axis at the end of its range
         self._good_in_row = 0
         self._configure()
@@ -147,7 +155,8 @@ class Mpu6050(I2cDevice):
             raise Mpu6050Error(f"MPU-6050 at 0x{self.address:02x}: DEVICE_RESET did not clear")
         # Reset leaves it asleep: waking with the PLL clock is the first write that must stick.
         config = ((PWR_MGMT_1, CLKSEL_PLL_XGYRO), (SMPLRT_DIV, self.divider), (CONFIG, self.dlpf_cfg),
-                  (GYRO_CONFIG, self.gyro_fs_sel << 3), (ACCEL_CONFIG, self.accel_fs_sel << 3))
+                  (GYRO_CONFIG, self.gyro_fs_sel << 3), (ACCEL_CONFIG, self.accel_fs_sel << 3),
+                  (INT_ENABLE, DATA_RDY))
         for register, value in config:
             self._write_byte(register, value)
         self._sleep(WAKE_WAIT_S)
@@ -165,11 +174,12 @@ class Mpu6050(I2cDevice):
 
     # --- the hot path ---
     def read(self, timestamp_s: float) -> ImuSample | None:
-        """One sample stamped ``timestamp_s`` (the caller's clock), in body FRD, SI; None if the bus failed."""
+        """One sample stamped ``timestamp_s`` (the caller's clock), in body FRD, SI; None if the bus failed or
+        the chip has no new sample."""
         raw = None
         for _ in range(self.attempts):
             try:
-                raw = self.bus.read_i2c_block_data(self.address, ACCEL_XOUT_H, 14)
+                raw = self.bus.read_i2c_block_data(self.address, INT_STATUS, 15)
                 break
             except OSError:
                 self.errors += 1
@@ -182,8 +192,11 @@ class Mpu6050(I2cDevice):
             self._good_in_row += 1
             if self._good_in_row >= self.recover_reads:
                 self.healthy = True
+        status, ax, ay, az, t, gx, gy, gz = _BURST.unpack(bytes(raw))
+        if not status & DATA_RDY:
+            self.stale += 1
+            return None
         self.reads += 1
-        ax, ay, az, t, gx, gy, gz = _BURST.unpack(bytes(raw))
         if max(ax, ay, az, gx, gy, gz) == 32767 or min(ax, ay, az, gx, gy, gz) == -32768:
             self.clipped += 1
         a, g = self._ma, self._mg

@@ -120,7 +120,7 @@ class HardwareRun(Loop):
         s, m = self.scheduler.stats, self.mpu
         return (f"{s.ticks} ticks at {self.scheduler.loop_hz:g} Hz, {s.overruns} overruns, tick mean "
                 f"{s.mean_duration_s * 1e3:.2f} ms max {s.max_duration_s * 1e3:.2f} ms; IMU {m.reads} samples at "
-                f"{m.sample_rate_hz:g} Hz, {m.missed} missing, {m.errors} I2C errors; motor pulses "
+                f"{m.read_rate_hz:g} Hz, {m.missed} missing, {m.stale} not new, {m.errors} I2C errors; motor pulses "
                 f"{'/'.join(f'{u:.0f}' for u in self.motors.pulses_us)} us")
 
 

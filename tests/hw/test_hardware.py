@@ -196,7 +196,9 @@ class Lockstep:
 
     def __init__(self, params: Params | None = None) -> None:
         self.p = params or Params()
-        self.mpu_chip, self.pca_chip = Mpu6050Model(MPU, seed=3), Pca9685Model(PCA)
+        self.t = 0.0
+        # The chip samples on the rig's clock (at twice the read rate), as a real one on its own oscillator.
+        self.mpu_chip, self.pca_chip = Mpu6050Model(MPU, seed=3, clock=lambda: self.t), Pca9685Model(PCA)
         self.mpu_chip.gyro_bias_rad_s = (0.02, -0.01, 0.005)  # chip axes
         self.mpu_chip.gyro_noise_rad_s = 0.002
         self.mpu_chip.accel_noise_m_s2 = 0.05
@@ -211,7 +213,6 @@ class Lockstep:
         self.watch = SensorWatch(self.vehicle.bus)
         self.said: list[str] = []  # every announcement, as the console would print them
         self.vehicle.bus.subscribe(T_ANNOUNCEMENT, lambda a: self.said.append(a.text))
-        self.t = 0.0
         self.throttle: float | None = None  # sticks sent every tick when set
 
     def run(self, seconds: float) -> None:
@@ -291,3 +292,19 @@ def test_an_i2c_error_burst_shows_in_sys_status_and_the_prearm_check():
     assert rig.mpu.healthy and rig.c.prearm_check().ok and rig.bits().health & GYRO
     said = [m for m in rig.said if m.startswith("IMU")]
     assert said == ["IMU: I2C errors (3), samples missing", "IMU: recovered"]  # said once, at the first miss
+
+
+def test_a_chip_sampling_too_slowly_fails_the_prearm_check_instead_of_repeating_samples():
+    rig = Lockstep()
+    rig.throttle = 0.0
+    rig.run(1.5)
+    assert rig.c.set_mode(FlightMode.STABILIZED).ok and rig.c.prearm_check().ok
+    assert rig.mpu.stale == 0  # at the nominal rate every read at 250 Hz finds a new sample
+    rig.mpu_chip.rate_scale = 0.04  # 20 Hz: the data registers hold each sample for 12 or 13 reads
+    rig.run(0.5)
+    check = rig.c.prearm_check()
+    assert not check.ok and "IMU rate 20 Hz, expected 250 Hz" in check.reason, check.reason
+    assert rig.mpu.stale > 100 and rig.mpu.healthy  # the bus is fine: the samples are old, not missing
+    rig.mpu_chip.rate_scale = 1.0
+    rig.run(0.5)
+    assert rig.c.prearm_check().ok

@@ -36,10 +36,11 @@ def test_init_sequence_byte_for_byte():
     assert writes == [
         (0x6B, (0x80,)),  # DEVICE_RESET
         (0x6B, (0x01,)),  # awake, clock: PLL with the X gyro
-        (0x19, (3,)),  # SMPLRT_DIV: 1 kHz / (1 + 3) = 250 Hz
+        (0x19, (1,)),  # SMPLRT_DIV: 1 kHz / (1 + 1) = 500 Hz, two samples a read at 250 Hz
         (0x1A, (3,)),  # DLPF_CFG 3: 42 Hz gyro bandwidth
         (0x1B, (3 << 3,)),  # FS_SEL 3: +-2000 deg/s
         (0x1C, (3 << 3,)),  # AFS_SEL 3: +-16 g
+        (0x38, (0x01,)),  # INT_ENABLE: DATA_RDY_EN, so INT_STATUS says when a sample is new
     ]
     # It waited for the reset to finish: the reset bit was seen set, then clear, before the next write.
     polls = [t.data[0] for t in bus.log[2:] if t.op == "read" and t.register == 0x6B]
@@ -54,19 +55,20 @@ def test_registers_after_init():
     assert chip.regs[0x6B] == 0x01 and chip.clock_source == 1
     assert chip.gyro_fs_sel == 1 and chip.accel_fs_sel == 2
     assert chip.regs[0x1B] == 0x08 and chip.regs[0x1C] == 0x10
-    assert chip.sample_rate_hz == mpu.sample_rate_hz == 500.0
+    assert chip.sample_rate_hz == mpu.sample_rate_hz == 1000.0  # two samples a read, the most the DLPF allows
+    assert mpu.read_rate_hz == 500.0
     assert (mpu.gyro_range_dps, mpu.accel_range_g) == (500, 8)
 
 
 @pytest.mark.parametrize(
     ("rate_hz", "dlpf", "div", "sample_hz"),
     [
-        (100, 4, 9, 100.0),  # the paper's rate: 20 Hz DLPF
-        (250, 3, 3, 250.0),  # the default: 42 Hz, the SIL sensor model's
-        (500, 2, 1, 500.0),
-        (1000, 1, 0, 1000.0),
-        (300, 3, 2, 1000.0 / 3.0),  # not a divisor of 1 kHz: the next faster rate, never slower
-        (50, 5, 19, 50.0),
+        (100, 4, 4, 200.0),  # the paper's rate: 20 Hz DLPF, sampled at twice the read rate
+        (250, 3, 1, 500.0),  # the default: 42 Hz, the SIL sensor model's
+        (500, 2, 0, 1000.0),
+        (1000, 1, 0, 1000.0),  # 1 kHz is the most with the DLPF on: one sample a read
+        (300, 3, 0, 1000.0),  # twice 300 does not divide 1 kHz: the next faster rate, never slower
+        (50, 5, 9, 100.0),
     ],
 )
 def test_dlpf_and_sample_divider_from_the_imu_rate(rate_hz, dlpf, div, sample_hz):
@@ -74,18 +76,18 @@ def test_dlpf_and_sample_divider_from_the_imu_rate(rate_hz, dlpf, div, sample_hz
     assert (chip.regs[0x1A], chip.regs[0x19]) == (dlpf, div)
     assert mpu.sample_rate_hz == pytest.approx(sample_hz)
     assert chip.sample_rate_hz == pytest.approx(sample_hz)
-    assert chip.sample_rate_hz >= rate_hz
+    assert chip.sample_rate_hz >= min(2 * rate_hz, 1000.0)
 
 
 def test_dlpf_off_means_an_8_khz_gyro_output_rate():
     chip, _bus, mpu = rig(rate_hz=1000, dlpf_cfg=0)
-    assert (chip.regs[0x1A], chip.regs[0x19]) == (0, 7)  # 8 kHz / (1 + 7)
-    assert chip.sample_rate_hz == mpu.sample_rate_hz == 1000.0
+    assert (chip.regs[0x1A], chip.regs[0x19]) == (0, 3)  # 8 kHz / (1 + 3)
+    assert chip.sample_rate_hz == mpu.sample_rate_hz == 2000.0
 
 
 def test_forced_dlpf_is_kept():
     chip, _bus, _mpu = rig(rate_hz=250, dlpf_cfg=6)
-    assert chip.regs[0x1A] == 6 and chip.regs[0x19] == 3
+    assert chip.regs[0x1A] == 6 and chip.regs[0x19] == 1
 
 
 def test_rate_and_dlpf_helpers():
@@ -132,12 +134,12 @@ def test_init_retries_a_glitch():
 # --- samples ------------------------------------------------------------------------------------------------
 
 
-def test_one_14_byte_burst_per_sample():
+def test_one_15_byte_burst_per_sample_status_first():
     _chip, bus, mpu = rig()
     n = len(bus.log)
     mpu.read(1.0)
-    assert bus.log[n:] == [Transfer("read", ADDR, 0x3B, bus.log[-1].data)]
-    assert len(bus.log[-1].data) == 14
+    assert bus.log[n:] == [Transfer("read", ADDR, 0x3A, bus.log[-1].data)]  # INT_STATUS, then the data
+    assert len(bus.log[-1].data) == 15 and bus.log[-1].data[0] & 0x01  # DATA_RDY_INT: a new sample
 
 
 def test_burst_parsing_byte_for_byte_with_negative_values():
@@ -145,7 +147,7 @@ def test_burst_parsing_byte_for_byte_with_negative_values():
     counts = (-2048, 1024, 32767, -340, -16, 164, -32768)
     chip.raw_counts = counts
     s = mpu.read(12.5)
-    assert bus.log[-1].data == tuple(struct.pack(">7h", *counts))  # big-endian, high byte first
+    assert bus.log[-1].data == tuple(struct.pack(">B7h", 0x01, *counts))  # big-endian, high byte first
     assert s.timestamp_s == 12.5
     # Chip x forward, y left, z up -> FRD (x, -y, -z); AFS_SEL 3: 2048 LSB/g; FS_SEL 3: 16.4 LSB/(deg/s).
     assert s.accel_x == pytest.approx(-G)
@@ -253,6 +255,55 @@ def test_board_upside_down_reads_level_when_level():
     # Flipped about x, the chip's axes are FRD already: x forward, y right, z down.
     assert (s.gyro_x, s.gyro_y, s.gyro_z) == (pytest.approx(0.1, abs=2e-3), pytest.approx(0.2, abs=2e-3),
                                               pytest.approx(0.3, abs=2e-3))
+
+
+# --- new samples only ---------------------------------------------------------------------------------------
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def timed_rig(rate_hz: float = 250.0) -> tuple[Mpu6050Model, Clock, Mpu6050]:
+    clock = Clock()
+    chip = Mpu6050Model(ADDR, clock=clock)
+    return chip, clock, Mpu6050(ChipBus(chip), ADDR, rate_hz, sleep=no_sleep)
+
+
+def test_a_read_before_the_next_sample_delivers_nothing_and_stays_healthy():
+    chip, clock, mpu = timed_rig()  # the chip samples at 500 Hz
+    clock.t = 1.0
+    assert mpu.read(1.0) is not None
+    clock.t = 1.001  # half a sample period later: the registers hold the sample already delivered
+    assert mpu.read(1.001) is None
+    assert (mpu.stale, mpu.reads, mpu.missed, mpu.healthy) == (1, 1, 0, True)
+    clock.t = 1.0021
+    assert mpu.read(1.0021) is not None and mpu.reads == 2
+
+
+def test_reads_at_the_loop_rate_with_jitter_always_find_a_new_sample():
+    # The loop reads every 4 ms, each read up to 1 ms late; the chip samples every 2 ms, its oscillator 1 % slow.
+    chip, clock, mpu = timed_rig()
+    chip.rate_scale = 0.99
+    jitter = [0.0, 0.001, 0.0003, 0.0, 0.0008, 0.0001]
+    for k in range(1000):
+        clock.t = 10.0 + 0.004 * k + jitter[k % len(jitter)]
+        assert mpu.read(clock.t) is not None, k
+    assert mpu.stale == 0 and mpu.reads == 1000
+
+
+def test_a_chip_sampling_slowly_delivers_only_its_new_samples():
+    chip, clock, mpu = timed_rig()
+    chip.rate_scale = 0.05  # 25 Hz instead of 500 (a wrong divider, a failing oscillator)
+    got = 0
+    for k in range(250):  # one second of reads at 250 Hz
+        clock.t = 5.0 + 0.004 * k
+        got += mpu.read(clock.t) is not None
+    assert got == 25 and mpu.stale == 225 and mpu.healthy
 
 
 # --- I2C errors ---------------------------------------------------------------------------------------------

@@ -117,7 +117,7 @@ def test_cmd_run_for_a_duration_then_stops(tmp_path, capsys):
     out = capsys.readouterr()
     assert code == 0, out.err
     assert out.err == ""
-    assert "MPU-6050 0x68: 250 Hz, DLPF_CFG 3" in out.out
+    assert "MPU-6050 0x68: 250 Hz (sampling at 500 Hz), DLPF_CFG 3" in out.out
     last = out.out.splitlines()[-1]
     assert last.startswith("stopped: ") and "ticks at 250 Hz" in last and "900/900/900/900 us" in last
     assert pulses(pca) == [900.0] * 4

@@ -9,11 +9,12 @@ Measured here (median over repeats of a pass of N calls, and the best pass):
 - one flight-stack tick on the chip models: ``Vehicle.step`` with ``HardwareSensors`` and ``PcaMotors``,
   armed in STABILIZED with throttle up, so the whole cascade and the mixer run.
 
-Computed, not measured: the bits on the wire. A 14-byte burst read is address + register, repeated start,
-address + 14 bytes: 17 bytes of 9 bits (8 + ACK) plus START, Sr and STOP, ~156 bit times; the four-motor
-PCA9685 write is 18 bytes, ~164 bit times. At 400 kHz (``dtparam=i2c_arm_baudrate=400000``) that is
-0.39 and 0.41 ms, at the Pi's default 100 kHz four times as much. The kernel driver's own time per
-transfer (interrupts, a context switch) comes on top and is not in the estimate.
+Computed, not measured: the bits on the wire. A 15-byte burst read (INT_STATUS, then the 14 data bytes) is
+address + register, repeated start, address + 15 bytes: 18 bytes of 9 bits (8 + ACK) plus START, Sr and STOP,
+~165 bit times; the four-motor PCA9685 write is 18 bytes, ~164 bit times. At 400 kHz
+(``dtparam=i2c_arm_baudrate=400000``) that is 0.41 and 0.41 ms, at the Pi's default 100 kHz four times as
+much. The kernel driver's own time per transfer (interrupts, a context switch) comes on top and is not in the
+estimate.
 
 The Pi 3 estimate scales this machine's CPU figures by ``--pi-ratio`` (default 10) and adds the bus time.
 The ratio is an assumption, from a cited figure: J. Whitham's C benchmarks (jwhitham.org, "Relative speed
@@ -43,7 +44,7 @@ from autopilot.vehicle import Vehicle
 
 N_CALLS = 2000
 PI_RATIO = 10.0
-MPU_BURST_BITS = 17 * 9 + 3  # addr+W, register, addr+R, 14 data bytes; START, Sr, STOP
+MPU_BURST_BITS = 18 * 9 + 3  # addr+W, register, addr+R, INT_STATUS + 14 data bytes; START, Sr, STOP
 PCA_WRITE_BITS = 18 * 9 + 2  # addr+W, register, 16 data bytes; START, STOP
 
 
@@ -81,7 +82,7 @@ def _drivers(free: bool):
     mpu = Mpu6050(bus, sleep=_no_sleep)
     motors = PcaMotors(Pca9685(bus, sleep=_no_sleep), armed=lambda: True)
     if free:
-        fixed = FixedBus(list(struct.pack(">7h", 12, -40, 2050, -1200, 3, -7, 11)))
+        fixed = FixedBus(list(struct.pack(">B7h", 0x01, 12, -40, 2050, -1200, 3, -7, 11)))  # DATA_RDY set
         mpu.bus = fixed
         motors.pca.bus = fixed
     return mpu, motors
@@ -116,7 +117,7 @@ def _smbus2_pass():
     def run(n, read=bus.read_i2c_block_data):
         for _ in range(n):
             try:  # noqa: SIM105 - contextlib.suppress would add a context manager to every timed call
-                read(0x68, 0x3B, 14)
+                read(0x68, 0x3A, 15)
             except OSError:
                 pass
     return run, bus
@@ -178,12 +179,12 @@ def rows(repeats: int = 7, n: int = N_CALLS, pi_ratio: float = PI_RATIO, loop_hz
     m = measure(repeats, n)
     out = [
         ("Mpu6050.read, bus answers at once (driver work per sample)", *m["mpu_free"], "us/call",
-         "unpack 7 int16, scale and rotate into FRD, ImuSample"),
+         "status byte, unpack 7 int16, scale and rotate into FRD, ImuSample"),
         ("Mpu6050.read through the register model", *m["mpu_model"], "us/call", "model included"),
         ("PcaMotors.write, 4 motors changing, bus answers at once", *m["pca_free"], "us/call",
          "PX4 order, clamp, counts, one 16-byte block"),
         ("PcaMotors.write through the register model", *m["pca_model"], "us/call", "model included"),
-        ("smbus2 read_i2c_block_data(14) up to the kernel", *m["smbus2"], "us/call",
+        ("smbus2 read_i2c_block_data(15) up to the kernel", *m["smbus2"], "us/call",
          "ioctl on /dev/null fails at once: Python + one syscall"),
         ("Vehicle.step + drivers on the chip models (STABILIZED, armed)", *m["vehicle"], "us/tick",
          "the whole tick except the wire, models included"),
@@ -191,7 +192,7 @@ def rows(repeats: int = 7, n: int = N_CALLS, pi_ratio: float = PI_RATIO, loop_hz
     wire_400 = bus_ms(MPU_BURST_BITS, 400e3) + bus_ms(PCA_WRITE_BITS, 400e3)
     wire_100 = bus_ms(MPU_BURST_BITS, 100e3) + bus_ms(PCA_WRITE_BITS, 100e3)
     out += [
-        ("I2C wire time per tick at 400 kHz: 14-byte burst + 16-byte write", wire_400, wire_400, "ms",
+        ("I2C wire time per tick at 400 kHz: 15-byte burst + 16-byte write", wire_400, wire_400, "ms",
          f"{MPU_BURST_BITS} + {PCA_WRITE_BITS} bit times, computed", 3),
         ("... at 100 kHz, the Pi's default I2C clock", wire_100, wire_100, "ms", "computed", 3),
     ]

@@ -213,6 +213,8 @@ class Commander:
         self._fence_limits = p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0
         self._fail_limits_rad = (math.radians(p["FD_FAIL_R"]), math.radians(p["FD_FAIL_P"]))
         self._battery_levels = tuple((p[param], level) for param, level in BATTERY_LEVELS)
+        # At or above every threshold there is no level to announce: the failsafe's every tick, told at once.
+        self._battery_above = max(threshold for threshold, _ in self._battery_levels)
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -732,6 +734,8 @@ class Commander:
         as the charge falls through it; at critical (action 2: Land; 1 and 3: Return) and at emergency (Land)
         the mode changes once, and a pilot may choose another afterwards."""
         remaining = self.battery_remaining
+        if remaining >= self._battery_above:
+            return  # (no level: below nothing, so nothing new; a NaN charge goes the long way, as before)
         level = next((name for threshold, name in self._battery_levels if remaining < threshold), "")
         order = ("", "low", "critical", "emergency")
         if order.index(level) <= order.index(self._battery_level):

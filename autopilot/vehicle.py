@@ -139,7 +139,12 @@ def _conj(q: tuple[float, float, float, float]) -> tuple[float, float, float, fl
 
 
 def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+    # A loop, not all() over a generator: it runs every tick (the tilt monitor's velocity, the position loop's
+    # demand), and a generator is made and resumed for each value.
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
 
 
 def _alignment_params(prefix: str, fit: tuple[float, ...], present: tuple[float, ...] | None) -> dict[str, float]:
@@ -415,7 +420,7 @@ class Vehicle:
             bus.publish(T_ESTIMATOR_STATUS, estimator)
         mission = self._mission_mode
         runner = mission.runner  # type: ignore[attr-defined]
-        progress_key = (runner.current_seq, len(runner.mission), runner.finished)
+        progress_key: tuple[int, int, bool] = runner.progress
         if progress_key != self._progress_key:
             self._progress_key = progress_key
             self._progress = progress = MissionProgress(t, *progress_key)
@@ -439,23 +444,34 @@ class Vehicle:
     def _estimate(self, now_s: float, r: Readings) -> float:
         """Run the estimators on what arrived; return the control dt (s) from IMU sample times."""
         imu = r.imu
-        dt = 1.0 / self.loop_hz
+        loop_hz = self.loop_hz
+        dt = 1.0 / loop_hz
+        bus = self.bus
+        c = self.commander
+        # Neither changes within the estimators' part of a tick (arming and landing are the commander's, later).
+        armed = c.armed
+        in_air = armed and not c.landed
         if imu is not None:
-            if math.isfinite(self._last_imu_s):
+            last = self._last_imu_s
+            if math.isfinite(last):
                 # Clamped: a lost sample must not make a huge integration step, nor a repeated one a zero. In an
                 # IMU rate fault the samples are that far apart: up to the IMU-lost timeout, the gap is integrated
                 # whole (clamped at 5 ticks, a 40 ms gap integrated half the rotation and half the acceleration,
-                # and the tilt monitor took the error for a gyro bias).
-                longest = IMU_LOST_S if self._imu_rate_fault else 5.0 / self.loop_hz
-                dt = min(max(imu.timestamp_s - self._last_imu_s, 0.2 / self.loop_hz), longest)
+                # and the tilt monitor took the error for a gyro bias). (min(max(...)) as conditionals, the same
+                # values: two calls fewer a tick.)
+                longest = IMU_LOST_S if self._imu_rate_fault else 5.0 / loop_hz
+                shortest = 0.2 / loop_hz
+                gap = imu.timestamp_s - last
+                gap = shortest if shortest > gap else gap
+                dt = longest if longest < gap else gap
             self._last_imu_s = imu.timestamp_s
             self._last_imu_arrival_s = now_s
             self.imu_rate.sample(now_s)
-            self.bus.publish(T_IMU, imu)
+            bus.publish(T_IMU, imu)
             cal = self.gyro_cal
-            if not cal.done and not self.commander.armed:
+            if not cal.done and not armed:
                 cal.update(imu.timestamp_s, imu.gyro_x, imu.gyro_y, imu.gyro_z)
-            if cal.done or self.commander.armed:
+            if cal.done or armed:
                 bx, by, bz = cal.bias
                 gx, gy, gz = imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz
                 if self._gyro_scales is not None:  # the sensitivity the magnetometer calibration's turns measured
@@ -487,12 +503,11 @@ class Vehicle:
                               r20 * gx + r21 * gy + r22 * gz)
             mag = r.mag
             checks = self.sensor_checks
-            in_air = self.commander.armed and not self.commander.landed
             checks.imu(imu.timestamp_s, (imu.gyro_x, imu.gyro_y, imu.gyro_z), (imu.accel_x, imu.accel_y, imu.accel_z),
                        in_air)
             if mag is not None:
-                self.bus.publish(T_MAG, mag)
-                checks.mag(mag.timestamp_s, (mag.x_ga, mag.y_ga, mag.z_ga), self.commander.armed, in_air)
+                bus.publish(T_MAG, mag)
+                checks.mag(mag.timestamp_s, (mag.x_ga, mag.y_ga, mag.z_ga), armed, in_air)
                 # Heading from the gyro alone once the compass is declared failed.
                 mag = None if "mag" in checks.failed else self._calibrated_mag(mag)
             accel_ok = "accel" not in checks.failed
@@ -503,12 +518,13 @@ class Vehicle:
                 # What the position fixes taught (see TiltMonitor), before the observer: it learns what is left.
                 mx, my, mz = mon.bias
                 gx, gy, gz = gx - mx, gy - my, gz - mz
-            if f.initialised and cal.done and self.ground_cal is None:
+            # (read once before the filter's update and once after: a property of a plug-in, each a call)
+            initialised = f.initialised
+            if initialised and cal.done and self.ground_cal is None:
                 # The bias learned in flight, on top of the ground calibration's (see estimation/gyro_bias); not
                 # while hands turn the airframe for a ground calibration, which starts the filters over after.
                 if not obs.started:
                     obs.reset(f.magnetic_quaternion)
-                c = self.commander
                 lp = self.local_position
                 # Only where the raw accelerometer averages to gravity: still on the ground, or flying a position
                 # (not a pilot's lean in ACRO or ALTITUDE, which it would read as level). LAND holds its position
@@ -518,11 +534,11 @@ class Vehicle:
                            and lp is not None and lp.xy_valid)
                 # Engaged, the monitor judges the tilt against the fixes and teaches the bias; the raw accelerometer
                 # (tilted by every acceleration) would teach the observer the error back. The compass goes on.
-                learn = accel_ok and (not c.armed or holding) and not mon.engaged
+                learn = accel_ok and (not armed or holding) and not mon.engaged
                 # Judged only while it does not accelerate: the raw accelerometer then reads gravity tilted by a/g
                 # (2 m/s^2 into a goto is 11 deg), which would be taken for an attitude error and realigned to.
                 # (lp is not None: holding says so; tested again so that mypy knows)
-                steady = not c.armed or (holding and lp is not None
+                steady = not armed or (holding and lp is not None
                                          and abs(lp.ax_m_s2) + abs(lp.ay_m_s2) + abs(lp.az_m_s2) < STEADY_ACCEL_M_S2)
                 if not learn:
                     # The tilt from the filter; the heading stays the observer's, on the compass.
@@ -544,7 +560,7 @@ class Vehicle:
                         self._announce(f"Inflight: attitude {off:.0f} deg off the accelerometer's, realigned")
             fx, fy, fz = ax, ay, az  # the calibrated specific force, airframe axes: what the position filter reads
             lp = self.local_position
-            if f.initialised:
+            if initialised:  # (a realignment above keeps the filter initialised)
                 self._monitor_tilt(fx, fy, fz, dt, lp if accel_ok else None)
             if lp is not None and lp.xy_valid and lp.z_valid and self._acc_comp:
                 an, ae = lp.ax_m_s2, lp.ay_m_s2
@@ -556,7 +572,7 @@ class Vehicle:
                     if fa is not None:
                         an, ae = fa
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (an, ae, lp.az_m_s2))
-            if not accel_ok and f.initialised:
+            if not accel_ok and initialised:
                 f.propagate(gx, gy, gz, dt)  # the accelerometer is not to be believed: the gyro alone
             elif mag is not None and f.use_mag:
                 f.update_marg(gx, gy, gz, ax, ay, az, mag.x_ga, mag.y_ga, mag.z_ga, dt)
@@ -564,25 +580,24 @@ class Vehicle:
                 f.update_imu(gx, gy, gz, ax, ay, az, dt)
             if f.initialised:
                 self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
-                self.bus.publish(T_ATTITUDE, att)
+                bus.publish(T_ATTITUDE, att)
                 if accel_ok:
                     q = (att.qw, att.qx, att.qy, att.qz)
                     self.position_estimator.predict(imu.timestamp_s, fx, fy, fz, q, dt)
-                    if self._fix_is_gps and self.commander.armed and not self.commander.landed:
+                    if self._fix_is_gps and in_air:
                         bn, be, _ = getattr(self.position_estimator, "accel_bias", (0.0, 0.0, 0.0))
                         self.gnss_heading.imu_body(imu.timestamp_s, fx, fy, fz, q, dt, bn, be)
         elif r.mag is not None:
-            self.bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
+            bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
         est = self.position_estimator
         checks = self.sensor_checks
-        in_air = self.commander.armed and not self.commander.landed
         if r.position is not None:
             fix = r.position
-            self.bus.publish(T_POSITION_FIX, fix)
+            bus.publish(T_POSITION_FIX, fix)
             self._fix_is_gps = fix.num_sats > 0
             if self._fix_is_gps:
                 self.fix_accel.add(fix.timestamp_s, fix.vx_m_s, fix.vy_m_s, now_s)
-                self.commander.gnss_fix(fix.x_m, fix.y_m, fix.z_m, now_s)
+                c.gnss_fix(fix.x_m, fix.y_m, fix.z_m, now_s)
             checks.fix(now_s, (fix.x_m, fix.y_m, fix.z_m, fix.vx_m_s, fix.vy_m_s, fix.vz_m_s), in_air)
             if "fix" in checks.failed:
                 est.fail("fix", checks.failed["fix"])
@@ -593,7 +608,7 @@ class Vehicle:
         if isinstance(self.ground_cal, BaroCalibration):
             self._ground_calibration_step(None, 0.0, 0.0, 0.0, None, None, r.baro, r.position, now_s)
         if r.baro is not None:
-            self.bus.publish(T_BARO, r.baro)
+            bus.publish(T_BARO, r.baro)
             baro = r.baro
             off = self._baro_offset_pa
             if off != 0.0:  # the calibration (PX4's CAL_BARO0_OFF: corrected = raw - offset)
@@ -610,8 +625,9 @@ class Vehicle:
             # motion is not measured at all (NaN; the position stays the last estimate, for a timed descent).
             self.local_position = lp = lp._replace(vx_m_s=NAN, vy_m_s=NAN, vz_m_s=NAN, ax_m_s2=NAN, ay_m_s2=NAN,
                                                    az_m_s2=NAN, xy_valid=False, z_valid=False)
-        self.bus.publish(T_LOCAL_POSITION, lp)
-        self._announce_sensor_failures()
+        bus.publish(T_LOCAL_POSITION, lp)
+        if checks.failed or est.failures:  # (_announce_sensor_failures' own first test, without its call)
+            self._announce_sensor_failures()
         self._announce_estimate_loss(lp)
         return dt
 
@@ -970,8 +986,10 @@ class Vehicle:
         self._thrust = torque.thrust
         if self._motor_check and not self._yaw_given_up:
             self._check_motors(now_s, pos)
-        motors, self._saturation = self.mixer.mix(torque)
-        self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
+        motors, saturation = self.mixer.mix(torque)
+        if saturation is not self._saturation:  # (the mixer hands back the same object while nothing saturates)
+            self._saturation = saturation
+            self.altitude_control.set_saturation(saturation.thrust_pos, saturation.thrust_neg)
         return motors
 
     def _position_step(self, dt: float) -> float:

@@ -23,7 +23,7 @@ from typing import Final
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
-from autopilot.control.pid import PID, clamp
+from autopilot.control.pid import PID
 from autopilot.core.frames import GRAVITY_M_S2
 
 NAN = math.nan
@@ -96,19 +96,22 @@ class AltitudeController:
             return self.thrust
         if tilt_gain < self._min_tilt_gain:
             tilt_gain = self._min_tilt_gain
-        self.pid.set_output_limits(self.thrust_min * tilt_gain, self.thrust_max * tilt_gain)
+        pid = self.pid
+        # PID.set_output_limits without its call and check (every tick; 0 <= min <= max and a positive gain keep
+        # the limits in order).
+        pid.out_min, pid.out_max = self.thrust_min * tilt_gain, self.thrust_max * tilt_gain
 
         climb_ff = -vz_sp if math.isfinite(vz_sp) else 0.0
         hover = self.hover_thrust * (1.0 - az_sp / G) if math.isfinite(az_sp) else self.hover_thrust
-        refused_before = self.pid.rejected
+        refused_before = pid.rejected
         if math.isfinite(z_sp):
-            vertical = self.pid.update(-z_sp, -z, dt, -vz, climb_ff, hover)
+            vertical = pid.update(-z_sp, -z, dt, -vz, climb_ff, hover)
         else:
-            vertical = self.pid.update(0.0, 0.0, dt, -vz, climb_ff, hover)
-        if self.pid.rejected != refused_before:
+            vertical = pid.update(0.0, 0.0, dt, -vz, climb_ff, hover)
+        if pid.rejected != refused_before:
             self.rejected += 1  # the PID's last output predates the hover feed-forward on a first step
             return self.thrust
-        pid = self.pid
         self.vertical_demand = pid.p_term + pid.i_term + pid.d_term + pid.ff_term
-        self.thrust = clamp(vertical / tilt_gain, self.thrust_min, self.thrust_max)
-        return self.thrust
+        thrust, lo, hi = vertical / tilt_gain, self.thrust_min, self.thrust_max
+        self.thrust = thrust = lo if thrust < lo else hi if thrust > hi else thrust
+        return thrust

@@ -45,7 +45,6 @@ from typing import TYPE_CHECKING, Final
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
-from autopilot.control.pid import clamp
 from autopilot.core.messages import AttitudeEstimate, AttitudeSetpoint, RateSetpoint, make
 
 if TYPE_CHECKING:
@@ -173,13 +172,14 @@ class AttitudeController:
             p, q, r = self._last_rates
             return make(RateSetpoint, (att.timestamp_s, p, q, r, sp.thrust))
 
-        roll_err = wrap_pi(sp.roll_rad - roll)
+        # (wrap_pi and clamp written out: five calls a tick on the hot path)
+        roll_err = math.remainder(sp.roll_rad - roll, TWO_PI)
         pitch_err = sp.pitch_rad - pitch
         roll_dot = self.roll_p * roll_err
         pitch_dot = self.pitch_p * pitch_err
         if heading_hold:
             w = self.heading_weight(roll_err, pitch_err)
-            yaw_dot = w * self.heading_rate(wrap_pi(sp.yaw_rad - att.yaw_rad)) + yaw_ff
+            yaw_dot = w * self.heading_rate(math.remainder(sp.yaw_rad - att.yaw_rad, TWO_PI)) + yaw_ff
         else:
             yaw_dot = yaw_ff
 
@@ -189,16 +189,18 @@ class AttitudeController:
         flown = (sr * att.pitchspeed_rad_s + cr * att.yawspeed_rad_s) / cp
         if math.isfinite(flown):
             lead = self.yaw_rate_lead
-            yaw_dot = clamp(yaw_dot, flown - lead, flown + lead)
+            lo, hi = flown - lead, flown + lead
+            yaw_dot = lo if yaw_dot < lo else hi if yaw_dot > hi else yaw_dot
         lim = self.yaw_rate_max
-        yaw_dot = clamp(yaw_dot, -lim, lim)
+        yaw_dot = -lim if yaw_dot < -lim else lim if yaw_dot > lim else yaw_dot
 
         p = roll_dot - sp_ * yaw_dot
         q = cr * pitch_dot + sr * cp * yaw_dot
         r = -sr * pitch_dot + cr * cp * yaw_dot
 
-        p = clamp(p, -self.roll_rate_max, self.roll_rate_max)
-        q = clamp(q, -self.pitch_rate_max, self.pitch_rate_max)
-        r = clamp(r, -lim, lim)
+        lim_p, lim_q = self.roll_rate_max, self.pitch_rate_max
+        p = -lim_p if p < -lim_p else lim_p if p > lim_p else p
+        q = -lim_q if q < -lim_q else lim_q if q > lim_q else q
+        r = -lim if r < -lim else lim if r > lim else r
         self._last_rates = (p, q, r)
         return make(RateSetpoint, (att.timestamp_s, p, q, r, sp.thrust))

@@ -158,7 +158,10 @@ class Mixer:
 
         if self.yaw_enabled:
             # Collective: the demand clamped to [0, 1], then shifted so that roll and pitch fit.
-            thr_a = thr_b = thr = clamp(clamp(thrust, 0.0, 1.0), rp, 1.0 - rp)
+            # (clamp(clamp(thrust, 0, 1), rp, 1 - rp) written out: this runs every tick)
+            x = 0.0 if thrust < 0.0 else 1.0 if thrust > 1.0 else thrust
+            hi = 1.0 - rp
+            thr_a = thr_b = thr = rp if x < rp else hi if x > hi else x
         else:
             # Each diagonal pair its own collective (the same as above where both have room, bit for bit).
             thr_a, thr_b = _pair_collectives(roll_out, pitch_out, thrust)

@@ -23,6 +23,7 @@ from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled a
 
 INF = math.inf
 TWO_PI = 2.0 * math.pi
+_ALPHAS_KEPT = 16  # D-filter coefficients remembered per PID (by dt; a dt that wanders widely recomputes the rest)
 
 
 def clamp(x: float, lo: float, hi: float) -> float:
@@ -75,6 +76,10 @@ class PID:
         self.kp, self.ki, self.kd, self.i_limit = float(kp), float(ki), float(kd), float(i_limit)
         self.d_cutoff_hz = d_cutoff_hz
         self._alpha_dt = -1.0  # the D filter's coefficient is recomputed on the next update
+        # The coefficients computed, by dt: the vehicle's dt comes from the IMU's timestamps, which differ from tick
+        # to tick in the last bits (five values in a hover), so one remembered dt missed on most ticks and took an
+        # exp() each time.
+        self._alphas: dict[float, float] = {}
         self.set_output_limits(out_min, out_max)
         if self.ki == 0.0:
             self.i_term = 0.0  # with I switched off, a stored integral would be a constant nobody can trim
@@ -129,7 +134,11 @@ class PID:
         else:
             raw = (measurement - self._prev_measurement) / dt
             if dt != self._alpha_dt:
-                self._set_alpha(dt)
+                alpha = self._alphas.get(dt)
+                if alpha is None:
+                    self._set_alpha(dt)
+                else:
+                    self._alpha_dt, self._alpha = dt, alpha
             d_measurement = self._d_filtered + self._alpha * (raw - self._d_filtered)
         self._d_filtered = d_measurement  # also when given, so a switch back to differentiating is smooth
         self._prev_measurement = measurement
@@ -169,3 +178,5 @@ class PID:
         """Weight of the new sample in the D low-pass: exact for a first-order lag held over dt."""
         self._alpha_dt = dt
         self._alpha = 1.0 if self.d_cutoff_hz is None else 1.0 - math.exp(-TWO_PI * self.d_cutoff_hz * dt)
+        if len(self._alphas) < _ALPHAS_KEPT:
+            self._alphas[dt] = self._alpha

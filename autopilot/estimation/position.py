@@ -70,6 +70,7 @@ from __future__ import annotations
 from bisect import bisect_right
 from collections import deque
 from math import sqrt
+from operator import itemgetter
 from typing import TYPE_CHECKING, Final, TypedDict
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
@@ -755,8 +756,8 @@ class PositionEstimator:
         return (sqrt(self._x.P[0][0]), sqrt(self._y.P[0][0]), sqrt(self._z.P[0][0]))
 
 
-def _time(entry: tuple[float, ...]) -> float:
-    return entry[0]
+# The history's bisect key, an entry's time: itemgetter, C, so that a bisect makes no Python call per comparison.
+_time: Final = itemgetter(0)
 
 
 def _v(d: list[float] | None) -> float:

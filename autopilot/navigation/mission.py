@@ -252,6 +252,18 @@ class MissionRunner:
     def finished(self) -> bool:
         return self._finished
 
+    @property
+    def progress(self) -> tuple[int, int, bool]:
+        """(``current_seq``, the mission's item count, ``finished``) in one call: the vehicle compares them every
+        tick for MISSION_CURRENT (five calls through the properties and ``len``)."""
+        items = self._mission.items
+        finished = self._finished
+        if finished or not items:
+            return (self._last_seq, len(items), finished)
+        if self._begun and self._activity == _TRAJ and self._seqs:
+            return (self._seqs[self.trajectory.waypoint_index], len(items), finished)
+        return (items[self._index].seq, len(items), finished)
+
     def jumps_made(self, seq: int) -> int:
         """How many times JUMP item ``seq`` has jumped since the mission was loaded or restarted."""
         return self._jumps.get(seq, 0)

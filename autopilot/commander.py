@@ -522,8 +522,9 @@ class Commander:
             return None
         self._rc_loss_failsafe(inputs)  # first: a stick mode's own fallback (in _failsafes) is not acted on twice
         self._failsafes(inputs)
-        self._delayed_failsafe(inputs)
-        if not (len(self.geofence) or self._fence_limits):
+        if self._delayed_action is not None:  # (its own first test, without the call every tick)
+            self._delayed_failsafe(inputs)
+        if not (self.geofence.shapes or self._fence_limits):  # (the shapes, not len(): a Python call every tick)
             self._fence_breached = False  # no fence any more: the next one's first breach acts
         elif not landed:
             self._geofence_failsafe(inputs)

@@ -139,12 +139,9 @@ def _conj(q: tuple[float, float, float, float]) -> tuple[float, float, float, fl
 
 
 def _finite(*values: float) -> bool:
-    # A loop, not all() over a generator: it runs every tick (the tilt monitor's velocity, the position loop's
-    # demand), and a generator is made and resumed for each value.
-    for v in values:
-        if not math.isfinite(v):
-            return False
-    return True
+    # map, not a generator: it runs every tick (the tilt monitor's velocity, the position loop's demand), and a
+    # generator's frame is resumed for each value.
+    return all(map(math.isfinite, values))
 
 
 def _alignment_params(prefix: str, fit: tuple[float, ...], present: tuple[float, ...] | None) -> dict[str, float]:

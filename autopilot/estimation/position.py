@@ -178,6 +178,12 @@ class _Axis:
             j = h[0][0]
             ph = [row[j] for row in P]
             s = ph[j] + r
+        elif len(h) == 2:
+            # Two states (the baro's offset - z, a fix's z + bias): sum() written out, the same additions in the same
+            # order (sum starts from 0: 0.0 + the first term).
+            (j0, c0), (j1, c1) = h
+            ph = [0.0 + row[j0] * c0 + row[j1] * c1 for row in P]
+            s = 0.0 + ph[j0] * c0 + ph[j1] * c1 + r
         else:
             ph = [sum([row[j] * c for j, c in h]) for row in P]
             s = sum([ph[j] * c for j, c in h]) + r
@@ -186,8 +192,7 @@ class _Axis:
         inv = 1.0 / s
         k = [v * inv for v in ph]
         for row, ki in zip(P, k, strict=True):
-            for j, b_ in enumerate(ph):
-                row[j] -= ki * b_
+            row[:] = [x - ki * b_ for x, b_ in zip(row, ph, strict=True)]  # (in place: the rows are shared by name)
         return [ki * y for ki in k]
 
     def inflate_position(self, var: float, with_offset: bool) -> None:

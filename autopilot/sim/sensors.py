@@ -822,9 +822,16 @@ class SensorSuite:
             model._normals = _Normals(self.seed, stream, model._normals._width, episode)
 
     def sample(self, truth: VehicleTruth) -> SensorReadings:
-        # make() here and in the models' sample(): every tick (a NamedTuple's own __new__ is a Python frame).
+        # make() here and in the models' sample(): every tick (a NamedTuple's own __new__ is a Python frame). The
+        # magnetometer's and the baro's schedules are asked here, as their sample() asks first: most ticks neither
+        # is due, and that is then no call. (The IMU is due every tick; the position model buffers every tick.)
+        t = truth.timestamp_s
+        mag, baro = self.mag, self.baro
         readings = make(SensorReadings, (
-            self.imu.sample(truth), self.mag.sample(truth), self.baro.sample(truth), self.position.sample(truth)
+            self.imu.sample(truth),
+            mag.sample(truth) if t >= mag._next_s - _TIME_TOL_S else None,
+            baro.sample(truth) if t >= baro._next_s - _TIME_TOL_S else None,
+            self.position.sample(truth),
         ))
         faults = self.faults
         return readings if faults is None else faults.apply(readings, truth.timestamp_s)

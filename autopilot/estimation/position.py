@@ -192,7 +192,8 @@ class _Axis:
         inv = 1.0 / s
         k = [v * inv for v in ph]
         for row, ki in zip(P, k, strict=True):
-            row[:] = [x - ki * b_ for x, b_ in zip(row, ph, strict=True)]  # (in place: the rows are shared by name)
+            for j, b_ in enumerate(ph):
+                row[j] -= ki * b_
         return [ki * y for ki in k]
 
     def inflate_position(self, var: float, with_offset: bool) -> None:

@@ -171,6 +171,8 @@ class _OpenLog:
         self.mission_ref: object = None  # the mission plan last logged (compared by identity)
         self.encoders: dict[str, Callable[[tuple[Any, ...]], bytes]] = {}
         self.appenders: dict[str, Callable[[bytearray, tuple[Any, ...]], None]] = {}  # the same bytes, for the bus
+        # ... and what they pack with, for the bus callbacks that pack in place themselves (None: a string format)
+        self.packers: dict[str, tuple[bytes, int, Callable[..., None]] | None] = {}
         self.closed = False
 
     def unix_us(self, now_s: float) -> int:
@@ -315,7 +317,7 @@ class FlightLogger:
             return None
         for name, append in log.appenders.items():
             if name != T_MISSION:  # written by the logger itself, not a bus topic
-                log.unsubscribe.append(self.bus.subscribe(name, self._writer(log, name, append)))
+                log.unsubscribe.append(self.bus.subscribe(name, self._writer(log, name, append, log.packers.get(name))))
         self.logs_written.append(log.path)
         return log.path
 
@@ -352,6 +354,7 @@ class FlightLogger:
                 log.file.write(ulog.add_logged(fmt.name, msg_id))
                 log.encoders[fmt.name] = fmt.encoder(msg_id)
                 log.appenders[fmt.name] = fmt.appender(msg_id)
+                log.packers[fmt.name] = fmt.packer(msg_id)
             for name in self.formats:
                 latest = self.bus.latest(name)
                 if latest is not None:
@@ -401,10 +404,12 @@ class FlightLogger:
             self.dropped[name] += 1
             return b""
 
-    def _writer(self, log: _OpenLog, name: str, append: Callable[[bytearray, tuple[Any, ...]], None]
-                ) -> Callable[[tuple[Any, ...]], None]:
+    def _writer(self, log: _OpenLog, name: str, append: Callable[[bytearray, tuple[Any, ...]], None],
+                packing: tuple[bytes, int, Callable[..., None]] | None = None) -> Callable[[tuple[Any, ...]], None]:
         buf, limit, dropped = log.buf, self.chunk_bytes, self.dropped
         interval_s = self.intervals_s.get(name, 0.0)
+        if packing is not None:
+            return self._packing_writer(log, name, append, packing, interval_s)
 
         def write(message: tuple[Any, ...]) -> None:
             try:
@@ -435,6 +440,61 @@ class FlightLogger:
             except Exception:
                 dropped[name] += 1
                 return
+            if len(buf) >= limit:
+                self._flush(log, log.last_flush_s)
+
+        return write_at_rate
+
+    def _packing_writer(self, log: _OpenLog, name: str, append: Callable[[bytearray, tuple[Any, ...]], None],
+                        packing: tuple[bytes, int, Callable[..., None]], interval_s: float
+                        ) -> Callable[[tuple[Any, ...]], None]:
+        """``_writer``'s two writers for a format without strings, with ``append``'s packing written in (the same
+        bytes, ``TopicFormat.packer``): eleven messages a tick come through here, and the call a message was a tenth
+        of the log's cost. What that packing refuses goes through ``append`` (coerced, or counted as dropped)."""
+        buf, limit, dropped = log.buf, self.chunk_bytes, self.dropped
+        blank, at, pack_into = packing
+        stamp_into, extend, errors = ulog.stamp_us_into, buf.extend, ulog.PACK_ERRORS
+
+        def careful(message: tuple[Any, ...], n: int) -> None:
+            del buf[n:]
+            try:
+                append(buf, message)
+            except Exception:  # a message of another type on this topic: counted, never the loop's problem
+                dropped[name] += 1
+
+        def write(message: tuple[Any, ...]) -> None:
+            n = len(buf)
+            extend(blank)
+            try:
+                args: tuple[Any, ...] = (buf, n + at) + message  # (one tuple: see TopicFormat.appender)
+                pack_into(*args)
+                stamp_into(buf, n + at, int(message[0] * 1e6 + 0.5))
+            except errors:
+                careful(message, n)
+            if len(buf) >= limit:
+                self._flush(log, log.last_flush_s)
+
+        if not interval_s > 0.0:
+            return write
+        due_s = -math.inf
+
+        def write_at_rate(message: Any) -> None:
+            # (the schedule as _writer's write_at_rate; write's body repeated, not called)
+            nonlocal due_s
+            t = message.timestamp_s
+            if t < due_s - _DUE_TOLERANCE_S:
+                return
+            due_s += interval_s
+            if due_s <= t:
+                due_s = t + interval_s
+            n = len(buf)
+            extend(blank)
+            try:
+                args: tuple[Any, ...] = (buf, n + at) + message
+                pack_into(*args)
+                stamp_into(buf, n + at, int(message[0] * 1e6 + 0.5))
+            except errors:
+                careful(message, n)
             if len(buf) >= limit:
                 self._flush(log, log.last_flush_s)
 

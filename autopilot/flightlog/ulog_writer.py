@@ -48,6 +48,9 @@ EMERGENCY, ALERT, CRITICAL, ERROR, WARNING, NOTICE, INFO_LEVEL, DEBUG = (ord("0"
 _FLOAT32_MAX = 3.4028234663852886e38
 _INT32 = (-(2**31), 2**31 - 1)
 _STAMP = struct.Struct("<Q")
+stamp_us_into = _STAMP.pack_into  # a DATA message's timestamp, whole microseconds, written over the double packed
+# What packing a message as it is given can raise (a NaN time, a value out of range, a message of another type).
+PACK_ERRORS = (struct.error, ValueError, OverflowError, TypeError)
 _CODES = {"float": "f", "double": "d", "bool": "?", "int32_t": "i", "uint32_t": "I", "uint64_t": "Q",
           "int64_t": "q", "uint8_t": "B", "int8_t": "b", "uint16_t": "H", "int16_t": "h"}
 
@@ -227,14 +230,14 @@ class TopicFormat:
         without the bytes objects an encode makes (the flight log writes several messages a tick: this halves
         their cost); TypeError, and ``buf`` as it was, if the message is not of this format."""
         encode = self.encoder(msg_id)
-        if self._has_str:
+        packing = self.packer(msg_id)
+        if packing is None:
             def append_encoded(buf: bytearray, m: tuple[Any, ...]) -> None:
                 buf += encode(m)
 
             return append_encoded
-        head = struct.pack("<H", 2 + self.size) + DATA + struct.pack("<H", msg_id)
-        blank, at = head + bytes(self.size), len(head)
-        pack_into, stamp_into = self._as_given.pack_into, _STAMP.pack_into
+        blank, at, pack_into = packing
+        stamp_into = stamp_us_into
 
         def append(buf: bytearray, m: tuple[Any, ...]) -> None:
             n = len(buf)
@@ -246,11 +249,22 @@ class TopicFormat:
                 args: tuple[Any, ...] = (buf, n + at) + m
                 pack_into(*args)
                 stamp_into(buf, n + at, int(m[0] * 1e6 + 0.5))
-            except (struct.error, ValueError, OverflowError, TypeError):
+            except PACK_ERRORS:
                 del buf[n:]
                 buf += encode(m)  # anything unusual: coerced there, or its TypeError
 
         return append
+
+    def packer(self, msg_id: int) -> tuple[bytes, int, Callable[..., None]] | None:
+        """What ``appender`` packs a message in place with, for a writer that does it inline (the flight log's bus
+        callbacks, a call a message fewer): ``(blank, at, pack_into)``, the DATA message's bytes with its fields
+        zeroed, where the fields start in them, and the ``pack_into`` of the fields as the message holds them (the
+        timestamp a double); then ``stamp_us_into(buf, start + at, microseconds)``. A ``PACK_ERRORS`` exception
+        means the message needs ``appender``'s careful path. None for a format with strings (encoded whole)."""
+        if self._has_str:
+            return None
+        head = struct.pack("<H", 2 + self.size) + DATA + struct.pack("<H", msg_id)
+        return head + bytes(self.size), len(head), self._as_given.pack_into
 
     def coerce(self, m: tuple[Any, ...]) -> list[Any]:
         """The values as the format packs them: timestamp in whole microseconds (>= 0, 0 if not finite),

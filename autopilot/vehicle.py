@@ -358,7 +358,9 @@ class Vehicle:
             demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, mode_dt)
         else:
             demand = None
-        self._on_mode_or_arming_change()
+        c = self.commander
+        if c.armed != self._armed or c.mode is not self._mode:  # (else it has nothing to do: every tick of a flight)
+            self._on_mode_or_arming_change()
         if demand is None:
             self.motors = MotorOutputs(now_s, 0.0, 0.0, 0.0, 0.0)
             self._thrust = 0.0
@@ -449,6 +451,10 @@ class Vehicle:
         armed = c.armed
         in_air = armed and not c.landed
         if imu is not None:
+            # The sample's fields read once (a NamedTuple's field is a generic attribute load, each used twice or more).
+            t_imu = imu.timestamp_s
+            raw_gx, raw_gy, raw_gz = imu.gyro_x, imu.gyro_y, imu.gyro_z
+            raw_ax, raw_ay, raw_az = imu.accel_x, imu.accel_y, imu.accel_z
             last = self._last_imu_s
             if math.isfinite(last):
                 # Clamped: a lost sample must not make a huge integration step, nor a repeated one a zero. In an
@@ -458,19 +464,19 @@ class Vehicle:
                 # values: two calls fewer a tick.)
                 longest = IMU_LOST_S if self._imu_rate_fault else 5.0 / loop_hz
                 shortest = 0.2 / loop_hz
-                gap = imu.timestamp_s - last
+                gap = t_imu - last
                 gap = shortest if shortest > gap else gap
                 dt = longest if longest < gap else gap
-            self._last_imu_s = imu.timestamp_s
+            self._last_imu_s = t_imu
             self._last_imu_arrival_s = now_s
             self.imu_rate.sample(now_s)
             bus.publish(T_IMU, imu)
             cal = self.gyro_cal
             if not cal.done and not armed:
-                cal.update(imu.timestamp_s, imu.gyro_x, imu.gyro_y, imu.gyro_z)
+                cal.update(t_imu, raw_gx, raw_gy, raw_gz)
             if cal.done or armed:
                 bx, by, bz = cal.bias
-                gx, gy, gz = imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz
+                gx, gy, gz = raw_gx - bx, raw_gy - by, raw_gz - bz
                 if self._gyro_scales is not None:  # the sensitivity the magnetometer calibration's turns measured
                     kx, ky, kz = self._gyro_scales
                     gx, gy, gz = gx * kx, gy * ky, gz * kz
@@ -485,7 +491,7 @@ class Vehicle:
             # The accelerometer's calibration first (PX4's corrected = (raw - offset) * scale), then the board's
             # offsets on both sensors: everything below sees the airframe's axes.
             (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
-            ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
+            ax, ay, az = (raw_ax - ox) * sx, (raw_ay - oy) * sy, (raw_az - oz) * sz
             k = self._accel_align
             if k is not None:  # into the gyro's axes (CAL_ACC0_M*, the magnetometer calibration's turns)
                 ax, ay, az = (ax + k[1] * ay + k[2] * az, k[3] * ax + ay + k[5] * az, k[6] * ax + k[7] * ay + az)
@@ -500,8 +506,7 @@ class Vehicle:
                               r20 * gx + r21 * gy + r22 * gz)
             mag = r.mag
             checks = self.sensor_checks
-            checks.imu(imu.timestamp_s, (imu.gyro_x, imu.gyro_y, imu.gyro_z), (imu.accel_x, imu.accel_y, imu.accel_z),
-                       in_air)
+            checks.imu(t_imu, (raw_gx, raw_gy, raw_gz), (raw_ax, raw_ay, raw_az), in_air)
             if mag is not None:
                 bus.publish(T_MAG, mag)
                 checks.mag(mag.timestamp_s, (mag.x_ga, mag.y_ga, mag.z_ga), armed, in_air)
@@ -576,14 +581,14 @@ class Vehicle:
             else:
                 f.update_imu(gx, gy, gz, ax, ay, az, dt)
             if f.initialised:
-                self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
+                self.attitude = att = f.estimate(t_imu, gx, gy, gz)
                 bus.publish(T_ATTITUDE, att)
                 if accel_ok:
                     q = (att.qw, att.qx, att.qy, att.qz)
-                    self.position_estimator.predict(imu.timestamp_s, fx, fy, fz, q, dt)
+                    self.position_estimator.predict(t_imu, fx, fy, fz, q, dt)
                     if self._fix_is_gps and in_air:
                         bn, be, _ = getattr(self.position_estimator, "accel_bias", (0.0, 0.0, 0.0))
-                        self.gnss_heading.imu_body(imu.timestamp_s, fx, fy, fz, q, dt, bn, be)
+                        self.gnss_heading.imu_body(t_imu, fx, fy, fz, q, dt, bn, be)
         elif r.mag is not None:
             bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
         est = self.position_estimator
@@ -625,7 +630,8 @@ class Vehicle:
         bus.publish(T_LOCAL_POSITION, lp)
         if checks.failed or est.failures:  # (_announce_sensor_failures' own first test, without its call)
             self._announce_sensor_failures()
-        self._announce_estimate_loss(lp)
+        if armed and not (lp.xy_valid and lp.z_valid and len(self._estimates_seen) == 2):
+            self._announce_estimate_loss(lp)  # (its own first tests, without the call every tick of a flight)
         return dt
 
     def _monitor_tilt(self, fx: float, fy: float, fz: float, dt: float, lp: LocalPosition | None) -> None:
@@ -642,6 +648,8 @@ class Vehicle:
         # are no gyro bias to learn.
         judged = (lp is not None and lp.xy_valid and lp.z_valid and c.armed and not c.landed and not self._fix_is_gps
                   and self.ground_cal is None and not self._imu_rate_fault and _finite(lp.vx_m_s, lp.vy_m_s, lp.vz_m_s))
+        if not judged and mon.idle:
+            return  # (what update() would do: nothing, no window being open; every tick of a GPS flight)
         was = mon.engaged
         rot = mon.update(f.quaternion, fx, fy, fz, dt,
                          (lp.vx_m_s, lp.vy_m_s, lp.vz_m_s) if judged and lp is not None else None)

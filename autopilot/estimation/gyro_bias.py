@@ -327,6 +327,12 @@ class TiltMonitor:
         self._over = 0
         self._bad_s = 0.0
 
+    @property
+    def idle(self) -> bool:
+        """No window open (none since the last ``update`` without a velocity, or the reset): such an update would
+        change nothing."""
+        return self._v0 is None
+
     def _restart(self, v: tuple[float, float, float] | None) -> None:
         self._v0 = v
         self._sx = self._sy = self._sz = self._st = 0.0

@@ -328,7 +328,8 @@ class ImuModel(_Periodic):
         t = truth.timestamp_s
         if not t >= self._next_s - _TIME_TOL_S:  # self._due(t), inlined: four sensors a tick
             return None
-        self._advance(t)
+        nxt = self._next_s + self._period_s  # self._advance(t), inlined: every tick
+        self._next_s = nxt if nxt > t else t + self._period_s
         n = self._normals.row()
         gw = self._gyro_white
         aw = self._accel_white

@@ -520,7 +520,8 @@ class Commander:
         self._attitude_failure(now_s, attitude)
         if not self.armed:
             return None
-        self._rc_loss_failsafe(inputs)  # first: a stick mode's own fallback (in _failsafes) is not acted on twice
+        if self._sticks_seen or manual is not None:  # (else no sticks, ever: it would return at once)
+            self._rc_loss_failsafe(inputs)  # first: a stick mode's own fallback (in _failsafes) is not acted on twice
         self._failsafes(inputs)
         if self._delayed_action is not None:  # (its own first test, without the call every tick)
             self._delayed_failsafe(inputs)

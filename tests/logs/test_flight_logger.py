@@ -263,3 +263,25 @@ def test_with_no_intervals_every_message_published_is_logged(tmp_path):
     # The first is the latest truth when the log opened (published before this test listened), then every one.
     sent = [round(m.timestamp_s * 1e6) for m in flown if got[1] <= round(m.timestamp_s * 1e6) <= got[-1]]
     assert list(got[1:]) == sent and len(sent) > 250 * 5
+
+
+def test_odd_messages_on_a_bus_topic_are_coerced_or_counted_and_the_log_goes_on(tmp_path):
+    """The bus writers pack each message in place (``TopicFormat.packer``); what that refuses goes the careful way:
+    a NaN time or an out-of-range value is coerced as the encoder does, a message of another type is counted in
+    ``dropped``; the log stays readable and the messages after are logged."""
+    from autopilot.core.messages import PositionFix, VehicleStatus
+    from autopilot.core.topics import T_POSITION_FIX
+
+    sil, logger = rig(tmp_path)
+    path = logger.start(sil.now_s)
+    assert path is not None
+    bus = sil.bus
+    bus.publish(T_POSITION_FIX, PositionFix(float("nan"), 1e39, -1e39, 3.0, num_sats=2.0**40))
+    bus.publish(T_POSITION_FIX, VehicleStatus(sil.now_s, "HOLD", False, True, False, False, ""))
+    bus.publish(T_POSITION_FIX, PositionFix(sil.now_s + 1.0, 1.0, 2.0, 3.0, num_sats=7))
+    logger.stop()
+    assert logger.dropped == {T_POSITION_FIX: 1}
+    got = ULog(str(path)).get_dataset(T_POSITION_FIX).data
+    assert got["timestamp"][-2:].tolist() == [0, round((sil.now_s + 1.0) * 1e6)]
+    assert got["x_m"][-2] == np.inf and got["y_m"][-2] == -np.inf and got["num_sats"][-2] == 2**31 - 1
+    assert got["x_m"][-1] == 1.0 and got["num_sats"][-1] == 7

@@ -307,3 +307,26 @@ def test_empty_mission_holds_where_it_is():
     st = runner.update(0.0, (1.0, 2.0, -3.0), False)
     assert st.finished and st.seq == -1 and st.action is Action.HOLD
     assert (st.setpoint.x_m, st.setpoint.y_m, st.setpoint.z_m) == (1.0, 2.0, -3.0)
+
+
+def test_progress_is_current_seq_count_and_finished_at_every_step():
+    """``progress`` (the vehicle's MISSION_CURRENT key, read every tick) is the three properties in one call."""
+    runner = _runner()
+    assert runner.progress == (runner.current_seq, 0, runner.finished)
+    runner.load(
+        Mission(
+            [
+                MissionItem(0, C.TAKEOFF, z_m=-2.0),
+                MissionItem(1, C.WAYPOINT, 3.0, 0.0, -2.0),
+                MissionItem(2, C.WAYPOINT, 3.0, 3.0, -2.0),
+                MissionItem(3, C.LAND),
+            ]
+        )
+    )
+    sim = Sim(runner)
+    seen = set()
+    for _ in range(int(30.0 / sim.dt)):
+        sim.step()
+        assert runner.progress == (runner.current_seq, len(runner.mission), runner.finished)
+        seen.add(runner.progress)
+    assert {seq for seq, _, _ in seen} == {0, 1, 2, 3} and (3, 4, True) in seen  # it walked every item to the end

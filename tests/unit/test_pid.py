@@ -205,3 +205,21 @@ def test_bad_gains_refused():
         PID(kp=1.0, ki=0.0, kd=0.0, i_limit=0.0, out_min=1.0, out_max=0.0)
     with pytest.raises(ValueError):
         PID(kp=1.0, ki=0.0, kd=0.0, i_limit=0.0, d_cutoff_hz=0.0)
+
+
+def test_the_d_filter_coefficients_remembered_by_dt_give_the_recomputed_outputs():
+    """The coefficient is remembered per dt (the IMU-timed dt wanders among a few values in the last bits); a PID
+    that recomputes it every step (set_gains forgets what it remembered) must give the same outputs bit for bit,
+    and a cutoff change must not keep the old coefficients."""
+    dts = [0.0039999999999995595, 0.004000000000000448, 0.004000000000001336, 0.0040000000000000036] * 25
+    cached = PID(kp=0.1, ki=0.2, kd=0.02, i_limit=0.3, out_min=-1.0, out_max=1.0, d_cutoff_hz=30.0)
+    fresh = PID(kp=0.1, ki=0.2, kd=0.02, i_limit=0.3, out_min=-1.0, out_max=1.0, d_cutoff_hz=30.0)
+    for k, dt in enumerate(dts):
+        measurement = math.sin(0.05 * k)
+        fresh.set_gains(0.1, 0.2, 0.02, 0.3, -1.0, 1.0, 30.0)
+        assert cached.update(0.2, measurement, dt) == fresh.update(0.2, measurement, dt)
+        assert cached.d_term == fresh.d_term
+    cached.set_gains(0.1, 0.2, 0.02, 0.3, -1.0, 1.0, 5.0)  # a slower filter: the remembered ones are forgotten
+    fresh.set_gains(0.1, 0.2, 0.02, 0.3, -1.0, 1.0, 5.0)
+    assert cached.update(0.2, 0.5, dts[0]) == fresh.update(0.2, 0.5, dts[0])
+    assert cached._alpha == pytest.approx(1.0 - math.exp(-2.0 * math.pi * 5.0 * dts[0]), rel=1e-12)

@@ -132,3 +132,20 @@ def test_nothing_is_judged_without_a_velocity():
     flight = Flight(mon, err=(0.3, 0.0, 0.0))  # 17 deg off
     flight.run(10.0, velocity=False)
     assert not mon.engaged and not flight.rotations and mon.error_deg == 0.0
+
+
+def test_idle_says_when_an_update_without_velocity_would_change_nothing():
+    """``idle``: no window open, so an update that is not judged (no velocity) is a no-op, which the vehicle skips
+    every tick of a GPS flight; a window opened by a judged update makes it not idle, and the next unjudged update
+    closes it (the window starts over)."""
+    mon = TiltMonitor()
+    assert mon.idle
+    f = ned_to_body(TILTED_YAWED, 0.0, 0.0, -G)
+    assert mon.update(TILTED_YAWED, *f, DT, None) is None and mon.idle
+    mon.update(TILTED_YAWED, *f, DT, (0.0, 0.0, 0.0))
+    assert not mon.idle
+    mon.update(TILTED_YAWED, *f, DT, None)
+    assert mon.idle
+    mon.update(TILTED_YAWED, *f, DT, (0.0, 0.0, 0.0))
+    mon.reset()
+    assert mon.idle

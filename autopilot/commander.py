@@ -213,6 +213,8 @@ class Commander:
         self._fence_limits = p["GF_MAX_HOR_DIST"] > 0.0 or p["GF_MAX_VER_DIST"] > 0.0
         self._fail_limits_rad = (math.radians(p["FD_FAIL_R"]), math.radians(p["FD_FAIL_P"]))
         self._battery_levels = tuple((p[param], level) for param, level in BATTERY_LEVELS)
+        # At or above every threshold there is no level to announce: the failsafe's every tick, told at once.
+        self._battery_above = max(threshold for threshold, _ in self._battery_levels)
 
     # --- state the edges read ---
     def manual_fresh(self, inputs: ModeInputs) -> bool:
@@ -518,10 +520,12 @@ class Commander:
         self._attitude_failure(now_s, attitude)
         if not self.armed:
             return None
-        self._rc_loss_failsafe(inputs)  # first: a stick mode's own fallback (in _failsafes) is not acted on twice
+        if self._sticks_seen or manual is not None:  # (else no sticks, ever: it would return at once)
+            self._rc_loss_failsafe(inputs)  # first: a stick mode's own fallback (in _failsafes) is not acted on twice
         self._failsafes(inputs)
-        self._delayed_failsafe(inputs)
-        if not (len(self.geofence) or self._fence_limits):
+        if self._delayed_action is not None:  # (its own first test, without the call every tick)
+            self._delayed_failsafe(inputs)
+        if not (self.geofence.shapes or self._fence_limits):  # (the shapes, not len(): a Python call every tick)
             self._fence_breached = False  # no fence any more: the next one's first breach acts
         elif not landed:
             self._geofence_failsafe(inputs)
@@ -732,6 +736,8 @@ class Commander:
         as the charge falls through it; at critical (action 2: Land; 1 and 3: Return) and at emergency (Land)
         the mode changes once, and a pilot may choose another afterwards."""
         remaining = self.battery_remaining
+        if remaining >= self._battery_above:
+            return  # (no level: below nothing, so nothing new; a NaN charge goes the long way, as before)
         level = next((name for threshold, name in self._battery_levels if remaining < threshold), "")
         order = ("", "low", "critical", "emergency")
         if order.index(level) <= order.index(self._battery_level):

@@ -139,7 +139,9 @@ def _conj(q: tuple[float, float, float, float]) -> tuple[float, float, float, fl
 
 
 def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+    # map, not a generator: it runs every tick (the tilt monitor's velocity, the position loop's demand), and a
+    # generator's frame is resumed for each value.
+    return all(map(math.isfinite, values))
 
 
 def _alignment_params(prefix: str, fit: tuple[float, ...], present: tuple[float, ...] | None) -> dict[str, float]:
@@ -356,7 +358,9 @@ class Vehicle:
             demand = self.commander.update(now_s, att, pos, self.manual, self._thrust, mode_dt)
         else:
             demand = None
-        self._on_mode_or_arming_change()
+        c = self.commander
+        if c.armed != self._armed or c.mode is not self._mode:  # (else it has nothing to do: every tick of a flight)
+            self._on_mode_or_arming_change()
         if demand is None:
             self.motors = MotorOutputs(now_s, 0.0, 0.0, 0.0, 0.0)
             self._thrust = 0.0
@@ -415,7 +419,7 @@ class Vehicle:
             bus.publish(T_ESTIMATOR_STATUS, estimator)
         mission = self._mission_mode
         runner = mission.runner  # type: ignore[attr-defined]
-        progress_key = (runner.current_seq, len(runner.mission), runner.finished)
+        progress_key: tuple[int, int, bool] = runner.progress
         if progress_key != self._progress_key:
             self._progress_key = progress_key
             self._progress = progress = MissionProgress(t, *progress_key)
@@ -439,25 +443,40 @@ class Vehicle:
     def _estimate(self, now_s: float, r: Readings) -> float:
         """Run the estimators on what arrived; return the control dt (s) from IMU sample times."""
         imu = r.imu
-        dt = 1.0 / self.loop_hz
+        loop_hz = self.loop_hz
+        dt = 1.0 / loop_hz
+        bus = self.bus
+        c = self.commander
+        # Neither changes within the estimators' part of a tick (arming and landing are the commander's, later).
+        armed = c.armed
+        in_air = armed and not c.landed
         if imu is not None:
-            if math.isfinite(self._last_imu_s):
+            # The sample's fields read once (a NamedTuple's field is a generic attribute load, each used twice or more).
+            t_imu = imu.timestamp_s
+            raw_gx, raw_gy, raw_gz = imu.gyro_x, imu.gyro_y, imu.gyro_z
+            raw_ax, raw_ay, raw_az = imu.accel_x, imu.accel_y, imu.accel_z
+            last = self._last_imu_s
+            if math.isfinite(last):
                 # Clamped: a lost sample must not make a huge integration step, nor a repeated one a zero. In an
                 # IMU rate fault the samples are that far apart: up to the IMU-lost timeout, the gap is integrated
                 # whole (clamped at 5 ticks, a 40 ms gap integrated half the rotation and half the acceleration,
-                # and the tilt monitor took the error for a gyro bias).
-                longest = IMU_LOST_S if self._imu_rate_fault else 5.0 / self.loop_hz
-                dt = min(max(imu.timestamp_s - self._last_imu_s, 0.2 / self.loop_hz), longest)
-            self._last_imu_s = imu.timestamp_s
+                # and the tilt monitor took the error for a gyro bias). (min(max(...)) as conditionals, the same
+                # values: two calls fewer a tick.)
+                longest = IMU_LOST_S if self._imu_rate_fault else 5.0 / loop_hz
+                shortest = 0.2 / loop_hz
+                gap = t_imu - last
+                gap = shortest if shortest > gap else gap
+                dt = longest if longest < gap else gap
+            self._last_imu_s = t_imu
             self._last_imu_arrival_s = now_s
             self.imu_rate.sample(now_s)
-            self.bus.publish(T_IMU, imu)
+            bus.publish(T_IMU, imu)
             cal = self.gyro_cal
-            if not cal.done and not self.commander.armed:
-                cal.update(imu.timestamp_s, imu.gyro_x, imu.gyro_y, imu.gyro_z)
-            if cal.done or self.commander.armed:
+            if not cal.done and not armed:
+                cal.update(t_imu, raw_gx, raw_gy, raw_gz)
+            if cal.done or armed:
                 bx, by, bz = cal.bias
-                gx, gy, gz = imu.gyro_x - bx, imu.gyro_y - by, imu.gyro_z - bz
+                gx, gy, gz = raw_gx - bx, raw_gy - by, raw_gz - bz
                 if self._gyro_scales is not None:  # the sensitivity the magnetometer calibration's turns measured
                     kx, ky, kz = self._gyro_scales
                     gx, gy, gz = gx * kx, gy * ky, gz * kz
@@ -472,7 +491,7 @@ class Vehicle:
             # The accelerometer's calibration first (PX4's corrected = (raw - offset) * scale), then the board's
             # offsets on both sensors: everything below sees the airframe's axes.
             (ox, oy, oz), (sx, sy, sz) = self._accel_offsets, self._accel_scales
-            ax, ay, az = (imu.accel_x - ox) * sx, (imu.accel_y - oy) * sy, (imu.accel_z - oz) * sz
+            ax, ay, az = (raw_ax - ox) * sx, (raw_ay - oy) * sy, (raw_az - oz) * sz
             k = self._accel_align
             if k is not None:  # into the gyro's axes (CAL_ACC0_M*, the magnetometer calibration's turns)
                 ax, ay, az = (ax + k[1] * ay + k[2] * az, k[3] * ax + ay + k[5] * az, k[6] * ax + k[7] * ay + az)
@@ -487,12 +506,10 @@ class Vehicle:
                               r20 * gx + r21 * gy + r22 * gz)
             mag = r.mag
             checks = self.sensor_checks
-            in_air = self.commander.armed and not self.commander.landed
-            checks.imu(imu.timestamp_s, (imu.gyro_x, imu.gyro_y, imu.gyro_z), (imu.accel_x, imu.accel_y, imu.accel_z),
-                       in_air)
+            checks.imu(t_imu, (raw_gx, raw_gy, raw_gz), (raw_ax, raw_ay, raw_az), in_air)
             if mag is not None:
-                self.bus.publish(T_MAG, mag)
-                checks.mag(mag.timestamp_s, (mag.x_ga, mag.y_ga, mag.z_ga), self.commander.armed, in_air)
+                bus.publish(T_MAG, mag)
+                checks.mag(mag.timestamp_s, (mag.x_ga, mag.y_ga, mag.z_ga), armed, in_air)
                 # Heading from the gyro alone once the compass is declared failed.
                 mag = None if "mag" in checks.failed else self._calibrated_mag(mag)
             accel_ok = "accel" not in checks.failed
@@ -503,12 +520,13 @@ class Vehicle:
                 # What the position fixes taught (see TiltMonitor), before the observer: it learns what is left.
                 mx, my, mz = mon.bias
                 gx, gy, gz = gx - mx, gy - my, gz - mz
-            if f.initialised and cal.done and self.ground_cal is None:
+            # (read once before the filter's update and once after: a property of a plug-in, each a call)
+            initialised = f.initialised
+            if initialised and cal.done and self.ground_cal is None:
                 # The bias learned in flight, on top of the ground calibration's (see estimation/gyro_bias); not
                 # while hands turn the airframe for a ground calibration, which starts the filters over after.
                 if not obs.started:
                     obs.reset(f.magnetic_quaternion)
-                c = self.commander
                 lp = self.local_position
                 # Only where the raw accelerometer averages to gravity: still on the ground, or flying a position
                 # (not a pilot's lean in ACRO or ALTITUDE, which it would read as level). LAND holds its position
@@ -518,11 +536,11 @@ class Vehicle:
                            and lp is not None and lp.xy_valid)
                 # Engaged, the monitor judges the tilt against the fixes and teaches the bias; the raw accelerometer
                 # (tilted by every acceleration) would teach the observer the error back. The compass goes on.
-                learn = accel_ok and (not c.armed or holding) and not mon.engaged
+                learn = accel_ok and (not armed or holding) and not mon.engaged
                 # Judged only while it does not accelerate: the raw accelerometer then reads gravity tilted by a/g
                 # (2 m/s^2 into a goto is 11 deg), which would be taken for an attitude error and realigned to.
                 # (lp is not None: holding says so; tested again so that mypy knows)
-                steady = not c.armed or (holding and lp is not None
+                steady = not armed or (holding and lp is not None
                                          and abs(lp.ax_m_s2) + abs(lp.ay_m_s2) + abs(lp.az_m_s2) < STEADY_ACCEL_M_S2)
                 if not learn:
                     # The tilt from the filter; the heading stays the observer's, on the compass.
@@ -544,7 +562,7 @@ class Vehicle:
                         self._announce(f"Inflight: attitude {off:.0f} deg off the accelerometer's, realigned")
             fx, fy, fz = ax, ay, az  # the calibrated specific force, airframe axes: what the position filter reads
             lp = self.local_position
-            if f.initialised:
+            if initialised:  # (a realignment above keeps the filter initialised)
                 self._monitor_tilt(fx, fy, fz, dt, lp if accel_ok else None)
             if lp is not None and lp.xy_valid and lp.z_valid and self._acc_comp:
                 an, ae = lp.ax_m_s2, lp.ay_m_s2
@@ -556,33 +574,32 @@ class Vehicle:
                     if fa is not None:
                         an, ae = fa
                 ax, ay, az = remove_acceleration(ax, ay, az, f.quaternion, (an, ae, lp.az_m_s2))
-            if not accel_ok and f.initialised:
+            if not accel_ok and initialised:
                 f.propagate(gx, gy, gz, dt)  # the accelerometer is not to be believed: the gyro alone
             elif mag is not None and f.use_mag:
                 f.update_marg(gx, gy, gz, ax, ay, az, mag.x_ga, mag.y_ga, mag.z_ga, dt)
             else:
                 f.update_imu(gx, gy, gz, ax, ay, az, dt)
             if f.initialised:
-                self.attitude = att = f.estimate(imu.timestamp_s, gx, gy, gz)
-                self.bus.publish(T_ATTITUDE, att)
+                self.attitude = att = f.estimate(t_imu, gx, gy, gz)
+                bus.publish(T_ATTITUDE, att)
                 if accel_ok:
                     q = (att.qw, att.qx, att.qy, att.qz)
-                    self.position_estimator.predict(imu.timestamp_s, fx, fy, fz, q, dt)
-                    if self._fix_is_gps and self.commander.armed and not self.commander.landed:
+                    self.position_estimator.predict(t_imu, fx, fy, fz, q, dt)
+                    if self._fix_is_gps and in_air:
                         bn, be, _ = getattr(self.position_estimator, "accel_bias", (0.0, 0.0, 0.0))
-                        self.gnss_heading.imu_body(imu.timestamp_s, fx, fy, fz, q, dt, bn, be)
+                        self.gnss_heading.imu_body(t_imu, fx, fy, fz, q, dt, bn, be)
         elif r.mag is not None:
-            self.bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
+            bus.publish(T_MAG, r.mag)  # not used without an IMU sample, but it arrived: watchers count it
         est = self.position_estimator
         checks = self.sensor_checks
-        in_air = self.commander.armed and not self.commander.landed
         if r.position is not None:
             fix = r.position
-            self.bus.publish(T_POSITION_FIX, fix)
+            bus.publish(T_POSITION_FIX, fix)
             self._fix_is_gps = fix.num_sats > 0
             if self._fix_is_gps:
                 self.fix_accel.add(fix.timestamp_s, fix.vx_m_s, fix.vy_m_s, now_s)
-                self.commander.gnss_fix(fix.x_m, fix.y_m, fix.z_m, now_s)
+                c.gnss_fix(fix.x_m, fix.y_m, fix.z_m, now_s)
             checks.fix(now_s, (fix.x_m, fix.y_m, fix.z_m, fix.vx_m_s, fix.vy_m_s, fix.vz_m_s), in_air)
             if "fix" in checks.failed:
                 est.fail("fix", checks.failed["fix"])
@@ -593,7 +610,7 @@ class Vehicle:
         if isinstance(self.ground_cal, BaroCalibration):
             self._ground_calibration_step(None, 0.0, 0.0, 0.0, None, None, r.baro, r.position, now_s)
         if r.baro is not None:
-            self.bus.publish(T_BARO, r.baro)
+            bus.publish(T_BARO, r.baro)
             baro = r.baro
             off = self._baro_offset_pa
             if off != 0.0:  # the calibration (PX4's CAL_BARO0_OFF: corrected = raw - offset)
@@ -610,9 +627,11 @@ class Vehicle:
             # motion is not measured at all (NaN; the position stays the last estimate, for a timed descent).
             self.local_position = lp = lp._replace(vx_m_s=NAN, vy_m_s=NAN, vz_m_s=NAN, ax_m_s2=NAN, ay_m_s2=NAN,
                                                    az_m_s2=NAN, xy_valid=False, z_valid=False)
-        self.bus.publish(T_LOCAL_POSITION, lp)
-        self._announce_sensor_failures()
-        self._announce_estimate_loss(lp)
+        bus.publish(T_LOCAL_POSITION, lp)
+        if checks.failed or est.failures:  # (_announce_sensor_failures' own first test, without its call)
+            self._announce_sensor_failures()
+        if armed and not (lp.xy_valid and lp.z_valid and len(self._estimates_seen) == 2):
+            self._announce_estimate_loss(lp)  # (its own first tests, without the call every tick of a flight)
         return dt
 
     def _monitor_tilt(self, fx: float, fy: float, fz: float, dt: float, lp: LocalPosition | None) -> None:
@@ -629,6 +648,8 @@ class Vehicle:
         # are no gyro bias to learn.
         judged = (lp is not None and lp.xy_valid and lp.z_valid and c.armed and not c.landed and not self._fix_is_gps
                   and self.ground_cal is None and not self._imu_rate_fault and _finite(lp.vx_m_s, lp.vy_m_s, lp.vz_m_s))
+        if not judged and mon.idle:
+            return  # (what update() would do: nothing, no window being open; every tick of a GPS flight)
         was = mon.engaged
         rot = mon.update(f.quaternion, fx, fy, fz, dt,
                          (lp.vx_m_s, lp.vy_m_s, lp.vz_m_s) if judged and lp is not None else None)
@@ -970,8 +991,10 @@ class Vehicle:
         self._thrust = torque.thrust
         if self._motor_check and not self._yaw_given_up:
             self._check_motors(now_s, pos)
-        motors, self._saturation = self.mixer.mix(torque)
-        self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
+        motors, saturation = self.mixer.mix(torque)
+        if saturation is not self._saturation:  # (the mixer hands back the same object while nothing saturates)
+            self._saturation = saturation
+            self.altitude_control.set_saturation(saturation.thrust_pos, saturation.thrust_neg)
         return motors
 
     def _position_step(self, dt: float) -> float:

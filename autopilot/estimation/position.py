@@ -70,6 +70,7 @@ from __future__ import annotations
 from bisect import bisect_right
 from collections import deque
 from math import sqrt
+from operator import itemgetter
 from typing import TYPE_CHECKING, Final, TypedDict
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
@@ -177,6 +178,12 @@ class _Axis:
             j = h[0][0]
             ph = [row[j] for row in P]
             s = ph[j] + r
+        elif len(h) == 2:
+            # Two states (the baro's offset - z, a fix's z + bias): sum() written out, the same additions in the same
+            # order (sum starts from 0: 0.0 + the first term).
+            (j0, c0), (j1, c1) = h
+            ph = [0.0 + row[j0] * c0 + row[j1] * c1 for row in P]
+            s = 0.0 + ph[j0] * c0 + ph[j1] * c1 + r
         else:
             ph = [sum([row[j] * c for j, c in h]) for row in P]
             s = sum([ph[j] * c for j, c in h]) + r
@@ -755,8 +762,8 @@ class PositionEstimator:
         return (sqrt(self._x.P[0][0]), sqrt(self._y.P[0][0]), sqrt(self._z.P[0][0]))
 
 
-def _time(entry: tuple[float, ...]) -> float:
-    return entry[0]
+# The history's bisect key, an entry's time: itemgetter, C, so that a bisect makes no Python call per comparison.
+_time: Final = itemgetter(0)
 
 
 def _v(d: list[float] | None) -> float:

@@ -713,6 +713,22 @@ class Commander:
         if self.mode.name is not wanted:
             self._switch(self.modes[wanted], intended=False)
 
+    def motor_off(self, motor: int) -> None:
+        """A motor judged off in the air (the vehicle's MotorOffDetector; PX4 motor number 1..4): the vehicle already
+        flies on the three left with yaw let go (control/reduced_attitude.py). Two rotors carry at most 0.82 of this
+        quad's weight and a third only once the spin has built up, so neither Hold nor Return can be flown: it
+        descends in LAND, whatever COM_ACT_FAIL_ACT asks short of Terminate (which cuts the motors, as asked).
+        Announced once (CRITICAL, as every failsafe); the land detector disarms it on the ground."""
+        if not self.armed or self._inputs is None:
+            return
+        what = f"Failsafe: motor {motor} off, yaw control given up"
+        if MOTOR_FAILURE_ACTIONS[int(self.p["COM_ACT_FAIL_ACT"])] == "terminate":
+            self._disarm(f"{what}, terminating: motors cut")
+            return
+        self.say(f"{what}, descending")
+        if self.mode.name is not FlightMode.LAND:
+            self._switch(self.modes[FlightMode.LAND], intended=False)
+
     def attitude_unreliable(self, why: str) -> None:
         """The attitude cannot be kept right in the air (the vehicle's tilt monitor: a gyro bias it cannot learn,
         an error that stays): announced and LAND, once per flight, as PX4 lands when its estimator cannot be trusted.

@@ -23,14 +23,15 @@ from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled a
 from autopilot.commander import IMU_LOST_S, Commander, Health
 from autopilot.control.altitude import AltitudeController
 from autopilot.control.attitude import AttitudeController
-from autopilot.control.mixer import NO_SATURATION, Mixer
-from autopilot.control.motor_failure import MotorFailureDetector
+from autopilot.control.mixer import NO_SATURATION, Mixer, MixerSaturation, command_from_thrust, thrust_from_command
+from autopilot.control.motor_failure import MotorFailureDetector, MotorOffDetector
 from autopilot.control.position import PositionController
 from autopilot.control.rate import RateController
+from autopilot.control.reduced_attitude import ReducedAttitudeController, thrust_direction_body
 from autopilot.core import slots
 from autopilot.core.bus import Bus
 from autopilot.core.commands import OK, Result
-from autopilot.core.frames import euler_from_quaternion, isa_altitude_m, qmul
+from autopilot.core.frames import GRAVITY_M_S2, euler_from_quaternion, isa_altitude_m, qmul
 from autopilot.core.messages import (
     NAN,
     Announcement,
@@ -186,6 +187,9 @@ class Vehicle:
         self.gnss_heading = GnssHeading()  # the heading error the GNSS velocity sees in flight (EST_GNSS_YAW_RST)
         self._heading_resets = 0
         self.motor_failure = MotorFailureDetector(params["FD_MOT_TRIM"], params["FD_MOT_TTRI"])
+        # A motor giving nothing, from the unexplained angular acceleration (and specific force: g / (4 hover thrust)).
+        self.motor_off = MotorOffDetector(thrust_accel=GRAVITY_M_S2 / (4.0 * params["MPC_THR_HOVER"]))
+        self.three_rotors = ReducedAttitudeController()  # flies after a motor judged off (engaged: .failed >= 0)
         self.rate_control: slots.RateController = build("rate_controller")
         self.attitude_control: slots.AttitudeController = build("attitude_controller")
         self.position_control: slots.PositionController = build("position_controller")
@@ -281,7 +285,7 @@ class Vehicle:
         """The table as the position controller reads it: after a motor failure, MPC_TILTMAX_AIR no more than
         FD_MOT_TILT (three rotors: what the tilt takes from the thrust is missed more)."""
         p = self.p
-        if self.motor_failure.failed < 0 or p["FD_MOT_TILT"] >= p["MPC_TILTMAX_AIR"]:
+        if (self.motor_failure.failed < 0 and self.three_rotors.failed < 0) or p["FD_MOT_TILT"] >= p["MPC_TILTMAX_AIR"]:
             return p
         return _Overlay(p, {"MPC_TILTMAX_AIR": p["FD_MOT_TILT"]})
 
@@ -903,8 +907,10 @@ class Vehicle:
             self.gyro_bias.fault = False
             self._estimates_seen.clear()
             self._estimates_lost.clear()
-            if self.motor_failure.failed >= 0:  # a new flight trusts its motors again (and flies its yaw)
+            self.motor_off.reset()
+            if self.motor_failure.failed >= 0 or self.three_rotors.failed >= 0:  # a new flight trusts its motors again
                 self.motor_failure.reset()
+                self.three_rotors.reset()
                 self._yaw_given_up = False
                 assert isinstance(self.mixer, Mixer)  # a motor failure is detected only with the built-ins
                 self.mixer.yaw_enabled = True
@@ -969,7 +975,9 @@ class Vehicle:
         bus.publish(T_TORQUE_SP, torque)
         self._thrust = torque.thrust
         if self._motor_check and not self._yaw_given_up:
-            self._check_motors(now_s, pos)
+            self._check_motors(now_s, att, pos)
+        if self.three_rotors.failed >= 0:
+            return self._fly_three_rotors(now_s, att, torque.thrust)
         motors, self._saturation = self.mixer.mix(torque)
         self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
         return motors
@@ -986,14 +994,30 @@ class Vehicle:
         self._pos_tick = self.tick
         return ticks / self.loop_hz
 
-    def _check_motors(self, now_s: float, pos: LocalPosition) -> None:
-        """The motor failure detector (FD_ACT_EN), on the rate loop's trim; a failure gives up yaw at once (the
-        mixer and the angle loop), limits the tilt to FD_MOT_TILT, and tells the commander (COM_ACT_FAIL_ACT)."""
+    def _check_motors(self, now_s: float, att: AttitudeEstimate, pos: LocalPosition) -> None:
+        """The motor failure detectors (FD_ACT_EN). A motor off (no thrust, MotorOffDetector on the angular
+        acceleration the commands sent do not explain): the three rotors left fly the thrust axis with yaw let go
+        (control/reduced_attitude.py) and the commander descends. Otherwise, on the rate loop's trim, a motor weak or
+        stuck: yaw is given up at once (the mixer and the angle loop), the tilt limited to FD_MOT_TILT, and the
+        commander told (COM_ACT_FAIL_ACT)."""
         c, rc = self.commander, self.rate_control
         assert isinstance(rc, RateController) and isinstance(self.mixer, Mixer)  # _motor_check: the built-ins
         home = c.home
         height = home[2] - pos.z_m if home is not None and pos.z_valid else NAN
-        failed = self.motor_failure.update(now_s, rc.roll.i_term, rc.pitch.i_term, c.armed and not c.landed, height)
+        in_air = c.armed and not c.landed
+        m, fac = self.motors, self.mixer.thr_mdl_fac  # the commands sent last tick, as thrust fractions
+        imu: ImuSample | None = self.bus.latest(T_IMU)
+        thrusts = (thrust_from_command(m.m_fl, fac), thrust_from_command(m.m_fr, fac),
+                   thrust_from_command(m.m_rr, fac), thrust_from_command(m.m_rl, fac))
+        off = self.motor_off.update(now_s, att.rollspeed_rad_s, att.pitchspeed_rad_s, thrusts, in_air, height,
+                                    imu.accel_z if imu is not None else NAN)
+        if off >= 0:
+            self.three_rotors.engage(off)
+            self._yaw_given_up = True
+            self.position_control.params_updated(self._position_params())  # the failure's tilt limit
+            c.motor_off(next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + off]) + 1)
+            return
+        failed = self.motor_failure.update(now_s, rc.roll.i_term, rc.pitch.i_term, in_air, height)
         if failed < 0:
             return
         self._yaw_given_up = True
@@ -1004,6 +1028,21 @@ class Vehicle:
         weak, stuck = (next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + m]) + 1
                        for m in (failed, (failed + 2) % 4))
         c.motor_failure(weak, stuck)
+
+    def _fly_three_rotors(self, now_s: float, att: AttitudeEstimate, thrust: float) -> MotorOutputs:
+        """A motor off: the reduced-attitude controller instead of the rate loop and the mixer, the collective the
+        altitude loop's (what the pair left cannot give is its saturation). The thrust axis is held vertical, not
+        steered to the position loop's tilt: about one diagonal the vehicle can turn one way only until it spins fast
+        (control/reduced_attitude.py), and a tilt asked that way overshoots for good (measured on the mission leg:
+        braking to a 14 deg roll rolled it to 77 deg). Level, it comes down where the velocity it had carries it."""
+        nx, ny = thrust_direction_body(att.qw, att.qx, att.qy, att.qz, 0.0, 0.0, att.yaw_rad)
+        t = self.three_rotors.update(nx, ny, att.rollspeed_rad_s, att.pitchspeed_rad_s, att.yawspeed_rad_s, thrust)
+        given = 0.25 * (t[0] + t[1] + t[2] + t[3])
+        self._saturation = MixerSaturation(thrust_pos=given < thrust - 1e-6, thrust_neg=given > thrust + 1e-6)
+        self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
+        fac = self.mixer.thr_mdl_fac if isinstance(self.mixer, Mixer) else 1.0
+        return MotorOutputs(now_s, command_from_thrust(t[0], fac), command_from_thrust(t[1], fac),
+                            command_from_thrust(t[2], fac), command_from_thrust(t[3], fac))
 
     def _altitude(self, traj: TrajectorySetpoint, att: AttitudeEstimate, pos: LocalPosition, dt: float) -> float:
         if not (math.isfinite(traj.z_m) or math.isfinite(traj.vz_m_s)):

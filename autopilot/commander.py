@@ -176,6 +176,7 @@ class Commander:
         self.land_detector = LandDetector(params["LNDMC_Z_VEL_MAX"], params["LNDMC_TRIG_TIME"],
                                           math.radians(params["LNDMC_ROT_MAX"]))
         self._tilted_since_s = NAN  # roll or pitch beyond FD_FAIL_R / FD_FAIL_P since then (NaN: not now)
+        self._motor_off = 0  # the motor judged off in this flight (PX4's number; 0: none): only LAND from then on
         self._attitude_unreliable = False  # its failsafe acted this flight
         # Announcements for the operator: to ``announce(text)`` when set (the vehicle publishes them on the bus
         # at once), else kept here for whoever reads them; bounded if nobody does.
@@ -257,6 +258,10 @@ class Commander:
         mode = self.modes[name]
         if mode is self.mode:
             return OK
+        if self._motor_off and self.armed and name is not FlightMode.LAND:
+            # Two rotors carry 0.82 of the weight: nothing but the descent can be flown (a scenario or a ground
+            # station asking MISSION after the failsafe had the vehicle sit on the ground at full thrust).
+            return Result(False, f"motor {self._motor_off} off: only {FlightMode.LAND.value} can be flown")
         check = self._can_enter(mode, self._inputs)
         if not check.ok:
             return check
@@ -273,6 +278,7 @@ class Commander:
                 return check
         self.armed = True
         self._took_off = False
+        self._motor_off = 0  # a new flight trusts its motors again (the vehicle resets its detectors on disarming)
         self._fence_breached = self._cont_breached = False  # a new flight: the first breach acts
         self._attitude_unreliable = False
         self._delayed_action = None
@@ -718,10 +724,12 @@ class Commander:
         flies on the three left with yaw let go (control/reduced_attitude.py). Two rotors carry at most 0.82 of this
         quad's weight and a third only once the spin has built up, so neither Hold nor Return can be flown: it
         descends in LAND, whatever COM_ACT_FAIL_ACT asks short of Terminate (which cuts the motors, as asked).
-        Announced once (CRITICAL, as every failsafe); the land detector disarms it on the ground."""
+        Announced once (CRITICAL, as every failsafe); from then on only LAND may be asked (``set_mode`` refuses the
+        rest, saying why) and the land detector disarms it on the ground."""
         if not self.armed or self._inputs is None:
             return
         what = f"Failsafe: motor {motor} off, yaw control given up"
+        self._motor_off = motor
         if MOTOR_FAILURE_ACTIONS[int(self.p["COM_ACT_FAIL_ACT"])] == "terminate":
             self._disarm(f"{what}, terminating: motors cut")
             return

@@ -95,3 +95,56 @@ def test_after_a_motor_off_only_land_may_be_asked():
         assert not result.ok and "motor 2 off" in result.reason
     assert c.mode.name is FlightMode.LAND
     assert sil.run_until(lambda: not c.armed, 15.0)
+
+
+def _missing_worst(sil: Sil) -> list[float]:
+    """The largest missing thrust fraction the motor-off detector sees on any motor where it judges (in the air,
+    0.3 m up or more; a leg on the ground makes torques of its own), filled as it flies."""
+    worst = [0.0]
+    v = sil.vehicle
+
+    def watch(now_s: float) -> None:
+        if v.commander.armed and not v.commander.landed and -sil.truth.z_m > v.motor_off.min_height_m:
+            worst[0] = max(worst[0], *v.motor_off.missing)
+
+    sil.services.append(watch)
+    return worst
+
+
+def test_healthy_flights_never_judge_a_motor_off_and_the_detector_changes_nothing_until_it_does():
+    # The paper's square, then MAVSDK's velocity example (180 deg heading steps at 2 m/s, the motors saturating),
+    # with FD_ACT_EN on: no motor judged off, the largest "missing" under the 0.4 it takes (measured 0.23 and 0.17),
+    # and the square flown bit for bit as with the detection off (the detectors only watch until they fire).
+    from autopilot.runtime import scenario
+    from tests.sil import test_saturation as sat
+    from tools.fault_campaign import SQUARE
+
+    ends = []
+    for on in (0, 1):
+        sil = Sil(seed=0)
+        sil.params.set("FD_ACT_EN", on)
+        worst = _missing_worst(sil)
+        scenario.run(sil, scenario.load(SQUARE), str(SQUARE))
+        t = sil.truth
+        ends.append((t.x_m, t.y_m, t.z_m, t.qw, t.qx, t.qy, t.qz, sil.now_s))
+        assert sil.vehicle.three_rotors.failed == -1 and sil.vehicle.motor_failure.failed == -1
+        if on:
+            assert 0.05 < worst[0] < 0.3
+    assert ends[0] == ends[1]
+
+    started = sat.started
+    watched: list[list[float]] = []
+
+    def started_with_detection(seed, params=None):
+        sil = started(seed, params)
+        sil.params.set("FD_ACT_EN", 1)
+        watched.append(_missing_worst(sil))
+        return sil
+
+    sat.started = started_with_detection
+    try:
+        sil, *_ = sat.fly_mavsdk_velocity_example(0)
+    finally:
+        sat.started = started
+    assert sil.vehicle.three_rotors.failed == -1 and sil.vehicle.motor_failure.failed == -1
+    assert 0.05 < watched[0][0] < 0.3

@@ -190,6 +190,7 @@ class Vehicle:
         # A motor giving nothing, from the unexplained angular acceleration (and specific force: g / (4 hover thrust)).
         self.motor_off = MotorOffDetector(thrust_accel=GRAVITY_M_S2 / (4.0 * params["MPC_THR_HOVER"]))
         self.three_rotors = ReducedAttitudeController()  # flies after a motor judged off (engaged: .failed >= 0)
+        self._three_rotors_down = False  # ...until the ground is reached: idle from then on
         self.rate_control: slots.RateController = build("rate_controller")
         self.attitude_control: slots.AttitudeController = build("attitude_controller")
         self.position_control: slots.PositionController = build("position_controller")
@@ -911,6 +912,7 @@ class Vehicle:
             if self.motor_failure.failed >= 0 or self.three_rotors.failed >= 0:  # a new flight trusts its motors again
                 self.motor_failure.reset()
                 self.three_rotors.reset()
+                self._three_rotors_down = False
                 self._yaw_given_up = False
                 assert isinstance(self.mixer, Mixer)  # a motor failure is detected only with the built-ins
                 self.mixer.yaw_enabled = True
@@ -977,7 +979,7 @@ class Vehicle:
         if self._motor_check and not self._yaw_given_up:
             self._check_motors(now_s, att, pos)
         if self.three_rotors.failed >= 0:
-            return self._fly_three_rotors(now_s, att, torque.thrust)
+            return self._fly_three_rotors(now_s, att, pos, torque.thrust)
         motors, self._saturation = self.mixer.mix(torque)
         self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
         return motors
@@ -1029,12 +1031,29 @@ class Vehicle:
                        for m in (failed, (failed + 2) % 4))
         c.motor_failure(weak, stuck)
 
-    def _fly_three_rotors(self, now_s: float, att: AttitudeEstimate, thrust: float) -> MotorOutputs:
+    def _fly_three_rotors(self, now_s: float, att: AttitudeEstimate, pos: LocalPosition, thrust: float) -> MotorOutputs:
         """A motor off: the reduced-attitude controller instead of the rate loop and the mixer, the collective the
         altitude loop's (what the pair left cannot give is its saturation). The thrust axis is held vertical, not
         steered to the position loop's tilt: about one diagonal the vehicle can turn one way only until it spins fast
         (control/reduced_attitude.py), and a tilt asked that way overshoots for good (measured on the mission leg:
-        braking to a 14 deg roll rolled it to 77 deg). Level, it comes down where the velocity it had carries it."""
+        braking to a 14 deg roll rolled it to 77 deg). Level, it comes down where the velocity it had carries it.
+
+        On the ground the motors go to idle at once: the touchdown's jolt (more than 2 g, where the descent on two
+        rotors feels 0.8 g) or the height within 0.05 m of home (at 0.15 m, the legs 7 cm up, it fell the rest: 0.2-0.3
+        m/s faster at the touchdown). The altitude loop still asks 0.6 or more there, which
+        the pair alone could give only at full thrust: with one leg down it stood the vehicle up to 74 deg before
+        it fell back (measured, offboard leg, seed 1); idle, the land detector sees the thrust low and disarms."""
+        imu: ImuSample | None = self.bus.latest(T_IMU)
+        if not self._three_rotors_down:
+            home = self.commander.home
+            low = pos.z_valid and home is not None and home[2] - pos.z_m < 0.05
+            jolt = imu is not None and (imu.accel_x ** 2 + imu.accel_y ** 2 + imu.accel_z ** 2
+                                        > (2.0 * GRAVITY_M_S2) ** 2)
+            self._three_rotors_down = low or jolt
+        if self._three_rotors_down:
+            self._thrust = 0.0
+            self._saturation = NO_SATURATION
+            return MotorOutputs(now_s, 0.0, 0.0, 0.0, 0.0)
         nx, ny = thrust_direction_body(att.qw, att.qx, att.qy, att.qz, 0.0, 0.0, att.yaw_rad)
         t = self.three_rotors.update(nx, ny, att.rollspeed_rad_s, att.pitchspeed_rad_s, att.yawspeed_rad_s, thrust)
         given = 0.25 * (t[0] + t[1] + t[2] + t[3])

@@ -25,8 +25,12 @@ The bound, from the physics of this vehicle (``BOUND``):
   A motor stuck or slow is judged failed by the motor failure detector within 1-4 s of the trim it leaves (the rate
   loop's integrals, FD_MOT_TRIM), while the other three still hold the attitude (1-2 m of drift); yaw is then given
   up and it lands at MPC_LAND_SPEED holding its position, tilt within FD_MOT_TILT: the same 15 m holds. A motor off
-  cannot be bounded by any controller on this quad (two rotors left, 12 N against 14.7 N of weight): the
-  attitude-failure detector cuts it and it falls where it was (tests/sil/test_fault_campaign.py, UNBOUNDED).
+  is judged within 28-32 ms (control/motor_failure.MotorOffDetector) and flown down level on the two rotors left with
+  yaw let go (control/reduced_attitude.py): 0.1-4.5 m from where it failed. Its touchdown cannot be held to the
+  bound below by any controller on this quad: two rotors give 12 N against 14.7 N of weight (1.8 m/s^2 down: 3.0 m/s
+  after a 2.5 m fall even if caught at once), the third can be used only once the yaw spin couples the axes (it
+  builds at ~2 rad/s^2, too slowly for 2.5 m), and what the failed motor's opposite turned the vehicle by before
+  the detection no rotor can take back: 3.0-4.3 m/s measured (tests/sil/test_fault_campaign.py, UNBOUNDED).
 * vertical: never above the failure altitude + 5 m (a wrong altitude reading caught within 1.5 s at the 3 m/s climb
   limit is 4.5 m).
 * touchdown: no ground contact faster than 3 m/s (a drop from 0.46 m, what a small quad's legs take; a normal

@@ -18,11 +18,14 @@ wrong readings.
 Some failures cannot be bounded by any flight stack on this vehicle, and are asserted for what is physically
 possible instead (``UNBOUNDED``): with no rate sensor (the IMU off, the gyro stuck or garbage) a multirotor is
 open-loop unstable within a few tenths of a second; the attitude-failure detector (FD_FAIL_R/P) cuts the motors and it
-falls where it is, at sqrt(2 g h) = 7 m/s from 2.5 m. A motor off leaves two rotors that can carry the weight: with
-one rotor gone, roll and pitch balance only with the opposite one off too (Mueller and D'Andrea), and two rotors
-give at most 12 N against the 14.7 N this 1.5 kg quad weighs (hover needs 61 % of all four): it falls whatever the
-controller does, and the same detector cuts it where it is. For those the test asserts that it came down near where
-the failure began and that the ground station was told.
+falls where it is, at sqrt(2 g h) = 7 m/s from 2.5 m. For those the test asserts that it came down near where the
+failure began and that the ground station was told. A motor off leaves two rotors that cannot carry the weight: with
+one rotor gone, roll and pitch balance only with the opposite one off too (Mueller and D'Andrea) until the yaw spin
+couples the axes, and two rotors give at most 12 N against the 14.7 N this 1.5 kg quad weighs (hover needs 61 % of
+all four): from 2.5 m it touches down at 3.0 m/s or more whatever the controller does. It is judged off within
+28-32 ms now (control/motor_failure.MotorOffDetector) and flown down level on the two rotors left, yaw let go
+(control/reduced_attitude.py): 3.0-4.3 m/s, 0.1-4.5 m off, right way up, disarmed on the ground (4.8-6.2 m/s before,
+the attitude-failure detector cutting it after the impact); the test asserts that (``MOTOR_OFF``).
 
 The IMU at a tenth of its rate (25 Hz, SLOW) is bounded now (it wobbled off 4-25 m before the attitude-failure
 detector cut it): the vehicle counts new IMU samples (estimation/sensor_checks.ImuRateMonitor), judges the rate fault
@@ -38,6 +41,7 @@ control (COM_ACT_FAIL_ACT).
 from __future__ import annotations
 
 import itertools
+import math
 
 import pytest
 
@@ -48,8 +52,10 @@ from tools import fault_campaign as fc
 UNBOUNDED = {
     (F.UNIT_GYRO, F.OFF): "no IMU", (F.UNIT_ACCEL, F.OFF): "no IMU",
     (F.UNIT_GYRO, F.STUCK): "no rate sensor", (F.UNIT_GYRO, F.GARBAGE): "no rate sensor",
-    (F.UNIT_MOTOR, F.OFF): "two rotors cannot carry the weight",
+    (F.UNIT_MOTOR, F.OFF): "two rotors cannot carry the weight: no touchdown under 3 m/s from 2.5 m",
 }
+# A motor off, flown down on the two rotors left (the fault campaign's 15 rows, seeds 0-2: 3.0-4.3 m/s, 0.1-4.5 m).
+MOTOR_OFF = {"touchdown_m_s": 4.6, "horizontal_m": 5.0, "told_s": 0.05}
 
 
 # (unit, kind, phase) not bounded today, though a flight stack could bound them: the reason, to be fixed, not hidden.
@@ -101,6 +107,14 @@ def test_every_failure_type_ends_within_the_bound_and_is_told(case):
     if (unit, kind, phase) in NOT_YET_BOUNDED:
         assert row.told, row  # at least the operator hears of it
         return
+    if (unit, kind) == (F.UNIT_MOTOR, F.OFF):
+        # Found at once, flown down under control, told, disarmed on the ground: never cut in the air.
+        assert row.told and row.told[0].startswith(f"Failsafe: motor {instance} off"), row
+        assert row.failsafe_s < MOTOR_OFF["told_s"], row
+        assert not any(t.startswith("Failsafe: attitude failure") for t in row.told), row
+        assert row.touchdown_m_s < MOTOR_OFF["touchdown_m_s"], row
+        assert row.max_horizontal_m < MOTOR_OFF["horizontal_m"], row
+        assert math.isfinite(row.disarmed_s), row
     if (unit, kind) in UNBOUNDED:
         # It comes down where it was, and the operator knows why.
         assert row.max_horizontal_m < fc.BOUND.horizontal_m, row

@@ -8,9 +8,9 @@ What no controller can do here, and so is not asked: touch down under 3 m/s from
 the failed motor's opposite is off give 12 N against the 14.7 N this quad weighs (1.8 m/s^2 down: 3.0 m/s after
 2.5 m even if the failure were caught at once, tests/unit/test_reduced_attitude.py), and the rotation the opposite
 motor made before the detection cannot be braked (one-sided authority until the yaw spin builds up). Measured here
-(seeds 0-2): detected and said after 28 ms, touchdown 3.4-3.8 m/s, 1.4-2.3 m from where the failure began, tilt
-14-21 deg, disarmed 6.1-6.9 s after the failure; the fault campaign's hover rows (3 s settled, seeds 0-2): 3.0-4.3 m/s,
-0.5-3.8 m. On the code before this change all four tests fail (no motor-off failsafe; the attitude-failure detector
+(seeds 0-2): detected and said after 28 ms, touchdown 3.4-3.9 m/s, 1.2-1.6 m from where the failure began, tilt
+14-21 deg, disarmed 5.3 s after the failure; the fault campaign's hover rows (3 s settled, seeds 0-2): 3.0-4.3 m/s,
+0.5-2.0 m. On the code before this change all four tests fail (no motor-off failsafe; the attitude-failure detector
 cut the motors at 1.28 s, after the impact)."""
 
 from __future__ import annotations
@@ -77,9 +77,9 @@ def test_a_motor_off_in_a_hover_comes_down_under_control_is_told_and_disarms(see
     assert t_said < 0.05 and text.endswith("descending") and severity == SEVERITY_CRITICAL
     assert not any(text.startswith("Failsafe: attitude failure") for _, text in said)  # never cut in the air
     assert ("Disarmed: landed" in (text for _, text in said))
-    # Before: 4.8-6.2 m/s; what this airframe allows at best: 3.0 (the module's doc). Measured 3.4-3.8.
+    # Before: 4.8-6.2 m/s; what this airframe allows at best: 3.0 (the module's doc). Measured 3.4-3.9.
     assert watch.touchdown_m_s < 4.6
-    assert watch.farthest_m < 5.0  # 1.4-2.3 m
+    assert watch.farthest_m < 5.0  # 1.2-1.6 m
     assert watch.max_tilt_deg < 35.0  # 14-21 deg: came down right way up
 
 

@@ -1011,8 +1011,12 @@ class Vehicle:
         imu: ImuSample | None = self.bus.latest(T_IMU)
         thrusts = (thrust_from_command(m.m_fl, fac), thrust_from_command(m.m_fr, fac),
                    thrust_from_command(m.m_rr, fac), thrust_from_command(m.m_rl, fac))
-        off = self.motor_off.update(now_s, att.rollspeed_rad_s, att.pitchspeed_rad_s, thrusts, in_air, height,
-                                    imu.accel_z if imu is not None else NAN)
+        # Judged on the gyro and the accelerometer: not once either is declared failed (a stuck gyro's "unexplained"
+        # acceleration named a motor off in the campaign's gyro STUCK rows; they crash either way, no rate sensor).
+        declared = self.sensor_checks.failed
+        trusted = "gyro" not in declared and "accel" not in declared
+        off = self.motor_off.update(now_s, att.rollspeed_rad_s, att.pitchspeed_rad_s, thrusts, in_air and trusted,
+                                    height, imu.accel_z if imu is not None else NAN)
         if off >= 0:
             self.three_rotors.engage(off)
             self._yaw_given_up = True

@@ -26,7 +26,7 @@ The bound, from the physics of this vehicle (``BOUND``):
   loop's integrals, FD_MOT_TRIM), while the other three still hold the attitude (1-2 m of drift); yaw is then given
   up and it lands at MPC_LAND_SPEED holding its position, tilt within FD_MOT_TILT: the same 15 m holds. A motor off
   is judged within 28-32 ms (control/motor_failure.MotorOffDetector) and flown down level on the two rotors left with
-  yaw let go (control/reduced_attitude.py): 0.1-4.5 m from where it failed. Its touchdown cannot be held to the
+  yaw let go (control/reduced_attitude.py): 0.1-3.7 m from where it failed. Its touchdown cannot be held to the
   bound below by any controller on this quad: two rotors give 12 N against 14.7 N of weight (1.8 m/s^2 down: 3.0 m/s
   after a 2.5 m fall even if caught at once), the third can be used only once the yaw spin couples the axes (it
   builds at ~2 rad/s^2, too slowly for 2.5 m), and what the failed motor's opposite turned the vehicle by before

@@ -24,7 +24,7 @@ one rotor gone, roll and pitch balance only with the opposite one off too (Muell
 couples the axes, and two rotors give at most 12 N against the 14.7 N this 1.5 kg quad weighs (hover needs 61 % of
 all four): from 2.5 m it touches down at 3.0 m/s or more whatever the controller does. It is judged off within
 28-32 ms now (control/motor_failure.MotorOffDetector) and flown down level on the two rotors left, yaw let go
-(control/reduced_attitude.py): 3.0-4.3 m/s, 0.1-4.5 m off, right way up, disarmed on the ground (4.8-6.2 m/s before,
+(control/reduced_attitude.py): 3.0-4.3 m/s, 0.1-3.7 m off, right way up, disarmed on the ground (4.8-6.2 m/s before,
 the attitude-failure detector cutting it after the impact); the test asserts that (``MOTOR_OFF``).
 
 The IMU at a tenth of its rate (25 Hz, SLOW) is bounded now (it wobbled off 4-25 m before the attitude-failure
@@ -54,7 +54,7 @@ UNBOUNDED = {
     (F.UNIT_GYRO, F.STUCK): "no rate sensor", (F.UNIT_GYRO, F.GARBAGE): "no rate sensor",
     (F.UNIT_MOTOR, F.OFF): "two rotors cannot carry the weight: no touchdown under 3 m/s from 2.5 m",
 }
-# A motor off, flown down on the two rotors left (the fault campaign's 15 rows, seeds 0-2: 3.0-4.3 m/s, 0.1-4.5 m).
+# A motor off, flown down on the two rotors left (the fault campaign's 15 rows, seeds 0-2: 3.0-4.3 m/s, 0.1-3.7 m).
 MOTOR_OFF = {"touchdown_m_s": 4.6, "horizontal_m": 5.0, "told_s": 0.05}
 
 

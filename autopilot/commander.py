@@ -559,6 +559,8 @@ class Commander:
         return OK
 
     def _switch(self, mode: Mode, intended: bool = True, quiet: bool = False) -> None:
+        if self._motor_off and self.armed and mode.name is not FlightMode.LAND:
+            return  # a motor off: the descent is all that can be flown, whatever a later failsafe would choose
         self.mode.exit()
         self.mode = mode
         if intended:

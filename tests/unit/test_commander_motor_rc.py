@@ -44,6 +44,39 @@ def test_a_return_that_cannot_fly_lands():
     assert rig.c.mode.name is M.LAND
 
 
+@pytest.mark.parametrize("action", [0, 1, 2, 3])
+def test_a_motor_off_lands_whatever_com_act_fail_act_asks_short_of_terminate_and_only_land_may_follow(action):
+    rig = Rig(COM_ACT_FAIL_ACT=action)
+    rig.fly_to_hold()
+    rig.c.motor_off(2)
+    assert rig.c.mode.name is M.LAND and rig.c.armed
+    assert "Failsafe: motor 2 off, yaw control given up, descending" in rig.c.messages
+    for mode in (M.HOLD, M.RTL, M.POSITION):
+        result = rig.c.set_mode(mode)
+        assert not result.ok and "motor 2 off" in result.reason
+    assert rig.c.mode.name is M.LAND
+    assert rig.c.set_mode(M.LAND).ok
+    rig.xy_valid = False
+    rig.c.motor_failure(1, 3)  # a later failsafe (here one that would Hold or Return) keeps the descent too
+    rig.tick()
+    assert rig.c.mode.name is M.LAND and rig.c.armed
+
+
+def test_a_motor_off_terminates_with_4_and_a_new_flight_may_fly_every_mode_again():
+    rig = Rig(COM_ACT_FAIL_ACT=4)
+    rig.fly_to_hold()
+    rig.c.motor_off(4)
+    assert not rig.c.armed
+    assert "Failsafe: motor 4 off, yaw control given up, terminating: motors cut" in rig.c.messages
+    rig = Rig()
+    rig.fly_to_hold()
+    rig.c.motor_off(1)
+    assert not rig.c.set_mode(M.HOLD).ok
+    assert rig.c.disarm(force=True).ok
+    rig.fly_to_hold()  # armed again: the motors are trusted again
+    assert rig.c.set_mode(M.LAND).ok and rig.c.set_mode(M.HOLD).ok and rig.c.mode.name is M.HOLD
+
+
 def _hold_with_sticks(**params) -> Rig:
     rig = Rig(**params)
     rig.manual = ManualControl(0.0, 0.0, 0.0, 0.0, 0.5)

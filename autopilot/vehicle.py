@@ -332,6 +332,7 @@ class Vehicle:
         self.altitude_control.set_gains(*self._altitude_gains())
         self.mixer.params_updated(p)
         self.motor_failure.configure(p["FD_MOT_TRIM"], p["FD_MOT_TTRI"])
+        self.motor_off.thrust_accel = GRAVITY_M_S2 / (4.0 * p["MPC_THR_HOVER"])
         self._motor_check = self._motor_check_possible(p)
         self.attitude_filter.params_updated(p)
         self.gyro_bias.configure(p["ATT_W_GYRO_BIAS"], p["ATT_BIAS_MAX"])

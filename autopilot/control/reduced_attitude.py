@@ -15,8 +15,8 @@ kind, small enough to reason about:
 * the allocation: with motor f off, the torque about the axis through f and its opposite o comes from the other
   diagonal pair's difference (both ways), and the torque about the other diagonal from o alone: o can push one way
   only (towards f's side down), since f gives nothing to push against it. So o gets what the torque asks in its
-  direction and 0 otherwise, and the pair gets the collective: as much as the thrust demand needs, within [0, 1]
-  after the difference.
+  direction, and 0 otherwise or while the vehicle spins too slowly to turn what o starts (``opposite_share``), and
+  the pair gets the collective: as much as the thrust demand needs, within [0, 1] after the difference.
 
 One-sided authority is physics, not a tuning: at r = 0 a rotation towards the failed motor's side cannot be
 stopped by any rotor; only the gyroscopic coupling, growing with r (the two rotors left of one spin direction turn

@@ -199,6 +199,7 @@ class Vehicle:
         self._yaw_given_up = False  # after a motor failure (the mixer and the angle loop let the heading go)
         self.altitude_control = AltitudeController(*self._altitude_gains())
         self.mixer: slots.Mixer = build("mixer")
+        self._trim_check = False  # FD_ACT_EN 2 (set with _motor_check)
         self._motor_check = self._motor_check_possible(params)
         # The accelerometer's calibration (CAL_ACC0_*) and the board's offsets (SENS_BOARD_X/Y_OFF), applied to
         # every IMU sample before anything reads it; a ground calibration asked for, while it runs.
@@ -280,9 +281,10 @@ class Vehicle:
 
     # --- parameters -> controllers: the one place units are converted ---
     def _motor_check_possible(self, p: Params) -> bool:
-        """FD_ACT_EN, where it can act: the detector reads the built-in rate loop's trim and the built-in mixer
-        gives up yaw; a plug-in rate controller or mixer flies without it."""
-        return bool(p["FD_ACT_EN"]) and isinstance(self.rate_control, RateController) and isinstance(self.mixer, Mixer)
+        """FD_ACT_EN, where it can act: the detectors read the built-in rate loop's trim and the built-in mixer's
+        thrust model, and the built-in mixer gives up yaw; a plug-in rate controller or mixer flies without them."""
+        self._trim_check = p["FD_ACT_EN"] >= 2  # a motor weak or stuck, on the trim, too
+        return p["FD_ACT_EN"] >= 1 and isinstance(self.rate_control, RateController) and isinstance(self.mixer, Mixer)
 
     def _position_params(self) -> Params | _Overlay:
         """The table as the position controller reads it: after a motor failure, MPC_TILTMAX_AIR no more than
@@ -1021,11 +1023,11 @@ class Vehicle:
         return ticks / self.loop_hz
 
     def _check_motors(self, now_s: float, att: AttitudeEstimate, pos: LocalPosition) -> None:
-        """The motor failure detectors (FD_ACT_EN). A motor off (no thrust, MotorOffDetector on the angular
-        acceleration the commands sent do not explain): the three rotors left fly the thrust axis with yaw let go
-        (control/reduced_attitude.py) and the commander descends. Otherwise, on the rate loop's trim, a motor weak or
-        stuck: yaw is given up at once (the mixer and the angle loop), the tilt limited to FD_MOT_TILT, and the
-        commander told (COM_ACT_FAIL_ACT)."""
+        """The motor failure detectors (FD_ACT_EN 1: a motor off; 2: also weak or stuck). A motor off (no thrust,
+        MotorOffDetector on the angular acceleration the commands sent do not explain): the three rotors left fly
+        the thrust axis with yaw let go (control/reduced_attitude.py) and the commander descends. With FD_ACT_EN 2,
+        on the rate loop's trim, a motor weak or stuck: yaw is given up at once (the mixer and the angle loop), the
+        tilt limited to FD_MOT_TILT, and the commander told (COM_ACT_FAIL_ACT)."""
         c, rc = self.commander, self.rate_control
         assert isinstance(rc, RateController) and isinstance(self.mixer, Mixer)  # _motor_check: the built-ins
         home = c.home
@@ -1046,6 +1048,8 @@ class Vehicle:
             self._yaw_given_up = True
             self.position_control.params_updated(self._position_params())  # the failure's tilt limit
             c.motor_off(next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + off]) + 1)
+            return
+        if not self._trim_check:
             return
         failed = self.motor_failure.update(now_s, rc.roll.i_term, rc.pitch.i_term, in_air, height)
         if failed < 0:

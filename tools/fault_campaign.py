@@ -201,9 +201,9 @@ def fly(profile: str, unit: int, instance: int, kind: int, phase: str, seed: int
     row = Row(profile, F.UNIT_NAMES[unit] + (f" {instance}" if instance else ""), F.KIND_NAMES[kind], phase, seed)
     sil = Sil(seed=seed, position_profile=profile)
     sil.params.set("SYS_FAILURE_EN", 1)
-    # The motor failure detector is off by default (a CG 2 cm off trips it at take-off); the campaign flies the
-    # nominal airframe, on which it is meant to be turned on.
-    sil.params.set("FD_ACT_EN", 1)
+    # The weak/stuck motor detector (FD_ACT_EN 2; the default, 1, finds a motor off only) is off by default, as a CG
+    # 2 cm off trips it at take-off; the campaign flies the nominal airframe, on which it is meant to be turned on.
+    sil.params.set("FD_ACT_EN", 2)
     watch = _Watch(sil, row)
     sil.services.append(watch)
     c = sil.vehicle.commander

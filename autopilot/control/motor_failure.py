@@ -93,17 +93,26 @@ class MotorOffDetector:
     cut). Each millisecond counts: what the failed motor's opposite turned the vehicle by before the detection
     cannot be turned back (control/reduced_attitude.py). PX4's FD_ACT_EN compares ESC current against the throttle
     asked; our ESCs report nothing, and the gyro sees the loss about as fast as the current would.
+
+    The residual is judged as it stands and as a step from its own slow mean (``baseline_s``), each motor's missing
+    fraction the smaller of the two: an airframe's steady torque (a CG off the centre, a bent arm) is an unexplained
+    acceleration too, held for the whole flight. Judged as it stood, a CG 4 cm off read 0.54 missing on a healthy
+    vehicle, was judged "motor off" and flipped (the square, seed 0, measured); judged as a step alone, a motor stuck
+    on the mission leg was judged "off" when the rate loop's command to it jumped (the campaign, seed 0). A motor off
+    is both, judged within ``trigger_s`` of its 15-25 ms spin-down while the mean has followed a tenth of the step.
     """
 
     def __init__(self, accel_per_torque: float = 66.6, fraction: float = 0.5, min_missing: float = 0.4,
                  trigger_s: float = 0.004, lag_s: float = 0.015, filter_s: float = 0.004,
-                 min_height_m: float = 0.3, max_left: float = 0.25, thrust_accel: float = 4.0) -> None:
+                 min_height_m: float = 0.3, max_left: float = 0.25, thrust_accel: float = 4.0,
+                 baseline_s: float = 0.3) -> None:
         if not (accel_per_torque > 0.0 and 0.0 < fraction <= 1.0 and min_missing > 0.0 and trigger_s >= 0.0
-                and lag_s >= 0.0 and filter_s >= 0.0):
-            raise ValueError("MotorOffDetector: accel_per_torque, fraction, min_missing positive; times not negative")
+                and lag_s >= 0.0 and filter_s >= 0.0 and baseline_s > 0.0):
+            raise ValueError("MotorOffDetector: accel_per_torque, fraction, min_missing, baseline_s positive; "
+                             "times not negative")
         self.accel_per_torque, self.fraction, self.min_missing = accel_per_torque, fraction, min_missing
         self.trigger_s, self.lag_s, self.filter_s, self.min_height_m = trigger_s, lag_s, filter_s, min_height_m
-        self.max_left, self.thrust_accel = max_left, thrust_accel
+        self.max_left, self.thrust_accel, self.baseline_s = max_left, thrust_accel, baseline_s
         self.reset()
 
     def reset(self) -> None:
@@ -111,6 +120,7 @@ class MotorOffDetector:
         self.missing = (0.0, 0.0, 0.0, 0.0)  # each motor's missing thrust fraction, the last judged (for logs)
         self._thrust = [0.0, 0.0, 0.0, 0.0]  # the thrust fractions the commands make, lagged
         self._res = (0.0, 0.0)  # the unexplained (roll, pitch) acceleration, low-passed, rad/s^2
+        self._res_base = (0.0, 0.0)  # ...its slow mean (the airframe's own steady torque)
         self._vert = 0.0  # the unexplained specific force along body z, low-passed, m/s^2 (+: thrust missing)
         self._vert_base = math.nan  # ...its slow mean while nothing is suspected (a mass, a hover thrust off)
         self._last_s = math.nan
@@ -147,6 +157,12 @@ class MotorOffDetector:
         rx += (ax - ex - rx) * kf
         ry += (ay - ey - ry) * kf
         self._res = (rx, ry)
+        bx, by = self._res_base
+        kb = dt / (self.baseline_s + dt)
+        bx += (rx - bx) * kb
+        by += (ry - by) * kb
+        self._res_base = (bx, by)
+        sx, sy = rx - bx, ry - by  # the residual's step
         # Vertically: the specific force is -(the thrusts) * thrust_accel, so this is ~0 healthy, > 0 short of thrust.
         vert = self._vert
         if math.isfinite(accel_z):
@@ -154,7 +170,10 @@ class MotorOffDetector:
             self._vert = vert
         # Motor i's thrust fraction m missing: the residual is -m s_i b / 4 per axis, so m = -2 (res . s_i) / b.
         k2 = -2.0 / b
-        missing = (k2 * (rx + ry), k2 * (ry - rx), -k2 * (rx + ry), k2 * (rx - ry))  # _SIGNS, written out
+        # Missing both as it stands and as a step from its mean (_SIGNS, written out): a motor off is both, an
+        # airframe's steady torque only the first, a stuck motor's command jumping away from it mostly the second.
+        missing = (min(k2 * (rx + ry), k2 * (sx + sy)), min(k2 * (ry - rx), k2 * (sy - sx)),
+                   min(-k2 * (rx + ry), -k2 * (sx + sy)), min(k2 * (rx - ry), k2 * (sx - sy)))
         self.missing = missing
         i = max(range(4), key=lambda j: missing[j])
         judged = in_air and height_m >= self.min_height_m  # a leg on the ground makes torques of its own

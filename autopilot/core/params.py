@@ -257,9 +257,11 @@ TABLE: tuple[Param, ...] = (
     _p("FD_FAIL_P", R, 60.0, 0.0, 180.0, "deg", "...or pitch beyond this (0 off) for FD_FAIL_P_TTRI: motors cut"),
     _p("FD_FAIL_R_TTRI", R, 0.3, 0.02, 5.0, "s", "Roll beyond FD_FAIL_R this long is an attitude failure"),
     _p("FD_FAIL_P_TTRI", R, 0.3, 0.02, 5.0, "s", "Pitch beyond FD_FAIL_P this long is an attitude failure"),
-    _p("FD_ACT_EN", I, 0, 0, 1, "",
-       "Motor failure detection: 1 on (the rate loop's roll/pitch trim beyond FD_MOT_TRIM for FD_MOT_TTRI), 0 off "
-       "(default: a CG 2 cm off needs 0.11-0.15 of trim and trips it at take-off; turn on for a trimmed airframe)"),
+    _p("FD_ACT_EN", I, 1, 0, 2, "",
+       "Motor failure detection: 0 off; 1 a motor off (no thrust: the angular acceleration its loss leaves, as PX4's "
+       "ESC check finds a motor drawing no current); 2 also a motor weak or stuck (the rate loop's roll/pitch trim "
+       "beyond FD_MOT_TRIM for FD_MOT_TTRI: a CG 2 cm off needs 0.11-0.15 of trim and trips it, so only for an "
+       "airframe trimmed within ~1 cm)"),
     _p("FD_MOT_TRIM", R, 0.12, 0.05, 0.3, "",
        "Motor failure: the roll/pitch torque (mixer units) the rate integrals hold beyond this (healthy: < 0.09)..."),
     _p("FD_MOT_TTRI", R, 0.3, 0.02, 5.0, "s", "...for this long, in the air, is a failed motor"),

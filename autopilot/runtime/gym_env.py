@@ -82,7 +82,7 @@ class TorqueAction:
     """The rate controller slot (``autopilot.core.slots.RateController``) of the torque action: the built-in PID
     flies the warm-up; once the environment hands over (``torque`` set) the policy's torques are the output, the
     rate setpoint ignored. A plug-in in the slot, not a change to the cascade: the vehicle flies it as any other
-    (its motor-failure check, which reads the built-in's trim, then off: FD_ACT_EN is off by default)."""
+    (its motor-failure checks, which read the built-in's trim and the mixer's commands, then off)."""
 
     def __init__(self, params: Params) -> None:
         self.builtin = RateController.from_params(params)

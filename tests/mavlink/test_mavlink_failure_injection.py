@@ -175,13 +175,45 @@ def test_unsupported_pairs_and_missing_instances(station):
     assert not station.sil.faults.motors.active and not station.sil.faults.sensors.active
 
 
-def test_motor_off_mid_air_is_accepted_and_the_quad_falls(station):
+def test_motor_off_mid_air_is_told_and_flown_down_on_the_rotors_left(station):
+    # Issue 10: a motor failure on a quad ends in a controlled descent. The station hears the failsafe (CRITICAL)
+    # within a few telemetry ticks and a HEARTBEAT in LAND; the vehicle comes down level near where it was, and the
+    # failed rotor stays stopped. Two rotors carry 0.82 of this quad's weight, so from 2.5 m it touches down at ~3-4
+    # m/s (tests/sil/test_motor_off.py holds the figures).
+    from autopilot.core.messages import FlightMode
+    from autopilot.mavlink.identity import custom_mode_parts, from_px4
+
     enable(station)
-    take_off(station)
+    take_off(station, 2.5)
+    x0, y0, t0 = station.sil.truth.x_m, station.sil.truth.y_m, station.sil.now_s
     result, texts = inject(station, F.UNIT_MOTOR, F.OFF, 1)
     assert result == M.MAV_RESULT_ACCEPTED and "Failure injection: motor 1 off" in texts
-    station.pump(lambda msgs: station.sil.truth.on_ground, 2.0)
-    assert station.sil.sim.rotor_speeds_rad_s[1] < 5.0  # PX4's motor 1 is the front-right rotor
+    told: list[tuple[int, str, float]] = []
+    modes = []
+
+    def heard(msgs):
+        told.extend((m.severity, m.text, station.sil.now_s) for m in msgs if m.get_type() == "STATUSTEXT")
+        modes.extend(from_px4(*custom_mode_parts(m.custom_mode)) for m in msgs if m.get_type() == "HEARTBEAT"
+                     and m.get_srcSystem() == 1 and m.get_srcComponent() == 1)
+        return any(t.startswith("Failsafe: motor 1 off") for _, t, _ in told) and modes and modes[-1] is FlightMode.LAND
+
+    station.pump(heard, 2.0)
+    said = [(sev, t, when) for sev, t, when in told if t.startswith("Failsafe: motor 1 off")]
+    assert said[0][0] == M.MAV_SEVERITY_CRITICAL and said[0][2] - t0 < 0.3, told
+    tilt = [0.0]
+
+    def down(msgs):
+        t = station.sil.truth
+        if not t.on_ground:
+            cos_tilt = max(-1.0, min(1.0, math.cos(t.roll_rad) * math.cos(t.pitch_rad)))
+            tilt[0] = max(tilt[0], math.degrees(math.acos(cos_tilt)))
+        return not armed(station)
+
+    station.pump(down, 10.0)
+    assert station.sil.truth.on_ground and tilt[0] < 40.0, tilt  # came down level, not tumbling
+    assert math.hypot(station.sil.truth.x_m - x0, station.sil.truth.y_m - y0) < 5.0
+    assert not any(t.startswith("Failsafe: attitude failure") for _, t, _ in told), told  # never cut in the air
+    assert station.sil.sim.rotor_speeds_rad_s[1] < 5.0  # PX4's motor 1 is the front-right rotor: still stopped
 
 
 def test_a_vehicle_without_a_simulated_world_answers_unsupported():

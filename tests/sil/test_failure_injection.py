@@ -383,7 +383,10 @@ def rotor_cmd(sil: Sil, rotor: str) -> float:
 
 @pytest.mark.parametrize("motor", [1, 2, 3, 4])
 def test_motor_off_in_a_5_m_hover_stops_that_rotor_and_the_quad_falls_close_to_where_it_was(motor):
+    # The failure as the physics meets it, with the motor-off detection off (FD_ACT_EN 0; with it, the default, the
+    # rotors left fly it down: tests/sil/test_motor_off.py).
     sil = hovering()
+    sil.params.set("FD_ACT_EN", 0)
     x0, y0 = sil.truth.x_m, sil.truth.y_m
     asked = Tap(sil, T_MOTORS)
     t0 = inject(sil, F.UNIT_MOTOR, F.OFF, motor)
@@ -407,8 +410,10 @@ def test_motor_off_in_a_5_m_hover_stops_that_rotor_and_the_quad_falls_close_to_w
 @pytest.mark.parametrize("motor", [1, 2, 3, 4])
 def test_after_a_motor_failure_the_failure_detector_cuts_the_motors(seed, motor):
     # PX4's FD_FAIL_R / FD_FAIL_P: the attitude lost for 0.3 s is a failure; the motors are cut, in the air or just
-    # down. Before: they ran on upside down on the ground for 4.8-9.9 s, and for good in 2 of 16 flights.
+    # down. Before: they ran on upside down on the ground for 4.8-9.9 s, and for good in 2 of 16 flights. It is
+    # what is left with the motor-off detection turned off (FD_ACT_EN 0), or when the vehicle tips over anyway.
     sil = hovering(seed)
+    sil.params.set("FD_ACT_EN", 0)
     said = []
     sil.bus.subscribe(T_ANNOUNCEMENT, lambda a: said.append(a.text))
     t0 = sil.now_s

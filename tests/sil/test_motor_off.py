@@ -28,7 +28,7 @@ from tools.experiments import paper
 
 def _hovering(seed: int) -> Sil:
     sil = Sil(seed=seed)
-    sil.params.set("FD_ACT_EN", 1)  # the motor failure detection (off by default: a CG 2 cm off trips the trim one)
+    assert sil.params["FD_ACT_EN"] == 1  # the default: a motor off is looked for (weak or stuck only at 2)
     paper._hover(sil, 2.5, 2.0)
     sil.params.set("SYS_FAILURE_EN", 1)
     return sil
@@ -148,3 +148,19 @@ def test_healthy_flights_never_judge_a_motor_off_and_the_detector_changes_nothin
         sat.started = started
     assert sil.vehicle.three_rotors.failed == -1 and sil.vehicle.motor_failure.failed == -1
     assert 0.05 < watched[0][0] < 0.3
+
+
+def test_a_cg_4cm_off_flies_the_square_with_the_detection_on_and_no_motor_judged_off():
+    # An airframe's steady torque is an unexplained acceleration too. Judged as it is, not against its own slow
+    # mean, a CG 4 cm to the right read 0.54 of a motor missing on this healthy vehicle, was judged "motor off" on
+    # the first leg and rolled over (135 deg, the motors cut; seed 0, measured). Against the mean it reads 0.18.
+    from autopilot.runtime import scenario
+    from autopilot.sim.airframe import Airframe
+    from tools.fault_campaign import SQUARE
+
+    sil = Sil(seed=0, airframe=Airframe(cg_y_m=0.04))
+    assert sil.params["FD_ACT_EN"] == 1
+    worst = _missing_worst(sil)
+    scenario.run(sil, scenario.load(SQUARE), str(SQUARE))  # raises if a step is not reached: the square is flown
+    assert sil.vehicle.three_rotors.failed == -1 and not sil.vehicle.commander.armed
+    assert 0.05 < worst[0] < 0.3

@@ -175,29 +175,35 @@ def test_unsupported_pairs_and_missing_instances(station):
     assert not station.sil.faults.motors.active and not station.sil.faults.sensors.active
 
 
-def test_motor_off_mid_air_is_told_and_flown_down_on_the_rotors_left(station):
-    # Issue 10: a motor failure on a quad ends in a controlled descent. The station hears the failsafe (CRITICAL)
-    # within a few telemetry ticks and a HEARTBEAT in LAND; the vehicle comes down level near where it was, and the
-    # failed rotor stays stopped. Two rotors carry 0.82 of this quad's weight, so from 2.5 m it touches down at ~3-4
-    # m/s (tests/sil/test_motor_off.py holds the figures).
+def hear_failsafe_and_land(station, prefix: str, sim_s: float, told: list[tuple[int, str, float]]) -> None:
+    """Pump until a STATUSTEXT starting ``prefix`` was heard and the vehicle's last HEARTBEAT says LAND; ``told``
+    gets every STATUSTEXT as (severity, text, simulated time heard)."""
     from autopilot.core.messages import FlightMode
     from autopilot.mavlink.identity import custom_mode_parts, from_px4
 
-    enable(station)
-    take_off(station, 2.5)
-    x0, y0, t0 = station.sil.truth.x_m, station.sil.truth.y_m, station.sil.now_s
-    result, texts = inject(station, F.UNIT_MOTOR, F.OFF, 1)
-    assert result == M.MAV_RESULT_ACCEPTED and "Failure injection: motor 1 off" in texts
-    told: list[tuple[int, str, float]] = []
     modes = []
 
     def heard(msgs):
         told.extend((m.severity, m.text, station.sil.now_s) for m in msgs if m.get_type() == "STATUSTEXT")
         modes.extend(from_px4(*custom_mode_parts(m.custom_mode)) for m in msgs if m.get_type() == "HEARTBEAT"
                      and m.get_srcSystem() == 1 and m.get_srcComponent() == 1)
-        return any(t.startswith("Failsafe: motor 1 off") for _, t, _ in told) and modes and modes[-1] is FlightMode.LAND
+        return any(t.startswith(prefix) for _, t, _ in told) and modes and modes[-1] is FlightMode.LAND
 
-    station.pump(heard, 2.0)
+    station.pump(heard, sim_s)
+
+
+def test_motor_off_mid_air_is_told_and_flown_down_on_the_rotors_left(station):
+    # Issue 10: a motor failure on a quad ends in a controlled descent. The station hears the failsafe (CRITICAL)
+    # within a few telemetry ticks and a HEARTBEAT in LAND; the vehicle comes down level near where it was, and the
+    # failed rotor stays stopped. Two rotors carry 0.82 of this quad's weight, so from 2.5 m it touches down at ~3-4
+    # m/s (tests/sil/test_motor_off.py holds the figures).
+    enable(station)
+    take_off(station, 2.5)
+    x0, y0, t0 = station.sil.truth.x_m, station.sil.truth.y_m, station.sil.now_s
+    result, texts = inject(station, F.UNIT_MOTOR, F.OFF, 1)
+    assert result == M.MAV_RESULT_ACCEPTED and "Failure injection: motor 1 off" in texts
+    told: list[tuple[int, str, float]] = []
+    hear_failsafe_and_land(station, "Failsafe: motor 1 off", 2.0, told)
     said = [(sev, t, when) for sev, t, when in told if t.startswith("Failsafe: motor 1 off")]
     assert said[0][0] == M.MAV_SEVERITY_CRITICAL and said[0][2] - t0 < 0.3, told
     tilt = [0.0]
@@ -252,9 +258,6 @@ def test_a_stuck_position_sensor_mid_air_is_told_as_statustext_and_the_vehicle_l
 
 def test_a_slow_imu_mid_air_is_told_as_statustext_and_the_heartbeat_shows_land(station):
     # The IMU at a tenth of its rate (issue 10): the rate fault within 0.2 s, told, LAND, landed where it was.
-    from autopilot.core.messages import FlightMode
-    from autopilot.mavlink.identity import custom_mode_parts, from_px4
-
     enable(station)
     take_off(station, 2.5)
     x0, y0 = station.sil.truth.x_m, station.sil.truth.y_m
@@ -262,15 +265,7 @@ def test_a_slow_imu_mid_air_is_told_as_statustext_and_the_heartbeat_shows_land(s
     result, texts = inject(station, F.UNIT_GYRO, F.SLOW, 0)
     assert result == M.MAV_RESULT_ACCEPTED
     told: list[tuple[int, str, float]] = [(M.MAV_SEVERITY_INFO, t, math.nan) for t in texts]
-    modes = []
-
-    def heard(msgs):
-        told.extend((m.severity, m.text, station.sil.now_s) for m in msgs if m.get_type() == "STATUSTEXT")
-        modes.extend(from_px4(*custom_mode_parts(m.custom_mode)) for m in msgs if m.get_type() == "HEARTBEAT"
-                     and m.get_srcSystem() == 1 and m.get_srcComponent() == 1)
-        return any(t.startswith("Failsafe: IMU rate") for _, t, _ in told) and modes and modes[-1] is FlightMode.LAND
-
-    station.pump(heard, 3.0)
+    hear_failsafe_and_land(station, "Failsafe: IMU rate", 3.0, told)
     said = [(s, t, when) for s, t, when in told if t.startswith("Failsafe: IMU rate")]
     assert said and said[0][1] == "Failsafe: IMU rate 25 Hz, expected 250 Hz, LAND", told
     assert said[0][0] == M.MAV_SEVERITY_CRITICAL

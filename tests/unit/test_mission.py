@@ -113,18 +113,19 @@ def test_valid_mission_is_a_tuple_of_items():
 # --- the runner ------------------------------------------------------------------------------------
 
 
+TAKEOFF_TWO_WAYPOINTS_LAND = Mission(
+    [
+        MissionItem(0, C.TAKEOFF, z_m=-2.0),
+        MissionItem(1, C.WAYPOINT, 3.0, 0.0, -2.0),
+        MissionItem(2, C.WAYPOINT, 3.0, 3.0, -2.0),
+        MissionItem(3, C.LAND),
+    ]
+)
+
+
 def test_takeoff_waypoints_land():
     runner = _runner()
-    runner.load(
-        Mission(
-            [
-                MissionItem(0, C.TAKEOFF, z_m=-2.0),
-                MissionItem(1, C.WAYPOINT, 3.0, 0.0, -2.0),
-                MissionItem(2, C.WAYPOINT, 3.0, 3.0, -2.0),
-                MissionItem(3, C.LAND),
-            ]
-        )
-    )
+    runner.load(TAKEOFF_TWO_WAYPOINTS_LAND)
     sim = Sim(runner)
     first = sim.step()
     assert first.action is Action.TAKEOFF and first.seq == 0
@@ -313,16 +314,7 @@ def test_progress_is_current_seq_count_and_finished_at_every_step():
     """``progress`` (the vehicle's MISSION_CURRENT key, read every tick) is the three properties in one call."""
     runner = _runner()
     assert runner.progress == (runner.current_seq, 0, runner.finished)
-    runner.load(
-        Mission(
-            [
-                MissionItem(0, C.TAKEOFF, z_m=-2.0),
-                MissionItem(1, C.WAYPOINT, 3.0, 0.0, -2.0),
-                MissionItem(2, C.WAYPOINT, 3.0, 3.0, -2.0),
-                MissionItem(3, C.LAND),
-            ]
-        )
-    )
+    runner.load(TAKEOFF_TWO_WAYPOINTS_LAND)
     sim = Sim(runner)
     seen = set()
     for _ in range(int(30.0 / sim.dt)):

@@ -144,9 +144,13 @@ class MotorOffDetector:
                 lag[i] = thrusts[i]
             return -1
         k = dt / (self.lag_s + dt)
-        for i in range(4):
-            lag[i] += (thrusts[i] - lag[i]) * k
         fl, fr, rr, rl = lag
+        t_fl, t_fr, t_rr, t_rl = thrusts
+        fl += (t_fl - fl) * k
+        fr += (t_fr - fr) * k
+        rr += (t_rr - rr) * k
+        rl += (t_rl - rl) * k
+        lag[0], lag[1], lag[2], lag[3] = fl, fr, rr, rl
         b = self.accel_per_torque
         ex = b * 0.25 * (fl - fr - rr + rl)  # the acceleration the lagged thrusts make (mixer signs, control/mixer.py)
         ey = b * 0.25 * (fl + fr - rr - rl)
@@ -172,12 +176,24 @@ class MotorOffDetector:
         k2 = -2.0 / b
         # Missing both as it stands and as a step from its mean (_SIGNS, written out): a motor off is both, an
         # airframe's steady torque only the first, a stuck motor's command jumping away from it mostly the second.
-        missing = (min(k2 * (rx + ry), k2 * (sx + sy)), min(k2 * (ry - rx), k2 * (sy - sx)),
-                   min(-k2 * (rx + ry), -k2 * (sx + sy)), min(k2 * (rx - ry), k2 * (sx - sy)))
-        self.missing = missing
-        i = max(range(4), key=lambda j: missing[j])
+        # (min and max written out, as they choose: the first of equals, NaN as the built-ins; the tick's hot path)
+        a, c = k2 * (rx + ry), k2 * (sx + sy)
+        m0 = c if c < a else a
+        a, c = k2 * (ry - rx), k2 * (sy - sx)
+        m1 = c if c < a else a
+        a, c = -k2 * (rx + ry), -k2 * (sx + sy)
+        m2 = c if c < a else a
+        a, c = k2 * (rx - ry), k2 * (sx - sy)
+        m3 = c if c < a else a
+        self.missing = (m0, m1, m2, m3)
+        i, m = 0, m0
+        if m1 > m:
+            i, m = 1, m1
+        if m2 > m:
+            i, m = 2, m2
+        if m3 > m:
+            i, m = 3, m3
         judged = in_air and height_m >= self.min_height_m  # a leg on the ground makes torques of its own
-        m = missing[i]
         base = self._vert_base
         if m < 0.5 * self.min_missing and math.isfinite(vert):  # nothing suspected: the slow mean follows (~0.5 s)
             base = vert if math.isnan(base) else base + (vert - base) * dt / (0.5 + dt)

@@ -58,7 +58,7 @@ from autopilot.core.messages import (
     make,
     severity_of,
 )
-from autopilot.core.motor_order import PX4_QUAD_X
+from autopilot.core.motor_order import px4_motor
 from autopilot.core.slots import Factory, PluginError
 from autopilot.core.slots import check as check_slot
 from autopilot.core.topics import (
@@ -636,10 +636,10 @@ class Vehicle:
             self.local_position = lp = lp._replace(vx_m_s=NAN, vy_m_s=NAN, vz_m_s=NAN, ax_m_s2=NAN, ay_m_s2=NAN,
                                                    az_m_s2=NAN, xy_valid=False, z_valid=False)
         bus.publish(T_LOCAL_POSITION, lp)
-        if checks.failed or est.failures:  # (_announce_sensor_failures' own first test, without its call)
+        if checks.failed or est.failures:  # (the announcements' first tests here: a call saved every tick)
             self._announce_sensor_failures()
         if armed and not (lp.xy_valid and lp.z_valid and len(self._estimates_seen) == 2):
-            self._announce_estimate_loss(lp)  # (its own first tests, without the call every tick of a flight)
+            self._announce_estimate_loss(lp)
         return dt
 
     def _monitor_tilt(self, fx: float, fy: float, fz: float, dt: float, lp: LocalPosition | None) -> None:
@@ -855,12 +855,9 @@ class Vehicle:
 
     def _announce_estimate_loss(self, lp: LocalPosition) -> None:
         """An estimate that lapses in flight is news even where no failsafe acts on it (a landing without GPS goes
-        on landing, level): once a flight each, as PX4's "... estimate invalid"."""
+        on landing, level): once a flight each, as PX4's "... estimate invalid". Called armed, while an estimate is
+        invalid or not yet seen valid (else there is nothing to add or say: the flight's every tick)."""
         lost = self._estimates_lost
-        if not self.commander.armed:
-            return
-        if lp.xy_valid and lp.z_valid and len(self._estimates_seen) == 2:
-            return  # the flight's every tick: both valid and seen, nothing to add or say
         for flag, valid, what in (("xy", lp.xy_valid, "horizontal position"), ("z", lp.z_valid, "height")):
             if valid:
                 self._estimates_seen.add(flag)
@@ -873,9 +870,7 @@ class Vehicle:
                     "mag": ", heading from the gyro", "baro": ", not fused", "fix": ", not fused"}
 
     def _announce_sensor_failures(self) -> None:
-        """Every sensor declared failed, once, as a STATUSTEXT-bound announcement."""
-        if not self.sensor_checks.failed and not self.position_estimator.failures:
-            return  # (every tick: no copy made of nothing)
+        """Every sensor declared failed, once, as a STATUSTEXT-bound announcement. Called while any is."""
         failed = dict(self.sensor_checks.failed)
         for source, why in self.position_estimator.failures.items():
             failed.setdefault(source, why)
@@ -1047,7 +1042,7 @@ class Vehicle:
             self.three_rotors.engage(off)
             self._yaw_given_up = True
             self.position_control.params_updated(self._position_params())  # the failure's tilt limit
-            c.motor_off(next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + off]) + 1)
+            c.motor_off(px4_motor(off))
             return
         if not self._trim_check:
             return
@@ -1059,9 +1054,7 @@ class Vehicle:
         rc.yaw.reset()
         self.position_control.params_updated(self._position_params())  # the failure's tilt limit
         # The paper's order goes round the frame, so the diagonal opposite is two places on.
-        weak, stuck = (next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == MotorOutputs._fields[1 + m]) + 1
-                       for m in (failed, (failed + 2) % 4))
-        c.motor_failure(weak, stuck)
+        c.motor_failure(px4_motor(failed), px4_motor((failed + 2) % 4))
 
     def _fly_three_rotors(self, now_s: float, att: AttitudeEstimate, pos: LocalPosition, thrust: float) -> MotorOutputs:
         """A motor off: the reduced-attitude controller instead of the rate loop and the mixer, the collective the
@@ -1091,7 +1084,8 @@ class Vehicle:
         given = 0.25 * (t[0] + t[1] + t[2] + t[3])
         self._saturation = MixerSaturation(thrust_pos=given < thrust - 1e-6, thrust_neg=given > thrust + 1e-6)
         self.altitude_control.set_saturation(self._saturation.thrust_pos, self._saturation.thrust_neg)
-        fac = self.mixer.thr_mdl_fac if isinstance(self.mixer, Mixer) else 1.0
+        assert isinstance(self.mixer, Mixer)  # a motor is judged off only with the built-ins (_motor_check)
+        fac = self.mixer.thr_mdl_fac
         return MotorOutputs(now_s, command_from_thrust(t[0], fac), command_from_thrust(t[1], fac),
                             command_from_thrust(t[2], fac), command_from_thrust(t[3], fac))
 

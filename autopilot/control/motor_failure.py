@@ -23,8 +23,7 @@ import math
 
 from mypy_extensions import mypyc_attr  # serializable=True: compiled, pickled as in Python (runtime/snapshot.py)
 
-# The paper's order (FL, FR, RR, RL): each motor's roll and pitch mixing signs (control/mixer.py).
-_SIGNS = ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))
+from autopilot.control.reduced_attitude import ACCEL_PER_TORQUE, SIGNS
 
 
 @mypyc_attr(serializable=True)
@@ -60,7 +59,7 @@ class MotorFailureDetector:
             self._since_s = now_s
         if now_s - self._since_s < self.trigger_s:
             return -1
-        self.failed = max(range(4), key=lambda i: _SIGNS[i][0] * roll_i + _SIGNS[i][1] * pitch_i)
+        self.failed = max(range(4), key=lambda i: SIGNS[i][0] * roll_i + SIGNS[i][1] * pitch_i)
         return self.failed
 
 
@@ -102,7 +101,7 @@ class MotorOffDetector:
     is both, judged within ``trigger_s`` of its 15-25 ms spin-down while the mean has followed a tenth of the step.
     """
 
-    def __init__(self, accel_per_torque: float = 66.6, fraction: float = 0.5, min_missing: float = 0.4,
+    def __init__(self, accel_per_torque: float = ACCEL_PER_TORQUE, fraction: float = 0.5, min_missing: float = 0.4,
                  trigger_s: float = 0.004, lag_s: float = 0.015, filter_s: float = 0.004,
                  min_height_m: float = 0.3, max_left: float = 0.25, thrust_accel: float = 4.0,
                  baseline_s: float = 0.3) -> None:
@@ -174,7 +173,7 @@ class MotorOffDetector:
             self._vert = vert
         # Motor i's thrust fraction m missing: the residual is -m s_i b / 4 per axis, so m = -2 (res . s_i) / b.
         k2 = -2.0 / b
-        # Missing both as it stands and as a step from its mean (_SIGNS, written out): a motor off is both, an
+        # Missing both as it stands and as a step from its mean (SIGNS, written out): a motor off is both, an
         # airframe's steady torque only the first, a stuck motor's command jumping away from it mostly the second.
         # (min and max written out, as they choose: the first of equals, NaN as the built-ins; the tick's hot path)
         a, c = k2 * (rx + ry), k2 * (sx + sy)

@@ -34,6 +34,13 @@ PX4_QUAD_X = (
 )
 
 
+def px4_motor(paper_index: int) -> int:
+    """PX4's motor number (1..4, as MAV_CMD_INJECT_FAILURE and the failsafe messages count) of our motor
+    ``paper_index`` (0..3: FL, FR, RR, RL, MotorOutputs' order)."""
+    field = MotorOutputs._fields[1 + paper_index]
+    return next(i for i, (_, _, f) in enumerate(PX4_QUAD_X) if f == field) + 1
+
+
 def to_px4_quad_x(m: MotorOutputs) -> tuple[float, float, float, float]:
     """Our MotorOutputs as PX4's quad-X outputs 0..3: (front-right, rear-left, front-left, rear-right)."""
     return m.m_fr, m.m_rl, m.m_fl, m.m_rr

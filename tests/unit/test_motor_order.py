@@ -2,7 +2,7 @@ import pytest
 
 from autopilot.control.mixer import Mixer
 from autopilot.core.messages import MotorOutputs, TorqueSetpoint
-from autopilot.core.motor_order import PX4_QUAD_X, from_px4_quad_x, to_px4_quad_x
+from autopilot.core.motor_order import PX4_QUAD_X, from_px4_quad_x, px4_motor, to_px4_quad_x
 
 
 def test_paper_order_to_px4_quad_x():
@@ -50,3 +50,12 @@ def test_table_positions_match_the_mixer():
     for i, (position, _spin, _f) in enumerate(PX4_QUAD_X):
         assert (roll[i] > 0) == position.endswith("left")
         assert (pitch[i] > 0) == position.startswith("front")
+
+
+def test_px4_motor_numbers_our_motors_as_px4_counts_them():
+    # FL, FR, RR, RL -> PX4 quad-X outputs 2, 0, 3, 1, counted from 1 (MAV_CMD_INJECT_FAILURE, the failsafe messages)
+    assert [px4_motor(i) for i in range(4)] == [3, 1, 4, 2]
+    for i in range(4):  # the inverse of from_px4_quad_x: that output lands on our motor i
+        outputs = [0.0] * 4
+        outputs[px4_motor(i) - 1] = 1.0
+        assert from_px4_quad_x(outputs, 0.0)[1 + i] == 1.0

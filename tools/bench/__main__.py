@@ -1,6 +1,6 @@
 """The benchmark table: ``python -m tools.bench [--quick] [--repeats N] [--sections 1,3,9] [--json FILE]``.
 
-Nine measurements, each repeated; the table gives the median over the repeats and the best repeat:
+Ten measurements, each repeated but the last; the table gives the median over the repeats and the best repeat:
 
 1. one control step of the flight stack (``Vehicle.step`` without the simulator's sensor models) while
    hovering in SIL, all ticks and those where the position controller is due (target median <= 20 us);
@@ -17,6 +17,8 @@ Nine measurements, each repeated; the table gives the median over the repeats an
 9. a vehicle at real time: ``autopilot sil`` hovering after a take-off from a ground station, process CPU and
    wake-ups a second, beside the same hover flown lockstep (CPU per simulated second) and the ratio of the two, one
    repeat of each interleaved (``bench_hover_cpu``; at most 5 repeats).
+10. section 3's two figures in instructions under callgrind, a tick of a lap of the square's mission and of JSBSim
+   alone, and their ratio: what the machine's load does not move (``bench_instructions``; valgrind; one run, ~2 min).
 
 The table is Markdown, on stdout; progress goes to stderr. ``--json FILE`` also writes it as JSON (``to_json``:
 every row with its figures and unit, the headline figures under ``summary``, the command, the machine, the
@@ -39,10 +41,19 @@ import time
 from pathlib import Path
 
 from autopilot.runtime.sil import Sil
-from tools.bench import bench_drivers, bench_hil, bench_hover_cpu, bench_logs, bench_madgwick, bench_sil, bench_view
+from tools.bench import (
+    bench_drivers,
+    bench_hil,
+    bench_hover_cpu,
+    bench_instructions,
+    bench_logs,
+    bench_madgwick,
+    bench_sil,
+    bench_view,
+)
 
 US = 1e-3  # microseconds per nanosecond
-SECTIONS = tuple(str(i) for i in range(1, 10))
+SECTIONS = tuple(str(i) for i in range(1, 11))
 JSON_SCHEMA = "pyquad-bench/1"
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -214,7 +225,7 @@ def markdown(rows: list[Row]) -> str:
 def _sections(text: str) -> set[str]:
     chosen = {part.strip() for part in text.split(",") if part.strip()}
     if not chosen or not chosen <= set(SECTIONS):
-        raise argparse.ArgumentTypeError(f"sections are numbers 1 to 9, comma-separated, not {text!r}")
+        raise argparse.ArgumentTypeError(f"sections are numbers 1 to 10, comma-separated, not {text!r}")
     return chosen
 
 
@@ -288,6 +299,11 @@ def main(argv: list[str] | None = None) -> int:
             [p.share / x for p, x in zip(paced, lockstep, strict=True)]), "ratio",
             "what waking in real time adds (cold caches, a clocked-down CPU after each sleep)", 2,
             key="hover_paced_over_lockstep"))
+    if "10" in want:
+        progress("10: instructions (callgrind): a lap of the square and JSBSim alone, twice each, ~2 min ...")
+        rows += [Row("10", *row, digits=3 if row[3] == "" else 1,
+                     key="sil_over_jsbsim_instructions" if row[3] == "" else "")
+                 for row in bench_instructions.rows()]
     duration_s = time.perf_counter() - t0
     today = datetime.date.today().isoformat()
     cpu = platform.processor() or platform.machine()

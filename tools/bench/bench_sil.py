@@ -24,10 +24,12 @@ to its last (building the vehicle, JSBSim's model load included, is not).
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import statistics
 import tempfile
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import NamedTuple
 
@@ -187,28 +189,37 @@ class SpeedRun(NamedTuple):
         return self.sim_s / self.jsbsim_cpu_s
 
 
+@contextlib.contextmanager
+def cli_square_vehicle() -> Iterator[tuple[Sil, Callable[[str], None]]]:
+    """The vehicle ``autopilot sil --speed max --quiet --scenario square.txt`` builds (in a fresh state directory),
+    and the scenario's console; what it built frozen out of the garbage collector's passes as the command does
+    before it flies, closed and unfrozen after (the vehicle is garbage then: the next flight builds its own)."""
+    with tempfile.TemporaryDirectory() as state:
+        args = build_parser().parse_args(["sil", "--speed", "max", "--quiet", "--scenario", str(SQUARE),
+                                          "--state-dir", state])
+        sil, parts, _one_lap, say = cli_sil.build(args)
+        cli_sil.freeze_built()
+        try:
+            yield sil, say
+        finally:
+            parts.close()
+            gc.unfreeze()
+    if sil.vehicle.commander.armed:
+        raise RuntimeError("the square flight did not end disarmed")
+
+
 def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
     """Fly the square ``repeats`` times as the CLI does, each followed by JSBSim alone for the same ticks
     (interleaved, so a slow spell of the machine hits both)."""
     steps = square_steps(laps)
     runs = []
     for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as state:
-            args = build_parser().parse_args(["sil", "--speed", "max", "--quiet", "--scenario", str(SQUARE),
-                                              "--state-dir", state])
-            sil, parts, _one_lap, say = cli_sil.build(args)
-            cli_sil.freeze_built()  # as the command does before it flies
-            try:
-                t_sim0, tick0 = sil.now_s, sil.ticks
-                t0 = _cpu()
-                scenario.run(sil, steps, str(SQUARE), log=say)
-                sil_cpu = _cpu() - t0
-            finally:
-                parts.close()
-                gc.unfreeze()  # this flight's vehicle is garbage after it: the next repeat builds its own
+        with cli_square_vehicle() as (sil, say):
+            t_sim0, tick0 = sil.now_s, sil.ticks
+            t0 = _cpu()
+            scenario.run(sil, steps, str(SQUARE), log=say)
+            sil_cpu = _cpu() - t0
         ticks, sim_s = sil.ticks - tick0, sil.now_s - t_sim0
-        if sil.vehicle.commander.armed:
-            raise RuntimeError("the square flight did not end disarmed")
 
         h = JSBSimQuad.HOVER_COMMAND
         quad = JSBSimQuad(physics_hz=sil.sim.physics_hz, start_height_m=2.5, start_motor_command=h)

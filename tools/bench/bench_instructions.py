@@ -1,0 +1,170 @@
+"""The SIL tick and JSBSim alone in instructions (``valgrind --tool=callgrind``): the same figure on a busy machine as
+on a quiet one.
+
+Timed figures on a shared virtual machine move by half from one process to the next (``tools.bench`` sections 3 and
+4, run after run); an instruction count does not: the same interpreter, sources and inputs execute the same
+instructions, whatever else the machine runs (here repeatable to within 0.5 %). It is not a time: a cache miss costs
+no instruction, and JSBSim alone has the caches to itself (in the SIL its step takes 1.1-1.7 times as long,
+section 4 against 3), so the timed ratio is lower than this one. It complements the timed ratio, it does not replace it.
+
+Each figure is the difference of two processes under callgrind, one flying more than the other, divided by the ticks
+between them, each counted from the flight's first tick to its last (not start-up, imports, JSBSim's model load or
+the vehicle's construction, which vary from process to process by some millions):
+
+- the SIL: ``square.txt`` as ``autopilot sil --speed max --scenario`` flies it (``bench_sil.square_flight``'s
+  vehicle: the CLI's build and defaults, flight log on), its square flown twice against once: one lap of the mission;
+- JSBSim alone: ``JSBSimQuad.step`` with hover commands held, as section 3 runs it, 2N against N ticks, N the lap's.
+
+    python -m tools.bench --sections 10          (the rows; ~2 min on 2 cores)
+    python -m tools.bench.bench_instructions     (the same, printed)
+
+Run with ``PYTHONPATH=build/compiled`` to count the compiled build (the child processes inherit it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import NamedTuple
+
+ROOT = Path(__file__).resolve().parents[2]
+# Counted only inside this C function, which the children call around what they measure and nothing else calls
+# (not the flight stack, pymavlink or JSBSim's module): start-up, imports and construction are not counted.
+_TOGGLE = "functools_reduce"
+_COLLECTED = re.compile(r"^==\d+== Collected : (\d+)$", re.MULTILINE)
+
+
+class Count(NamedTuple):
+    instructions: int  # the whole process's
+    ticks: int  # what it flew
+
+
+class Instructions(NamedTuple):
+    sil_per_tick: float  # one lap of the square's mission, a tick
+    jsbsim_per_tick: float  # JSBSimQuad.step alone, a tick (4 physics steps)
+    lap_ticks: int
+
+    @property
+    def ratio(self) -> float:
+        """JSBSim alone's instructions over the SIL's: the instruction share of the physics."""
+        return self.jsbsim_per_tick / self.sil_per_tick
+
+
+def valgrind() -> str | None:
+    return shutil.which("valgrind")
+
+
+def count(*child_args: str, timeout_s: float = 900.0) -> Count:
+    """One child process (``python -m tools.bench.bench_instructions --child ...``) under callgrind."""
+    exe = valgrind()
+    if exe is None:
+        raise RuntimeError("valgrind is not installed (Debian: apt install valgrind)")
+    with tempfile.TemporaryDirectory() as tmp:
+        done = subprocess.run(
+            [exe, "--tool=callgrind", f"--callgrind-out-file={tmp}/out", "--collect-atstart=no",
+             f"--toggle-collect={_TOGGLE}", sys.executable, "-m",
+             "tools.bench.bench_instructions", "--child", *child_args],
+            cwd=ROOT, env=dict(os.environ, PYTHONHASHSEED="0"), capture_output=True, text=True, timeout=timeout_s)
+    found = _COLLECTED.findall(done.stderr)
+    if done.returncode != 0 or len(found) != 1:
+        raise RuntimeError(f"callgrind run {' '.join(child_args)} failed (exit {done.returncode}): "
+                           f"{done.stderr.strip().splitlines()[-1:] or ['no output']}")
+    return Count(int(found[0]), int(done.stdout.split()[-1]))
+
+
+def measure(jobs: int = os.cpu_count() or 1) -> Instructions:
+    """The four processes, ``jobs`` at a time (side by side they count what they count alone)."""
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        one, two = pool.map(lambda laps: count("sil", laps), ("1", "2"))
+        lap = two.ticks - one.ticks
+        if lap <= 0:
+            raise RuntimeError(f"the second lap added no ticks ({one.ticks} and {two.ticks})")
+        short, long = pool.map(lambda ticks: count("jsbsim", str(ticks)), (lap, 2 * lap))
+    return Instructions((two.instructions - one.instructions) / lap, (long.instructions - short.instructions) / lap,
+                        lap)
+
+
+def _child_sil(laps: int) -> int:
+    """Fly the square ``laps`` times as section 3 does; the ticks flown."""
+    from autopilot.runtime import scenario
+    from tools.bench.bench_sil import SQUARE, cli_square_vehicle, square_steps
+
+    steps = square_steps(laps)
+    with cli_square_vehicle() as (sil, say):
+        _counted(lambda: scenario.run(sil, steps, str(SQUARE), log=say))
+    return sil.ticks
+
+
+def _child_jsbsim(ticks: int) -> int:
+    from autopilot.core.messages import MotorOutputs
+    from autopilot.sim.jsbsim_vehicle import JSBSimQuad
+
+    h = JSBSimQuad.HOVER_COMMAND
+    quad = JSBSimQuad(start_height_m=2.5, start_motor_command=h)
+    motors, dt, step = MotorOutputs(0.0, h, h, h, h), 1.0 / 250.0, quad.step
+
+    def fly() -> None:
+        for _ in range(ticks):
+            step(motors, dt)
+
+    _counted(fly)
+    return ticks
+
+
+def _counted(work: Callable[[], object]) -> None:
+    """``work()`` inside the one call of ``_TOGGLE`` (functools.reduce over two items calls its function once)."""
+    functools.reduce(lambda _a, _b: work(), (None, None))
+
+
+def rows() -> list[tuple[str, float, float, str, str]]:
+    """(name, median, best, unit, note) for ``tools.bench``: one run, so median and best are the one figure."""
+    if valgrind() is None:
+        why = "valgrind is not installed: no figure"
+        return [(name, math.nan, math.nan, unit, why) for name, unit in (
+            ("SIL tick, a lap of square.txt's mission as the CLI flies it (callgrind)", "k instructions"),
+            ("JSBSimQuad.step alone, hover commands held (callgrind)", "k instructions"),
+            ("JSBSim alone / SIL, in instructions", ""))]
+    m = measure()
+    import autopilot.vehicle  # what the children import too (they inherit PYTHONPATH)
+
+    build = "compiled build" if autopilot.vehicle.__file__.endswith(".so") else "pure Python"
+    return [
+        ("SIL tick, a lap of square.txt's mission as the CLI flies it (callgrind)", m.sil_per_tick / 1e3,
+         m.sil_per_tick / 1e3, "k instructions", f"{build}; difference of 2 laps and 1 ({m.lap_ticks} ticks)"),
+        ("JSBSimQuad.step alone, hover commands held (callgrind)", m.jsbsim_per_tick / 1e3, m.jsbsim_per_tick / 1e3,
+         "k instructions", "4 physics steps (1 kHz) per tick"),
+        ("JSBSim alone / SIL, in instructions", m.ratio, m.ratio, "",
+         "the machine's load does not move it; not a time (section 3 is)"),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tools.bench.bench_instructions",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--child", nargs=2, metavar=("WHAT", "N"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        what, n = args.child
+        children = {"sil": _child_sil, "jsbsim": _child_jsbsim}
+        if what not in children or not n.isdigit():
+            parser.error(f"--child sil|jsbsim N, not {what} {n}")
+        print(children[what](int(n)))
+        return 0
+    m = measure()
+    print(f"SIL tick {m.sil_per_tick / 1e3:.1f}k instructions, JSBSim alone {m.jsbsim_per_tick / 1e3:.1f}k, "
+          f"ratio {m.ratio:.3f} (a lap: {m.lap_ticks} ticks)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 
 import pytest
 from mavsdk.asyncio.plugins.follow_me import Config, FollowMeAsync, TargetLocation
@@ -63,7 +64,9 @@ def test_set_config_writes_the_flw_tgt_parameters(flight):
 def test_start_and_a_velocity_alone_does_not_move_the_vehicle(flight):
     flight.run(flight.follow_me.start(), 10.0)
     assert flight.until(flight.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.FOLLOW_ME, 5.0)
-    assert flight.run(flight.follow_me.is_active(), 5.0)
+    # MAVSDK's FollowMe turns active on a FOLLOW_TARGET heartbeat in its own handler, which may run after the
+    # telemetry's mode reached us (seen once in CI with the machine loaded): asked again until the next heartbeat.
+    assert flight.run(_active_within(flight, 2.0 / SPEED), 5.0)
     start = flight.local()
 
     async def stream():
@@ -74,6 +77,15 @@ def test_start_and_a_velocity_alone_does_not_move_the_vehicle(flight):
     flight.run(stream(), 30.0)
     now = flight.local()
     assert math.hypot(now.north_m - start.north_m, now.east_m - start.east_m) < 1.5
+
+
+async def _active_within(flight, seconds: float) -> bool:
+    end = time.monotonic() + seconds
+    while not await flight.follow_me.is_active():
+        if time.monotonic() > end:
+            return False
+        await asyncio.sleep(0.05)
+    return True
 
 
 def _follow(flight, with_velocity: bool, seconds: int, start_north: float, start_east: float, t0: int = 0):

@@ -45,7 +45,7 @@ _COLLECTED = re.compile(r"^==\d+== Collected : (\d+)$", re.MULTILINE)
 
 
 class Count(NamedTuple):
-    instructions: int  # the whole process's
+    instructions: int  # counted inside _TOGGLE: the flight's
     ticks: int  # what it flew
 
 
@@ -126,26 +126,25 @@ def _counted(work: Callable[[], object]) -> None:
     functools.reduce(lambda _a, _b: work(), (None, None))
 
 
+ROWS = (  # (name, unit) of the three rows
+    ("SIL tick, a lap of square.txt's mission as the CLI flies it (callgrind)", "k instructions"),
+    ("JSBSimQuad.step alone, hover commands held (callgrind)", "k instructions"),
+    ("JSBSim alone / SIL, in instructions", ""),
+)
+
+
 def rows() -> list[tuple[str, float, float, str, str]]:
     """(name, median, best, unit, note) for ``tools.bench``: one run, so median and best are the one figure."""
     if valgrind() is None:
-        why = "valgrind is not installed: no figure"
-        return [(name, math.nan, math.nan, unit, why) for name, unit in (
-            ("SIL tick, a lap of square.txt's mission as the CLI flies it (callgrind)", "k instructions"),
-            ("JSBSimQuad.step alone, hover commands held (callgrind)", "k instructions"),
-            ("JSBSim alone / SIL, in instructions", ""))]
+        return [(name, math.nan, math.nan, unit, "valgrind is not installed: no figure") for name, unit in ROWS]
     m = measure()
     import autopilot.vehicle  # what the children import too (they inherit PYTHONPATH)
 
     build = "compiled build" if autopilot.vehicle.__file__.endswith(".so") else "pure Python"
-    return [
-        ("SIL tick, a lap of square.txt's mission as the CLI flies it (callgrind)", m.sil_per_tick / 1e3,
-         m.sil_per_tick / 1e3, "k instructions", f"{build}; difference of 2 laps and 1 ({m.lap_ticks} ticks)"),
-        ("JSBSimQuad.step alone, hover commands held (callgrind)", m.jsbsim_per_tick / 1e3, m.jsbsim_per_tick / 1e3,
-         "k instructions", "4 physics steps (1 kHz) per tick"),
-        ("JSBSim alone / SIL, in instructions", m.ratio, m.ratio, "",
-         "the machine's load does not move it; not a time (section 3 is)"),
-    ]
+    figures = (m.sil_per_tick / 1e3, m.jsbsim_per_tick / 1e3, m.ratio)
+    notes = (f"{build}; difference of 2 laps and 1 ({m.lap_ticks} ticks)", "4 physics steps (1 kHz) per tick",
+             "the machine's load does not move it; not a time (section 3 is)")
+    return [(name, x, x, unit, note) for (name, unit), x, note in zip(ROWS, figures, notes, strict=True)]
 
 
 def main(argv: list[str] | None = None) -> int:

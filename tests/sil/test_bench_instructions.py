@@ -1,5 +1,5 @@
-"""tools.bench's instruction counts (section 10): counted under callgrind from a flight's first tick to its last, so
-they scale with the ticks flown and not with the process's start-up."""
+"""tools.bench's instruction counts (section 10): two processes under callgrind, one flying more than the other; the
+difference is what the ticks between them cost."""
 
 import json
 import math
@@ -13,17 +13,14 @@ needs_valgrind = pytest.mark.skipif(bench_instructions.valgrind() is None, reaso
 
 
 @needs_valgrind
-def test_the_count_is_of_the_ticks_flown_not_of_the_start_up():
-    short = bench_instructions.count("jsbsim", "20")
-    long = bench_instructions.count("jsbsim", "40")
-    assert (short.ticks, long.ticks) == (20, 40)
-    per_tick = (long.instructions - short.instructions) / 20
-    # Four JSBSim steps and the wrapper's truth a tick: ~190k pure, ~175k compiled. Start-up counted (the imports,
-    # JSBSim's model load: ~600M) or nothing counted would be far outside.
+def test_the_difference_of_two_processes_is_the_ticks_between_them():
+    short = bench_instructions.count("jsbsim", "100")
+    long = bench_instructions.count("jsbsim", "2100")
+    assert (short.ticks, long.ticks) == (100, 2100)
+    per_tick = (long.instructions - short.instructions) / 2000
+    # Four JSBSim steps and the wrapper's truth a tick: ~190k pure, ~175k compiled. The start-up both processes
+    # count (~600M) cancels out but for its wobble (~10M, 5k a tick here); a child that flew nothing gives ~0.
     assert 100e3 < per_tick < 400e3, per_tick
-    # Counted from the first tick: twice the ticks, twice the instructions (within the 0.3 % that the same run
-    # varies by from process to process).
-    assert long.instructions == pytest.approx(2 * short.instructions, rel=0.02)
 
 
 @needs_valgrind

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import select
 import socket
 import threading
 import time
@@ -29,10 +30,15 @@ class _Link:
             pass
 
 
-def _paced(link: _Link, seconds: float, fds=None) -> Sil:
+def _linked(link: _Link, fds=None) -> Sil:
     sil = Sil(seed=0)
     sil.idle.append(link.poll)
     sil.wake_fds.append(fds or (lambda: [link.sock.fileno()]))
+    return sil
+
+
+def _paced(link: _Link, seconds: float, fds=None) -> Sil:
+    sil = _linked(link, fds)
     sil.run_paced(seconds=seconds, speed=1.0)
     return sil
 
@@ -149,18 +155,26 @@ def test_a_burst_limit_shortens_the_batches_and_how_late_a_tick_runs():
         link.sock.close()
 
 
-def test_a_packet_wakes_a_batching_loop_at_once():
-    """Sent 5 ms into a 32 ms batch wait, the packet is taken within a couple of milliseconds, not at the batch."""
+def test_a_packet_wakes_a_batching_loop_at_once(monkeypatch):
+    """Sent 5 ms into a 32 ms batch wait, the packet is taken within a couple of milliseconds, not at the batch: from
+    when it was sent if the loop was waiting, or from the loop's next wait if it was running ticks then (on a loaded
+    machine a loop behind the wall clock runs its due ticks back to back first: once, in a full suite run, 71 ms)."""
     link = _Link()
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     taken_at: list[float] = []
-    poll = link.poll
+    waits: list[float] = []  # when the loop went into select
+    poll, real_select = link.poll, select.select
 
     def timed_poll(now_s: float) -> None:
         poll(now_s)
         taken_at.append(time.monotonic())
 
+    def timed_select(*args):
+        waits.append(time.monotonic())
+        return real_select(*args)
+
     link.poll = timed_poll
+    monkeypatch.setattr(select, "select", timed_select)
     try:
         sent_at: list[float] = []
 
@@ -168,13 +182,16 @@ def test_a_packet_wakes_a_batching_loop_at_once():
             sent_at.append(time.monotonic())
             sender.sendto(b"ping", link.sock.getsockname())
 
+        sil = _linked(link)
         timer = threading.Timer(0.105, send)
         timer.start()
         with SkipIfStarved():
-            _paced(link, 0.3)
+            sil.run_paced(seconds=0.3, speed=1.0)
         timer.join(timeout=5)
         assert link.taken == [b"ping"]
-        assert taken_at[0] - sent_at[0] < 0.005  # the batch would have held it up to 32 ms
+        # The wait the packet ended (or found it waiting): the last one before it was taken.
+        ended = max(w for w in waits if w <= taken_at[0])
+        assert taken_at[0] - max(sent_at[0], ended) < 0.005  # the batch would have held it up to 32 ms
     finally:
         sender.close()
         link.sock.close()

@@ -7,13 +7,16 @@ instructions, whatever else the machine runs (here repeatable to within 0.5 %). 
 no instruction, and JSBSim alone has the caches to itself (in the SIL its step takes 1.1-1.7 times as long,
 section 4 against 3), so the timed ratio is lower than this one. It complements the timed ratio, it does not replace it.
 
-Each figure is the difference of two processes under callgrind, one flying more than the other, divided by the ticks
-between them, each counted from the flight's first tick to its last (not start-up, imports, JSBSim's model load or
-the vehicle's construction, which vary from process to process by some millions):
+Each figure is the difference of two whole processes under callgrind, one flying more than the other, divided by the
+ticks between them: start-up (imports, JSBSim's model load, the vehicle's construction) is the same in both and
+cancels out, but for its own wobble from process to process, some ten million instructions, which the ticks between
+them make small (0.5 % here). (Counting only inside a marker function, ``--toggle-collect``, needs the interpreter's
+symbols: Debian's ``/usr/bin/python3`` is stripped, and there callgrind counted nothing.)
 
 - the SIL: ``square.txt`` as ``autopilot sil --speed max --scenario`` flies it (``bench_sil.square_flight``'s
-  vehicle: the CLI's build and defaults, flight log on), its square flown twice against once: one lap of the mission;
-- JSBSim alone: ``JSBSimQuad.step`` with hover commands held, as section 3 runs it, 2N against N ticks, N the lap's.
+  vehicle: the CLI's build and defaults, flight log on), its square flown three times against once: two laps of
+  the mission;
+- JSBSim alone: ``JSBSimQuad.step`` with hover commands held, as section 3 runs it, 11,000 ticks against 1,000.
 
     python -m tools.bench --sections 10          (the rows; ~2 min on 2 cores)
     python -m tools.bench.bench_instructions     (the same, printed)
@@ -24,7 +27,6 @@ Run with ``PYTHONPATH=build/compiled`` to count the compiled build (the child pr
 from __future__ import annotations
 
 import argparse
-import functools
 import math
 import os
 import re
@@ -32,27 +34,25 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
 
 ROOT = Path(__file__).resolve().parents[2]
-# Counted only inside this C function, which the children call around what they measure and nothing else calls
-# (not the flight stack, pymavlink or JSBSim's module): start-up, imports and construction are not counted.
-_TOGGLE = "functools_reduce"
+SIL_LAPS = (1, 3)
+JSBSIM_TICKS = (1000, 11000)
 _COLLECTED = re.compile(r"^==\d+== Collected : (\d+)$", re.MULTILINE)
 
 
 class Count(NamedTuple):
-    instructions: int  # counted inside _TOGGLE: the flight's
+    instructions: int  # the whole process's
     ticks: int  # what it flew
 
 
 class Instructions(NamedTuple):
     sil_per_tick: float  # one lap of the square's mission, a tick
     jsbsim_per_tick: float  # JSBSimQuad.step alone, a tick (4 physics steps)
-    lap_ticks: int
+    lap_ticks: int  # the ticks of the laps between the two flights
 
     @property
     def ratio(self) -> float:
@@ -71,8 +71,7 @@ def count(*child_args: str, timeout_s: float = 900.0) -> Count:
         raise RuntimeError("valgrind is not installed (Debian: apt install valgrind)")
     with tempfile.TemporaryDirectory() as tmp:
         done = subprocess.run(
-            [exe, "--tool=callgrind", f"--callgrind-out-file={tmp}/out", "--collect-atstart=no",
-             f"--toggle-collect={_TOGGLE}", sys.executable, "-m",
+            [exe, "--tool=callgrind", f"--callgrind-out-file={tmp}/out", sys.executable, "-m",
              "tools.bench.bench_instructions", "--child", *child_args],
             cwd=ROOT, env=dict(os.environ, PYTHONHASHSEED="0"), capture_output=True, text=True, timeout=timeout_s)
     found = _COLLECTED.findall(done.stderr)
@@ -85,13 +84,13 @@ def count(*child_args: str, timeout_s: float = 900.0) -> Count:
 def measure(jobs: int = os.cpu_count() or 1) -> Instructions:
     """The four processes, ``jobs`` at a time (side by side they count what they count alone)."""
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        one, two = pool.map(lambda laps: count("sil", laps), ("1", "2"))
-        lap = two.ticks - one.ticks
-        if lap <= 0:
-            raise RuntimeError(f"the second lap added no ticks ({one.ticks} and {two.ticks})")
-        short, long = pool.map(lambda ticks: count("jsbsim", str(ticks)), (lap, 2 * lap))
-    return Instructions((two.instructions - one.instructions) / lap, (long.instructions - short.instructions) / lap,
-                        lap)
+        few, more = pool.map(lambda laps: count("sil", str(laps)), SIL_LAPS)
+        short, long = pool.map(lambda ticks: count("jsbsim", str(ticks)), JSBSIM_TICKS)
+    laps = more.ticks - few.ticks
+    if laps <= 0:
+        raise RuntimeError(f"the laps added no ticks ({few.ticks} and {more.ticks})")
+    return Instructions((more.instructions - few.instructions) / laps,
+                        (long.instructions - short.instructions) / (long.ticks - short.ticks), laps)
 
 
 def _child_sil(laps: int) -> int:
@@ -99,9 +98,8 @@ def _child_sil(laps: int) -> int:
     from autopilot.runtime import scenario
     from tools.bench.bench_sil import SQUARE, cli_square_vehicle, square_steps
 
-    steps = square_steps(laps)
     with cli_square_vehicle() as (sil, say):
-        _counted(lambda: scenario.run(sil, steps, str(SQUARE), log=say))
+        scenario.run(sil, square_steps(laps), str(SQUARE), log=say)
     return sil.ticks
 
 
@@ -112,18 +110,9 @@ def _child_jsbsim(ticks: int) -> int:
     h = JSBSimQuad.HOVER_COMMAND
     quad = JSBSimQuad(start_height_m=2.5, start_motor_command=h)
     motors, dt, step = MotorOutputs(0.0, h, h, h, h), 1.0 / 250.0, quad.step
-
-    def fly() -> None:
-        for _ in range(ticks):
-            step(motors, dt)
-
-    _counted(fly)
+    for _ in range(ticks):
+        step(motors, dt)
     return ticks
-
-
-def _counted(work: Callable[[], object]) -> None:
-    """``work()`` inside the one call of ``_TOGGLE`` (functools.reduce over two items calls its function once)."""
-    functools.reduce(lambda _a, _b: work(), (None, None))
 
 
 ROWS = (  # (name, unit) of the three rows
@@ -142,7 +131,7 @@ def rows() -> list[tuple[str, float, float, str, str]]:
 
     build = "compiled build" if autopilot.vehicle.__file__.endswith(".so") else "pure Python"
     figures = (m.sil_per_tick / 1e3, m.jsbsim_per_tick / 1e3, m.ratio)
-    notes = (f"{build}; difference of 2 laps and 1 ({m.lap_ticks} ticks)", "4 physics steps (1 kHz) per tick",
+    notes = (f"{build}; 3 laps less 1 ({m.lap_ticks} ticks)", "4 physics steps (1 kHz) per tick",
              "the machine's load does not move it; not a time (section 3 is)")
     return [(name, x, x, unit, note) for (name, unit), x, note in zip(ROWS, figures, notes, strict=True)]
 
@@ -161,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     m = measure()
     print(f"SIL tick {m.sil_per_tick / 1e3:.1f}k instructions, JSBSim alone {m.jsbsim_per_tick / 1e3:.1f}k, "
-          f"ratio {m.ratio:.3f} (a lap: {m.lap_ticks} ticks)")
+          f"ratio {m.ratio:.3f} (the laps between: {m.lap_ticks} ticks)")
     return 0
 
 

@@ -9,6 +9,7 @@ import pytest
 from tools.bench import __main__ as bench
 from tools.bench import bench_instructions
 
+# .ci/run installs valgrind where it is missing, so CI always runs these.
 needs_valgrind = pytest.mark.skipif(bench_instructions.valgrind() is None, reason="valgrind is not installed")
 
 

@@ -157,8 +157,9 @@ def test_a_burst_limit_shortens_the_batches_and_how_late_a_tick_runs():
 
 def test_a_packet_wakes_a_batching_loop_at_once(monkeypatch):
     """Sent 5 ms into a 32 ms batch wait, the packet is taken within a couple of milliseconds, not at the batch: from
-    when it was sent if the loop was waiting, or from the loop's next wait if it was running ticks then (on a loaded
-    machine a loop behind the wall clock runs its due ticks back to back first: once, in a full suite run, 71 ms)."""
+    when it was sent if the loop was waiting, or from the loop's next wait if it was running ticks then (a loop behind
+    the wall clock runs its due ticks back to back before it waits: timed from the send alone, a full suite run on a
+    loaded machine once measured 71 ms)."""
     link = _Link()
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     taken_at: list[float] = []

@@ -17,7 +17,7 @@ Ten measurements, each repeated but the last; the table gives the median over th
 9. a vehicle at real time: ``autopilot sil`` hovering after a take-off from a ground station, process CPU and
    wake-ups a second, beside the same hover flown lockstep (CPU per simulated second) and the ratio of the two, one
    repeat of each interleaved (``bench_hover_cpu``; at most 5 repeats).
-10. section 3's two figures in instructions under callgrind, a tick of a lap of the square's mission and of JSBSim
+10. section 3's two figures in instructions under callgrind, a tick of the square's mission laps and of JSBSim
    alone, and their ratio: what the machine's load does not move (``bench_instructions``; valgrind; one run, ~2 min).
 
 The table is Markdown, on stdout; progress goes to stderr. ``--json FILE`` also writes it as JSON (``to_json``:
@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
             "what waking in real time adds (cold caches, a clocked-down CPU after each sleep)", 2,
             key="hover_paced_over_lockstep"))
     if "10" in want:
-        progress("10: instructions (callgrind): a lap of the square and JSBSim alone, twice each, ~2 min ...")
+        progress("10: instructions (callgrind): the square and JSBSim alone, two processes each, ~2 min ...")
         rows += [Row("10", *row, digits=3 if row[3] == "" else 1,
                      key="sil_over_jsbsim_instructions" if row[3] == "" else "")
                  for row in bench_instructions.rows()]

@@ -50,7 +50,7 @@ class Count(NamedTuple):
 
 
 class Instructions(NamedTuple):
-    sil_per_tick: float  # one lap of the square's mission, a tick
+    sil_per_tick: float  # a tick of the laps of the square's mission between the two flights
     jsbsim_per_tick: float  # JSBSimQuad.step alone, a tick (4 physics steps)
     lap_ticks: int  # the ticks of the laps between the two flights
 
@@ -104,19 +104,14 @@ def _child_sil(laps: int) -> int:
 
 
 def _child_jsbsim(ticks: int) -> int:
-    from autopilot.core.messages import MotorOutputs
-    from autopilot.sim.jsbsim_vehicle import JSBSimQuad
+    from tools.bench.bench_sil import jsbsim_alone
 
-    h = JSBSimQuad.HOVER_COMMAND
-    quad = JSBSimQuad(start_height_m=2.5, start_motor_command=h)
-    motors, dt, step = MotorOutputs(0.0, h, h, h, h), 1.0 / 250.0, quad.step
-    for _ in range(ticks):
-        step(motors, dt)
+    jsbsim_alone(ticks)
     return ticks
 
 
 ROWS = (  # (name, unit) of the three rows
-    ("SIL tick, a lap of square.txt's mission as the CLI flies it (callgrind)", "k instructions"),
+    ("SIL tick, square.txt's mission laps as the CLI flies them (callgrind)", "k instructions"),
     ("JSBSimQuad.step alone, hover commands held (callgrind)", "k instructions"),
     ("JSBSim alone / SIL, in instructions", ""),
 )

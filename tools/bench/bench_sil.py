@@ -221,11 +221,17 @@ def square_flight(repeats: int = 5, laps: int = 5) -> list[SpeedRun]:
             sil_cpu = _cpu() - t0
         ticks, sim_s = sil.ticks - tick0, sil.now_s - t_sim0
 
-        h = JSBSimQuad.HOVER_COMMAND
-        quad = JSBSimQuad(physics_hz=sil.sim.physics_hz, start_height_m=2.5, start_motor_command=h)
-        motors, dt, quad_step = MotorOutputs(0.0, h, h, h, h), sil.dt_s, quad.step
-        t0 = _cpu()
-        for _ in range(ticks):
-            quad_step(motors, dt)
-        runs.append(SpeedRun(sim_s, sil_cpu, _cpu() - t0, ticks))
+        runs.append(SpeedRun(sim_s, sil_cpu, jsbsim_alone(ticks, sil.dt_s, sil.sim.physics_hz), ticks))
     return runs
+
+
+def jsbsim_alone(ticks: int, dt_s: float = 1.0 / 250.0, physics_hz: int = 1000) -> float:
+    """``JSBSimQuad.step`` alone for ``ticks`` ticks, hover commands held from a 2.5 m start; its CPU seconds (the
+    model's construction not counted)."""
+    h = JSBSimQuad.HOVER_COMMAND
+    quad = JSBSimQuad(physics_hz=physics_hz, start_height_m=2.5, start_motor_command=h)
+    motors, step = MotorOutputs(0.0, h, h, h, h), quad.step
+    t0 = _cpu()
+    for _ in range(ticks):
+        step(motors, dt_s)
+    return _cpu() - t0
